@@ -1,0 +1,42 @@
+# Loopcheck: `make run` runs the product, `make test` runs the tests. Both install what they need.
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+
+.PHONY: run test lint models bench install system-packages clean
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[dev]'
+	touch $(STAMP)
+
+install: $(STAMP)
+
+# Debian packages the tests use: gcc builds the FMUs and the inner loop; chromium drives the
+# browser tests (never a browser downloaded by a test tool).
+system-packages:
+	@if ! command -v gcc >/dev/null || ! command -v chromium >/dev/null; then \
+		apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq gcc chromium >/dev/null; \
+	fi
+
+models: $(STAMP)
+	$(PY) -m models build
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check assessment models webapp tests bench
+	$(VENV)/bin/ruff format --check assessment models webapp tests bench
+
+test: system-packages $(STAMP) models lint
+	$(VENV)/bin/pytest -q
+
+run: $(STAMP) models
+	$(PY) -m assessment run examples/fopdt.json --out out/fopdt --workers 2
+
+bench: $(STAMP) models
+	for b in bench/bench_*.py; do echo "== $$b"; $(PY) $$b || exit 1; done
+
+clean:
+	rm -rf out models/build var .pytest_cache

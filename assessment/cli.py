@@ -1,0 +1,230 @@
+"""Command line: ``python -m assessment {schema,validate,run}``.
+
+``run CONFIG.json --out DIR [--workers N]`` writes DIR/results.json, DIR/scenarios.csv,
+DIR/timeseries/scenario_NNN.csv (tested and optimal runs) and a self-contained DIR/report.html.
+Exit codes: 0 done, 2 invalid config or unusable FMU, 1 anything else.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import multiprocessing
+import os
+import sys
+from collections.abc import Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+from typing import Any
+
+from assessment import __version__, pipeline
+from assessment.config import load_config, schema
+from assessment.errors import ConfigError, LoopcheckError
+
+EXIT_OK, EXIT_FAILED, EXIT_INVALID = 0, 1, 2
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m assessment",
+        description="Simulation-based assessment of closed-loop controllers against an FMU.",
+    )
+    parser.add_argument("--version", action="version", version=f"loopcheck {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+    sub.add_parser("schema", help="print the JSON Schema of a config")
+    p_val = sub.add_parser("validate", help="check a config; exit 0, or 2 with every error")
+    p_val.add_argument("config", type=Path)
+    p_run = sub.add_parser("run", help="run an assessment and write its results")
+    p_run.add_argument("config", type=Path)
+    p_run.add_argument("--out", type=Path, required=True, help="output folder")
+    p_run.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    p_run.add_argument("--quiet", action="store_true", help="no progress bar")
+    args = parser.parse_args(argv)
+
+    if args.command == "schema":
+        json.dump(schema(), sys.stdout, indent=2)
+        sys.stdout.write("\n")
+        return EXIT_OK
+    if args.command == "validate":
+        try:
+            cfg = load_config(args.config)
+        except ConfigError as exc:
+            _print_config_errors(args.config, exc)
+            return EXIT_INVALID
+        print(f"{args.config}: valid ({cfg.doe.n_scenarios} scenarios, {cfg.doe.method})")
+        return EXIT_OK
+    return run(args.config, args.out, workers=args.workers, progress=not args.quiet)
+
+
+def _print_config_errors(path: Path, exc: ConfigError) -> None:
+    print(f"{path}: invalid config", file=sys.stderr)
+    for issue in exc.issues:
+        print(f"  {issue.pointer or '/'}: {issue.message}", file=sys.stderr)
+
+
+def run(config_path: Path, out: Path, *, workers: int = 1, progress: bool = True) -> int:
+    """Plan, run every scenario (in ``workers`` processes), summarise, write the outputs."""
+    try:
+        planned = pipeline.plan(config_path)
+    except ConfigError as exc:
+        _print_config_errors(config_path, exc)
+        return EXIT_INVALID
+    except LoopcheckError as exc:
+        print(f"{config_path}: {exc}", file=sys.stderr)
+        return EXIT_INVALID
+    config, scenarios = planned["config"], planned["scenarios"]
+    results = []
+    bar = _progress(len(scenarios), enabled=progress)
+    for result in _run_all(config, scenarios, workers):
+        results.append(result)
+        bar.update(1)
+        if result["status"] != "ok":
+            bar.write(f"scenario {result['index']} failed: {result['error']['message']}")
+    bar.close()
+    results.sort(key=lambda s: s["index"])
+    summary = pipeline.summarize(config, results)
+    write_outputs(out, planned, results, summary)
+    _print_summary(out, summary)
+    return EXIT_OK
+
+
+def _run_all(config: dict, scenarios: list[dict], workers: int) -> Iterator[dict]:
+    if workers <= 1 or len(scenarios) <= 1:
+        for s in scenarios:
+            yield pipeline.run_scenario(config, s)
+        return
+    # fork: the workers inherit the imported engine (no re-import per process); the parent has
+    # loaded no FMU binary yet, and each child opens its own instance.
+    method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
+    ctx = multiprocessing.get_context(method)
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+        futures = [pool.submit(pipeline.run_scenario, config, s) for s in scenarios]
+        for fut in as_completed(futures):
+            yield fut.result()
+
+
+class _NoBar:
+    def update(self, n: int) -> None:
+        pass
+
+    def write(self, text: str) -> None:
+        print(text, file=sys.stderr)
+
+    def close(self) -> None:
+        pass
+
+
+def _progress(total: int, *, enabled: bool):
+    if not enabled:
+        return _NoBar()
+    from tqdm import tqdm
+
+    return tqdm(total=total, unit="scenario", desc="scenarios", file=sys.stderr)
+
+
+def write_outputs(out: Path, planned: dict, results: list[dict], summary: dict) -> None:
+    """results.json (without the long series), scenarios.csv, timeseries/*.csv, report.html."""
+    from assessment import plots
+
+    out.mkdir(parents=True, exist_ok=True)
+    series_dir = out / "timeseries"
+    series_dir.mkdir(exist_ok=True)
+    slim = []
+    for s in results:
+        slim.append(_without_trajectories(s))
+        if s["status"] == "ok":
+            _write_series(series_dir / f"scenario_{s['index']:03d}.csv", s)
+    document = {
+        "version": planned["version"],
+        "fmu_sha256": planned["fmu_sha256"],
+        "seed": planned["seed"],
+        "config": planned["config"],
+        "parameter_names": planned["parameter_names"],
+        "bounds": planned["bounds"],
+        "warnings": planned["warnings"],
+        "scenarios": slim,
+        "summary": summary,
+    }
+    (out / "results.json").write_text(json.dumps(document, indent=2) + "\n", encoding="utf-8")
+    _write_scenarios_csv(out / "scenarios.csv", planned["parameter_names"], results, summary)
+    full = {**document, "scenarios": results}
+    (out / "report.html").write_text(plots.report_html(full), encoding="utf-8")
+
+
+def _without_trajectories(s: dict) -> dict:
+    slim = dict(s)
+    for key in ("tested", "reference"):
+        if slim.get(key):
+            slim[key] = {k: v for k, v in slim[key].items() if k != "trajectory"}
+    return slim
+
+
+def _write_series(path: Path, s: dict) -> None:
+    tested, optimal = s["tested"]["trajectory"], s["reference"]["trajectory"]
+    z_names = sorted(tested.get("z", {}))
+    out_names = sorted(tested.get("outputs", {}))
+    header = ["time", "r", "y_tested", "u_tested", "y_optimal", "u_optimal"]
+    header += [f"z.{n}" for n in z_names] + [f"tested.{n}" for n in out_names]
+    with path.open("w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(header)
+        for k, t in enumerate(tested["t"]):
+            row: list[Any] = [t, tested["r"][k], tested["y"][k], tested["u"][k]]
+            row += [optimal["y"][k], optimal["u"][k]]
+            row += [tested["z"][n][k] for n in z_names]
+            row += [tested["outputs"][n][k] for n in out_names]
+            w.writerow(row)
+
+
+def _write_scenarios_csv(path: Path, names: list[str], results: list[dict], summary: dict) -> None:
+    kpi_names = [
+        "iae",
+        "itae",
+        "ise",
+        "itse",
+        "rise_time",
+        "settling_time",
+        "overshoot",
+        "steady_state_error",
+        "actuator_travel",
+        "reversals",
+        "saturation_time",
+    ]
+    worst = set(summary.get("worst_cases") or [])
+    header = ["index", "status", *names, "eta", "worst_case", "kp_opt", "ti_opt", "td_opt"]
+    header += [f"tested_{k}" for k in kpi_names] + [f"optimal_{k}" for k in kpi_names] + ["error"]
+    with path.open("w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(header)
+        for s in results:
+            ok = s["status"] == "ok"
+            ref = s["reference"] or {}
+            tk = (s["tested"] or {}).get("kpis", {})
+            rk = ref.get("kpis", {})
+            row: list[Any] = [s["index"], s["status"], *(s["parameters"][n] for n in names)]
+            row += [s["eta"], s["index"] in worst, ref.get("kp"), ref.get("ti"), ref.get("td")]
+            row += [tk.get(k) for k in kpi_names] + [rk.get(k) for k in kpi_names]
+            row += ["" if ok else s["error"]["message"]]
+            w.writerow(["" if v is None else v for v in row])
+
+
+def _print_summary(out: Path, summary: dict) -> None:
+    eta = summary["eta"]
+    print(
+        f"{summary['n_ok']} of {summary['n_scenarios']} scenarios done, "
+        f"{summary['n_failed']} failed"
+    )
+    if eta["mean"] is not None:
+        print(f"eta ({summary['kpi']}): mean {eta['mean']:.3f}, min {eta['min']:.3f}")
+    sug = summary.get("suggestion")
+    if sug:
+        print(
+            f"suggested PID: Kp = {sug['kp']:.4g} %/K, Ti = {sug['ti']:.4g} s, Td = {sug['td']:.4g} s"
+        )
+    ver = summary.get("verification")
+    if ver and ver["mean_improvement"] is not None:
+        print(
+            f"verified mean {ver['kpi'].upper()} improvement: {100 * ver['mean_improvement']:.1f} %"
+        )
+    print(f"report: {os.path.abspath(out / 'report.html')}")

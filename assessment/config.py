@@ -1,0 +1,710 @@
+"""Load and validate an assessment config: JSON Schema + checks across fields -> frozen objects.
+
+The JSON Schema in ``schema/config.schema.json`` is the one contract for the command line, the
+web forms and the REST API. Defaults are taken from the schema (never repeated in code) and
+written back, so ``Config.to_dict()`` is the complete config that produced a result.
+Every problem is reported at once, each with its JSON pointer and a sentence a person understands.
+"""
+
+from __future__ import annotations
+
+import copy
+import difflib
+import json
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import jsonschema
+from jsonschema.exceptions import ValidationError, best_match
+
+from assessment.errors import ConfigError, ConfigIssue
+from assessment.signals import check_spec
+
+SCHEMA_PATH = Path(__file__).with_name("schema") / "config.schema.json"
+
+#: KPIs that can serve as the index (eta) and as the reference's objective.
+INDEX_KPIS = ("itae", "iae", "ise", "itse")
+
+
+@lru_cache(maxsize=1)
+def schema() -> dict:
+    """The JSON Schema (draft 2020-12) of a config."""
+    with SCHEMA_PATH.open(encoding="utf-8") as fh:
+        return json.load(fh)
+
+
+@lru_cache(maxsize=1)
+def _validator() -> jsonschema.Draft202012Validator:
+    return jsonschema.Draft202012Validator(schema())
+
+
+# --------------------------------------------------------------------------- typed objects
+
+
+@dataclass(frozen=True)
+class Range:
+    """A sampled parameter: the DOE draws it from [lo, hi]."""
+
+    lo: float
+    hi: float
+
+
+@dataclass(frozen=True)
+class SystemConfig:
+    """The controlled system: where its FMU is and how its variables map onto the loop."""
+
+    fmu_path: Path | None  # None when ``model`` names a bundled model not built yet
+    model: str | None
+    fmi_type: str
+    y: str
+    u: str
+    r: str | None
+    inputs: Mapping[str, float]
+    parameters: Mapping[str, Any]
+    outputs: tuple[str, ...]
+    type: str | None = None
+
+    def resolve_fmu(self) -> Path:
+        """The FMU file; a bundled model is built on first use."""
+        if self.fmu_path is not None:
+            return self.fmu_path
+        from models import fmu_path  # the model library; imported lazily (it may build)
+
+        return Path(fmu_path(self.model))
+
+
+@dataclass(frozen=True)
+class PidConfig:
+    """Parameters of a PID (the controller under test or the reference)."""
+
+    kp: float
+    ti: float | None
+    td: float
+    u_min: float
+    u_max: float
+    action: str
+    anti_windup: str
+    tracking_time: float | None
+    derivative_filter: float
+    sample_time: float | None
+
+    def with_gains(self, kp: float, ti: float | None, td: float) -> PidConfig:
+        """The same PID (limits, action, anti-windup) with other gains."""
+        return PidConfig(
+            kp=kp,
+            ti=ti,
+            td=td,
+            u_min=self.u_min,
+            u_max=self.u_max,
+            action=self.action,
+            anti_windup=self.anti_windup,
+            tracking_time=None if self.tracking_time is None else self.tracking_time,
+            derivative_filter=self.derivative_filter,
+            sample_time=self.sample_time,
+        )
+
+
+@dataclass(frozen=True)
+class SignalConfig:
+    """One input function (setpoint or disturbance) with its raw spec (ranges unresolved)."""
+
+    function: str
+    spec: Mapping[str, Any]
+    variable: str | None = None  # FMU input of a disturbance; None for the setpoint
+
+    def ranges(self) -> dict[str, Range]:
+        return {
+            k: Range(float(v["min"]), float(v["max"]))
+            for k, v in self.spec.items()
+            if isinstance(v, Mapping) and "min" in v
+        }
+
+
+@dataclass(frozen=True)
+class DoeConfig:
+    n_scenarios: int
+    method: str
+    seed: int
+    setpoint: SignalConfig
+    disturbances: tuple[SignalConfig, ...]
+
+
+@dataclass(frozen=True)
+class ReferenceConfig:
+    kp: tuple[float, float]
+    ti: tuple[float, float]
+    td: tuple[float, float]
+    method: str
+    max_evaluations: int
+    seed: int
+
+
+@dataclass(frozen=True)
+class SimulationConfig:
+    time: float
+    initialization_time: float
+    step: float
+    reference: ReferenceConfig
+
+    @property
+    def n_steps(self) -> int:
+        """Communication steps from 0 to ``time``."""
+        return round(self.time / self.step)
+
+    @property
+    def n_init(self) -> int:
+        """Communication steps of the initialization phase."""
+        return round(self.initialization_time / self.step)
+
+
+@dataclass(frozen=True)
+class WorstCaseConfig:
+    count: int
+    eta_below: float | None
+
+
+@dataclass(frozen=True)
+class KpiConfig:
+    index: str
+    worst_cases: WorstCaseConfig
+    settling_band: float
+    td_tolerance: float
+
+
+@dataclass(frozen=True)
+class Config:
+    """A validated config. ``data`` is the complete JSON form (defaults filled, paths absolute)."""
+
+    name: str
+    system: SystemConfig
+    controller_type: str
+    controller: Mapping[str, Any]
+    doe: DoeConfig
+    simulation: SimulationConfig
+    kpi: KpiConfig
+    data: Mapping[str, Any] = field(repr=False)
+
+    def to_dict(self) -> dict:
+        return copy.deepcopy(dict(self.data))
+
+    def pid(self) -> PidConfig:
+        """The controller under test as a PID (type ``pid`` only)."""
+        if self.controller_type != "pid":
+            raise ValueError("the controller under test is not a built-in PID")
+        return _pid_from(self.controller)
+
+    def reference_pid(self, kp: float, ti: float | None, td: float) -> PidConfig:
+        """A reference PID: the tested controller's limits and action with other gains."""
+        c = self.controller
+        base = (
+            _pid_from(c)
+            if self.controller_type == "pid"
+            else _pid_from(
+                {
+                    "kp": 1.0,
+                    "ti": None,
+                    "td": 0.0,
+                    "u_min": c.get("u_min", 0.0),
+                    "u_max": c.get("u_max", 100.0),
+                    "action": c.get("action", "direct"),
+                }
+            )
+        )
+        return base.with_gains(kp, ti, td)
+
+
+def _pid_from(c: Mapping[str, Any]) -> PidConfig:
+    return PidConfig(
+        kp=float(c["kp"]),
+        ti=None if c.get("ti") is None else float(c["ti"]),
+        td=float(c.get("td", 0.0)),
+        u_min=float(c.get("u_min", 0.0)),
+        u_max=float(c.get("u_max", 100.0)),
+        action=c.get("action", "direct"),
+        anti_windup=c.get("anti_windup", "clamping"),
+        tracking_time=c.get("tracking_time"),
+        derivative_filter=float(c.get("derivative_filter", 10.0)),
+        sample_time=c.get("sample_time"),
+    )
+
+
+# --------------------------------------------------------------------------- loading
+
+
+def load_config(
+    source: Mapping[str, Any] | str | Path,
+    *,
+    base_dir: str | Path | None = None,
+    check_model: bool = True,
+) -> Config:
+    """Validate a config and return it as frozen objects with every default filled in.
+
+    ``source`` is a dict, a path to a JSON file, or JSON text. Relative file paths in the config
+    resolve against ``base_dir`` (default: the config file's folder, else the working folder).
+    With ``check_model`` the mapped variable names are checked against the FMU's model
+    description (the XML only; no binary is loaded).
+
+    Raises ConfigError with every problem found.
+    """
+    raw, file_dir = _read(source)
+    base = Path(base_dir) if base_dir is not None else (file_dir or Path.cwd())
+    merged, issues = _apply_system_type(raw)
+    if issues:
+        raise ConfigError(issues)
+    issues = validation_issues(merged)
+    if issues:
+        raise ConfigError(issues)
+    data = fill_defaults(merged)
+    issues = _semantic_issues(data, base)
+    if issues:
+        raise ConfigError(issues)
+    _absolutise_paths(data, base)
+    cfg = _build(data)
+    if check_model:
+        issues = model_issues(cfg)
+        if issues:
+            raise ConfigError(issues)
+    return cfg
+
+
+def _read(source: Mapping[str, Any] | str | Path) -> tuple[dict, Path | None]:
+    if isinstance(source, Mapping):
+        return copy.deepcopy(dict(source)), None
+    text: str
+    file_dir: Path | None = None
+    if isinstance(source, Path) or (
+        isinstance(source, str) and not source.lstrip().startswith("{")
+    ):
+        path = Path(source)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except FileNotFoundError:
+            raise ConfigError([ConfigIssue("", f"config file {path} does not exist")]) from None
+        except OSError as exc:
+            raise ConfigError(
+                [ConfigIssue("", f"cannot read config file {path}: {exc.strerror}")]
+            ) from None
+        except UnicodeDecodeError:
+            raise ConfigError([ConfigIssue("", f"config file {path} is not UTF-8 text")]) from None
+        file_dir = path.resolve().parent
+    else:
+        text = str(source)
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ConfigError(
+            [ConfigIssue("", f"not valid JSON: {exc.msg} at line {exc.lineno}, column {exc.colno}")]
+        ) from None
+    if not isinstance(data, dict):
+        raise ConfigError([ConfigIssue("", "a config must be a JSON object")])
+    return data, file_dir
+
+
+def deep_merge(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict:
+    """``override`` over ``base``: objects merge key by key, anything else (lists too) replaces."""
+    out = copy.deepcopy(dict(base))
+    for key, value in override.items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
+            out[key] = deep_merge(out[key], value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def _apply_system_type(raw: dict) -> tuple[dict, list[ConfigIssue]]:
+    """Merge the user's config over the bundled system type it names, if any."""
+    system = raw.get("system")
+    if isinstance(system, str):
+        name, pointer = system, "/system"
+        user = dict(raw)
+        user["system"] = {"type": name}
+    elif isinstance(system, Mapping) and isinstance(system.get("type"), str):
+        name, pointer = system["type"], "/system/type"
+        user = raw
+    else:
+        return raw, []
+    try:
+        from models.registry import list_system_types, system_type
+    except ImportError:  # the model library is not installed beside the engine
+        return raw, [
+            ConfigIssue(pointer, f"unknown system type '{name}': no model library installed")
+        ]
+    try:
+        preset = system_type(name)
+    except KeyError:
+        names = [t["name"] for t in list_system_types()]
+        hint = _did_you_mean(name, names) or f" (known: {', '.join(names)})"
+        return raw, [ConfigIssue(pointer, f"unknown system type '{name}'{hint}")]
+    merged = deep_merge(preset, user)
+    merged["system"]["type"] = name
+    return merged, []
+
+
+def validation_issues(data: Mapping[str, Any]) -> list[ConfigIssue]:
+    """Every schema violation of ``data`` as ConfigIssues, sorted by pointer."""
+    issues = {}
+    for error in _validator().iter_errors(data):
+        issue = _issue_from(error)
+        issues.setdefault((issue.pointer, issue.message), issue)
+    return sorted(issues.values(), key=lambda i: (i.pointer, i.message))
+
+
+def _pointer(path) -> str:
+    return "".join("/" + str(p).replace("~", "~0").replace("/", "~1") for p in path)
+
+
+def _issue_from(error: ValidationError) -> ConfigIssue:
+    # oneOf/anyOf say "not valid under any of the given schemas"; the closest branch says why.
+    while error.validator in ("oneOf", "anyOf") and error.context:
+        error = best_match(error.context)
+    pointer = _pointer(error.absolute_path)
+    v, value = error.validator, error.validator_value
+    if v == "required":
+        missing = error.message.split("'")[1] if "'" in error.message else error.message
+        return ConfigIssue(f"{pointer}/{missing}", f"'{missing}' is required here")
+    if v == "additionalProperties":
+        allowed = list(error.schema.get("properties", {}))
+        extras = (
+            sorted(set(error.instance) - set(allowed)) if isinstance(error.instance, dict) else []
+        )
+        key = extras[0] if extras else "?"
+        hint = _did_you_mean(key, allowed) or (
+            f" (allowed: {', '.join(allowed)})" if allowed else ""
+        )
+        return ConfigIssue(f"{pointer}/{key}", f"unknown key '{key}'{hint}")
+    if v == "enum":
+        choices = ", ".join(json.dumps(c) for c in value)
+        hint = _did_you_mean(str(error.instance), [str(c) for c in value])
+        return ConfigIssue(pointer, f"{json.dumps(error.instance)} is not one of {choices}{hint}")
+    if v == "const":
+        return ConfigIssue(pointer, f"must be {json.dumps(value)}")
+    if v == "type":
+        kinds = value if isinstance(value, list) else [value]
+        words = {
+            "number": "a number",
+            "integer": "a whole number",
+            "string": "a text",
+            "object": "an object",
+            "array": "a list",
+            "boolean": "true or false",
+            "null": "null",
+        }
+        wanted = " or ".join(words.get(k, k) for k in kinds)
+        return ConfigIssue(pointer, f"must be {wanted}, not {json.dumps(error.instance)}")
+    if v in ("minimum", "exclusiveMinimum", "maximum", "exclusiveMaximum"):
+        rel = {
+            "minimum": "at least",
+            "exclusiveMinimum": "greater than",
+            "maximum": "at most",
+            "exclusiveMaximum": "less than",
+        }[v]
+        return ConfigIssue(pointer, f"must be {rel} {value}, not {json.dumps(error.instance)}")
+    if v == "minLength":
+        return ConfigIssue(pointer, "must not be empty")
+    if v == "minItems" or v == "maxItems":
+        return ConfigIssue(
+            pointer, f"must have {'at least' if v == 'minItems' else 'at most'} {value} items"
+        )
+    if v == "uniqueItems":
+        return ConfigIssue(pointer, "must not repeat an item")
+    return ConfigIssue(pointer, error.message)
+
+
+def _did_you_mean(word: str, choices) -> str:
+    close = difflib.get_close_matches(word, list(choices), n=3, cutoff=0.6)
+    return f" (did you mean {' or '.join(repr(c) for c in close)}?)" if close else ""
+
+
+# --------------------------------------------------------------------------- defaults
+
+
+def fill_defaults(data: Mapping[str, Any]) -> dict:
+    """A copy of ``data`` (valid against the schema) with every schema default filled in.
+
+    Follows $ref, properties, allOf and the if/then branches that apply, and the oneOf branch
+    that the value satisfies, so defaults are written once: in the schema.
+    """
+    out = copy.deepcopy(dict(data))
+    root = schema()
+    _fill(root, out, root)
+    return out
+
+
+def _resolve(node: Mapping[str, Any], root: Mapping[str, Any]) -> Mapping[str, Any]:
+    while "$ref" in node:
+        ref = node["$ref"]
+        assert ref.startswith("#/"), ref
+        target: Any = root
+        for part in ref[2:].split("/"):
+            target = target[part]
+        extra = {k: v for k, v in node.items() if k != "$ref"}
+        node = {**target, **extra} if extra else target
+    return node
+
+
+def _fill(node: Mapping[str, Any], value: Any, root: Mapping[str, Any]) -> None:
+    node = _resolve(node, root)
+    validator = _validator()
+    for sub in node.get("allOf", []):
+        sub = _resolve(sub, root)
+        if "if" in sub:
+            if (
+                validator.evolve(schema=_with_defs(sub["if"], root)).is_valid(value)
+                and "then" in sub
+            ):
+                _fill(sub["then"], value, root)
+        else:
+            _fill(sub, value, root)
+    for key in ("oneOf", "anyOf"):
+        for sub in node.get(key, []):
+            if validator.evolve(schema=_with_defs(sub, root)).is_valid(value):
+                _fill(sub, value, root)
+                break
+    if isinstance(value, dict):
+        for name, prop in node.get("properties", {}).items():
+            if prop is True:
+                continue
+            prop_r = _resolve(prop, root)
+            if name not in value and "default" in prop_r:
+                value[name] = copy.deepcopy(prop_r["default"])
+            if name in value:
+                _fill(prop, value[name], root)
+    if isinstance(value, list) and isinstance(node.get("items"), Mapping):
+        for item in value:
+            _fill(node["items"], item, root)
+
+
+def _with_defs(sub: Mapping[str, Any], root: Mapping[str, Any]) -> dict:
+    return {**sub, "$defs": root["$defs"]}
+
+
+# --------------------------------------------------------------------------- cross-field checks
+
+
+def _semantic_issues(data: dict, base: Path) -> list[ConfigIssue]:
+    issues: list[ConfigIssue] = []
+    add = lambda p, m: issues.append(ConfigIssue(p, m))  # noqa: E731
+
+    system = data["system"]
+    if isinstance(system, dict):
+        if "fmu" not in system and "model" not in system:
+            add("/system", "name the FMU: give 'fmu' (a file) or 'model' (a bundled model)")
+        if "fmu" in system and "model" in system:
+            add("/system/model", "give either 'fmu' or 'model', not both")
+        for key in ("y", "u"):
+            if key not in system:
+                add(
+                    f"/system/{key}",
+                    f"'{key}' is required: the FMU variable that is the loop's {key}",
+                )
+        if "fmu" in system and not (base / system["fmu"]).is_file():
+            add("/system/fmu", f"FMU file {base / system['fmu']} does not exist")
+        if "model" in system:
+            try:
+                from models import list_models
+            except ImportError:
+                list_models = None
+            if list_models is not None:
+                known = [m if isinstance(m, str) else m.get("name") for m in list_models()]
+                if system["model"] not in known:
+                    hint = _did_you_mean(system["model"], known) or f" (known: {', '.join(known)})"
+                    add("/system/model", f"unknown bundled model '{system['model']}'{hint}")
+
+    sim = data["simulation"]
+    h, total, init = sim["step"], sim["time"], sim["initialization_time"]
+    if init >= total:
+        add(
+            "/simulation/initialization_time",
+            f"must be less than the simulation time ({total} s), not {init} s",
+        )
+    for key, val in (("time", total), ("initialization_time", init)):
+        if not _whole_multiple(val, h):
+            add(
+                f"/simulation/{key}",
+                f"{val} s is not a whole number of communication steps of {h} s",
+            )
+    for key in ("kp", "ti", "td"):
+        lo, hi = sim["reference"][key]
+        if lo > hi:
+            add(f"/simulation/reference/{key}", f"lower bound {lo} exceeds upper bound {hi}")
+    if sim["reference"]["kp"][0] <= 0:
+        add("/simulation/reference/kp", "the lower bound of Kp must be greater than 0")
+    if sim["reference"]["ti"][0] <= 0:
+        add("/simulation/reference/ti", "the lower bound of Ti must be greater than 0")
+    if sim["reference"]["td"][0] < 0:
+        add("/simulation/reference/td", "the lower bound of Td must not be negative")
+
+    ctrl = data["controller"]
+    if ctrl.get("u_min", 0.0) >= ctrl.get("u_max", 100.0):
+        add("/controller/u_max", f"must be greater than u_min ({ctrl.get('u_min')})")
+    if ctrl["type"] == "pid" and ctrl.get("sample_time") is not None:
+        if not _whole_multiple(ctrl["sample_time"], h):
+            add(
+                "/controller/sample_time",
+                f"{ctrl['sample_time']} s is not a whole multiple of the communication step {h} s",
+            )
+    if ctrl["type"] == "fmu" and not (base / ctrl["fmu"]).is_file():
+        try:
+            from models import list_models
+
+            known = [m if isinstance(m, str) else m.get("name") for m in list_models()]
+        except ImportError:
+            known = []
+        if ctrl["fmu"] not in known:
+            add("/controller/fmu", f"controller FMU {base / ctrl['fmu']} does not exist")
+
+    doe = data["doe"]
+    signals = [("/doe/setpoint", doe["setpoint"])] + [
+        (f"/doe/disturbances/{i}", d) for i, d in enumerate(doe["disturbances"])
+    ]
+    for ptr, spec in signals:
+        issues.extend(check_spec(spec, pointer=ptr, base_dir=base))
+    seen: dict[str, int] = {}
+    system_vars = system if isinstance(system, dict) else {}
+    for i, d in enumerate(doe["disturbances"]):
+        var = d["variable"]
+        if var in seen:
+            add(
+                f"/doe/disturbances/{i}/variable",
+                f"'{var}' is already driven by /doe/disturbances/{seen[var]}",
+            )
+        seen.setdefault(var, i)
+        if var in (system_vars.get("u"), system_vars.get("y"), system_vars.get("r")):
+            add(
+                f"/doe/disturbances/{i}/variable",
+                f"'{var}' is the loop's own variable, not a disturbance",
+            )
+    return issues
+
+
+def _whole_multiple(value: float, step: float) -> bool:
+    n = value / step
+    return math.isclose(n, round(n), rel_tol=0, abs_tol=1e-9 * max(1.0, abs(n)))
+
+
+def _absolutise_paths(data: dict, base: Path) -> None:
+    if isinstance(data["system"], dict) and "fmu" in data["system"]:
+        data["system"]["fmu"] = str((base / data["system"]["fmu"]).resolve())
+    ctrl = data["controller"]
+    if ctrl["type"] == "fmu" and (base / ctrl["fmu"]).is_file():
+        ctrl["fmu"] = str((base / ctrl["fmu"]).resolve())
+    for spec in [data["doe"]["setpoint"], *data["doe"]["disturbances"]]:
+        if spec["function"] == "csv":
+            spec["file"] = str((base / spec["file"]).resolve())
+
+
+# --------------------------------------------------------------------------- objects
+
+
+def _build(data: dict) -> Config:
+    s = data["system"]
+    system = SystemConfig(
+        fmu_path=Path(s["fmu"]) if "fmu" in s else None,
+        model=s.get("model"),
+        fmi_type=s["fmi_type"],
+        y=s["y"],
+        u=s["u"],
+        r=s.get("r"),
+        inputs=dict(s["inputs"]),
+        parameters=dict(s["parameters"]),
+        outputs=tuple(s["outputs"]),
+        type=s.get("type"),
+    )
+    d = data["doe"]
+    doe = DoeConfig(
+        n_scenarios=d["n_scenarios"],
+        method=d["method"],
+        seed=d["seed"],
+        setpoint=SignalConfig(d["setpoint"]["function"], dict(d["setpoint"])),
+        disturbances=tuple(
+            SignalConfig(x["function"], dict(x), variable=x["variable"]) for x in d["disturbances"]
+        ),
+    )
+    sim = data["simulation"]
+    ref = sim["reference"]
+    simulation = SimulationConfig(
+        time=float(sim["time"]),
+        initialization_time=float(sim["initialization_time"]),
+        step=float(sim["step"]),
+        reference=ReferenceConfig(
+            kp=tuple(ref["kp"]),
+            ti=tuple(ref["ti"]),
+            td=tuple(ref["td"]),
+            method=ref["method"],
+            max_evaluations=ref["max_evaluations"],
+            seed=d["seed"] if ref["seed"] is None else ref["seed"],
+        ),
+    )
+    k = data["kpi"]
+    kpi = KpiConfig(
+        index=k["index"],
+        worst_cases=WorstCaseConfig(k["worst_cases"]["count"], k["worst_cases"]["eta_below"]),
+        settling_band=float(k["settling_band"]),
+        td_tolerance=float(k["td_tolerance"]),
+    )
+    return Config(
+        name=data["name"],
+        system=system,
+        controller_type=data["controller"]["type"],
+        controller=dict(data["controller"]),
+        doe=doe,
+        simulation=simulation,
+        kpi=kpi,
+        data=data,
+    )
+
+
+def model_issues(cfg: Config) -> list[ConfigIssue]:
+    """Mapped names that the FMU's model description does not have (with close matches).
+
+    Reads the model description only. An FMU that cannot be read at all is reported at
+    /system/fmu; a bundled model that is not built yet is skipped (it is checked when built).
+    """
+    from assessment.errors import FmuError
+    from assessment.fmu import describe_model
+
+    path = cfg.system.fmu_path
+    if path is None:
+        try:
+            path = cfg.system.resolve_fmu()
+        except Exception:  # noqa: BLE001 - building is checked again when the scenario runs
+            return []
+    try:
+        info = describe_model(path)
+    except FmuError as exc:
+        return [ConfigIssue("/system/fmu" if cfg.system.fmu_path else "/system/model", exc.message)]
+    names = {v.name: v for v in info.variables}
+    wanted: list[tuple[str, str, tuple[str, ...]]] = [
+        ("/system/y", cfg.system.y, ("output", "local")),
+        ("/system/u", cfg.system.u, ("input", "parameter")),
+    ]
+    if cfg.system.r:
+        wanted.append(("/system/r", cfg.system.r, ("input", "parameter")))
+    wanted += [(f"/system/inputs/{k}", k, ("input", "parameter")) for k in cfg.system.inputs]
+    wanted += [
+        (f"/system/parameters/{k}", k, ("parameter", "calculatedParameter", "input"))
+        for k in cfg.system.parameters
+    ]
+    wanted += [(f"/system/outputs/{i}", k, ()) for i, k in enumerate(cfg.system.outputs)]
+    wanted += [
+        (f"/doe/disturbances/{i}/variable", d.variable, ("input", "parameter"))
+        for i, d in enumerate(cfg.doe.disturbances)
+    ]
+    issues = []
+    for pointer, name, causalities in wanted:
+        var = names.get(name)
+        if var is None:
+            hint = _did_you_mean(name, names) or ""
+            issues.append(ConfigIssue(pointer, f"the FMU has no variable '{name}'{hint}"))
+        elif causalities and var.causality not in causalities:
+            issues.append(
+                ConfigIssue(
+                    pointer,
+                    f"'{name}' is a {var.causality} of the FMU; it must be a {' or '.join(causalities)}",
+                )
+            )
+    return issues

@@ -1,0 +1,305 @@
+"""The method in three pure functions whose inputs and outputs are JSON.
+
+``plan(config)`` draws the scenarios (DOE); ``run_scenario(config, scenario)`` runs the tested
+controller and optimises the reference PID on one scenario; ``summarize(config, results)`` finds
+the worst cases, suggests parameters and verifies them by re-simulation. The command line runs
+them in a process pool, the web app as Celery tasks; neither adds rules of its own.
+
+A scenario that fails is returned with status "failed" and the reason; it never raises, so the
+other scenarios complete.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from collections.abc import Mapping, Sequence
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from assessment import __version__, analysis, doe, reference
+from assessment.config import Config, PidConfig, load_config
+from assessment.errors import LoopcheckError, SimulationError
+from assessment.scenario import PreparedScenario, design_parameters
+
+
+def plan(config: Mapping[str, Any] | str | Path) -> dict:
+    """Validate the config and draw its scenarios.
+
+    Returns {"config": the complete config, "parameter_names", "bounds": name -> [lo, hi],
+    "scenarios": [{"index", "parameters": name -> value}], "seed", "version", "fmu_sha256",
+    "warnings"}. Raises ConfigError for a config that cannot run.
+    """
+    cfg = load_config(config)
+    dims = design_parameters(cfg)
+    warnings = []
+    if dims:
+        bounds = np.array([[p.lo, p.hi] for p in dims], dtype=float)
+        points = doe.sample(cfg.doe.method, cfg.doe.n_scenarios, bounds, cfg.doe.seed)
+        if len(points) < cfg.doe.n_scenarios:
+            warnings.append(
+                f"the {cfg.doe.method} design gives {len(points)} scenarios, not "
+                f"{cfg.doe.n_scenarios}"
+            )
+    else:
+        points = np.zeros((1, 0))
+        warnings.append("no function parameter is a range: a single scenario is run")
+    scenarios = [
+        {"index": i, "parameters": {p.name: float(x[j]) for j, p in enumerate(dims)}}
+        for i, x in enumerate(points)
+    ]
+    return {
+        "config": cfg.to_dict(),
+        "parameter_names": [p.name for p in dims],
+        "bounds": {p.name: [p.lo, p.hi] for p in dims},
+        "scenarios": scenarios,
+        "seed": cfg.doe.seed,
+        "version": __version__,
+        "fmu_sha256": file_sha256(cfg.system.resolve_fmu()),
+        "warnings": warnings,
+    }
+
+
+def file_sha256(path: str | Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+@lru_cache(maxsize=8)
+def _config_from_json(text: str) -> Config:
+    return load_config(json.loads(text), check_model=False)
+
+
+def _config(config: Mapping[str, Any] | Config) -> Config:
+    if isinstance(config, Config):
+        return config
+    # A worker runs many scenarios of one config: validate it once per process.
+    return _config_from_json(json.dumps(config, sort_keys=True))
+
+
+def run_scenario(config: Mapping[str, Any] | Config, scenario: Mapping[str, Any]) -> dict:
+    """The tested run and the optimal reference of one scenario, with KPIs and eta.
+
+    ``config`` is the complete config of ``plan``; ``scenario`` one of its scenarios.
+    """
+    cfg = _config(config)
+    out: dict[str, Any] = {
+        "index": scenario["index"],
+        "parameters": dict(scenario["parameters"]),
+        "status": "ok",
+        "error": None,
+        "warnings": [],
+        "tested": None,
+        "reference": None,
+        "eta": None,
+    }
+    try:
+        prep = PreparedScenario(cfg, scenario["parameters"])
+        out["warnings"] += prep.warnings
+        tested = prep.simulate(tested_pid(cfg))
+        out["tested"] = {"kpis": prep.kpis(tested), "trajectory": tested.to_dict()}
+        ref = optimize_scenario(cfg, prep, seed_offset=int(scenario["index"]))
+        best = prep.simulate(cfg.reference_pid(*ref.x))
+        out["reference"] = {**ref.to_dict(), "kpis": prep.kpis(best), "trajectory": best.to_dict()}
+        if ref.on_bound:
+            out["warnings"].append(
+                "the optimal reference sits on the bound(s) "
+                + ", ".join(ref.on_bound)
+                + ": the reference bounds may be too tight"
+            )
+        index = cfg.kpi.index
+        out["eta"] = analysis.eta(out["reference"]["kpis"][index], out["tested"]["kpis"][index])
+    except LoopcheckError as exc:
+        out.update(status="failed", error={"code": exc.code, "message": exc.message})
+    except Exception as exc:  # noqa: BLE001 - one broken scenario must not stop the others
+        out.update(
+            status="failed",
+            error={"code": "internal_error", "message": f"{type(exc).__name__}: {exc}"},
+        )
+    return jsonable(out)
+
+
+def tested_pid(cfg: Config) -> PidConfig:
+    """The controller under test as a built-in PID (the only type this engine runs itself)."""
+    if cfg.controller_type != "pid":
+        raise SimulationError(
+            f"controller type '{cfg.controller_type}' is not run by the engine itself",
+            code="controller_unsupported",
+        )
+    return cfg.pid()
+
+
+def optimize_scenario(
+    cfg: Config, prep: PreparedScenario, *, seed_offset: int = 0
+) -> reference.OptimizationResult:
+    """The reference PID of one prepared scenario (eq. 4), seeded per scenario."""
+    ref = cfg.simulation.reference
+
+    def objective(kp: float, ti: float, td: float) -> float:
+        try:
+            return prep.index_value(cfg.reference_pid(kp, ti, td))
+        except SimulationError:
+            return math.inf  # a gain set that crashes the model is simply a bad one
+
+    hints = []
+    if cfg.controller_type == "pid" and cfg.controller.get("ti") is not None:
+        c = cfg.controller
+        hints.append((float(c["kp"]), float(c["ti"]), float(c.get("td", 0.0))))
+    return reference.optimize_reference(
+        objective,
+        bounds={"kp": ref.kp, "ti": ref.ti, "td": ref.td},
+        method=ref.method,
+        max_evaluations=ref.max_evaluations,
+        seed=ref.seed + seed_offset,
+        hints=hints,
+    )
+
+
+def summarize(config: Mapping[str, Any] | Config, results: Sequence[Mapping[str, Any]]) -> dict:
+    """Worst cases, the cluster of their optimal parameters, a suggested PID and its verification.
+
+    The suggestion is chosen among the cluster centre and the worst cases' own optima: the one
+    whose KPI, relative to each scenario's optimum, is lowest on average over all scenarios (a
+    setting must serve every operating point, not one). Td is then set to 0 where that changes
+    the mean index KPI by less than ``kpi.td_tolerance``. The verification re-simulates the
+    suggestion on every scenario and reports the improvement over the tested controller.
+    """
+    cfg = _config(config)
+    index = cfg.kpi.index
+    results = sorted(results, key=lambda s: s["index"])
+    ok = [s for s in results if s["status"] == "ok"]
+    etas = [s["eta"] if s["status"] == "ok" else None for s in results]
+    finite = [e for e in etas if e is not None]
+    summary: dict[str, Any] = {
+        "n_scenarios": len(results),
+        "n_ok": len(ok),
+        "n_failed": len(results) - len(ok),
+        "failed": [
+            {"index": s["index"], "error": s["error"]} for s in results if s["status"] != "ok"
+        ],
+        "kpi": index,
+        "eta": _stats(finite),
+        "worst_cases": [],
+        "cluster": None,
+        "suggestion": None,
+        "verification": None,
+    }
+    if not ok:
+        return jsonable(summary)
+    wc = cfg.kpi.worst_cases
+    worst_pos = analysis.select_worst_cases(etas, count=wc.count, eta_below=wc.eta_below)
+    summary["worst_cases"] = [results[i]["index"] for i in worst_pos]
+    optima = np.array(
+        [[results[i]["reference"][k] for k in ("kp", "ti", "td")] for i in worst_pos], dtype=float
+    )
+    cluster = analysis.cluster_parameters(optima)
+    summary["cluster"] = cluster.to_dict()
+
+    prepared = {}
+    for s in ok:
+        try:
+            prepared[s["index"]] = PreparedScenario(cfg, s["parameters"])
+        except LoopcheckError:
+            continue  # it ran once; if it cannot be prepared again it drops out of the check
+    kpi_opt = {i: results_by_index(ok)[i]["reference"]["kpis"][index] for i in prepared}
+
+    def score(x: Sequence[float]) -> tuple[float, dict[int, float]]:
+        values = {}
+        for i, prep in prepared.items():
+            try:
+                values[i] = prep.index_value(cfg.reference_pid(*x))
+            except SimulationError:
+                values[i] = math.inf
+        ratios = [values[i] / kpi_opt[i] if kpi_opt[i] else 1.0 for i in values]
+        return (float(np.mean(ratios)) if ratios else math.inf), values
+
+    center = (cluster.kp, cluster.ti, cluster.td)
+    candidates = [center] + [tuple(row) for row in optima]
+    scored = [(score(x), x) for x in candidates]
+    (best_score, best_values), best_x = min(scored, key=lambda item: item[0][0])
+    kp, ti, td = (float(v) for v in best_x)
+    td_dropped = False
+    if td > 0:
+        score0, values0 = score((kp, ti, 0.0))
+        if score0 <= best_score * (1 + cfg.kpi.td_tolerance):
+            td, td_dropped, best_values = 0.0, True, values0
+    pid = cfg.reference_pid(kp, ti, td)
+    summary["suggestion"] = {
+        "kp": kp,
+        "ti": ti,
+        "td": td,
+        "td_dropped": td_dropped,
+        "source": "cluster centre" if best_x == center else "optimum of a worst case",
+        "vendor": analysis.vendor_terms(kp, ti, td, u_range=pid.u_max - pid.u_min),
+    }
+    rows = []
+    for s in ok:
+        i = s["index"]
+        if i not in best_values:
+            continue
+        before = s["tested"]["kpis"][index]
+        after = best_values[i]
+        rows.append(
+            {
+                "index": i,
+                "kpi_tested": before,
+                "kpi_suggested": after,
+                "kpi_optimal": kpi_opt[i],
+                "improvement": analysis.improvement(before, after),
+            }
+        )
+    improvements = [r["improvement"] for r in rows if r["improvement"] is not None]
+    improvements = [v for v in improvements if math.isfinite(v)]
+    summary["verification"] = {
+        "kpi": index,
+        "scenarios": rows,
+        "mean_improvement": float(np.mean(improvements)) if improvements else None,
+        "median_improvement": float(np.median(improvements)) if improvements else None,
+        "worst_case_mean_improvement": _mean(
+            [r["improvement"] for r in rows if r["index"] in summary["worst_cases"]]
+        ),
+    }
+    return jsonable(summary)
+
+
+def results_by_index(results: Sequence[Mapping[str, Any]]) -> dict[int, Mapping[str, Any]]:
+    return {s["index"]: s for s in results}
+
+
+def _mean(values: Sequence[float | None]) -> float | None:
+    vals = [v for v in values if v is not None and math.isfinite(v)]
+    return float(np.mean(vals)) if vals else None
+
+
+def _stats(values: Sequence[float]) -> dict[str, float | None]:
+    if not values:
+        return {"mean": None, "median": None, "min": None, "max": None}
+    a = np.asarray(values, dtype=float)
+    return {
+        "mean": float(a.mean()),
+        "median": float(np.median(a)),
+        "min": float(a.min()),
+        "max": float(a.max()),
+    }
+
+
+def jsonable(value: Any) -> Any:
+    """``value`` with numpy scalars and arrays made plain and NaN/inf made null (JSON has none)."""
+    if isinstance(value, Mapping):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return [jsonable(v) for v in value.tolist()]
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value

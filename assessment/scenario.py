@@ -1,0 +1,183 @@
+"""A scenario made ready to simulate: the design space, its input series, and its start state.
+
+The DOE varies the ranged parameters of the setpoint and disturbance functions; one point of
+that space is a scenario. ``PreparedScenario`` turns a point into the time series r(t), z(t) on
+the communication grid, brings the system to the quasi-steady state at the setpoint just before
+the assessment window (once per scenario: open loop at the steady-state output u*), and then
+simulates any PID over the window from that state. Tested run, every reference evaluation and the
+verification of a suggestion all start from the same state, so their KPIs compare step responses
+and nothing else.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from assessment import cosim, fmu, kpi, signals
+from assessment.config import Config, PidConfig
+from assessment.controllers import PidController
+
+
+@dataclass(frozen=True)
+class DesignParameter:
+    """One dimension of the design space: ``name`` as reported ("setpoint.final",
+    "T_air_in.value"), the signal it belongs to (None for the setpoint, else the FMU input) and
+    the function parameter it sets."""
+
+    name: str
+    variable: str | None
+    key: str
+    lo: float
+    hi: float
+
+
+def design_parameters(cfg: Config) -> list[DesignParameter]:
+    """The dimensions of the design space, setpoint first, then disturbances in config order."""
+    out = []
+    for key, (lo, hi) in signals.varied_parameters(cfg.doe.setpoint.spec).items():
+        out.append(DesignParameter(f"setpoint.{key}", None, key, lo, hi))
+    for d in cfg.doe.disturbances:
+        for key, (lo, hi) in signals.varied_parameters(d.spec).items():
+            out.append(DesignParameter(f"{d.variable}.{key}", d.variable, key, lo, hi))
+    return out
+
+
+def resolved_signals(cfg: Config, parameters: dict[str, float]) -> tuple[dict, dict[str, dict]]:
+    """The setpoint spec and the disturbance specs (FMU input -> spec) with the scenario's values."""
+    dims = design_parameters(cfg)
+
+    def values_of(variable: str | None) -> dict[str, float]:
+        return {p.key: float(parameters[p.name]) for p in dims if p.variable == variable}
+
+    setpoint = signals.resolve(cfg.doe.setpoint.spec, values_of(None))
+    disturbances = {
+        d.variable: signals.resolve(d.spec, values_of(d.variable)) for d in cfg.doe.disturbances
+    }
+    return setpoint, disturbances
+
+
+def make_controller(pid: PidConfig, h: float) -> PidController:
+    """A built-in PID from its config, for communication step ``h`` (s)."""
+    return PidController(
+        pid.kp,
+        pid.ti,
+        pid.td,
+        h=h,
+        u_min=pid.u_min,
+        u_max=pid.u_max,
+        action=pid.action,
+        anti_windup=pid.anti_windup,
+        tracking_time=pid.tracking_time,
+        derivative_filter=pid.derivative_filter,
+        sample_time=pid.sample_time,
+    )
+
+
+class PreparedScenario:
+    """The inputs and start state of one scenario, ready to simulate PIDs over its window.
+
+    Opens the system FMU (once per process; ``fmu.open_system`` caches it) and runs the
+    initialization phase when constructed.
+    """
+
+    def __init__(self, cfg: Config, parameters: dict[str, float]):
+        self.cfg = cfg
+        sim = cfg.simulation
+        self.h = sim.step
+        self.n_init, self.n_total = sim.n_init, sim.n_steps
+        self.t_step = self.n_init * self.h
+        t = np.arange(self.n_total + 1, dtype=float) * self.h
+        setpoint, disturbances = resolved_signals(cfg, parameters)
+        default_time = sim.initialization_time
+        r_full = signals.evaluate(setpoint, t, default_time=default_time)
+        z_full = {
+            var: signals.evaluate(spec, t, default_time=default_time)
+            for var, spec in disturbances.items()
+        }
+        if cfg.system.r:  # the setpoint is an input of the model too
+            z_full[cfg.system.r] = r_full
+        self.system = fmu.open_system(
+            cfg.system.resolve_fmu(),
+            fmi_type=cfg.system.fmi_type,
+            parameters=dict(cfg.system.parameters),
+        )
+        self.system.check_variables(self._variable_pointers())
+        self.system.bind(y=cfg.system.y, u=cfg.system.u, r=cfg.system.r)
+        # Values just before the window hold during the initialization: the quasi-steady state
+        # the step starts from.
+        k0 = max(self.n_init - 1, 0)
+        inputs = dict(cfg.system.inputs)
+        inputs.update({var: float(z[k0]) for var, z in z_full.items()})
+        limits = self._limits()
+        self.start = cosim.find_steady_state(
+            self.system,
+            y_target=float(r_full[k0]),
+            u_min=limits[0],
+            u_max=limits[1],
+            action=limits[2],
+            inputs=inputs,
+            t_end=self.t_step,
+            h=self.h,
+        )
+        self.inputs = dict(cfg.system.inputs)
+        self.r = r_full[self.n_init :]
+        self.z = {var: z[self.n_init :] for var, z in z_full.items()}
+        self.warnings: list[str] = []
+        if not self.start.reachable:
+            self.warnings.append(
+                f"the initial setpoint {r_full[k0]:g} cannot be held at steady state within the "
+                f"output limits; the scenario starts from u = {self.start.u:g} with "
+                f"y = {self.start.y:g}"
+            )
+
+    def _limits(self) -> tuple[float, float, str]:
+        c = self.cfg.controller
+        return float(c.get("u_min", 0.0)), float(c.get("u_max", 100.0)), c.get("action", "direct")
+
+    def _variable_pointers(self) -> dict[str, str]:
+        s = self.cfg.system
+        names = {"/system/y": s.y, "/system/u": s.u}
+        if s.r:
+            names["/system/r"] = s.r
+        names.update({f"/system/inputs/{k}": k for k in s.inputs})
+        names.update({f"/system/outputs/{i}": k for i, k in enumerate(s.outputs)})
+        for i, d in enumerate(self.cfg.doe.disturbances):
+            names[f"/doe/disturbances/{i}/variable"] = d.variable
+        return names
+
+    def simulate(self, pid: PidConfig, *, record: bool = True) -> cosim.Trajectory:
+        """One closed-loop run of ``pid`` over the assessment window, from the start state."""
+        controller = make_controller(pid, self.h)
+        return cosim.simulate(
+            self.system,
+            controller,
+            t0=self.t_step,
+            n_steps=self.n_total - self.n_init,
+            h=self.h,
+            r=self.r,
+            z=self.z,
+            inputs=self.inputs,
+            start=self.start,
+            record=self.cfg.system.outputs if record else (),
+        )
+
+    def kpis(self, trajectory: cosim.Trajectory) -> dict[str, float]:
+        """Every KPI of a trajectory over the window (time measured from the step)."""
+        c = self.cfg.controller
+        return kpi.compute_kpis(
+            trajectory.t,
+            trajectory.r,
+            trajectory.y,
+            trajectory.u,
+            t_step=self.t_step,
+            u_min=float(c.get("u_min", 0.0)),
+            u_max=float(c.get("u_max", 100.0)),
+            settling_band=self.cfg.kpi.settling_band,
+        )
+
+    def index_value(self, pid: PidConfig) -> float:
+        """The index KPI (ITAE by default) of ``pid``: the reference's objective, one simulation."""
+        traj = self.simulate(pid, record=False)
+        return kpi.integral_kpi(self.cfg.kpi.index, traj.t - self.t_step, traj.r - traj.y)
