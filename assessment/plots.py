@@ -1,0 +1,785 @@
+"""Plotly figures of an assessment and the self-contained HTML report.
+
+The inputs are the JSON dicts of results.json (a scenario result, the whole results), so the
+command line report and the web pages draw the same figures. Time series are downsampled for
+drawing (min and max per bucket, so peaks stay visible); the stored data is untouched.
+"""
+
+from __future__ import annotations
+
+import html
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import plotly.graph_objects as go
+from plotly.offline import get_plotlyjs
+from plotly.subplots import make_subplots
+
+from assessment.analysis import vendor_terms
+
+TESTED_COLOUR = "#c0392b"
+OPTIMAL_COLOUR = "#2471a3"
+SETPOINT_COLOUR = "#555555"
+FAILED_COLOUR = "#aaaaaa"
+ETA_SCALE = "Viridis"
+
+# A view from a little further out than plotly's default, so that the axis titles of a 3-D
+# scatter stay inside a figure of report height.
+_CAMERA = {"eye": {"x": 1.75, "y": 1.75, "z": 1.05}}
+_HEIGHT_3D = 600
+
+KPI_LABELS = {"iae": "IAE", "itae": "ITAE", "ise": "ISE", "itse": "ITSE"}
+
+
+# -- helpers -------------------------------------------------------------------------------------
+
+
+def downsample(
+    t: Sequence[float], *series: Sequence[float], max_points: int = 600
+) -> tuple[np.ndarray, ...]:
+    """(t, *series) cut to at most ``max_points`` samples for drawing, keeping the peaks.
+
+    t: shape (n,); each series: shape (n,). The samples are split into equal buckets; in each,
+    the samples where any series has its minimum or its maximum are kept (so a spike of one
+    sample survives), plus the first and the last sample. Series shorter than max_points come
+    back unchanged (as arrays). Returns the kept t and each series at the same samples.
+    """
+    t = np.asarray(t, dtype=float)
+    arrays = [np.asarray(s, dtype=float) for s in series]
+    n = t.size
+    if any(a.shape != t.shape for a in arrays):
+        raise ValueError("t and every series must have one shape")
+    if n <= max_points:
+        return (t, *arrays)
+    per_bucket = 2 * max(1, len(arrays))
+    buckets = max(1, (max_points - 2) // per_bucket)
+    size = math.ceil(n / buckets)
+    # Pad the last bucket by repeating the last sample so every bucket has ``size`` samples.
+    index = np.minimum(np.arange(buckets * size), n - 1).reshape(buckets, size)
+    offsets = index[:, 0]
+    keep = [np.array([0, n - 1])]
+    for a in arrays or [t]:
+        block = a[index]
+        keep.append(offsets + np.argmin(block, axis=1))
+        keep.append(offsets + np.argmax(block, axis=1))
+    chosen = np.unique(np.minimum(np.concatenate(keep), n - 1))
+    return (t[chosen], *(a[chosen] for a in arrays))
+
+
+def _number(value: Any) -> float | None:
+    if value is None:
+        return None
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        return None
+    return None if math.isnan(number) else number
+
+
+def _usable(scenario: dict) -> bool:
+    return scenario.get("status") == "ok" and _number(scenario.get("eta")) is not None
+
+
+def _eta_colours(etas: list[float]) -> dict:
+    finite = [e for e in etas if math.isfinite(e)]
+    return {
+        "color": [min(e, 10.0) for e in etas],
+        "colorscale": ETA_SCALE,
+        "cmin": 0.0,
+        "cmax": max(1.0, max(finite, default=1.0)),
+        "colorbar": {"title": {"text": "η"}},
+        "size": 6,
+    }
+
+
+def _trajectory(part: dict | None) -> dict | None:
+    if not part:
+        return None
+    trajectory = part.get("trajectory")
+    if not trajectory or not trajectory.get("t"):
+        return None
+    return trajectory
+
+
+# -- figures -------------------------------------------------------------------------------------
+
+
+def step_response_figure(
+    scenario: dict,
+    *,
+    title: str | None = None,
+    t_step: float | None = None,
+    y_unit: str = "K",
+    max_points: int = 600,
+) -> go.Figure:
+    """The step response of one scenario, tested against optimal (the paper's Fig. 8).
+
+    Top: setpoint r, y of the tested run and y of the optimal reference; bottom: u of both (%).
+    x: minutes since the step at ``t_step`` (s; None = the first sample of the tested run).
+    A scenario without a reference trajectory shows the tested run alone.
+    """
+    tested = _trajectory(scenario.get("tested"))
+    reference = _trajectory(scenario.get("reference"))
+    figure = make_subplots(
+        rows=2,
+        cols=1,
+        shared_xaxes=True,
+        vertical_spacing=0.08,
+        row_heights=[0.62, 0.38],
+    )
+    origin = t_step
+    if origin is None:
+        source = tested or reference
+        origin = float(source["t"][0]) if source else 0.0
+    runs = [(tested, "tested controller", TESTED_COLOUR)]
+    ref = scenario.get("reference") or {}
+    if reference is not None:
+        label = "optimal reference PID"
+        if ref.get("kp") is not None:
+            label += (
+                f" (Kp {_fmt(ref.get('kp'))}, Ti {_fmt(ref.get('ti'))}, Td {_fmt(ref.get('td'))})"
+            )
+        runs.append((reference, label, OPTIMAL_COLOUR))
+    drew_setpoint = False
+    for trajectory, label, colour in runs:
+        if trajectory is None:
+            continue
+        t, y, r, u = downsample(
+            trajectory["t"],
+            trajectory["y"],
+            trajectory["r"],
+            trajectory["u"],
+            max_points=max_points,
+        )
+        minutes = (t - origin) / 60.0
+        if not drew_setpoint:
+            figure.add_trace(
+                go.Scatter(
+                    x=minutes,
+                    y=r,
+                    name="setpoint r",
+                    line={"color": SETPOINT_COLOUR, "dash": "dash", "shape": "hv"},
+                    legendgroup="r",
+                ),
+                row=1,
+                col=1,
+            )
+            drew_setpoint = True
+        figure.add_trace(
+            go.Scatter(
+                x=minutes, y=y, name=f"y, {label}", line={"color": colour}, legendgroup=label
+            ),
+            row=1,
+            col=1,
+        )
+        figure.add_trace(
+            go.Scatter(
+                x=minutes,
+                y=u,
+                name=f"u, {label}",
+                line={"color": colour, "shape": "hv"},
+                legendgroup=label,
+                showlegend=False,
+            ),
+            row=2,
+            col=1,
+        )
+    if title is None:
+        title = f"Step response, scenario {scenario.get('index', '')}"
+        eta = _number(scenario.get("eta"))
+        if eta is not None:
+            title += f" (η = {_fmt(eta)})"
+    figure.update_layout(
+        title={"text": html.escape(title)},
+        template="plotly_white",
+        legend={"orientation": "h", "y": -0.15},
+        margin={"l": 60, "r": 20, "t": 60, "b": 40},
+    )
+    figure.update_yaxes(title_text=f"y, r ({y_unit})", row=1, col=1)
+    figure.update_yaxes(title_text="u (%)", row=2, col=1)
+    figure.update_xaxes(title_text="time since the step (min)", row=2, col=1)
+    return figure
+
+
+def eta_over_parameters_figure(scenarios: list[dict]) -> go.Figure:
+    """η of each scenario over its optimal Kp, Ti, Td (3-D scatter, the paper's Fig. 9a).
+
+    Kp and Ti on log axes (the optimiser searches them on a log scale). Failed scenarios and
+    scenarios without a reference are skipped.
+    """
+    rows = [
+        s
+        for s in scenarios
+        if _usable(s)
+        and all(_number((s.get("reference") or {}).get(k)) is not None for k in ("kp", "ti", "td"))
+    ]
+    etas = [_number(s["eta"]) for s in rows]
+    figure = go.Figure(
+        go.Scatter3d(
+            x=[s["reference"]["kp"] for s in rows],
+            y=[s["reference"]["ti"] for s in rows],
+            z=[s["reference"]["td"] for s in rows],
+            mode="markers",
+            marker=_eta_colours(etas),
+            text=[
+                f"scenario {s.get('index')}<br>η = {_fmt(e)}"
+                for s, e in zip(rows, etas, strict=True)
+            ],
+            hovertemplate="%{text}<br>Kp %{x:.3g} %/K<br>Ti %{y:.3g} s<br>Td %{z:.3g} s"
+            "<extra></extra>",
+            name="scenarios",
+        )
+    )
+    figure.update_layout(
+        title={"text": "η over the optimal PID parameters"},
+        template="plotly_white",
+        scene={
+            "xaxis": {"title": {"text": "Kp (%/K)"}, "type": "log"},
+            "yaxis": {"title": {"text": "Ti (s)"}, "type": "log"},
+            "zaxis": {"title": {"text": "Td (s)"}},
+            "camera": _CAMERA,
+        },
+        height=_HEIGHT_3D,
+        margin={"l": 0, "r": 0, "t": 50, "b": 0},
+    )
+    return figure
+
+
+def eta_over_scenarios_figure(scenarios: list[dict], parameter_names: list[str]) -> go.Figure:
+    """η over the scenario parameters (the paper's Fig. 9b).
+
+    Three parameters: 3-D scatter coloured by η; two: 2-D scatter coloured by η; one: η over
+    the parameter; none: η over the scenario number; more than three: a scatter matrix
+    coloured by η. Failed scenarios appear as grey crosses where they can be placed.
+    """
+    names = list(parameter_names)
+    ok = [s for s in scenarios if _usable(s)]
+    failed = [s for s in scenarios if not _usable(s)]
+    etas = [_number(s["eta"]) for s in ok]
+    text = [f"scenario {s.get('index')}<br>η = {_fmt(e)}" for s, e in zip(ok, etas, strict=True)]
+
+    def column(rows: list[dict], name: str) -> list[float | None]:
+        return [_number((s.get("parameters") or {}).get(name)) for s in rows]
+
+    figure = go.Figure()
+    layout: dict[str, Any] = {
+        "template": "plotly_white",
+        "title": {"text": "η over the scenario parameters"},
+        # Top left, clear of the colour bar on the right.
+        "legend": {"x": 0.0, "y": 1.0, "xanchor": "left", "bgcolor": "rgba(255,255,255,0.7)"},
+    }
+    failed_marker = {"color": FAILED_COLOUR, "symbol": "x", "size": 6}
+    if len(names) == 3:
+        figure.add_trace(
+            go.Scatter3d(
+                x=column(ok, names[0]),
+                y=column(ok, names[1]),
+                z=column(ok, names[2]),
+                mode="markers",
+                marker=_eta_colours(etas),
+                text=text,
+                name="scenarios",
+                hovertemplate="%{text}<extra></extra>",
+            )
+        )
+        if failed:
+            figure.add_trace(
+                go.Scatter3d(
+                    x=column(failed, names[0]),
+                    y=column(failed, names[1]),
+                    z=column(failed, names[2]),
+                    mode="markers",
+                    name="failed",
+                    # 3-D markers other than circles are font glyphs; a grey circle always draws.
+                    marker={"color": FAILED_COLOUR, "size": 4, "opacity": 0.6},
+                )
+            )
+        layout["scene"] = {
+            axis: {"title": {"text": name}}
+            for axis, name in zip(("xaxis", "yaxis", "zaxis"), names, strict=True)
+        }
+        layout["scene"]["camera"] = _CAMERA
+        layout["height"] = _HEIGHT_3D
+        layout["margin"] = {"l": 0, "r": 0, "t": 50, "b": 0}
+    elif len(names) == 2:
+        figure.add_trace(
+            go.Scatter(
+                x=column(ok, names[0]),
+                y=column(ok, names[1]),
+                mode="markers",
+                marker={**_eta_colours(etas), "size": 9},
+                text=text,
+                name="scenarios",
+                hovertemplate="%{text}<extra></extra>",
+            )
+        )
+        if failed:
+            figure.add_trace(
+                go.Scatter(
+                    x=column(failed, names[0]),
+                    y=column(failed, names[1]),
+                    mode="markers",
+                    marker={**failed_marker, "size": 9},
+                    name="failed",
+                )
+            )
+        layout["xaxis"] = {"title": {"text": names[0]}}
+        layout["yaxis"] = {"title": {"text": names[1]}}
+    elif len(names) <= 1:
+        x = column(ok, names[0]) if names else [s.get("index") for s in ok]
+        figure.add_trace(
+            go.Scatter(
+                x=x,
+                y=etas,
+                mode="markers",
+                marker={**_eta_colours(etas), "size": 9},
+                text=text,
+                name="scenarios",
+                hovertemplate="%{text}<extra></extra>",
+            )
+        )
+        layout["xaxis"] = {"title": {"text": names[0] if names else "scenario"}}
+        layout["yaxis"] = {"title": {"text": "η"}}
+    else:
+        figure.add_trace(
+            go.Splom(
+                dimensions=[{"label": name, "values": column(ok, name)} for name in names],
+                marker=_eta_colours(etas),
+                text=text,
+                name="scenarios",
+                diagonal={"visible": False},
+            )
+        )
+        layout["height"] = 250 * min(len(names), 4)
+    figure.update_layout(**layout)
+    return figure
+
+
+# -- report --------------------------------------------------------------------------------------
+
+_CSS = """
+body { font-family: system-ui, -apple-system, "Segoe UI", Helvetica, Arial, sans-serif;
+       color: #222; max-width: 1100px; margin: 2em auto; padding: 0 1em; line-height: 1.45; }
+h1 { font-size: 1.6em; margin-bottom: 0.1em; }
+h2 { font-size: 1.2em; margin-top: 2em; border-bottom: 1px solid #ccc; padding-bottom: 0.2em; }
+.muted { color: #666; font-size: 0.9em; }
+.lead { font-size: 1.1em; background: #f4f6f8; padding: 0.8em 1em; border-left: 4px solid #2471a3; }
+table { border-collapse: collapse; margin: 0.6em 0; font-size: 0.92em; }
+th, td { border: 1px solid #d5d8dc; padding: 0.25em 0.6em; text-align: right; }
+th { background: #f4f6f8; }
+td.l, th.l { text-align: left; }
+.figure { margin: 1em 0 2em 0; }
+.scroll { overflow-x: auto; }
+td.l:first-child { white-space: nowrap; }
+.warn { color: #9a5b00; }
+.bad { color: #a93226; }
+"""
+
+
+def _fmt(value: Any, digits: int = 4) -> str:
+    """A number for people: '—' for none, thousands separators for large values."""
+    number = _number(value)
+    if number is None:
+        return "—" if not isinstance(value, str) else html.escape(value)
+    if math.isinf(number):
+        return "∞" if number > 0 else "−∞"
+    if number == 0:
+        return "0"
+    if 1e4 <= abs(number) < 1e12:
+        return f"{number:,.0f}"
+    return f"{number:.{digits}g}"
+
+
+def _percent(value: Any) -> str:
+    number = _number(value)
+    return "—" if number is None else f"{100 * number:.0f} %"
+
+
+def _e(text: Any) -> str:
+    return html.escape(str(text))
+
+
+def _table(header: list[str] | None, rows: list[list[str]], *, left: int = 1) -> str:
+    """An HTML table (no header row for None); the first ``left`` columns align left.
+
+    Cells are already HTML. Wide tables scroll sideways instead of widening the page.
+    """
+
+    def cell(tag: str, i: int, content: str) -> str:
+        cls = ' class="l"' if i < left else ""
+        return f"<{tag}{cls}>{content}</{tag}>"
+
+    head = ""
+    if header is not None:
+        head = "<thead><tr>" + "".join(cell("th", i, h) for i, h in enumerate(header))
+        head += "</tr></thead>"
+    body = "".join(
+        "<tr>" + "".join(cell("td", i, c) for i, c in enumerate(row)) + "</tr>" for row in rows
+    )
+    return f'<div class="scroll"><table>{head}<tbody>{body}</tbody></table></div>'
+
+
+def _system_text(system: Any) -> str:
+    if isinstance(system, str):
+        return _e(system)
+    if not isinstance(system, dict):
+        return "—"
+    what = system.get("model") or system.get("fmu") or system.get("type") or "—"
+    parts = [f"<b>{_e(what)}</b>"]
+    if system.get("y"):
+        parts.append(f"process variable y = <code>{_e(system['y'])}</code>")
+    if system.get("u"):
+        parts.append(f"controller output u → <code>{_e(system['u'])}</code>")
+    return ", ".join(parts)
+
+
+def _controller_text(controller: dict) -> str:
+    kind = controller.get("type", "—")
+    if kind != "pid":
+        return f"{_e(kind)} controller"
+    ti = controller.get("ti")
+    return (
+        f"PID, Kp = {_fmt(controller.get('kp'))} %/K, "
+        f"Ti = {_fmt(ti) + ' s' if ti is not None else 'none (no integral action)'}, "
+        f"Td = {_fmt(controller.get('td', 0.0))} s, output {_fmt(controller.get('u_min', 0.0))}"
+        f"–{_fmt(controller.get('u_max', 100.0))} %, {_e(controller.get('action', 'direct'))} "
+        "action"
+    )
+
+
+def _signal_text(spec: dict) -> str:
+    if not isinstance(spec, dict):
+        return "—"
+    items = []
+    for key, value in spec.items():
+        if key in ("function", "variable"):
+            continue
+        if isinstance(value, dict) and "min" in value:
+            items.append(f"{_e(key)} {_fmt(value['min'])}…{_fmt(value['max'])}")
+        else:
+            items.append(f"{_e(key)} {_fmt(value)}")
+    head = _e(spec.get("function", "?"))
+    if spec.get("variable"):
+        head = f"<code>{_e(spec['variable'])}</code>: {head}"
+    return f"{head} ({', '.join(items)})" if items else head
+
+
+def _figure_html(figure: go.Figure) -> str:
+    return figure.to_html(
+        full_html=False,
+        include_plotlyjs=False,
+        default_height="520px",
+        config={"displaylogo": False, "responsive": True},
+    )
+
+
+def report_html(results: dict) -> str:
+    """A self-contained HTML report of an assessment (plotly.js inlined; opens offline).
+
+    Sections: what was tested, the result in brief (η statistics), the worst cases, the
+    suggested parameters (Kp/Ti/Td and vendor terms), the verification, the figures (the first
+    worst case's step response, η over the optimal parameters, η over the scenario
+    parameters) and every scenario. ``results`` is the dict of results.json; missing parts are
+    reported as missing, not as an error.
+    """
+    config = results.get("config") or {}
+    summary = results.get("summary") or {}
+    scenarios = list(results.get("scenarios") or [])
+    by_index = {s.get("index"): s for s in scenarios}
+    names = list(results.get("parameter_names") or [])
+    index_kpi = summary.get("kpi") or (config.get("kpi") or {}).get("index", "itae")
+    kpi_label = KPI_LABELS.get(index_kpi, str(index_kpi).upper())
+    simulation = config.get("simulation") or {}
+    doe = config.get("doe") or {}
+    controller = config.get("controller") or {}
+    title = config.get("name") or "Assessment"
+    t_step = _number(simulation.get("initialization_time"))
+
+    parts: list[str] = []
+    add = parts.append
+    add(f"<h1>Controller assessment: {_e(title)}</h1>")
+    meta = [f"Loopcheck {_e(results.get('version', ''))}".strip()]
+    if results.get("fmu_sha256"):
+        meta.append(f"system model sha256 {_e(str(results['fmu_sha256'])[:12])}…")
+    if results.get("seed") is not None:
+        meta.append(f"seed {_e(results['seed'])}")
+    add(f'<p class="muted">{" · ".join(meta)}</p>')
+    if config.get("description"):
+        add(f"<p>{_e(config['description'])}</p>")
+
+    # What was tested
+    n_total = summary.get("n_scenarios", len(scenarios))
+    n_ok = summary.get("n_ok", sum(1 for s in scenarios if s.get("status") == "ok"))
+    n_failed = summary.get("n_failed", len(scenarios) - n_ok)
+    add("<h2>What was tested</h2>")
+    disturbances = doe.get("disturbances") or []
+    rows = [
+        ["System", _system_text(config.get("system"))],
+        ["Controller under test", _controller_text(controller)],
+        [
+            "Scenarios",
+            f"{_e(n_total)} ({_e(doe.get('method', 'lhs'))} sampling, seed "
+            f"{_e(doe.get('seed', results.get('seed', '—')))}); {_e(n_ok)} simulated, "
+            f"{_e(n_failed)} failed",
+        ],
+        ["Setpoint", _signal_text(doe.get("setpoint"))],
+        ["Disturbances", "<br>".join(_signal_text(d) for d in disturbances) or "none"],
+        [
+            "Simulation",
+            f"{_fmt(simulation.get('time'))} s in total, step at {_fmt(t_step)} s "
+            f"(after the initialization), communication step {_fmt(simulation.get('step'))} s",
+        ],
+        [
+            "Benchmark",
+            f"an optimal PID per scenario minimising the {kpi_label}; "
+            f"η = {kpi_label}<sub>opt</sub> / {kpi_label}<sub>tested</sub> "
+            "(1 = as good as the optimal PID)",
+        ],
+    ]
+    add(_table(None, rows, left=2))
+
+    # In brief
+    stats = summary.get("eta") or {}
+    add("<h2>Result in brief</h2>")
+    mean_eta = _number(stats.get("mean"))
+    if mean_eta is not None:
+        add(
+            f'<p class="lead">On average the controller reaches <b>{_percent(mean_eta)}</b> of '
+            f"what a well-tuned PID achieves on this system ({kpi_label} index η, mean over "
+            f"{_e(n_ok)} scenarios; the worst scenario reaches {_percent(stats.get('min'))})."
+        )
+        mean_improvement = _number((summary.get("verification") or {}).get("mean_improvement"))
+        if mean_improvement is not None:
+            parts[-1] += (
+                f" With the suggested parameters below, the {kpi_label} improves by "
+                f"<b>{_percent(mean_improvement)}</b> on average."
+            )
+        parts[-1] += "</p>"
+    else:
+        add('<p class="lead bad">No scenario was assessed successfully.</p>')
+    add(
+        _table(
+            ["η", "mean", "median", "min", "max"],
+            [["value", *(_fmt(stats.get(k), 3) for k in ("mean", "median", "min", "max"))]],
+        )
+    )
+
+    # Worst cases
+    worst = [i for i in summary.get("worst_cases") or [] if i in by_index]
+    add("<h2>Worst cases</h2>")
+    if worst:
+        add(
+            f"<p>The scenarios with the lowest η, lowest first ({kpi_label} in units of y·s² "
+            "for ITAE, y·s for IAE; times in s).</p>"
+        )
+        header = [
+            "scenario",
+            *map(_e, names),
+            f"{kpi_label} tested",
+            f"{kpi_label} optimal",
+            "η",
+            "opt. Kp",
+            "opt. Ti",
+            "opt. Td",
+            "rise time",
+            "settling time",
+            "overshoot %",
+        ]
+        table_rows = []
+        for i in worst:
+            s = by_index[i]
+            tested_kpis = (s.get("tested") or {}).get("kpis") or {}
+            ref = s.get("reference") or {}
+            params = s.get("parameters") or {}
+            table_rows.append(
+                [
+                    _e(i),
+                    *(_fmt(params.get(n)) for n in names),
+                    _fmt(tested_kpis.get(index_kpi)),
+                    _fmt((ref.get("kpis") or {}).get(index_kpi)),
+                    _fmt(s.get("eta"), 3),
+                    _fmt(ref.get("kp")),
+                    _fmt(ref.get("ti")),
+                    _fmt(ref.get("td")),
+                    _fmt(tested_kpis.get("rise_time")),
+                    _fmt(tested_kpis.get("settling_time")),
+                    _fmt(tested_kpis.get("overshoot"), 3),
+                ]
+            )
+        add(_table(header, table_rows))
+        on_bound = sorted(
+            {b for i in worst for b in (by_index[i].get("reference") or {}).get("on_bound") or []}
+        )
+        if on_bound:
+            add(
+                f'<p class="warn">The optimum sits on a bound of {_e(", ".join(on_bound))} in '
+                "some worst cases: the reference bounds may be too tight.</p>"
+            )
+    else:
+        add("<p>None.</p>")
+
+    # Suggestion
+    suggestion = summary.get("suggestion") or {}
+    add("<h2>Suggested parameters</h2>")
+    if suggestion.get("kp") is not None:
+        vendor = suggestion.get("vendor") or {}
+        ti_now = controller.get("ti")
+        rows = [
+            ["Kp (%/K)", _fmt(controller.get("kp")), _fmt(suggestion.get("kp"))],
+            ["Ti (s)", _fmt(ti_now) if ti_now is not None else "none", _fmt(suggestion.get("ti"))],
+            ["Td (s)", _fmt(controller.get("td", 0.0)), _fmt(suggestion.get("td"))],
+            ["proportional band Xp (K)", _vendor_now(controller, "xp"), _fmt(vendor.get("xp"))],
+            ["reset time Tn (s)", _vendor_now(controller, "tn"), _fmt(vendor.get("tn"))],
+            ["derivative time Tv (s)", _vendor_now(controller, "tv"), _fmt(vendor.get("tv"))],
+        ]
+        head = ["parameter", "now" if controller.get("type") == "pid" else "—", "suggested"]
+        add(_table(head, rows))
+        cluster = summary.get("cluster") or {}
+        if suggestion.get("source") and suggestion["source"] != "cluster centre":
+            note = (
+                f"Taken from the {_e(suggestion['source'])}, which scored best over all scenarios"
+            )
+        else:
+            note = "The centre of the optimal parameters of the worst cases"
+        if cluster.get("members"):
+            note += f" (cluster of scenarios {_e(', '.join(str(m) for m in cluster['members']))})"
+        note += "."
+        if suggestion.get("td_dropped"):
+            note += " Td is set to 0: the derivative action changed the KPI too little to matter."
+        add(f"<p>{note} Xp = output span / Kp; Tn = Ti; Tv = Td.</p>")
+    else:
+        add("<p>No suggestion (no successful worst case).</p>")
+
+    # Verification
+    verification = summary.get("verification") or {}
+    add("<h2>Verification</h2>")
+    checks = verification.get("scenarios") or []
+    if checks:
+        add(
+            f"<p>The suggestion was simulated on every scenario. Mean {kpi_label} improvement "
+            f"over the tested controller: <b>{_percent(verification.get('mean_improvement'))}</b>"
+            f" (median {_percent(verification.get('median_improvement'))}).</p>"
+        )
+        rows = [
+            [
+                _e(c.get("index")),
+                _fmt(c.get("kpi_tested")),
+                _fmt(c.get("kpi_suggested")),
+                _percent(c.get("improvement")),
+            ]
+            for c in checks
+        ]
+        add("<details><summary>Per scenario</summary>")
+        add(
+            _table(
+                ["scenario", f"{kpi_label} tested", f"{kpi_label} suggested", "improvement"], rows
+            )
+        )
+        add("</details>")
+    else:
+        add("<p>No verification run.</p>")
+
+    # Figures
+    add("<h2>Figures</h2>")
+    first = by_index.get(worst[0]) if worst else None
+    if first is not None and _trajectory(first.get("tested")) is not None:
+        add('<div class="figure">')
+        add(
+            _figure_html(
+                step_response_figure(
+                    first,
+                    t_step=t_step,
+                    title=f"Worst case: scenario {first.get('index')} (η = {_fmt(first.get('eta'), 3)})",
+                )
+            )
+        )
+        add("</div>")
+    else:
+        add("<p>No step response to show (no worst case with a stored trajectory).</p>")
+    if any(_usable(s) for s in scenarios):
+        add('<div class="figure">' + _figure_html(eta_over_parameters_figure(scenarios)) + "</div>")
+        add(
+            '<div class="figure">'
+            + _figure_html(eta_over_scenarios_figure(scenarios, names))
+            + "</div>"
+        )
+
+    # All scenarios
+    add("<h2>All scenarios</h2>")
+    rows = []
+    for s in scenarios[:500]:
+        tested_kpis = (s.get("tested") or {}).get("kpis") or {}
+        ref = s.get("reference") or {}
+        params = s.get("parameters") or {}
+        status = _e(s.get("status", "—"))
+        if s.get("status") != "ok":
+            message = (s.get("error") or {}).get("message", "")
+            status = f'<span class="bad">{status}</span> {_e(message)}'
+        elif s.get("warnings"):
+            status += f' <span class="warn">{_e("; ".join(s["warnings"]))}</span>'
+        rows.append(
+            [
+                _e(s.get("index")),
+                *(_fmt(params.get(n)) for n in names),
+                _fmt(tested_kpis.get(index_kpi)),
+                _fmt((ref.get("kpis") or {}).get(index_kpi)),
+                _fmt(s.get("eta"), 3),
+                _fmt(ref.get("kp")),
+                _fmt(ref.get("ti")),
+                _fmt(ref.get("td")),
+                status,
+            ]
+        )
+    add(
+        "<details><summary>Every scenario"
+        + (
+            f" (first 500 of {len(scenarios)}; all are in scenarios.csv)"
+            if len(scenarios) > 500
+            else ""
+        )
+        + "</summary>"
+    )
+    add(
+        _table(
+            [
+                "scenario",
+                *map(_e, names),
+                f"{kpi_label} tested",
+                f"{kpi_label} optimal",
+                "η",
+                "opt. Kp",
+                "opt. Ti",
+                "opt. Td",
+                "status",
+            ],
+            rows,
+        )
+    )
+    add("</details>")
+
+    body = "\n".join(parts)
+    return (
+        '<!DOCTYPE html>\n<html lang="en">\n<head>\n<meta charset="utf-8">\n'
+        f"<title>Controller assessment: {_e(title)}</title>\n"
+        '<meta name="viewport" content="width=device-width, initial-scale=1">\n'
+        f"<style>{_CSS}</style>\n"
+        f'<script type="text/javascript">{get_plotlyjs()}</script>\n'
+        f"</head>\n<body>\n{body}\n</body>\n</html>\n"
+    )
+
+
+def _vendor_now(controller: dict, key: str) -> str:
+    """A vendor term of the controller under test, when it is a PID."""
+    if controller.get("type") != "pid" or not _number(controller.get("kp")):
+        return "—"
+    span = float(controller.get("u_max", 100.0)) - float(controller.get("u_min", 0.0))
+    terms = vendor_terms(
+        float(controller["kp"]),
+        controller.get("ti"),
+        float(controller.get("td", 0.0)),
+        u_range=span,
+    )
+    value = terms[key]
+    return "none" if value is None else _fmt(value)

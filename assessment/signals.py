@@ -1,0 +1,300 @@
+"""Input functions of a scenario (schema ``$defs/signal``) -> time series.
+
+A signal spec is a dict such as ``{"function": "step", "initial": 291.5, "final": {"min": 290,
+"max": 298}}``. Its parameters are numbers (fixed) or ranges ``{min, max}`` that the DOE samples.
+The life of a spec: :func:`varied_parameters` lists the ranges (the DOE dimensions),
+:func:`resolve` replaces them with the sampled numbers, :func:`evaluate` turns the resolved spec
+into values at the simulation times. A ``csv`` spec is a measured series, used as is.
+
+Times are absolute simulation times in s; values are in the unit of the FMU input (SI).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from assessment.errors import ConfigError, ConfigIssue
+
+#: The numeric parameters of each function, in a fixed order: the order of the DOE dimensions
+#: does not depend on the key order of the JSON file.
+PARAMETERS: dict[str, tuple[str, ...]] = {
+    "constant": ("value",),
+    "step": ("initial", "final", "time"),
+    "ramp": ("initial", "final", "time", "duration"),
+    "sine": ("offset", "amplitude", "period", "phase", "time"),
+    "pulse": ("low", "high", "period", "width", "time"),
+    "csv": (),
+}
+
+#: Optional parameters and their defaults; ``time`` defaults to the initialization time.
+DEFAULTS: dict[str, float] = {"phase": 0.0}
+
+#: Parameters that must stay above zero (or at least zero) for any sampled value.
+_POSITIVE = {"period"}
+_NON_NEGATIVE = {"duration", "width", "time"}
+
+
+@dataclass(frozen=True)
+class _Table:
+    """A csv column: strictly increasing times (s, shape (m,)) and values (shape (m,))."""
+
+    time: np.ndarray
+    value: np.ndarray
+
+
+def _is_range(value: Any) -> bool:
+    return isinstance(value, dict) and "min" in value and "max" in value
+
+
+def _function(spec: dict) -> str:
+    name = spec.get("function")
+    if name not in PARAMETERS:
+        raise ValueError(f"unknown signal function {name!r}; expected one of {sorted(PARAMETERS)}")
+    return name
+
+
+def varied_parameters(spec: dict, *, pointer: str = "") -> dict[str, tuple[float, float]]:
+    """The ranges of one signal spec: parameter name -> (lo, hi), in the order of ``PARAMETERS``.
+
+    Fixed numbers and omitted parameters are left out. A range with min > max raises
+    :class:`ConfigError` at ``{pointer}/{name}``.
+    """
+    ranges: dict[str, tuple[float, float]] = {}
+    for name in PARAMETERS[_function(spec)]:
+        value = spec.get(name)
+        if _is_range(value):
+            lo, hi = float(value["min"]), float(value["max"])
+            if not lo <= hi:
+                raise ConfigError(
+                    [
+                        ConfigIssue(
+                            f"{pointer}/{name}", f"min ({lo:g}) is greater than max ({hi:g})."
+                        )
+                    ]
+                )
+            ranges[name] = (lo, hi)
+    return ranges
+
+
+def resolve(spec: dict, values: dict[str, float]) -> dict:
+    """The spec with each range replaced by its sampled number from ``values`` (name -> number).
+
+    Every range must have a value, and ``values`` may hold nothing else: a mismatch means the
+    DOE and the spec disagree, a programming error (ValueError). The input is not modified.
+    """
+    ranges = varied_parameters(spec)
+    missing = [name for name in ranges if name not in values]
+    extra = [name for name in values if name not in ranges]
+    if missing or extra:
+        raise ValueError(
+            f"values for {spec['function']} signal do not match its ranges: "
+            f"missing {missing}, unexpected {extra}"
+        )
+    resolved = dict(spec)
+    for name in ranges:
+        resolved[name] = float(values[name])
+    return resolved
+
+
+def check_spec(spec: dict, *, pointer: str = "", base_dir: Path | None = None) -> list[ConfigIssue]:
+    """Every problem of one signal spec that the schema cannot express, with its JSON pointer.
+
+    Ranges with min > max; a period that can be <= 0; a duration, width or time that can be
+    negative; a width longer than the period; for csv: the file and its columns (read once).
+    An empty list means the spec can be evaluated for every value the DOE may draw.
+    """
+    issues: list[ConfigIssue] = []
+    function = _function(spec)
+    lows: dict[str, float] = {}
+    highs: dict[str, float] = {}
+    for name in PARAMETERS[function]:
+        value = spec.get(name)
+        if value is None:
+            continue
+        if _is_range(value):
+            lo, hi = float(value["min"]), float(value["max"])
+            if not lo <= hi:
+                issues.append(
+                    ConfigIssue(f"{pointer}/{name}", f"min ({lo:g}) is greater than max ({hi:g}).")
+                )
+                continue
+        else:
+            lo = hi = float(value)
+        lows[name], highs[name] = lo, hi
+        if name in _POSITIVE and not lo > 0:
+            issues.append(ConfigIssue(f"{pointer}/{name}", f"The {name} must be above 0 s."))
+        if name in _NON_NEGATIVE and not lo >= 0:
+            issues.append(ConfigIssue(f"{pointer}/{name}", f"The {name} must not be negative."))
+    if function == "pulse" and "width" in highs and "period" in lows:
+        if highs["width"] > lows["period"]:
+            issues.append(
+                ConfigIssue(
+                    f"{pointer}/width",
+                    f"The pulse width (up to {highs['width']:g} s) can exceed the period "
+                    f"(from {lows['period']:g} s).",
+                )
+            )
+    if function == "csv":
+        try:
+            _read_table(spec, base_dir=base_dir, pointer=pointer)
+        except ConfigError as error:
+            issues.extend(error.issues)
+    return issues
+
+
+def evaluate(
+    spec: dict,
+    t: np.ndarray,
+    *,
+    default_time: float,
+    base_dir: Path | None = None,
+    pointer: str = "",
+) -> np.ndarray:
+    """Values of a resolved spec at absolute times ``t`` (s, shape (n,)) -> shape (n,).
+
+    ``default_time`` (s) is used where the spec omits ``time`` (the initialization time).
+    Functions, with T = time:
+      constant: value.
+      step: initial for t < T, final for t >= T.
+      ramp: initial for t <= T, linear to final over duration, final for t >= T + duration
+            (duration 0 is a step).
+      sine: offset for t < T, then offset + amplitude * sin(2 pi (t - T) / period + phase).
+      pulse: low for t < T, then high during the first ``width`` s of every period, else low.
+      csv: the column ``column`` over ``time_column`` of the file (header row), interpolated
+           linearly or held (zero-order hold); the end values are held outside the table.
+    csv errors (missing file or column, bad numbers, time not strictly increasing) raise
+    :class:`ConfigError` naming the file and the column, at ``{pointer}/file`` or
+    ``{pointer}/column``.
+    """
+    t = np.asarray(t, dtype=float)
+    function = _function(spec)
+    if function == "csv":
+        table = _read_table(spec, base_dir=base_dir, pointer=pointer)
+        if spec.get("interpolation", "linear") == "hold":
+            # The last row at or before t; before the first row the first value is held.
+            index = np.searchsorted(table.time, t, side="right") - 1
+            return table.value[np.clip(index, 0, table.value.size - 1)]
+        return np.interp(t, table.time, table.value)
+
+    p = _numbers(spec, default_time=default_time)
+    start = p.get("time", default_time)
+    if function == "constant":
+        return np.full(t.shape, p["value"])
+    if function == "step":
+        return np.where(t < start, p["initial"], p["final"])
+    if function == "ramp":
+        duration = p["duration"]
+        if duration <= 0:
+            return np.where(t < start, p["initial"], p["final"])
+        fraction = np.clip((t - start) / duration, 0.0, 1.0)
+        return p["initial"] + (p["final"] - p["initial"]) * fraction
+    if function == "sine":
+        wave = p["offset"] + p["amplitude"] * np.sin(
+            2.0 * math.pi * (t - start) / p["period"] + p["phase"]
+        )
+        return np.where(t < start, p["offset"], wave)
+    # pulse
+    phase = np.mod(t - start, p["period"])
+    return np.where((t >= start) & (phase < p["width"]), p["high"], p["low"])
+
+
+def _numbers(spec: dict, *, default_time: float) -> dict[str, float]:
+    """The numeric parameters of a resolved spec, with defaults filled in."""
+    numbers: dict[str, float] = {}
+    for name in PARAMETERS[spec["function"]]:
+        value = spec.get(name)
+        if value is None:
+            if name == "time":
+                value = default_time
+            elif name in DEFAULTS:
+                value = DEFAULTS[name]
+            else:
+                raise ValueError(f"{spec['function']} signal lacks the parameter {name!r}")
+        if _is_range(value):
+            raise ValueError(f"{spec['function']} signal parameter {name!r} is not resolved")
+        numbers[name] = float(value)
+    return numbers
+
+
+# csv tables, keyed by (path, modification time, size, columns): a scenario set reads each file
+# once, and an edited file is read again.
+_TABLE_CACHE: dict[tuple, _Table] = {}
+
+
+def _read_table(spec: dict, *, base_dir: Path | None, pointer: str) -> _Table:
+    path = Path(spec["file"])
+    if not path.is_absolute() and base_dir is not None:
+        path = Path(base_dir) / path
+    column = spec["column"]
+    time_column = spec.get("time_column", "time")
+    try:
+        stat = os.stat(path)
+    except OSError:
+        raise ConfigError(
+            [ConfigIssue(f"{pointer}/file", f"The csv file {str(path)!r} does not exist.")]
+        ) from None
+    key = (str(path.resolve()), stat.st_mtime_ns, stat.st_size, column, time_column)
+    table = _TABLE_CACHE.get(key)
+    if table is None:
+        table = _parse_table(path, column=column, time_column=time_column, pointer=pointer)
+        _TABLE_CACHE[key] = table
+    return table
+
+
+def _parse_table(path: Path, *, column: str, time_column: str, pointer: str) -> _Table:
+    def fail(where: str, message: str) -> ConfigError:
+        return ConfigError([ConfigIssue(f"{pointer}/{where}", message)])
+
+    try:
+        with open(path, newline="", encoding="utf-8-sig") as handle:
+            rows = list(csv.reader(handle))
+    except (OSError, UnicodeDecodeError) as error:
+        raise fail("file", f"The csv file {str(path)!r} cannot be read: {error}.") from None
+    rows = [row for row in rows if any(cell.strip() for cell in row)]
+    if not rows:
+        raise fail("file", f"The csv file {str(path)!r} is empty.")
+    header = [cell.strip() for cell in rows[0]]
+    for name, where in ((time_column, "time_column"), (column, "column")):
+        if name not in header:
+            raise fail(
+                where,
+                f"The csv file {str(path)!r} has no column {name!r} "
+                f"(its columns: {', '.join(header)}).",
+            )
+    i_time, i_value = header.index(time_column), header.index(column)
+    times, values = [], []
+    for line, row in enumerate(rows[1:], start=2):
+        try:
+            times.append(float(row[i_time]))
+            values.append(float(row[i_value]))
+        except (IndexError, ValueError):
+            raise fail(
+                "file",
+                f"Row {line} of the csv file {str(path)!r} holds no number in column "
+                f"{time_column!r} or {column!r}.",
+            ) from None
+    time = np.asarray(times)
+    value = np.asarray(values)
+    if time.size == 0:
+        raise fail("file", f"The csv file {str(path)!r} has a header but no rows.")
+    if not (np.all(np.isfinite(time)) and np.all(np.isfinite(value))):
+        raise fail(
+            "file",
+            f"The csv file {str(path)!r} holds a value that is not finite in column "
+            f"{time_column!r} or {column!r}.",
+        )
+    if np.any(np.diff(time) <= 0):
+        row = int(np.argmax(np.diff(time) <= 0)) + 3  # header + 1-based + the later row
+        raise fail(
+            "file",
+            f"The time column {time_column!r} of the csv file {str(path)!r} is not strictly "
+            f"increasing (row {row}); column {column!r} cannot be interpolated.",
+        )
+    return _Table(time=time, value=value)
