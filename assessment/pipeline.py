@@ -199,7 +199,7 @@ def summarize(config: Mapping[str, Any] | Config, results: Sequence[Mapping[str,
     optima = np.array(
         [[results[i]["reference"][k] for k in ("kp", "ti", "td")] for i in worst_pos], dtype=float
     )
-    cluster = analysis.cluster_parameters(optima)
+    cluster = analysis.cluster_parameters(optima, indices=summary["worst_cases"])
     summary["cluster"] = cluster.to_dict()
 
     prepared = {}

@@ -122,6 +122,7 @@ class PreparedScenario:
             h=self.h,
         )
         self.inputs = dict(cfg.system.inputs)
+        self.r_before = float(r_full[k0])
         self.r = r_full[self.n_init :]
         self.z = {var: z[self.n_init :] for var, z in z_full.items()}
         self.warnings: list[str] = []
@@ -175,6 +176,8 @@ class PreparedScenario:
             u_min=float(c.get("u_min", 0.0)),
             u_max=float(c.get("u_max", 100.0)),
             settling_band=self.cfg.kpi.settling_band,
+            r_before=self.r_before,
+            u_before=self.start.u,
         )
 
     def index_value(self, pid: PidConfig) -> float:

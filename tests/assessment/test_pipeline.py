@@ -1,0 +1,153 @@
+"""The pipeline on a real FMU: plan, run_scenario, summarize, against hand-derived expectations."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from scipy import optimize
+
+from assessment import kpi, pipeline
+from assessment.config import load_config
+from assessment.scenario import PreparedScenario
+
+
+def test_plan_is_reproducible_and_inside_the_boundaries(fopdt_config):
+    a, b = pipeline.plan(fopdt_config), pipeline.plan(fopdt_config)
+    assert a["scenarios"] == b["scenarios"]
+    assert a["parameter_names"] == ["setpoint.initial", "setpoint.final", "d.value"]
+    assert len(a["scenarios"]) == 4
+    for s in a["scenarios"]:
+        p = s["parameters"]
+        assert 292 <= p["setpoint.initial"] <= 296 and -2 <= p["d.value"] <= 2
+    fopdt_config["doe"]["seed"] = 8
+    assert pipeline.plan(fopdt_config)["scenarios"] != a["scenarios"]
+    assert len(a["fmu_sha256"]) == 64
+
+
+def test_plan_without_ranges_runs_one_scenario(fopdt_config):
+    fopdt_config["doe"]["setpoint"] = {"function": "step", "initial": 293.0, "final": 295.0}
+    fopdt_config["doe"]["disturbances"] = []
+    planned = pipeline.plan(fopdt_config)
+    assert planned["scenarios"] == [{"index": 0, "parameters": {}}]
+    assert planned["warnings"]
+
+
+@pytest.fixture
+def one_scenario(fopdt_config):
+    planned = pipeline.plan(fopdt_config)
+    return planned["config"], planned["scenarios"][0]
+
+
+def test_the_window_starts_at_the_hand_computed_steady_state(one_scenario):
+    config, scenario = one_scenario
+    result = pipeline.run_scenario(config, scenario)
+    assert result["status"] == "ok", result["error"]
+    p = scenario["parameters"]
+    # FOPDT at steady state: y = y_offset + K u + d  ->  u* = (r0 - y_offset - d) / K
+    u_star = (p["setpoint.initial"] - 288.15 - p["d.value"]) / 0.5
+    tested = result["tested"]["trajectory"]
+    assert tested["t"][0] == 600.0 and tested["t"][-1] == 1500.0
+    assert tested["u"][0] == pytest.approx(u_star, abs=1e-6)
+    assert tested["y"][0] == pytest.approx(p["setpoint.initial"], abs=1e-6)
+    assert tested["r"][0] == pytest.approx(p["setpoint.final"])
+
+
+def test_eta_compares_the_index_kpi_and_cannot_exceed_one(one_scenario):
+    config, scenario = one_scenario
+    result = pipeline.run_scenario(config, scenario)
+    ref, tested = result["reference"], result["tested"]
+    assert result["eta"] == pytest.approx(ref["kpis"]["itae"] / tested["kpis"]["itae"])
+    # the tested gains are one of the reference's starting points
+    assert 0 < result["eta"] <= 1.0
+    assert ref["nfev"] <= 60 and ref["success"]
+    # the KPI stored is the KPI of the stored trajectory
+    t = np.array(ref["trajectory"]["t"])
+    e = np.array(ref["trajectory"]["r"]) - np.array(ref["trajectory"]["y"])
+    assert ref["kpis"]["itae"] == pytest.approx(kpi.integral_kpi("itae", t - 600.0, e))
+    json.dumps(result, allow_nan=False)
+
+
+def best_by_brute_force(objective, bounds):
+    """A log-spaced grid over Kp, Ti (Td on a line) and an unlimited Nelder-Mead polish."""
+    grid = [
+        (objective(kp, ti, td), (kp, ti, td))
+        for kp in np.geomspace(*bounds["kp"], 14)
+        for ti in np.geomspace(*bounds["ti"], 14)
+        for td in np.linspace(*bounds["td"], 4)
+    ]
+    best_f, x = min(grid, key=lambda g: g[0])
+    lo = np.log([bounds["kp"][0], bounds["ti"][0]])
+    hi = np.log([bounds["kp"][1], bounds["ti"][1]])
+
+    def f(s):
+        kp, ti = np.exp(np.clip(s[:2], lo, hi))
+        return objective(kp, ti, float(np.clip(s[2], *bounds["td"])))
+
+    res = optimize.minimize(
+        f,
+        [math.log(x[0]), math.log(x[1]), x[2]],
+        method="Nelder-Mead",
+        options={"xatol": 1e-7, "fatol": 1e-10, "maxfev": 4000},
+    )
+    return min(best_f, res.fun)
+
+
+def test_the_reference_comes_within_one_percent_of_brute_force(fopdt_config):
+    fopdt_config["simulation"]["reference"]["max_evaluations"] = 150
+    planned = pipeline.plan(fopdt_config)
+    cfg = load_config(planned["config"])
+    prep = PreparedScenario(cfg, planned["scenarios"][1]["parameters"])
+    ref = cfg.simulation.reference
+
+    def objective(kp, ti, td):
+        return prep.index_value(cfg.reference_pid(kp, ti, td))
+
+    best = best_by_brute_force(objective, {"kp": ref.kp, "ti": ref.ti, "td": ref.td})
+    found = pipeline.optimize_scenario(cfg, prep, seed_offset=1)
+    assert found.nfev <= 150
+    assert found.fun <= best * 1.01
+
+
+def test_summarize_picks_worst_cases_and_verifies_the_suggestion(fopdt_config):
+    planned = pipeline.plan(fopdt_config)
+    config = planned["config"]
+    results = [pipeline.run_scenario(config, s) for s in planned["scenarios"]]
+    summary = pipeline.summarize(config, results)
+    etas = {r["index"]: r["eta"] for r in results}
+    assert summary["n_ok"] == 4 and summary["n_failed"] == 0
+    assert summary["worst_cases"] == sorted(etas, key=etas.get)[:5]
+    sug = summary["suggestion"]
+    assert sug["vendor"]["xp"] == pytest.approx(100.0 / sug["kp"])
+    # the verification's figures, recomputed by an independent simulation of the suggestion
+    cfg = load_config(config)
+    for row in summary["verification"]["scenarios"]:
+        scen = planned["scenarios"][row["index"]]
+        prep = PreparedScenario(cfg, scen["parameters"])
+        traj = prep.simulate(cfg.reference_pid(sug["kp"], sug["ti"], sug["td"]))
+        itae = kpi.integral_kpi("itae", traj.t - 600.0, traj.r - traj.y)
+        assert row["kpi_suggested"] == pytest.approx(itae, rel=1e-9)
+        assert row["improvement"] == pytest.approx(1 - itae / etas_tested(results, row["index"]))
+    assert summary["verification"]["mean_improvement"] > 0.5  # the tested loop is sluggish
+    json.dumps(summary, allow_nan=False)
+
+
+def etas_tested(results, index):
+    return next(r for r in results if r["index"] == index)["tested"]["kpis"]["itae"]
+
+
+def test_summarize_with_every_scenario_failed(fopdt_config):
+    failed = [
+        {
+            "index": 0,
+            "parameters": {},
+            "status": "failed",
+            "eta": None,
+            "error": {"code": "simulation_failed", "message": "boom"},
+        }
+    ]
+    summary = pipeline.summarize(pipeline.plan(fopdt_config)["config"], failed)
+    assert summary["n_failed"] == 1 and summary["suggestion"] is None
+    assert summary["failed"][0]["error"]["message"] == "boom"
