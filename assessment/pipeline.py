@@ -102,7 +102,6 @@ def run_scenario(config: Mapping[str, Any] | Config, scenario: Mapping[str, Any]
     }
     try:
         prep = PreparedScenario(cfg, scenario["parameters"])
-        out["warnings"] += prep.warnings
         tested = prep.simulate(tested_pid(cfg))
         out["tested"] = {"kpis": prep.kpis(tested), "trajectory": tested.to_dict()}
         ref = optimize_scenario(cfg, prep, seed_offset=int(scenario["index"]))
@@ -114,6 +113,7 @@ def run_scenario(config: Mapping[str, Any] | Config, scenario: Mapping[str, Any]
                 + ", ".join(ref.on_bound)
                 + ": the reference bounds may be too tight"
             )
+        out["warnings"] = prep.warnings + out["warnings"]
         index = cfg.kpi.index
         out["eta"] = analysis.eta(out["reference"]["kpis"][index], out["tested"]["kpis"][index])
     except LoopcheckError as exc:

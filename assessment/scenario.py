@@ -11,6 +11,7 @@ and nothing else.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -83,6 +84,13 @@ class PreparedScenario:
     """
 
     def __init__(self, cfg: Config, parameters: dict[str, float]):
+        # The FMU's quirks are collected in ``warnings`` (reported with the scenario) instead
+        # of being printed once per simulation.
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", fmu.FmuWarning)
+            self._prepare(cfg, parameters)
+
+    def _prepare(self, cfg: Config, parameters: dict[str, float]) -> None:
         self.cfg = cfg
         sim = cfg.simulation
         self.h = sim.step
@@ -125,13 +133,12 @@ class PreparedScenario:
         self.r_before = float(r_full[k0])
         self.r = r_full[self.n_init :]
         self.z = {var: z[self.n_init :] for var, z in z_full.items()}
-        self.warnings: list[str] = []
-        if not self.start.reachable:
-            self.warnings.append(
-                f"the initial setpoint {r_full[k0]:g} cannot be held at steady state within the "
-                f"output limits; the scenario starts from u = {self.start.u:g} with "
-                f"y = {self.start.y:g}"
-            )
+
+    @property
+    def warnings(self) -> list[str]:
+        """What the user should know about this scenario's runs (FMU quirks, an unreachable
+        initial setpoint), each sentence once."""
+        return list(dict.fromkeys([*self.system.warnings, *self.start.warnings]))
 
     def _limits(self) -> tuple[float, float, str]:
         c = self.cfg.controller
@@ -151,18 +158,20 @@ class PreparedScenario:
     def simulate(self, pid: PidConfig, *, record: bool = True) -> cosim.Trajectory:
         """One closed-loop run of ``pid`` over the assessment window, from the start state."""
         controller = make_controller(pid, self.h)
-        return cosim.simulate(
-            self.system,
-            controller,
-            t0=self.t_step,
-            n_steps=self.n_total - self.n_init,
-            h=self.h,
-            r=self.r,
-            z=self.z,
-            inputs=self.inputs,
-            start=self.start,
-            record=self.cfg.system.outputs if record else (),
-        )
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", fmu.FmuWarning)
+            return cosim.simulate(
+                self.system,
+                controller,
+                t0=self.t_step,
+                n_steps=self.n_total - self.n_init,
+                h=self.h,
+                r=self.r,
+                z=self.z,
+                inputs=self.inputs,
+                start=self.start,
+                record=self.cfg.system.outputs if record else (),
+            )
 
     def kpis(self, trajectory: cosim.Trajectory) -> dict[str, float]:
         """Every KPI of a trajectory over the window (time measured from the step)."""
