@@ -66,6 +66,7 @@ class SystemConfig:
     inputs: Mapping[str, float]
     parameters: Mapping[str, Any]
     outputs: tuple[str, ...]
+    u_scale: float = 1.0
     type: str | None = None
 
     def resolve_fmu(self) -> Path:
@@ -612,6 +613,7 @@ def _build(data: dict) -> Config:
         inputs=dict(s["inputs"]),
         parameters=dict(s["parameters"]),
         outputs=tuple(s["outputs"]),
+        u_scale=float(s["u_scale"]),
         type=s.get("type"),
     )
     d = data["doe"]
@@ -680,18 +682,15 @@ def model_issues(cfg: Config) -> list[ConfigIssue]:
     names = {v.name: v for v in info.variables}
     wanted: list[tuple[str, str, tuple[str, ...]]] = [
         ("/system/y", cfg.system.y, ("output", "local")),
-        ("/system/u", cfg.system.u, ("input", "parameter")),
+        ("/system/u", cfg.system.u, ("input",)),
     ]
     if cfg.system.r:
-        wanted.append(("/system/r", cfg.system.r, ("input", "parameter")))
-    wanted += [(f"/system/inputs/{k}", k, ("input", "parameter")) for k in cfg.system.inputs]
-    wanted += [
-        (f"/system/parameters/{k}", k, ("parameter", "calculatedParameter", "input"))
-        for k in cfg.system.parameters
-    ]
+        wanted.append(("/system/r", cfg.system.r, ("input",)))
+    wanted += [(f"/system/inputs/{k}", k, ("input",)) for k in cfg.system.inputs]
+    wanted += [(f"/system/parameters/{k}", k, ("parameter",)) for k in cfg.system.parameters]
     wanted += [(f"/system/outputs/{i}", k, ()) for i, k in enumerate(cfg.system.outputs)]
     wanted += [
-        (f"/doe/disturbances/{i}/variable", d.variable, ("input", "parameter"))
+        (f"/doe/disturbances/{i}/variable", d.variable, ("input",))
         for i, d in enumerate(cfg.doe.disturbances)
     ]
     issues = []

@@ -50,7 +50,11 @@ class ConfigError(LoopcheckError):
         super().__init__(text, pointer=self.issues[0].pointer if self.issues else None)
 
     def to_dict(self) -> dict:
-        return {"code": self.code, "message": self.message, "issues": [i.to_dict() for i in self.issues]}
+        return {
+            "code": self.code,
+            "message": self.message,
+            "issues": [i.to_dict() for i in self.issues],
+        }
 
 
 class FmuError(LoopcheckError):

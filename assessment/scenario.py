@@ -104,15 +104,13 @@ class PreparedScenario:
             var: signals.evaluate(spec, t, default_time=default_time)
             for var, spec in disturbances.items()
         }
-        if cfg.system.r:  # the setpoint is an input of the model too
-            z_full[cfg.system.r] = r_full
         self.system = fmu.open_system(
             cfg.system.resolve_fmu(),
             fmi_type=cfg.system.fmi_type,
             parameters=dict(cfg.system.parameters),
         )
         self.system.check_variables(self._variable_pointers())
-        self.system.bind(y=cfg.system.y, u=cfg.system.u, r=cfg.system.r)
+        self.system.bind(y=cfg.system.y, u=cfg.system.u, r=cfg.system.r, u_scale=cfg.system.u_scale)
         # Values just before the window hold during the initialization: the quasi-steady state
         # the step starts from.
         k0 = max(self.n_init - 1, 0)

@@ -26,7 +26,9 @@ def test_finds_the_minimum_of_a_bowl_within_budget(method):
     assert res.nfev == len(calls) <= 150
     assert res.fun == pytest.approx(1.0, abs=0.01)
     assert res.kp == pytest.approx(8.0, rel=0.1) and res.ti == pytest.approx(250.0, rel=0.15)
-    assert all(BOUNDS[n][0] <= v <= BOUNDS[n][1] for c in calls for n, v in zip(BOUNDS, c, strict=True))
+    assert all(
+        BOUNDS[n][0] <= v <= BOUNDS[n][1] for c in calls for n, v in zip(BOUNDS, c, strict=True)
+    )
     assert res.on_bound == []
 
 

@@ -1,0 +1,488 @@
+"""The master loop: closed-loop co-simulation of a controller with the system FMU.
+
+Every communication step k (time t_k = t0 + k*h from the integer counter, never accumulated):
+the controller computes u[k] from y[k] and r[k]; all FMU inputs (u*u_scale, r if the FMU takes
+it, the disturbances z) are set in one call; the FMU steps from t_k to t_k + h; all outputs
+(y and the recorded ones) are read in one call. u[k] is applied over [t_k, t_k+1]; after the
+last step u[n] is computed from y[n] too, so every series has n + 1 values.
+
+With the built-in PidController and a co-simulation FMU the loop runs compiled
+(``assessment.native``, the same equations in C); otherwise, or without gcc, in Python. Both
+give the same trajectory.
+
+Before the assessment window the system runs open loop for the initialisation time to a
+quasi-steady state (:func:`find_steady_state`): the constant u that makes y(t_end) equal the
+initial setpoint, found by brentq since y(t_end) is monotone in u. That point is saved and every
+run of the scenario (the tested controller and each reference PID) starts from it, bumpless.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import optimize
+
+from assessment import native as _native
+from assessment.controllers import Controller, PidController
+from assessment.errors import SimulationError
+from assessment.fmu import Bus, FmuState, FmuSystem
+
+_REASONS = {
+    _native.DO_STEP: "doStep returned {status}",
+    _native.SET: "setting the inputs returned {status}",
+    _native.GET: "reading the outputs returned {status}",
+    _native.NOT_FINITE: "the output y is not a finite number (diverged?)",
+    _native.TERMINATED: "the FMU requested termination",
+}
+_STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
+
+
+@dataclass
+class Trajectory:
+    """One run: t (s), y, r, u (%), each shape (n+1,); z: disturbance name -> (n+1,);
+    outputs: recorded FMU variable -> (n+1,). u[k] was computed from y[k], r[k] and applied
+    over [t[k], t[k+1]]."""
+
+    t: np.ndarray
+    y: np.ndarray
+    r: np.ndarray
+    u: np.ndarray
+    z: dict[str, np.ndarray] = field(default_factory=dict)
+    outputs: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        """JSON-ready: lists of floats."""
+        return {
+            "t": self.t.tolist(),
+            "y": self.y.tolist(),
+            "r": self.r.tolist(),
+            "u": self.u.tolist(),
+            "z": {k: v.tolist() for k, v in self.z.items()},
+            "outputs": {k: v.tolist() for k, v in self.outputs.items()},
+        }
+
+    @classmethod
+    def from_dict(cls, d: Mapping) -> Trajectory:
+        arr = lambda x: np.asarray(x, dtype=float)  # noqa: E731
+        return cls(
+            t=arr(d["t"]),
+            y=arr(d["y"]),
+            r=arr(d["r"]),
+            u=arr(d["u"]),
+            z={k: arr(v) for k, v in d.get("z", {}).items()},
+            outputs={k: arr(v) for k, v in d.get("outputs", {}).items()},
+        )
+
+
+@dataclass
+class SteadyState:
+    """The quasi-steady point at the end of the initialisation run.
+
+    u: the constant output (%) held from t0; y: y at t_end (K); reachable: whether y_target
+    lies within [y(u_min), y(u_max)] (else u is the nearer limit); state: the saved FMU point at
+    t_end; t: t_end (s); drift: y(t_end) - y at 90 % of the run (K), large when not yet steady;
+    nfev: initialisation runs spent; warnings: sentences for the user.
+    """
+
+    u: float
+    y: float
+    reachable: bool
+    state: FmuState | None
+    t: float = 0.0
+    y_target: float = math.nan
+    drift: float = 0.0
+    nfev: int = 0
+    warnings: list[str] = field(default_factory=list)
+
+
+def _steps(t0: float, t_end: float, h: float) -> int:
+    n = round((t_end - t0) / h)
+    if n < 0 or abs(t0 + n * h - t_end) > 1e-9 * max(1.0, abs(t_end)):
+        raise ValueError(f"the span {t0}..{t_end} s is not a whole number of steps of {h} s")
+    return n
+
+
+def _bus(system: FmuSystem) -> Bus:
+    if system.bus is None:
+        raise ValueError("bind the system first: system.bind(y=..., u=..., r=...)")
+    return system.bus
+
+
+def _use_native(system: FmuSystem, controller: Controller | None, native: bool | None) -> bool:
+    if native is False or system.fmi_type != "cs":
+        return False
+    if controller is not None and not isinstance(controller, PidController):
+        return False
+    return _native.load() is not None
+
+
+# --------------------------------------------------------------------------- loops
+
+
+class _Arrays:
+    """The series of one run in one preallocated buffer (one address to take, not ten):
+    r, y, u (n+1 each), z (n_z, n+1), extra (n_rec, n+1), then the FMI input/output buffers."""
+
+    def __init__(
+        self,
+        system: FmuSystem,
+        n: int,
+        r: np.ndarray,
+        z: Mapping[str, np.ndarray],
+        record: Iterable[str],
+    ):
+        bus = _bus(system)
+        self.n = n
+        self.z_names = list(z)
+        self.record = list(record)
+        self.inputs = (bus.u,) + ((bus.r,) if bus.r else ()) + tuple(self.z_names)
+        self.outputs = (bus.y,) + tuple(self.record)
+        m, nz, nr = n + 1, len(self.z_names), len(self.record)
+        self.buf = np.empty((3 + nz + nr) * m + len(self.inputs) + len(self.outputs))
+        self.r = self.buf[:m]
+        self.y = self.buf[m : 2 * m]
+        self.u = self.buf[2 * m : 3 * m]
+        self.z = self.buf[3 * m : (3 + nz) * m].reshape(nz, m)
+        self.extra = self.buf[(3 + nz) * m : (3 + nz + nr) * m].reshape(nr, m)
+        r = np.asarray(r, dtype=np.float64)
+        if r.shape != (m,):
+            raise ValueError(f"r must have shape ({m},), got {r.shape}")
+        self.r[:] = r
+        for j, name in enumerate(self.z_names):
+            zj = np.asarray(z[name], dtype=np.float64)
+            if zj.shape != (m,):
+                raise ValueError(f"z['{name}'] must have shape ({m},), got {zj.shape}")
+            self.z[j] = zj
+        self.y[:] = 0.0
+        self.u[:] = 0.0
+
+    def addresses(self) -> dict[str, int]:
+        """C addresses of the segments, for the compiled loop."""
+        base, m, f = self.buf.ctypes.data, self.n + 1, 8
+        nz, nr = len(self.z_names), len(self.record)
+        end = (3 + nz + nr) * m
+        return {
+            "r": base,
+            "y": base + m * f,
+            "u": base + 2 * m * f,
+            "z": base + 3 * m * f,
+            "extra": base + (3 + nz) * m * f,
+            "in_buf": base + end * f,
+            "out_buf": base + (end + len(self.inputs)) * f,
+        }
+
+
+def _run_native(
+    system: FmuSystem,
+    a: _Arrays,
+    pid: PidController | None,
+    t0: float,
+    h: float,
+) -> None:
+    lib = _native.load()
+    bus = _bus(system)
+    vr_in, vr_out = system.value_references(a.inputs), system.value_references(a.outputs)
+    ad = a.addresses()
+    fmu = _native.Fmu(*system.native_handles())
+    if pid is not None:
+        c, s = pid.coefficients, pid.state
+        c_pid = _native.Pid(
+            c.kp, c.ci, c.ad, c.bd, c.bt, c.u_min, c.u_max, c.sign, c.anti_windup, c.ratio, 1,
+            s.integral, s.derivative, s.y_prev, s.u_hold, s.counter,
+        )  # fmt: skip
+    else:
+        c_pid = _native.Pid(ratio=1, enabled=0)
+    io = _native.Io(
+        a.n, t0, h, bus.u_scale,
+        len(a.inputs), vr_in.ctypes.data, 1 if bus.r else 0, len(a.z_names), ad["r"], ad["z"],
+        len(a.outputs), vr_out.ctypes.data, ad["y"], ad["u"], ad["extra"], ad["in_buf"],
+        ad["out_buf"],
+    )  # fmt: skip
+    res = _native.Result()
+    reason = lib.loopcheck_run(
+        ctypes.byref(fmu), ctypes.byref(c_pid), ctypes.byref(io), ctypes.byref(res)
+    )
+    if pid is not None:
+        s = pid.state
+        s.integral, s.derivative = c_pid.integral, c_pid.derivative
+        s.y_prev, s.u_hold, s.counter = c_pid.y_prev, c_pid.u_hold, c_pid.counter
+    if reason != _native.OK:
+        status = _STATUS[res.status] if 0 <= res.status < len(_STATUS) else str(res.status)
+        raise system.failure(_REASONS[reason].format(status=status), res.time, step=res.step)
+
+
+def _run_python(
+    system: FmuSystem,
+    a: _Arrays,
+    controller: Controller | None,
+    t0: float,
+    h: float,
+) -> None:
+    # Locals and raw FMI closures: the per-step cost here is what the Python loop adds.
+    bus = _bus(system)
+    port_in, port_out = system.port(a.inputs), system.port(a.outputs)
+    write, read = port_in.fast()[0], port_out.fast()[1]
+    do_step = system.stepper()
+    vin, vout = port_in.values, port_out.values
+    n, scale, n_rec = a.n, bus.u_scale, len(a.record)
+    i0 = 2 if bus.r is not None else 1
+    r = a.r.tolist()
+    z = [row.tolist() for row in a.z]
+    names = a.z_names
+    with_z = bool(names) and not isinstance(controller, PidController)
+    step = controller.step if controller is not None else None
+    u = a.u.tolist()
+    y = [0.0] * (n + 1)
+    extra = [[0.0] * (n + 1) for _ in range(n_rec)]
+    isfinite = math.isfinite
+
+    def fail_y(k: int) -> SimulationError:
+        return system.failure("the output y is not a finite number (diverged?)", t0 + k * h, step=k)
+
+    if read() > 1:
+        raise system.failure("reading the outputs failed", t0, step=0)
+    yk = y[0] = vout[0]
+    for j in range(n_rec):
+        extra[j][0] = vout[j + 1]
+    for k in range(n):
+        t = t0 + k * h
+        if not isfinite(yk):
+            raise fail_y(k)
+        if step is not None:
+            zk = {name: z[j][k] for j, name in enumerate(names)} if with_z else {}
+            uk = u[k] = step(t, r[k], yk, zk)
+            if not isfinite(uk):
+                raise SimulationError(f"the controller returned u = {uk} at t = {t:g} s (step {k})")
+        else:
+            uk = u[k]
+        vin[0] = uk * scale
+        if i0 == 2:
+            vin[1] = r[k]
+        for j in range(len(names)):
+            vin[i0 + j] = z[j][k]
+        if write() > 1:
+            raise system.failure("setting the inputs failed", t, step=k)
+        status = do_step(t, h)
+        if status > 1:
+            raise system.failure(system.status_text(status), t, step=k)
+        if read() > 1:
+            raise system.failure("reading the outputs failed", t + h, step=k + 1)
+        yk = y[k + 1] = vout[0]
+        for j in range(n_rec):
+            extra[j][k + 1] = vout[j + 1]
+    if not isfinite(yk):
+        raise fail_y(n)
+    if step is not None:
+        zk = {name: z[j][n] for j, name in enumerate(names)} if with_z else {}
+        u[n] = step(t0 + n * h, r[n], yk, zk)
+    a.y[:] = y
+    a.u[:] = u
+    for j in range(n_rec):
+        a.extra[j] = extra[j]
+
+
+def _run(system, a, controller, t0, h, use_native) -> None:
+    if use_native:
+        _run_native(system, a, controller, t0, h)
+    else:
+        _run_python(system, a, controller, t0, h)
+    system.time = t0 + a.n * h
+
+
+def _start_inputs(
+    system: FmuSystem, inputs: Mapping[str, float], u0: float, r0: float, z0: Mapping[str, float]
+) -> dict[str, float]:
+    bus = _bus(system)
+    values = dict(inputs)
+    values.update(z0)
+    values[bus.u] = u0 * bus.u_scale
+    if bus.r:
+        values[bus.r] = r0
+    return values
+
+
+# --------------------------------------------------------------------------- public
+
+
+def run_open_loop(
+    system: FmuSystem,
+    *,
+    u: float | np.ndarray,
+    t0: float,
+    n_steps: int,
+    h: float,
+    inputs: Mapping[str, float] | None = None,
+    r: float = 0.0,
+    record: Iterable[str] = (),
+    native: bool | None = None,
+) -> Trajectory:
+    """Initialise the system at t0 and run n_steps steps of h (s) with the output u (%,
+    a number or an array of shape (n+1,)) and constant ``inputs``; r goes to the FMU's setpoint
+    input if it has one. Returns the trajectory (u as applied)."""
+    inputs = dict(inputs or {})
+    a = _Arrays(system, n_steps, np.full(n_steps + 1, float(r)), {}, record)
+    a.u[:] = u
+    system.warn_horizon(t0 + n_steps * h)
+    system.initialize(t0=t0, inputs=_start_inputs(system, inputs, float(a.u[0]), float(r), {}))
+    _run(system, a, None, t0, h, _use_native(system, None, native))
+    t = t0 + h * np.arange(n_steps + 1)
+    return Trajectory(t=t, y=a.y, r=a.r, u=a.u, outputs=dict(zip(a.record, a.extra, strict=True)))
+
+
+def find_steady_state(
+    system: FmuSystem,
+    *,
+    y_target: float,
+    u_min: float,
+    u_max: float,
+    action: str,
+    inputs: Mapping[str, float] | None = None,
+    t_end: float,
+    h: float,
+    t0: float = 0.0,
+    r: float | None = None,
+    xtol: float | None = None,
+    native: bool | None = None,
+) -> SteadyState:
+    """The constant u in [u_min, u_max] (%) whose open-loop run from t0 to t_end (s) ends at
+    y(t_end) = y_target; brentq on u since y(t_end) is monotone in u.
+
+    action: "direct" (y rises with u) or "reverse"; used to check the system's sense (a
+    mismatch gives a warning). inputs: the constant FMU inputs of the initialisation (the
+    disturbances at their initial values). r: the setpoint sent to the FMU's setpoint input, if
+    any (default y_target). If y_target cannot be reached, u is the nearer limit and
+    reachable=False. Leaves the FMU at t_end and saves that point in ``state``.
+    """
+    if not u_max > u_min:
+        raise ValueError(f"u_max ({u_max}) must be above u_min ({u_min})")
+    n = _steps(t0, t_end, h)
+    r0 = y_target if r is None else r
+    inputs = dict(inputs or {})
+    late = max(0, min(n, round(0.9 * n)))
+    ends: dict[float, float] = {}  # u -> y(t_end): brentq re-evaluates the bracket ends
+    last: list = [None, None]  # the u of the run the FMU is at now, and its trajectory
+
+    def run(u: float) -> Trajectory:
+        traj = run_open_loop(system, u=u, t0=t0, n_steps=n, h=h, inputs=inputs, r=r0, native=native)
+        last[:] = [u, traj]
+        return traj
+
+    def f(u: float) -> float:
+        if u not in ends:
+            ends[u] = float(run(u).y[-1])
+        return ends[u] - y_target
+
+    notes: list[str] = []
+    f_lo, f_hi = f(u_min), f(u_max)
+    rising = f_hi > f_lo
+    if f_hi == f_lo:
+        notes.append(
+            f"y does not respond to u between {u_min:g} and {u_max:g} % within {t_end - t0:g} s"
+        )
+    elif rising != (action == "direct"):
+        notes.append(
+            f"the system responds to u in the {'direct' if rising else 'reverse'} sense (y "
+            f"{'rises' if rising else 'falls'} with u) but the controller is {action}-acting; "
+            "check the action (e.g. a reverse-acting actuator) or the mapping"
+        )
+    reachable = True
+    if f_lo == 0.0:
+        u_ss = u_min
+    elif f_hi == 0.0:
+        u_ss = u_max
+    elif (f_lo < 0) == (f_hi < 0):
+        reachable = False
+        u_ss = u_min if abs(f_lo) < abs(f_hi) else u_max
+        y_lo, y_hi = f_lo + y_target, f_hi + y_target
+        notes.append(
+            f"the initial setpoint {y_target:g} is out of reach: y(t_end) spans "
+            f"{min(y_lo, y_hi):g}..{max(y_lo, y_hi):g} for u in {u_min:g}..{u_max:g} %; "
+            f"starting from u = {u_ss:g} %"
+        )
+    else:
+        tol = xtol if xtol is not None else 1e-7 * (u_max - u_min)
+        u_ss = float(optimize.brentq(f, u_min, u_max, xtol=tol, rtol=4 * np.finfo(float).eps))
+    nfev = len(ends)
+    if last[0] == u_ss:
+        traj = last[1]  # the FMU is at the end of that run already
+    else:
+        traj, nfev = run(u_ss), nfev + 1
+    state = system.get_state(replay=lambda: run(u_ss))
+    for note in notes:
+        system.warnings.append(note)
+    return SteadyState(
+        u=u_ss,
+        y=float(traj.y[-1]),
+        reachable=reachable,
+        state=state,
+        t=t0 + n * h,
+        y_target=float(y_target),
+        drift=float(traj.y[-1] - traj.y[late]),
+        nfev=nfev,
+        warnings=notes,
+    )
+
+
+def simulate(
+    system: FmuSystem,
+    controller: Controller,
+    *,
+    t0: float,
+    n_steps: int,
+    h: float,
+    r: np.ndarray,
+    z: Mapping[str, np.ndarray] | None = None,
+    inputs: Mapping[str, float] | None = None,
+    start: SteadyState | None = None,
+    record: Iterable[str] = (),
+    u0: float = 0.0,
+    native: bool | None = None,
+) -> Trajectory:
+    """Closed loop from t0 for n_steps steps of h (s).
+
+    r: setpoint series (K), shape (n_steps+1,), at t0 + k*h; z: disturbance input name ->
+    series of the same shape; inputs: FMU inputs held constant; start: the steady state to
+    start from (its FMU point is restored, the controller starts bumpless at its u), or None to
+    initialise the system at t0 with output u0 (%); record: further FMU variables to record.
+    native: None = the compiled loop where possible, False = always the Python loop.
+    Raises SimulationError with the FMU's message when the FMU fails.
+    """
+    bus = _bus(system)
+    z = dict(z or {})
+    inputs = dict(inputs or {})
+    a = _Arrays(system, n_steps, r, z, record)
+    system.warn_horizon(t0 + n_steps * h)
+    if start is not None:
+        if start.state is None:
+            raise ValueError("the steady state holds no saved point")
+        if abs(start.state.time - t0) > 1e-9 * max(1.0, abs(t0)):
+            raise ValueError(
+                f"the run starts at t0 = {t0} s but the saved point is at {start.state.time} s"
+            )
+        system.set_state(start.state)
+        if inputs:
+            port = system.port(list(inputs))
+            port.values[:] = list(inputs.values())
+            if port.write() > 1:
+                raise system.failure("setting the constant inputs failed", t0)
+        u_start = start.u
+    else:
+        z0 = {name: float(a.z[j, 0]) for j, name in enumerate(a.z_names)}
+        system.initialize(t0=t0, inputs=_start_inputs(system, inputs, u0, float(a.r[0]), z0))
+        u_start = u0
+    y0 = system.get_value(bus.y)
+    controller.reset(r0=float(a.r[0]), y0=y0, u0=u_start)
+    _run(system, a, controller, t0, h, _use_native(system, controller, native))
+    t = t0 + h * np.arange(n_steps + 1)
+    return Trajectory(
+        t=t,
+        y=a.y,
+        r=a.r,
+        u=a.u,
+        z={name: a.z[j].copy() for j, name in enumerate(a.z_names)},
+        outputs=dict(zip(a.record, a.extra, strict=True)),
+    )
