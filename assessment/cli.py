@@ -18,7 +18,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
-from assessment import __version__, pipeline
+from assessment import __version__, kpi, pipeline
 from assessment.config import load_config, schema
 from assessment.errors import ConfigError, LoopcheckError
 
@@ -178,19 +178,7 @@ def _write_series(path: Path, s: dict) -> None:
 
 
 def _write_scenarios_csv(path: Path, names: list[str], results: list[dict], summary: dict) -> None:
-    kpi_names = [
-        "iae",
-        "itae",
-        "ise",
-        "itse",
-        "rise_time",
-        "settling_time",
-        "overshoot",
-        "steady_state_error",
-        "actuator_travel",
-        "reversals",
-        "saturation_time",
-    ]
+    kpi_names = list(kpi.ALL_NAMES)
     worst = set(summary.get("worst_cases") or [])
     header = ["index", "status", *names, "eta", "worst_case", "kp_opt", "ti_opt", "td_opt"]
     header += [f"tested_{k}" for k in kpi_names] + [f"optimal_{k}" for k in kpi_names] + ["error"]
