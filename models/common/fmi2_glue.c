@@ -1,0 +1,369 @@
+/* FMI 2.0 for co-simulation and model exchange, written once for every model. */
+#include "fmi2Functions.h"
+
+#include "runtime.h"
+
+#define INST ((Instance *)c)
+
+static void log_fmi2(Instance *inst, int is_error, const char *message) {
+    const fmi2CallbackFunctions *cb = inst->callbacks;
+    if (cb && cb->logger)
+        cb->logger(cb->componentEnvironment, inst->name, is_error ? fmi2Error : fmi2OK,
+                   is_error ? "logStatusError" : "logAll", "%s", message);
+}
+
+/* Reject calls on a missing instance or one that failed before. */
+#define CHECK(fn)                                                                            \
+    do {                                                                                     \
+        if (!c) return fmi2Error;                                                            \
+        if (INST->mode == MODE_ERROR) {                                                      \
+            rt_log(INST, 1, "%s: the instance failed before; reset or free it", fn);         \
+            return fmi2Error;                                                                \
+        }                                                                                    \
+    } while (0)
+
+static fmi2Status fail(Instance *inst) {
+    inst->mode = MODE_ERROR;
+    return fmi2Error;
+}
+
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
+                               const fmi2String categories[]) {
+    (void)nCategories;
+    (void)categories;
+    if (!c) return fmi2Error;
+    INST->logging_on = loggingOn ? 1 : 0;
+    return fmi2OK;
+}
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation,
+                              const fmi2CallbackFunctions *functions, fmi2Boolean visible,
+                              fmi2Boolean loggingOn) {
+    (void)fmuResourceLocation;
+    (void)visible;
+    Instance *inst = rt_new(instanceName, fmuType == fmi2CoSimulation);
+    if (!inst) return NULL;
+    inst->callbacks = functions;
+    inst->log = log_fmi2;
+    inst->logging_on = loggingOn ? 1 : 0;
+    if (!fmuGUID || strcmp(fmuGUID, MODEL_GUID) != 0) {
+        rt_log(inst, 1, "GUID %s does not match this binary (%s)", fmuGUID ? fmuGUID : "(null)",
+               MODEL_GUID);
+        rt_free(inst);
+        return NULL;
+    }
+    return inst;
+}
+
+void fmi2FreeInstance(fmi2Component c) { rt_free(INST); }
+
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
+                               fmi2Real tolerance, fmi2Real startTime,
+                               fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
+    (void)toleranceDefined;
+    (void)tolerance;
+    (void)stopTimeDefined;
+    (void)stopTime; /* no stop time: the importer decides how far to run */
+    CHECK("fmi2SetupExperiment");
+    if (INST->mode != MODE_INSTANTIATED) {
+        rt_log(INST, 1, "fmi2SetupExperiment: only allowed after instantiation");
+        return fmi2Error;
+    }
+    INST->time = startTime;
+    INST->start_time = startTime;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
+    CHECK("fmi2EnterInitializationMode");
+    if (INST->mode != MODE_INSTANTIATED) {
+        rt_log(INST, 1, "fmi2EnterInitializationMode: not in instantiated mode");
+        return fmi2Error;
+    }
+    INST->mode = MODE_INITIALIZATION;
+    return fmi2OK;
+}
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
+    CHECK("fmi2ExitInitializationMode");
+    if (INST->mode != MODE_INITIALIZATION) {
+        rt_log(INST, 1, "fmi2ExitInitializationMode: not in initialization mode");
+        return fmi2Error;
+    }
+    if (rt_initialize(INST) != 0) return fail(INST);
+    INST->mode = INST->is_cs ? MODE_STEP : MODE_EVENT;
+    return fmi2OK;
+}
+
+fmi2Status fmi2Terminate(fmi2Component c) {
+    CHECK("fmi2Terminate");
+    INST->mode = MODE_TERMINATED;
+    return fmi2OK;
+}
+
+fmi2Status fmi2Reset(fmi2Component c) {
+    if (!c) return fmi2Error;
+    rt_set_defaults(INST);
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                       fmi2Real value[]) {
+    CHECK("fmi2GetReal");
+    return rt_get_reals(INST, vr, nvr, value, "fmi2GetReal") == 0 ? fmi2OK : fmi2Error;
+}
+
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                       const fmi2Real value[]) {
+    CHECK("fmi2SetReal");
+    return rt_set_reals(INST, vr, nvr, value, "fmi2SetReal") == 0 ? fmi2OK : fmi2Error;
+}
+
+/* The models have Real variables only. */
+#define NO_VARIABLES(fn, T)                                                                  \
+    fmi2Status fn(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, T value[]) {   \
+        (void)vr;                                                                            \
+        (void)value;                                                                         \
+        if (!c) return fmi2Error;                                                            \
+        if (nvr == 0) return fmi2OK;                                                         \
+        rt_log(INST, 1, "%s: this model has no such variables", #fn);                        \
+        return fmi2Error;                                                                    \
+    }
+NO_VARIABLES(fmi2GetInteger, fmi2Integer)
+NO_VARIABLES(fmi2GetBoolean, fmi2Boolean)
+NO_VARIABLES(fmi2GetString, fmi2String)
+NO_VARIABLES(fmi2SetInteger, const fmi2Integer)
+NO_VARIABLES(fmi2SetBoolean, const fmi2Boolean)
+NO_VARIABLES(fmi2SetString, const fmi2String)
+
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
+    CHECK("fmi2GetFMUstate");
+    Snapshot *s = rt_snapshot(INST, (Snapshot *)*FMUstate);
+    if (!s) {
+        rt_log(INST, 1, "fmi2GetFMUstate: out of memory");
+        return fmi2Error;
+    }
+    *FMUstate = s;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
+    if (!c || !FMUstate) return fmi2Error;
+    if (rt_restore(INST, (const Snapshot *)FMUstate) != 0) {
+        rt_log(INST, 1, "fmi2SetFMUstate: out of memory");
+        return fmi2Error;
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
+    if (!c || !FMUstate) return fmi2Error;
+    rt_free_snapshot((Snapshot *)*FMUstate);
+    *FMUstate = NULL;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size) {
+    (void)FMUstate;
+    (void)size;
+    if (c) rt_log(INST, 1, "serialization of the FMU state is not supported");
+    return fmi2Error;
+}
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte state[],
+                                 size_t size) {
+    (void)FMUstate;
+    (void)state;
+    (void)size;
+    if (c) rt_log(INST, 1, "serialization of the FMU state is not supported");
+    return fmi2Error;
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[],
+                                   size_t size, fmi2FMUstate *FMUstate) {
+    (void)serializedState;
+    (void)size;
+    (void)FMUstate;
+    if (c) rt_log(INST, 1, "serialization of the FMU state is not supported");
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown[],
+                                        size_t nUnknown, const fmi2ValueReference vKnown[],
+                                        size_t nKnown, const fmi2Real dvKnown[],
+                                        fmi2Real dvUnknown[]) {
+    (void)vUnknown;
+    (void)nUnknown;
+    (void)vKnown;
+    (void)nKnown;
+    (void)dvKnown;
+    (void)dvUnknown;
+    if (c) rt_log(INST, 1, "directional derivatives are not provided");
+    return fmi2Error;
+}
+
+/* ---- model exchange ---- */
+
+fmi2Status fmi2EnterEventMode(fmi2Component c) {
+    CHECK("fmi2EnterEventMode");
+    INST->mode = MODE_EVENT;
+    return fmi2OK;
+}
+
+fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info) {
+    CHECK("fmi2NewDiscreteStates");
+    info->newDiscreteStatesNeeded = fmi2False;
+    info->terminateSimulation = fmi2False;
+    info->nominalsOfContinuousStatesChanged = fmi2False;
+    info->valuesOfContinuousStatesChanged = fmi2False;
+    info->nextEventTimeDefined = fmi2False;
+    info->nextEventTime = 0.0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) {
+    CHECK("fmi2EnterContinuousTimeMode");
+    INST->mode = MODE_CONTINUOUS_TIME;
+    return fmi2OK;
+}
+
+fmi2Status fmi2CompletedIntegratorStep(fmi2Component c,
+                                       fmi2Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi2Boolean *enterEventMode,
+                                       fmi2Boolean *terminateSimulation) {
+    (void)noSetFMUStatePriorToCurrentPoint;
+    CHECK("fmi2CompletedIntegratorStep");
+    if (model_record_inputs(&INST->m, INST->time) != 0) return fail(INST);
+    *enterEventMode = fmi2False;
+    *terminateSimulation = fmi2False;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) {
+    CHECK("fmi2SetTime");
+    INST->time = time;
+    INST->dirty = 1;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx) {
+    CHECK("fmi2SetContinuousStates");
+    if (nx != N_STATES) {
+        rt_log(INST, 1, "fmi2SetContinuousStates: %zu states given, the model has %d", nx,
+               N_STATES);
+        return fmi2Error;
+    }
+    for (int i = 0; i < N_STATES; i++) INST->m.v[STATE_VRS[i]] = x[i];
+    INST->dirty = 1;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx) {
+    CHECK("fmi2GetDerivatives");
+    if (nx != N_STATES) return fmi2Error;
+    rt_update(INST);
+    for (int i = 0; i < N_STATES; i++) derivatives[i] = INST->m.v[DERIVATIVE_VRS[i]];
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni) {
+    (void)eventIndicators;
+    CHECK("fmi2GetEventIndicators");
+    return ni == 0 ? fmi2OK : fmi2Error;
+}
+
+fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
+    CHECK("fmi2GetContinuousStates");
+    if (nx != N_STATES) return fmi2Error;
+    for (int i = 0; i < N_STATES; i++) x[i] = INST->m.v[STATE_VRS[i]];
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[],
+                                             size_t nx) {
+    CHECK("fmi2GetNominalsOfContinuousStates");
+    if (nx != N_STATES) return fmi2Error;
+    for (int i = 0; i < N_STATES; i++) x_nominal[i] = STATE_NOMINALS[i];
+    return fmi2OK;
+}
+
+/* ---- co-simulation ---- */
+
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
+                                       size_t nvr, const fmi2Integer order[],
+                                       const fmi2Real value[]) {
+    (void)vr;
+    (void)nvr;
+    (void)order;
+    (void)value;
+    if (c) rt_log(INST, 1, "input derivatives are not supported");
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
+                                        size_t nvr, const fmi2Integer order[],
+                                        fmi2Real value[]) {
+    (void)vr;
+    (void)nvr;
+    (void)order;
+    (void)value;
+    if (c) rt_log(INST, 1, "output derivatives are not supported");
+    return fmi2Error;
+}
+
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
+                      fmi2Real communicationStepSize,
+                      fmi2Boolean noSetFMUStatePriorToCurrentCommunicationPoint) {
+    (void)noSetFMUStatePriorToCurrentCommunicationPoint;
+    CHECK("fmi2DoStep");
+    if (INST->mode != MODE_STEP) {
+        rt_log(INST, 1, "fmi2DoStep: not allowed in %s mode", rt_mode_name(INST->mode));
+        return fmi2Error;
+    }
+    if (rt_do_step(INST, currentCommunicationPoint, communicationStepSize) != 0)
+        return fail(INST);
+    return fmi2OK;
+}
+
+fmi2Status fmi2CancelStep(fmi2Component c) {
+    if (c) rt_log(INST, 1, "fmi2CancelStep: steps are never asynchronous");
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
+    (void)s;
+    if (!c) return fmi2Error;
+    *value = fmi2OK;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
+    if (!c) return fmi2Error;
+    if (s == fmi2LastSuccessfulTime) {
+        *value = INST->time;
+        return fmi2OK;
+    }
+    return fmi2Discard;
+}
+
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
+    (void)s;
+    (void)value;
+    return c ? fmi2Discard : fmi2Error;
+}
+
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
+    (void)s;
+    (void)value;
+    return c ? fmi2Discard : fmi2Error;
+}
+
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
+    (void)s;
+    (void)value;
+    return c ? fmi2Discard : fmi2Error;
+}

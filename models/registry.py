@@ -1,0 +1,207 @@
+"""Bundled system types: partial configs that a config names, e.g. ``"system": "fopdt"``.
+
+Each system type follows ``assessment/schema/config.schema.json``: the model and its variable
+mapping (``system``), the operating boundaries (``doe``) and simulation times with the bounds
+of the reference PID (``simulation``). The config loader deep-merges the user's config over
+it, so the user can override each value. The defaults are "values based on experience"
+(paper, section 2.3); the reheater's are those of the paper's section 3.3 and Table 3.
+"""
+
+from __future__ import annotations
+
+import copy
+
+_AIR_FLOW = 7500.0 / 3600.0  # m3/s, the paper's air volume flow
+
+_REHEATER_OUTPUTS = [
+    "T_air_out",
+    "T_f_out",
+    "V_flow_primary",
+    "T_return",
+    "Q_flow",
+    "pump_command",
+    "valve_command",
+]
+
+SYSTEM_TYPES: dict[str, dict] = {
+    "reheater-pump-loop": {
+        "title": "AHU reheater: pump loop (air outlet temperature by pump speed)",
+        "description": (
+            "The paper's pump control loop: the pump speed (0-100 %) controls the air outlet "
+            "temperature T_air_out. The valve loop is held at T_f_set = 320.65 K by the "
+            "reheater's internal PI (Kp = 1 %/K, Ti = 180 s). Scenarios: a setpoint step "
+            "within 290-298 K and a constant air inlet temperature within 285-295 K "
+            "(Table 3); 3600 s with the step at 1800 s (section 3.3)."
+        ),
+        "config": {
+            "system": {
+                "model": "reheater",
+                "y": "T_air_out",
+                "u": "pump_speed",
+                "inputs": {"V_air": _AIR_FLOW, "T_supply": 333.15},
+                "parameters": {"pump_control": 0, "valve_control": 1, "T_f_set": 320.65},
+                "outputs": [o for o in _REHEATER_OUTPUTS if o != "T_air_out"],
+            },
+            "doe": {
+                "n_scenarios": 20,
+                "method": "lhs",
+                "setpoint": {
+                    "function": "step",
+                    "initial": {"min": 290.0, "max": 298.0},
+                    "final": {"min": 290.0, "max": 298.0},
+                },
+                "disturbances": [
+                    {
+                        "variable": "T_air_in",
+                        "function": "constant",
+                        "value": {"min": 285.0, "max": 295.0},
+                    }
+                ],
+            },
+            "simulation": {
+                "time": 3600.0,
+                "initialization_time": 1800.0,
+                "step": 1.0,
+                "reference": {"kp": [0.5, 50.0], "ti": [30.0, 1500.0], "td": [0.0, 100.0]},
+            },
+        },
+    },
+    "reheater-valve-loop": {
+        "title": "AHU reheater: valve loop (forward water temperature by the mixing valve)",
+        "description": (
+            "The paper's valve control loop: the mixing valve (0-100 %) controls the forward "
+            "water temperature into the coil T_f_out. The pump loop is held at T_air_set = "
+            "290.65 K by the reheater's internal PI (Kp = 11.25 %/K, Ti = 300 s) with the air "
+            "inlet at 289.15 K. Scenarios: a setpoint step within 296-304 K and a constant "
+            "supply water temperature within 328-338 K; 3600 s with the step at 1800 s."
+        ),
+        "config": {
+            "system": {
+                "model": "reheater",
+                "y": "T_f_out",
+                "u": "valve_position",
+                "inputs": {"V_air": _AIR_FLOW, "T_air_in": 289.15},
+                "parameters": {"pump_control": 1, "valve_control": 0, "T_air_set": 290.65},
+                "outputs": [o for o in _REHEATER_OUTPUTS if o != "T_f_out"],
+            },
+            "doe": {
+                "n_scenarios": 20,
+                "method": "lhs",
+                "setpoint": {
+                    "function": "step",
+                    "initial": {"min": 296.0, "max": 304.0},
+                    "final": {"min": 296.0, "max": 304.0},
+                },
+                "disturbances": [
+                    {
+                        "variable": "T_supply",
+                        "function": "constant",
+                        "value": {"min": 328.15, "max": 338.15},
+                    }
+                ],
+            },
+            "simulation": {
+                "time": 3600.0,
+                "initialization_time": 1800.0,
+                "step": 1.0,
+                "reference": {"kp": [0.1, 20.0], "ti": [20.0, 2000.0], "td": [0.0, 100.0]},
+            },
+        },
+    },
+    "room-radiator": {
+        "title": "Room heated by a radiator on a valve",
+        "description": (
+            "A heating circuit with a slow zone: the radiator valve (0-100 %) controls the room "
+            "temperature T_room. Scenarios: a setpoint step within 291-295 K (e.g. the end of "
+            "a night setback) and a constant outdoor temperature within 263-283 K; 6 h with "
+            "the step after 1 h, 10 s communication step."
+        ),
+        "config": {
+            "system": {
+                "model": "room",
+                "y": "T_room",
+                "u": "valve_position",
+                "inputs": {"T_supply": 333.15, "Q_gains": 0.0},
+                "parameters": {},
+                "outputs": ["T_return", "Q_flow", "V_flow"],
+            },
+            "doe": {
+                "n_scenarios": 10,
+                "method": "lhs",
+                "setpoint": {
+                    "function": "step",
+                    "initial": {"min": 291.15, "max": 295.15},
+                    "final": {"min": 291.15, "max": 295.15},
+                },
+                "disturbances": [
+                    {
+                        "variable": "T_out",
+                        "function": "constant",
+                        "value": {"min": 263.15, "max": 283.15},
+                    }
+                ],
+            },
+            "simulation": {
+                "time": 21600.0,
+                "initialization_time": 3600.0,
+                "step": 10.0,
+                "reference": {"kp": [1.0, 100.0], "ti": [120.0, 7200.0], "td": [0.0, 600.0]},
+            },
+        },
+    },
+    "fopdt": {
+        "title": "First-order plus dead time",
+        "description": (
+            "A loop identified as gain, time constant and dead time (defaults K = 0.5 K/%, "
+            "T = 120 s, L = 20 s around 288.15 K). Scenarios: a setpoint step within "
+            "293-313 K and a constant load disturbance within -5..5 K; 1200 s with the step "
+            "at 300 s. Override system.parameters with your own K, T, L."
+        ),
+        "config": {
+            "system": {
+                "model": "fopdt",
+                "y": "y",
+                "u": "u",
+                "inputs": {},
+                "parameters": {"K": 0.5, "T": 120.0, "L": 20.0, "y_offset": 288.15},
+                "outputs": ["u_delayed"],
+            },
+            "doe": {
+                "n_scenarios": 8,
+                "method": "lhs",
+                "setpoint": {
+                    "function": "step",
+                    "initial": {"min": 293.15, "max": 313.15},
+                    "final": {"min": 293.15, "max": 313.15},
+                },
+                "disturbances": [
+                    {"variable": "d", "function": "constant", "value": {"min": -5.0, "max": 5.0}}
+                ],
+            },
+            "simulation": {
+                "time": 1200.0,
+                "initialization_time": 300.0,
+                "step": 1.0,
+                "reference": {"kp": [0.1, 50.0], "ti": [5.0, 1000.0], "td": [0.0, 100.0]},
+            },
+        },
+    },
+}
+
+
+def system_type(name: str) -> dict:
+    """The partial config of a bundled system type (a fresh deep copy). KeyError if unknown."""
+    return copy.deepcopy(SYSTEM_TYPES[name]["config"])
+
+
+def list_system_types() -> list[dict]:
+    """Every bundled system type: name, title, description, model."""
+    return [
+        {
+            "name": name,
+            "title": entry["title"],
+            "description": entry["description"],
+            "model": entry["config"]["system"]["model"],
+        }
+        for name, entry in SYSTEM_TYPES.items()
+    ]

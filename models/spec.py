@@ -1,0 +1,371 @@
+"""The variable table of a model (``models/<name>/model.json``) and what is generated from it.
+
+One table gives both the C header ``model_vars.h`` (value references, start values, kinds) and
+``modelDescription.xml`` for FMI 2.0 and 3.0, so that the two cannot drift apart.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import re
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+from xml.sax.saxutils import quoteattr
+
+MODELS_DIR = Path(__file__).resolve().parent
+COMMON_DIR = MODELS_DIR / "common"
+GENERATION_TOOL = "Loopcheck models 0.1.0"
+
+_CAUSALITIES = {"parameter", "input", "output", "local"}
+_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One Real variable of a model.
+
+    ``kind`` is one character: T time, p fixed parameter, t tunable parameter, i input,
+    o output, l local, x continuous state, d state derivative.
+    """
+
+    name: str
+    vr: int
+    kind: str
+    start: float | None = None
+    unit: str | None = None
+    description: str = ""
+    nominal: float = 1.0
+    derivative_of: int | None = None  # vr of the state, for kind "d"
+
+    @property
+    def causality(self) -> str:
+        return {
+            "T": "independent",
+            "p": "parameter",
+            "t": "parameter",
+            "i": "input",
+            "o": "output",
+        }.get(self.kind, "local")
+
+    @property
+    def variability(self) -> str:
+        return {"p": "fixed", "t": "tunable"}.get(self.kind, "continuous")
+
+    @property
+    def initial(self) -> str | None:
+        if self.kind in ("p", "t"):
+            return "exact"
+        if self.kind in ("o", "l", "x", "d"):
+            return "calculated"
+        return None
+
+    @property
+    def c_name(self) -> str:
+        """The C identifier suffix: der(x) -> der_x."""
+        return re.sub(r"[^A-Za-z0-9_]", "_", self.name).strip("_").replace("__", "_")
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    """A model as its model.json describes it, with value references assigned in table order."""
+
+    name: str
+    title: str
+    description: str
+    source: str
+    delays: int
+    solver_step: float
+    default_experiment: dict
+    variables: tuple[Variable, ...]
+    directory: Path = field(compare=False)
+
+    @property
+    def states(self) -> list[Variable]:
+        return [v for v in self.variables if v.kind == "x"]
+
+    @property
+    def derivatives(self) -> list[Variable]:
+        return [v for v in self.variables if v.kind == "d"]
+
+    def variable(self, name: str) -> Variable:
+        for v in self.variables:
+            if v.name == name:
+                return v
+        raise KeyError(name)
+
+    @property
+    def source_files(self) -> list[Path]:
+        """Every file the build of this model reads (for staleness and the GUID)."""
+        own = sorted(p for p in self.directory.iterdir() if p.suffix in (".c", ".h", ".json"))
+        common = sorted(p for p in COMMON_DIR.iterdir() if p.suffix in (".c", ".h"))
+        tools = [MODELS_DIR / "spec.py", MODELS_DIR / "builder.py"]
+        return own + common + tools
+
+    @property
+    def guid(self) -> str:
+        """Deterministic: changes whenever the table or any C source changes."""
+        digest = hashlib.sha256()
+        for path in self.source_files:
+            if path.suffix in (".c", ".h", ".json"):
+                digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+        return "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, "loopcheck:" + digest.hexdigest())) + "}"
+
+
+def model_names() -> list[str]:
+    """The bundled models: every folder of models/ with a model.json, sorted."""
+    return sorted(p.parent.name for p in MODELS_DIR.glob("*/model.json"))
+
+
+def load_spec(name: str) -> ModelSpec:
+    """Read models/<name>/model.json. Raises KeyError for an unknown model, ValueError for a
+    malformed table."""
+    path = MODELS_DIR / name / "model.json"
+    if not path.is_file():
+        raise KeyError(name)
+    raw = json.loads(path.read_text())
+    variables: list[Variable] = [Variable("time", 0, "T", description="Simulation time")]
+    entries = list(raw["variables"])
+    if not any(e["name"] == "solver_step" for e in entries):
+        entries.append(
+            {
+                "name": "solver_step",
+                "causality": "parameter",
+                "start": float(raw.get("solver_step", 0.1)),
+                "unit": "s",
+                "description": "Largest internal RK4 step of co-simulation (the communication "
+                "step is split into equal substeps no longer than this)",
+            }
+        )
+    for e in entries:
+        name = e["name"]
+        if not _NAME.match(name) or name in ("time",):
+            raise ValueError(f"{path}: invalid variable name {name!r}")
+        causality = e["causality"]
+        if causality not in _CAUSALITIES:
+            raise ValueError(f"{path}: {name}: unknown causality {causality!r}")
+        if causality == "parameter":
+            kind = "t" if e.get("variability") == "tunable" else "p"
+        elif causality == "input":
+            kind = "i"
+        elif causality == "output":
+            kind = "o"
+        else:
+            kind = "x" if e.get("state") else "l"
+        if kind in ("p", "t", "i") and "start" not in e:
+            raise ValueError(f"{path}: {name} needs a start value")
+        start = float(e["start"]) if kind in ("p", "t", "i", "x") and "start" in e else None
+        var = Variable(
+            name=name,
+            vr=len(variables),
+            kind=kind,
+            start=start,
+            unit=e.get("unit"),
+            description=e.get("description", ""),
+            nominal=float(e.get("nominal", 1.0)),
+        )
+        variables.append(var)
+        if kind == "x":
+            variables.append(
+                Variable(
+                    name=f"der({name})",
+                    vr=len(variables),
+                    kind="d",
+                    unit=f"{e['unit']}/s" if e.get("unit") else "1/s",
+                    description=f"Time derivative of {name}",
+                    derivative_of=var.vr,
+                )
+            )
+    names = [v.name for v in variables]
+    if len(set(names)) != len(names):
+        raise ValueError(f"{path}: duplicate variable names")
+    return ModelSpec(
+        name=raw["name"],
+        title=raw["title"],
+        description=raw["description"],
+        source=raw["source"],
+        delays=int(raw.get("delays", 0)),
+        solver_step=float(raw.get("solver_step", 0.1)),
+        default_experiment=dict(raw.get("default_experiment", {})),
+        variables=tuple(variables),
+        directory=path.parent,
+    )
+
+
+def _c_double(x: float) -> str:
+    return repr(float(x))
+
+
+def generate_header(spec: ModelSpec) -> str:
+    """The text of model_vars.h for the model's C file and the glue."""
+    states, ders = spec.states, spec.derivatives
+    lines = [
+        f"/* Generated from {spec.name}/model.json by models/spec.py. Do not edit. */",
+        "#ifndef MODEL_VARS_H",
+        "#define MODEL_VARS_H",
+        f'#define MODEL_IDENTIFIER "{spec.name}"',
+        f'#define MODEL_GUID "{spec.guid}"',
+        f"#define N_VARS {len(spec.variables)}",
+        f"#define N_STATES {len(states)}",
+        f"#define N_DELAYS {spec.delays}",
+    ]
+    lines += [f"#define VR_{v.c_name} {v.vr}" for v in spec.variables]
+    starts = ", ".join(_c_double(v.start if v.start is not None else 0.0) for v in spec.variables)
+    kinds = "".join(v.kind for v in spec.variables)
+    names = ", ".join(json.dumps(v.name) for v in spec.variables)
+    lines += [
+        "#ifdef LOOPCHECK_GLUE",
+        f"static const double START_VALUES[N_VARS] = {{{starts}}};",
+        f'static const char VAR_KIND[N_VARS + 1] = "{kinds}";',
+        f"static const char *const VAR_NAMES[N_VARS] = {{{names}}};",
+        "static const unsigned STATE_VRS[N_STATES] = {"
+        + ", ".join(str(v.vr) for v in states)
+        + "};",
+        "static const unsigned DERIVATIVE_VRS[N_STATES] = {"
+        + ", ".join(str(v.vr) for v in ders)
+        + "};",
+        "static const double STATE_NOMINALS[N_STATES] = {"
+        + ", ".join(_c_double(v.nominal) for v in states)
+        + "};",
+        "#endif",
+        "#endif",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def _fmt(x: float) -> str:
+    return repr(float(x))
+
+
+def _units(spec: ModelSpec) -> list[str]:
+    return sorted({v.unit for v in spec.variables if v.unit and v.unit != "1"})
+
+
+def _experiment(spec: ModelSpec) -> str:
+    attrs = "".join(f" {k}={quoteattr(_fmt(v))}" for k, v in spec.default_experiment.items())
+    return f"  <DefaultExperiment{attrs}/>"
+
+
+def generate_model_description(spec: ModelSpec, fmi_version: str) -> str:
+    """The modelDescription.xml text for FMI "2.0" or "3.0"."""
+    if fmi_version == "2.0":
+        return _xml_fmi2(spec)
+    if fmi_version == "3.0":
+        return _xml_fmi3(spec)
+    raise ValueError(f"unsupported FMI version {fmi_version!r}")
+
+
+def _header_attrs(spec: ModelSpec) -> str:
+    return (
+        f" modelName={quoteattr(spec.name)}"
+        f" description={quoteattr(spec.title + '. ' + spec.description)}"
+        f' generationTool="{GENERATION_TOOL}"'
+        ' variableNamingConvention="structured"'
+    )
+
+
+def _xml_fmi2(spec: ModelSpec) -> str:
+    index = {v.vr: i + 1 for i, v in enumerate(spec.variables)}  # 1-based ScalarVariable index
+    out = [
+        '<?xml version="1.0" encoding="UTF-8"?>',
+        f'<fmiModelDescription fmiVersion="2.0"{_header_attrs(spec)}'
+        f' guid="{spec.guid}" numberOfEventIndicators="0">',
+        f'  <ModelExchange modelIdentifier="{spec.name}" canGetAndSetFMUstate="true"'
+        ' canSerializeFMUstate="false" providesDirectionalDerivative="false"/>',
+        f'  <CoSimulation modelIdentifier="{spec.name}"'
+        ' canHandleVariableCommunicationStepSize="true" canGetAndSetFMUstate="true"'
+        ' canSerializeFMUstate="false" providesDirectionalDerivative="false"/>',
+    ]
+    units = _units(spec)
+    if units:
+        out.append("  <UnitDefinitions>")
+        out += [f"    <Unit name={quoteattr(u)}/>" for u in units]
+        out.append("  </UnitDefinitions>")
+    out.append(_experiment(spec))
+    out.append("  <ModelVariables>")
+    for v in spec.variables:
+        attrs = (
+            f'name={quoteattr(v.name)} valueReference="{v.vr}"'
+            f" description={quoteattr(v.description)}"
+            f' causality="{v.causality}" variability="{v.variability}"'
+        )
+        if v.initial and v.kind != "T":
+            attrs += f' initial="{v.initial}"'
+        real = ""
+        if v.unit and v.unit != "1":
+            real += f" unit={quoteattr(v.unit)}"
+        if v.kind in ("p", "t", "i"):
+            real += f' start="{_fmt(v.start)}"'
+        if v.kind == "x" and v.nominal != 1.0:
+            real += f' nominal="{_fmt(v.nominal)}"'
+        if v.kind == "d":
+            real += f' derivative="{index[v.derivative_of]}"'
+        out.append(f"    <ScalarVariable {attrs}><Real{real}/></ScalarVariable>")
+    out.append("  </ModelVariables>")
+    out.append("  <ModelStructure>")
+    outputs = [v for v in spec.variables if v.kind == "o"]
+    if outputs:
+        out.append("    <Outputs>")
+        out += [f'      <Unknown index="{index[v.vr]}"/>' for v in outputs]
+        out.append("    </Outputs>")
+    out.append("    <Derivatives>")
+    out += [f'      <Unknown index="{index[v.vr]}"/>' for v in spec.derivatives]
+    out.append("    </Derivatives>")
+    initial = [v for v in spec.variables if v.kind in ("o", "x", "d")]
+    out.append("    <InitialUnknowns>")
+    out += [f'      <Unknown index="{index[v.vr]}"/>' for v in initial]
+    out.append("    </InitialUnknowns>")
+    out.append("  </ModelStructure>")
+    out.append("</fmiModelDescription>")
+    return "\n".join(out) + "\n"
+
+
+def _xml_fmi3(spec: ModelSpec) -> str:
+    out = [
+        '<?xml version="1.0" encoding="UTF-8"?>',
+        f'<fmiModelDescription fmiVersion="3.0"{_header_attrs(spec)}'
+        f' instantiationToken="{spec.guid}">',
+        f'  <ModelExchange modelIdentifier="{spec.name}" canGetAndSetFMUState="true"'
+        ' canSerializeFMUState="false" needsCompletedIntegratorStep="true"/>',
+        f'  <CoSimulation modelIdentifier="{spec.name}"'
+        ' canHandleVariableCommunicationStepSize="true" canGetAndSetFMUState="true"'
+        ' canSerializeFMUState="false" hasEventMode="false" providesIntermediateUpdate="false"/>',
+    ]
+    units = _units(spec)
+    if units:
+        out.append("  <UnitDefinitions>")
+        out += [f"    <Unit name={quoteattr(u)}/>" for u in units]
+        out.append("  </UnitDefinitions>")
+    out.append(_experiment(spec))
+    out.append("  <ModelVariables>")
+    for v in spec.variables:
+        attrs = (
+            f'name={quoteattr(v.name)} valueReference="{v.vr}"'
+            f" description={quoteattr(v.description)}"
+            f' causality="{v.causality}" variability="{v.variability}"'
+        )
+        if v.initial and v.kind != "T":
+            attrs += f' initial="{v.initial}"'
+        if v.unit and v.unit != "1":
+            attrs += f" unit={quoteattr(v.unit)}"
+        if v.kind in ("p", "t", "i"):
+            attrs += f' start="{_fmt(v.start)}"'
+        if v.kind == "x" and v.nominal != 1.0:
+            attrs += f' nominal="{_fmt(v.nominal)}"'
+        if v.kind == "d":
+            attrs += f' derivative="{v.derivative_of}"'
+        out.append(f"    <Float64 {attrs}/>")
+    out.append("  </ModelVariables>")
+    out.append("  <ModelStructure>")
+    out += [f'    <Output valueReference="{v.vr}"/>' for v in spec.variables if v.kind == "o"]
+    out += [f'    <ContinuousStateDerivative valueReference="{v.vr}"/>' for v in spec.derivatives]
+    out += [
+        f'    <InitialUnknown valueReference="{v.vr}"/>'
+        for v in spec.variables
+        if v.kind in ("o", "x", "d")
+    ]
+    out.append("  </ModelStructure>")
+    out.append("</fmiModelDescription>")
+    return "\n".join(out) + "\n"
