@@ -440,6 +440,7 @@ def simulate(
     start: SteadyState | None = None,
     record: Iterable[str] = (),
     u0: float = 0.0,
+    r_before: float | None = None,
     native: bool | None = None,
 ) -> Trajectory:
     """Closed loop from t0 for n_steps steps of h (s).
@@ -448,6 +449,8 @@ def simulate(
     series of the same shape; inputs: FMU inputs held constant; start: the steady state to
     start from (its FMU point is restored, the controller starts bumpless at its u), or None to
     initialise the system at t0 with output u0 (%); record: further FMU variables to record.
+    r_before: the setpoint the start state was settled at (default r[0]); the controller
+    resets bumpless against it, so a step at t0 acts through P and D at once.
     native: None = the compiled loop where possible, False = always the Python loop.
     Raises SimulationError with the FMU's message when the FMU fails.
     """
@@ -475,7 +478,10 @@ def simulate(
         system.initialize(t0=t0, inputs=_start_inputs(system, inputs, u0, float(a.r[0]), z0))
         u_start = u0
     y0 = system.get_value(bus.y)
-    controller.reset(r0=float(a.r[0]), y0=y0, u0=u_start)
+    # Bumpless against the setpoint the plant settled at: a setpoint step at t0 then moves the
+    # output through the proportional (and derivative) term at once, as a real PID does.
+    r_reset = float(a.r[0]) if r_before is None else float(r_before)
+    controller.reset(r0=r_reset, y0=y0, u0=u_start)
     _run(system, a, controller, t0, h, _use_native(system, controller, native))
     t = t0 + h * np.arange(n_steps + 1)
     return Trajectory(

@@ -168,6 +168,7 @@ class PreparedScenario:
                 z=self.z,
                 inputs=self.inputs,
                 start=self.start,
+                r_before=self.r_before,
                 record=self.cfg.system.outputs if record else (),
             )
 

@@ -50,7 +50,10 @@ def test_the_window_starts_at_the_hand_computed_steady_state(one_scenario):
     u_star = (p["setpoint.initial"] - 288.15 - p["d.value"]) / 0.5
     tested = result["tested"]["trajectory"]
     assert tested["t"][0] == 600.0 and tested["t"][-1] == 1500.0
-    assert tested["u"][0] == pytest.approx(u_star, abs=1e-6)
+    # the plant sits at y = r_initial, held by u*, until the step moves the PID's output
+    assert tested["u"][0] == pytest.approx(
+        u_star + 1.0 * (p["setpoint.final"] - p["setpoint.initial"]), abs=1e-6
+    )
     assert tested["y"][0] == pytest.approx(p["setpoint.initial"], abs=1e-6)
     assert tested["r"][0] == pytest.approx(p["setpoint.final"])
 
@@ -151,3 +154,14 @@ def test_summarize_with_every_scenario_failed(fopdt_config):
     summary = pipeline.summarize(pipeline.plan(fopdt_config)["config"], failed)
     assert summary["n_failed"] == 1 and summary["suggestion"] is None
     assert summary["failed"][0]["error"]["message"] == "boom"
+
+
+def test_a_setpoint_step_kicks_the_output_through_the_proportional_term(one_scenario):
+    config, scenario = one_scenario
+    result = pipeline.run_scenario(config, scenario)
+    p = scenario["parameters"]
+    u = result["tested"]["trajectory"]["u"]
+    u_star = (p["setpoint.initial"] - 288.15 - p["d.value"]) / 0.5
+    # first output after the step: u* + Kp (r_final - r_initial), Kp = 1 %/K (within limits)
+    kick = u_star + 1.0 * (p["setpoint.final"] - p["setpoint.initial"])
+    assert u[0] == pytest.approx(min(max(kick, 0.0), 100.0), abs=1e-6)
