@@ -29,11 +29,17 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff check assessment models webapp tests bench
 	$(VENV)/bin/ruff format --check assessment models webapp tests bench
 
+# One pass of everything on SQLite, then the web layer again on the real PostgreSQL.
+PG_URL ?= postgres://postgres@127.0.0.1:5432/test
 test: system-packages $(STAMP) models lint
 	$(VENV)/bin/pytest -q
+	DATABASE_URL=$(PG_URL) $(VENV)/bin/pytest -q tests/webapp tests/e2e
 
+# The web app and one Celery worker on the embedded defaults (SQLite, filesystem broker);
+# with REDIS_URL / DATABASE_URL set, the same command uses Redis / PostgreSQL.
+ADDR ?= 127.0.0.1:8000
 run: $(STAMP) models
-	$(PY) -m assessment run examples/fopdt.json --out out/fopdt --workers 2
+	$(PY) manage.py serve $(ADDR)
 
 bench: $(STAMP) models
 	for b in bench/bench_*.py; do echo "== $$b"; $(PY) $$b || exit 1; done

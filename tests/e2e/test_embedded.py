@@ -1,0 +1,107 @@
+"""The run command on its embedded defaults (no Redis, no database server): ``manage.py serve``
+bootstraps, prints how to log in, and runs an assessment through a real worker process on
+kombu's filesystem transport, driven here over HTTP like a BMS would."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+
+from tests.webapp.harness import ROOT, TMP, fopdt_config, wait_for
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def call(url: str, *, token: str | None = None, data: dict | None = None) -> dict:
+    headers = {"Content-Type": "application/json"}
+    if token:
+        headers["Authorization"] = f"Token {token}"
+    body = json.dumps(data).encode() if data is not None else None
+    request = urllib.request.Request(
+        url, data=body, headers=headers, method="POST" if data is not None else "GET"
+    )
+    with urllib.request.urlopen(request, timeout=10) as response:
+        return json.loads(response.read())
+
+
+def test_serve_runs_the_whole_product_without_servers():
+    var = TMP / "embedded-var"
+    port = free_port()
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if k not in ("REDIS_URL", "DATABASE_URL", "LOOPCHECK_QUEUE")
+    }
+    env.update(
+        LOOPCHECK_VAR_DIR=str(var),
+        LOOPCHECK_ADMIN_PASSWORD="first-pass-123",
+        PYTHONWARNINGS="ignore",
+    )
+    log = open(TMP / "serve.log", "w")  # noqa: SIM115
+    proc = subprocess.Popen(
+        [sys.executable, "manage.py", "serve", f"127.0.0.1:{port}", "--concurrency=1"],
+        cwd=ROOT,
+        env=env,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+    )
+    base = f"http://127.0.0.1:{port}"
+    try:
+
+        def up():
+            try:
+                urllib.request.urlopen(f"{base}/login/", timeout=2)
+                return True
+            except OSError:
+                assert proc.poll() is None, (TMP / "serve.log").read_text()
+                return False
+
+        wait_for(up, timeout=60, interval=0.3, what="the server")
+        printed = (TMP / "serve.log").read_text()
+        assert "Log in as engineer / first-pass-123" in printed
+        token = call(
+            f"{base}/api/token/", data={"username": "engineer", "password": "first-pass-123"}
+        )["token"]
+        site = call(f"{base}/api/sites/", token=token)["results"][0]["id"]
+        created = call(
+            f"{base}/api/assessments/",
+            token=token,
+            data={"site": site, "config": fopdt_config(4), "start": True},
+        )
+
+        def done():
+            a = call(f"{base}/api/assessments/{created['id']}/", token=token)
+            return a if a["status"] in ("done", "failed") else None
+
+        a = wait_for(done, timeout=120, interval=0.3, what="the assessment")
+        assert a["status"] == "done", (TMP / "serve.log").read_text()[-3000:]
+        assert a["progress"]["n_done"] == 4 and a["summary"]["n_ok"] == 4
+        # The embedded broker leaves no messages behind.
+        time.sleep(0.5)
+        assert list((var / "broker" / "queue").iterdir()) == []
+    finally:
+        proc.send_signal(signal.SIGTERM)  # serve stops its worker itself
+        try:
+            proc.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=10)
+    # Nothing of the group is left running.
+    time.sleep(0.5)
+    try:
+        os.killpg(proc.pid, 0)
+        alive = True
+    except ProcessLookupError:
+        alive = False
+    assert not alive, "serve left a process running"

@@ -1,0 +1,52 @@
+"""A worker killed in the middle of an assessment loses at most the scenarios in flight: after a
+restart the assessment completes with every scenario, each stored once."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+from tests.webapp.harness import Worker, fopdt_config, purge_queue, wait_for
+from webapp.assessments import workflow
+from webapp.assessments.models import Assessment, ScenarioResult, Status
+
+pytestmark = [pytest.mark.redis, pytest.mark.django_db(transaction=True)]
+
+
+def test_killed_worker_restarted_completes_every_scenario(people_tx):
+    purge_queue()
+    # A short visibility timeout so that Redis hands the dead worker's tasks out again soon.
+    worker = Worker(concurrency=1, visibility_timeout=4.0)
+    n = 24
+    a = Assessment.objects.create(
+        site=people_tx.site_a, name="survives", config=fopdt_config(n, evaluations=150)
+    )
+    try:
+        worker.start()
+        workflow.start(a)
+        done = lambda: ScenarioResult.objects.filter(assessment=a).count()  # noqa: E731
+        wait_for(lambda: done() >= 3, timeout=60, interval=0.05, what="the first scenarios")
+        worker.kill()
+        at_kill = done()
+        time.sleep(1.0)
+        assert done() == at_kill, "the killed worker still wrote results"
+        a.refresh_from_db()
+        assert a.status == Status.RUNNING and at_kill < n
+
+        worker.start()
+        a = wait_for(
+            lambda: Assessment.objects.filter(
+                pk=a.pk, status__in=[Status.DONE, Status.FAILED]
+            ).first(),
+            timeout=180,
+            interval=0.2,
+            what="the assessment to complete after the restart",
+        )
+    finally:
+        worker.stop()
+    assert a.status == Status.DONE, (a.error, worker.log()[-3000:])
+    rows = list(ScenarioResult.objects.filter(assessment=a).order_by("index"))
+    assert [r.index for r in rows] == list(range(n))
+    assert all(r.status == "ok" and r.eta is not None for r in rows)
+    assert a.summary["n_scenarios"] == n and a.summary["n_ok"] == n

@@ -1,0 +1,153 @@
+"""The Celery workflow end to end: a real worker process, the real Redis, the real pipeline.
+
+plan -> chord(scenario batches) -> summarize; each scenario stored as it finishes; cancel; a
+scenario that fails shows its reason; the stored results equal the pipeline run in-process.
+"""
+
+from __future__ import annotations
+
+import io
+import zipfile
+
+import pytest
+from rest_framework.authtoken.models import Token
+from rest_framework.test import APIClient
+
+from assessment import pipeline
+from tests.webapp.harness import (
+    Worker,
+    fmu_bytes,
+    fopdt_config,
+    make_system_model,
+    purge_queue,
+    wait_for,
+)
+from webapp.assessments import workflow
+from webapp.assessments.models import Assessment, ScenarioResult, Status
+
+pytestmark = [pytest.mark.redis, pytest.mark.django_db(transaction=True)]
+
+
+@pytest.fixture(scope="module")
+def worker(django_db_setup, django_db_blocker):
+    purge_queue()
+    w = Worker(concurrency=2).start()
+    yield w
+    w.stop()
+
+
+def api_for(user) -> APIClient:
+    token, _ = Token.objects.get_or_create(user=user)
+    api = APIClient()
+    api.credentials(HTTP_AUTHORIZATION=f"Token {token.key}")
+    return api
+
+
+def wait_done(pk: int, timeout: float = 120.0) -> Assessment:
+    def finished():
+        a = Assessment.objects.get(pk=pk)
+        return a if a.status in (Status.DONE, Status.FAILED, Status.CANCELLED) else None
+
+    return wait_for(finished, timeout=timeout, interval=0.2, what=f"assessment {pk} to finish")
+
+
+def test_api_run_completes_and_matches_the_pipeline(people_tx, worker):
+    api = api_for(people_tx.engineer)
+    config = fopdt_config(6)
+    created = api.post(
+        "/api/assessments/",
+        {"site": people_tx.site_a.pk, "config": config, "start": True},
+        format="json",
+    )
+    assert created.status_code == 201, created.json()
+    a = wait_done(created.json()["id"])
+    assert a.status == Status.DONE, (a.error, worker.log()[-3000:])
+
+    # Every planned scenario is stored once, and equals the pipeline run in this process.
+    plan = pipeline.plan(config)
+    rows = list(ScenarioResult.objects.filter(assessment=a).order_by("index"))
+    assert [r.index for r in rows] == list(range(6))
+    for row, scenario in zip(rows, plan["scenarios"], strict=True):
+        assert row.parameters == scenario["parameters"]
+        expected = pipeline.run_scenario(plan["config"], scenario)
+        assert row.status == expected["status"] == "ok"
+        assert row.eta == pytest.approx(expected["eta"], rel=1e-9)
+        assert row.kpi_tested["itae"] == pytest.approx(expected["tested"]["kpis"]["itae"], rel=1e-9)
+        assert row.reference["kp"] == pytest.approx(expected["reference"]["kp"], rel=1e-9)
+    expected_summary = pipeline.summarize(
+        plan["config"], [pipeline.run_scenario(plan["config"], s) for s in plan["scenarios"]]
+    )
+    assert a.summary["worst_cases"] == expected_summary["worst_cases"]
+    assert a.summary["suggestion"]["kp"] == pytest.approx(
+        expected_summary["suggestion"]["kp"], rel=1e-9
+    )
+
+    # The API reports it as done with all scenarios, and serves time series at full resolution.
+    detail = api.get(f"/api/assessments/{a.pk}/").json()
+    assert detail["status"] == "done" and detail["progress"]["n_done"] == 6
+    assert detail["progress"]["percent"] == 100.0
+    series = api.get(f"/api/assessments/{a.pk}/scenarios/0/timeseries/").json()
+    n_steps = (900 - 300) / 1.0
+    assert len(series["tested"]["t"]) == n_steps + 1
+    csv_text = api.get(f"/api/assessments/{a.pk}/kpis/?format=csv").content.decode()
+    assert len(csv_text.strip().splitlines()) == 1 + 6
+
+
+def test_cancel_stops_the_remaining_scenarios(people_tx, worker):
+    # 60 scenarios with a costlier optimiser: long enough to cancel in the middle.
+    config = fopdt_config(60, evaluations=150)
+    a = Assessment.objects.create(site=people_tx.site_a, name="to cancel", config=config)
+    workflow.start(a)
+    wait_for(
+        lambda: ScenarioResult.objects.filter(assessment=a).count() >= 2,
+        timeout=60,
+        what="the first scenarios",
+    )
+    assert workflow.cancel(a)
+
+    # In-flight scenarios may still land; then nothing more.
+    def settled():
+        n = ScenarioResult.objects.filter(assessment=a).count()
+        import time
+
+        time.sleep(1.0)
+        return n if ScenarioResult.objects.filter(assessment=a).count() == n else None
+
+    n_final = wait_for(settled, timeout=30, what="the run to stop")
+    a.refresh_from_db()
+    assert a.status == Status.CANCELLED and a.summary is None
+    assert n_final < 60
+
+
+def _broken_binary_fmu() -> bytes:
+    """The FOPDT FMU with its Linux binary replaced by bytes that are no shared library."""
+    src = zipfile.ZipFile(io.BytesIO(fmu_bytes()))
+    out = io.BytesIO()
+    with zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as dst:
+        for info in src.infolist():
+            data = src.read(info)
+            if info.filename.startswith("binaries/") and info.filename.endswith(".so"):
+                data = b"this is not a shared library\n" * 10
+            dst.writestr(info, data)
+    return out.getvalue()
+
+
+def test_a_failing_scenario_shows_its_reason(people_tx, worker):
+    model = make_system_model(people_tx.site_a, people_tx.engineer, data=_broken_binary_fmu())
+    config = fopdt_config(2)
+    config["system"] = {"y": "y", "u": "u"}
+    a = Assessment.objects.create(
+        site=people_tx.site_a, name="broken", config=config, system_model=model
+    )
+    workflow.start(a)
+    a = wait_done(a.pk, timeout=60)
+    rows = list(ScenarioResult.objects.filter(assessment=a))
+    assert len(rows) == 2 and all(r.status == "failed" for r in rows)
+    assert all(r.error and r.error["message"] for r in rows)
+    assert a.summary["n_failed"] == 2
+    from django.test import Client
+
+    c = Client()
+    c.force_login(people_tx.engineer)
+    page = c.get(f"/assessments/{a.pk}/").content.decode()
+    assert rows[0].error["message"].split(":")[0] in page

@@ -1,0 +1,332 @@
+"""Test set-up shared by tests/webapp and tests/e2e: settings, users and sites, worker processes.
+
+The web tests run against the real services: Redis (REDIS_URL, default redis://127.0.0.1:6379/15)
+on a queue of their own, and the database of DATABASE_URL (SQLite in a temporary folder when
+unset; PostgreSQL with e.g. DATABASE_URL=postgres://postgres@127.0.0.1:5432/test). The test
+database is a file or a server database, so worker processes started by the tests see it.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+import uuid
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+RUN_ID = uuid.uuid4().hex[:10]
+TMP = Path(tempfile.mkdtemp(prefix=f"loopcheck-test-{RUN_ID}-"))
+QUEUE = f"loopcheck-test-{RUN_ID}"
+REDIS_URL = (
+    os.environ.get("LOOPCHECK_TEST_REDIS_URL")
+    or os.environ.get("REDIS_URL")
+    or "redis://127.0.0.1:6379/15"
+)
+
+
+def configure() -> None:
+    """Point settings and Celery at the test services, before or after Django is set up."""
+    os.environ.setdefault("DJANGO_SETTINGS_MODULE", "webapp.settings")
+    os.environ.setdefault("LOOPCHECK_VAR_DIR", str(TMP / "var"))
+    os.environ["REDIS_URL"] = REDIS_URL
+    os.environ["LOOPCHECK_QUEUE"] = QUEUE
+    import django
+    from django.apps import apps
+
+    if not apps.ready:
+        django.setup()
+    from webapp.celery import reconfigure
+
+    reconfigure(
+        broker_url=REDIS_URL,
+        result_backend=REDIS_URL,
+        task_default_queue=QUEUE,
+        broker_transport_options={"visibility_timeout": 30.0},
+    )
+
+
+configure()
+
+
+# --------------------------------------------------------------------------- fixtures
+
+
+@pytest.fixture(scope="session")
+def django_db_modify_db_settings(django_db_modify_db_settings_parallel_suffix):
+    """A test database that other processes can open: a file for SQLite, a unique name for PG."""
+    from django.conf import settings
+
+    db = settings.DATABASES["default"]
+    # No persistent connections: the live server's request threads would keep the test
+    # database open and PostgreSQL would refuse to drop it.
+    db["CONN_MAX_AGE"] = 0
+    test = db.setdefault("TEST", {})
+    if db["ENGINE"].endswith("sqlite3"):
+        test["NAME"] = str(TMP / "test.sqlite3")
+    else:
+        test["NAME"] = f"test_loopcheck_{RUN_ID}"
+
+
+@pytest.fixture(autouse=True)
+def _media(settings):
+    # Fast password hashing: the default hasher costs ~0.5 s per user on this machine.
+    settings.PASSWORD_HASHERS = ["django.contrib.auth.hashers.MD5PasswordHasher"]
+    settings.MEDIA_ROOT = Path(os.environ["LOOPCHECK_VAR_DIR"]) / "media"
+    settings.MEDIA_ROOT.mkdir(parents=True, exist_ok=True)
+
+
+class People:
+    """Two sites and their people: engineer and viewer at A, an outsider who is at B only."""
+
+    def __init__(self):
+        from django.contrib.auth import get_user_model
+
+        from webapp.sites.models import Membership, Role, Site
+
+        User = get_user_model()
+        self.site_a = Site.objects.create(name="Site A")
+        self.site_b = Site.objects.create(name="Site B")
+        self.engineer = User.objects.create_user("eng", password="pw-eng-123")
+        self.viewer = User.objects.create_user("view", password="pw-view-123")
+        self.outsider = User.objects.create_user("out", password="pw-out-123")
+        Membership.objects.create(user=self.engineer, site=self.site_a, role=Role.ENGINEER)
+        Membership.objects.create(user=self.viewer, site=self.site_a, role=Role.VIEWER)
+        Membership.objects.create(user=self.outsider, site=self.site_b, role=Role.ENGINEER)
+
+
+@pytest.fixture
+def people(db):
+    return People()
+
+
+@pytest.fixture
+def people_tx(transactional_db):
+    return People()
+
+
+def fopdt_config(n: int = 4, *, name: str = "FOPDT loop", evaluations: int = 30) -> dict:
+    """A fast config on the bundled first-order-plus-dead-time model (~50 ms per scenario)."""
+    return {
+        "name": name,
+        "system": {"model": "fopdt", "y": "y", "u": "u"},
+        "controller": {"type": "pid", "kp": 1.0, "ti": 100.0},
+        "doe": {
+            "n_scenarios": n,
+            "setpoint": {"function": "step", "initial": 10.0, "final": {"min": 15.0, "max": 30.0}},
+            "disturbances": [
+                {"variable": "d", "function": "constant", "value": {"min": -2.0, "max": 2.0}}
+            ],
+        },
+        "simulation": {
+            "time": 900,
+            "initialization_time": 300,
+            "step": 1.0,
+            "reference": {"max_evaluations": evaluations},
+        },
+    }
+
+
+def wait_for(predicate, *, timeout: float, interval: float = 0.1, what: str = "condition"):
+    """Poll ``predicate`` until it returns a true value; fail the test after ``timeout`` s."""
+    end = time.monotonic() + timeout
+    while True:
+        value = predicate()
+        if value:
+            return value
+        if time.monotonic() > end:
+            pytest.fail(f"timed out after {timeout} s waiting for {what}")
+        time.sleep(interval)
+
+
+# --------------------------------------------------------------------------- workers
+
+
+def database_url() -> str:
+    """The URL of the database this test process uses (the test database once it exists)."""
+    from django.db import connection
+
+    s = connection.settings_dict
+    if s["ENGINE"].endswith("sqlite3"):
+        return f"sqlite:///{s['NAME']}"
+    auth = s.get("USER") or ""
+    if s.get("PASSWORD"):
+        auth += f":{s['PASSWORD']}"
+    return f"postgres://{auth}@{s.get('HOST') or '127.0.0.1'}:{s.get('PORT') or 5432}/{s['NAME']}"
+
+
+class Worker:
+    """A real ``celery -A webapp worker`` process on the test queue and the test database."""
+
+    def __init__(
+        self,
+        *,
+        concurrency: int = 2,
+        visibility_timeout: float = 30.0,
+        extra_env: dict | None = None,
+    ):
+        self.concurrency = concurrency
+        self.visibility_timeout = visibility_timeout
+        self.extra_env = extra_env or {}
+        self.proc: subprocess.Popen | None = None
+        self.log_path = TMP / f"worker-{uuid.uuid4().hex[:6]}.log"
+        self.starts = 0
+
+    def env(self) -> dict:
+        env = dict(os.environ)
+        env.update(
+            DJANGO_SETTINGS_MODULE="webapp.settings",
+            DATABASE_URL=database_url(),
+            REDIS_URL=REDIS_URL,
+            LOOPCHECK_QUEUE=QUEUE,
+            LOOPCHECK_VISIBILITY_TIMEOUT=str(self.visibility_timeout),
+            LOOPCHECK_RESTORE_INTERVAL="1",
+            PYTHONWARNINGS="ignore",
+        )
+        env.update(self.extra_env)
+        return env
+
+    def start(self, *, timeout: float = 60.0) -> Worker:
+        self.starts += 1
+        cmd = [
+            sys.executable,
+            "-m",
+            "celery",
+            "-A",
+            "webapp",
+            "worker",
+            "--loglevel=INFO",
+            "-Q",
+            QUEUE,
+            "--pool=prefork",
+            f"--concurrency={self.concurrency}",
+            "-n",
+            f"test-{RUN_ID}-{self.starts}@%h",
+            "--without-gossip",
+            "--without-mingle",
+            "--without-heartbeat",
+        ]
+        log = open(self.log_path, "a")  # noqa: SIM115 - the child writes to it for its whole life
+        log.write(f"\n==== start {self.starts}\n")
+        log.flush()
+        self.proc = subprocess.Popen(
+            cmd,
+            cwd=ROOT,
+            env=self.env(),
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
+        marker = f"test-{RUN_ID}-{self.starts}@"
+
+        def ready():
+            if self.proc.poll() is not None:
+                pytest.fail(f"the worker exited with {self.proc.returncode}:\n{self.log()}")
+            text = self.log()
+            return marker in text and " ready." in text.split(f"==== start {self.starts}")[-1]
+
+        wait_for(ready, timeout=timeout, what="the worker to be ready")
+        return self
+
+    def log(self) -> str:
+        return self.log_path.read_text(errors="replace") if self.log_path.exists() else ""
+
+    def kill(self) -> None:
+        """SIGKILL the worker and its pool processes (its own process group), as a crash would."""
+        if self.proc is not None and self.proc.poll() is None:
+            os.killpg(self.proc.pid, signal.SIGKILL)
+            self.proc.wait(timeout=10)
+        self.proc = None
+
+    def stop(self) -> None:
+        if self.proc is None:
+            return
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)  # warm shutdown of the main process
+            try:
+                self.proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                pass
+        try:
+            os.killpg(self.proc.pid, signal.SIGKILL)  # whatever of the pool is left
+        except ProcessLookupError:
+            pass
+        self.proc.wait(timeout=10)
+        self.proc = None
+
+
+def purge_queue() -> None:
+    """Drop messages left on the test queue (e.g. of tests that started without a worker)."""
+    import redis
+
+    client = redis.Redis.from_url(REDIS_URL)
+    client.delete(QUEUE)
+
+
+# --------------------------------------------------------------------------- stored results
+
+_COMPUTED: dict = {}
+
+
+def computed_fopdt(n: int = 2) -> dict:
+    """plan / run_scenario / summarize of a small FOPDT config, computed once per session."""
+    if n not in _COMPUTED:
+        from assessment import pipeline
+
+        plan = pipeline.plan(fopdt_config(n))
+        scenarios = [pipeline.run_scenario(plan["config"], s) for s in plan["scenarios"]]
+        summary = pipeline.summarize(plan["config"], scenarios)
+        _COMPUTED[n] = {"plan": plan, "scenarios": scenarios, "summary": summary}
+    return _COMPUTED[n]
+
+
+def make_done_assessment(site, user, *, n: int = 2, name: str = "Done FOPDT"):
+    """An assessment in state done with real pipeline results stored as a worker stores them."""
+    from django.utils import timezone
+
+    from webapp.assessments import workflow
+    from webapp.assessments.models import Assessment, Status
+
+    data = computed_fopdt(n)
+    plan = data["plan"]
+    a = Assessment.objects.create(
+        site=site,
+        name=name,
+        config=fopdt_config(n, name=name),
+        created_by=user,
+        status=Status.DONE,
+        run_token="t" * 32,
+        resolved_config=plan["config"],
+        plan=plan["scenarios"],
+        parameter_names=plan["parameter_names"],
+        n_scenarios=n,
+        seed=plan["seed"],
+        version=plan["version"],
+        fmu_sha256=plan["fmu_sha256"],
+        summary=data["summary"],
+        started_at=timezone.now(),
+        finished_at=timezone.now(),
+    )
+    for s in data["scenarios"]:
+        workflow.store_scenario(a.pk, s, duration_s=0.05)
+    return a
+
+
+def fmu_bytes(model: str = "fopdt") -> bytes:
+    from models import fmu_path
+
+    return Path(fmu_path(model)).read_bytes()
+
+
+def make_system_model(site, user, *, name: str = "Uploaded FOPDT", data: bytes | None = None):
+    from django.core.files.uploadedfile import SimpleUploadedFile
+
+    from webapp.assessments.views import store_upload
+
+    upload = SimpleUploadedFile("fopdt.fmu", data if data is not None else fmu_bytes())
+    return store_upload(site, name, upload, user)

@@ -1,0 +1,240 @@
+"""API representations. Configs are validated by ``assessment.config`` (via configform.validate)."""
+
+from __future__ import annotations
+
+import copy
+
+from rest_framework import exceptions, serializers
+
+from webapp.assessments import configform
+from webapp.assessments.models import Assessment, ScenarioResult, SystemModel
+from webapp.sites import access
+from webapp.sites.models import Site
+
+
+class SiteSerializer(serializers.ModelSerializer):
+    role = serializers.SerializerMethodField()
+
+    class Meta:
+        model = Site
+        fields = ["id", "name", "description", "role"]
+
+    def get_role(self, site) -> str | None:
+        return access.role_at(self.context["request"].user, site)
+
+
+class SiteField(serializers.PrimaryKeyRelatedField):
+    """A site of the requesting user; other sites look as if they did not exist."""
+
+    def get_queryset(self):
+        return access.sites_of(self.context["request"].user)
+
+
+def require_engineer(user, site) -> None:
+    if not access.can_edit(user, site):
+        raise exceptions.PermissionDenied("only engineers of this site can do this")
+
+
+class SystemModelSerializer(serializers.ModelSerializer):
+    site = SiteField()
+    file = serializers.FileField(write_only=True)
+    inputs = serializers.SerializerMethodField()
+    outputs = serializers.SerializerMethodField()
+    parameters = serializers.SerializerMethodField()
+
+    class Meta:
+        model = SystemModel
+        fields = [
+            "id",
+            "site",
+            "name",
+            "description",
+            "file",
+            "original_filename",
+            "sha256",
+            "size_bytes",
+            "fmi_version",
+            "model_name",
+            "inputs",
+            "outputs",
+            "parameters",
+            "warnings",
+            "created_at",
+        ]
+        read_only_fields = [
+            "original_filename",
+            "sha256",
+            "size_bytes",
+            "fmi_version",
+            "model_name",
+            "warnings",
+            "created_at",
+        ]
+        extra_kwargs = {"name": {"required": False}}
+
+    def _variables(self, model, causalities) -> list[dict]:
+        keys = ("name", "unit", "start", "description", "causality")
+        return [
+            {k: v.get(k) for k in keys}
+            for v in model.model_info.get("variables", [])
+            if v.get("causality") in causalities
+        ]
+
+    def get_inputs(self, model) -> list[dict]:
+        return self._variables(model, ("input",))
+
+    def get_outputs(self, model) -> list[dict]:
+        return self._variables(model, ("output",))
+
+    def get_parameters(self, model) -> list[dict]:
+        return self._variables(model, ("parameter", "structuralParameter"))
+
+
+class ProgressSerializer(serializers.Serializer):
+    n_done = serializers.IntegerField()
+    n_total = serializers.IntegerField()
+    percent = serializers.FloatField()
+    elapsed_s = serializers.FloatField(allow_null=True)
+    time_left_s = serializers.FloatField(allow_null=True)
+
+
+class AssessmentSerializer(serializers.ModelSerializer):
+    """An assessment; ``config`` is the config as written (a uploaded model's FMU implicit)."""
+
+    site = SiteField()
+    system_model = serializers.PrimaryKeyRelatedField(
+        queryset=SystemModel.objects.none(), allow_null=True, required=False
+    )
+    progress = serializers.SerializerMethodField()
+    start = serializers.BooleanField(
+        write_only=True, required=False, default=False, help_text="Start the run right away."
+    )
+
+    class Meta:
+        model = Assessment
+        fields = [
+            "id",
+            "site",
+            "name",
+            "system_model",
+            "config",
+            "status",
+            "error",
+            "progress",
+            "n_scenarios",
+            "parameter_names",
+            "created_at",
+            "queued_at",
+            "started_at",
+            "finished_at",
+            "cloned_from",
+            "start",
+        ]
+        read_only_fields = [
+            "name",
+            "status",
+            "error",
+            "n_scenarios",
+            "parameter_names",
+            "created_at",
+            "queued_at",
+            "started_at",
+            "finished_at",
+            "cloned_from",
+        ]
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        request = self.context.get("request")
+        if request is not None:
+            self.fields["system_model"].queryset = access.visible(
+                SystemModel.objects.all(), request.user
+            )
+
+    def get_progress(self, a) -> ProgressSerializer:
+        counts = self.context.get("result_counts")
+        n_done = counts.get(a.pk, 0) if counts is not None else None
+        p = a.progress(n_done)
+        return {k: p[k] for k in ("n_done", "n_total", "percent", "elapsed_s", "time_left_s")}
+
+    def validate(self, attrs):
+        user = self.context["request"].user
+        site = attrs.get("site") or getattr(self.instance, "site", None)
+        require_engineer(user, site)
+        model = attrs.get("system_model", getattr(self.instance, "system_model", None))
+        if model is not None and model.site_id != site.pk:
+            raise serializers.ValidationError(
+                {"system_model": "this system model belongs to another site"}
+            )
+        config = attrs.get("config", getattr(self.instance, "config", None))
+        if not isinstance(config, dict):
+            raise serializers.ValidationError(
+                {"config": [{"pointer": "", "message": "a config must be a JSON object"}]}
+            )
+        engine = copy.deepcopy(config)
+        if model is not None:
+            system = engine.get("system")
+            system = {"type": system} if isinstance(system, str) else dict(system or {})
+            system.pop("model", None)
+            system["fmu"] = model.file.path
+            engine["system"] = system
+        elif isinstance(engine.get("system"), dict) and "fmu" in engine["system"]:
+            raise serializers.ValidationError(
+                {
+                    "config": [
+                        {
+                            "pointer": "/system/fmu",
+                            "message": "upload the FMU as a system model and name it in system_model",
+                        }
+                    ]
+                }
+            )
+        issues = configform.validate(engine)
+        if issues:
+            raise serializers.ValidationError({"config": [i.to_dict() for i in issues]})
+        attrs["name"] = str(config.get("name") or "Assessment")[:200]
+        return attrs
+
+    def create(self, validated_data):
+        validated_data.pop("start", None)
+        return super().create(validated_data)
+
+    def update(self, instance, validated_data):
+        validated_data.pop("start", None)
+        return super().update(instance, validated_data)
+
+
+class AssessmentListSerializer(AssessmentSerializer):
+    class Meta(AssessmentSerializer.Meta):
+        fields = [f for f in AssessmentSerializer.Meta.fields if f not in ("config", "start")]
+
+
+class AssessmentDetailSerializer(AssessmentSerializer):
+    summary = serializers.JSONField(read_only=True)
+
+    class Meta(AssessmentSerializer.Meta):
+        fields = AssessmentSerializer.Meta.fields + ["summary"]
+
+
+class ScenarioSerializer(serializers.ModelSerializer):
+    """One scenario: its parameters, status and reason, eta, KPIs and the optimal PID."""
+
+    class Meta:
+        model = ScenarioResult
+        fields = [
+            "index",
+            "parameters",
+            "status",
+            "error",
+            "warnings",
+            "eta",
+            "kpi_tested",
+            "kpi_reference",
+            "reference",
+            "duration_s",
+        ]
+
+
+class TableSerializer(serializers.Serializer):
+    columns = serializers.ListField(child=serializers.CharField())
+    rows = serializers.ListField(child=serializers.ListField())

@@ -1,0 +1,242 @@
+"""API endpoints. Every queryset is limited to the requesting user's sites first."""
+
+from __future__ import annotations
+
+from django.shortcuts import get_object_or_404
+from drf_spectacular.types import OpenApiTypes
+from drf_spectacular.utils import OpenApiParameter, extend_schema, extend_schema_view
+from rest_framework import mixins, parsers, status, viewsets
+from rest_framework.decorators import action
+from rest_framework.exceptions import ValidationError
+from rest_framework.renderers import JSONRenderer
+from rest_framework.response import Response
+
+from webapp.api import serializers as s
+from webapp.api.permissions import SiteRole
+from webapp.api.renderers import CsvRenderer
+from webapp.assessments import results, timeseries, workflow
+from webapp.assessments.models import Assessment, ScenarioResult, SystemModel
+from webapp.assessments.uploads import UploadError
+from webapp.sites import access
+
+FORMAT = OpenApiParameter("format", str, enum=["json", "csv"], description="json (default) or csv")
+
+
+class SiteViewSet(viewsets.ReadOnlyModelViewSet):
+    """The sites you belong to, with your role."""
+
+    serializer_class = s.SiteSerializer
+    write_actions: tuple = ()
+
+    def get_queryset(self):
+        return access.sites_of(self.request.user).order_by("name")
+
+
+class SystemModelViewSet(
+    mixins.CreateModelMixin,
+    mixins.RetrieveModelMixin,
+    mixins.ListModelMixin,
+    mixins.DestroyModelMixin,
+    viewsets.GenericViewSet,
+):
+    """Uploaded FMUs. POST multipart/form-data with site, file and optional name to upload;
+    the FMU is checked (size, safe zip, model description, binary for this platform) first."""
+
+    serializer_class = s.SystemModelSerializer
+    permission_classes = [SiteRole]
+    parser_classes = [parsers.MultiPartParser, parsers.FormParser]
+    write_actions = ("create", "destroy")
+
+    def get_queryset(self):
+        return access.visible(SystemModel.objects.all(), self.request.user).order_by(
+            "-created_at", "-pk"
+        )
+
+    def perform_create(self, serializer):
+        from webapp.assessments.views import store_upload
+
+        site = serializer.validated_data["site"]
+        s.require_engineer(self.request.user, site)
+        try:
+            model = store_upload(
+                site,
+                serializer.validated_data.get("name", ""),
+                serializer.validated_data["file"],
+                self.request.user,
+                description=serializer.validated_data.get("description", ""),
+            )
+        except UploadError as exc:
+            raise ValidationError({"file": [exc.message], "code": exc.code}) from None
+        serializer.instance = model
+
+    def perform_destroy(self, instance):
+        if instance.assessments.exists():
+            raise ValidationError(
+                {"detail": "assessments use this system model; delete them first"}
+            )
+        instance.file.delete(save=False)
+        instance.delete()
+
+
+@extend_schema_view(
+    list=extend_schema(parameters=[OpenApiParameter("site", int), OpenApiParameter("status", str)]),
+)
+class AssessmentViewSet(viewsets.ModelViewSet):
+    """Assessments: create (optionally start), start, cancel, clone; status, results, KPIs and
+    time series as JSON or CSV (?format=csv)."""
+
+    permission_classes = [SiteRole]
+    write_actions = ("create", "update", "partial_update", "destroy", "start", "cancel", "clone")
+
+    def get_queryset(self):
+        qs = access.visible(
+            Assessment.objects.select_related("site", "system_model"), self.request.user
+        )
+        if self.action == "list":
+            site = self.request.query_params.get("site")
+            state = self.request.query_params.get("status")
+            if site and site.isdigit():
+                qs = qs.filter(site_id=int(site))
+            if state:
+                qs = qs.filter(status=state)
+            qs = qs.defer("config", "resolved_config", "plan", "summary")
+        return qs.order_by("-created_at", "-pk")
+
+    def get_serializer_class(self):
+        if self.action == "list":
+            return s.AssessmentListSerializer
+        if self.action == "retrieve":
+            return s.AssessmentDetailSerializer
+        return s.AssessmentSerializer
+
+    def list(self, request, *args, **kwargs):
+        page = self.paginate_queryset(self.get_queryset())
+        from webapp.assessments.views import _result_counts
+
+        context = {**self.get_serializer_context(), "result_counts": _result_counts(page)}
+        data = s.AssessmentListSerializer(page, many=True, context=context).data
+        return self.get_paginated_response(data)
+
+    def perform_create(self, serializer):
+        a = serializer.save(created_by=self.request.user)
+        if serializer.validated_data.get("start") or self.request.data.get("start") in (
+            True,
+            "true",
+            "1",
+        ):
+            workflow.start(a)
+
+    def perform_update(self, serializer):
+        if serializer.instance.is_active:
+            raise ValidationError(
+                {"detail": "a running assessment cannot be changed; cancel or clone it"}
+            )
+        serializer.save()
+
+    def perform_destroy(self, instance):
+        if instance.is_active:
+            raise ValidationError({"detail": "cancel the assessment before deleting it"})
+        instance.delete()
+
+    def _get(self) -> Assessment:
+        return self.get_object()  # 404 for other sites, 403 for viewers on write actions
+
+    @extend_schema(request=None, responses=s.AssessmentDetailSerializer)
+    @action(detail=True, methods=["post"])
+    def start(self, request, pk=None):
+        """Run the assessment (again); ?resume=1 keeps the scenarios already stored."""
+        a = self._get()
+        try:
+            workflow.start(a, resume=request.query_params.get("resume") in ("1", "true"))
+        except workflow.WorkflowError as exc:
+            return Response({"detail": str(exc)}, status=status.HTTP_409_CONFLICT)
+        a.refresh_from_db()
+        return Response(
+            s.AssessmentDetailSerializer(a, context=self.get_serializer_context()).data,
+            status=status.HTTP_202_ACCEPTED,
+        )
+
+    @extend_schema(request=None, responses=s.AssessmentDetailSerializer)
+    @action(detail=True, methods=["post"])
+    def cancel(self, request, pk=None):
+        """Stop the remaining work; stored scenarios stay."""
+        a = self._get()
+        if not workflow.cancel(a):
+            return Response(
+                {"detail": f"nothing to cancel: the assessment is {a.status}"},
+                status=status.HTTP_409_CONFLICT,
+            )
+        a.refresh_from_db()
+        return Response(s.AssessmentDetailSerializer(a, context=self.get_serializer_context()).data)
+
+    @extend_schema(request=None, responses=s.AssessmentSerializer)
+    @action(detail=True, methods=["post"])
+    def clone(self, request, pk=None):
+        """A new draft with the same config and system model."""
+        a = self._get()
+        copy_ = workflow.clone(a, user=request.user)
+        return Response(
+            s.AssessmentSerializer(copy_, context=self.get_serializer_context()).data,
+            status=status.HTTP_201_CREATED,
+        )
+
+    @extend_schema(
+        responses=OpenApiTypes.OBJECT,
+        parameters=[OpenApiParameter("timeseries", str, enum=["none", "preview", "full"])],
+    )
+    @action(detail=True, methods=["get"])
+    def results(self, request, pk=None):
+        """results.json: config with defaults, every scenario, the summary (and time series on request)."""
+        a = self._get()
+        mode = request.query_params.get("timeseries", "none")
+        if mode not in ("none", "preview", "full"):
+            raise ValidationError({"timeseries": "none, preview or full"})
+        return Response(results.results_dict(a, trajectories=mode))
+
+    @extend_schema(responses=s.TableSerializer, parameters=[FORMAT])
+    @action(detail=True, methods=["get"], renderer_classes=[JSONRenderer, CsvRenderer])
+    def kpis(self, request, pk=None):
+        """One row per scenario: parameters, eta, tested KPIs, optimal PID and its KPIs."""
+        a = self._get()
+        header, table = results.kpi_table(a)
+        return Response({"columns": header, "rows": table})
+
+    @extend_schema(responses=s.ScenarioSerializer(many=True))
+    @action(detail=True, methods=["get"])
+    def scenarios(self, request, pk=None):
+        """The scenario results (paginated), without time series."""
+        a = self._get()
+        qs = results.light_rows(a)
+        page = self.paginate_queryset(qs)
+        return self.get_paginated_response(s.ScenarioSerializer(page, many=True).data)
+
+    @extend_schema(responses=s.ScenarioSerializer)
+    @action(detail=True, methods=["get"], url_path=r"scenarios/(?P<index>\d+)")
+    def scenario(self, request, pk=None, index=None):
+        """One scenario result."""
+        a = self._get()
+        row = get_object_or_404(results.light_rows(a), index=int(index))
+        return Response(s.ScenarioSerializer(row).data)
+
+    @extend_schema(
+        responses=OpenApiTypes.OBJECT,
+        parameters=[FORMAT, OpenApiParameter("resolution", str, enum=["full", "preview"])],
+    )
+    @action(
+        detail=True,
+        methods=["get"],
+        url_path=r"scenarios/(?P<index>\d+)/timeseries",
+        renderer_classes=[JSONRenderer, CsvRenderer],
+    )
+    def timeseries(self, request, pk=None, index=None):
+        """The time series of one scenario, tested and optimal runs; CSV has one column per series."""
+        a = self._get()
+        row = get_object_or_404(ScenarioResult.objects.filter(assessment=a), index=int(index))
+        if request.accepted_renderer.format == "csv":
+            header, table = results.timeseries_table(row)
+            return Response({"columns": header, "rows": table})
+        if request.query_params.get("resolution") == "preview":
+            runs = timeseries.unpack_preview(row.preview)
+        else:
+            runs = timeseries.as_lists(timeseries.unpack(row.timeseries))
+        return Response({"index": row.index, **runs})

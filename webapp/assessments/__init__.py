@@ -1,0 +1,1 @@
+"""System models, assessments and their per-scenario results; the Celery workflow."""

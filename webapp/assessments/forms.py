@@ -1,0 +1,44 @@
+"""Small forms: FMU upload and the edit-as-JSON view (validated by the engine, not here)."""
+
+from __future__ import annotations
+
+import json
+
+from django import forms
+
+
+class SystemModelForm(forms.Form):
+    name = forms.CharField(
+        max_length=200, required=False, help_text="Default: the model's own name."
+    )
+    description = forms.CharField(required=False, widget=forms.Textarea(attrs={"rows": 2}))
+    file = forms.FileField(label="FMU file (.fmu)")
+
+
+class JsonConfigForm(forms.Form):
+    system_model = forms.ModelChoiceField(
+        queryset=None,
+        required=False,
+        empty_label="(none: the config names a bundled system type or model)",
+        label="Uploaded system model",
+        help_text="Its FMU is filled into system.fmu when the assessment runs.",
+    )
+    config = forms.CharField(
+        widget=forms.Textarea(attrs={"rows": 30, "class": "code", "spellcheck": "false"})
+    )
+
+    def __init__(self, *args, site_models, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.fields["system_model"].queryset = site_models
+
+    def clean_config(self) -> dict:
+        text = self.cleaned_data["config"]
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise forms.ValidationError(
+                f"not valid JSON: {exc.msg} at line {exc.lineno}, column {exc.colno}"
+            ) from None
+        if not isinstance(data, dict):
+            raise forms.ValidationError("a config must be a JSON object")
+        return data

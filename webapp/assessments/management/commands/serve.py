@@ -1,0 +1,99 @@
+"""``python manage.py serve``: bootstrap, a Celery worker process and the web server, together.
+
+The worker runs on the broker the settings name (Redis with REDIS_URL, else the embedded
+filesystem transport) and is stopped when the server stops.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+from django.conf import settings
+from django.core.management import call_command
+from django.core.management.base import BaseCommand
+
+
+class Command(BaseCommand):
+    help = "Run the whole product: bootstrap, one Celery worker process, the web server."
+
+    def add_arguments(self, parser):
+        parser.add_argument(
+            "addrport", nargs="?", default=os.environ.get("LOOPCHECK_ADDRPORT", "127.0.0.1:8000")
+        )
+        parser.add_argument(
+            "--concurrency", type=int, default=None, help="worker processes (default: cores)"
+        )
+        parser.add_argument("--no-worker", action="store_true", help="web server only")
+
+    def handle(self, *args, addrport, concurrency, no_worker, **options):
+        host, _, port = addrport.rpartition(":")
+        call_command("bootstrap", url=f"http://{host or '127.0.0.1'}:{port}/")
+        if not settings.REDIS_URL:
+            clean_embedded_broker()
+        worker = None if no_worker else start_worker(concurrency)
+
+        def stop(signum, frame):
+            raise SystemExit(0)
+
+        # SIGTERM stops the server like Ctrl-C does, so the worker is stopped below.
+        signal.signal(signal.SIGTERM, stop)
+        try:
+            call_command("runserver", addrport, use_reloader=False, use_threading=True)
+        finally:
+            if worker is not None and worker.poll() is None:
+                worker.send_signal(signal.SIGTERM)  # warm shutdown: the task in hand finishes
+                try:
+                    worker.wait(timeout=60)
+                except subprocess.TimeoutExpired:
+                    worker.kill()
+                    worker.wait(timeout=10)
+
+
+def worker_command(concurrency: int | None = None) -> list[str]:
+    """The command line of a worker for these settings."""
+    cmd = [
+        sys.executable,
+        "-m",
+        "celery",
+        "-A",
+        "webapp",
+        "worker",
+        "--loglevel=INFO",
+        "-Q",
+        settings.CELERY_TASK_DEFAULT_QUEUE,
+        "--pool=prefork",
+    ]
+    if concurrency:
+        cmd.append(f"--concurrency={concurrency}")
+    if not settings.REDIS_URL:
+        # The filesystem transport polls files: no gossip, mingle or heartbeat traffic.
+        cmd += ["--without-gossip", "--without-mingle", "--without-heartbeat"]
+    return cmd
+
+
+def start_worker(concurrency: int | None = None) -> subprocess.Popen:
+    env = dict(os.environ, DJANGO_SETTINGS_MODULE="webapp.settings")
+    proc = subprocess.Popen(worker_command(concurrency), cwd=settings.BASE_DIR, env=env)
+    time.sleep(0.5)
+    return proc
+
+
+def clean_embedded_broker() -> None:
+    """Drop stale exchange tables and old result files of the filesystem broker."""
+    control = settings.BROKER_DIR / "control"
+    if control.is_dir():
+        shutil.rmtree(control)
+    control.mkdir(parents=True, exist_ok=True)
+    results = settings.BROKER_DIR / "results"
+    cutoff = time.time() - settings.CELERY_RESULT_EXPIRES
+    for path in results.glob("*"):
+        try:
+            if path.stat().st_mtime < cutoff:
+                path.unlink()
+        except OSError:
+            pass

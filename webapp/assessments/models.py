@@ -1,0 +1,196 @@
+"""Database records: uploaded system models, assessments and one row per scenario result.
+
+Time series are not kept in the assessment: each ScenarioResult holds its trajectories
+compressed (``timeseries``) and a downsampled copy for the pages (``preview``).
+"""
+
+from __future__ import annotations
+
+import copy
+
+from django.conf import settings
+from django.db import models
+from django.utils import timezone
+
+from webapp.sites.models import Site
+
+
+def _fmu_upload_path(instance: SystemModel, filename: str) -> str:
+    # Named by content hash: the user's file name never becomes a path on the server.
+    return f"fmus/site-{instance.site_id}/{instance.sha256}.fmu"
+
+
+class SystemModel(models.Model):
+    """An uploaded FMU of a site, checked before it was stored, with its variables."""
+
+    site = models.ForeignKey(Site, on_delete=models.CASCADE, related_name="system_models")
+    name = models.CharField(max_length=200)
+    description = models.TextField(blank=True, default="")
+    file = models.FileField(upload_to=_fmu_upload_path, max_length=300)
+    original_filename = models.CharField(max_length=255)
+    sha256 = models.CharField(max_length=64)
+    size_bytes = models.BigIntegerField()
+    fmi_version = models.CharField(max_length=16, blank=True, default="")
+    model_name = models.CharField(max_length=200, blank=True, default="")
+    model_info = models.JSONField(default=dict)
+    warnings = models.JSONField(default=list)
+    uploaded_by = models.ForeignKey(
+        settings.AUTH_USER_MODEL, null=True, blank=True, on_delete=models.SET_NULL, related_name="+"
+    )
+    created_at = models.DateTimeField(auto_now_add=True)
+
+    class Meta:
+        ordering = ["-created_at"]
+
+    def __str__(self) -> str:
+        return self.name
+
+    def variables(self, causality: str) -> list[dict]:
+        """The model description's variables of one causality (input, output, parameter)."""
+        key = {"input": "inputs", "output": "outputs", "parameter": "parameters"}[causality]
+        return list(self.model_info.get(key, []))
+
+
+class Status(models.TextChoices):
+    DRAFT = "draft", "Draft"
+    QUEUED = "queued", "Queued"
+    RUNNING = "running", "Running"
+    SUMMARIZING = "summarizing", "Summarizing"
+    DONE = "done", "Done"
+    FAILED = "failed", "Failed"
+    CANCELLED = "cancelled", "Cancelled"
+
+
+ACTIVE_STATUSES = (Status.QUEUED, Status.RUNNING, Status.SUMMARIZING)
+
+
+class Assessment(models.Model):
+    """One assessment: the config as the user wrote it, its run state and its summary."""
+
+    site = models.ForeignKey(Site, on_delete=models.CASCADE, related_name="assessments")
+    name = models.CharField(max_length=200)
+    system_model = models.ForeignKey(
+        SystemModel, null=True, blank=True, on_delete=models.PROTECT, related_name="assessments"
+    )
+    config = models.JSONField(help_text="The config as written, without server paths.")
+    status = models.CharField(max_length=16, choices=Status.choices, default=Status.DRAFT)
+    error = models.JSONField(null=True, blank=True)
+    run_token = models.CharField(max_length=32, blank=True, default="")
+    resolved_config = models.JSONField(null=True, blank=True, help_text="Full config from plan().")
+    plan = models.JSONField(null=True, blank=True, help_text="Scenarios from plan().")
+    parameter_names = models.JSONField(default=list)
+    n_scenarios = models.PositiveIntegerField(default=0)
+    seed = models.BigIntegerField(null=True, blank=True)
+    version = models.CharField(max_length=40, blank=True, default="")
+    fmu_sha256 = models.CharField(max_length=64, blank=True, default="")
+    summary = models.JSONField(null=True, blank=True)
+    created_by = models.ForeignKey(
+        settings.AUTH_USER_MODEL, null=True, blank=True, on_delete=models.SET_NULL, related_name="+"
+    )
+    cloned_from = models.ForeignKey(
+        "self", null=True, blank=True, on_delete=models.SET_NULL, related_name="+"
+    )
+    created_at = models.DateTimeField(auto_now_add=True)
+    queued_at = models.DateTimeField(null=True, blank=True)
+    started_at = models.DateTimeField(null=True, blank=True)
+    finished_at = models.DateTimeField(null=True, blank=True)
+
+    class Meta:
+        ordering = ["-created_at"]
+        indexes = [models.Index(fields=["site", "-created_at"])]
+
+    def __str__(self) -> str:
+        return self.name
+
+    @property
+    def is_active(self) -> bool:
+        return self.status in ACTIVE_STATUSES
+
+    @property
+    def system_label(self) -> str:
+        """What is assessed, for lists: the uploaded model or the bundled system type/model."""
+        if self.system_model_id:
+            return self.system_model.name
+        system = self.config.get("system")
+        if isinstance(system, str):
+            return system
+        if isinstance(system, dict):
+            return system.get("type") or system.get("model") or "FMU"
+        return ""
+
+    def engine_config(self) -> dict:
+        """The config for the engine: the uploaded FMU's stored path filled into ``system``."""
+        config = copy.deepcopy(self.config)
+        if self.system_model_id:
+            system = config.get("system")
+            if isinstance(system, str):
+                system = {"type": system}
+            elif not isinstance(system, dict):
+                system = {}
+            system.pop("model", None)
+            system["fmu"] = self.system_model.file.path
+            config["system"] = system
+        return config
+
+    def progress(self, n_done: int | None = None) -> dict:
+        """Scenarios done of total, percent, elapsed and estimated time left (s)."""
+        if n_done is None:
+            n_done = self.results.count() if self.n_scenarios else 0
+        total = self.n_scenarios
+        now = timezone.now()
+        elapsed = None
+        left = None
+        if self.started_at:
+            end = self.finished_at or now
+            elapsed = max(0.0, (end - self.started_at).total_seconds())
+            if self.is_active and 0 < n_done < total:
+                left = elapsed / n_done * (total - n_done)
+            elif self.is_active and total and n_done >= total:
+                left = 0.0
+        if self.status == Status.DONE:
+            percent = 100.0
+        elif total:
+            # The summary (verification) is the last step: hold the bar below 100 % until it is.
+            percent = min(99.0, 100.0 * n_done / total)
+        else:
+            percent = 0.0
+        return {
+            "id": self.pk,
+            "status": self.status,
+            "n_done": n_done,
+            "n_total": total,
+            "percent": round(percent, 1),
+            "elapsed_s": None if elapsed is None else round(elapsed, 1),
+            "time_left_s": None if left is None else round(left, 1),
+            "error": self.error,
+        }
+
+
+class ScenarioResult(models.Model):
+    """The result of one scenario, stored as soon as it is computed (once per index)."""
+
+    assessment = models.ForeignKey(Assessment, on_delete=models.CASCADE, related_name="results")
+    index = models.PositiveIntegerField()
+    parameters = models.JSONField(default=dict)
+    status = models.CharField(max_length=8)  # "ok" | "failed"
+    error = models.JSONField(null=True, blank=True)
+    warnings = models.JSONField(default=list)
+    eta = models.FloatField(null=True, blank=True)
+    kpi_tested = models.JSONField(default=dict)
+    kpi_reference = models.JSONField(default=dict)
+    reference = models.JSONField(default=dict, help_text="Optimal kp, ti, td, fun, nfev, ...")
+    timeseries = models.BinaryField(
+        null=True, blank=True, help_text="npz (deflate) of the trajectories."
+    )
+    preview = models.BinaryField(null=True, blank=True, help_text="zlib JSON, downsampled.")
+    duration_s = models.FloatField(null=True, blank=True)
+    created_at = models.DateTimeField(default=timezone.now)
+
+    class Meta:
+        ordering = ["index"]
+        constraints = [
+            models.UniqueConstraint(fields=["assessment", "index"], name="one_result_per_scenario")
+        ]
+
+    def __str__(self) -> str:
+        return f"{self.assessment_id}#{self.index}"

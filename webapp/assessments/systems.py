@@ -1,0 +1,189 @@
+"""What an assessment can be run on: a bundled system type or a site's uploaded FMU.
+
+Variable lists come from model descriptions (XML only; no binary is loaded here).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+from webapp.assessments.models import SystemModel
+
+log = logging.getLogger("webapp.systems")
+
+
+@dataclass(frozen=True)
+class SystemChoice:
+    """One entry of the system picker; ``key`` is "type:NAME" or "model:ID"."""
+
+    key: str
+    label: str
+    inputs: list[str] = field(default_factory=list)
+    outputs: list[str] = field(default_factory=list)
+    type_name: str | None = None
+    library_model: str | None = None
+    system_model: SystemModel | None = None
+    description: str = ""
+
+
+def system_types() -> list[dict]:
+    """The bundled system types ({"name", "description", ...}); empty without a model library."""
+    try:
+        from models.registry import list_system_types
+    except ImportError:
+        return []
+    out = []
+    for item in list_system_types():
+        out.append(item if isinstance(item, dict) else {"name": str(item)})
+    return out
+
+
+def preset(name: str) -> dict:
+    """The config part a bundled system type fills in ({} when unknown)."""
+    try:
+        from models.registry import system_type
+    except ImportError:
+        return {}
+    try:
+        return system_type(name)
+    except KeyError:
+        return {}
+
+
+def library_models() -> list[dict]:
+    """The bundled models of the model library ({"name", "title", ...})."""
+    try:
+        from models import list_models
+    except ImportError:
+        return []
+    return [m if isinstance(m, dict) else {"name": str(m)} for m in list_models()]
+
+
+@lru_cache(maxsize=32)
+def _library_variables(name: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    try:
+        from assessment.fmu import describe_model
+        from models import fmu_path
+
+        info = describe_model(fmu_path(name))
+    except Exception:  # noqa: BLE001 - a model that cannot be built offers no lists
+        log.warning("cannot read bundled model %s", name, exc_info=True)
+        return (), ()
+    return tuple(v.name for v in info.inputs), tuple(v.name for v in info.outputs)
+
+
+@lru_cache(maxsize=32)
+def _type_variables(name: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """(inputs, outputs) of the FMU behind a system type, from its model description."""
+    system = preset(name).get("system") or {}
+    try:
+        from assessment.fmu import describe_model
+
+        if system.get("fmu"):
+            path = system["fmu"]
+        elif system.get("model"):
+            from models import fmu_path
+
+            path = fmu_path(system["model"])
+        else:
+            return (), ()
+        info = describe_model(path)
+    except Exception:  # noqa: BLE001 - the picker then offers the preset's own names
+        log.warning("cannot read the model of system type %s", name, exc_info=True)
+        names = tuple(v for v in (system.get("u"), system.get("r")) if v)
+        return names, tuple(v for v in (system.get("y"),) if v)
+    return tuple(v.name for v in info.inputs), tuple(v.name for v in info.outputs)
+
+
+def choices(site_models) -> list[SystemChoice]:
+    """Every system type, then the site's uploaded models."""
+    out = [
+        SystemChoice(
+            key=f"type:{t['name']}",
+            label=f"{t['name']} (bundled)",
+            type_name=t["name"],
+            description=t.get("description", ""),
+        )
+        for t in system_types()
+    ]
+    out += [
+        SystemChoice(
+            key=f"lib:{m['name']}",
+            label=f"{m.get('title') or m['name']} (model library)",
+            library_model=m["name"],
+            description=m.get("description", ""),
+        )
+        for m in library_models()
+    ]
+    out += [
+        SystemChoice(key=f"model:{m.pk}", label=f"{m.name} (uploaded FMU)", system_model=m)
+        for m in site_models
+    ]
+    return out
+
+
+def resolve(key: str, site_models) -> SystemChoice | None:
+    """The choice for ``key`` with its variable lists, or None when it is not offered."""
+    if key.startswith("type:"):
+        name = key[5:]
+        if name not in {t["name"] for t in system_types()}:
+            return None
+        inputs, outputs = _type_variables(name)
+        return SystemChoice(
+            key=key, label=name, inputs=list(inputs), outputs=list(outputs), type_name=name
+        )
+    if key.startswith("lib:"):
+        name = key[4:]
+        if name not in {m["name"] for m in library_models()}:
+            return None
+        inputs, outputs = _library_variables(name)
+        return SystemChoice(
+            key=key, label=name, inputs=list(inputs), outputs=list(outputs), library_model=name
+        )
+    if key.startswith("model:") and key[6:].isdigit():
+        model = site_models.filter(pk=int(key[6:])).first()
+        if model is None:
+            return None
+        return SystemChoice(
+            key=key,
+            label=model.name,
+            inputs=list(model.model_info.get("inputs", [])),
+            outputs=list(model.model_info.get("outputs", [])),
+            system_model=model,
+        )
+    return None
+
+
+def key_of(assessment) -> str:
+    """The picker key of an existing assessment."""
+    if assessment.system_model_id:
+        return f"model:{assessment.system_model_id}"
+    system = assessment.config.get("system")
+    name = system if isinstance(system, str) else (system or {}).get("type")
+    if name:
+        return f"type:{name}"
+    if isinstance(system, dict) and system.get("model"):
+        return f"lib:{system['model']}"
+    return ""
+
+
+def starter_config(choice: SystemChoice) -> dict:
+    """A user config to start the form from."""
+    base = {
+        "name": f"Assessment of {choice.label}",
+        "controller": {"type": "pid", "kp": 1.0, "ti": 300.0},
+    }
+    if choice.type_name:
+        base["system"] = choice.type_name
+        return base
+    outputs, inputs = choice.outputs, choice.inputs
+    base["system"] = {"y": outputs[0] if outputs else "", "u": inputs[0] if inputs else ""}
+    if choice.library_model:
+        base["system"]["model"] = choice.library_model
+    base["doe"] = {
+        "n_scenarios": 10,
+        "setpoint": {"function": "step", "initial": 0.0, "final": {"min": 1.0, "max": 2.0}},
+    }
+    return base

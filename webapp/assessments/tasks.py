@@ -1,0 +1,187 @@
+"""Celery tasks: thin wrappers that load ids, call one pipeline function and store its output.
+
+plan_assessment -> chord(run_scenarios per batch) -> summarize_assessment. Tasks are
+acknowledged late and their writes are idempotent, so a task of a killed worker runs again and
+only redoes the scenario that was in flight.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+
+from celery import chord, shared_task
+from django.db import InterfaceError, OperationalError
+from django.utils import timezone
+
+from webapp.assessments import workflow
+from webapp.assessments.models import Assessment, ScenarioResult, Status
+
+log = logging.getLogger("webapp.tasks")
+
+_DB_ERRORS = (OperationalError, InterfaceError)
+_RETRY = {
+    "autoretry_for": _DB_ERRORS,
+    "retry_backoff": 1,
+    "retry_backoff_max": 30,
+    "max_retries": 10,
+}
+
+
+def _current(assessment_id: int, token: str, fields: tuple[str, ...] = ()) -> Assessment | None:
+    """The assessment if ``token`` is still its run and it is not cancelled, else None."""
+    qs = Assessment.objects.filter(pk=assessment_id)
+    if fields:
+        qs = qs.only("status", "run_token", *fields)
+    a = qs.first()
+    if (
+        a is None
+        or a.run_token != token
+        or a.status in (Status.CANCELLED, Status.DONE, Status.FAILED)
+    ):
+        return None
+    return a
+
+
+def _fail(assessment_id: int, token: str, error: dict) -> None:
+    Assessment.objects.filter(pk=assessment_id, run_token=token).exclude(
+        status=Status.CANCELLED
+    ).update(status=Status.FAILED, error=error, finished_at=timezone.now())
+
+
+@shared_task(bind=True, acks_late=True, ignore_result=True, **_RETRY)
+def plan_assessment(self, assessment_id: int, token: str) -> int:
+    """Draw the scenarios, store the plan and send the chord of scenario batches."""
+    from assessment import pipeline
+    from assessment.errors import LoopcheckError
+
+    a = _current(assessment_id, token)
+    if a is None:
+        return 0
+    try:
+        plan = pipeline.plan(a.engine_config())
+    except LoopcheckError as exc:
+        _fail(assessment_id, token, exc.to_dict())
+        return 0
+    n = len(plan["scenarios"])
+    updated = Assessment.objects.filter(
+        pk=assessment_id, run_token=token, status=Status.QUEUED
+    ).update(
+        status=Status.RUNNING,
+        resolved_config=plan["config"],
+        plan=plan["scenarios"],
+        parameter_names=plan["parameter_names"],
+        n_scenarios=n,
+        seed=plan.get("seed"),
+        version=plan.get("version") or "",
+        fmu_sha256=plan.get("fmu_sha256") or "",
+        started_at=timezone.now(),
+    )
+    if not updated:  # cancelled meanwhile, or this plan message was delivered twice
+        return 0
+    header = [
+        run_scenarios.si(assessment_id, token, batch).set(
+            task_id=workflow.batch_task_id(assessment_id, token, j)
+        )
+        for j, batch in enumerate(workflow.scenario_batches(n))
+    ]
+    callback = summarize_assessment.si(assessment_id, token).set(
+        task_id=workflow.summary_task_id(assessment_id, token)
+    )
+    chord(header)(callback)
+    return n
+
+
+@shared_task(bind=True, acks_late=True, **_RETRY)
+def run_scenarios(self, assessment_id: int, token: str, indices: list[int]) -> int:
+    """Run and store each scenario of ``indices`` that is not stored yet; returns how many ran."""
+    from assessment import pipeline
+    from assessment.errors import LoopcheckError
+
+    a = _current(assessment_id, token, ("resolved_config", "plan"))
+    if a is None:
+        return 0
+    done = set(
+        ScenarioResult.objects.filter(assessment_id=assessment_id, index__in=indices).values_list(
+            "index", flat=True
+        )
+    )
+    ran = 0
+    for index in indices:
+        if index in done:
+            continue
+        if ran and _current(assessment_id, token) is None:
+            break  # cancelled while this batch ran
+        scenario = a.plan[index]
+        t0 = time.perf_counter()
+        try:
+            result = pipeline.run_scenario(a.resolved_config, scenario)
+        except LoopcheckError as exc:
+            result = _failed_result(scenario, exc.to_dict())
+        except Exception as exc:  # noqa: BLE001 - one broken scenario must not stop the others
+            log.exception("scenario %s of assessment %s raised", index, assessment_id)
+            result = _failed_result(
+                scenario, {"code": "internal_error", "message": f"{type(exc).__name__}: {exc}"}
+            )
+        workflow.store_scenario(assessment_id, result, duration_s=time.perf_counter() - t0)
+        ran += 1
+    return ran
+
+
+def _failed_result(scenario: dict, error: dict) -> dict:
+    return {
+        "index": scenario["index"],
+        "parameters": scenario.get("parameters", {}),
+        "status": "failed",
+        "error": {"code": error.get("code"), "message": error.get("message")},
+        "warnings": [],
+        "tested": None,
+        "reference": None,
+        "eta": None,
+    }
+
+
+@shared_task(bind=True, acks_late=True, ignore_result=True, **_RETRY)
+def summarize_assessment(self, assessment_id: int, token: str) -> bool:
+    """Summarize once every scenario is stored (waits for a redelivered one), then clean up."""
+    from assessment import pipeline
+    from assessment.errors import LoopcheckError
+    from webapp.assessments.results import light_rows, scenario_dict
+
+    a = _current(assessment_id, token, ("resolved_config", "n_scenarios"))
+    if a is None:
+        return False
+    n_done = ScenarioResult.objects.filter(assessment_id=assessment_id).count()
+    if n_done < a.n_scenarios:
+        # The chord fired although a scenario is missing (a redelivered task counted twice):
+        # wait for that scenario's own task to store it.
+        raise self.retry(countdown=1.0, max_retries=3600)
+    Assessment.objects.filter(pk=assessment_id, run_token=token, status=Status.RUNNING).update(
+        status=Status.SUMMARIZING
+    )
+    scenarios = [scenario_dict(r) for r in light_rows(a)]
+    try:
+        summary = pipeline.summarize(a.resolved_config, scenarios)
+    except LoopcheckError as exc:
+        _fail(assessment_id, token, exc.to_dict())
+        return False
+    Assessment.objects.filter(pk=assessment_id, run_token=token, status=Status.SUMMARIZING).update(
+        status=Status.DONE, summary=summary, finished_at=timezone.now()
+    )
+    _forget_results(assessment_id, token, a.n_scenarios)
+    return True
+
+
+def _forget_results(assessment_id: int, token: str, n: int) -> None:
+    """Drop the stored task results of this run (the filesystem backend keeps files forever)."""
+    from webapp.celery import app
+
+    ids = [
+        workflow.batch_task_id(assessment_id, token, j)
+        for j in range(len(workflow.scenario_batches(n)))
+    ]
+    for task_id in ids:
+        try:
+            app.AsyncResult(task_id).forget()
+        except Exception:  # noqa: BLE001 - cleanup only
+            log.debug("could not forget %s", task_id, exc_info=True)

@@ -1,0 +1,201 @@
+"""Checks an uploaded FMU before it is stored: size, a zip that unpacks safely, a model
+description that parses, and a binary for this platform. Never loads the binary.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import stat
+import tempfile
+import zipfile
+import zlib
+from dataclasses import dataclass, field
+from pathlib import Path, PurePosixPath
+
+from assessment.errors import LoopcheckError
+
+#: Defaults; the settings may override them (MAX_UPLOAD_BYTES).
+MAX_UNCOMPRESSED_BYTES = 2 * 1024**3
+MAX_RATIO = 200.0  # uncompressed / compressed, per member larger than RATIO_FLOOR
+RATIO_FLOOR = 1024**2
+MAX_MEMBERS = 20000
+_CHUNK = 1 << 20
+
+
+class UploadError(LoopcheckError):
+    """An uploaded file that is refused; the message says why."""
+
+    code = "upload_invalid"
+
+
+@dataclass(frozen=True)
+class CheckedFmu:
+    """An FMU that passed the checks: where the checked copy lies and what it holds."""
+
+    path: Path
+    sha256: str
+    size_bytes: int
+    info: dict
+    warnings: list[str] = field(default_factory=list)
+
+
+def binary_folder(fmi_version: str) -> str:
+    """The binaries/ folder name this machine's platform uses for an FMI version."""
+    import fmpy
+
+    return fmpy.platform_tuple if fmi_version.startswith("3") else fmpy.platform
+
+
+def library_extension() -> str:
+    import fmpy
+
+    return fmpy.sharedLibraryExtension
+
+
+def receive(
+    chunks, *, max_bytes: int, folder: str | os.PathLike | None = None
+) -> tuple[Path, str, int]:
+    """Write the upload's byte chunks to a temporary file; (path, sha256, size).
+
+    Stops with UploadError as soon as more than ``max_bytes`` arrived.
+    """
+    digest = hashlib.sha256()
+    size = 0
+    fd, name = tempfile.mkstemp(suffix=".fmu", dir=folder)
+    try:
+        with os.fdopen(fd, "wb") as out:
+            for chunk in chunks:
+                size += len(chunk)
+                if size > max_bytes:
+                    raise UploadError(
+                        f"the file is larger than the upload limit of {max_bytes / 1024**2:.0f} MB",
+                        code="upload_too_large",
+                    )
+                digest.update(chunk)
+                out.write(chunk)
+    except BaseException:
+        os.unlink(name)
+        raise
+    return Path(name), digest.hexdigest(), size
+
+
+def check_archive(
+    path: Path,
+    *,
+    max_uncompressed: int | None = None,
+    max_ratio: float | None = None,
+    max_members: int | None = None,
+) -> list[str]:
+    """Refuse a zip that would not unpack safely; returns the member names.
+
+    Rejected: not a zip; too many members; absolute paths, drive letters, backslashes, '..'
+    components or symbolic links; encrypted members; more than ``max_uncompressed`` bytes in
+    total or a member that inflates more than ``max_ratio`` times. The sizes are measured by
+    inflating every member (headers can lie), with the CRC checked on the way. Limits left
+    None take the module's defaults.
+    """
+    max_uncompressed = MAX_UNCOMPRESSED_BYTES if max_uncompressed is None else max_uncompressed
+    max_ratio = MAX_RATIO if max_ratio is None else max_ratio
+    max_members = MAX_MEMBERS if max_members is None else max_members
+    if not zipfile.is_zipfile(path):
+        raise UploadError(
+            "not an FMU: an FMU is a zip archive and this file is not one", code="upload_not_zip"
+        )
+    try:
+        archive = zipfile.ZipFile(path)
+    except (zipfile.BadZipFile, OSError) as exc:
+        raise UploadError(
+            f"the zip archive cannot be opened ({exc})", code="upload_not_zip"
+        ) from None
+    with archive:
+        members = archive.infolist()
+        if len(members) > max_members:
+            raise UploadError(
+                f"the archive has {len(members)} files, more than {max_members}",
+                code="upload_unsafe",
+            )
+        for info in members:
+            _check_name(info)
+        total = 0
+        for info in members:
+            if info.is_dir():
+                continue
+            member_bytes = 0
+            try:
+                with archive.open(info) as src:
+                    while chunk := src.read(_CHUNK):
+                        member_bytes += len(chunk)
+                        total += len(chunk)
+                        if total > max_uncompressed:
+                            raise UploadError(
+                                f"the archive unpacks to more than {max_uncompressed / 1024**2:.0f} MB",
+                                code="upload_unsafe",
+                            )
+                        if member_bytes > RATIO_FLOOR and member_bytes > max_ratio * max(
+                            1, info.compress_size
+                        ):
+                            raise UploadError(
+                                f"'{info.filename}' inflates more than {max_ratio:.0f} times: "
+                                "refused as a zip bomb",
+                                code="upload_unsafe",
+                            )
+            except (zipfile.BadZipFile, EOFError, zlib.error) as exc:
+                raise UploadError(
+                    f"'{info.filename}' in the archive is corrupt ({exc})", code="upload_not_zip"
+                ) from None
+            except NotImplementedError as exc:
+                raise UploadError(f"'{info.filename}': {exc}", code="upload_not_zip") from None
+        return [m.filename for m in members]
+
+
+def _check_name(info: zipfile.ZipInfo) -> None:
+    name = info.filename
+    unsafe = (
+        name.startswith(("/", "\\"))
+        or "\\" in name
+        or (len(name) > 1 and name[1] == ":")
+        or any(part == ".." for part in PurePosixPath(name).parts)
+    )
+    if unsafe:
+        raise UploadError(
+            f"the archive holds a path outside its folder: '{name}'", code="upload_unsafe"
+        )
+    mode = info.external_attr >> 16
+    if stat.S_ISLNK(mode):
+        raise UploadError(f"the archive holds a symbolic link: '{name}'", code="upload_unsafe")
+    if info.flag_bits & 0x1:
+        raise UploadError(f"'{name}' is encrypted", code="upload_unsafe")
+
+
+def check_fmu(path: Path, *, sha256: str, size_bytes: int, **limits) -> CheckedFmu:
+    """Every check of an FMU file already on disk; raises UploadError with the first problem."""
+    from assessment.errors import FmuError
+    from assessment.fmu import describe_model
+
+    names = check_archive(path, **limits)
+    try:
+        info = describe_model(path)
+    except FmuError as exc:
+        raise UploadError(exc.message.replace(path.name + ": ", ""), code=exc.code) from None
+    folder = binary_folder(info.fmi_version)
+    ext = library_extension()
+    binaries = [n for n in names if n.startswith(f"binaries/{folder}/") and n.endswith(ext)]
+    if not binaries:
+        found = ", ".join(info.platforms) or "none"
+        raise UploadError(
+            f"no binary for this platform: binaries/{folder}/*{ext} is missing (platforms in the "
+            f"FMU: {found}); export the FMU for {folder}",
+            code="upload_no_binary",
+        )
+    warnings = list(info.warnings)
+    identifiers = {i for i in (info.model_identifier_cs, info.model_identifier_me) if i}
+    stems = {PurePosixPath(b).name[: -len(ext)] for b in binaries}
+    if identifiers and not identifiers & stems:
+        warnings.append(
+            f"the binary is named {', '.join(sorted(stems))}, not after the model identifier "
+            f"{', '.join(sorted(identifiers))}"
+        )
+    return CheckedFmu(
+        path=path, sha256=sha256, size_bytes=size_bytes, info=info.to_dict(), warnings=warnings
+    )

@@ -1,0 +1,1 @@
+"""Sites (buildings) and who belongs to them with which role."""

@@ -1,0 +1,138 @@
+/* Loopcheck pages: plots from embedded figure JSON, live progress, sortable tables,
+   signal fields per function. No framework, no network beyond this server. */
+(function () {
+  "use strict";
+
+  function drawFigure(el, figure) {
+    if (!window.Plotly || !figure) return;
+    // The page's boxes set the size: drop a fixed size the figure may carry.
+    var layout = Object.assign({}, figure.layout || {}, { autosize: true });
+    delete layout.height;
+    delete layout.width;
+    window.Plotly.react(el, figure.data || [], layout, { responsive: true, displaylogo: false })
+      .then(function () {
+        // Points actually drawn (plotly decodes the typed arrays of the JSON into _fullData).
+        el.dataset.points = String((el._fullData || []).reduce(function (n, trace) {
+          return n + ((trace.x && trace.x.length) || 0);
+        }, 0));
+        el.dataset.drawn = "1";
+      });
+  }
+
+  function drawEmbedded() {
+    document.querySelectorAll("[data-figure]").forEach(function (el) {
+      var source = document.getElementById(el.dataset.figure);
+      if (source) drawFigure(el, JSON.parse(source.textContent));
+    });
+  }
+
+  // Step response of another scenario: fetch its figure (downsampled on the server).
+  function showScenario(index) {
+    var select = document.getElementById("scenario-select");
+    var el = document.getElementById("plot-step");
+    if (!select || !el) return;
+    select.value = String(index);
+    var url = select.dataset.url.replace(/\/scenarios\/0\//, "/scenarios/" + index + "/");
+    el.dataset.drawn = "0";
+    fetch(url, { credentials: "same-origin" })
+      .then(function (r) { return r.json(); })
+      .then(function (fig) { drawFigure(el, fig); el.scrollIntoView({ behavior: "smooth", block: "center" }); });
+  }
+
+  function wireScenarioLinks() {
+    var select = document.getElementById("scenario-select");
+    if (select) select.addEventListener("change", function () { showScenario(select.value); });
+    document.addEventListener("click", function (ev) {
+      var link = ev.target.closest("[data-show-scenario]");
+      if (!link) return;
+      ev.preventDefault();
+      showScenario(link.dataset.showScenario);
+    });
+  }
+
+  // Live progress: poll the JSON endpoint while any shown assessment is active.
+  function formatProgress(p) {
+    if (!p.n_total) return p.status === "queued" ? "queued" : "—";
+    var text = p.n_done + " of " + p.n_total + " scenarios · " + p.percent + " %";
+    if (p.time_left_s !== null && p.time_left_s !== undefined) text += " · " + Math.round(p.time_left_s) + " s left";
+    return text;
+  }
+
+  function pollProgress() {
+    var nodes = Array.prototype.slice.call(document.querySelectorAll("[data-assessment][data-active='1']"));
+    if (!nodes.length) return;
+    var ids = nodes.map(function (n) { return n.dataset.assessment; });
+    fetch("/progress.json?ids=" + ids.join(","), { credentials: "same-origin" })
+      .then(function (r) { return r.json(); })
+      .then(function (body) {
+        var reload = false;
+        body.assessments.forEach(function (p) {
+          document.querySelectorAll("[data-assessment='" + p.id + "']").forEach(function (node) {
+            var bar = node.querySelector(".progress .bar span");
+            if (bar) bar.style.width = p.percent + "%";
+            var text = node.querySelector("[data-field='text']");
+            if (text) text.textContent = formatProgress(p);
+            var status = node.querySelector("[data-field='status']");
+            if (status) { status.textContent = p.status.charAt(0).toUpperCase() + p.status.slice(1); status.className = "status " + p.status; }
+            var active = ["queued", "running", "summarizing"].indexOf(p.status) >= 0;
+            node.dataset.active = active ? "1" : "0";
+            if (!active && node.dataset.reloadWhenDone) reload = true;
+          });
+        });
+        if (reload) window.location.reload();
+        else window.setTimeout(pollProgress, 1000);
+      })
+      .catch(function () { window.setTimeout(pollProgress, 3000); });
+  }
+
+  // Sortable tables: click a header with data-sort; cells carry data-v.
+  function wireSorting() {
+    document.querySelectorAll("table.sortable").forEach(function (table) {
+      table.querySelectorAll("th").forEach(function (th, col) {
+        if (!th.dataset.sort) return;
+        th.classList.add("can-sort");
+        th.addEventListener("click", function () {
+          var asc = th.dataset.dir !== "asc";
+          table.querySelectorAll("th").forEach(function (o) { delete o.dataset.dir; });
+          th.dataset.dir = asc ? "asc" : "desc";
+          var body = table.tBodies[0];
+          var rows = Array.prototype.slice.call(body.rows);
+          rows.sort(function (a, b) {
+            var va = a.cells[col].dataset.v, vb = b.cells[col].dataset.v;
+            var na = va === "" || va === undefined ? NaN : parseFloat(va);
+            var nb = vb === "" || vb === undefined ? NaN : parseFloat(vb);
+            if (isNaN(na) && isNaN(nb)) return 0;
+            if (isNaN(na)) return 1;   // empty cells last in both directions
+            if (isNaN(nb)) return -1;
+            return asc ? na - nb : nb - na;
+          });
+          rows.forEach(function (r) { body.appendChild(r); });
+        });
+      });
+    });
+  }
+
+  // Signal forms: show the parameters of the chosen function only.
+  function wireSignals() {
+    document.querySelectorAll("[data-signal]").forEach(function (box) {
+      var select = box.querySelector("select[name$='function']");
+      if (!select) return;
+      function update() {
+        box.querySelectorAll("[data-functions]").forEach(function (field) {
+          var on = field.dataset.functions.split(" ").indexOf(select.value) >= 0;
+          field.style.display = on ? "" : "none";
+        });
+      }
+      select.addEventListener("change", update);
+      update();
+    });
+  }
+
+  document.addEventListener("DOMContentLoaded", function () {
+    drawEmbedded();
+    wireScenarioLinks();
+    wireSorting();
+    wireSignals();
+    window.setTimeout(pollProgress, 500);
+  });
+})();
