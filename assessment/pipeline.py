@@ -23,6 +23,7 @@ import numpy as np
 
 from assessment import __version__, analysis, doe, reference
 from assessment.config import Config, PidConfig, load_config
+from assessment.controllers import Controller
 from assessment.errors import LoopcheckError, SimulationError
 from assessment.scenario import PreparedScenario, design_parameters
 
@@ -84,38 +85,20 @@ def _config(config: Mapping[str, Any] | Config) -> Config:
     return _config_from_json(json.dumps(config, sort_keys=True))
 
 
-def run_scenario(config: Mapping[str, Any] | Config, scenario: Mapping[str, Any]) -> dict:
-    """The tested run and the optimal reference of one scenario, with KPIs and eta.
-
-    ``config`` is the complete config of ``plan``; ``scenario`` one of its scenarios.
-    """
-    cfg = _config(config)
-    out: dict[str, Any] = {
+def _skeleton(scenario: Mapping[str, Any]) -> dict[str, Any]:
+    return {
         "index": scenario["index"],
         "parameters": dict(scenario["parameters"]),
         "status": "ok",
         "error": None,
         "warnings": [],
-        "tested": None,
-        "reference": None,
-        "eta": None,
     }
+
+
+def _guarded(out: dict[str, Any], work) -> dict:
+    """Run ``work(out)``; a failure marks ``out`` failed with its reason instead of raising."""
     try:
-        prep = PreparedScenario(cfg, scenario["parameters"])
-        tested = prep.simulate(tested_pid(cfg))
-        out["tested"] = {"kpis": prep.kpis(tested), "trajectory": tested.to_dict()}
-        ref = optimize_scenario(cfg, prep, seed_offset=int(scenario["index"]))
-        best = prep.simulate(cfg.reference_pid(*ref.x))
-        out["reference"] = {**ref.to_dict(), "kpis": prep.kpis(best), "trajectory": best.to_dict()}
-        if ref.on_bound:
-            out["warnings"].append(
-                "the optimal reference sits on the bound(s) "
-                + ", ".join(ref.on_bound)
-                + ": the reference bounds may be too tight"
-            )
-        out["warnings"] = prep.warnings + out["warnings"]
-        index = cfg.kpi.index
-        out["eta"] = analysis.eta(out["reference"]["kpis"][index], out["tested"]["kpis"][index])
+        work(out)
     except LoopcheckError as exc:
         out.update(status="failed", error={"code": exc.code, "message": exc.message})
     except Exception as exc:  # noqa: BLE001 - one broken scenario must not stop the others
@@ -126,14 +109,120 @@ def run_scenario(config: Mapping[str, Any] | Config, scenario: Mapping[str, Any]
     return jsonable(out)
 
 
-def tested_pid(cfg: Config) -> PidConfig:
-    """The controller under test as a built-in PID (the only type this engine runs itself)."""
-    if cfg.controller_type != "pid":
-        raise SimulationError(
-            f"controller type '{cfg.controller_type}' is not run by the engine itself",
-            code="controller_unsupported",
-        )
-    return cfg.pid()
+def run_scenario(
+    config: Mapping[str, Any] | Config,
+    scenario: Mapping[str, Any],
+    *,
+    controller: Controller | None = None,
+) -> dict:
+    """The tested run and the optimal reference of one scenario, with KPIs and eta.
+
+    ``config`` is the complete config of ``plan``; ``scenario`` one of its scenarios;
+    ``controller`` the controller under test when the caller supplies it (a live external
+    controller); otherwise it is built from the config.
+    """
+    cfg = _config(config)
+    shared: dict[str, PreparedScenario] = {}
+
+    def prepare(out: dict[str, Any]) -> None:
+        shared["prep"] = PreparedScenario(cfg, scenario["parameters"])
+
+    ready = _guarded(_skeleton(scenario), prepare)
+    if ready["status"] != "ok":
+        return combine(cfg, ready, None)
+    # The tested run and the reference start from the same prepared state: prepare once.
+    tested = run_tested(cfg, scenario, controller=controller, prep=shared["prep"])
+    if tested["status"] != "ok":
+        return combine(cfg, tested, None)
+    return combine(cfg, tested, run_reference(cfg, scenario, prep=shared["prep"]))
+
+
+def run_tested(
+    config: Mapping[str, Any] | Config,
+    scenario: Mapping[str, Any],
+    *,
+    controller: Controller | None = None,
+    prep: PreparedScenario | None = None,
+) -> dict:
+    """The controller under test on one scenario: {"index", "parameters", "status", "error",
+    "warnings", "tested": {"kpis", "trajectory"}}."""
+    cfg = _config(config)
+
+    def work(out: dict[str, Any]) -> None:
+        p = prep or PreparedScenario(cfg, scenario["parameters"])
+        under_test = controller if controller is not None else tested_controller(cfg, p.h)
+        traj = p.simulate(under_test)
+        out["tested"] = {"kpis": p.kpis(traj), "trajectory": traj.to_dict()}
+        out["warnings"] = p.warnings
+
+    return _guarded(_skeleton(scenario), work)
+
+
+def run_reference(
+    config: Mapping[str, Any] | Config,
+    scenario: Mapping[str, Any],
+    *,
+    prep: PreparedScenario | None = None,
+) -> dict:
+    """The optimal reference PID of one scenario (eq. 4): {"index", "parameters", "status",
+    "error", "warnings", "reference": {"kp", "ti", "td", "fun", "nfev", "success", "message",
+    "on_bound", "kpis", "trajectory"}}."""
+    cfg = _config(config)
+
+    def work(out: dict[str, Any]) -> None:
+        p = prep or PreparedScenario(cfg, scenario["parameters"])
+        ref = optimize_scenario(cfg, p, seed_offset=int(scenario["index"]))
+        best = p.simulate(cfg.reference_pid(*ref.x))
+        out["reference"] = {**ref.to_dict(), "kpis": p.kpis(best), "trajectory": best.to_dict()}
+        out["warnings"] = p.warnings
+        if ref.on_bound:
+            out["warnings"].append(
+                "the optimal reference sits on the bound(s) "
+                + ", ".join(ref.on_bound)
+                + ": the reference bounds may be too tight"
+            )
+
+    return _guarded(_skeleton(scenario), work)
+
+
+def combine(
+    config: Mapping[str, Any] | Config,
+    tested: Mapping[str, Any],
+    reference_part: Mapping[str, Any] | None,
+) -> dict:
+    """One scenario result from its tested run and its reference, with eta."""
+    cfg = _config(config)
+    out = {**_skeleton(tested), "tested": tested.get("tested"), "reference": None, "eta": None}
+    out["warnings"] = list(dict.fromkeys(tested.get("warnings", [])))
+    for part in (tested, reference_part):
+        if part is not None and part["status"] != "ok":
+            out.update(status="failed", error=part["error"])
+            break
+    if reference_part is not None:
+        out["reference"] = reference_part.get("reference")
+        for w in reference_part.get("warnings", []):
+            if w not in out["warnings"]:
+                out["warnings"].append(w)
+    if out["status"] == "ok" and out["tested"] and out["reference"]:
+        index = cfg.kpi.index
+        out["eta"] = analysis.eta(out["reference"]["kpis"][index], out["tested"]["kpis"][index])
+    return jsonable(out)
+
+
+def tested_controller(cfg: Config, h: float) -> PidConfig | Controller:
+    """The controller under test as the config describes it: a built-in PID's parameters, or
+    an opened controller FMU. An external controller has to be supplied by the caller."""
+    if cfg.controller_type == "pid":
+        return cfg.pid()
+    if cfg.controller_type == "fmu":
+        from assessment.controller_fmu import open_controller_fmu
+
+        return open_controller_fmu(cfg, h=h)
+    raise SimulationError(
+        "an external controller is tested in a live session: start the assessment from the web "
+        "app or the API, where the controller connects over HTTP",
+        code="controller_needs_session",
+    )
 
 
 def optimize_scenario(

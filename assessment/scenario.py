@@ -18,7 +18,7 @@ import numpy as np
 
 from assessment import cosim, fmu, kpi, signals
 from assessment.config import Config, PidConfig
-from assessment.controllers import PidController
+from assessment.controllers import Controller, PidController
 
 
 @dataclass(frozen=True)
@@ -153,9 +153,10 @@ class PreparedScenario:
             names[f"/doe/disturbances/{i}/variable"] = d.variable
         return names
 
-    def simulate(self, pid: PidConfig, *, record: bool = True) -> cosim.Trajectory:
-        """One closed-loop run of ``pid`` over the assessment window, from the start state."""
-        controller = make_controller(pid, self.h)
+    def simulate(self, pid: PidConfig | Controller, *, record: bool = True) -> cosim.Trajectory:
+        """One closed-loop run over the assessment window, from the start state: a built-in PID
+        given by its parameters (the compiled loop), or any Controller (the Python loop)."""
+        controller = make_controller(pid, self.h) if isinstance(pid, PidConfig) else pid
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", fmu.FmuWarning)
             return cosim.simulate(
