@@ -85,7 +85,8 @@ class SteadyState:
     u: the constant output (%) held from t0; y: y at t_end (K); reachable: whether y_target
     lies within [y(u_min), y(u_max)] (else u is the nearer limit); state: the saved FMU point at
     t_end; t: t_end (s); drift: y(t_end) - y at 90 % of the run (K), large when not yet steady;
-    nfev: initialisation runs spent; warnings: sentences for the user.
+    nfev: initialisation runs spent; warnings: sentences for the user; y_span: (low, high) y
+    at t_end with u held at u_min and at u_max, what the plant can hold at these inputs (K).
     """
 
     u: float
@@ -97,6 +98,7 @@ class SteadyState:
     drift: float = 0.0
     nfev: int = 0
     warnings: list[str] = field(default_factory=list)
+    y_span: tuple[float, float] = (-math.inf, math.inf)
 
 
 def _steps(t0: float, t_end: float, h: float) -> int:
@@ -424,6 +426,7 @@ def find_steady_state(
         drift=float(traj.y[-1] - traj.y[late]),
         nfev=nfev,
         warnings=notes,
+        y_span=(min(f_lo, f_hi) + y_target, max(f_lo, f_hi) + y_target),
     )
 
 

@@ -154,6 +154,7 @@ def run_tested(
         traj = p.simulate(under_test)
         out["tested"] = {"kpis": p.kpis(traj), "trajectory": traj.to_dict()}
         out["warnings"] = p.warnings
+        out["feasible"] = p.infeasible is None
 
     return _guarded(_skeleton(scenario), work)
 
@@ -193,6 +194,7 @@ def combine(
     """One scenario result from its tested run and its reference, with eta."""
     cfg = _config(config)
     out = {**_skeleton(tested), "tested": tested.get("tested"), "reference": None, "eta": None}
+    out["feasible"] = tested.get("feasible")
     out["warnings"] = list(dict.fromkeys(tested.get("warnings", [])))
     for part in (tested, reference_part):
         if part is not None and part["status"] != "ok":
@@ -254,33 +256,41 @@ def optimize_scenario(
 def summarize(config: Mapping[str, Any] | Config, results: Sequence[Mapping[str, Any]]) -> dict:
     """Worst cases, the cluster of their optimal parameters, a suggested PID and its verification.
 
-    The suggestion is chosen among the cluster centre and the worst cases' own optima: the one
-    whose KPI, relative to each scenario's optimum, is lowest on average over all scenarios (a
-    setting must serve every operating point, not one). Td is then set to 0 where that changes
-    the mean index KPI by less than ``kpi.td_tolerance``. The verification re-simulates the
-    suggestion on every scenario and reports the improvement over the tested controller.
+    Scenarios whose setpoints the plant cannot hold at all (``feasible`` false: no controller
+    can reach them) are counted and shown, but left out of the eta statistics, the worst cases
+    and the choice of the suggestion.
+
+    The suggestion must serve every operating point, not one: among the cluster centre and the
+    optimum of every scenario, it is the parameter set with the lowest geometric mean of
+    KPI / KPI_opt over the feasible scenarios, polished by a short Nelder-Mead search on that
+    same mean. Td is then set to 0 where that raises the mean by less than ``kpi.td_tolerance``.
+    The verification re-simulates the suggestion on every scenario and reports the improvement
+    1 - KPI_suggested / KPI_tested, its mean over the feasible scenarios and over all.
     """
     cfg = _config(config)
     index = cfg.kpi.index
     results = sorted(results, key=lambda s: s["index"])
     ok = [s for s in results if s["status"] == "ok"]
-    etas = [s["eta"] if s["status"] == "ok" else None for s in results]
-    finite = [e for e in etas if e is not None]
+    usable = [s for s in ok if s.get("feasible") is not False]
+    usable_ids = {s["index"] for s in usable}
+    etas = [s["eta"] if s["index"] in usable_ids else None for s in results]
     summary: dict[str, Any] = {
         "n_scenarios": len(results),
         "n_ok": len(ok),
         "n_failed": len(results) - len(ok),
+        "n_infeasible": len(ok) - len(usable),
         "failed": [
             {"index": s["index"], "error": s["error"]} for s in results if s["status"] != "ok"
         ],
+        "infeasible": [s["index"] for s in ok if s["index"] not in usable_ids],
         "kpi": index,
-        "eta": _stats(finite),
+        "eta": _stats([e for e in etas if e is not None]),
         "worst_cases": [],
         "cluster": None,
         "suggestion": None,
         "verification": None,
     }
-    if not ok:
+    if not usable:
         return jsonable(summary)
     wc = cfg.kpi.worst_cases
     worst_pos = analysis.select_worst_cases(etas, count=wc.count, eta_below=wc.eta_below)
@@ -291,71 +301,100 @@ def summarize(config: Mapping[str, Any] | Config, results: Sequence[Mapping[str,
     cluster = analysis.cluster_parameters(optima, indices=summary["worst_cases"])
     summary["cluster"] = cluster.to_dict()
 
-    prepared = {}
+    prepared: dict[int, PreparedScenario] = {}
     for s in ok:
         try:
             prepared[s["index"]] = PreparedScenario(cfg, s["parameters"])
         except LoopcheckError:
             continue  # it ran once; if it cannot be prepared again it drops out of the check
-    kpi_opt = {i: results_by_index(ok)[i]["reference"]["kpis"][index] for i in prepared}
+    by_index = results_by_index(ok)
+    kpi_opt = {i: by_index[i]["reference"]["kpis"][index] for i in prepared}
+    scored_ids = [i for i in prepared if i in usable_ids and kpi_opt[i]]
 
-    def score(x: Sequence[float]) -> tuple[float, dict[int, float]]:
+    def values_of(x: Sequence[float], ids: Sequence[int]) -> dict[int, float]:
         values = {}
-        for i, prep in prepared.items():
+        for i in ids:
             try:
-                values[i] = prep.index_value(cfg.reference_pid(*x))
+                values[i] = prepared[i].index_value(cfg.reference_pid(*x))
             except SimulationError:
                 values[i] = math.inf
-        ratios = [values[i] / kpi_opt[i] if kpi_opt[i] else 1.0 for i in values]
-        return (float(np.mean(ratios)) if ratios else math.inf), values
+        return values
 
+    def score(x: Sequence[float]) -> float:
+        values = values_of(x, scored_ids)
+        if not values:
+            return math.inf
+        logs = [math.log(max(values[i], 1e-300) / kpi_opt[i]) for i in values]
+        return math.exp(float(np.mean(logs)))
+
+    ref = cfg.simulation.reference
     center = (cluster.kp, cluster.ti, cluster.td)
-    candidates = [center] + [tuple(row) for row in optima]
-    scored = [(score(x), x) for x in candidates]
-    (best_score, best_values), best_x = min(scored, key=lambda item: item[0][0])
+    candidates = list(
+        dict.fromkeys(
+            [center]
+            + [
+                tuple(float(by_index[i]["reference"][k]) for k in ("kp", "ti", "td"))
+                for i in scored_ids
+            ]
+        )
+    )
+    scores = [(score(x), x) for x in candidates]
+    best_score, best_x = min(scores, key=lambda item: item[0])
+    polish = reference.optimize_reference(
+        lambda kp, ti, td: score((kp, ti, td)),
+        bounds={"kp": ref.kp, "ti": ref.ti, "td": ref.td},
+        method="nelder-mead",
+        max_evaluations=SUGGESTION_POLISH_EVALUATIONS,
+        seed=ref.seed,
+        hints=[best_x],
+    )
+    source = "cluster centre" if best_x == center else "optimum of a scenario"
+    if polish.fun < best_score:
+        best_score, best_x, source = polish.fun, polish.x, f"{source}, polished"
     kp, ti, td = (float(v) for v in best_x)
     td_dropped = False
-    if td > 0:
-        score0, values0 = score((kp, ti, 0.0))
-        if score0 <= best_score * (1 + cfg.kpi.td_tolerance):
-            td, td_dropped, best_values = 0.0, True, values0
+    if td > 0 and score((kp, ti, 0.0)) <= best_score * (1 + cfg.kpi.td_tolerance):
+        td, td_dropped = 0.0, True
     pid = cfg.reference_pid(kp, ti, td)
     summary["suggestion"] = {
         "kp": kp,
         "ti": ti,
         "td": td,
         "td_dropped": td_dropped,
-        "source": "cluster centre" if best_x == center else "optimum of a worst case",
+        "source": source,
+        "score": best_score,
         "vendor": analysis.vendor_terms(kp, ti, td, u_range=pid.u_max - pid.u_min),
     }
+    final = values_of((kp, ti, td), list(prepared))
     rows = []
-    for s in ok:
-        i = s["index"]
-        if i not in best_values:
-            continue
-        before = s["tested"]["kpis"][index]
-        after = best_values[i]
+    for i in prepared:
+        before = by_index[i]["tested"]["kpis"][index]
         rows.append(
             {
                 "index": i,
+                "feasible": i in usable_ids,
                 "kpi_tested": before,
-                "kpi_suggested": after,
+                "kpi_suggested": final[i],
                 "kpi_optimal": kpi_opt[i],
-                "improvement": analysis.improvement(before, after),
+                "improvement": analysis.improvement(before, final[i]),
             }
         )
-    improvements = [r["improvement"] for r in rows if r["improvement"] is not None]
-    improvements = [v for v in improvements if math.isfinite(v)]
     summary["verification"] = {
         "kpi": index,
         "scenarios": rows,
-        "mean_improvement": float(np.mean(improvements)) if improvements else None,
-        "median_improvement": float(np.median(improvements)) if improvements else None,
+        "mean_improvement": _mean([r["improvement"] for r in rows if r["feasible"]]),
+        "median_improvement": _median([r["improvement"] for r in rows if r["feasible"]]),
+        "mean_improvement_all": _mean([r["improvement"] for r in rows]),
         "worst_case_mean_improvement": _mean(
             [r["improvement"] for r in rows if r["index"] in summary["worst_cases"]]
         ),
+        "n_worse": sum(1 for r in rows if r["improvement"] is not None and r["improvement"] < 0),
     }
     return jsonable(summary)
+
+
+#: Evaluations of the suggestion's polish; each one simulates every feasible scenario.
+SUGGESTION_POLISH_EVALUATIONS = 30
 
 
 def results_by_index(results: Sequence[Mapping[str, Any]]) -> dict[int, Mapping[str, Any]]:
@@ -365,6 +404,11 @@ def results_by_index(results: Sequence[Mapping[str, Any]]) -> dict[int, Mapping[
 def _mean(values: Sequence[float | None]) -> float | None:
     vals = [v for v in values if v is not None and math.isfinite(v)]
     return float(np.mean(vals)) if vals else None
+
+
+def _median(values: Sequence[float | None]) -> float | None:
+    vals = [v for v in values if v is not None and math.isfinite(v)]
+    return float(np.median(vals)) if vals else None
 
 
 def _stats(values: Sequence[float]) -> dict[str, float | None]:

@@ -130,13 +130,40 @@ class PreparedScenario:
         self.inputs = dict(cfg.system.inputs)
         self.r_before = float(r_full[k0])
         self.r = r_full[self.n_init :]
+        self.infeasible = self._infeasibility()
         self.z = {var: z[self.n_init :] for var, z in z_full.items()}
+
+    def _infeasibility(self) -> str | None:
+        """Why the plant cannot hold this scenario's setpoints at steady state, or None.
+
+        A setpoint outside what the plant holds with u at its limits (at the inputs before the
+        step) cannot be reached by any controller: such a scenario does not test the
+        controller's step response (a heater asked to cool).
+        """
+        lo, hi = self.start.y_span
+        tol = 1e-3 * max(hi - lo, 1e-9)
+        unit = self.cfg.system.y
+        for value, what in (
+            (self.r_before, "initial"),
+            (float(self.r.min()), "lowest"),
+            (float(self.r.max()), "highest"),
+        ):
+            if not lo - tol <= value <= hi + tol:
+                return (
+                    f"the {what} setpoint {value:g} lies outside what the plant holds at steady "
+                    f"state with the output between its limits ({lo:g}..{hi:g} for {unit}): no "
+                    "controller can reach it"
+                )
+        return None
 
     @property
     def warnings(self) -> list[str]:
         """What the user should know about this scenario's runs (FMU quirks, an unreachable
         initial setpoint), each sentence once."""
-        return list(dict.fromkeys([*self.system.warnings, *self.start.warnings]))
+        notes = [*self.system.warnings, *self.start.warnings]
+        if self.infeasible:
+            notes.append(self.infeasible)
+        return list(dict.fromkeys(notes))
 
     def _limits(self) -> tuple[float, float, str]:
         c = self.cfg.controller
