@@ -8,11 +8,13 @@ Exit codes: 0 done, 2 invalid config or unusable FMU, 1 anything else.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import json
 import multiprocessing
 import os
 import sys
+import threading
 from collections.abc import Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
@@ -76,32 +78,53 @@ def run(config_path: Path, out: Path, *, workers: int = 1, progress: bool = True
     config, scenarios = planned["config"], planned["scenarios"]
     results = []
     bar = _progress(len(scenarios), enabled=progress)
-    for result in _run_all(config, scenarios, workers):
-        results.append(result)
-        bar.update(1)
-        if result["status"] != "ok":
-            bar.write(f"scenario {result['index']} failed: {result['error']['message']}")
-    bar.close()
-    results.sort(key=lambda s: s["index"])
-    summary = pipeline.summarize(config, results)
-    write_outputs(out, planned, results, summary)
+    series_dir = out / "timeseries"
+    series_dir.mkdir(parents=True, exist_ok=True)
+    # While the workers simulate, this process is idle: let it set plotly up for the report.
+    warm = threading.Thread(target=_warm_up_plots, daemon=True)
+    warm.start()
+    with _pool(workers if len(scenarios) > 1 else 1) as pool:
+        for result in _run_all(pool, config, scenarios):
+            results.append(result)
+            write_series(series_dir, result)
+            bar.update(1)
+            if result["status"] != "ok":
+                bar.write(f"scenario {result['index']} failed: {result['error']['message']}")
+        bar.close()
+        results.sort(key=lambda s: s["index"])
+        # The verification re-simulates every scenario: the same workers share it out.
+        mapper = None if pool is None else (lambda f, *its: list(pool.map(f, *its)))
+        summary = pipeline.summarize(config, results, map_fn=mapper)
+    warm.join()
+    write_outputs(out, planned, results, summary, series=False)
     _print_summary(out, summary)
     return EXIT_OK
 
 
-def _run_all(config: dict, scenarios: list[dict], workers: int) -> Iterator[dict]:
-    if workers <= 1 or len(scenarios) <= 1:
-        for s in scenarios:
-            yield pipeline.run_scenario(config, s)
+@contextlib.contextmanager
+def _pool(workers: int) -> Iterator[ProcessPoolExecutor | None]:
+    if workers <= 1:
+        yield None
         return
     # fork: the workers inherit the imported engine (no re-import per process); the parent has
     # loaded no FMU binary yet, and each child opens its own instance.
     method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
-    ctx = multiprocessing.get_context(method)
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-        futures = [pool.submit(pipeline.run_scenario, config, s) for s in scenarios]
-        for fut in as_completed(futures):
-            yield fut.result()
+    with ProcessPoolExecutor(
+        max_workers=workers, mp_context=multiprocessing.get_context(method)
+    ) as pool:
+        yield pool
+
+
+def _run_all(
+    pool: ProcessPoolExecutor | None, config: dict, scenarios: list[dict]
+) -> Iterator[dict]:
+    if pool is None:
+        for s in scenarios:
+            yield pipeline.run_scenario(config, s)
+        return
+    futures = [pool.submit(pipeline.run_scenario, config, s) for s in scenarios]
+    for fut in as_completed(futures):
+        yield fut.result()
 
 
 class _NoBar:
@@ -123,18 +146,24 @@ def _progress(total: int, *, enabled: bool):
     return tqdm(total=total, unit="scenario", desc="scenarios", file=sys.stderr)
 
 
-def write_outputs(out: Path, planned: dict, results: list[dict], summary: dict) -> None:
-    """results.json (without the long series), scenarios.csv, timeseries/*.csv, report.html."""
+def write_outputs(
+    out: Path,
+    planned: dict,
+    results: list[dict],
+    summary: dict,
+    *,
+    series: bool = True,
+) -> None:
+    """results.json (without the long series), scenarios.csv, report.html and, unless
+    ``series`` is false (they were written as the scenarios finished), timeseries/*.csv."""
     from assessment import plots
 
     out.mkdir(parents=True, exist_ok=True)
-    series_dir = out / "timeseries"
-    series_dir.mkdir(exist_ok=True)
-    slim = []
-    for s in results:
-        slim.append(_without_trajectories(s))
-        if s["status"] == "ok":
-            _write_series(series_dir / f"scenario_{s['index']:03d}.csv", s)
+    if series:
+        (out / "timeseries").mkdir(exist_ok=True)
+        for s in results:
+            write_series(out / "timeseries", s)
+    slim = [_without_trajectories(s) for s in results]
     document = {
         "version": planned["version"],
         "fmu_sha256": planned["fmu_sha256"],
@@ -148,8 +177,33 @@ def write_outputs(out: Path, planned: dict, results: list[dict], summary: dict) 
     }
     (out / "results.json").write_text(json.dumps(document, indent=2) + "\n", encoding="utf-8")
     _write_scenarios_csv(out / "scenarios.csv", planned["parameter_names"], results, summary)
-    full = {**document, "scenarios": results}
-    (out / "report.html").write_text(plots.report_html(full), encoding="utf-8")
+    html = plots.report_html({**document, "scenarios": results})
+    (out / "report.html").write_text(html, encoding="utf-8")
+
+
+def _warm_up_plots() -> None:
+    """Build one small figure: plotly sets up its validators on first use (a few tenths of a
+    second), which the report would otherwise pay after the simulations."""
+    from assessment import plots
+
+    t = [0.0, 1.0, 2.0]
+    run = {"t": t, "y": t, "r": t, "u": t, "z": {}, "outputs": {}}
+    plots.step_response_figure(
+        {
+            "index": 0,
+            "status": "ok",
+            "eta": 1.0,
+            "parameters": {},
+            "tested": {"kpis": {}, "trajectory": run},
+            "reference": {"kp": 1.0, "ti": 1.0, "td": 0.0, "kpis": {}, "trajectory": run},
+        }
+    )
+
+
+def write_series(folder: Path, s: dict) -> None:
+    """timeseries/scenario_NNN.csv of a finished scenario (nothing for a failed one)."""
+    if s["status"] == "ok":
+        _write_series(folder / f"scenario_{s['index']:03d}.csv", s)
 
 
 def _without_trajectories(s: dict) -> dict:

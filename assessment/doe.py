@@ -3,8 +3,9 @@
 Every sampler takes ``n`` (number of scenarios), ``bounds`` (shape (d, 2): one row [lo, hi] per
 varied parameter, in its own unit) and a ``seed``, and returns an array of shape (n, d) whose
 column j lies in [lo_j, hi_j]. The same seed gives the same array. A row with lo == hi gives a
-constant column; d == 0 gives shape (n, 0). Unit-cube samples come from scipy.stats.qmc (random:
-numpy's default generator) and are scaled by lo + (hi - lo) * x.
+constant column; d == 0 gives shape (n, 0). Sobol' and Halton come from scipy.stats.qmc (imported
+when used: it costs a second of start-up); LHS and random use numpy's default generator. Unit-cube
+samples are scaled by lo + (hi - lo) * x.
 """
 
 from __future__ import annotations
@@ -13,7 +14,6 @@ import math
 from collections.abc import Callable
 
 import numpy as np
-from scipy.stats import qmc
 
 METHODS = ("lhs", "sobol", "halton", "grid", "random")
 
@@ -39,7 +39,10 @@ def _scale(unit: np.ndarray, b: np.ndarray) -> np.ndarray:
     return b[:, 0] + (b[:, 1] - b[:, 0]) * unit
 
 
-def _engine(cls: type, d: int, seed: int) -> qmc.QMCEngine:
+def _engine(name: str, d: int, seed: int):
+    from scipy.stats import qmc
+
+    cls = getattr(qmc, name)
     rng = np.random.default_rng(seed)
     try:
         return cls(d, scramble=True, rng=rng)
@@ -52,7 +55,10 @@ def sample_lhs(n: int, bounds: np.ndarray, seed: int) -> np.ndarray:
     b = _check(n, bounds)
     if b.shape[0] == 0:
         return np.empty((n, 0))
-    return _scale(_engine(qmc.LatinHypercube, b.shape[0], seed).random(n), b)
+    rng = np.random.default_rng(seed)
+    # Per dimension a random permutation of the n strata, and a uniform point inside each one.
+    strata = rng.permuted(np.tile(np.arange(n), (b.shape[0], 1)), axis=1).T
+    return _scale((strata + rng.random((n, b.shape[0]))) / n, b)
 
 
 def sample_sobol(n: int, bounds: np.ndarray, seed: int) -> np.ndarray:
@@ -64,7 +70,7 @@ def sample_sobol(n: int, bounds: np.ndarray, seed: int) -> np.ndarray:
     b = _check(n, bounds)
     if b.shape[0] == 0:
         return np.empty((n, 0))
-    engine = _engine(qmc.Sobol, b.shape[0], seed)
+    engine = _engine("Sobol", b.shape[0], seed)
     unit = engine.random_base2(max(0, math.ceil(math.log2(n))))[:n]
     return _scale(unit, b)
 
@@ -74,7 +80,7 @@ def sample_halton(n: int, bounds: np.ndarray, seed: int) -> np.ndarray:
     b = _check(n, bounds)
     if b.shape[0] == 0:
         return np.empty((n, 0))
-    return _scale(_engine(qmc.Halton, b.shape[0], seed).random(n), b)
+    return _scale(_engine("Halton", b.shape[0], seed).random(n), b)
 
 
 def sample_random(n: int, bounds: np.ndarray, seed: int) -> np.ndarray:

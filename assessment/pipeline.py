@@ -14,7 +14,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -124,10 +124,10 @@ def run_scenario(
     cfg = _config(config)
     shared: dict[str, PreparedScenario] = {}
 
-    def prepare(out: dict[str, Any]) -> None:
-        shared["prep"] = PreparedScenario(cfg, scenario["parameters"])
+    def get_ready(out: dict[str, Any]) -> None:
+        shared["prep"] = prepare(cfg, scenario["parameters"])
 
-    ready = _guarded(_skeleton(scenario), prepare)
+    ready = _guarded(_skeleton(scenario), get_ready)
     if ready["status"] != "ok":
         return combine(cfg, ready, None)
     # The tested run and the reference start from the same prepared state: prepare once.
@@ -149,7 +149,7 @@ def run_tested(
     cfg = _config(config)
 
     def work(out: dict[str, Any]) -> None:
-        p = prep or PreparedScenario(cfg, scenario["parameters"])
+        p = prep or prepare(cfg, scenario["parameters"])
         under_test = controller if controller is not None else tested_controller(cfg, p.h)
         traj = p.simulate(under_test)
         out["tested"] = {"kpis": p.kpis(traj), "trajectory": traj.to_dict()}
@@ -171,7 +171,7 @@ def run_reference(
     cfg = _config(config)
 
     def work(out: dict[str, Any]) -> None:
-        p = prep or PreparedScenario(cfg, scenario["parameters"])
+        p = prep or prepare(cfg, scenario["parameters"])
         ref = optimize_scenario(cfg, p, seed_offset=int(scenario["index"]))
         best = p.simulate(cfg.reference_pid(*ref.x))
         out["reference"] = {**ref.to_dict(), "kpis": p.kpis(best), "trajectory": best.to_dict()}
@@ -253,7 +253,12 @@ def optimize_scenario(
     )
 
 
-def summarize(config: Mapping[str, Any] | Config, results: Sequence[Mapping[str, Any]]) -> dict:
+def summarize(
+    config: Mapping[str, Any] | Config,
+    results: Sequence[Mapping[str, Any]],
+    *,
+    map_fn: Callable | None = None,
+) -> dict:
     """Worst cases, the cluster of their optimal parameters, a suggested PID and its verification.
 
     Scenarios whose setpoints the plant cannot hold at all (``feasible`` false: no controller
@@ -266,6 +271,9 @@ def summarize(config: Mapping[str, Any] | Config, results: Sequence[Mapping[str,
     same mean. Td is then set to 0 where that raises the mean by less than ``kpi.td_tolerance``.
     The verification re-simulates the suggestion on every scenario and reports the improvement
     1 - KPI_suggested / KPI_tested, its mean over the feasible scenarios and over all.
+
+    ``map_fn`` (like the builtin map, the default) spreads the re-simulations over scenarios,
+    e.g. a process pool's map.
     """
     cfg = _config(config)
     index = cfg.kpi.index
@@ -301,44 +309,33 @@ def summarize(config: Mapping[str, Any] | Config, results: Sequence[Mapping[str,
     cluster = analysis.cluster_parameters(optima, indices=summary["worst_cases"])
     summary["cluster"] = cluster.to_dict()
 
-    prepared: dict[int, PreparedScenario] = {}
-    for s in ok:
-        try:
-            prepared[s["index"]] = PreparedScenario(cfg, s["parameters"])
-        except LoopcheckError:
-            continue  # it ran once; if it cannot be prepared again it drops out of the check
     by_index = results_by_index(ok)
-    kpi_opt = {i: by_index[i]["reference"]["kpis"][index] for i in prepared}
-    scored_ids = [i for i in prepared if i in usable_ids and kpi_opt[i]]
+    kpi_opt = {s["index"]: s["reference"]["kpis"][index] for s in ok}
+    scored_ids = [i for i in kpi_opt if i in usable_ids and kpi_opt[i]]
+    config_json = json.dumps(cfg.to_dict(), sort_keys=True)
+    mapper = map_fn or map
 
     def values_of(x: Sequence[float], ids: Sequence[int]) -> dict[int, float]:
-        values = {}
-        for i in ids:
-            try:
-                values[i] = prepared[i].index_value(cfg.reference_pid(*x))
-            except SimulationError:
-                values[i] = math.inf
-        return values
+        return {i: v[0] for i, v in values_of_many([x], ids).items()}
+
+    def values_of_many(xs: Sequence[Sequence[float]], ids: Sequence[int]) -> dict[int, list[float]]:
+        params = [json.dumps(by_index[i]["parameters"], sort_keys=True) for i in ids]
+        rows = mapper(evaluate_candidates, [config_json] * len(ids), params, [list(xs)] * len(ids))
+        return dict(zip(ids, rows, strict=True))
 
     def score(x: Sequence[float]) -> float:
-        values = values_of(x, scored_ids)
-        if not values:
-            return math.inf
-        logs = [math.log(max(values[i], 1e-300) / kpi_opt[i]) for i in values]
-        return math.exp(float(np.mean(logs)))
+        return _geometric_ratio(values_of(x, scored_ids), kpi_opt)
 
     ref = cfg.simulation.reference
     center = (cluster.kp, cluster.ti, cluster.td)
-    candidates = list(
-        dict.fromkeys(
-            [center]
-            + [
-                tuple(float(by_index[i]["reference"][k]) for k in ("kp", "ti", "td"))
-                for i in scored_ids
-            ]
-        )
-    )
-    scores = [(score(x), x) for x in candidates]
+    eta_by_index = {s["index"]: s["eta"] for s in usable}
+    candidates = _candidates(center, summary["worst_cases"], scored_ids, by_index, eta_by_index)
+    # One pass over the scenarios scores every candidate (one task per scenario in a pool).
+    table = values_of_many(candidates, scored_ids)
+    scores = [
+        (_geometric_ratio({i: table[i][j] for i in table}, kpi_opt), x)
+        for j, x in enumerate(candidates)
+    ]
     best_score, best_x = min(scores, key=lambda item: item[0])
     polish = reference.optimize_reference(
         lambda kp, ti, td: score((kp, ti, td)),
@@ -365,9 +362,9 @@ def summarize(config: Mapping[str, Any] | Config, results: Sequence[Mapping[str,
         "score": best_score,
         "vendor": analysis.vendor_terms(kp, ti, td, u_range=pid.u_max - pid.u_min),
     }
-    final = values_of((kp, ti, td), list(prepared))
+    final = values_of((kp, ti, td), list(kpi_opt))
     rows = []
-    for i in prepared:
+    for i in kpi_opt:
         before = by_index[i]["tested"]["kpis"][index]
         rows.append(
             {
@@ -391,6 +388,77 @@ def summarize(config: Mapping[str, Any] | Config, results: Sequence[Mapping[str,
         "n_worse": sum(1 for r in rows if r["improvement"] is not None and r["improvement"] < 0),
     }
     return jsonable(summary)
+
+
+#: At most this many parameter sets compete for the suggestion (each costs one run per scenario).
+MAX_CANDIDATES = 12
+
+
+def _candidates(
+    center: tuple[float, float, float],
+    worst: Sequence[int],
+    scored_ids: Sequence[int],
+    by_index: Mapping[int, Mapping[str, Any]],
+    eta_by_index: Mapping[int, float | None],
+) -> list[tuple[float, ...]]:
+    """The cluster centre, the worst cases' optima, then optima spread evenly over the other
+    scenarios ordered by eta, ``MAX_CANDIDATES`` at most (scoring them all is quadratic)."""
+
+    def optimum(i: int) -> tuple[float, ...]:
+        return tuple(float(by_index[i]["reference"][k]) for k in ("kp", "ti", "td"))
+
+    out = [center] + [optimum(i) for i in worst if i in scored_ids]
+    rest = sorted(
+        (i for i in scored_ids if i not in worst), key=lambda i: (eta_by_index.get(i) or 0.0, i)
+    )
+    room = max(0, MAX_CANDIDATES - len(out))
+    if rest and room:
+        picks = np.unique(np.linspace(0, len(rest) - 1, min(room, len(rest))).round().astype(int))
+        out += [optimum(rest[k]) for k in picks]
+    return list(dict.fromkeys(out))[:MAX_CANDIDATES]
+
+
+def _geometric_ratio(values: Mapping[int, float], kpi_opt: Mapping[int, float]) -> float:
+    """Geometric mean of KPI / KPI_opt over the scenarios in ``values`` (inf when empty)."""
+    if not values:
+        return math.inf
+    logs = [math.log(max(values[i], 1e-300) / kpi_opt[i]) for i in values]
+    return math.exp(float(np.mean(logs)))
+
+
+@lru_cache(maxsize=256)
+def _prepared(config_json: str, parameters_json: str) -> PreparedScenario:
+    return PreparedScenario(_config_from_json(config_json), json.loads(parameters_json))
+
+
+def prepare(cfg: Config, parameters: Mapping[str, float]) -> PreparedScenario:
+    """The prepared scenario, kept per process: a worker that ran a scenario verifies the
+    suggestion on it without running its initialization again."""
+    return _prepared(
+        json.dumps(cfg.to_dict(), sort_keys=True), json.dumps(dict(parameters), sort_keys=True)
+    )
+
+
+def evaluate_candidates(
+    config_json: str, parameters_json: str, candidates: Sequence[Sequence[float]]
+) -> list[float]:
+    """The index KPI of each (kp, ti, td) on one scenario; inf where the run fails.
+
+    The scenario is prepared once per process and kept, so repeated calls (a polish) cost one
+    simulation per candidate.
+    """
+    try:
+        prep = _prepared(config_json, parameters_json)
+    except LoopcheckError:
+        return [math.inf] * len(candidates)
+    cfg = prep.cfg
+    out = []
+    for x in candidates:
+        try:
+            out.append(prep.index_value(cfg.reference_pid(*x)))
+        except SimulationError:
+            out.append(math.inf)
+    return out
 
 
 #: Evaluations of the suggestion's polish; each one simulates every feasible scenario.

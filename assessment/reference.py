@@ -20,7 +20,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import optimize
-from scipy.stats import qmc
+
+from assessment import doe
 
 Objective = Callable[[float, float, float], float]
 
@@ -219,8 +220,7 @@ def _run_auto(count: _Counter, box: _Box, seed: int, hints: Sequence[Sequence[fl
     n0 = max(3 * box.dim, count.budget // 10)
     for h in hints:
         count(box.to_unit(h))
-    sampler = qmc.LatinHypercube(d=box.dim, seed=seed)
-    for s in sampler.random(n0):
+    for s in doe.sample_lhs(n0, np.tile([0.0, 1.0], (box.dim, 1)), seed):
         count(s)
     start, size = count.best_s, 0.15
     while count.nfev < count.budget:

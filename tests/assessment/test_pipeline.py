@@ -165,3 +165,27 @@ def test_a_setpoint_step_kicks_the_output_through_the_proportional_term(one_scen
     # first output after the step: u* + Kp (r_final - r_initial), Kp = 1 %/K (within limits)
     kick = u_star + 1.0 * (p["setpoint.final"] - p["setpoint.initial"])
     assert u[0] == pytest.approx(min(max(kick, 0.0), 100.0), abs=1e-6)
+
+
+def test_a_setpoint_the_plant_cannot_hold_marks_the_scenario_infeasible(fopdt_config):
+    # y = 288.15 + 0.5 u + d with u in 0..100 %: the plant holds 286.15..340.15 K at most
+    fopdt_config["doe"]["setpoint"]["initial"] = {"min": 280.0, "max": 296.0}
+    fopdt_config["doe"]["n_scenarios"] = 6
+    planned = pipeline.plan(fopdt_config)
+    results = [pipeline.run_scenario(planned["config"], s) for s in planned["scenarios"]]
+    d = {r["index"]: r["parameters"]["d.value"] for r in results}
+    expected = {
+        r["index"] for r in results if r["parameters"]["setpoint.initial"] < 288.15 + d[r["index"]]
+    }
+    assert expected, "the design should hold at least one unreachable start"
+    assert {r["index"] for r in results if r["feasible"] is False} == expected
+    assert all(
+        "no controller can reach it" in " ".join(r["warnings"])
+        for r in results
+        if r["index"] in expected
+    )
+    summary = pipeline.summarize(planned["config"], results)
+    assert summary["infeasible"] == sorted(expected)
+    assert not set(summary["worst_cases"]) & expected
+    rows = {r["index"]: r for r in summary["verification"]["scenarios"]}
+    assert all(rows[i]["feasible"] is False for i in expected)
