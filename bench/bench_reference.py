@@ -1,7 +1,8 @@
 """Reference optimisation: simulations needed to come within 1 % of the best known optimum.
 
-The best known optimum of each scenario comes from a dense log-spaced grid over Kp, Ti, Td
-followed by Nelder-Mead polishes from the best grid points (no budget). Against it: the default
+The best known optimum of each scenario is the best of: a dense log-spaced grid over Kp, Ti, Td
+followed by Nelder-Mead polishes from the best grid points (no budget), differential evolution
+run to convergence, and the default method. Against it: the default
 method (auto) at its budget, and scipy's differential evolution with default settings.
 Prints a table; run `python bench/bench_reference.py [CONFIG.json] [--scenarios N]`.
 """
@@ -80,6 +81,9 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("config", nargs="?", type=Path, default=DEFAULT_CONFIG)
     ap.add_argument("--scenarios", type=int, default=5)
+    ap.add_argument(
+        "--budget", type=int, default=None, help="default: the config's max_evaluations"
+    )
     args = ap.parse_args()
     planned = pipeline.plan(args.config)
     cfg = load_config(planned["config"], check_model=False)
@@ -98,23 +102,27 @@ def main() -> None:
         t0 = time.perf_counter()
         f_best, x_best, n_best = best_known(objective, bounds)
         t_best = time.perf_counter() - t0
-        target = f_best * 1.01
         trace_auto: list[float] = []
         res = optimize_reference(
             lambda *x, tr=trace_auto: objective(*x, trace=tr),
             bounds=bounds,
-            max_evaluations=ref.max_evaluations,
+            max_evaluations=args.budget or ref.max_evaluations,
             seed=ref.seed + s["index"],
             hints=[(cfg.pid().kp, cfg.pid().ti, cfg.pid().td)],
         )
         trace_de: list[float] = []
-        optimize_reference(
+        de = optimize_reference(
             lambda *x, tr=trace_de: objective(*x, trace=tr),
             bounds=bounds,
             method="differential-evolution",
             max_evaluations=20000,
             seed=s["index"],
         )
+        # The landscape can hold several basins: the best known is the best any method found.
+        for f, x in ((res.fun, res.x), (de.fun, de.x)):
+            if f < f_best:
+                f_best, x_best = f, x
+        target = f_best * 1.01
         rows.append(
             (
                 s["index"],
