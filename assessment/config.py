@@ -247,7 +247,7 @@ def load_config(
     ``source`` is a dict, a path to a JSON file, or JSON text. Relative file paths in the config
     resolve against ``base_dir`` (default: the config file's folder, else the working folder).
     With ``check_model`` the mapped variable names are checked against the FMU's model
-    description (the XML only; no binary is loaded).
+    description (the XML only; no binary is loaded), those of a controller FMU too.
 
     Raises ConfigError with every problem found.
     """
@@ -266,7 +266,9 @@ def load_config(
     _absolutise_paths(data, base)
     cfg = _build(data)
     if check_model:
-        issues = model_issues(cfg)
+        from assessment.controller_fmu import controller_model_issues
+
+        issues = model_issues(cfg) + controller_model_issues(cfg)
         if issues:
             raise ConfigError(issues)
     return cfg
@@ -548,15 +550,8 @@ def _semantic_issues(data: dict, base: Path) -> list[ConfigIssue]:
                 "/controller/sample_time",
                 f"{ctrl['sample_time']} s is not a whole multiple of the communication step {h} s",
             )
-    if ctrl["type"] == "fmu" and not (base / ctrl["fmu"]).is_file():
-        try:
-            from models import list_models
-
-            known = [m if isinstance(m, str) else m.get("name") for m in list_models()]
-        except ImportError:
-            known = []
-        if ctrl["fmu"] not in known:
-            add("/controller/fmu", f"controller FMU {base / ctrl['fmu']} does not exist")
+    if ctrl["type"] == "fmu":
+        issues.extend(_controller_fmu_issues(ctrl, data["doe"], base))
 
     doe = data["doe"]
     signals = [("/doe/setpoint", doe["setpoint"])] + [
@@ -578,6 +573,41 @@ def _semantic_issues(data: dict, base: Path) -> list[ConfigIssue]:
             add(
                 f"/doe/disturbances/{i}/variable",
                 f"'{var}' is the loop's own variable, not a disturbance",
+            )
+    return issues
+
+
+def _controller_fmu_issues(ctrl: Mapping[str, Any], doe: Mapping[str, Any], base: Path) -> list:
+    """The controller FMU is a file or a bundled controller; z maps disturbances of the DOE."""
+    from assessment.controller_fmu import bundled_controllers
+
+    issues = []
+    if not (base / ctrl["fmu"]).is_file():
+        known = bundled_controllers()
+        if ctrl["fmu"] not in known:
+            hint = _did_you_mean(ctrl["fmu"], known) or (
+                f" (bundled controllers: {', '.join(known)})" if known else ""
+            )
+            issues.append(
+                ConfigIssue(
+                    "/controller/fmu",
+                    f"controller FMU {base / ctrl['fmu']} does not exist and "
+                    f"'{ctrl['fmu']}' is no bundled controller{hint}",
+                )
+            )
+    disturbances = [d["variable"] for d in doe["disturbances"]]
+    for key in ctrl.get("z", {}):
+        if key not in disturbances:
+            hint = _did_you_mean(key, disturbances) or (
+                f" (the disturbances: {', '.join(disturbances)})"
+                if disturbances
+                else " (the config has no disturbances)"
+            )
+            issues.append(
+                ConfigIssue(
+                    _pointer(["controller", "z", key]),
+                    f"'{key}' is not a disturbance of /doe/disturbances{hint}",
+                )
             )
     return issues
 

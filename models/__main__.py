@@ -21,8 +21,8 @@ def main(argv: list[str] | None = None) -> int:
     ref.add_argument("names", nargs="*", help="models (default: all with a reference case)")
     args = parser.parse_args(argv)
     if args.command == "list":
-        for m in list_models():
-            print(f"{m['name']:<12} {m['title']}")
+        for m in list_models(None):
+            print(f"{m['name']:<12} {m['kind']:<11} {m['title']}")
         return 0
     from assessment.errors import LoopcheckError
 

@@ -171,7 +171,7 @@ def _spec(name: str) -> ModelSpec:
         return load_spec(name)
     except KeyError:
         raise _error(
-            f"unknown model {name!r}; bundled models: {', '.join(model_names())}",
+            f"unknown model {name!r}; bundled models: {', '.join(model_names(None))}",
             "model_unknown",
         ) from None
 
@@ -194,11 +194,12 @@ def build(
     out_dir: Path | None = None,
     fmi_versions: Iterable[str] = FMI_VERSIONS,
 ) -> dict[str, Path]:
-    """Build every FMU of the given models (default: all) unconditionally.
+    """Build every FMU of the given models (default: all, systems and controllers)
+    unconditionally.
 
     Returns file name stem -> path, e.g. {"fopdt": .../fopdt.fmu, "fopdt-fmi3": ...}.
     """
-    selected = list(names) if names is not None else model_names()
+    selected = list(names) if names is not None else model_names(None)
     specs = [_spec(n) for n in selected]
     versions = list(fmi_versions)
     for v in versions:
@@ -211,16 +212,18 @@ def build(
     return {p.name.removesuffix(".fmu"): p for p in paths}
 
 
-def list_models() -> list[dict]:
-    """The bundled models: name, title, description, files (FMI version -> file name)."""
+def list_models(kind: str | None = "system") -> list[dict]:
+    """The bundled models of one kind ("system": plants, the default; "controller"; None:
+    both): name, title, description, kind, files (FMI version -> file name)."""
     result = []
-    for name in model_names():
+    for name in model_names(kind):
         spec = load_spec(name)
         result.append(
             {
                 "name": spec.name,
                 "title": spec.title,
                 "description": spec.description,
+                "kind": spec.kind,
                 "files": {v: fmu_filename(name, v) for v in FMI_VERSIONS},
             }
         )

@@ -19,6 +19,8 @@ COMMON_DIR = MODELS_DIR / "common"
 GENERATION_TOOL = "Loopcheck models 0.1.0"
 
 _CAUSALITIES = {"parameter", "input", "output", "local"}
+#: What a model is in a loop: the controlled system (a plant) or a controller.
+KINDS = ("system", "controller")
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 
@@ -38,6 +40,8 @@ class Variable:
     description: str = ""
     nominal: float = 1.0
     derivative_of: int | None = None  # vr of the state, for kind "d"
+    discrete: bool = False  # a local that changes only at communication points
+    dependencies: tuple[str, ...] = ()  # an output's direct inputs; empty: all (undeclared)
 
     @property
     def causality(self) -> str:
@@ -51,6 +55,8 @@ class Variable:
 
     @property
     def variability(self) -> str:
+        if self.discrete:
+            return "discrete"
         return {"p": "fixed", "t": "tunable"}.get(self.kind, "continuous")
 
     @property
@@ -69,7 +75,12 @@ class Variable:
 
 @dataclass(frozen=True)
 class ModelSpec:
-    """A model as its model.json describes it, with value references assigned in table order."""
+    """A model as its model.json describes it, with value references assigned in table order.
+
+    ``kind`` is "system" (a plant) or "controller". A ``sampled`` model is discrete-time: no
+    continuous states, co-simulation only, its discrete states move once per doStep (the C file
+    then implements ``model_sample`` too) and it has no ``solver_step``.
+    """
 
     name: str
     title: str
@@ -80,6 +91,8 @@ class ModelSpec:
     default_experiment: dict
     variables: tuple[Variable, ...]
     directory: Path = field(compare=False)
+    kind: str = "system"
+    sampled: bool = False
 
     @property
     def states(self) -> list[Variable]:
@@ -113,9 +126,17 @@ class ModelSpec:
         return "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, "loopcheck:" + digest.hexdigest())) + "}"
 
 
-def model_names() -> list[str]:
-    """The bundled models: every folder of models/ with a model.json, sorted."""
-    return sorted(p.parent.name for p in MODELS_DIR.glob("*/model.json"))
+def model_names(kind: str | None = "system") -> list[str]:
+    """The bundled models of one kind ("system" or "controller"; None: every kind): the
+    folders of models/ with a model.json, sorted."""
+    names = sorted(p.parent.name for p in MODELS_DIR.glob("*/model.json"))
+    if kind is None:
+        return names
+    return [n for n in names if _kind_of(MODELS_DIR / n / "model.json") == kind]
+
+
+def _kind_of(path: Path) -> str:
+    return json.loads(path.read_text()).get("kind", "system")
 
 
 def load_spec(name: str) -> ModelSpec:
@@ -125,9 +146,13 @@ def load_spec(name: str) -> ModelSpec:
     if not path.is_file():
         raise KeyError(name)
     raw = json.loads(path.read_text())
+    kind = raw.get("kind", "system")
+    if kind not in KINDS:
+        raise ValueError(f"{path}: kind must be one of {', '.join(KINDS)}, not {kind!r}")
+    sampled = bool(raw.get("sampled", False))
     variables: list[Variable] = [Variable("time", 0, "T", description="Simulation time")]
     entries = list(raw["variables"])
-    if not any(e["name"] == "solver_step" for e in entries):
+    if not sampled and not any(e["name"] == "solver_step" for e in entries):
         entries.append(
             {
                 "name": "solver_step",
@@ -146,27 +171,36 @@ def load_spec(name: str) -> ModelSpec:
         if causality not in _CAUSALITIES:
             raise ValueError(f"{path}: {name}: unknown causality {causality!r}")
         if causality == "parameter":
-            kind = "t" if e.get("variability") == "tunable" else "p"
+            vkind = "t" if e.get("variability") == "tunable" else "p"
         elif causality == "input":
-            kind = "i"
+            vkind = "i"
         elif causality == "output":
-            kind = "o"
+            vkind = "o"
         else:
-            kind = "x" if e.get("state") else "l"
-        if kind in ("p", "t", "i") and "start" not in e:
+            vkind = "x" if e.get("state") else "l"
+        if vkind in ("p", "t", "i") and "start" not in e:
             raise ValueError(f"{path}: {name} needs a start value")
-        start = float(e["start"]) if kind in ("p", "t", "i", "x") and "start" in e else None
+        if vkind == "x" and sampled:
+            raise ValueError(f"{path}: {name}: a sampled model has no continuous states")
+        discrete = e.get("variability") == "discrete"
+        if discrete and vkind != "l":
+            raise ValueError(f"{path}: {name}: only locals can be declared discrete")
+        if "dependencies" in e and vkind != "o":
+            raise ValueError(f"{path}: {name}: only outputs declare dependencies")
+        start = float(e["start"]) if vkind in ("p", "t", "i", "x") and "start" in e else None
         var = Variable(
             name=name,
             vr=len(variables),
-            kind=kind,
+            kind=vkind,
             start=start,
             unit=e.get("unit"),
             description=e.get("description", ""),
             nominal=float(e.get("nominal", 1.0)),
+            discrete=discrete,
+            dependencies=tuple(e.get("dependencies", ())),
         )
         variables.append(var)
-        if kind == "x":
+        if vkind == "x":
             variables.append(
                 Variable(
                     name=f"der({name})",
@@ -180,6 +214,10 @@ def load_spec(name: str) -> ModelSpec:
     names = [v.name for v in variables]
     if len(set(names)) != len(names):
         raise ValueError(f"{path}: duplicate variable names")
+    inputs = {v.name for v in variables if v.kind == "i"}
+    for v in variables:
+        if set(v.dependencies) - inputs:
+            raise ValueError(f"{path}: {v.name} depends on names that are no inputs")
     return ModelSpec(
         name=raw["name"],
         title=raw["title"],
@@ -190,6 +228,8 @@ def load_spec(name: str) -> ModelSpec:
         default_experiment=dict(raw.get("default_experiment", {})),
         variables=tuple(variables),
         directory=path.parent,
+        kind=kind,
+        sampled=sampled,
     )
 
 
@@ -210,6 +250,8 @@ def generate_header(spec: ModelSpec) -> str:
         f"#define N_STATES {len(states)}",
         f"#define N_DELAYS {spec.delays}",
     ]
+    if spec.sampled:
+        lines.append("#define MODEL_SAMPLED 1")
     lines += [f"#define VR_{v.c_name} {v.vr}" for v in spec.variables]
     starts = ", ".join(_c_double(v.start if v.start is not None else 0.0) for v in spec.variables)
     kinds = "".join(v.kind for v in spec.variables)
@@ -257,6 +299,26 @@ def generate_model_description(spec: ModelSpec, fmi_version: str) -> str:
     raise ValueError(f"unsupported FMI version {fmi_version!r}")
 
 
+def _variable_step(spec: ModelSpec) -> str:
+    # A sampled model's difference equations hold for its own sample time only.
+    return "false" if spec.sampled else "true"
+
+
+def _deps2(spec: ModelSpec, v: Variable, index: dict[int, int]) -> str:
+    """FMI 2.0 dependencies of an output (ScalarVariable indices); none declared: all."""
+    if not v.dependencies:
+        return ""
+    refs = " ".join(str(index[spec.variable(n).vr]) for n in v.dependencies)
+    return f' dependencies="{refs}"'
+
+
+def _deps3(spec: ModelSpec, v: Variable) -> str:
+    """FMI 3.0 dependencies of an output (value references); none declared: all."""
+    if not v.dependencies:
+        return ""
+    return f' dependencies="{" ".join(str(spec.variable(n).vr) for n in v.dependencies)}"'
+
+
 def _header_attrs(spec: ModelSpec) -> str:
     return (
         f" modelName={quoteattr(spec.name)}"
@@ -272,12 +334,18 @@ def _xml_fmi2(spec: ModelSpec) -> str:
         '<?xml version="1.0" encoding="UTF-8"?>',
         f'<fmiModelDescription fmiVersion="2.0"{_header_attrs(spec)}'
         f' guid="{spec.guid}" numberOfEventIndicators="0">',
-        f'  <ModelExchange modelIdentifier="{spec.name}" canGetAndSetFMUstate="true"'
-        ' canSerializeFMUstate="false" providesDirectionalDerivative="false"/>',
-        f'  <CoSimulation modelIdentifier="{spec.name}"'
-        ' canHandleVariableCommunicationStepSize="true" canGetAndSetFMUstate="true"'
-        ' canSerializeFMUstate="false" providesDirectionalDerivative="false"/>',
     ]
+    if not spec.sampled:
+        out.append(
+            f'  <ModelExchange modelIdentifier="{spec.name}" canGetAndSetFMUstate="true"'
+            ' canSerializeFMUstate="false" providesDirectionalDerivative="false"/>'
+        )
+    out.append(
+        f'  <CoSimulation modelIdentifier="{spec.name}"'
+        f' canHandleVariableCommunicationStepSize="{_variable_step(spec)}"'
+        ' canGetAndSetFMUstate="true"'
+        ' canSerializeFMUstate="false" providesDirectionalDerivative="false"/>'
+    )
     units = _units(spec)
     if units:
         out.append("  <UnitDefinitions>")
@@ -308,11 +376,12 @@ def _xml_fmi2(spec: ModelSpec) -> str:
     outputs = [v for v in spec.variables if v.kind == "o"]
     if outputs:
         out.append("    <Outputs>")
-        out += [f'      <Unknown index="{index[v.vr]}"/>' for v in outputs]
+        out += [f'      <Unknown index="{index[v.vr]}"{_deps2(spec, v, index)}/>' for v in outputs]
         out.append("    </Outputs>")
-    out.append("    <Derivatives>")
-    out += [f'      <Unknown index="{index[v.vr]}"/>' for v in spec.derivatives]
-    out.append("    </Derivatives>")
+    if spec.derivatives:
+        out.append("    <Derivatives>")
+        out += [f'      <Unknown index="{index[v.vr]}"/>' for v in spec.derivatives]
+        out.append("    </Derivatives>")
     initial = [v for v in spec.variables if v.kind in ("o", "x", "d")]
     out.append("    <InitialUnknowns>")
     out += [f'      <Unknown index="{index[v.vr]}"/>' for v in initial]
@@ -327,12 +396,18 @@ def _xml_fmi3(spec: ModelSpec) -> str:
         '<?xml version="1.0" encoding="UTF-8"?>',
         f'<fmiModelDescription fmiVersion="3.0"{_header_attrs(spec)}'
         f' instantiationToken="{spec.guid}">',
-        f'  <ModelExchange modelIdentifier="{spec.name}" canGetAndSetFMUState="true"'
-        ' canSerializeFMUState="false" needsCompletedIntegratorStep="true"/>',
-        f'  <CoSimulation modelIdentifier="{spec.name}"'
-        ' canHandleVariableCommunicationStepSize="true" canGetAndSetFMUState="true"'
-        ' canSerializeFMUState="false" hasEventMode="false" providesIntermediateUpdate="false"/>',
     ]
+    if not spec.sampled:
+        out.append(
+            f'  <ModelExchange modelIdentifier="{spec.name}" canGetAndSetFMUState="true"'
+            ' canSerializeFMUState="false" needsCompletedIntegratorStep="true"/>'
+        )
+    out.append(
+        f'  <CoSimulation modelIdentifier="{spec.name}"'
+        f' canHandleVariableCommunicationStepSize="{_variable_step(spec)}"'
+        ' canGetAndSetFMUState="true"'
+        ' canSerializeFMUState="false" hasEventMode="false" providesIntermediateUpdate="false"/>'
+    )
     units = _units(spec)
     if units:
         out.append("  <UnitDefinitions>")
@@ -359,7 +434,11 @@ def _xml_fmi3(spec: ModelSpec) -> str:
         out.append(f"    <Float64 {attrs}/>")
     out.append("  </ModelVariables>")
     out.append("  <ModelStructure>")
-    out += [f'    <Output valueReference="{v.vr}"/>' for v in spec.variables if v.kind == "o"]
+    out += [
+        f'    <Output valueReference="{v.vr}"{_deps3(spec, v)}/>'
+        for v in spec.variables
+        if v.kind == "o"
+    ]
     out += [f'    <ContinuousStateDerivative valueReference="{v.vr}"/>' for v in spec.derivatives]
     out += [
         f'    <InitialUnknown valueReference="{v.vr}"/>'

@@ -56,6 +56,13 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         rt_free(inst);
         return NULL;
     }
+#ifdef MODEL_SAMPLED
+    if (fmuType != fmi2CoSimulation) {
+        rt_log(inst, 1, "this sampled model supports co-simulation only");
+        rt_free(inst);
+        return NULL;
+    }
+#endif
     return inst;
 }
 

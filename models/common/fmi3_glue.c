@@ -67,8 +67,18 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName,
                                           fmi3LogMessageCallback logMessage) {
     (void)resourcePath;
     (void)visible;
+#ifdef MODEL_SAMPLED
+    (void)instanceName;
+    (void)instantiationToken;
+    (void)loggingOn;
+    if (logMessage)
+        logMessage(instanceEnvironment, fmi3Error, "logStatusError",
+                   "this sampled model supports co-simulation only");
+    return NULL;
+#else
     return instantiate(instanceName, instantiationToken, 0, loggingOn, instanceEnvironment,
                        logMessage);
+#endif
 }
 
 fmi3Instance fmi3InstantiateCoSimulation(

@@ -5,7 +5,8 @@
  * lives in the model's model.json; the build generates model_vars.h (VR_* constants, start
  * values, kinds) and modelDescription.xml from that one table, so they cannot drift apart.
  *
- * A model's C file implements the three functions below and nothing of FMI.
+ * A model's C file implements the three functions below and nothing of FMI; a sampled model
+ * (MODEL_SAMPLED: no continuous states, co-simulation only) also implements model_sample.
  */
 #ifndef LOOPCHECK_MODEL_H
 #define LOOPCHECK_MODEL_H
@@ -48,5 +49,13 @@ void model_evaluate(Model *m, double time);
 /* Inputs may have changed at `time`: note them in the delay lines (empty for models without
  * delays). Returns 0, or -1 when out of memory. */
 int model_record_inputs(Model *m, double time);
+
+#ifdef MODEL_SAMPLED
+/* A sampled (discrete-time) model, e.g. a controller: called by doStep from `time` to
+ * `time + h` after model_evaluate has computed the outputs at `time` from the inputs set
+ * before the step. Moves the discrete states to their values for the next sample. Returns 0,
+ * or -1 with a reason in msg. */
+int model_sample(Model *m, double time, double h, char *msg, size_t msg_size);
+#endif
 
 #endif

@@ -134,6 +134,7 @@ static void rt_update(Instance *inst) {
     }
 }
 
+#ifndef MODEL_SAMPLED
 /* The derivatives at the current values (states taken from inst->m.v). */
 static void rt_derivatives_at(Instance *inst, double t, double *dx) {
     inst->m.v[0] = t;
@@ -244,6 +245,7 @@ static int rt_steady_state(Instance *inst) {
     return 0;
 }
 #endif
+#endif /* !MODEL_SAMPLED */
 
 /* Leaving initialization: initial states from the parameters (and, with steady_start = 1,
  * the steady state of the initial inputs). Returns 0 or -1. */
@@ -337,6 +339,37 @@ static int rt_get_reals(Instance *inst, const unsigned *vr, size_t n, double *va
 
 /* ---- co-simulation solver ---- */
 
+static int rt_check_step(Instance *inst, double t0, double h) {
+    if (h < 0) {
+        rt_log(inst, 1, "doStep: negative step size %g", h);
+        return -1;
+    }
+    if (fabs(t0 - inst->time) > 1e-9 * (1.0 + fabs(t0))) {
+        rt_log(inst, 1, "doStep: communication point %.17g differs from the FMU time %.17g", t0,
+               inst->time);
+        return -1;
+    }
+    return 0;
+}
+
+#ifdef MODEL_SAMPLED
+/* Co-simulation of a sampled model: the outputs at t0 follow from the inputs set before the
+ * step (direct feedthrough, readable without a step); the step then moves the discrete states
+ * to the next sample. Returns 0 or -1. */
+static int rt_do_step(Instance *inst, double t0, double h) {
+    char msg[256] = "";
+    if (rt_check_step(inst, t0, h) != 0) return -1;
+    rt_update(inst);
+    if (model_sample(&inst->m, t0, h, msg, sizeof(msg)) != 0) {
+        rt_log(inst, 1, "doStep at t = %g s: %s", t0, msg);
+        return -1;
+    }
+    inst->time = t0 + h;
+    inst->dirty = 1;
+    rt_update(inst);
+    return 0;
+}
+#else
 /* One classical RK4 step from t over dt; held signals are read at the middle of the piece.
  * Returns 0 or -1 when a state is no longer finite. */
 static int rt_rk4(Instance *inst, double t, double dt) {
@@ -383,15 +416,7 @@ static double rt_next_break(const Instance *inst, double ta, double tb) {
  * solver_step, each split where a delayed input jumps (so a dead time that is no multiple of
  * the step stays exact). Inputs are held over the step (zero-order hold). Returns 0 or -1. */
 static int rt_do_step(Instance *inst, double t0, double h) {
-    if (h < 0) {
-        rt_log(inst, 1, "doStep: negative step size %g", h);
-        return -1;
-    }
-    if (fabs(t0 - inst->time) > 1e-9 * (1.0 + fabs(t0))) {
-        rt_log(inst, 1, "doStep: communication point %.17g differs from the FMU time %.17g", t0,
-               inst->time);
-        return -1;
-    }
+    if (rt_check_step(inst, t0, h) != 0) return -1;
     if (model_record_inputs(&inst->m, t0) != 0) {
         rt_log(inst, 1, "out of memory");
         return -1;
@@ -417,6 +442,7 @@ static int rt_do_step(Instance *inst, double t0, double h) {
     rt_update(inst);
     return 0;
 }
+#endif
 
 /* ---- FMU state ---- */
 
