@@ -227,6 +227,20 @@ def tested_controller(cfg: Config, h: float) -> PidConfig | Controller:
     )
 
 
+def tested_gains(cfg: Config) -> tuple[float, float | None, float] | None:
+    """(Kp, Ti, Td) of the controller under test where they are known: a built-in PID, or a
+    controller FMU parameterised in vendor terms (Xp, Tn, Tv as the bundled PID takes them)."""
+    c = cfg.controller
+    if cfg.controller_type == "pid":
+        return float(c["kp"]), (None if c.get("ti") is None else float(c["ti"])), float(c["td"])
+    params = c.get("parameters") or {}
+    if cfg.controller_type == "fmu" and "Xp" in params and "Tn" in params:
+        xp, tn = float(params["Xp"]), float(params["Tn"])
+        if xp > 0:  # the bundled PID's band is in K per 100 % of output
+            return 100.0 / xp, (tn if tn > 0 else None), float(params.get("Tv", 0.0))
+    return None
+
+
 def optimize_scenario(
     cfg: Config, prep: PreparedScenario, *, seed_offset: int = 0
 ) -> reference.OptimizationResult:
@@ -239,10 +253,8 @@ def optimize_scenario(
         except SimulationError:
             return math.inf  # a gain set that crashes the model is simply a bad one
 
-    hints = []
-    if cfg.controller_type == "pid" and cfg.controller.get("ti") is not None:
-        c = cfg.controller
-        hints.append((float(c["kp"]), float(c["ti"]), float(c.get("td", 0.0))))
+    gains = tested_gains(cfg)
+    hints = [gains] if gains is not None and gains[1] is not None else []
     return reference.optimize_reference(
         objective,
         bounds={"kp": ref.kp, "ti": ref.ti, "td": ref.td},
