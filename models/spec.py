@@ -42,6 +42,8 @@ class Variable:
     derivative_of: int | None = None  # vr of the state, for kind "d"
     discrete: bool = False  # a local that changes only at communication points
     dependencies: tuple[str, ...] = ()  # an output's direct inputs; empty: all (undeclared)
+    min: float | None = None  # validity range of an input: the FMU refuses values outside it
+    max: float | None = None
 
     @property
     def causality(self) -> str:
@@ -198,7 +200,11 @@ def load_spec(name: str) -> ModelSpec:
             nominal=float(e.get("nominal", 1.0)),
             discrete=discrete,
             dependencies=tuple(e.get("dependencies", ())),
+            min=float(e["min"]) if "min" in e else None,
+            max=float(e["max"]) if "max" in e else None,
         )
+        if (var.min is not None or var.max is not None) and vkind != "i":
+            raise ValueError(f"{path}: {name}: only inputs declare a validity range")
         variables.append(var)
         if vkind == "x":
             variables.append(
@@ -261,6 +267,12 @@ def generate_header(spec: ModelSpec) -> str:
         f"static const double START_VALUES[N_VARS] = {{{starts}}};",
         f'static const char VAR_KIND[N_VARS + 1] = "{kinds}";',
         f"static const char *const VAR_NAMES[N_VARS] = {{{names}}};",
+        "static const double VAR_MIN[N_VARS] = {"
+        + ", ".join("-INFINITY" if v.min is None else _c_double(v.min) for v in spec.variables)
+        + "};",
+        "static const double VAR_MAX[N_VARS] = {"
+        + ", ".join("INFINITY" if v.max is None else _c_double(v.max) for v in spec.variables)
+        + "};",
         "static const unsigned STATE_VRS[N_STATES] = {"
         + ", ".join(str(v.vr) for v in states)
         + "};",
@@ -364,6 +376,10 @@ def _xml_fmi2(spec: ModelSpec) -> str:
         real = ""
         if v.unit and v.unit != "1":
             real += f" unit={quoteattr(v.unit)}"
+        if v.min is not None:
+            real += f' min="{_fmt(v.min)}"'
+        if v.max is not None:
+            real += f' max="{_fmt(v.max)}"'
         if v.kind in ("p", "t", "i"):
             real += f' start="{_fmt(v.start)}"'
         if v.kind == "x" and v.nominal != 1.0:
@@ -425,6 +441,10 @@ def _xml_fmi3(spec: ModelSpec) -> str:
             attrs += f' initial="{v.initial}"'
         if v.unit and v.unit != "1":
             attrs += f" unit={quoteattr(v.unit)}"
+        if v.min is not None:
+            attrs += f' min="{_fmt(v.min)}"'
+        if v.max is not None:
+            attrs += f' max="{_fmt(v.max)}"'
         if v.kind in ("p", "t", "i"):
             attrs += f' start="{_fmt(v.start)}"'
         if v.kind == "x" and v.nominal != 1.0:

@@ -305,6 +305,11 @@ static int rt_set_reals(Instance *inst, const unsigned *vr, size_t n, const doub
                    value[i]);
             return -1;
         }
+        if (value[i] < VAR_MIN[vr[i]] || value[i] > VAR_MAX[vr[i]]) {
+            rt_log(inst, 1, "%s: %s = %g lies outside the model's validity range [%g, %g]", fn,
+                   VAR_NAMES[vr[i]], value[i], VAR_MIN[vr[i]], VAR_MAX[vr[i]]);
+            return -1;
+        }
         inst->m.v[vr[i]] = value[i];
         if (VAR_KIND[vr[i]] == 'i') inputs_changed = 1;
     }

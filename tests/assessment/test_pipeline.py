@@ -189,3 +189,33 @@ def test_a_setpoint_the_plant_cannot_hold_marks_the_scenario_infeasible(fopdt_co
     assert not set(summary["worst_cases"]) & expected
     rows = {r["index"]: r for r in summary["verification"]["scenarios"]}
     assert all(rows[i]["feasible"] is False for i in expected)
+
+
+def test_a_scenario_the_fmu_refuses_fails_with_its_message_and_the_others_complete():
+    # Outdoor temperatures given partly in degrees Celsius: the room model takes kelvin and
+    # refuses values outside its declared validity range (200..350 K).
+    config = {
+        "system": "room-radiator",
+        "controller": {"type": "pid", "kp": 10.0, "ti": 1800.0},
+        "doe": {
+            "n_scenarios": 4,
+            "disturbances": [
+                {"variable": "T_out", "function": "constant", "value": {"min": 100.0, "max": 290.0}}
+            ],
+        },
+        "simulation": {"time": 7200.0, "reference": {"max_evaluations": 12}},
+    }
+    planned = pipeline.plan(config)
+    results = [pipeline.run_scenario(planned["config"], s) for s in planned["scenarios"]]
+    bad = {r["index"] for r in results if r["parameters"]["T_out.value"] < 200.0}
+    assert bad and len(bad) < len(results)
+    for r in results:
+        if r["index"] in bad:
+            assert r["status"] == "failed" and r["eta"] is None
+            assert "T_out" in r["error"]["message"] and "validity range" in r["error"]["message"]
+        else:
+            assert r["status"] == "ok" and r["eta"] is not None
+    summary = pipeline.summarize(planned["config"], results)
+    assert summary["n_failed"] == len(bad)
+    assert {f["index"] for f in summary["failed"]} == bad
+    assert summary["n_ok"] == len(results) - len(bad)
