@@ -20,6 +20,8 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from assessment import __version__, kpi, pipeline
 from assessment.config import load_config, schema
 from assessment.errors import ConfigError, LoopcheckError
@@ -84,9 +86,8 @@ def run(config_path: Path, out: Path, *, workers: int = 1, progress: bool = True
     warm = threading.Thread(target=_warm_up_plots, daemon=True)
     warm.start()
     with _pool(workers if len(scenarios) > 1 else 1) as pool:
-        for result in _run_all(pool, config, scenarios):
+        for result in _run_all(pool, config, scenarios, series_dir):
             results.append(result)
-            write_series(series_dir, result)
             bar.update(1)
             if result["status"] != "ok":
                 bar.write(f"scenario {result['index']} failed: {result['error']['message']}")
@@ -116,13 +117,13 @@ def _pool(workers: int) -> Iterator[ProcessPoolExecutor | None]:
 
 
 def _run_all(
-    pool: ProcessPoolExecutor | None, config: dict, scenarios: list[dict]
+    pool: ProcessPoolExecutor | None, config: dict, scenarios: list[dict], series_dir: Path
 ) -> Iterator[dict]:
     if pool is None:
         for s in scenarios:
-            yield pipeline.run_scenario(config, s)
+            yield _run_and_write(config, s, series_dir)
         return
-    futures = [pool.submit(pipeline.run_scenario, config, s) for s in scenarios]
+    futures = [pool.submit(_run_and_write, config, s, series_dir) for s in scenarios]
     for fut in as_completed(futures):
         yield fut.result()
 
@@ -220,15 +221,18 @@ def _write_series(path: Path, s: dict) -> None:
     out_names = sorted(tested.get("outputs", {}))
     header = ["time", "r", "y_tested", "u_tested", "y_optimal", "u_optimal"]
     header += [f"z.{n}" for n in z_names] + [f"tested.{n}" for n in out_names]
-    with path.open("w", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh)
-        w.writerow(header)
-        for k, t in enumerate(tested["t"]):
-            row: list[Any] = [t, tested["r"][k], tested["y"][k], tested["u"][k]]
-            row += [optimal["y"][k], optimal["u"][k]]
-            row += [tested["z"][n][k] for n in z_names]
-            row += [tested["outputs"][n][k] for n in out_names]
-            w.writerow(row)
+    columns = [tested["t"], tested["r"], tested["y"], tested["u"], optimal["y"], optimal["u"]]
+    columns += [tested["z"][n] for n in z_names] + [tested["outputs"][n] for n in out_names]
+    table = np.array(columns, dtype=float).T  # None (a non-finite value) becomes nan
+    with path.open("w", encoding="utf-8") as fh:
+        np.savetxt(fh, table, delimiter=",", fmt="%.12g", header=",".join(header), comments="")
+
+
+def _run_and_write(config: dict, scenario: dict, series_dir: Path) -> dict:
+    """One scenario, its time series written by the process that ran it."""
+    result = pipeline.run_scenario(config, scenario)
+    write_series(series_dir, result)
+    return result
 
 
 def _write_scenarios_csv(path: Path, names: list[str], results: list[dict], summary: dict) -> None:

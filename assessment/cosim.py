@@ -430,6 +430,40 @@ def find_steady_state(
     )
 
 
+def hold_output(
+    system: FmuSystem,
+    *,
+    u: float,
+    y_target: float,
+    inputs: Mapping[str, float] | None = None,
+    t_end: float,
+    h: float,
+    t0: float = 0.0,
+    r: float | None = None,
+    native: bool | None = None,
+) -> SteadyState:
+    """The start state for a steady output u (%) already known (from find_steady_state on the
+    same scenario): one open-loop run from t0 to t_end, saved. ``y_span`` stays unknown."""
+    n = _steps(t0, t_end, h)
+    r0 = y_target if r is None else r
+    inputs = dict(inputs or {})
+
+    def run() -> Trajectory:
+        return run_open_loop(system, u=u, t0=t0, n_steps=n, h=h, inputs=inputs, r=r0, native=native)
+
+    traj = run()
+    state = system.get_state(replay=run)
+    return SteadyState(
+        u=float(u),
+        y=float(traj.y[-1]),
+        reachable=True,
+        state=state,
+        t=t0 + n * h,
+        y_target=float(y_target),
+        nfev=1,
+    )
+
+
 def simulate(
     system: FmuSystem,
     controller: Controller,

@@ -14,6 +14,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+from collections import OrderedDict
 from collections.abc import Callable, Mapping, Sequence
 from functools import lru_cache
 from pathlib import Path
@@ -155,6 +156,7 @@ def run_tested(
         out["tested"] = {"kpis": p.kpis(traj), "trajectory": traj.to_dict()}
         out["warnings"] = p.warnings
         out["feasible"] = p.infeasible is None
+        out["start"] = {"u": p.start.u, "y": p.start.y}
 
     return _guarded(_skeleton(scenario), work)
 
@@ -195,6 +197,7 @@ def combine(
     cfg = _config(config)
     out = {**_skeleton(tested), "tested": tested.get("tested"), "reference": None, "eta": None}
     out["feasible"] = tested.get("feasible")
+    out["start"] = tested.get("start")
     out["warnings"] = list(dict.fromkeys(tested.get("warnings", [])))
     for part in (tested, reference_part):
         if part is not None and part["status"] != "ok":
@@ -332,7 +335,9 @@ def summarize(
 
     def values_of_many(xs: Sequence[Sequence[float]], ids: Sequence[int]) -> dict[int, list[float]]:
         params = [json.dumps(by_index[i]["parameters"], sort_keys=True) for i in ids]
-        rows = mapper(evaluate_candidates, [config_json] * len(ids), params, [list(xs)] * len(ids))
+        starts = [(by_index[i].get("start") or {}).get("u") for i in ids]
+        n = len(ids)
+        rows = mapper(evaluate_candidates, [config_json] * n, params, [list(xs)] * n, starts)
         return dict(zip(ids, rows, strict=True))
 
     def score(x: Sequence[float]) -> float:
@@ -438,9 +443,24 @@ def _geometric_ratio(values: Mapping[int, float], kpi_opt: Mapping[int, float]) 
     return math.exp(float(np.mean(logs)))
 
 
-@lru_cache(maxsize=256)
-def _prepared(config_json: str, parameters_json: str) -> PreparedScenario:
-    return PreparedScenario(_config_from_json(config_json), json.loads(parameters_json))
+#: Prepared scenarios kept per process, most recently used last (see ``prepare``).
+_PREPARED: OrderedDict[tuple[str, str], PreparedScenario] = OrderedDict()
+_PREPARED_MAX = 256
+
+
+def _prepared(
+    config_json: str, parameters_json: str, u_start: float | None = None
+) -> PreparedScenario:
+    key = (config_json, parameters_json)
+    prep = _PREPARED.get(key)
+    if prep is None:
+        cfg = _config_from_json(config_json)
+        prep = PreparedScenario(cfg, json.loads(parameters_json), u_start=u_start)
+        _PREPARED[key] = prep
+        if len(_PREPARED) > _PREPARED_MAX:
+            _PREPARED.popitem(last=False)
+    _PREPARED.move_to_end(key)
+    return prep
 
 
 def prepare(cfg: Config, parameters: Mapping[str, float]) -> PreparedScenario:
@@ -452,15 +472,19 @@ def prepare(cfg: Config, parameters: Mapping[str, float]) -> PreparedScenario:
 
 
 def evaluate_candidates(
-    config_json: str, parameters_json: str, candidates: Sequence[Sequence[float]]
+    config_json: str,
+    parameters_json: str,
+    candidates: Sequence[Sequence[float]],
+    u_start: float | None = None,
 ) -> list[float]:
     """The index KPI of each (kp, ti, td) on one scenario; inf where the run fails.
 
     The scenario is prepared once per process and kept, so repeated calls (a polish) cost one
-    simulation per candidate.
+    simulation per candidate; ``u_start``, the steady output its first run found, spares a
+    process that did not run it the search for the start state.
     """
     try:
-        prep = _prepared(config_json, parameters_json)
+        prep = _prepared(config_json, parameters_json, u_start)
     except LoopcheckError:
         return [math.inf] * len(candidates)
     cfg = prep.cfg

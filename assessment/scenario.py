@@ -11,6 +11,7 @@ and nothing else.
 
 from __future__ import annotations
 
+import math
 import warnings
 from dataclasses import dataclass
 
@@ -83,14 +84,14 @@ class PreparedScenario:
     initialization phase when constructed.
     """
 
-    def __init__(self, cfg: Config, parameters: dict[str, float]):
+    def __init__(self, cfg: Config, parameters: dict[str, float], *, u_start: float | None = None):
         # The FMU's quirks are collected in ``warnings`` (reported with the scenario) instead
         # of being printed once per simulation.
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", fmu.FmuWarning)
-            self._prepare(cfg, parameters)
+            self._prepare(cfg, parameters, u_start)
 
-    def _prepare(self, cfg: Config, parameters: dict[str, float]) -> None:
+    def _prepare(self, cfg: Config, parameters: dict[str, float], u_start: float | None) -> None:
         self.cfg = cfg
         sim = cfg.simulation
         self.h = sim.step
@@ -117,16 +118,26 @@ class PreparedScenario:
         inputs = dict(cfg.system.inputs)
         inputs.update({var: float(z[k0]) for var, z in z_full.items()})
         limits = self._limits()
-        self.start = cosim.find_steady_state(
-            self.system,
-            y_target=float(r_full[k0]),
-            u_min=limits[0],
-            u_max=limits[1],
-            action=limits[2],
-            inputs=inputs,
-            t_end=self.t_step,
-            h=self.h,
-        )
+        if u_start is None:
+            self.start = cosim.find_steady_state(
+                self.system,
+                y_target=float(r_full[k0]),
+                u_min=limits[0],
+                u_max=limits[1],
+                action=limits[2],
+                inputs=inputs,
+                t_end=self.t_step,
+                h=self.h,
+            )
+        else:  # prepared before: its steady output is known, one run restores the state
+            self.start = cosim.hold_output(
+                self.system,
+                u=u_start,
+                y_target=float(r_full[k0]),
+                inputs=inputs,
+                t_end=self.t_step,
+                h=self.h,
+            )
         self.inputs = dict(cfg.system.inputs)
         self.r_before = float(r_full[k0])
         self.r = r_full[self.n_init :]
@@ -141,6 +152,8 @@ class PreparedScenario:
         controller's step response (a heater asked to cool).
         """
         lo, hi = self.start.y_span
+        if not (math.isfinite(lo) and math.isfinite(hi)):
+            return None  # not searched (u_start given): the scenario's first run has judged it
         tol = 1e-3 * max(hi - lo, 1e-9)
         unit = self.cfg.system.y
         for value, what in (
