@@ -19,6 +19,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.assessment.configs import fopdt_config  # noqa: F401 - used by the web tests
+
 ROOT = Path(__file__).resolve().parents[2]
 RUN_ID = uuid.uuid4().hex[:10]
 TMP = Path(tempfile.mkdtemp(prefix=f"loopcheck-test-{RUN_ID}-"))
@@ -108,28 +110,6 @@ def people(db):
 @pytest.fixture
 def people_tx(transactional_db):
     return People()
-
-
-def fopdt_config(n: int = 4, *, name: str = "FOPDT loop", evaluations: int = 30) -> dict:
-    """A fast config on the bundled first-order-plus-dead-time model (~50 ms per scenario)."""
-    return {
-        "name": name,
-        "system": {"model": "fopdt", "y": "y", "u": "u"},
-        "controller": {"type": "pid", "kp": 1.0, "ti": 100.0},
-        "doe": {
-            "n_scenarios": n,
-            "setpoint": {"function": "step", "initial": 10.0, "final": {"min": 15.0, "max": 30.0}},
-            "disturbances": [
-                {"variable": "d", "function": "constant", "value": {"min": -2.0, "max": 2.0}}
-            ],
-        },
-        "simulation": {
-            "time": 900,
-            "initialization_time": 300,
-            "step": 1.0,
-            "reference": {"max_evaluations": evaluations},
-        },
-    }
 
 
 def wait_for(predicate, *, timeout: float, interval: float = 0.1, what: str = "condition"):

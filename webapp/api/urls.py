@@ -3,17 +3,25 @@ from drf_spectacular.views import SpectacularAPIView, SpectacularRedocView, Spec
 from rest_framework.authtoken.views import obtain_auth_token
 from rest_framework.routers import DefaultRouter
 
-from webapp.api import views
+from webapp.api import live, views
 
 router = DefaultRouter()
 router.register("sites", views.SiteViewSet, basename="site")
 router.register("system-models", views.SystemModelViewSet, basename="system-model")
 router.register("assessments", views.AssessmentViewSet, basename="assessment")
+router.register("live-sessions", live.LiveSessionViewSet, basename="live-session")
 
 urlpatterns = [
     path("token/", obtain_auth_token, name="api-token"),
     path("schema/", SpectacularAPIView.as_view(), name="api-schema"),
     path("docs/", SpectacularSwaggerView.as_view(url_name="api-schema"), name="api-docs"),
     path("redoc/", SpectacularRedocView.as_view(url_name="api-schema"), name="api-redoc"),
+    path("live/<int:sid>/", live.LiveStatusView.as_view(), name="live-status"),
+    path(
+        "live/<int:sid>/observation/", live.LiveObservationView.as_view(), name="live-observation"
+    ),
+    path("live/<int:sid>/step/", live.LiveStepView.as_view(), name="live-step"),
+    path("live/<int:sid>/trajectory/", live.LiveTrajectoryView.as_view(), name="live-trajectory"),
+    path("live/<int:sid>/stop/", live.LiveStopView.as_view(), name="live-stop"),
     path("", include(router.urls)),
 ]

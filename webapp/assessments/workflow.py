@@ -63,6 +63,9 @@ def start(assessment: Assessment, *, resume: bool = False) -> Assessment:
         if not resume:
             ScenarioResult.objects.filter(assessment=locked).delete()
             locked.summary = None
+            from webapp.assessments import liveflow
+
+            liveflow.discard_all(locked)
         locked.run_token = uuid.uuid4().hex
         locked.status = Status.QUEUED
         locked.error = None
@@ -92,6 +95,9 @@ def cancel(assessment: Assessment) -> bool:
         locked.finished_at = timezone.now()
         locked.save(update_fields=["status", "finished_at"])
         token, pk, n = locked.run_token, locked.pk, locked.n_scenarios
+        from webapp.assessments import liveflow
+
+        liveflow.cancel_sessions(locked)
     ids = [plan_task_id(pk, token), summary_task_id(pk, token)]
     ids += [batch_task_id(pk, token, j) for j in range(len(scenario_batches(n)))]
     try:

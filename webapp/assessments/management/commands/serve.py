@@ -9,6 +9,7 @@ from __future__ import annotations
 import os
 import shutil
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -42,6 +43,7 @@ class Command(BaseCommand):
 
         # SIGTERM stops the server like Ctrl-C does, so the worker is stopped below.
         signal.signal(signal.SIGTERM, stop)
+        answer_without_delay()
         try:
             call_command("runserver", addrport, use_reloader=False, use_threading=True)
         finally:
@@ -97,3 +99,29 @@ def clean_embedded_broker() -> None:
                 path.unlink()
         except OSError:
             pass
+
+
+def answer_without_delay() -> None:
+    """Set TCP_NODELAY on the development server's connections.
+
+    Its handler writes the headers and the body of a response separately; on a kept-alive
+    connection Nagle's algorithm then holds the body until the client's delayed ACK (~40 ms),
+    which made every live-session step take that long.
+    """
+    from django.core.servers import basehttp
+
+    server = basehttp.WSGIServer
+    if getattr(server, "_loopcheck_nodelay", False):
+        return
+    accept = server.get_request
+
+    def get_request(self):
+        conn, address = accept(self)
+        try:
+            conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        except OSError:
+            pass  # not a TCP socket
+        return conn, address
+
+    server.get_request = get_request
+    server._loopcheck_nodelay = True

@@ -1,0 +1,25 @@
+"""Small configs on the bundled models, shared by the engine and web tests."""
+
+from __future__ import annotations
+
+
+def fopdt_config(n: int = 4, *, name: str = "FOPDT loop", evaluations: int = 30) -> dict:
+    """A fast config on the bundled first-order-plus-dead-time model (~50 ms per scenario)."""
+    return {
+        "name": name,
+        "system": {"model": "fopdt", "y": "y", "u": "u"},
+        "controller": {"type": "pid", "kp": 1.0, "ti": 100.0},
+        "doe": {
+            "n_scenarios": n,
+            "setpoint": {"function": "step", "initial": 10.0, "final": {"min": 15.0, "max": 30.0}},
+            "disturbances": [
+                {"variable": "d", "function": "constant", "value": {"min": -2.0, "max": 2.0}}
+            ],
+        },
+        "simulation": {
+            "time": 900,
+            "initialization_time": 300,
+            "step": 1.0,
+            "reference": {"max_evaluations": evaluations},
+        },
+    }

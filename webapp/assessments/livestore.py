@@ -1,0 +1,723 @@
+"""Where the web processes and the worker running a live session meet: one key space per session.
+
+Two stores with the same operations and the same rules:
+
+- :class:`RedisStore` (with REDIS_URL): a hash ``loopcheck:live:<id>`` (the session's current
+  state and observation), per attempt a list of messages to the loop (``...:a<n>:u``: the
+  controller's u, a stop, a cancel) and one reply list per answered step
+  (``...:a<n>:reply:<k>``: the observation that follows, or how the session ended), the
+  trajectory list (``...:traj``) and a lease the loop refreshes while it is alive. Every check
+  and change that must not interleave is one Lua script, so a step is claimed exactly once and
+  a timeout is final (BOPTEST-Service uses the same pattern).
+- :class:`FileStore` (the embedded default, no Redis): the same under ``var/live/<id>/``, with
+  the state in a JSON file changed under an advisory lock (``fcntl.flock``) and replies as
+  files the waiting side polls for. Slower, but the same protocol.
+
+Tokens are kept as their SHA-256 in the store. The engine side is :class:`StoreChannel`, an
+``assessment.live.Channel``; the API views call the web side (``submit``, ``wait_reply``,
+``snapshot``, ``control``, ``rows``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import hashlib
+import json
+import os
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+from assessment import live
+
+#: Seconds the lease of a running loop lasts; it is renewed at every step and while waiting.
+LEASE_S = 15
+#: Seconds the keys of an ended session are kept in the store (the database keeps the rest).
+KEEP_S = 24 * 3600
+#: Longest single wait of the loop, so that it renews its lease and notices a restart.
+CHUNK_S = 2.0
+ACCEPTING = (live.WAITING, live.RUNNING)
+
+
+def token_hash(token: str) -> str:
+    return hashlib.sha256(token.encode()).hexdigest()
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """The store's answer to a submitted u: code "ok" (claimed; ``attempt`` is set),
+    "missing" (the store does not know the session), "token" (wrong token), "state" (the
+    session takes no u in ``state``), "step" (``expected`` is the step awaiting u, -1 while the
+    answer to the last one is being computed) or "range" (outside ``limits``)."""
+
+    code: str
+    attempt: int | None = None
+    state: str | None = None
+    expected: int | None = None
+    limits: tuple[float, float] | None = None
+
+
+class LiveStore:
+    """Operations both stores provide (see the module docstring)."""
+
+    def prepare(self, sid: int, attempt: int, token: str, *, clear: bool) -> None:
+        """Make ``attempt`` the session's current one, state queued; ``clear`` empties the
+        trajectory (a restart) instead of keeping it (a resume)."""
+        raise NotImplementedError
+
+    def snapshot(self, sid: int) -> dict | None:
+        """The session's fields: attempt, token (hash), state, step, obs (JSON text), info
+        (JSON text), error (JSON text), n_rows; None when the store does not know it."""
+        raise NotImplementedError
+
+    def peek(self, sid: int) -> dict | None:
+        """The fields a controller's call needs (token, state, obs, error), cheaply."""
+        return self.snapshot(sid)
+
+    def submit(self, sid: int, token: str, step: int, u: float) -> Verdict:
+        raise NotImplementedError
+
+    def wait_reply(self, sid: int, attempt: int, step: int, timeout: float) -> bytes | None:
+        """The reply (JSON bytes) to the u of ``step``, or None after ``timeout`` seconds."""
+        raise NotImplementedError
+
+    def control(self, sid: int, kind: str, *, token: str | None = None, message: str = "") -> str:
+        """Send "stop" (the controller, with its token) or "cancel" (the user) to the loop.
+        Returns "ok", "missing", "token" or the state that takes no message."""
+        raise NotImplementedError
+
+    def rows(self, sid: int, start: int = 0) -> list[list]:
+        """Finished exchanges [step, t, y, r, u, z] from index ``start``."""
+        raise NotImplementedError
+
+    def alive(self, sid: int) -> bool:
+        """Whether a loop holds the session's lease."""
+        raise NotImplementedError
+
+    def discard(self, sid: int) -> None:
+        raise NotImplementedError
+
+    # the loop's side
+    def begin(self, sid: int, attempt: int, info: str, u_min: float, u_max: float) -> bool:
+        raise NotImplementedError
+
+    def publish(
+        self,
+        sid: int,
+        attempt: int,
+        step: int,
+        obs: str,
+        state: str,
+        reply_to: int | None,
+        rows: Sequence[str],
+    ) -> bool:
+        raise NotImplementedError
+
+    def receive(self, sid: int, attempt: int, step: int, timeout: float) -> live.Answer:
+        raise NotImplementedError
+
+    def end(
+        self,
+        sid: int,
+        attempt: int,
+        state: str,
+        message: str,
+        error: str,
+        reply_to: int | None,
+        rows: Sequence[str],
+    ) -> bool:
+        raise NotImplementedError
+
+
+def _answer(message: str | bytes) -> live.Answer:
+    text = message.decode() if isinstance(message, bytes) else message
+    kind, _, rest = text.partition(" ")
+    if kind == "u":
+        return live.Answer("u", u=float(rest.split(" ", 1)[1]))
+    if kind in ("stop", "cancel"):
+        return live.Answer(kind, message=rest)
+    return live.Answer("lost", message=f"unknown message {text[:40]!r}")
+
+
+# --------------------------------------------------------------------------- Redis
+
+_SUBMIT = """
+local v = redis.call('HMGET', KEYS[1], 'token', 'state', 'step', 'umin', 'umax', 'attempt')
+if not v[6] then return {'missing'} end
+if v[1] ~= ARGV[1] then return {'token'} end
+if v[2] ~= 'waiting' and v[2] ~= 'running' then return {'state', v[2]} end
+if v[3] ~= ARGV[2] then return {'step', v[2], v[3] or '-1'} end
+local u = tonumber(ARGV[3])
+if (v[4] and u < tonumber(v[4])) or (v[5] and u > tonumber(v[5])) then
+  return {'range', v[2], v[4], v[5]}
+end
+redis.call('HSET', KEYS[1], 'step', '-1', 'state', 'running')
+redis.call('RPUSH', KEYS[2] .. ':a' .. v[6] .. ':u', 'u ' .. ARGV[2] .. ' ' .. ARGV[3])
+return {'ok', v[6]}
+"""
+
+_CONTROL = """
+local v = redis.call('HMGET', KEYS[1], 'token', 'state', 'attempt')
+if not v[3] then return 'missing' end
+if ARGV[1] ~= '' and v[1] ~= ARGV[1] then return 'token' end
+if ARGV[2] == 'cancel' and v[2] == 'queued' then
+  redis.call('HSET', KEYS[1], 'state', 'cancelled', 'step', '-1')
+  return 'ok'
+end
+if v[2] ~= 'waiting' and v[2] ~= 'running' then return v[2] end
+redis.call('RPUSH', KEYS[2] .. ':a' .. v[3] .. ':u', ARGV[2] .. ' ' .. ARGV[3])
+redis.call('HSET', KEYS[1], 'step', '-1')
+return 'ok'
+"""
+
+_BEGIN = """
+if redis.call('HGET', KEYS[1], 'attempt') ~= ARGV[1] then return 0 end
+if redis.call('HGET', KEYS[1], 'state') == 'cancelled' then return 0 end
+redis.call('DEL', KEYS[2] .. ':traj')
+redis.call('HSET', KEYS[1], 'info', ARGV[2], 'umin', ARGV[3], 'umax', ARGV[4], 'step', '-1')
+redis.call('SET', KEYS[2] .. ':lease', ARGV[1], 'EX', ARGV[5])
+return 1
+"""
+
+_PUBLISH = """
+if redis.call('HGET', KEYS[1], 'attempt') ~= ARGV[1] then return 0 end
+if #ARGV > 6 then redis.call('RPUSH', KEYS[2] .. ':traj', unpack(ARGV, 7, #ARGV)) end
+redis.call('HSET', KEYS[1], 'step', ARGV[2], 'obs', ARGV[3], 'state', ARGV[4])
+if ARGV[5] ~= '' then
+  local rk = KEYS[2] .. ':a' .. ARGV[1] .. ':reply:' .. ARGV[5]
+  redis.call('RPUSH', rk, ARGV[3])
+  redis.call('EXPIRE', rk, 300)
+end
+redis.call('SET', KEYS[2] .. ':lease', ARGV[1], 'EX', ARGV[6])
+return 1
+"""
+
+_EXPIRE_STEP = """
+if redis.call('HGET', KEYS[1], 'attempt') ~= ARGV[1] then return {'stale'} end
+local m = redis.call('LPOP', KEYS[2] .. ':a' .. ARGV[1] .. ':u')
+if m then return {'msg', m} end
+redis.call('HSET', KEYS[1], 'step', '-1', 'state', 'timed_out')
+return {'timeout'}
+"""
+
+_END = """
+if redis.call('HGET', KEYS[1], 'attempt') ~= ARGV[1] then return 0 end
+if #ARGV > 6 then redis.call('RPUSH', KEYS[2] .. ':traj', unpack(ARGV, 7, #ARGV)) end
+redis.call('HSET', KEYS[1], 'state', ARGV[2], 'step', '-1', 'obs', ARGV[3], 'error', ARGV[4])
+if ARGV[5] ~= '' then
+  local rk = KEYS[2] .. ':a' .. ARGV[1] .. ':reply:' .. ARGV[5]
+  redis.call('RPUSH', rk, ARGV[3])
+  redis.call('EXPIRE', rk, 300)
+end
+redis.call('DEL', KEYS[2] .. ':lease', KEYS[2] .. ':a' .. ARGV[1] .. ':u')
+redis.call('EXPIRE', KEYS[1], ARGV[6])
+redis.call('EXPIRE', KEYS[2] .. ':traj', ARGV[6])
+return 1
+"""
+
+#: Rows sent in one script call at most (Lua's unpack has a stack limit).
+_ROWS_PER_CALL = 500
+
+
+class RedisStore(LiveStore):
+    """The store on Redis; ``client`` is a redis.Redis (one connection pool per process)."""
+
+    def __init__(self, client):
+        self.r = client
+        self._submit = client.register_script(_SUBMIT)
+        self._control = client.register_script(_CONTROL)
+        self._begin = client.register_script(_BEGIN)
+        self._publish = client.register_script(_PUBLISH)
+        self._expire = client.register_script(_EXPIRE_STEP)
+        self._end = client.register_script(_END)
+
+    @staticmethod
+    def _keys(sid: int) -> list[str]:
+        p = f"loopcheck:live:{sid}"
+        return [p, p]
+
+    def prepare(self, sid, attempt, token, *, clear):
+        h, p = self._keys(sid)
+        pipe = self.r.pipeline()
+        pipe.delete(h, f"{p}:lease")
+        if clear:
+            pipe.delete(f"{p}:traj")
+        pipe.hset(h, mapping={"attempt": attempt, "token": token_hash(token), "state": live.QUEUED})
+        pipe.hset(h, "step", -1)
+        pipe.persist(f"{p}:traj")
+        pipe.execute()
+
+    def snapshot(self, sid):
+        h, p = self._keys(sid)
+        pipe = self.r.pipeline(transaction=False)
+        pipe.hgetall(h)
+        pipe.llen(f"{p}:traj")
+        fields, n_rows = pipe.execute()
+        if not fields:
+            return None
+        out = {k.decode(): v.decode() for k, v in fields.items()}
+        out["n_rows"] = n_rows
+        return out
+
+    def peek(self, sid):
+        h, _ = self._keys(sid)
+        values = self.r.hmget(h, "token", "state", "obs", "error", "attempt")
+        if values[4] is None:
+            return None
+        names = ("token", "state", "obs", "error", "attempt")
+        return {k: v.decode() for k, v in zip(names, values, strict=True) if v is not None}
+
+    def submit(self, sid, token, step, u):
+        res = self._submit(keys=self._keys(sid), args=[token_hash(token), str(step), repr(u)])
+        res = [x.decode() if isinstance(x, bytes) else x for x in res]
+        return _verdict(res)
+
+    def wait_reply(self, sid, attempt, step, timeout):
+        _, p = self._keys(sid)
+        got = self.r.blpop([f"{p}:a{attempt}:reply:{step}"], timeout=max(timeout, 0.01))
+        return None if got is None else got[1]
+
+    def control(self, sid, kind, *, token=None, message=""):
+        res = self._control(
+            keys=self._keys(sid), args=[token_hash(token) if token else "", kind, message]
+        )
+        return res.decode() if isinstance(res, bytes) else str(res)
+
+    def rows(self, sid, start=0):
+        _, p = self._keys(sid)
+        return [json.loads(x) for x in self.r.lrange(f"{p}:traj", start, -1)]
+
+    def alive(self, sid):
+        _, p = self._keys(sid)
+        return bool(self.r.exists(f"{p}:lease"))
+
+    def discard(self, sid):
+        h, p = self._keys(sid)
+        names = [h, f"{p}:traj", f"{p}:lease"]
+        names += list(self.r.scan_iter(match=f"{p}:a*", count=1000))
+        self.r.delete(*names)
+
+    def begin(self, sid, attempt, info, u_min, u_max):
+        return bool(
+            self._begin(
+                keys=self._keys(sid), args=[attempt, info, repr(u_min), repr(u_max), LEASE_S]
+            )
+        )
+
+    def _push_rows(self, sid: int, rows: Sequence[str]) -> Sequence[str]:
+        # Bulk rows (a resume's replay) go first, in parts; the script takes the last part.
+        _, p = self._keys(sid)
+        while len(rows) > _ROWS_PER_CALL:
+            self.r.rpush(f"{p}:traj", *rows[:_ROWS_PER_CALL])
+            rows = rows[_ROWS_PER_CALL:]
+        return rows
+
+    def publish(self, sid, attempt, step, obs, state, reply_to, rows):
+        rows = self._push_rows(sid, rows)
+        args = [attempt, step, obs, state, "" if reply_to is None else reply_to, LEASE_S, *rows]
+        return bool(self._publish(keys=self._keys(sid), args=args))
+
+    def receive(self, sid, attempt, step, timeout):
+        _, p = self._keys(sid)
+        key = f"{p}:a{attempt}:u"
+        end = time.monotonic() + timeout
+        while True:
+            left = end - time.monotonic()
+            if left <= 0:
+                res = self._expire(keys=self._keys(sid), args=[attempt])
+                kind = res[0].decode() if isinstance(res[0], bytes) else res[0]
+                if kind == "msg":
+                    return _answer(res[1])
+                if kind == "stale":
+                    return live.Answer("lost", message="the session was restarted elsewhere")
+                return live.Answer("timeout")
+            got = self.r.blpop([key], timeout=min(left, CHUNK_S))
+            if got is not None:
+                return _answer(got[1])
+            # A long wait: renew the lease and make sure this attempt is still the current one.
+            pipe = self.r.pipeline(transaction=False)
+            pipe.hget(f"loopcheck:live:{sid}", "attempt")
+            pipe.set(f"{p}:lease", attempt, ex=LEASE_S)
+            current, _ = pipe.execute()
+            if current is None or int(current) != attempt:
+                return live.Answer("lost", message="the session was restarted elsewhere")
+
+    def end(self, sid, attempt, state, message, error, reply_to, rows):
+        rows = self._push_rows(sid, rows)
+        args = [attempt, state, message, error, "" if reply_to is None else reply_to, KEEP_S]
+        return bool(self._end(keys=self._keys(sid), args=[*args, *rows]))
+
+
+def _verdict(res: list) -> Verdict:
+    code = res[0]
+    if code == "ok":
+        return Verdict("ok", attempt=int(res[1]))
+    if code == "state":
+        return Verdict("state", state=res[1])
+    if code == "step":
+        return Verdict("step", state=res[1], expected=int(res[2]))
+    if code == "range":
+        return Verdict("range", state=res[1], limits=(float(res[2]), float(res[3])))
+    return Verdict(code)
+
+
+# --------------------------------------------------------------------------- files
+
+
+class FileStore(LiveStore):
+    """The store in a folder (embedded default): ``<root>/<id>/state.json`` under a lock,
+    ``inbox-a<n>.json`` (messages to the loop), ``reply-a<n>-<k>.json``, ``traj.jsonl``."""
+
+    def __init__(self, root: str | Path):
+        self.root = Path(root)
+        self.root.mkdir(parents=True, exist_ok=True)
+
+    def _dir(self, sid: int) -> Path:
+        return self.root / str(int(sid))
+
+    @contextlib.contextmanager
+    def _locked(self, sid: int, *, create: bool = False):
+        d = self._dir(sid)
+        if create:
+            d.mkdir(parents=True, exist_ok=True)
+        elif not d.is_dir():
+            yield None
+            return
+        with open(d / "lock", "a+") as fh:
+            fcntl.flock(fh, fcntl.LOCK_EX)
+            try:
+                state = self._read(sid)
+                box = {"state": state}
+                yield box
+                if box["state"] is not state or box.get("dirty"):
+                    self._write_json(d / "state.json", box["state"])
+            finally:
+                fcntl.flock(fh, fcntl.LOCK_UN)
+
+    def _read(self, sid: int) -> dict | None:
+        try:
+            return json.loads((self._dir(sid) / "state.json").read_text())
+        except (FileNotFoundError, json.JSONDecodeError):
+            return None
+
+    @staticmethod
+    def _write_json(path: Path, value) -> None:
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        tmp.write_text(json.dumps(value))
+        os.replace(tmp, path)
+
+    @staticmethod
+    def _write_text(path: Path, text: str) -> None:
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        tmp.write_text(text)
+        os.replace(tmp, path)
+
+    def _append_rows(self, sid: int, rows: Sequence[str]) -> None:
+        if rows:
+            with open(self._dir(sid) / "traj.jsonl", "a") as fh:
+                fh.write("".join(r + "\n" for r in rows))
+
+    def _push(self, sid: int, attempt, message: str) -> None:
+        path = self._dir(sid) / f"inbox-a{attempt}.json"
+        try:
+            box = json.loads(path.read_text())
+        except FileNotFoundError:
+            box = []
+        box.append(message)
+        self._write_json(path, box)
+
+    def prepare(self, sid, attempt, token, *, clear):
+        with self._locked(sid, create=True) as box:
+            d = self._dir(sid)
+            for f in d.glob("inbox-*"):
+                f.unlink(missing_ok=True)
+            for f in d.glob("reply-*"):
+                f.unlink(missing_ok=True)
+            if clear:
+                (d / "traj.jsonl").unlink(missing_ok=True)
+            (d / "lease").unlink(missing_ok=True)
+            box["state"] = {
+                "attempt": str(attempt),
+                "token": token_hash(token),
+                "state": live.QUEUED,
+                "step": "-1",
+            }
+
+    def snapshot(self, sid):
+        state = self._read(sid)
+        if state is None:
+            return None
+        try:
+            with open(self._dir(sid) / "traj.jsonl") as fh:
+                state["n_rows"] = sum(1 for _ in fh)
+        except FileNotFoundError:
+            state["n_rows"] = 0
+        return state
+
+    def submit(self, sid, token, step, u):
+        with self._locked(sid) as box:
+            s = box["state"] if box else None
+            if not s:
+                return Verdict("missing")
+            if s.get("token") != token_hash(token):
+                return Verdict("token")
+            if s["state"] not in ACCEPTING:
+                return Verdict("state", state=s["state"])
+            if s["step"] != str(step):
+                return Verdict("step", state=s["state"], expected=int(s["step"]))
+            lo, hi = float(s.get("umin", "-inf")), float(s.get("umax", "inf"))
+            if not lo <= u <= hi:
+                return Verdict("range", state=s["state"], limits=(lo, hi))
+            s.update(step="-1", state=live.RUNNING)
+            box["dirty"] = True
+            self._push(sid, s["attempt"], f"u {step} {u!r}")
+            return Verdict("ok", attempt=int(s["attempt"]))
+
+    def wait_reply(self, sid, attempt, step, timeout):
+        path = self._dir(sid) / f"reply-a{attempt}-{step}.json"
+        if not _poll(path.exists, timeout):
+            return None
+        data = path.read_bytes()
+        path.unlink(missing_ok=True)
+        return data
+
+    def control(self, sid, kind, *, token=None, message=""):
+        with self._locked(sid) as box:
+            s = box["state"] if box else None
+            if not s:
+                return "missing"
+            if token is not None and s.get("token") != token_hash(token):
+                return "token"
+            if kind == "cancel" and s["state"] == live.QUEUED:
+                s.update(state=live.CANCELLED, step="-1")
+                box["dirty"] = True
+                return "ok"
+            if s["state"] not in ACCEPTING:
+                return s["state"]
+            self._push(sid, s["attempt"], f"{kind} {message}")
+            s["step"] = "-1"
+            box["dirty"] = True
+            return "ok"
+
+    def rows(self, sid, start=0):
+        try:
+            with open(self._dir(sid) / "traj.jsonl") as fh:
+                lines = fh.read().splitlines()
+        except FileNotFoundError:
+            return []
+        return [json.loads(x) for x in lines[start:] if x]
+
+    def alive(self, sid):
+        try:
+            return float((self._dir(sid) / "lease").read_text()) > time.time()
+        except (FileNotFoundError, ValueError):
+            return False
+
+    def discard(self, sid):
+        import shutil
+
+        shutil.rmtree(self._dir(sid), ignore_errors=True)
+
+    def _lease(self, sid: int) -> None:
+        self._write_text(self._dir(sid) / "lease", repr(time.time() + LEASE_S))
+
+    def begin(self, sid, attempt, info, u_min, u_max):
+        with self._locked(sid) as box:
+            s = box["state"] if box else None
+            if not s or s["attempt"] != str(attempt) or s["state"] == live.CANCELLED:
+                return False
+            (self._dir(sid) / "traj.jsonl").unlink(missing_ok=True)
+            s.update(info=info, umin=repr(u_min), umax=repr(u_max), step="-1")
+            box["dirty"] = True
+            self._lease(sid)
+            return True
+
+    def publish(self, sid, attempt, step, obs, state, reply_to, rows):
+        with self._locked(sid) as box:
+            s = box["state"] if box else None
+            if not s or s["attempt"] != str(attempt):
+                return False
+            self._append_rows(sid, rows)
+            s.update(step=str(step), obs=obs, state=state)
+            box["dirty"] = True
+            self._lease(sid)
+        # The reply after the state: the controller's next call must find the new step.
+        if reply_to is not None:
+            self._write_text(self._dir(sid) / f"reply-a{attempt}-{reply_to}.json", obs)
+        return True
+
+    def _pop(self, sid: int, attempt: int) -> str | None:
+        path = self._dir(sid) / f"inbox-a{attempt}.json"
+        try:
+            box = json.loads(path.read_text())
+        except FileNotFoundError:
+            return None
+        if not box:
+            return None
+        first, rest = box[0], box[1:]
+        if rest:
+            self._write_json(path, rest)
+        else:
+            path.unlink(missing_ok=True)
+        return first
+
+    def receive(self, sid, attempt, step, timeout):
+        inbox = self._dir(sid) / f"inbox-a{attempt}.json"
+        end = time.monotonic() + timeout
+        while True:
+            left = end - time.monotonic()
+            if left <= 0:
+                with self._locked(sid) as box:
+                    s = box["state"] if box else None
+                    if not s or s["attempt"] != str(attempt):
+                        return live.Answer("lost", message="the session was restarted elsewhere")
+                    message = self._pop(sid, attempt)
+                    if message is not None:
+                        return _answer(message)
+                    s.update(step="-1", state=live.TIMED_OUT)
+                    box["dirty"] = True
+                    return live.Answer("timeout")
+            if _poll(inbox.exists, min(left, CHUNK_S)):
+                with self._locked(sid) as box:
+                    message = self._pop(sid, attempt)
+                if message is not None:
+                    return _answer(message)
+                continue
+            self._lease(sid)
+            s = self._read(sid)
+            if not s or s["attempt"] != str(attempt):
+                return live.Answer("lost", message="the session was restarted elsewhere")
+
+    def end(self, sid, attempt, state, message, error, reply_to, rows):
+        with self._locked(sid) as box:
+            s = box["state"] if box else None
+            if not s or s["attempt"] != str(attempt):
+                return False
+            self._append_rows(sid, rows)
+            s.update(state=state, step="-1", obs=message, error=error)
+            box["dirty"] = True
+            (self._dir(sid) / "lease").unlink(missing_ok=True)
+            (self._dir(sid) / f"inbox-a{attempt}.json").unlink(missing_ok=True)
+        if reply_to is not None:
+            self._write_text(self._dir(sid) / f"reply-a{attempt}-{reply_to}.json", message)
+        return True
+
+
+def _poll(ready, timeout: float) -> bool:
+    """Poll ``ready()`` with a growing pause (0.2 ms .. 10 ms) until true or ``timeout`` s."""
+    end = time.monotonic() + timeout
+    pause = 0.0002
+    while True:
+        if ready():
+            return True
+        left = end - time.monotonic()
+        if left <= 0:
+            return False
+        time.sleep(min(pause, left))
+        pause = min(pause * 1.5, 0.01)
+
+
+# --------------------------------------------------------------------------- the loop's channel
+
+
+class StoreChannel:
+    """``assessment.live.Channel`` over a store, for session ``sid`` attempt ``attempt``.
+
+    Builds the JSON the API answers with once per step, so the web side passes it on as it is.
+    """
+
+    def __init__(self, store: LiveStore, sid: int, attempt: int):
+        self.store, self.sid, self.attempt = store, int(sid), int(attempt)
+        self.info: live.SessionInfo | None = None
+        self._answered: int | None = None  # the step whose u came and awaits its reply
+        self._head: dict = {}
+
+    def _lost(self) -> live.LiveError:
+        return live.LiveError(
+            "the session was resumed, restarted or cancelled elsewhere", code=live.CHANNEL_LOST
+        )
+
+    def begin(self, info: live.SessionInfo) -> None:
+        self.info = info
+        self._head = {
+            "session": self.sid,
+            "attempt": self.attempt,
+            "scenario": info.scenario,
+            "n_steps": info.n_steps,
+        }
+        if not self.store.begin(
+            self.sid, self.attempt, json.dumps(info.to_dict()), info.u_min, info.u_max
+        ):
+            raise self._lost()
+
+    def publish(self, observation: live.Observation, completed: Sequence[live.Row]) -> None:
+        state = live.WAITING if self._answered is None else live.RUNNING
+        body = {**self._head, "state": state, **observation.to_dict()}
+        body["deadline_s"] = (
+            self.info.connect_timeout if state == live.WAITING else self.info.step_timeout
+        )
+        ok = self.store.publish(
+            self.sid,
+            self.attempt,
+            observation.step,
+            json.dumps(body),
+            state,
+            self._answered,
+            [json.dumps(r.to_list()) for r in completed],
+        )
+        if not ok:
+            raise self._lost()
+        self._answered = None
+
+    def receive(self, step: int, timeout: float) -> live.Answer:
+        answer = self.store.receive(self.sid, self.attempt, step, timeout)
+        if answer.kind == "u":
+            self._answered = step
+        return answer
+
+    def end(self, outcome: live.LiveOutcome, completed: Sequence[live.Row]) -> None:
+        body = {
+            **self._head,
+            "state": outcome.state,
+            "step": outcome.step,
+            "error": outcome.error,
+            "kpis": (outcome.tested.get("tested") or {}).get("kpis"),
+        }
+        self.store.end(
+            self.sid,
+            self.attempt,
+            outcome.state,
+            json.dumps(body),
+            json.dumps(outcome.error),
+            self._answered,
+            [json.dumps(r.to_list()) for r in completed],
+        )
+        self._answered = None
+
+
+# --------------------------------------------------------------------------- the store in use
+
+
+@lru_cache(maxsize=4)
+def _store_for(kind: str, where: str) -> LiveStore:
+    if kind == "redis":
+        import redis
+
+        return RedisStore(redis.Redis.from_url(where, health_check_interval=30))
+    return FileStore(where)
+
+
+def store() -> LiveStore:
+    """The store these settings name: Redis with REDIS_URL, else files under VAR_DIR/live
+    (LOOPCHECK_LIVE_STORE=files forces the files)."""
+    from django.conf import settings
+
+    kind = os.environ.get("LOOPCHECK_LIVE_STORE", "").strip() or (
+        "redis" if settings.REDIS_URL else "files"
+    )
+    if kind == "redis":
+        return _store_for("redis", settings.REDIS_URL)
+    return _store_for("files", str(Path(settings.VAR_DIR) / "live"))
