@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import csv
+import functools
 import json
 import multiprocessing
 import os
@@ -94,12 +95,19 @@ def run(config_path: Path, out: Path, *, workers: int = 1, progress: bool = True
         bar.close()
         results.sort(key=lambda s: s["index"])
         # The verification re-simulates every scenario: the same workers share it out.
-        mapper = None if pool is None else (lambda f, *its: list(pool.map(f, *its)))
+        mapper = None if pool is None else functools.partial(_pool_map, pool, workers)
         summary = pipeline.summarize(config, results, map_fn=mapper)
     warm.join()
     write_outputs(out, planned, results, summary, series=False)
     _print_summary(out, summary)
     return EXIT_OK
+
+
+def _pool_map(pool: ProcessPoolExecutor, workers: int, fn, *iterables) -> list:
+    """pool.map in a few chunks per worker: a polish step maps one short run per scenario,
+    and a message per scenario would cost as much as the run."""
+    n = len(iterables[0])
+    return list(pool.map(fn, *iterables, chunksize=max(1, -(-n // (2 * workers)))))
 
 
 @contextlib.contextmanager

@@ -39,6 +39,20 @@ def test_storing_a_scenario_twice_keeps_one_row_with_the_latest(people):
     assert rows[0].eta == 0.5 and rows[0].warnings == ["again"]
 
 
+def test_an_infeasible_scenario_is_stored_and_marked_in_the_table(people, client):
+    from webapp.assessments.results import scenario_dict
+
+    a = make_done_assessment(people.site_a, people.engineer)
+    client.force_login(people.engineer)
+    assert 'class="status infeasible"' not in client.get(f"/assessments/{a.pk}/").content.decode()
+    row = ScenarioResult.objects.get(assessment=a, index=0)
+    row.feasible = False
+    row.save()
+    assert scenario_dict(row)["feasible"] is False
+    page = client.get(f"/assessments/{a.pk}/").content.decode()
+    assert 'class="status infeasible"' in page
+
+
 def test_progress_counts_done_scenarios_and_estimates_time_left(people):
     now = timezone.now()
     a = Assessment.objects.create(
@@ -109,6 +123,8 @@ def test_scenario_task_stores_what_the_pipeline_returns(people):
     ):
         assert row.eta == pytest.approx(s["eta"], rel=1e-12)
         assert row.reference["ti"] == pytest.approx(s["reference"]["ti"], rel=1e-12)
+        assert row.feasible is s["feasible"] is True
+        assert row.start == s["start"]  # the verification restarts from it
     assert summarize_assessment.run(a.pk, a.run_token) is True
     a.refresh_from_db()
     assert a.status == Status.DONE

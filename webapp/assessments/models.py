@@ -176,6 +176,12 @@ class ScenarioResult(models.Model):
     error = models.JSONField(null=True, blank=True)
     warnings = models.JSONField(default=list)
     eta = models.FloatField(null=True, blank=True)
+    feasible = models.BooleanField(
+        null=True, blank=True, help_text="False: no controller can reach the setpoints."
+    )
+    start = models.JSONField(
+        null=True, blank=True, help_text="The steady point the window starts from: u, y."
+    )
     kpi_tested = models.JSONField(default=dict)
     kpi_reference = models.JSONField(default=dict)
     reference = models.JSONField(default=dict, help_text="Optimal kp, ti, td, fun, nfev, ...")

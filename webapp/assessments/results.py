@@ -59,6 +59,8 @@ def scenario_dict(row: ScenarioResult, *, trajectories: str = "none") -> dict:
         "tested": tested,
         "reference": reference,
         "eta": row.eta,
+        "feasible": row.feasible,
+        "start": row.start,
     }
 
 

@@ -555,7 +555,13 @@ def scenario_rows_html(rows, parameter_names, kpi_names, index_kpi, worst, verif
         classes = ("worst" if r.index in worst else "") + (" failed" if r.status != "ok" else "")
         cells = [
             f'<td data-v="{r.index}"><a href="#" data-show-scenario="{r.index}">{r.index}</a></td>',
-            "<td>ok</td>"
+            (
+                "<td>ok</td>"
+                if r.feasible is not False
+                else '<td><span class="status infeasible" title="No controller can reach this '
+                "scenario's setpoints: left out of eta, worst cases and the suggestion.\">"
+                "infeasible</span></td>"
+            )
             if r.status == "ok"
             else f'<td><span class="status failed">failed</span><div class="reason">'
             f"{escape((r.error or {}).get('message', ''))}</div></td>",
