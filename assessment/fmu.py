@@ -24,7 +24,6 @@
 
 from __future__ import annotations
 
-import atexit
 import ctypes
 import difflib
 import hashlib
@@ -288,7 +287,6 @@ _SHA: dict[tuple[str, int, int], str] = {}
 _EXTRACTED: dict[str, Path] = {}
 _INSTANCES: dict[tuple[str, str], _Instance] = {}
 _INFOS: dict[str, tuple[ModelInfo, list[str]]] = {}
-_TMP_ROOT: Path | None = None
 
 
 def file_sha256(path: str | os.PathLike) -> str:
@@ -305,29 +303,41 @@ def file_sha256(path: str | os.PathLike) -> str:
     return _SHA[key]
 
 
-def _tmp_root() -> Path:
-    global _TMP_ROOT
-    if _TMP_ROOT is None:
-        _TMP_ROOT = Path(tempfile.mkdtemp(prefix="loopcheck-fmu-"))
-        # The libraries stay loaded to the end; removing their files at exit is fine on POSIX.
-        atexit.register(shutil.rmtree, _TMP_ROOT, True)
-    return _TMP_ROOT
+def _extract_root() -> Path:
+    """Where FMUs are unpacked: one folder per FMU content (sha256), shared by every process.
+
+    Worker processes end without running exit handlers, so a per-process temporary folder
+    would be left behind by each of them; a folder keyed by content is unpacked once per
+    machine and reused. It lives beside the compiled loop ($LOOPCHECK_CACHE_DIR).
+    """
+    from assessment.native import cache_dir
+
+    root = cache_dir() / "fmus"
+    root.mkdir(parents=True, exist_ok=True)
+    return root
 
 
 def _extract(path: Path, sha: str) -> Path:
     if sha not in _EXTRACTED:
-        target = _tmp_root() / sha[:16]
+        root = _extract_root()
+        target = root / sha[:16]
         if not target.exists():
-            tmp = Path(tempfile.mkdtemp(dir=_tmp_root()))
-            with zipfile.ZipFile(path) as zf:
-                for name in zf.namelist():
-                    if name.startswith("/") or ".." in Path(name).parts or "\\" in name:
-                        raise FmuError(
-                            f"{path.name}: the archive holds an unsafe path '{name}'",
-                            code="fmu_not_zip",
-                        )
-                zf.extractall(tmp)
-            os.replace(tmp, target)
+            tmp = Path(tempfile.mkdtemp(dir=root, prefix=".unpacking-"))
+            try:
+                with zipfile.ZipFile(path) as zf:
+                    for name in zf.namelist():
+                        if name.startswith("/") or ".." in Path(name).parts or "\\" in name:
+                            raise FmuError(
+                                f"{path.name}: the archive holds an unsafe path '{name}'",
+                                code="fmu_not_zip",
+                            )
+                    zf.extractall(tmp)
+                os.replace(tmp, target)  # atomic: a reader sees all of it or nothing
+            except OSError:
+                if not target.exists():
+                    raise
+            finally:
+                shutil.rmtree(tmp, ignore_errors=True)  # the loser of a race, or a failure
         _EXTRACTED[sha] = target
     return _EXTRACTED[sha]
 

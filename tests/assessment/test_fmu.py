@@ -374,3 +374,33 @@ def test_fmu_without_state_support_replays(fopdt, tmp_path):
     assert calls == [1]
     with pytest.raises(SimulationError):
         system.get_state()  # no replay given
+
+
+def test_worker_processes_share_one_unpacked_copy_and_leave_nothing_behind(tmp_path):
+    """Pool workers end without exit handlers: unpacking is keyed by content, not by process."""
+    import subprocess
+    import sys
+
+    from models import fmu_path
+
+    fmu = fmu_path("fopdt")
+    code = (
+        "import multiprocessing as mp, sys\n"
+        "from assessment import fmu\n"
+        "def run(_):\n"
+        f"    fmu.open_system({str(fmu)!r})\n"
+        "    return 1\n"
+        "if __name__ == '__main__':\n"
+        "    with mp.get_context('fork').Pool(2) as pool:\n"
+        "        assert sum(pool.map(run, range(4))) == 4\n"
+    )
+    env = {**__import__("os").environ, "LOOPCHECK_CACHE_DIR": str(tmp_path)}
+    subprocess.run([sys.executable, "-c", code], check=True, env=env, timeout=120)
+    unpacked = sorted(p.name for p in (tmp_path / "fmus").iterdir())
+    assert unpacked == [fmu_module_sha(fmu)[:16]]
+
+
+def fmu_module_sha(path):
+    import hashlib
+
+    return hashlib.sha256(path.read_bytes()).hexdigest()
