@@ -244,7 +244,11 @@ def reheater_run(site, user) -> dict:
         }
     finally:
         os.killpg(worker.pid, 15)
-        worker.wait(timeout=30)
+        try:
+            worker.wait(timeout=30)
+        except subprocess.TimeoutExpired:  # a warm shutdown waits for a task in flight
+            os.killpg(worker.pid, 9)
+            worker.wait(timeout=30)
 
 
 def main() -> None:
