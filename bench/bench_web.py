@@ -38,23 +38,12 @@ from django.test import Client  # noqa: E402
 from django.utils import timezone  # noqa: E402
 from rest_framework.authtoken.models import Token  # noqa: E402
 
+from assessment import kpi  # noqa: E402
 from webapp.assessments import workflow  # noqa: E402
 from webapp.assessments.models import Assessment, Status  # noqa: E402
 from webapp.sites.models import Membership, Role, Site  # noqa: E402
 
-KPIS = (
-    "iae",
-    "itae",
-    "ise",
-    "itse",
-    "rise_time",
-    "settling_time",
-    "overshoot",
-    "steady_state_error",
-    "actuator_travel",
-    "reversals",
-    "saturation_time",
-)
+KPIS = kpi.ALL_NAMES
 
 
 def synthetic_scenario(i: int, rng: np.random.Generator) -> dict:

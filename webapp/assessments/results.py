@@ -11,23 +11,12 @@ import io
 import math
 from collections.abc import Iterable
 
+from assessment import kpi
 from webapp.assessments import timeseries
 from webapp.assessments.models import Assessment, ScenarioResult
 
 HEAVY_FIELDS = ("timeseries", "preview")
-KPI_ORDER = (
-    "iae",
-    "itae",
-    "ise",
-    "itse",
-    "rise_time",
-    "settling_time",
-    "overshoot",
-    "steady_state_error",
-    "actuator_travel",
-    "reversals",
-    "saturation_time",
-)
+KPI_ORDER = kpi.ALL_NAMES
 
 
 def light_rows(assessment: Assessment):
