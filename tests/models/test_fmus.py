@@ -71,7 +71,7 @@ def test_binary_refuses_a_foreign_guid(fmus):
         shutil.rmtree(fmu.unzipDirectory, ignore_errors=True)
 
 
-def _compare(name: str, got: dict, atol_of_range: float) -> None:
+def _assert_matches_reference(name: str, got: dict, atol_of_range: float) -> None:
     ref = read_reference(name)
     np.testing.assert_allclose(got["time"], ref["time"], rtol=0, atol=1e-9)
     # Outputs with direct feedthrough jump at an input step; the two interfaces report either
@@ -88,14 +88,18 @@ def _compare(name: str, got: dict, atol_of_range: float) -> None:
 @pytest.mark.parametrize("version", VERSIONS)
 @pytest.mark.parametrize("name", MODELS)
 def test_co_simulation_reproduces_the_reference(fmus, name, version):
-    _compare(name, run_case(name, fmi_version=version, fmi_type="CoSimulation"), 1e-8)
+    _assert_matches_reference(
+        name, run_case(name, fmi_version=version, fmi_type="CoSimulation"), 1e-8
+    )
 
 
 @pytest.mark.parametrize("version", VERSIONS)
 @pytest.mark.parametrize("name", MODELS)
 def test_model_exchange_agrees_with_the_reference(fmus, name, version):
     """CVode on the model equations (a second integrator) agrees with the internal RK4."""
-    _compare(name, run_case(name, fmi_version=version, fmi_type="ModelExchange"), 3e-3)
+    _assert_matches_reference(
+        name, run_case(name, fmi_version=version, fmi_type="ModelExchange"), 3e-3
+    )
 
 
 def _run(s: Slave, seconds: int, h: float = 1.0) -> list[float]:
