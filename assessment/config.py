@@ -9,6 +9,7 @@ Every problem is reported at once, each with its JSON pointer and a sentence a p
 from __future__ import annotations
 
 import copy
+import dataclasses
 import difflib
 import json
 import math
@@ -95,18 +96,7 @@ class PidConfig:
 
     def with_gains(self, kp: float, ti: float | None, td: float) -> PidConfig:
         """The same PID (limits, action, anti-windup) with other gains."""
-        return PidConfig(
-            kp=kp,
-            ti=ti,
-            td=td,
-            u_min=self.u_min,
-            u_max=self.u_max,
-            action=self.action,
-            anti_windup=self.anti_windup,
-            tracking_time=None if self.tracking_time is None else self.tracking_time,
-            derivative_filter=self.derivative_filter,
-            sample_time=self.sample_time,
-        )
+        return dataclasses.replace(self, kp=kp, ti=ti, td=td)
 
 
 @dataclass(frozen=True)
