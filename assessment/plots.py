@@ -522,7 +522,14 @@ def report_html(results: dict) -> str:
             "Scenarios",
             f"{_e(n_total)} ({_e(doe.get('method', 'lhs'))} sampling, seed "
             f"{_e(doe.get('seed', results.get('seed', '—')))}); {_e(n_ok)} simulated, "
-            f"{_e(n_failed)} failed",
+            f"{_e(n_failed)} failed"
+            + (
+                f", {_e(summary['n_infeasible'])} infeasible (setpoints the plant cannot hold "
+                "with its output at the limits: no controller reaches them; left out of η, the "
+                "worst cases and the suggestion)"
+                if summary.get("n_infeasible")
+                else ""
+            ),
         ],
         ["Setpoint", _signal_text(doe.get("setpoint"))],
         ["Disturbances", "<br>".join(_signal_text(d) for d in disturbances) or "none"],
@@ -548,7 +555,8 @@ def report_html(results: dict) -> str:
         add(
             f'<p class="lead">On average the controller reaches <b>{_percent(mean_eta)}</b> of '
             f"what a well-tuned PID achieves on this system ({kpi_label} index η, mean over "
-            f"{_e(n_ok)} scenarios; the worst scenario reaches {_percent(stats.get('min'))})."
+            f"{_e(n_ok - int(summary.get('n_infeasible') or 0))} feasible scenarios; the worst "
+            f"scenario reaches {_percent(stats.get('min'))})."
         )
         mean_improvement = _number((summary.get("verification") or {}).get("mean_improvement"))
         if mean_improvement is not None:
