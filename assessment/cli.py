@@ -59,7 +59,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             return EXIT_INVALID
         print(f"{args.config}: valid ({cfg.doe.n_scenarios} scenarios, {cfg.doe.method})")
         return EXIT_OK
-    return run(args.config, args.out, workers=args.workers, progress=not args.quiet)
+    try:
+        return run(args.config, args.out, workers=args.workers, progress=not args.quiet)
+    except OSError as exc:  # e.g. an output folder that cannot be written
+        print(
+            f"cannot write the results: {exc.filename or ''} {exc.strerror or exc}", file=sys.stderr
+        )
+        return EXIT_FAILED
 
 
 def _print_config_errors(path: Path, exc: ConfigError) -> None:

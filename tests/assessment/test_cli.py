@@ -108,3 +108,15 @@ def test_workers_give_the_same_results_as_one_process(tmp_path, fopdt_config):
     one = json.loads((tmp_path / "w1" / "results.json").read_text())
     two = json.loads((tmp_path / "w2" / "results.json").read_text())
     assert one["scenarios"] == two["scenarios"] and one["summary"] == two["summary"]
+
+
+def test_an_output_folder_that_cannot_be_written_is_one_message(tmp_path, fopdt_config, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    fopdt_config["doe"]["n_scenarios"] = 1
+    code = main(
+        ["run", str(write(tmp_path, fopdt_config)), "--out", str(blocker / "out"), "--quiet"]
+    )
+    assert code == 1
+    err = capsys.readouterr().err
+    assert "cannot write the results" in err and "Traceback" not in err
