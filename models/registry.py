@@ -23,6 +23,30 @@ _REHEATER_OUTPUTS = [
     "valve_command",
 ]
 
+
+def _step_design(
+    n: int, setpoint: tuple[float, float], disturbance: str, value: tuple[float, float]
+) -> dict:
+    """The paper's design (section 2.1): a setpoint step whose start and end values lie in
+    ``setpoint`` and one constant disturbance input within ``value``, sampled by LHS."""
+    return {
+        "n_scenarios": n,
+        "method": "lhs",
+        "setpoint": {
+            "function": "step",
+            "initial": {"min": setpoint[0], "max": setpoint[1]},
+            "final": {"min": setpoint[0], "max": setpoint[1]},
+        },
+        "disturbances": [
+            {
+                "variable": disturbance,
+                "function": "constant",
+                "value": {"min": value[0], "max": value[1]},
+            }
+        ],
+    }
+
+
 SYSTEM_TYPES: dict[str, dict] = {
     "reheater-pump-loop": {
         "title": "AHU reheater: pump loop (air outlet temperature by pump speed)",
@@ -42,22 +66,7 @@ SYSTEM_TYPES: dict[str, dict] = {
                 "parameters": {"pump_control": 0, "valve_control": 1, "T_f_set": 320.65},
                 "outputs": [o for o in _REHEATER_OUTPUTS if o != "T_air_out"],
             },
-            "doe": {
-                "n_scenarios": 20,
-                "method": "lhs",
-                "setpoint": {
-                    "function": "step",
-                    "initial": {"min": 290.0, "max": 298.0},
-                    "final": {"min": 290.0, "max": 298.0},
-                },
-                "disturbances": [
-                    {
-                        "variable": "T_air_in",
-                        "function": "constant",
-                        "value": {"min": 285.0, "max": 295.0},
-                    }
-                ],
-            },
+            "doe": _step_design(20, (290.0, 298.0), "T_air_in", (285.0, 295.0)),
             "simulation": {
                 "time": 3600.0,
                 "initialization_time": 1800.0,
@@ -84,22 +93,7 @@ SYSTEM_TYPES: dict[str, dict] = {
                 "parameters": {"pump_control": 1, "valve_control": 0, "T_air_set": 290.65},
                 "outputs": [o for o in _REHEATER_OUTPUTS if o != "T_f_out"],
             },
-            "doe": {
-                "n_scenarios": 20,
-                "method": "lhs",
-                "setpoint": {
-                    "function": "step",
-                    "initial": {"min": 296.0, "max": 304.0},
-                    "final": {"min": 296.0, "max": 304.0},
-                },
-                "disturbances": [
-                    {
-                        "variable": "T_supply",
-                        "function": "constant",
-                        "value": {"min": 328.15, "max": 338.15},
-                    }
-                ],
-            },
+            "doe": _step_design(20, (296.0, 304.0), "T_supply", (328.15, 338.15)),
             "simulation": {
                 "time": 3600.0,
                 "initialization_time": 1800.0,
@@ -125,22 +119,7 @@ SYSTEM_TYPES: dict[str, dict] = {
                 "parameters": {},
                 "outputs": ["T_return", "Q_flow", "V_flow"],
             },
-            "doe": {
-                "n_scenarios": 10,
-                "method": "lhs",
-                "setpoint": {
-                    "function": "step",
-                    "initial": {"min": 291.15, "max": 295.15},
-                    "final": {"min": 291.15, "max": 295.15},
-                },
-                "disturbances": [
-                    {
-                        "variable": "T_out",
-                        "function": "constant",
-                        "value": {"min": 263.15, "max": 283.15},
-                    }
-                ],
-            },
+            "doe": _step_design(10, (291.15, 295.15), "T_out", (263.15, 283.15)),
             "simulation": {
                 "time": 21600.0,
                 "initialization_time": 3600.0,
@@ -166,18 +145,7 @@ SYSTEM_TYPES: dict[str, dict] = {
                 "parameters": {"K": 0.5, "T": 120.0, "L": 20.0, "y_offset": 288.15},
                 "outputs": ["u_delayed"],
             },
-            "doe": {
-                "n_scenarios": 8,
-                "method": "lhs",
-                "setpoint": {
-                    "function": "step",
-                    "initial": {"min": 293.15, "max": 313.15},
-                    "final": {"min": 293.15, "max": 313.15},
-                },
-                "disturbances": [
-                    {"variable": "d", "function": "constant", "value": {"min": -5.0, "max": 5.0}}
-                ],
-            },
+            "doe": _step_design(8, (293.15, 313.15), "d", (-5.0, 5.0)),
             "simulation": {
                 "time": 1200.0,
                 "initialization_time": 300.0,

@@ -289,6 +289,38 @@ def generate_header(spec: ModelSpec) -> str:
     return "\n".join(lines)
 
 
+def _variable_attributes(v: Variable) -> str:
+    """Name, value reference, description, causality, variability, initial: the same in
+    FMI 2.0 (on ScalarVariable) and FMI 3.0 (on Float64)."""
+    attrs = (
+        f'name={quoteattr(v.name)} valueReference="{v.vr}"'
+        f" description={quoteattr(v.description)}"
+        f' causality="{v.causality}" variability="{v.variability}"'
+    )
+    if v.initial and v.kind != "T":
+        attrs += f' initial="{v.initial}"'
+    return attrs
+
+
+def _value_attributes(v: Variable, *, derivative: int | None) -> str:
+    """Unit, validity range, start, nominal and the derivative's state (an index in FMI 2.0,
+    a value reference in FMI 3.0): FMI 2.0 puts them on Real, FMI 3.0 on Float64."""
+    attrs = ""
+    if v.unit and v.unit != "1":
+        attrs += f" unit={quoteattr(v.unit)}"
+    if v.min is not None:
+        attrs += f' min="{_fmt(v.min)}"'
+    if v.max is not None:
+        attrs += f' max="{_fmt(v.max)}"'
+    if v.kind in ("p", "t", "i"):
+        attrs += f' start="{_fmt(v.start)}"'
+    if v.kind == "x" and v.nominal != 1.0:
+        attrs += f' nominal="{_fmt(v.nominal)}"'
+    if v.kind == "d":
+        attrs += f' derivative="{derivative}"'
+    return attrs
+
+
 def _fmt(x: float) -> str:
     return repr(float(x))
 
@@ -366,27 +398,8 @@ def _xml_fmi2(spec: ModelSpec) -> str:
     out.append(_experiment(spec))
     out.append("  <ModelVariables>")
     for v in spec.variables:
-        attrs = (
-            f'name={quoteattr(v.name)} valueReference="{v.vr}"'
-            f" description={quoteattr(v.description)}"
-            f' causality="{v.causality}" variability="{v.variability}"'
-        )
-        if v.initial and v.kind != "T":
-            attrs += f' initial="{v.initial}"'
-        real = ""
-        if v.unit and v.unit != "1":
-            real += f" unit={quoteattr(v.unit)}"
-        if v.min is not None:
-            real += f' min="{_fmt(v.min)}"'
-        if v.max is not None:
-            real += f' max="{_fmt(v.max)}"'
-        if v.kind in ("p", "t", "i"):
-            real += f' start="{_fmt(v.start)}"'
-        if v.kind == "x" and v.nominal != 1.0:
-            real += f' nominal="{_fmt(v.nominal)}"'
-        if v.kind == "d":
-            real += f' derivative="{index[v.derivative_of]}"'
-        out.append(f"    <ScalarVariable {attrs}><Real{real}/></ScalarVariable>")
+        real = _value_attributes(v, derivative=index.get(v.derivative_of))
+        out.append(f"    <ScalarVariable {_variable_attributes(v)}><Real{real}/></ScalarVariable>")
     out.append("  </ModelVariables>")
     out.append("  <ModelStructure>")
     outputs = [v for v in spec.variables if v.kind == "o"]
@@ -432,25 +445,7 @@ def _xml_fmi3(spec: ModelSpec) -> str:
     out.append(_experiment(spec))
     out.append("  <ModelVariables>")
     for v in spec.variables:
-        attrs = (
-            f'name={quoteattr(v.name)} valueReference="{v.vr}"'
-            f" description={quoteattr(v.description)}"
-            f' causality="{v.causality}" variability="{v.variability}"'
-        )
-        if v.initial and v.kind != "T":
-            attrs += f' initial="{v.initial}"'
-        if v.unit and v.unit != "1":
-            attrs += f" unit={quoteattr(v.unit)}"
-        if v.min is not None:
-            attrs += f' min="{_fmt(v.min)}"'
-        if v.max is not None:
-            attrs += f' max="{_fmt(v.max)}"'
-        if v.kind in ("p", "t", "i"):
-            attrs += f' start="{_fmt(v.start)}"'
-        if v.kind == "x" and v.nominal != 1.0:
-            attrs += f' nominal="{_fmt(v.nominal)}"'
-        if v.kind == "d":
-            attrs += f' derivative="{v.derivative_of}"'
+        attrs = _variable_attributes(v) + _value_attributes(v, derivative=v.derivative_of)
         out.append(f"    <Float64 {attrs}/>")
     out.append("  </ModelVariables>")
     out.append("  <ModelStructure>")
