@@ -218,3 +218,16 @@ class PidController:
         s.y_prev = y
         s.u_hold = u
         return u
+
+
+class ConstantOutput:
+    """An open loop: the same output at every step (the step test of the plant)."""
+
+    def __init__(self, u: float):
+        self.u = float(u)
+
+    def reset(self, *, r0: float, y0: float, u0: float) -> None:
+        pass
+
+    def step(self, t: float, r: float, y: float, z: dict[str, float] | None = None) -> float:
+        return self.u

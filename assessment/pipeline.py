@@ -11,6 +11,7 @@ other scenarios complete.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
@@ -22,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from assessment import __version__, analysis, doe, reference
+from assessment import __version__, analysis, doe, reference, tuning
 from assessment.config import Config, PidConfig, load_config
 from assessment.controllers import Controller
 from assessment.errors import LoopcheckError, SimulationError
@@ -247,7 +248,12 @@ def tested_gains(cfg: Config) -> tuple[float, float | None, float] | None:
 def optimize_scenario(
     cfg: Config, prep: PreparedScenario, *, seed_offset: int = 0
 ) -> reference.OptimizationResult:
-    """The reference PID of one prepared scenario (eq. 4), seeded per scenario."""
+    """The reference PID of one prepared scenario (eq. 4), seeded per scenario.
+
+    The local searches start from the tested controller and from tuning-rule gains of the
+    plant's FOPDT model, which one open-loop step test (one simulation of the budget) gives;
+    ``plant_model`` of the result holds that model.
+    """
     ref = cfg.simulation.reference
 
     def objective(kp: float, ti: float, td: float) -> float:
@@ -258,14 +264,33 @@ def optimize_scenario(
 
     gains = tested_gains(cfg)
     hints = [gains] if gains is not None and gains[1] is not None else []
-    return reference.optimize_reference(
+    model, tests = None, 0
+    if ref.method != "differential-evolution":
+        model, tests = identify_plant(prep), 1
+        if model is not None:
+            hints += list(tuning.rule_gains(model).values())
+    found = reference.optimize_reference(
         objective,
         bounds={"kp": ref.kp, "ti": ref.ti, "td": ref.td},
         method=ref.method,
-        max_evaluations=ref.max_evaluations,
+        max_evaluations=ref.max_evaluations - tests,
         seed=ref.seed + seed_offset,
         hints=hints,
+        kp_edge=prep.kick_edge(),
     )
+    return dataclasses.replace(
+        found, nfev=found.nfev + tests, plant_model=model.to_dict() if model else None
+    )
+
+
+def identify_plant(prep: PreparedScenario) -> tuning.FopdtModel | None:
+    """The FOPDT model of the plant at the scenario's start, from an open-loop step test; None
+    if the test fails or the response does not fit."""
+    try:
+        trajectory, du = prep.step_test()
+    except SimulationError:
+        return None
+    return tuning.fit_step_response(trajectory.t, trajectory.y, du)
 
 
 def summarize(

@@ -5,11 +5,33 @@ pipeline hands it a closure that runs one closed-loop simulation per call. Every
 simulation, so the budget (``max_evaluations``) is the cost.
 
 The search runs in a normalised box: log(Kp) and log(Ti) (their effect is multiplicative, and the
-field notes show the log search behaving better), Td linear (its bound is usually 0). Method
-``auto``: a seeded Latin Hypercube start plus the caller's hints, then bounded Nelder-Mead from the
-best point, restarted with a fresh simplex while budget remains. ``nelder-mead`` skips the space
-filling and starts from the hints or the box centre; ``differential-evolution`` is scipy's
-(populations are expensive: a baseline, not the default).
+field notes show the log search behaving better), Td linear (its bound is usually 0).
+
+Method ``auto``, in this order:
+
+1. the caller's hints (the tested controller, tuning-rule gains of an identified plant model)
+   and a seeded Latin Hypercube of about a tenth of the budget;
+2. a rough Nelder-Mead run from the best point (tolerances that locate a basin, not polish it);
+3. a rough run from the best point seen well away from it: the KPI of these loops often has a
+   second valley (a slow integral with strong P and D against a fast integral);
+4. the kick edge (below), with a fifth of the budget kept for it;
+5. polishing from the best point with fresh, halving simplices for as long as they gain.
+
+``nelder-mead`` skips the space filling and starts from the hints or the box centre;
+``differential-evolution`` is scipy's (populations are expensive: a baseline, not the default).
+
+The KPI of a saturating loop with clamping anti-windup is a fine staircase, not a smooth
+surface: whether the integral runs on a given sample switches with the gains, and each switch
+moves the KPI by up to a few per cent. Its best points are narrow; a local search ends on some
+step near them.
+
+The kick edge: with output limits, a setpoint step's proportional kick saturates the output for
+every Kp above ``kp_edge`` = headroom / |step|. With clamping anti-windup the integral is frozen
+from the first sample above the edge and runs one sample more below it, so the KPI jumps across
+the edge, and the optimum often sits right on it. A simplex does not walk along such a cliff;
+``auto`` keeps part of its budget for a search on the edge itself (Ti and Td at Kp = kp_edge)
+when the best point lies on the saturating side, or else for a search of that side (Kp >=
+kp_edge), which the descents from below may not have entered.
 """
 
 from __future__ import annotations
@@ -19,9 +41,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import optimize
 
-from assessment import doe
+from assessment import doe, simplex
 
 Objective = Callable[[float, float, float], float]
 
@@ -35,7 +56,8 @@ class OptimizationResult:
 
     ``x`` = (kp, ti, td) in %/K, s, s; ``fun`` the KPI there; ``nfev`` simulations spent;
     ``on_bound`` names the bounds the optimum sits on (e.g. "kp_upper"): the bounds may be too
-    tight there.
+    tight there. ``plant_model`` is the identified plant model the search started from, if any
+    (set by the caller).
     """
 
     x: tuple[float, float, float]
@@ -44,6 +66,7 @@ class OptimizationResult:
     success: bool
     message: str
     on_bound: list[str] = field(default_factory=list)
+    plant_model: dict | None = None
 
     @property
     def kp(self) -> float:
@@ -67,6 +90,7 @@ class OptimizationResult:
             "success": self.success,
             "message": self.message,
             "on_bound": list(self.on_bound),
+            "plant_model": self.plant_model,
         }
 
 
@@ -106,15 +130,23 @@ class _Box:
 
     def to_unit(self, x: Sequence[float]) -> np.ndarray:
         vals = dict(zip(PARAMS, x, strict=True))
-        s = []
-        for name in self.free:
-            lo, hi = self.lo[name], self.hi[name]
-            v = min(max(float(vals[name]), lo), hi)
-            if _LOG[name]:
-                s.append((math.log(v) - math.log(lo)) / (math.log(hi) - math.log(lo)))
-            else:
-                s.append((v - lo) / (hi - lo))
-        return np.array(s, dtype=float)
+        return np.array([self._unit(name, vals[name]) for name in self.free], dtype=float)
+
+    def _unit(self, name: str, value: float) -> float:
+        lo, hi = self.lo[name], self.hi[name]
+        v = min(max(float(value), lo), hi)
+        if _LOG[name]:
+            return (math.log(v) - math.log(lo)) / (math.log(hi) - math.log(lo))
+        return (v - lo) / (hi - lo)
+
+    def just_above(self, name: str, value: float | None) -> float | None:
+        """The unit coordinate just above ``value`` of the free parameter ``name``, the first
+        coordinate (only Kp is asked for), or None if it is fixed or ``value`` is out of bounds."""
+        if value is None or not self.free or self.free[0] != name:
+            return None
+        if not self.lo[name] < value < self.hi[name]:
+            return None
+        return self._unit(name, value * (1 + 1e-6))
 
     def on_bound(self, s: np.ndarray, tol: float = 0.01) -> list[str]:
         out = []
@@ -139,6 +171,15 @@ class _Counter:
         self.cache: dict[tuple, float] = {}
         self.best_s: np.ndarray | None = None
         self.best_f = math.inf
+
+    def best_elsewhere(self, distance: float) -> np.ndarray | None:
+        """The best point evaluated at least ``distance`` (max norm) from the best one."""
+        far = [
+            (f, key)
+            for key, f in self.cache.items()
+            if math.isfinite(f) and np.max(np.abs(np.array(key) - self.best_s)) >= distance
+        ]
+        return np.array(min(far)[1]) if far else None
 
     def __call__(self, s: np.ndarray) -> float:
         s = np.clip(np.asarray(s, dtype=float), 0.0, 1.0)
@@ -168,11 +209,14 @@ def optimize_reference(
     max_evaluations: int = 150,
     seed: int = 0,
     hints: Sequence[Sequence[float]] = (),
+    kp_edge: float | None = None,
 ) -> OptimizationResult:
     """Minimise ``objective(kp, ti, td)`` within ``bounds`` {"kp": (lo, hi), "ti": .., "td": ..}.
 
     ``hints`` are (kp, ti, td) starting guesses (e.g. the tested controller), clipped into the
-    bounds. Deterministic for a given seed. At most ``max_evaluations`` objective calls.
+    bounds. ``kp_edge`` is the Kp above which the step's kick saturates the output (see the
+    module's docstring), if known. Deterministic for a given seed. At most ``max_evaluations``
+    objective calls.
     """
     box = _Box(bounds)
     count = _Counter(objective, box, max_evaluations)
@@ -187,10 +231,10 @@ def optimize_reference(
             starts = [box.to_unit(h) for h in hints] or [np.full(box.dim, 0.5)]
             for s in starts:
                 count(s)
-            _run_nm(count, box, count.best_s, max_evaluations)
+            _run_nm(count, count.best_s, max_evaluations)
             message = "Nelder-Mead converged"
         elif method == "auto":
-            _run_auto(count, box, seed, hints)
+            _run_auto(count, box, seed, hints, kp_edge)
             message = "converged"
         else:
             raise ValueError(f"unknown reference method '{method}'")
@@ -214,7 +258,21 @@ def _result(count: _Counter, box: _Box, success: bool, message: str) -> Optimiza
     )
 
 
-def _run_auto(count: _Counter, box: _Box, seed: int, hints: Sequence[Sequence[float]]) -> None:
+# Share of the budget that ``auto`` keeps for the search on the kick edge.
+EDGE_SHARE = 0.2
+# Tolerances of the exploring runs: a basin located to about 1 %, not polished.
+ROUGH = {"xatol": 1e-2, "fatol": 1e-3}
+# How far (max norm in the unit box) a point has to lie from the optimum to count as elsewhere.
+DISTINCT = 0.3
+
+
+def _run_auto(
+    count: _Counter,
+    box: _Box,
+    seed: int,
+    hints: Sequence[Sequence[float]],
+    kp_edge: float | None,
+) -> None:
     # Space filling: enough points to land in the right basin, few enough to leave the simplex
     # most of the budget (about a tenth of it, at least 3 per free dimension).
     n0 = max(3 * box.dim, count.budget // 10)
@@ -222,44 +280,90 @@ def _run_auto(count: _Counter, box: _Box, seed: int, hints: Sequence[Sequence[fl
         count(box.to_unit(h))
     for s in doe.sample_lhs(n0, np.tile([0.0, 1.0], (box.dim, 1)), seed):
         count(s)
-    start, size = count.best_s, 0.15
-    while count.nfev < count.budget:
+    edge = box.just_above("kp", kp_edge)
+    reserve = int(EDGE_SHARE * count.budget) if edge is not None else 0
+    _run_nm(count, count.best_s, count.budget - reserve, size=0.15, **ROUGH)
+    # Before polishing, a second basin: a descent from the best point seen away from the
+    # optimum (the landscape often holds a second valley in Ti).
+    if count.nfev < count.budget - reserve:
+        far = count.best_elsewhere(DISTINCT)
+        if far is not None:
+            _run_nm(count, far, count.budget - reserve, size=0.1, **ROUGH)
+    if edge is not None:
+        if count.best_s[0] >= edge:
+            _search_edge(count, edge, count.budget)
+        else:
+            _search_above(count, edge, count.budget)
+    _descend(count, count.budget, size=0.05)
+
+
+def _descend(count: _Counter, until: int, *, size: float) -> None:
+    """Nelder-Mead from the best point until ``until`` evaluations; restarted from the optimum
+    with a fresh simplex of half the size for as long as a restart gains."""
+    while count.nfev < until:
         before = count.best_f
-        _run_nm(count, box, start, count.budget, size=size)
-        # A restart from the optimum with a fresh, smaller simplex; stop once it gains nothing.
-        if not count.best_f < before * (1 - 1e-4):
+        _run_nm(count, count.best_s, until, size=size)
+        if not count.best_f < before * (1 - 1e-3):
             break
-        start, size = count.best_s, size / 2
+        size /= 2
+
+
+def _search_edge(count: _Counter, edge: float, until: int) -> None:
+    """Nelder-Mead over the other free parameters (Ti, Td) with Kp held on the kick edge."""
+    if count.box.dim == 1:
+        count(np.array([edge]))
+        return
+    _run_nm(count, count.best_s[1:], until, size=0.05, on=lambda q: np.concatenate(([edge], q)))
+
+
+def _search_above(count: _Counter, edge: float, until: int) -> None:
+    """Nelder-Mead on the saturating side of the kick edge (Kp >= kp_edge), from the best
+    point moved onto the edge: the side the first descent did not explore."""
+    lo = np.zeros(count.box.dim)
+    lo[0] = edge
+    _run_nm(count, np.maximum(count.best_s, lo), until, size=0.05, lo=lo)
 
 
 def _run_nm(
-    count: _Counter, box: _Box, start: np.ndarray | None, budget: int, size: float = 0.15
+    count: _Counter,
+    start: np.ndarray | None,
+    until: int,
+    *,
+    size: float = 0.15,
+    on: Callable[[np.ndarray], np.ndarray] | None = None,
+    lo: np.ndarray | None = None,
+    xatol: float = 2e-3,
+    fatol: float = 1e-4,
 ) -> None:
-    d = box.dim
-    start = np.full(d, 0.5) if start is None else np.clip(start, 0.0, 1.0)
-    simplex = [start.copy()]
+    """One Nelder-Mead run from ``start`` (unit coordinates) until ``until`` evaluations within
+    [lo, 1] (lo = 0 by default); ``on`` maps its coordinates into the box when it searches a
+    face of it."""
+    d = count.box.dim if start is None else len(start)
+    lo = np.zeros(d) if lo is None else lo
+    start = np.full(d, 0.5) if start is None else np.clip(start, lo, 1.0)
+    vertices = [start.copy()]
     for i in range(d):
         p = start.copy()
         # Step inwards at a bound so the simplex does not collapse onto the box face.
-        p[i] = p[i] + size if p[i] + size <= 1.0 else p[i] - size
-        simplex.append(p)
+        p[i] = p[i] + size if p[i] + size <= 1.0 else max(p[i] - size, lo[i])
+        vertices.append(p)
     scale = count.best_f if math.isfinite(count.best_f) and count.best_f > 0 else 1.0
-    optimize.minimize(
-        lambda s: count(s) / scale,
-        start,
-        method="Nelder-Mead",
-        bounds=[(0.0, 1.0)] * d,
-        options={
-            "initial_simplex": np.array(simplex),
-            "maxfev": max(1, budget - count.nfev),
-            "xatol": 2e-3,
-            "fatol": 1e-4,
-            "adaptive": d > 2,
-        },
+    to_box = on or (lambda q: q)
+    simplex.minimize(
+        lambda q: count(to_box(q)) / scale,
+        np.array(vertices),
+        lo=lo,
+        hi=np.ones(d),
+        maxfev=max(1, until - count.nfev),
+        xatol=xatol,
+        fatol=fatol,
+        adaptive=d > 2,
     )
 
 
 def _run_de(count: _Counter, box: _Box, seed: int) -> None:
+    from scipy import optimize  # only this baseline needs it: the engine starts without it
+
     optimize.differential_evolution(
         count,
         bounds=[(0.0, 1.0)] * box.dim,

@@ -19,7 +19,7 @@ import numpy as np
 
 from assessment import cosim, fmu, kpi, signals
 from assessment.config import Config, PidConfig
-from assessment.controllers import Controller, PidController
+from assessment.controllers import ConstantOutput, Controller, PidController
 
 
 @dataclass(frozen=True)
@@ -228,6 +228,36 @@ class PreparedScenario:
             r_before=self.r_before,
             u_before=self.start.u,
         )
+
+    def step_direction(self) -> int:
+        """+1 if the output has to rise to follow the setpoint (its first step, or else its
+        change over the window), -1 if it has to fall."""
+        first = float(self.r[0]) - self.r_before
+        change = first if first != 0 else float(self.r[-1]) - self.r_before
+        sign = 1 if self._limits()[2] == "direct" else -1
+        return -1 if change * sign < 0 else 1
+
+    def kick_edge(self) -> float | None:
+        """The Kp above which the setpoint's first step saturates the output through the
+        proportional kick alone: headroom / |step|; None if the setpoint does not jump."""
+        step = abs(float(self.r[0]) - self.r_before)
+        if step == 0:
+            return None
+        u_min, u_max, _ = self._limits()
+        headroom = u_max - self.start.u if self.step_direction() > 0 else self.start.u - u_min
+        return headroom / step if headroom > 0 else None
+
+    def step_test(self, size: float = 0.2) -> tuple[cosim.Trajectory, float]:
+        """The open-loop response to an output step of ``size`` of the output range from the
+        steady output, towards the setpoint (away from a limit it sits on): the trajectory and
+        the step in percent."""
+        u_min, u_max, _ = self._limits()
+        du = size * (u_max - u_min) * self.step_direction()
+        u0 = self.start.u
+        u1 = min(max(u0 + du, u_min), u_max)
+        if abs(u1 - u0) < 0.5 * abs(du):
+            u1 = min(max(u0 - du, u_min), u_max)
+        return self.simulate(ConstantOutput(u1), record=False), u1 - u0
 
     def index_value(self, pid: PidConfig) -> float:
         """The index KPI (ITAE by default) of ``pid``: the reference's objective, one simulation."""

@@ -3,8 +3,10 @@
 The best known optimum of each scenario is the best of: a dense log-spaced grid over Kp, Ti, Td
 followed by Nelder-Mead polishes from the best grid points (no budget), differential evolution
 run to convergence, and the default method. Against it: the default
-method (auto) at its budget, and scipy's differential evolution with default settings.
-Prints a table; run `python bench/bench_reference.py [CONFIG.json] [--scenarios N]`.
+method (auto, as the pipeline runs it: one step test of the plant, tuning-rule starts, the search)
+at its budget, over ``--seeds`` seeds, and scipy's differential evolution with default settings.
+Prints a table; run
+`python bench/bench_reference.py [CONFIG.json] [--scenarios N] [--budget 150] [--seeds K]`.
 """
 
 from __future__ import annotations
@@ -81,17 +83,20 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("config", nargs="?", type=Path, default=DEFAULT_CONFIG)
     ap.add_argument("--scenarios", type=int, default=5)
-    ap.add_argument(
-        "--budget", type=int, default=None, help="default: the config's max_evaluations"
-    )
+    ap.add_argument("--budget", type=int, default=150, help="simulations per scenario")
+    ap.add_argument("--seeds", type=int, default=1, help="runs of the default method each")
     args = ap.parse_args()
     planned = pipeline.plan(args.config)
-    cfg = load_config(planned["config"], check_model=False)
+    raw = planned["config"]
+    raw["simulation"]["reference"]["max_evaluations"] = args.budget
+    cfg = load_config(raw, check_model=False)
     ref = cfg.simulation.reference
     bounds = {"kp": ref.kp, "ti": ref.ti, "td": ref.td}
-    rows = []
+    rows, gaps = [], []
     for s in planned["scenarios"][: args.scenarios]:
         prep = PreparedScenario(cfg, s["parameters"])
+        if prep.infeasible:
+            continue
 
         def objective(kp, ti, td, trace=None, prep=prep):
             v = prep.index_value(cfg.reference_pid(kp, ti, td))
@@ -102,14 +107,11 @@ def main() -> None:
         t0 = time.perf_counter()
         f_best, x_best, n_best = best_known(objective, bounds)
         t_best = time.perf_counter() - t0
-        trace_auto: list[float] = []
-        res = optimize_reference(
-            lambda *x, tr=trace_auto: objective(*x, trace=tr),
-            bounds=bounds,
-            max_evaluations=args.budget or ref.max_evaluations,
-            seed=ref.seed + s["index"],
-            hints=[(cfg.pid().kp, cfg.pid().ti, cfg.pid().td)],
-        )
+        # the default method as the pipeline runs it: step test, tuning-rule starts, search
+        runs = [
+            pipeline.optimize_scenario(cfg, prep, seed_offset=s["index"] + 1000 * k)
+            for k in range(args.seeds)
+        ]
         trace_de: list[float] = []
         de = optimize_reference(
             lambda *x, tr=trace_de: objective(*x, trace=tr),
@@ -119,35 +121,41 @@ def main() -> None:
             seed=s["index"],
         )
         # The landscape can hold several basins: the best known is the best any method found.
-        for f, x in ((res.fun, res.x), (de.fun, de.x)):
+        for f, x in [(r.fun, r.x) for r in runs] + [(de.fun, de.x)]:
             if f < f_best:
                 f_best, x_best = f, x
-        target = f_best * 1.01
+        run_gaps = [r.fun / f_best - 1 for r in runs]
+        gaps += run_gaps
         rows.append(
             (
                 s["index"],
                 f_best,
                 n_best,
                 t_best,
-                res.fun / f_best - 1,
-                res.nfev,
-                evaluations_to_within(trace_auto, target),
-                evaluations_to_within(trace_de, target),
+                max(run_gaps),
+                max(r.nfev for r in runs),
+                evaluations_to_within(trace_de, f_best * 1.01),
                 len(trace_de),
                 x_best,
-                res.x,
+                runs[0].x,
             )
         )
-    print(f"config: {args.config}")
+    print(f"config: {args.config}  budget: {args.budget}  runs per scenario: {args.seeds}")
     print(
         f"{'scen':>4} {'best known':>12} {'cost':>6} {'auto gap':>9} {'auto nfev':>9} "
-        f"{'auto ->1%':>9} {'DE ->1%':>8} {'DE nfev':>8}  best (Kp, Ti, Td) / auto"
+        f"{'DE ->1%':>8} {'DE nfev':>8}  best (Kp, Ti, Td) / auto"
     )
     for r in rows:
         print(
-            f"{r[0]:>4} {r[1]:>12.5g} {r[2]:>6} {100 * r[4]:>8.2f}% {r[5]:>9} {str(r[6]):>9} "
-            f"{str(r[7]):>8} {r[8]:>8}  ({r[9][0]:.3g}, {r[9][1]:.3g}, {r[9][2]:.3g}) / "
-            f"({r[10][0]:.3g}, {r[10][1]:.3g}, {r[10][2]:.3g})"
+            f"{r[0]:>4} {r[1]:>12.5g} {r[2]:>6} {100 * r[4]:>8.2f}% {r[5]:>9} "
+            f"{str(r[6]):>8} {r[7]:>8}  ({r[8][0]:.3g}, {r[8][1]:.3g}, {r[8][2]:.3g}) / "
+            f"({r[9][0]:.3g}, {r[9][1]:.3g}, {r[9][2]:.3g})"
+        )
+    if gaps:
+        hits = sum(g <= 0.01 for g in gaps)
+        print(
+            f"auto within 1 % of the best known: {hits}/{len(gaps)} runs; worst gap "
+            f"{100 * max(gaps):.2f} %, median {100 * float(np.median(gaps)):.2f} %"
         )
 
 

@@ -68,3 +68,49 @@ def test_differential_evolution_is_available_as_a_baseline():
         bowl, bounds=BOUNDS, method="differential-evolution", max_evaluations=2000, seed=0
     )
     assert res.fun == pytest.approx(1.0, abs=1e-3)
+
+
+EDGE = 8.0
+
+
+def cliff(kp, ti, td, *, below=4.0, above=5.0, step=0.5):
+    """Two bowls split at Kp = EDGE, the kick edge: below it a bowl around Kp = ``below``,
+    lifted by ``step``; above it one around ``above`` (at or below the edge: the optimum is then
+    the edge itself). The same shape as the KPI of a clamping PID at its kick edge."""
+    k0 = below if kp < EDGE else above
+    lift = step if kp < EDGE else 0.0
+    return bowl(kp, ti, td, k0=k0, t0=60.0, d0=0.0) + lift
+
+
+def test_an_optimum_on_the_kick_edge_is_found_on_the_edge():
+    # Closed form: above the edge the bowl rises with Kp, so the optimum is Kp = EDGE (just
+    # above), Ti = 60, Td = 0, value 1 + log(EDGE / 5)^2.
+    expected = 1.0 + math.log(EDGE / 5.0) ** 2
+    res = optimize_reference(
+        cliff, bounds=BOUNDS, max_evaluations=150, seed=3, hints=[(5.0, 60.0, 0.0)], kp_edge=EDGE
+    )
+    assert res.nfev <= 150
+    assert EDGE <= res.kp <= EDGE * 1.001
+    assert res.ti == pytest.approx(60.0, rel=0.03)
+    assert res.fun == pytest.approx(expected, rel=1e-3)
+
+
+def test_the_saturating_side_of_the_edge_is_searched_from_a_start_below_it():
+    # The start lies in the lifted bowl below the edge, whose minimum (1.5 at Kp = 4) is a
+    # local one: the optimum, 1.0 at Kp = 12, lies above the edge.
+    res = optimize_reference(
+        lambda kp, ti, td: cliff(kp, ti, td, above=12.0),
+        bounds=BOUNDS,
+        max_evaluations=150,
+        seed=3,
+        hints=[(4.0, 60.0, 0.0)],
+        kp_edge=EDGE,
+    )
+    assert res.kp == pytest.approx(12.0, rel=0.05)
+    assert res.fun == pytest.approx(1.0, abs=2e-3)
+
+
+def test_an_edge_outside_the_bounds_changes_nothing():
+    plain = optimize_reference(bowl, bounds=BOUNDS, seed=2)
+    outside = optimize_reference(bowl, bounds=BOUNDS, seed=2, kp_edge=80.0)
+    assert outside == plain
