@@ -12,8 +12,8 @@ Method ``auto``, in this order:
 1. the caller's hints (the tested controller, tuning-rule gains of an identified plant model)
    and a seeded Latin Hypercube of about a tenth of the budget;
 2. a rough Nelder-Mead run from the best point (tolerances that locate a basin, not polish it);
-3. a rough run from the best point seen well away from it: the KPI of these loops often has a
-   second valley (a slow integral with strong P and D against a fast integral);
+3. a rough run from the best point seen at a clearly different Ti: the KPI of these loops often
+   has a second valley there (a slow integral with strong P and D against a fast integral);
 4. the kick edge (below), with a fifth of the budget kept for it;
 5. polishing from the best point with fresh, halving simplices for as long as they gain.
 
@@ -172,13 +172,15 @@ class _Counter:
         self.best_s: np.ndarray | None = None
         self.best_f = math.inf
 
-    def best_elsewhere(self, distance: float) -> np.ndarray | None:
-        """The best point evaluated at least ``distance`` (max norm) from the best one."""
-        far = [
-            (f, key)
-            for key, f in self.cache.items()
-            if math.isfinite(f) and np.max(np.abs(np.array(key) - self.best_s)) >= distance
-        ]
+    def best_elsewhere(self, distance: float, axis: int | None = None) -> np.ndarray | None:
+        """The best point evaluated at least ``distance`` (max norm, or along ``axis``) from
+        the best one."""
+
+        def away(key: tuple) -> bool:
+            d = np.abs(np.array(key) - self.best_s)
+            return (d[axis] if axis is not None else np.max(d)) >= distance
+
+        far = [(f, key) for key, f in self.cache.items() if math.isfinite(f) and away(key)]
         return np.array(min(far)[1]) if far else None
 
     def __call__(self, s: np.ndarray) -> float:
@@ -262,8 +264,9 @@ def _result(count: _Counter, box: _Box, success: bool, message: str) -> Optimiza
 EDGE_SHARE = 0.2
 # Tolerances of the exploring runs: a basin located to about 1 %, not polished.
 ROUGH = {"xatol": 1e-2, "fatol": 1e-3}
-# How far (max norm in the unit box) a point has to lie from the optimum to count as elsewhere.
-DISTINCT = 0.3
+# How far (in the unit box: along Ti, or max norm if Ti is fixed) a point has to lie from the
+# optimum to count as another basin.
+DISTINCT = 0.25
 
 
 def _run_auto(
@@ -283,10 +286,11 @@ def _run_auto(
     edge = box.just_above("kp", kp_edge)
     reserve = int(EDGE_SHARE * count.budget) if edge is not None else 0
     _run_nm(count, count.best_s, count.budget - reserve, size=0.15, **ROUGH)
-    # Before polishing, a second basin: a descent from the best point seen away from the
-    # optimum (the landscape often holds a second valley in Ti).
+    # Before polishing, a second basin: a descent from the best point seen at another Ti (the
+    # landscape often holds a second valley there).
     if count.nfev < count.budget - reserve:
-        far = count.best_elsewhere(DISTINCT)
+        axis = box.free.index("ti") if "ti" in box.free else None
+        far = count.best_elsewhere(DISTINCT, axis)
         if far is not None:
             _run_nm(count, far, count.budget - reserve, size=0.1, **ROUGH)
     if edge is not None:

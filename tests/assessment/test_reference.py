@@ -114,3 +114,19 @@ def test_an_edge_outside_the_bounds_changes_nothing():
     plain = optimize_reference(bowl, bounds=BOUNDS, seed=2)
     outside = optimize_reference(bowl, bounds=BOUNDS, seed=2, kp_edge=80.0)
     assert outside == plain
+
+
+def two_valleys(kp, ti, td):
+    """Two valleys in Ti: a local one around Ti = 600 s (value 1.3), the optimum around Ti = 40 s
+    (value 1.0), as in the KPI of the reheater's valve loop."""
+    slow = bowl(kp, ti, td, k0=4.0, t0=600.0, d0=20.0) + 0.3
+    fast = bowl(kp, ti, td, k0=4.0, t0=40.0, d0=20.0)
+    return min(slow, fast)
+
+
+def test_a_second_valley_in_ti_is_found_from_a_start_in_the_first():
+    res = optimize_reference(
+        two_valleys, bounds=BOUNDS, max_evaluations=150, seed=0, hints=[(4.0, 600.0, 20.0)]
+    )
+    assert res.ti == pytest.approx(40.0, rel=0.1)
+    assert res.fun == pytest.approx(1.0, abs=5e-3)
