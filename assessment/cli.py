@@ -8,16 +8,12 @@ Exit codes: 0 done, 2 invalid config or unusable FMU, 1 anything else.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import csv
-import functools
 import json
-import multiprocessing
 import os
 import sys
 import threading
 from collections.abc import Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +22,8 @@ import numpy as np
 from assessment import __version__, kpi, pipeline
 from assessment.config import load_config, schema
 from assessment.errors import ConfigError, LoopcheckError
+from assessment.workers import Workers
+from assessment.workers import pool as workers_pool
 
 EXIT_OK, EXIT_FAILED, EXIT_INVALID = 0, 1, 2
 
@@ -89,19 +87,26 @@ def run(config_path: Path, out: Path, *, workers: int = 1, progress: bool = True
     bar = _progress(len(scenarios), enabled=progress)
     series_dir = out / "timeseries"
     series_dir.mkdir(parents=True, exist_ok=True)
-    # While the workers simulate, this process is idle: let it set plotly up for the report.
-    warm = threading.Thread(target=_warm_up_plots, daemon=True)
-    warm.start()
-    with _pool(workers if len(scenarios) > 1 else 1) as pool:
+    processes = max(1, min(workers, len(scenarios)))
+    # The imports of the summary and the report run in a thread on a core that would idle
+    # otherwise: from the start in a single process (its simulations run compiled, without the
+    # GIL), once fewer scenarios are left than workers with a pool.
+    warm = threading.Thread(target=_warm_up_tail, daemon=True)
+    with workers_pool(processes) as pool:
+        if pool is None:
+            warm.start()
         for result in _run_all(pool, config, scenarios, series_dir):
             results.append(result)
+            if warm.ident is None and len(scenarios) - len(results) < processes:
+                warm.start()
             bar.update(1)
             if result["status"] != "ok":
                 bar.write(f"scenario {result['index']} failed: {result['error']['message']}")
         bar.close()
         results.sort(key=lambda s: s["index"])
-        # The verification re-simulates every scenario: the same workers share it out.
-        mapper = None if pool is None else functools.partial(_pool_map, pool, workers)
+        # The suggestion's polish and verification re-simulate every scenario: each on the
+        # worker that ran it.
+        mapper = None if pool is None else pool.map_by_key
         summary = pipeline.summarize(config, results, map_fn=mapper)
     warm.join()
     write_outputs(out, planned, results, summary, series=False)
@@ -109,37 +114,22 @@ def run(config_path: Path, out: Path, *, workers: int = 1, progress: bool = True
     return EXIT_OK
 
 
-def _pool_map(pool: ProcessPoolExecutor, workers: int, fn, *iterables) -> list:
-    """pool.map in a few chunks per worker: a polish step maps one short run per scenario,
-    and a message per scenario would cost as much as the run."""
-    n = len(iterables[0])
-    return list(pool.map(fn, *iterables, chunksize=max(1, -(-n // (2 * workers)))))
-
-
-@contextlib.contextmanager
-def _pool(workers: int) -> Iterator[ProcessPoolExecutor | None]:
-    if workers <= 1:
-        yield None
-        return
-    # fork: the workers inherit the imported engine (no re-import per process); the parent has
-    # loaded no FMU binary yet, and each child opens its own instance.
-    method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
-    with ProcessPoolExecutor(
-        max_workers=workers, mp_context=multiprocessing.get_context(method)
-    ) as pool:
-        yield pool
+def _scenario_key(parameters: dict) -> str:
+    """A scenario's key: its parameters as ``pipeline.summarize`` passes them to
+    ``pipeline.evaluate_candidates`` (second argument)."""
+    return json.dumps(dict(parameters), sort_keys=True)
 
 
 def _run_all(
-    pool: ProcessPoolExecutor | None, config: dict, scenarios: list[dict], series_dir: Path
+    pool: Workers | None, config: dict, scenarios: list[dict], series_dir: Path
 ) -> Iterator[dict]:
     if pool is None:
         for s in scenarios:
             yield _run_and_write(config, s, series_dir)
         return
-    futures = [pool.submit(_run_and_write, config, s, series_dir) for s in scenarios]
-    for fut in as_completed(futures):
-        yield fut.result()
+    calls = [(config, s, series_dir) for s in scenarios]
+    keys = [_scenario_key(s["parameters"]) for s in scenarios]
+    yield from pool.run_each(_run_and_write, calls, keys)
 
 
 class _NoBar:
@@ -196,23 +186,14 @@ def write_outputs(
     (out / "report.html").write_text(html, encoding="utf-8")
 
 
-def _warm_up_plots() -> None:
-    """Build one small figure: plotly sets up its validators on first use (a few tenths of a
-    second), which the report would otherwise pay after the simulations."""
+def _warm_up_tail() -> None:
+    """Import what the serial end of a run loads at first use (about 0.1 s): numpy.ma, which
+    numpy's median imports (the summary's statistics), and the report's parts of plotly."""
+    import numpy.ma  # noqa: F401
+
     from assessment import plots
 
-    t = [0.0, 1.0, 2.0]
-    run = {"t": t, "y": t, "r": t, "u": t, "z": {}, "outputs": {}}
-    plots.step_response_figure(
-        {
-            "index": 0,
-            "status": "ok",
-            "eta": 1.0,
-            "parameters": {},
-            "tested": {"kpis": {}, "trajectory": run},
-            "reference": {"kp": 1.0, "ti": 1.0, "td": 0.0, "kpis": {}, "trajectory": run},
-        }
-    )
+    plots.load_report_tools()
 
 
 def write_series(folder: Path, s: dict) -> None:

@@ -12,7 +12,7 @@ give the same trajectory.
 
 Before the assessment window the system runs open loop for the initialisation time to a
 quasi-steady state (:func:`find_steady_state`): the constant u that makes y(t_end) equal the
-initial setpoint, found by brentq since y(t_end) is monotone in u. That point is saved and every
+initial setpoint, found by Brent's method (:func:`brentq`) since y(t_end) is monotone in u. That point is saved and every
 run of the scenario (the tested controller and each reference PID) starts from it, bumpless.
 """
 
@@ -20,11 +20,10 @@ from __future__ import annotations
 
 import ctypes
 import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import optimize
 
 from assessment import native as _native
 from assessment.controllers import Controller, PidController
@@ -351,7 +350,7 @@ def find_steady_state(
     native: bool | None = None,
 ) -> SteadyState:
     """The constant u in [u_min, u_max] (%) whose open-loop run from t0 to t_end (s) ends at
-    y(t_end) = y_target; brentq on u since y(t_end) is monotone in u.
+    y(t_end) = y_target; Brent's method on u since y(t_end) is monotone in u.
 
     action: "direct" (y rises with u) or "reverse"; used to check the system's sense (a
     mismatch gives a warning). inputs: the constant FMU inputs of the initialisation (the
@@ -365,7 +364,7 @@ def find_steady_state(
     r0 = y_target if r is None else r
     inputs = dict(inputs or {})
     late = max(0, min(n, round(0.9 * n)))
-    ends: dict[float, float] = {}  # u -> y(t_end): brentq re-evaluates the bracket ends
+    ends: dict[float, float] = {}  # u -> y(t_end): brentq evaluates the bracket ends again
     last: list = [None, None]  # the u of the run the FMU is at now, and its trajectory
 
     def run(u: float) -> Trajectory:
@@ -407,7 +406,7 @@ def find_steady_state(
         )
     else:
         tol = xtol if xtol is not None else 1e-7 * (u_max - u_min)
-        u_ss = float(optimize.brentq(f, u_min, u_max, xtol=tol, rtol=4 * np.finfo(float).eps))
+        u_ss = brentq(f, u_min, u_max, xtol=tol, rtol=4 * np.finfo(float).eps)
     nfev = len(ends)
     if last[0] == u_ss:
         traj = last[1]  # the FMU is at the end of that run already
@@ -428,6 +427,70 @@ def find_steady_state(
         warnings=notes,
         y_span=(min(f_lo, f_hi) + y_target, max(f_lo, f_hi) + y_target),
     )
+
+
+def brentq(
+    f: Callable[[float], float],
+    a: float,
+    b: float,
+    *,
+    xtol: float = 2e-12,
+    rtol: float = 4 * np.finfo(float).eps,
+    maxiter: int = 100,
+) -> float:
+    """A root of ``f`` in [a, b], where f(a) and f(b) differ in sign, by Brent's method.
+
+    Each step takes the inverse quadratic (or secant) step from the last three points when it
+    is short enough, else bisects, so the bracket shrinks at least as surely as by bisection.
+    Stops when the bracket is narrower than ``xtol + rtol * |x|`` (the semantics, and the
+    iterates, of ``scipy.optimize.brentq``, which is not imported: it costs a third of a
+    second at start-up). Raises ValueError without a sign change and RuntimeError when
+    ``maxiter`` steps do not converge.
+    """
+    if not xtol > 0:
+        raise ValueError(f"xtol must be positive, got {xtol}")
+    if not rtol >= 4 * np.finfo(float).eps:
+        raise ValueError(f"rtol must be at least 4 * eps, got {rtol}")
+    x_prev, x_cur = float(a), float(b)
+    f_prev, f_cur = float(f(x_prev)), float(f(x_cur))
+    if f_prev * f_cur > 0:
+        raise ValueError("f(a) and f(b) must have different signs")
+    if f_prev == 0:
+        return x_prev
+    if f_cur == 0:
+        return x_cur
+    # x_cur is the best estimate, x_blk the other end of the bracket, x_prev the last estimate.
+    x_blk = f_blk = step_prev = step = 0.0
+    for _ in range(maxiter):
+        if f_prev * f_cur < 0:
+            x_blk, f_blk = x_prev, f_prev
+            step_prev = step = x_cur - x_prev
+        if abs(f_blk) < abs(f_cur):  # keep the smaller residual as the estimate
+            x_prev, x_cur, x_blk = x_cur, x_blk, x_cur
+            f_prev, f_cur, f_blk = f_cur, f_blk, f_cur
+        delta = (xtol + rtol * abs(x_cur)) / 2
+        half = (x_blk - x_cur) / 2
+        if f_cur == 0 or abs(half) < delta:
+            return x_cur
+        if abs(step_prev) > delta and abs(f_cur) < abs(f_prev):
+            if x_prev == x_blk:  # secant
+                trial = -f_cur * (x_cur - x_prev) / (f_cur - f_prev)
+            else:  # inverse quadratic through the three points
+                d_prev = (f_prev - f_cur) / (x_prev - x_cur)
+                d_blk = (f_blk - f_cur) / (x_blk - x_cur)
+                trial = (
+                    -f_cur * (f_blk * d_blk - f_prev * d_prev) / (d_blk * d_prev * (f_blk - f_prev))
+                )
+            if 2 * abs(trial) < min(abs(step_prev), 3 * abs(half) - delta):
+                step_prev, step = step, trial
+            else:
+                step_prev = step = half
+        else:
+            step_prev = step = half
+        x_prev, f_prev = x_cur, f_cur
+        x_cur += step if abs(step) > delta else (delta if half > 0 else -delta)
+        f_cur = float(f(x_cur))
+    raise RuntimeError(f"Brent's method did not converge in {maxiter} steps")
 
 
 def hold_output(

@@ -313,7 +313,10 @@ def summarize(
     1 - KPI_suggested / KPI_tested, its mean over the feasible scenarios and over all.
 
     ``map_fn`` (like the builtin map, the default) spreads the re-simulations over scenarios,
-    e.g. a process pool's map.
+    e.g. a process pool's map. It is called as ``map_fn(evaluate_candidates, configs,
+    parameters, candidates, starts)``: the second iterable, a scenario's parameters as JSON
+    with sorted keys, names the scenario, so a pool can send it to the process that has it
+    prepared.
     """
     cfg = _config(config)
     index = cfg.kpi.index

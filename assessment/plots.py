@@ -8,16 +8,19 @@ drawing (min and max per bucket, so peaks stay visible); the stored data is unto
 from __future__ import annotations
 
 import html
+import json
 import math
+import pkgutil
 from collections.abc import Sequence
-from typing import Any
+from functools import lru_cache
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import plotly.graph_objects as go
-from plotly.offline import get_plotlyjs
-from plotly.subplots import make_subplots
 
 from assessment.analysis import vendor_terms
+
+if TYPE_CHECKING:
+    import plotly.graph_objects as go
 
 TESTED_COLOUR = "#c0392b"
 OPTIMAL_COLOUR = "#2471a3"
@@ -85,13 +88,17 @@ def _usable(scenario: dict) -> bool:
 def _eta_colours(etas: list[float]) -> dict:
     finite = [e for e in etas if math.isfinite(e)]
     return {
-        "color": [min(e, 10.0) for e in etas],
-        "colorscale": ETA_SCALE,
-        "cmin": 0.0,
         "cmax": max(1.0, max(finite, default=1.0)),
+        "cmin": 0.0,
+        "color": [min(e, 10.0) for e in etas],
         "colorbar": {"title": {"text": "η"}},
+        "colorscale": _colorscale(ETA_SCALE),
         "size": 6,
     }
+
+
+def _camera() -> dict:
+    return {"eye": dict(_CAMERA["eye"])}
 
 
 def _trajectory(part: dict | None) -> dict | None:
@@ -104,17 +111,50 @@ def _trajectory(part: dict | None) -> dict | None:
 
 
 # -- figures -------------------------------------------------------------------------------------
+#
+# Each figure is built as plotly's JSON (dicts and lists, numpy arrays for the long series), in
+# the form plotly's validation gives it: the report serialises that directly, which saves the
+# validation of every property (most of the report's time), and the ``*_figure`` functions wrap
+# the same JSON in a ``go.Figure`` for the web pages.
+
+#: make_subplots(rows=2, shared_xaxes=True, vertical_spacing=0.08, row_heights=[0.62, 0.38]):
+#: the two rows' y domains, computed as plotly computes them.
+_ROW_GAP = 0.08
+_ROW_HEIGHTS = ((1.0 - _ROW_GAP) * 0.62, (1.0 - _ROW_GAP) * 0.38)
+_TOP_DOMAIN = [_ROW_HEIGHTS[1] + _ROW_GAP, 1.0]
+_BOTTOM_DOMAIN = [0.0, _ROW_HEIGHTS[1]]
 
 
-def step_response_figure(
+def _figure(spec: dict) -> go.Figure:
+    import plotly.graph_objects as go
+
+    return go.Figure(spec)
+
+
+def _colorscale(name: str) -> list[list]:
+    """A named plotly colorscale as the [position, colour] pairs its validator makes of it."""
+    from plotly.colors import sequential
+
+    colours = getattr(sequential, name)
+    last = len(colours) - 1
+    return [[i / last, c] for i, c in enumerate(colours)]
+
+
+def step_response_figure(scenario: dict, **options: Any) -> go.Figure:
+    """The step response of one scenario, tested against optimal (the paper's Fig. 8); the
+    options are :func:`step_response_spec`'s."""
+    return _figure(step_response_spec(scenario, **options))
+
+
+def step_response_spec(
     scenario: dict,
     *,
     title: str | None = None,
     t_step: float | None = None,
     y_unit: str = "K",
     max_points: int = 600,
-) -> go.Figure:
-    """The step response of one scenario, tested against optimal (the paper's Fig. 8).
+) -> dict:
+    """The step response of one scenario as plotly JSON ({"data", "layout"}, not validated).
 
     Top: setpoint r, y of the tested run and y of the optimal reference; bottom: u of both (%).
     x: minutes since the step at ``t_step`` (s; None = the first sample of the tested run).
@@ -122,13 +162,6 @@ def step_response_figure(
     """
     tested = _trajectory(scenario.get("tested"))
     reference = _trajectory(scenario.get("reference"))
-    figure = make_subplots(
-        rows=2,
-        cols=1,
-        shared_xaxes=True,
-        vertical_spacing=0.08,
-        row_heights=[0.62, 0.38],
-    )
     origin = t_step
     if origin is None:
         source = tested or reference
@@ -142,7 +175,7 @@ def step_response_figure(
                 f" (Kp {_fmt(ref.get('kp'))}, Ti {_fmt(ref.get('ti'))}, Td {_fmt(ref.get('td'))})"
             )
         runs.append((reference, label, OPTIMAL_COLOUR))
-    drew_setpoint = False
+    data: list[dict] = []
     for trajectory, label, colour in runs:
         if trajectory is None:
             continue
@@ -154,53 +187,68 @@ def step_response_figure(
             max_points=max_points,
         )
         minutes = (t - origin) / 60.0
-        if not drew_setpoint:
-            figure.add_trace(
-                go.Scatter(
-                    x=minutes,
-                    y=r,
-                    name="setpoint r",
-                    line={"color": SETPOINT_COLOUR, "dash": "dash", "shape": "hv"},
-                    legendgroup="r",
-                ),
-                row=1,
-                col=1,
+        if not data:
+            data.append(
+                {
+                    "legendgroup": "r",
+                    "line": {"color": SETPOINT_COLOUR, "dash": "dash", "shape": "hv"},
+                    "name": "setpoint r",
+                    "x": minutes,
+                    "y": r,
+                    "type": "scatter",
+                    "xaxis": "x",
+                    "yaxis": "y",
+                }
             )
-            drew_setpoint = True
-        figure.add_trace(
-            go.Scatter(
-                x=minutes, y=y, name=f"y, {label}", line={"color": colour}, legendgroup=label
-            ),
-            row=1,
-            col=1,
+        data.append(
+            {
+                "legendgroup": label,
+                "line": {"color": colour},
+                "name": f"y, {label}",
+                "x": minutes,
+                "y": y,
+                "type": "scatter",
+                "xaxis": "x",
+                "yaxis": "y",
+            }
         )
-        figure.add_trace(
-            go.Scatter(
-                x=minutes,
-                y=u,
-                name=f"u, {label}",
-                line={"color": colour, "shape": "hv"},
-                legendgroup=label,
-                showlegend=False,
-            ),
-            row=2,
-            col=1,
+        data.append(
+            {
+                "legendgroup": label,
+                "line": {"color": colour, "shape": "hv"},
+                "name": f"u, {label}",
+                "showlegend": False,
+                "x": minutes,
+                "y": u,
+                "type": "scatter",
+                "xaxis": "x2",
+                "yaxis": "y2",
+            }
         )
     if title is None:
         title = f"Step response, scenario {scenario.get('index', '')}"
         eta = _number(scenario.get("eta"))
         if eta is not None:
             title += f" (η = {_fmt(eta)})"
-    figure.update_layout(
-        title={"text": html.escape(title)},
-        template="plotly_white",
-        legend={"orientation": "h", "y": -0.15},
-        margin={"l": 60, "r": 20, "t": 60, "b": 40},
-    )
-    figure.update_yaxes(title_text=f"y, r ({y_unit})", row=1, col=1)
-    figure.update_yaxes(title_text="u (%)", row=2, col=1)
-    figure.update_xaxes(title_text="time since the step (min)", row=2, col=1)
-    return figure
+    layout = {
+        "xaxis": {"anchor": "y", "domain": [0.0, 1.0], "matches": "x2", "showticklabels": False},
+        "yaxis": {
+            "anchor": "x",
+            "domain": list(_TOP_DOMAIN),
+            "title": {"text": f"y, r ({y_unit})"},
+        },
+        "xaxis2": {
+            "anchor": "y2",
+            "domain": [0.0, 1.0],
+            "title": {"text": "time since the step (min)"},
+        },
+        "yaxis2": {"anchor": "x2", "domain": list(_BOTTOM_DOMAIN), "title": {"text": "u (%)"}},
+        "title": {"text": html.escape(title)},
+        "template": "plotly_white",
+        "legend": {"orientation": "h", "y": -0.15},
+        "margin": {"l": 60, "r": 20, "t": 60, "b": 40},
+    }
+    return {"data": data, "layout": layout}
 
 
 def eta_over_parameters_figure(scenarios: list[dict]) -> go.Figure:
@@ -209,6 +257,11 @@ def eta_over_parameters_figure(scenarios: list[dict]) -> go.Figure:
     Kp and Ti on log axes (the optimiser searches them on a log scale). Failed scenarios and
     scenarios without a reference are skipped.
     """
+    return _figure(eta_over_parameters_spec(scenarios))
+
+
+def eta_over_parameters_spec(scenarios: list[dict]) -> dict:
+    """:func:`eta_over_parameters_figure` as plotly JSON ({"data", "layout"}), not validated."""
     rows = [
         s
         for s in scenarios
@@ -216,35 +269,33 @@ def eta_over_parameters_figure(scenarios: list[dict]) -> go.Figure:
         and all(_number((s.get("reference") or {}).get(k)) is not None for k in ("kp", "ti", "td"))
     ]
     etas = [_number(s["eta"]) for s in rows]
-    figure = go.Figure(
-        go.Scatter3d(
-            x=[s["reference"]["kp"] for s in rows],
-            y=[s["reference"]["ti"] for s in rows],
-            z=[s["reference"]["td"] for s in rows],
-            mode="markers",
-            marker=_eta_colours(etas),
-            text=[
-                f"scenario {s.get('index')}<br>η = {_fmt(e)}"
-                for s, e in zip(rows, etas, strict=True)
-            ],
-            hovertemplate="%{text}<br>Kp %{x:.3g} %/K<br>Ti %{y:.3g} s<br>Td %{z:.3g} s"
-            "<extra></extra>",
-            name="scenarios",
-        )
-    )
-    figure.update_layout(
-        title={"text": "η over the optimal PID parameters"},
-        template="plotly_white",
-        scene={
+    points = {
+        "hovertemplate": "%{text}<br>Kp %{x:.3g} %/K<br>Ti %{y:.3g} s<br>Td %{z:.3g} s"
+        "<extra></extra>",
+        "marker": _eta_colours(etas),
+        "mode": "markers",
+        "name": "scenarios",
+        "text": [
+            f"scenario {s.get('index')}<br>η = {_fmt(e)}" for s, e in zip(rows, etas, strict=True)
+        ],
+        "x": [s["reference"]["kp"] for s in rows],
+        "y": [s["reference"]["ti"] for s in rows],
+        "z": [s["reference"]["td"] for s in rows],
+        "type": "scatter3d",
+    }
+    layout = {
+        "title": {"text": "η over the optimal PID parameters"},
+        "template": "plotly_white",
+        "scene": {
             "xaxis": {"title": {"text": "Kp (%/K)"}, "type": "log"},
             "yaxis": {"title": {"text": "Ti (s)"}, "type": "log"},
             "zaxis": {"title": {"text": "Td (s)"}},
-            "camera": _CAMERA,
+            "camera": _camera(),
         },
-        height=_HEIGHT_3D,
-        margin={"l": 0, "r": 0, "t": 50, "b": 0},
-    )
-    return figure
+        "margin": {"l": 0, "r": 0, "t": 50, "b": 0},
+        "height": _HEIGHT_3D,
+    }
+    return {"data": [points], "layout": layout}
 
 
 def eta_over_scenarios_figure(scenarios: list[dict], parameter_names: list[str]) -> go.Figure:
@@ -254,6 +305,11 @@ def eta_over_scenarios_figure(scenarios: list[dict], parameter_names: list[str])
     the parameter; none: η over the scenario number; more than three: a scatter matrix
     coloured by η. Failed scenarios appear as grey crosses where they can be placed.
     """
+    return _figure(eta_over_scenarios_spec(scenarios, parameter_names))
+
+
+def eta_over_scenarios_spec(scenarios: list[dict], parameter_names: list[str]) -> dict:
+    """:func:`eta_over_scenarios_figure` as plotly JSON ({"data", "layout"}), not validated."""
     names = list(parameter_names)
     ok = [s for s in scenarios if _usable(s)]
     failed = [s for s in scenarios if not _usable(s)]
@@ -263,7 +319,7 @@ def eta_over_scenarios_figure(scenarios: list[dict], parameter_names: list[str])
     def column(rows: list[dict], name: str) -> list[float | None]:
         return [_number((s.get("parameters") or {}).get(name)) for s in rows]
 
-    figure = go.Figure()
+    data: list[dict] = []
     layout: dict[str, Any] = {
         "template": "plotly_white",
         "title": {"text": "η over the scenario parameters"},
@@ -272,89 +328,93 @@ def eta_over_scenarios_figure(scenarios: list[dict], parameter_names: list[str])
     }
     failed_marker = {"color": FAILED_COLOUR, "symbol": "x", "size": 6}
     if len(names) == 3:
-        figure.add_trace(
-            go.Scatter3d(
-                x=column(ok, names[0]),
-                y=column(ok, names[1]),
-                z=column(ok, names[2]),
-                mode="markers",
-                marker=_eta_colours(etas),
-                text=text,
-                name="scenarios",
-                hovertemplate="%{text}<extra></extra>",
-            )
+        data.append(
+            {
+                "hovertemplate": "%{text}<extra></extra>",
+                "marker": _eta_colours(etas),
+                "mode": "markers",
+                "name": "scenarios",
+                "text": text,
+                "x": column(ok, names[0]),
+                "y": column(ok, names[1]),
+                "z": column(ok, names[2]),
+                "type": "scatter3d",
+            }
         )
         if failed:
-            figure.add_trace(
-                go.Scatter3d(
-                    x=column(failed, names[0]),
-                    y=column(failed, names[1]),
-                    z=column(failed, names[2]),
-                    mode="markers",
-                    name="failed",
+            data.append(
+                {
                     # 3-D markers other than circles are font glyphs; a grey circle always draws.
-                    marker={"color": FAILED_COLOUR, "size": 4, "opacity": 0.6},
-                )
+                    "marker": {"color": FAILED_COLOUR, "opacity": 0.6, "size": 4},
+                    "mode": "markers",
+                    "name": "failed",
+                    "x": column(failed, names[0]),
+                    "y": column(failed, names[1]),
+                    "z": column(failed, names[2]),
+                    "type": "scatter3d",
+                }
             )
         layout["scene"] = {
             axis: {"title": {"text": name}}
             for axis, name in zip(("xaxis", "yaxis", "zaxis"), names, strict=True)
         }
-        layout["scene"]["camera"] = _CAMERA
-        layout["height"] = _HEIGHT_3D
+        layout["scene"]["camera"] = _camera()
         layout["margin"] = {"l": 0, "r": 0, "t": 50, "b": 0}
+        layout["height"] = _HEIGHT_3D
     elif len(names) == 2:
-        figure.add_trace(
-            go.Scatter(
-                x=column(ok, names[0]),
-                y=column(ok, names[1]),
-                mode="markers",
-                marker={**_eta_colours(etas), "size": 9},
-                text=text,
-                name="scenarios",
-                hovertemplate="%{text}<extra></extra>",
-            )
+        data.append(
+            {
+                "hovertemplate": "%{text}<extra></extra>",
+                "marker": {**_eta_colours(etas), "size": 9},
+                "mode": "markers",
+                "name": "scenarios",
+                "text": text,
+                "x": column(ok, names[0]),
+                "y": column(ok, names[1]),
+                "type": "scatter",
+            }
         )
         if failed:
-            figure.add_trace(
-                go.Scatter(
-                    x=column(failed, names[0]),
-                    y=column(failed, names[1]),
-                    mode="markers",
-                    marker={**failed_marker, "size": 9},
-                    name="failed",
-                )
+            data.append(
+                {
+                    "marker": {**failed_marker, "size": 9},
+                    "mode": "markers",
+                    "name": "failed",
+                    "x": column(failed, names[0]),
+                    "y": column(failed, names[1]),
+                    "type": "scatter",
+                }
             )
         layout["xaxis"] = {"title": {"text": names[0]}}
         layout["yaxis"] = {"title": {"text": names[1]}}
     elif len(names) <= 1:
-        x = column(ok, names[0]) if names else [s.get("index") for s in ok]
-        figure.add_trace(
-            go.Scatter(
-                x=x,
-                y=etas,
-                mode="markers",
-                marker={**_eta_colours(etas), "size": 9},
-                text=text,
-                name="scenarios",
-                hovertemplate="%{text}<extra></extra>",
-            )
+        data.append(
+            {
+                "hovertemplate": "%{text}<extra></extra>",
+                "marker": {**_eta_colours(etas), "size": 9},
+                "mode": "markers",
+                "name": "scenarios",
+                "text": text,
+                "x": column(ok, names[0]) if names else [s.get("index") for s in ok],
+                "y": etas,
+                "type": "scatter",
+            }
         )
         layout["xaxis"] = {"title": {"text": names[0] if names else "scenario"}}
         layout["yaxis"] = {"title": {"text": "η"}}
     else:
-        figure.add_trace(
-            go.Splom(
-                dimensions=[{"label": name, "values": column(ok, name)} for name in names],
-                marker=_eta_colours(etas),
-                text=text,
-                name="scenarios",
-                diagonal={"visible": False},
-            )
+        data.append(
+            {
+                "diagonal": {"visible": False},
+                "dimensions": [{"label": name, "values": column(ok, name)} for name in names],
+                "marker": _eta_colours(etas),
+                "name": "scenarios",
+                "text": text,
+                "type": "splom",
+            }
         )
         layout["height"] = 250 * min(len(names), 4)
-    figure.update_layout(**layout)
-    return figure
+    return {"data": data, "layout": layout}
 
 
 # -- report --------------------------------------------------------------------------------------
@@ -466,13 +526,65 @@ def _signal_text(spec: dict) -> str:
     return f"{head} ({', '.join(items)})" if items else head
 
 
-def _figure_html(figure: go.Figure) -> str:
-    return figure.to_html(
+@lru_cache(maxsize=1)
+def _template(name: str = "plotly_white") -> dict:
+    """A plotly template as the JSON plotly ships it (what ``go.Figure`` expands a template
+    name into), read without building plotly's Template object."""
+    return json.loads(pkgutil.get_data("plotly", f"package_data/templates/{name}.json"))
+
+
+def figure_json(spec: dict) -> dict:
+    """The JSON of a figure spec as ``go.Figure(spec).to_dict()`` gives it, without validating:
+    the template name expanded, numpy arrays as plotly.js typed arrays (base64)."""
+    from _plotly_utils.utils import convert_to_base64
+
+    figure = _copy(spec)  # the conversion replaces arrays in place: leave ``spec`` alone
+    template = figure["layout"].pop("template", None)
+    if isinstance(template, str):
+        template = _copy(_template(template))  # the cached one stays as plotly ships it
+    if template is not None:  # plotly puts it first
+        figure["layout"] = {"template": template, **figure["layout"]}
+    convert_to_base64(figure)
+    return figure
+
+
+def _copy(value: Any) -> Any:
+    """``value`` with its dicts and lists copied, the arrays and scalars in them shared."""
+    if isinstance(value, dict):
+        return {k: _copy(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_copy(v) for v in value]
+    return value
+
+
+def _figure_html(spec: dict) -> str:
+    """A figure's <div> and script, as ``go.Figure(spec).to_html`` writes it."""
+    from plotly.io import to_html
+
+    return to_html(
+        figure_json(spec),
+        validate=False,
         full_html=False,
         include_plotlyjs=False,
         default_height="520px",
         config={"displaylogo": False, "responsive": True},
     )
+
+
+def load_report_tools() -> None:
+    """Load what :func:`report_html` loads at its first call (plotly's HTML and JSON writers,
+    the template, plotly.js: about 0.1 s), so that a caller with an idle core can pay for it
+    while it waits."""
+    _colorscale(ETA_SCALE)
+    _figure_html({"data": [{"x": np.zeros(2)}], "layout": {"template": "plotly_white"}})
+    _plotlyjs()
+
+
+@lru_cache(maxsize=1)
+def _plotlyjs() -> str:
+    from plotly.offline import get_plotlyjs
+
+    return get_plotlyjs()
 
 
 def report_html(results: dict) -> str:
@@ -696,7 +808,7 @@ def report_html(results: dict) -> str:
         add('<div class="figure">')
         add(
             _figure_html(
-                step_response_figure(
+                step_response_spec(
                     first,
                     t_step=t_step,
                     title=f"Worst case: scenario {first.get('index')} (η = {_fmt(first.get('eta'), 3)})",
@@ -707,10 +819,10 @@ def report_html(results: dict) -> str:
     else:
         add("<p>No step response to show (no worst case with a stored trajectory).</p>")
     if any(_usable(s) for s in scenarios):
-        add('<div class="figure">' + _figure_html(eta_over_parameters_figure(scenarios)) + "</div>")
+        add('<div class="figure">' + _figure_html(eta_over_parameters_spec(scenarios)) + "</div>")
         add(
             '<div class="figure">'
-            + _figure_html(eta_over_scenarios_figure(scenarios, names))
+            + _figure_html(eta_over_scenarios_spec(scenarios, names))
             + "</div>"
         )
 
@@ -773,7 +885,7 @@ def report_html(results: dict) -> str:
         f"<title>Controller assessment: {_e(title)}</title>\n"
         '<meta name="viewport" content="width=device-width, initial-scale=1">\n'
         f"<style>{_CSS}</style>\n"
-        f'<script type="text/javascript">{get_plotlyjs()}</script>\n'
+        f'<script type="text/javascript">{_plotlyjs()}</script>\n'
         f"</head>\n<body>\n{body}\n</body>\n</html>\n"
     )
 

@@ -1,7 +1,9 @@
 """Wall time of `python -m assessment run` with 1 and 2 worker processes.
 
-Prints the whole command's time and the speed-up. Usage:
-`python bench/bench_workers.py [CONFIG.json] [--scenarios N] [--workers 1 2]`.
+Prints the whole command's time and the speed-up, and checks that every worker count wrote the
+same results.json and scenarios.csv. Usage:
+`python bench/bench_workers.py [CONFIG.json] [--scenarios N] [--workers 1 2] [--repeat R]`
+(with R > 1 the runs alternate between the worker counts and the medians are compared).
 """
 
 from __future__ import annotations
@@ -9,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -25,44 +28,60 @@ def main() -> None:
     )
     ap.add_argument("--scenarios", type=int, default=None)
     ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--repeat", type=int, default=1, help="runs per worker count (default 1)")
     args = ap.parse_args()
     config = json.loads(args.config.read_text())
     if args.scenarios:
         config.setdefault("doe", {})["n_scenarios"] = args.scenarios
-    rows = []
+    walls: dict[int, list[float]] = {n: [] for n in args.workers}
+    outputs: dict[int, tuple[dict, str]] = {}
     with tempfile.TemporaryDirectory() as tmp:
         cfg = Path(tmp) / "config.json"
         # keep relative paths of the original config valid
         cfg.write_text(json.dumps(config))
         env = {**os.environ, "PYTHONWARNINGS": "ignore"}
-        for n in args.workers:
-            out = Path(tmp) / f"out{n}"
-            t0 = time.perf_counter()
-            subprocess.run(
-                [
-                    sys.executable,
-                    "-m",
-                    "assessment",
-                    "run",
-                    str(cfg),
-                    "--out",
-                    str(out),
-                    "--workers",
-                    str(n),
-                    "--quiet",
-                ],
-                check=True,
-                cwd=args.config.resolve().parent,
-                env=env,
-                stdout=subprocess.DEVNULL,
-            )
-            rows.append((n, time.perf_counter() - t0))
+        for _ in range(args.repeat):
+            for n in args.workers:
+                out = Path(tmp) / f"out{n}"
+                t0 = time.perf_counter()
+                subprocess.run(
+                    [
+                        sys.executable,
+                        "-m",
+                        "assessment",
+                        "run",
+                        str(cfg),
+                        "--out",
+                        str(out),
+                        "--workers",
+                        str(n),
+                        "--quiet",
+                    ],
+                    check=True,
+                    cwd=args.config.resolve().parent,
+                    env=env,
+                    stdout=subprocess.DEVNULL,
+                )
+                walls[n].append(time.perf_counter() - t0)
+                outputs[n] = (
+                    json.loads((out / "results.json").read_text()),
+                    (out / "scenarios.csv").read_text(),
+                )
     print(
         f"config: {args.config}  scenarios: {config['doe'].get('n_scenarios', 20)}  cores: {os.cpu_count()}"
     )
-    print(f"{'workers':>7} {'wall s':>8} {'speed-up':>9}")
-    for n, wall in rows:
-        print(f"{n:>7} {wall:>8.2f} {rows[0][1] / wall:>8.2f}x")
+    first = statistics.median(walls[args.workers[0]])
+    print(f"{'workers':>7} {'wall s':>8} {'speed-up':>9}" + ("  runs" if args.repeat > 1 else ""))
+    for n, runs in walls.items():
+        wall = statistics.median(runs)
+        line = f"{n:>7} {wall:>8.2f} {first / wall:>8.2f}x"
+        if args.repeat > 1:
+            line += "  " + " ".join(f"{w:.2f}" for w in runs)
+        print(line)
+    same = all(outputs[n] == outputs[args.workers[0]] for n in args.workers)
+    print(f"same results.json and scenarios.csv for every worker count: {'yes' if same else 'NO'}")
+    if not same:
+        sys.exit(1)
 
 
 if __name__ == "__main__":

@@ -120,3 +120,6 @@ def test_an_output_folder_that_cannot_be_written_is_one_message(tmp_path, fopdt_
     assert code == 1
     err = capsys.readouterr().err
     assert "cannot write the results" in err and "Traceback" not in err
+
+
+# -- the worker processes ------------------------------------------------------------------------

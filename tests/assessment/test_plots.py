@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import re
 
 import numpy as np
@@ -11,9 +12,13 @@ import pytest
 from assessment.plots import (
     downsample,
     eta_over_parameters_figure,
+    eta_over_parameters_spec,
     eta_over_scenarios_figure,
+    eta_over_scenarios_spec,
+    figure_json,
     report_html,
     step_response_figure,
+    step_response_spec,
 )
 
 T_STEP = 1800.0
@@ -239,6 +244,26 @@ def test_eta_over_two_and_one_parameters(results):
     assert list(none.data[0].x) == [0, 1]
 
 
+def test_the_unvalidated_figure_json_is_what_plotly_validation_makes_of_it(results):
+    """The report serialises the specs without plotly's validation: they must already be in
+    the form validation gives them (template expanded, colour scales as lists, arrays typed)."""
+    scenarios = results["scenarios"]
+    failed_only = [scenario(0, None, 1.0, "failed")]
+    specs = [
+        step_response_spec(scenarios[0], t_step=T_STEP),
+        step_response_spec({**scenarios[1], "reference": None}, title="<b>x</b>", max_points=4),
+        eta_over_parameters_spec(scenarios),
+        eta_over_parameters_spec([]),
+        *(eta_over_scenarios_spec(scenarios, NAMES[:n]) for n in range(4)),
+        eta_over_scenarios_spec(scenarios, [*NAMES, "setpoint.time"]),
+        eta_over_scenarios_spec(failed_only, NAMES),
+        eta_over_scenarios_spec(failed_only, NAMES[:2]),
+    ]
+    for spec in specs:
+        assert figure_json(spec) == go.Figure(spec).to_dict()
+    assert isinstance(specs[0]["data"][0]["x"], np.ndarray)  # the spec itself is left alone
+
+
 # -- report --------------------------------------------------------------------------------------
 
 
@@ -248,6 +273,25 @@ def test_report_inlines_plotly_and_loads_nothing_from_outside(results):
     assert not re.search(r"<script[^>]*\bsrc\s*=", page)
     assert not re.search(r"<link[^>]*\bhref\s*=\s*[\"']?https?:", page)
     assert page.count("Plotly.newPlot") == 3
+
+
+def test_report_figures_are_the_validated_figures(results):
+    page = report_html(results)
+    decoder = json.JSONDecoder()
+    embedded = []
+    for match in re.finditer(r"Plotly\.newPlot\(\s*\"[^\"]+\",\s*", page):
+        data, end = decoder.raw_decode(page, match.end())
+        layout, _ = decoder.raw_decode(page, page.index("{", end))
+        embedded.append({"data": data, "layout": layout})
+    worst = results["scenarios"][0]
+    expected = [
+        step_response_figure(
+            worst, t_step=T_STEP, title="Worst case: scenario 0 (η = 0.0104)"
+        ).to_dict(),
+        eta_over_parameters_figure(results["scenarios"]).to_dict(),
+        eta_over_scenarios_figure(results["scenarios"], NAMES).to_dict(),
+    ]
+    assert embedded == json.loads(json.dumps(expected))
 
 
 def test_report_holds_the_key_numbers_and_escapes_text(results):

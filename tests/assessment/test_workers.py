@@ -1,0 +1,54 @@
+"""The CLI's worker processes: results in order, fair batches that stay with the process that
+prepared a scenario, and errors and dead workers reported in the parent."""
+
+import os
+from collections import Counter
+
+import pytest
+
+from assessment.workers import pool as workers_pool
+
+
+def _whoami(tag: str, key: str) -> tuple[str, str, int]:
+    return tag, key, os.getpid()
+
+
+def _square(x: int, key: str = "") -> int:
+    return x * x
+
+
+def _fail(x: int, key: str) -> int:
+    if x == 2:
+        raise ValueError(f"no {x}")
+    return x
+
+
+def _die(x: int) -> int:
+    os._exit(3)
+
+
+def test_workers_map_like_map_and_send_a_scenario_to_the_process_that_ran_it():
+    keys = ["a", "b", "c", "d", "e"]
+    with workers_pool(2) as pool:
+        assert sorted(pool.run_each(_square, [(i,) for i in range(7)], list("abcdefg"))) == [
+            i * i for i in range(7)
+        ]
+        ran = {key: pid for _, key, pid in pool.run_each(_whoami, [("run", k) for k in keys], keys)}
+        first = pool.map_by_key(_whoami, ["map"] * 5, keys)
+        assert [(tag, key) for tag, key, _ in first] == [("map", k) for k in keys]  # in order
+        loads = Counter(pid for *_, pid in first)
+        assert sorted(loads.values()) == [2, 3]  # a fair share each
+        # a scenario stays with the process that ran it unless that one has more than its share
+        excess = max(0, max(Counter(ran.values()).values()) - 3)
+        assert sum(1 for _, key, pid in first if pid != ran[key]) == excess
+        assert pool.map_by_key(_whoami, ["map"] * 5, keys) == first  # and then sticks
+        assert pool.map_by_key(_square, [], []) == []
+
+
+def test_an_error_in_a_worker_is_raised_by_the_parent_and_a_dead_worker_is_one_error():
+    with workers_pool(2) as pool:
+        with pytest.raises(ValueError, match="no 2"):
+            pool.map_by_key(_fail, [1, 2, 3, 4], ["k", "l", "m", "n"])
+        assert pool.map_by_key(_square, [3, 4], ["k", "l"]) == [9, 16]  # still serving
+        with pytest.raises(RuntimeError, match="worker process died"):
+            list(pool.run_each(_die, [(1,)], ["k"]))
