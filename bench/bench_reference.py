@@ -12,6 +12,7 @@ Prints a table; run
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import sys
 import time
@@ -85,8 +86,18 @@ def main() -> None:
     ap.add_argument("--scenarios", type=int, default=5)
     ap.add_argument("--budget", type=int, default=150, help="simulations per scenario")
     ap.add_argument("--seeds", type=int, default=1, help="runs of the default method each")
+    ap.add_argument(
+        "--doe-seed",
+        type=int,
+        default=None,
+        help="plan --scenarios scenarios with this DOE seed instead of the config's plan",
+    )
     args = ap.parse_args()
-    planned = pipeline.plan(args.config)
+    source: Path | dict = args.config
+    if args.doe_seed is not None:  # (a config with relative paths: run it from its folder)
+        source = json.loads(args.config.read_text())
+        source.setdefault("doe", {}).update(n_scenarios=args.scenarios, seed=args.doe_seed)
+    planned = pipeline.plan(source)
     raw = planned["config"]
     raw["simulation"]["reference"]["max_evaluations"] = args.budget
     cfg = load_config(raw, check_model=False)

@@ -3,7 +3,9 @@
 Prints the whole command's time and the speed-up, and checks that every worker count wrote the
 same results.json and scenarios.csv. Usage:
 `python bench/bench_workers.py [CONFIG.json] [--scenarios N] [--workers 1 2] [--repeat R]`
-(with R > 1 the runs alternate between the worker counts and the medians are compared).
+(with R > 1 the runs alternate between the worker counts and the medians are compared). It also
+measures how plain CPU work scales on the machine at the time, before and after: a machine that
+shares its cores gives less than 2x to anything.
 """
 
 from __future__ import annotations
@@ -21,6 +23,27 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def _spin(n: int) -> int:
+    total = 0
+    for i in range(n):
+        total += i * i % 7
+    return total
+
+
+def machine_scaling(processes: int, *, tasks: int = 16, size: int = 1_500_000) -> float:
+    """How much faster plain CPU work (no I/O, no shared state) runs in ``processes`` processes
+    than in one, on this machine now: the ceiling any speed-up of the command can reach."""
+    from multiprocessing import get_context
+
+    walls = []
+    for n in (1, processes):
+        with get_context("fork").Pool(n) as pool:
+            t0 = time.perf_counter()
+            pool.map(_spin, [size] * tasks, chunksize=1)
+            walls.append(time.perf_counter() - t0)
+    return walls[0] / walls[1]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument(
@@ -33,6 +56,7 @@ def main() -> None:
     config = json.loads(args.config.read_text())
     if args.scenarios:
         config.setdefault("doe", {})["n_scenarios"] = args.scenarios
+    ceiling_before = machine_scaling(max(args.workers))
     walls: dict[int, list[float]] = {n: [] for n in args.workers}
     outputs: dict[int, tuple[dict, str]] = {}
     with tempfile.TemporaryDirectory() as tmp:
@@ -78,6 +102,11 @@ def main() -> None:
         if args.repeat > 1:
             line += "  " + " ".join(f"{w:.2f}" for w in runs)
         print(line)
+    ceiling = (ceiling_before + machine_scaling(max(args.workers))) / 2
+    print(
+        f"plain CPU work in {max(args.workers)} processes on this machine, before and after: "
+        f"{ceiling:.2f}x (the ceiling)"
+    )
     same = all(outputs[n] == outputs[args.workers[0]] for n in args.workers)
     print(f"same results.json and scenarios.csv for every worker count: {'yes' if same else 'NO'}")
     if not same:
