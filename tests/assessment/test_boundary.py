@@ -38,3 +38,14 @@ def test_no_engine_source_names_a_framework():
                 names = [node.module]
             offenders += [f"{path.name}: {n}" for n in names if n.split(".")[0] in FORBIDDEN]
     assert offenders == []
+
+
+def test_the_command_line_starts_without_scipy():
+    # scipy costs a third of a second per process; the engine's searches are its own and only
+    # the optional samplers and the differential-evolution baseline import it when used
+    code = (
+        "import sys, assessment.cli, assessment.pipeline\n"
+        "print(sorted(n for n in sys.modules if n.split('.')[0] == 'scipy')[:3])\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
