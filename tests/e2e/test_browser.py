@@ -10,6 +10,7 @@ import os
 import shutil
 
 import pytest
+from playwright.sync_api import Error as PlaywrightError
 
 from tests.webapp.harness import TMP, Worker, purge_queue
 from webapp.assessments import systems
@@ -102,9 +103,16 @@ def test_engineer_runs_a_reheater_assessment_in_the_browser(
         seen = set()
 
         def progress_text():
-            text = page.text_content(".status-card [data-field='text']") or ""
-            seen.add(text.strip())
-            return page.query_selector("#eta-mean") is not None
+            try:
+                text = page.text_content(".status-card [data-field='text']") or ""
+                seen.add(text.strip())
+                return page.query_selector("#eta-mean") is not None
+            except PlaywrightError as exc:
+                # The page reloads itself when the run ends: a read during that navigation
+                # finds no page; the next poll reads the new one.
+                if "navigation" not in str(exc) and "context was destroyed" not in str(exc):
+                    raise
+                return False
 
         deadline_ok = False
         for _ in range(1200):  # the page polls and reloads itself once the run is done
