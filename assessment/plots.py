@@ -587,6 +587,37 @@ def _plotlyjs() -> str:
     return get_plotlyjs()
 
 
+def _scenario_columns(names: Sequence[str], kpi_label: str) -> list[str]:
+    """The report's columns for a scenario: index, parameters, index KPI, eta, optimum."""
+    return [
+        "scenario",
+        *map(_e, names),
+        f"{kpi_label} tested",
+        f"{kpi_label} optimal",
+        "η",
+        "opt. Kp",
+        "opt. Ti",
+        "opt. Td",
+    ]
+
+
+def _scenario_cells(s: dict, names: Sequence[str], index_kpi: str) -> list[str]:
+    """The cells of :func:`_scenario_columns` for scenario ``s``."""
+    tested_kpis = (s.get("tested") or {}).get("kpis") or {}
+    ref = s.get("reference") or {}
+    params = s.get("parameters") or {}
+    return [
+        _e(s.get("index")),
+        *(_fmt(params.get(n)) for n in names),
+        _fmt(tested_kpis.get(index_kpi)),
+        _fmt((ref.get("kpis") or {}).get(index_kpi)),
+        _fmt(s.get("eta"), 3),
+        _fmt(ref.get("kp")),
+        _fmt(ref.get("ti")),
+        _fmt(ref.get("td")),
+    ]
+
+
 def report_html(results: dict) -> str:
     """A self-contained HTML report of an assessment (plotly.js inlined; opens offline).
 
@@ -695,14 +726,7 @@ def report_html(results: dict) -> str:
             "for ITAE, y·s for IAE; times in s).</p>"
         )
         header = [
-            "scenario",
-            *map(_e, names),
-            f"{kpi_label} tested",
-            f"{kpi_label} optimal",
-            "η",
-            "opt. Kp",
-            "opt. Ti",
-            "opt. Td",
+            *_scenario_columns(names, kpi_label),
             "rise time",
             "settling time",
             "overshoot %",
@@ -711,18 +735,9 @@ def report_html(results: dict) -> str:
         for i in worst:
             s = by_index[i]
             tested_kpis = (s.get("tested") or {}).get("kpis") or {}
-            ref = s.get("reference") or {}
-            params = s.get("parameters") or {}
             table_rows.append(
                 [
-                    _e(i),
-                    *(_fmt(params.get(n)) for n in names),
-                    _fmt(tested_kpis.get(index_kpi)),
-                    _fmt((ref.get("kpis") or {}).get(index_kpi)),
-                    _fmt(s.get("eta"), 3),
-                    _fmt(ref.get("kp")),
-                    _fmt(ref.get("ti")),
-                    _fmt(ref.get("td")),
+                    *_scenario_cells(s, names, index_kpi),
                     _fmt(tested_kpis.get("rise_time")),
                     _fmt(tested_kpis.get("settling_time")),
                     _fmt(tested_kpis.get("overshoot"), 3),
@@ -830,28 +845,13 @@ def report_html(results: dict) -> str:
     add("<h2>All scenarios</h2>")
     rows = []
     for s in scenarios[:500]:
-        tested_kpis = (s.get("tested") or {}).get("kpis") or {}
-        ref = s.get("reference") or {}
-        params = s.get("parameters") or {}
         status = _e(s.get("status", "—"))
         if s.get("status") != "ok":
             message = (s.get("error") or {}).get("message", "")
             status = f'<span class="bad">{status}</span> {_e(message)}'
         elif s.get("warnings"):
             status += f' <span class="warn">{_e("; ".join(s["warnings"]))}</span>'
-        rows.append(
-            [
-                _e(s.get("index")),
-                *(_fmt(params.get(n)) for n in names),
-                _fmt(tested_kpis.get(index_kpi)),
-                _fmt((ref.get("kpis") or {}).get(index_kpi)),
-                _fmt(s.get("eta"), 3),
-                _fmt(ref.get("kp")),
-                _fmt(ref.get("ti")),
-                _fmt(ref.get("td")),
-                status,
-            ]
-        )
+        rows.append([*_scenario_cells(s, names, index_kpi), status])
     add(
         "<details><summary>Every scenario"
         + (
@@ -861,22 +861,7 @@ def report_html(results: dict) -> str:
         )
         + "</summary>"
     )
-    add(
-        _table(
-            [
-                "scenario",
-                *map(_e, names),
-                f"{kpi_label} tested",
-                f"{kpi_label} optimal",
-                "η",
-                "opt. Kp",
-                "opt. Ti",
-                "opt. Td",
-                "status",
-            ],
-            rows,
-        )
-    )
+    add(_table([*_scenario_columns(names, kpi_label), "status"], rows))
     add("</details>")
 
     body = "\n".join(parts)

@@ -40,6 +40,7 @@ from rest_framework.authtoken.models import Token  # noqa: E402
 
 from assessment import kpi  # noqa: E402
 from webapp.assessments import workflow  # noqa: E402
+from webapp.assessments.management.commands.serve import worker_command  # noqa: E402
 from webapp.assessments.models import Assessment, Status  # noqa: E402
 from webapp.sites.models import Membership, Role, Site  # noqa: E402
 
@@ -176,22 +177,7 @@ def reheater_run(site, user) -> dict:
     """A 20-scenario reheater-pump-loop assessment started like the UI starts it."""
     from django.conf import settings
 
-    cmd = [
-        sys.executable,
-        "-m",
-        "celery",
-        "-A",
-        "webapp",
-        "worker",
-        "--loglevel=WARNING",
-        "-Q",
-        settings.CELERY_TASK_DEFAULT_QUEUE,
-        "--pool=prefork",
-        "--concurrency=2",
-        "--without-gossip",
-        "--without-mingle",
-        "--without-heartbeat",
-    ]
+    cmd = worker_command(2, loglevel="WARNING", lean=True)
     log = open(TMP / "worker.log", "w")  # noqa: SIM115
     worker = subprocess.Popen(
         cmd,

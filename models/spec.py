@@ -325,6 +325,18 @@ def _fmt(x: float) -> str:
     return repr(float(x))
 
 
+def _unit_definitions(spec: ModelSpec) -> list[str]:
+    """The <UnitDefinitions> lines of both versions (none without units)."""
+    units = _units(spec)
+    if not units:
+        return []
+    return [
+        "  <UnitDefinitions>",
+        *(f"    <Unit name={quoteattr(u)}/>" for u in units),
+        "  </UnitDefinitions>",
+    ]
+
+
 def _units(spec: ModelSpec) -> list[str]:
     return sorted({v.unit for v in spec.variables if v.unit and v.unit != "1"})
 
@@ -390,11 +402,7 @@ def _xml_fmi2(spec: ModelSpec) -> str:
         ' canGetAndSetFMUstate="true"'
         ' canSerializeFMUstate="false" providesDirectionalDerivative="false"/>'
     )
-    units = _units(spec)
-    if units:
-        out.append("  <UnitDefinitions>")
-        out += [f"    <Unit name={quoteattr(u)}/>" for u in units]
-        out.append("  </UnitDefinitions>")
+    out += _unit_definitions(spec)
     out.append(_experiment(spec))
     out.append("  <ModelVariables>")
     for v in spec.variables:
@@ -437,11 +445,7 @@ def _xml_fmi3(spec: ModelSpec) -> str:
         ' canGetAndSetFMUState="true"'
         ' canSerializeFMUState="false" hasEventMode="false" providesIntermediateUpdate="false"/>'
     )
-    units = _units(spec)
-    if units:
-        out.append("  <UnitDefinitions>")
-        out += [f"    <Unit name={quoteattr(u)}/>" for u in units]
-        out.append("  </UnitDefinitions>")
+    out += _unit_definitions(spec)
     out.append(_experiment(spec))
     out.append("  <ModelVariables>")
     for v in spec.variables:

@@ -42,6 +42,16 @@ static inline double model_delayed(const Model *m, int i) {
  * Sets the initial states (and delay lines). Returns 0, or -1 with a reason in msg. */
 int model_initialize(Model *m, double time, char *msg, size_t msg_size);
 
+/* In model_initialize (or model_sample): unless cond holds, write the reason into msg and
+ * return -1. */
+#define REQUIRE(cond, ...)                                                                   \
+    do {                                                                                     \
+        if (!(cond)) {                                                                       \
+            snprintf(msg, msg_size, __VA_ARGS__);                                            \
+            return -1;                                                                       \
+        }                                                                                    \
+    } while (0)
+
 /* From parameters, inputs and states at `time`: the state derivatives and every calculated
  * variable (outputs, locals). Must not change states or inputs. */
 void model_evaluate(Model *m, double time);

@@ -139,14 +139,6 @@ static double fit_nominal_conductance(const Model *m) {
     return exp(0.5 * (lo + hi));
 }
 
-#define REQUIRE(cond, ...)                                                                   \
-    do {                                                                                     \
-        if (!(cond)) {                                                                       \
-            snprintf(msg, msg_size, __VA_ARGS__);                                            \
-            return -1;                                                                       \
-        }                                                                                    \
-    } while (0)
-
 int model_initialize(Model *m, double time, char *msg, size_t msg_size) {
     (void)time;
     REQUIRE(V[VR_Q_nom] > 0, "Q_nom = %g W must be positive", V[VR_Q_nom]);

@@ -54,14 +54,6 @@ static double radiator_steady_heat(double k, double n, double m_w, double t_in, 
     return m_w * CP_W * (t_in - up);
 }
 
-#define REQUIRE(cond, ...)                                                                   \
-    do {                                                                                     \
-        if (!(cond)) {                                                                       \
-            snprintf(msg, msg_size, __VA_ARGS__);                                            \
-            return -1;                                                                       \
-        }                                                                                    \
-    } while (0)
-
 int model_initialize(Model *m, double time, char *msg, size_t msg_size) {
     (void)time;
     REQUIRE(V[VR_Q_rad_nom] > 0, "Q_rad_nom must be positive");

@@ -48,6 +48,12 @@ def open_fopdt(path: Path, *, fmi_type: str = "auto", **parameters) -> fmu.FmuSy
     return system
 
 
+def steady(system, y_target: float, *, t_end: float = 600.0, **options) -> cosim.SteadyState:
+    """find_steady_state with output limits 0-100 %, direct action and 1 s steps unless given."""
+    kwargs = {"u_min": 0, "u_max": 100, "action": "direct", "h": 1.0, **options}
+    return cosim.find_steady_state(system, y_target=y_target, t_end=t_end, **kwargs)
+
+
 def numpy_fopdt(
     u_of: callable,
     *,
@@ -86,16 +92,7 @@ def test_steady_state_matches_the_closed_form(fopdt):
     system = open_fopdt(
         fopdt, K=2.0, T=60.0, L=10.0, y_offset=290.0, steady_start=0.0, y_start=285.0
     )
-    ss = cosim.find_steady_state(
-        system,
-        y_target=300.0,
-        u_min=0,
-        u_max=100,
-        action="direct",
-        inputs={"d": 1.0},
-        t_end=1800.0,
-        h=1.0,
-    )
+    ss = steady(system, 300.0, t_end=1800.0, inputs={"d": 1.0})
     assert ss.reachable
     assert ss.u == pytest.approx(4.5, abs=1e-6)
     assert ss.y == pytest.approx(300.0, abs=1e-6)
@@ -104,16 +101,7 @@ def test_steady_state_matches_the_closed_form(fopdt):
 
 def test_unreachable_target_returns_the_limit(fopdt):
     system = open_fopdt(fopdt, K=2.0, T=60.0, L=0.0, y_offset=290.0)
-    ss = cosim.find_steady_state(
-        system,
-        y_target=500.0,
-        u_min=0,
-        u_max=100,
-        action="direct",
-        inputs={"d": 1.0},
-        t_end=600.0,
-        h=1.0,
-    )
+    ss = steady(system, 500.0, inputs={"d": 1.0})
     assert not ss.reachable and ss.u == 100.0
     assert ss.y == pytest.approx(491.0, abs=1e-6)
     assert any("out of reach" in w for w in ss.warnings)
@@ -121,39 +109,19 @@ def test_unreachable_target_returns_the_limit(fopdt):
 
 def test_reverse_acting_plant(fopdt):
     system = open_fopdt(fopdt, K=-2.0, T=60.0, L=0.0, y_offset=290.0)
-    ss = cosim.find_steady_state(
-        system,
-        y_target=280.0,
-        u_min=0,
-        u_max=100,
-        action="reverse",
-        inputs={"d": 0.0},
-        t_end=600.0,
-        h=1.0,
-    )
+    ss = steady(system, 280.0, action="reverse", inputs={"d": 0.0})
     assert ss.u == pytest.approx(5.0, abs=1e-6) and not ss.warnings
 
 
 def test_action_mismatch_warns(fopdt):
     system = open_fopdt(fopdt, K=2.0, T=60.0, L=0.0)
-    ss = cosim.find_steady_state(
-        system, y_target=10.0, u_min=0, u_max=100, action="reverse", t_end=600.0, h=1.0
-    )
+    ss = steady(system, 10.0, action="reverse")
     assert any("reverse-acting" in w or "direct sense" in w for w in ss.warnings)
 
 
 def test_runs_start_from_the_saved_steady_state(fopdt):
     system = open_fopdt(fopdt, K=2.0, T=60.0, L=10.0, y_offset=290.0)
-    ss = cosim.find_steady_state(
-        system,
-        y_target=300.0,
-        u_min=0,
-        u_max=100,
-        action="direct",
-        inputs={"d": 0.0},
-        t_end=1800.0,
-        h=1.0,
-    )
+    ss = steady(system, 300.0, t_end=1800.0, inputs={"d": 0.0})
     n = 300
     r = np.full(n + 1, 302.0)
     runs = []

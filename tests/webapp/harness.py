@@ -11,7 +11,6 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
-import sys
 import tempfile
 import time
 import uuid
@@ -173,24 +172,11 @@ class Worker:
 
     def start(self, *, timeout: float = 60.0) -> Worker:
         self.starts += 1
-        cmd = [
-            sys.executable,
-            "-m",
-            "celery",
-            "-A",
-            "webapp",
-            "worker",
-            "--loglevel=INFO",
-            "-Q",
-            QUEUE,
-            "--pool=prefork",
-            f"--concurrency={self.concurrency}",
-            "-n",
-            f"test-{RUN_ID}-{self.starts}@%h",
-            "--without-gossip",
-            "--without-mingle",
-            "--without-heartbeat",
-        ]
+        from webapp.assessments.management.commands.serve import worker_command
+
+        cmd = worker_command(
+            self.concurrency, queue=QUEUE, name=f"test-{RUN_ID}-{self.starts}@%h", lean=True
+        )
         log = open(self.log_path, "a")  # noqa: SIM115 - the child writes to it for its whole life
         log.write(f"\n==== start {self.starts}\n")
         log.flush()

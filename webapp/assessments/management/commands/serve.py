@@ -56,8 +56,16 @@ class Command(BaseCommand):
                     worker.wait(timeout=10)
 
 
-def worker_command(concurrency: int | None = None) -> list[str]:
-    """The command line of a worker for these settings."""
+def worker_command(
+    concurrency: int | None = None,
+    *,
+    queue: str | None = None,
+    loglevel: str = "INFO",
+    name: str | None = None,
+    lean: bool | None = None,
+) -> list[str]:
+    """The command line of a worker for these settings: the default queue unless ``queue``;
+    ``lean`` (default: on the filesystem transport) turns gossip, mingle and heartbeat off."""
     cmd = [
         sys.executable,
         "-m",
@@ -65,14 +73,16 @@ def worker_command(concurrency: int | None = None) -> list[str]:
         "-A",
         "webapp",
         "worker",
-        "--loglevel=INFO",
+        f"--loglevel={loglevel}",
         "-Q",
-        settings.CELERY_TASK_DEFAULT_QUEUE,
+        queue or settings.CELERY_TASK_DEFAULT_QUEUE,
         "--pool=prefork",
     ]
     if concurrency:
         cmd.append(f"--concurrency={concurrency}")
-    if not settings.REDIS_URL:
+    if name:
+        cmd += ["-n", name]
+    if lean if lean is not None else not settings.REDIS_URL:
         # The filesystem transport polls files: no gossip, mingle or heartbeat traffic.
         cmd += ["--without-gossip", "--without-mingle", "--without-heartbeat"]
     return cmd
