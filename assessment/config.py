@@ -351,6 +351,16 @@ def _pointer(path) -> str:
 
 
 def _issue_from(error: ValidationError) -> ConfigIssue:
+    # An anyOf of required keys (a csv series: 'series' or 'file') names every choice.
+    if error.validator == "anyOf" and all(
+        set(branch) == {"required"} and len(branch["required"]) == 1
+        for branch in error.validator_value
+    ):
+        keys = [branch["required"][0] for branch in error.validator_value]
+        return ConfigIssue(
+            f"{_pointer(error.absolute_path)}/{keys[0]}",
+            "give " + " or ".join(f"'{k}'" for k in keys),
+        )
     # oneOf/anyOf say "not valid under any of the given schemas"; the closest branch says why.
     while error.validator in ("oneOf", "anyOf") and error.context:
         error = best_match(error.context)
@@ -614,7 +624,7 @@ def _absolutise_paths(data: dict, base: Path) -> None:
     if ctrl["type"] == "fmu" and (base / ctrl["fmu"]).is_file():
         ctrl["fmu"] = str((base / ctrl["fmu"]).resolve())
     for spec in [data["doe"]["setpoint"], *data["doe"]["disturbances"]]:
-        if spec["function"] == "csv":
+        if spec["function"] == "csv" and "file" in spec:
             spec["file"] = str((base / spec["file"]).resolve())
 
 

@@ -12,8 +12,13 @@ Times are absolute simulation times in s; values are in the unit of the FMU inpu
 from __future__ import annotations
 
 import csv
+import io
 import math
 import os
+import stat
+from array import array
+from collections import OrderedDict
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -169,9 +174,10 @@ def evaluate(
       pulse: low for t < T, then high during the first ``width`` s of every period, else low.
       csv: the column ``column`` over ``time_column`` of the file (header row), interpolated
            linearly or held (zero-order hold); the end values are held outside the table.
-    csv errors (missing file or column, bad numbers, time not strictly increasing) raise
-    :class:`ConfigError` naming the file and the column, at ``{pointer}/file`` or
-    ``{pointer}/column``.
+    csv errors (missing file or column, bad numbers, time not strictly increasing, a file beyond
+    MAX_CSV_BYTES, MAX_CSV_ROWS or MAX_CSV_LINE) raise :class:`ConfigError` naming the file (or
+    the uploaded series) and the column, at ``{pointer}/file`` (``{pointer}/series``) or
+    ``{pointer}/column``; no message quotes the file's content.
     """
     t = np.asarray(t, dtype=float)
     function = _function(spec)
@@ -223,78 +229,150 @@ def _numbers(spec: dict, *, default_time: float) -> dict[str, float]:
     return numbers
 
 
-# csv tables, keyed by (path, modification time, size, columns): a scenario set reads each file
-# once, and an edited file is read again.
-_TABLE_CACHE: dict[tuple, _Table] = {}
+# --------------------------------------------------------------------------- csv series
+
+#: Bounds of a csv series, checked while it is read: bytes of the file, data rows, characters
+#: of one line. A file beyond any of them is refused; nothing is read past the byte bound, so a
+#: device or an endless file costs at most that much memory.
+MAX_CSV_BYTES = 50 * 1024**2
+MAX_CSV_ROWS = 1_000_000
+MAX_CSV_LINE = 65_536
+
+# Tables read, keyed by (device, inode, modification time, size, columns): a scenario set reads
+# each file once, an edited file is read again, and at most _CACHE_SIZE tables are kept.
+_TABLE_CACHE: OrderedDict[tuple, _Table] = OrderedDict()
+_CACHE_SIZE = 16
+
+
+def _source(spec: dict) -> str:
+    """How messages name a series: its upload id, else the path as the config gives it.
+
+    Messages never quote what the file holds (not even its header): a path may point at any
+    file the process can read.
+    """
+    if spec.get("series") is not None:
+        return f"uploaded series {spec['series']}"
+    return f"csv file {str(spec['file'])!r}"
 
 
 def _read_table(spec: dict, *, base_dir: Path | None, pointer: str) -> _Table:
+    where = "series" if spec.get("series") is not None else "file"
+    source = _source(spec)
+
+    def fail(message: str) -> ConfigError:
+        return ConfigError([ConfigIssue(f"{pointer}/{where}", message)])
+
+    if "file" not in spec:
+        raise fail(
+            f"The {source} is stored by the web app; outside it, name the csv file in 'file'."
+        )
     path = Path(spec["file"])
     if not path.is_absolute() and base_dir is not None:
         path = Path(base_dir) / path
     column = spec["column"]
     time_column = spec.get("time_column", "time")
     try:
-        stat = os.stat(path)
-    except OSError:
-        raise ConfigError(
-            [ConfigIssue(f"{pointer}/file", f"The csv file {str(path)!r} does not exist.")]
-        ) from None
-    key = (str(path.resolve()), stat.st_mtime_ns, stat.st_size, column, time_column)
-    table = _TABLE_CACHE.get(key)
-    if table is None:
-        table = _parse_table(path, column=column, time_column=time_column, pointer=pointer)
+        # Non-blocking, so that opening a FIFO returns at once (it is then refused below).
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_NOCTTY", 0))
+    except FileNotFoundError:
+        raise fail(f"The {source} does not exist.") from None
+    except OSError as error:
+        raise fail(f"The {source} cannot be opened ({error.strerror}).") from None
+    with os.fdopen(fd, "rb") as handle:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):
+            raise fail(f"The {source} is not a regular file.")
+        if info.st_size > MAX_CSV_BYTES:
+            raise fail(f"The {source} is larger than {_size(MAX_CSV_BYTES)}.")
+        key = (info.st_dev, info.st_ino, info.st_mtime_ns, info.st_size, column, time_column)
+        table = _TABLE_CACHE.get(key)
+        if table is not None:
+            _TABLE_CACHE.move_to_end(key)
+            return table
+        try:
+            data = handle.read(MAX_CSV_BYTES + 1)
+        except OSError as error:
+            raise fail(f"The {source} cannot be read ({error.strerror}).") from None
+    if len(data) > MAX_CSV_BYTES:  # a file that reports no size (e.g. under /proc)
+        raise fail(f"The {source} is larger than {_size(MAX_CSV_BYTES)}.")
+    table = _parse_table(
+        data, source=source, column=column, time_column=time_column, pointer=pointer, where=where
+    )
+    if len(data) == info.st_size:  # a file whose size says what it holds can be cached
         _TABLE_CACHE[key] = table
+        while len(_TABLE_CACHE) > _CACHE_SIZE:
+            _TABLE_CACHE.popitem(last=False)
     return table
 
 
-def _parse_table(path: Path, *, column: str, time_column: str, pointer: str) -> _Table:
-    def fail(where: str, message: str) -> ConfigError:
-        return ConfigError([ConfigIssue(f"{pointer}/{where}", message)])
+def _size(n: int) -> str:
+    return f"{n / 1024**2:g} MB" if n >= 1024**2 else f"{n} bytes"
+
+
+def _bounded_lines(text: str, fail) -> Iterator[str]:
+    """The lines of ``text`` (line ends kept); a line over MAX_CSV_LINE characters fails."""
+    for number, line in enumerate(io.StringIO(text, newline=""), start=1):
+        if len(line) > MAX_CSV_LINE:
+            raise fail("file", f"has a line longer than {MAX_CSV_LINE} characters (line {number}).")
+        yield line
+
+
+def _parse_table(
+    data: bytes, *, source: str, column: str, time_column: str, pointer: str, where: str
+) -> _Table:
+    """The columns ``time_column`` and ``column`` of csv bytes with a header row."""
+
+    def fail(at: str, message: str) -> ConfigError:
+        at = where if at == "file" else at
+        return ConfigError([ConfigIssue(f"{pointer}/{at}", f"The {source} {message}")])
 
     try:
-        with open(path, newline="", encoding="utf-8-sig") as handle:
-            rows = list(csv.reader(handle))
-    except (OSError, UnicodeDecodeError) as error:
-        raise fail("file", f"The csv file {str(path)!r} cannot be read: {error}.") from None
-    rows = [row for row in rows if any(cell.strip() for cell in row)]
-    if not rows:
-        raise fail("file", f"The csv file {str(path)!r} is empty.")
-    header = [cell.strip() for cell in rows[0]]
-    for name, where in ((time_column, "time_column"), (column, "column")):
-        if name not in header:
-            raise fail(
-                where,
-                f"The csv file {str(path)!r} has no column {name!r} "
-                f"(its columns: {', '.join(header)}).",
-            )
-    i_time, i_value = header.index(time_column), header.index(column)
-    times, values = [], []
-    for line, row in enumerate(rows[1:], start=2):
-        try:
-            times.append(float(row[i_time]))
-            values.append(float(row[i_value]))
-        except (IndexError, ValueError):
-            raise fail(
-                "file",
-                f"Row {line} of the csv file {str(path)!r} holds no number in column "
-                f"{time_column!r} or {column!r}.",
-            ) from None
-    time = np.asarray(times)
-    value = np.asarray(values)
-    if time.size == 0:
-        raise fail("file", f"The csv file {str(path)!r} has a header but no rows.")
-    if not (np.all(np.isfinite(time)) and np.all(np.isfinite(value))):
-        raise fail(
-            "file",
-            f"The csv file {str(path)!r} holds a value that is not finite in column "
-            f"{time_column!r} or {column!r}.",
-        )
-    if np.any(np.diff(time) <= 0):
-        row = int(np.argmax(np.diff(time) <= 0)) + 3  # header + 1-based + the later row
-        raise fail(
-            "file",
-            f"The time column {time_column!r} of the csv file {str(path)!r} is not strictly "
-            f"increasing (row {row}); column {column!r} cannot be interpolated.",
-        )
-    return _Table(time=time, value=value)
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        raise fail("file", "is not UTF-8 text.") from None
+    reader = csv.reader(_bounded_lines(text, fail))
+    times: array = array("d")
+    values: array = array("d")
+    header: list[str] | None = None
+    i_time = i_value = 0
+    try:
+        for row in reader:
+            if not any(cell.strip() for cell in row):
+                continue
+            line = reader.line_num
+            if header is None:
+                header = [cell.strip() for cell in row]
+                for name, at in ((time_column, "time_column"), (column, "column")):
+                    if name not in header:
+                        raise fail(at, f"has no column {name!r} in its header row.")
+                i_time, i_value = header.index(time_column), header.index(column)
+                continue
+            if len(times) >= MAX_CSV_ROWS:
+                raise fail("file", f"has more than {MAX_CSV_ROWS} data rows.")
+            try:
+                t, v = float(row[i_time]), float(row[i_value])
+            except (IndexError, ValueError):
+                raise fail(
+                    "file", f"holds no number in column {time_column!r} or {column!r} (row {line})."
+                ) from None
+            if not (math.isfinite(t) and math.isfinite(v)):
+                raise fail(
+                    "file",
+                    f"holds a value that is not finite in column {time_column!r} or {column!r} "
+                    f"(row {line}).",
+                )
+            if times and not t > times[-1]:
+                raise fail(
+                    "file",
+                    f"has a time column {time_column!r} that is not strictly increasing "
+                    f"(row {line}); column {column!r} cannot be interpolated.",
+                )
+            times.append(t)
+            values.append(v)
+    except csv.Error:
+        raise fail("file", f"cannot be read as csv (line {reader.line_num}).") from None
+    if header is None:
+        raise fail("file", "is empty.")
+    if not times:
+        raise fail("file", "has a header but no rows.")
+    return _Table(time=np.frombuffer(times, dtype=float), value=np.frombuffer(values, dtype=float))

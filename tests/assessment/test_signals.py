@@ -170,7 +170,7 @@ def test_missing_csv_column_names_the_column_and_the_file(table):
     issue = caught.value.issues[0]
     assert issue.pointer == "/doe/setpoint/column"
     assert "'T_in'" in issue.message and "weather.csv" in issue.message
-    assert "T_out" in issue.message  # the columns it does have
+    assert "T_out" not in issue.message  # the header is the file's content: never quoted
 
 
 def test_missing_time_column_points_at_time_column(table):
@@ -194,7 +194,7 @@ def test_non_monotonic_time_is_an_error_naming_file_and_column(tmp_path, rows):
 def test_csv_cell_that_is_not_a_number_names_its_row(tmp_path):
     path = tmp_path / "text.csv"
     path.write_text("time,x\n0,1\n1,warm\n")
-    with pytest.raises(ConfigError, match="Row 3"):
+    with pytest.raises(ConfigError, match="row 3"):
         values({"function": "csv", "file": str(path), "column": "x"}, [0.0])
 
 
