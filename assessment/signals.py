@@ -19,9 +19,10 @@ import stat
 from array import array
 from collections import OrderedDict
 from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import numpy as np
 
@@ -255,49 +256,68 @@ def _source(spec: dict) -> str:
     return f"csv file {str(spec['file'])!r}"
 
 
+@dataclass(frozen=True)
+class CsvInfo:
+    """What a csv series file holds: the names of its header row and its number of data rows."""
+
+    columns: tuple[str, ...]
+    n_rows: int
+
+
+def describe_csv(path: str | os.PathLike, *, name: str | None = None) -> CsvInfo:
+    """The header and the number of data rows of a csv series file, read within the bounds.
+
+    Raises :class:`ConfigError` at ``/file`` when the file cannot be a series: not a regular
+    file, beyond a bound, not UTF-8 csv, no header row, a column name that is empty or given
+    twice, no data row. The checks of :func:`check_spec` that need a config (the time column's
+    numbers, strictly increasing) are made when a config names the file. Messages call the
+    file ``name`` (default: its file name).
+    """
+    fail = _failure("", "file", f"csv file {name or Path(path).name!r}")
+    with _opened(Path(path), fail) as (handle, _info):
+        data = _read_bounded(handle, fail)
+    rows = _rows(data, fail)
+    header = next(rows, None)
+    if header is None:
+        raise fail("file", "is empty.")
+    columns = tuple(cell.strip() for cell in header[1])
+    if "" in columns or len(set(columns)) < len(columns):
+        raise fail("file", "has an empty or repeated column name in its header row.")
+    n_rows = sum(1 for _ in rows)
+    if not n_rows:
+        raise fail("file", "has a header but no rows.")
+    return CsvInfo(columns=columns, n_rows=n_rows)
+
+
+def _failure(pointer: str, where: str, source: str):
+    """fail(at, phrase) -> ConfigError "The {source} {phrase}" at ``{pointer}/{at}``; ``at``
+    "file" stands for ``where`` (the spec's "file" or "series")."""
+
+    def fail(at: str, phrase: str) -> ConfigError:
+        at = where if at == "file" else at
+        return ConfigError([ConfigIssue(f"{pointer}/{at}", f"The {source} {phrase}")])
+
+    return fail
+
+
 def _read_table(spec: dict, *, base_dir: Path | None, pointer: str) -> _Table:
     where = "series" if spec.get("series") is not None else "file"
-    source = _source(spec)
-
-    def fail(message: str) -> ConfigError:
-        return ConfigError([ConfigIssue(f"{pointer}/{where}", message)])
-
+    fail = _failure(pointer, where, _source(spec))
     if "file" not in spec:
-        raise fail(
-            f"The {source} is stored by the web app; outside it, name the csv file in 'file'."
-        )
+        raise fail("file", "is stored by the web app; outside it, name the csv file in 'file'.")
     path = Path(spec["file"])
     if not path.is_absolute() and base_dir is not None:
         path = Path(base_dir) / path
     column = spec["column"]
     time_column = spec.get("time_column", "time")
-    try:
-        # Non-blocking, so that opening a FIFO returns at once (it is then refused below).
-        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_NOCTTY", 0))
-    except FileNotFoundError:
-        raise fail(f"The {source} does not exist.") from None
-    except OSError as error:
-        raise fail(f"The {source} cannot be opened ({error.strerror}).") from None
-    with os.fdopen(fd, "rb") as handle:
-        info = os.fstat(fd)
-        if not stat.S_ISREG(info.st_mode):
-            raise fail(f"The {source} is not a regular file.")
-        if info.st_size > MAX_CSV_BYTES:
-            raise fail(f"The {source} is larger than {_size(MAX_CSV_BYTES)}.")
+    with _opened(path, fail) as (handle, info):
         key = (info.st_dev, info.st_ino, info.st_mtime_ns, info.st_size, column, time_column)
         table = _TABLE_CACHE.get(key)
         if table is not None:
             _TABLE_CACHE.move_to_end(key)
             return table
-        try:
-            data = handle.read(MAX_CSV_BYTES + 1)
-        except OSError as error:
-            raise fail(f"The {source} cannot be read ({error.strerror}).") from None
-    if len(data) > MAX_CSV_BYTES:  # a file that reports no size (e.g. under /proc)
-        raise fail(f"The {source} is larger than {_size(MAX_CSV_BYTES)}.")
-    table = _parse_table(
-        data, source=source, column=column, time_column=time_column, pointer=pointer, where=where
-    )
+        data = _read_bounded(handle, fail)
+    table = _parse_table(data, fail, column=column, time_column=time_column)
     if len(data) == info.st_size:  # a file whose size says what it holds can be cached
         _TABLE_CACHE[key] = table
         while len(_TABLE_CACHE) > _CACHE_SIZE:
@@ -305,74 +325,103 @@ def _read_table(spec: dict, *, base_dir: Path | None, pointer: str) -> _Table:
     return table
 
 
+@contextmanager
+def _opened(path: Path, fail) -> Iterator[tuple[BinaryIO, os.stat_result]]:
+    """The open file and its status, once it is known to be a regular file within the bound."""
+    try:
+        # Non-blocking, so that opening a FIFO returns at once (it is then refused below).
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_NOCTTY", 0))
+    except FileNotFoundError:
+        raise fail("file", "does not exist.") from None
+    except OSError as error:
+        raise fail("file", f"cannot be opened ({error.strerror}).") from None
+    with os.fdopen(fd, "rb") as handle:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):
+            raise fail("file", "is not a regular file.")
+        if info.st_size > MAX_CSV_BYTES:
+            raise fail("file", f"is larger than {_size(MAX_CSV_BYTES)}.")
+        yield handle, info
+
+
+def _read_bounded(handle: BinaryIO, fail) -> bytes:
+    try:
+        data = handle.read(MAX_CSV_BYTES + 1)
+    except OSError as error:
+        raise fail("file", f"cannot be read ({error.strerror}).") from None
+    if len(data) > MAX_CSV_BYTES:  # a file that reports no size (e.g. under /proc)
+        raise fail("file", f"is larger than {_size(MAX_CSV_BYTES)}.")
+    return data
+
+
 def _size(n: int) -> str:
     return f"{n / 1024**2:g} MB" if n >= 1024**2 else f"{n} bytes"
 
 
-def _bounded_lines(text: str, fail) -> Iterator[str]:
-    """The lines of ``text`` (line ends kept); a line over MAX_CSV_LINE characters fails."""
-    for number, line in enumerate(io.StringIO(text, newline=""), start=1):
-        if len(line) > MAX_CSV_LINE:
-            raise fail("file", f"has a line longer than {MAX_CSV_LINE} characters (line {number}).")
-        yield line
+def _rows(data: bytes, fail) -> Iterator[tuple[int, list[str]]]:
+    """(line number, cells) of each row that is not blank: the header row first, then at most
+    MAX_CSV_ROWS data rows; a line over MAX_CSV_LINE characters fails."""
 
-
-def _parse_table(
-    data: bytes, *, source: str, column: str, time_column: str, pointer: str, where: str
-) -> _Table:
-    """The columns ``time_column`` and ``column`` of csv bytes with a header row."""
-
-    def fail(at: str, message: str) -> ConfigError:
-        at = where if at == "file" else at
-        return ConfigError([ConfigIssue(f"{pointer}/{at}", f"The {source} {message}")])
+    def lines() -> Iterator[str]:
+        for number, line in enumerate(io.StringIO(text, newline=""), start=1):
+            if len(line) > MAX_CSV_LINE:
+                raise fail(
+                    "file", f"has a line longer than {MAX_CSV_LINE} characters (line {number})."
+                )
+            yield line
 
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError:
         raise fail("file", "is not UTF-8 text.") from None
-    reader = csv.reader(_bounded_lines(text, fail))
-    times: array = array("d")
-    values: array = array("d")
-    header: list[str] | None = None
-    i_time = i_value = 0
+    reader = csv.reader(lines())
+    n = 0
     try:
         for row in reader:
             if not any(cell.strip() for cell in row):
                 continue
-            line = reader.line_num
-            if header is None:
-                header = [cell.strip() for cell in row]
-                for name, at in ((time_column, "time_column"), (column, "column")):
-                    if name not in header:
-                        raise fail(at, f"has no column {name!r} in its header row.")
-                i_time, i_value = header.index(time_column), header.index(column)
-                continue
-            if len(times) >= MAX_CSV_ROWS:
+            if n > MAX_CSV_ROWS:
                 raise fail("file", f"has more than {MAX_CSV_ROWS} data rows.")
-            try:
-                t, v = float(row[i_time]), float(row[i_value])
-            except (IndexError, ValueError):
-                raise fail(
-                    "file", f"holds no number in column {time_column!r} or {column!r} (row {line})."
-                ) from None
-            if not (math.isfinite(t) and math.isfinite(v)):
-                raise fail(
-                    "file",
-                    f"holds a value that is not finite in column {time_column!r} or {column!r} "
-                    f"(row {line}).",
-                )
-            if times and not t > times[-1]:
-                raise fail(
-                    "file",
-                    f"has a time column {time_column!r} that is not strictly increasing "
-                    f"(row {line}); column {column!r} cannot be interpolated.",
-                )
-            times.append(t)
-            values.append(v)
+            n += 1
+            yield reader.line_num, row
     except csv.Error:
         raise fail("file", f"cannot be read as csv (line {reader.line_num}).") from None
-    if header is None:
+
+
+def _parse_table(data: bytes, fail, *, column: str, time_column: str) -> _Table:
+    """The columns ``time_column`` and ``column`` of csv bytes with a header row."""
+    rows = _rows(data, fail)
+    first = next(rows, None)
+    if first is None:
         raise fail("file", "is empty.")
+    header = [cell.strip() for cell in first[1]]
+    for name, at in ((time_column, "time_column"), (column, "column")):
+        if name not in header:
+            raise fail(at, f"has no column {name!r} in its header row.")
+    i_time, i_value = header.index(time_column), header.index(column)
+    times: array = array("d")
+    values: array = array("d")
+    for line, row in rows:
+        try:
+            t, v = float(row[i_time]), float(row[i_value])
+        except (IndexError, ValueError):
+            raise fail(
+                "file", f"holds no number in column {time_column!r} or {column!r} (row {line})."
+            ) from None
+        if not (math.isfinite(t) and math.isfinite(v)):
+            raise fail(
+                "file",
+                f"holds a value that is not finite in column {time_column!r} or {column!r} "
+                f"(row {line}).",
+            )
+        if times and not t > times[-1]:
+            raise fail(
+                "file",
+                f"has a time column {time_column!r} that is not strictly increasing "
+                f"(row {line}); column {column!r} cannot be interpolated.",
+            )
+        times.append(t)
+        values.append(v)
     if not times:
         raise fail("file", "has a header but no rows.")
     return _Table(time=np.frombuffer(times, dtype=float), value=np.frombuffer(values, dtype=float))

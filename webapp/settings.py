@@ -17,6 +17,7 @@ Variables:
     LOOPCHECK_RESTORE_INTERVAL    s between a worker's scans for such tasks (default 10)
     LOOPCHECK_MAX_TASKS_PER_CHILD worker process recycling (default 200)
     LOOPCHECK_MAX_UPLOAD_MB   largest FMU upload (default 200)
+    LOOPCHECK_MAX_SERIES_MB   largest measured series (csv) upload (default 20, at most 50)
 """
 
 from __future__ import annotations
@@ -142,6 +143,8 @@ WHITENOISE_AUTOREFRESH = DEBUG
 
 MEDIA_ROOT = VAR_DIR / "media"
 MAX_UPLOAD_BYTES = int(float(os.environ.get("LOOPCHECK_MAX_UPLOAD_MB", "200")) * 1024 * 1024)
+# A measured series is read whole by each worker; the engine's bound (50 MB) caps this one.
+MAX_SERIES_BYTES = int(float(os.environ.get("LOOPCHECK_MAX_SERIES_MB", "20")) * 1024 * 1024)
 DATA_UPLOAD_MAX_MEMORY_SIZE = 10 * 1024 * 1024
 FILE_UPLOAD_MAX_MEMORY_SIZE = 5 * 1024 * 1024
 

@@ -106,3 +106,19 @@ def test_the_table_cache_keeps_a_bounded_number_of_tables(tmp_path):
         path.write_text(f"time,x\n0,{i}\n1,{i}\n")
         assert evaluate(csv_spec(path), np.array([0.5]), default_time=0.0).tolist() == [i]
     assert len(signals._TABLE_CACHE) == signals._CACHE_SIZE
+
+
+def test_describe_csv_gives_the_header_and_the_number_of_data_rows(tmp_path):
+    path = tmp_path / "trend.csv"
+    path.write_text("time, T_out ,valve\n0,1,2\n\n10,3,4\n20,2,5\n")
+    info = signals.describe_csv(path)
+    assert info.columns == ("time", "T_out", "valve") and info.n_rows == 3
+
+
+@pytest.mark.parametrize("text", ["", "time,x\n", "time,time\n0,1\n", "time,,x\n0,1,2\n"], ids=repr)
+def test_describe_csv_refuses_what_cannot_be_a_series(tmp_path, text):
+    path = tmp_path / "bad.csv"
+    path.write_text(text)
+    with pytest.raises(ConfigError) as caught:
+        signals.describe_csv(path)
+    assert caught.value.issues[0].pointer == "/file"

@@ -10,6 +10,7 @@ import io
 import zipfile
 
 import pytest
+from django.core.files.uploadedfile import SimpleUploadedFile
 from rest_framework.authtoken.models import Token
 from rest_framework.test import APIClient
 
@@ -151,3 +152,50 @@ def test_a_failing_scenario_shows_its_reason(people_tx, worker):
     c.force_login(people_tx.engineer)
     page = c.get(f"/assessments/{a.pk}/").content.decode()
     assert rows[0].error["message"].split(":")[0] in page
+
+
+# A measured disturbance: a ramp down, then back up, then a step (s, model units).
+TREND = "time,d_meas\n0,0\n300,0\n450,-1.5\n600,1.0\n601,2.0\n900,2.0\n"
+
+
+def test_an_uploaded_series_runs_end_to_end_through_the_api(people_tx, worker, tmp_path):
+    """Uploaded through the API, named by id, run by the worker: the results of the same
+    config run in this process on the same file given by path."""
+    api = api_for(people_tx.engineer)
+    uploaded = api.post(
+        "/api/series/",
+        {"site": people_tx.site_a.pk, "file": SimpleUploadedFile("trend.csv", TREND.encode())},
+        format="multipart",
+    )
+    assert uploaded.status_code == 201, uploaded.json()
+    config = fopdt_config(3)
+    measured = {"variable": "d", "function": "csv", "column": "d_meas"}
+    config["doe"]["disturbances"] = [{**measured, "series": uploaded.json()["id"]}]
+    created = api.post(
+        "/api/assessments/",
+        {"site": people_tx.site_a.pk, "config": config, "start": True},
+        format="json",
+    )
+    assert created.status_code == 201, created.json()
+
+    a = wait_done(created.json()["id"])
+    assert a.status == Status.DONE, (a.error, worker.log()[-3000:])
+
+    # The same config on the command line's terms: the file by path.
+    (tmp_path / "trend.csv").write_text(TREND)
+    local = fopdt_config(3)
+    local["doe"]["disturbances"] = [{**measured, "file": str(tmp_path / "trend.csv")}]
+    plan = pipeline.plan(local)
+    rows = list(ScenarioResult.objects.filter(assessment=a).order_by("index"))
+    assert len(rows) == 3
+    for row, scenario in zip(rows, plan["scenarios"], strict=True):
+        expected = pipeline.run_scenario(plan["config"], scenario)
+        assert row.status == expected["status"] == "ok"
+        assert row.kpi_tested["itae"] == pytest.approx(expected["tested"]["kpis"]["itae"], rel=1e-9)
+        assert row.eta == pytest.approx(expected["eta"], rel=1e-9)
+    # The disturbance is the series: a constant one would give other KPIs.
+    constant = fopdt_config(3)
+    constant["doe"]["disturbances"] = [{"variable": "d", "function": "constant", "value": 0.0}]
+    plan_c = pipeline.plan(constant)
+    other = pipeline.run_scenario(plan_c["config"], plan_c["scenarios"][0])
+    assert other["tested"]["kpis"]["itae"] != pytest.approx(rows[0].kpi_tested["itae"], rel=1e-3)

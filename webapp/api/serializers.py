@@ -1,13 +1,12 @@
-"""API representations. Configs are validated by ``assessment.config`` (via configform.validate)."""
+"""API representations. Configs are validated by ``assessment.config`` (via sources.validate,
+which first refuses any file a config would name instead of an upload of its site)."""
 
 from __future__ import annotations
 
-import copy
-
 from rest_framework import exceptions, serializers
 
-from webapp.assessments import configform
-from webapp.assessments.models import Assessment, ScenarioResult, SystemModel
+from webapp.assessments import sources
+from webapp.assessments.models import Assessment, ScenarioResult, SeriesFile, SystemModel
 from webapp.sites import access
 from webapp.sites.models import Site
 
@@ -35,41 +34,42 @@ def require_engineer(user, site) -> None:
         raise exceptions.PermissionDenied("only engineers of this site can do this")
 
 
-class SystemModelSerializer(serializers.ModelSerializer):
+#: What the API shows of every upload (UploadSerializer); ``file`` is written only.
+UPLOAD_FIELDS = [
+    "id",
+    "site",
+    "name",
+    "description",
+    "file",
+    "original_filename",
+    "sha256",
+    "size_bytes",
+    "created_at",
+]
+UPLOAD_READ_ONLY = ["original_filename", "sha256", "size_bytes", "created_at"]
+
+
+class UploadSerializer(serializers.ModelSerializer):
     site = SiteField()
     file = serializers.FileField(write_only=True)
+
+
+class SystemModelSerializer(UploadSerializer):
     inputs = serializers.SerializerMethodField()
     outputs = serializers.SerializerMethodField()
     parameters = serializers.SerializerMethodField()
 
     class Meta:
         model = SystemModel
-        fields = [
-            "id",
-            "site",
-            "name",
-            "description",
-            "file",
-            "original_filename",
-            "sha256",
-            "size_bytes",
+        fields = UPLOAD_FIELDS + [
             "fmi_version",
             "model_name",
             "inputs",
             "outputs",
             "parameters",
             "warnings",
-            "created_at",
         ]
-        read_only_fields = [
-            "original_filename",
-            "sha256",
-            "size_bytes",
-            "fmi_version",
-            "model_name",
-            "warnings",
-            "created_at",
-        ]
+        read_only_fields = UPLOAD_READ_ONLY + ["fmi_version", "model_name", "warnings"]
         extra_kwargs = {"name": {"required": False}}
 
     def _variables(self, model, causalities) -> list[dict]:
@@ -88,6 +88,16 @@ class SystemModelSerializer(serializers.ModelSerializer):
 
     def get_parameters(self, model) -> list[dict]:
         return self._variables(model, ("parameter", "structuralParameter"))
+
+
+class SeriesFileSerializer(UploadSerializer):
+    """An uploaded measured series; a csv input function names it as ``"series": <id>``."""
+
+    class Meta:
+        model = SeriesFile
+        fields = UPLOAD_FIELDS + ["columns", "n_rows"]
+        read_only_fields = UPLOAD_READ_ONLY + ["columns", "n_rows"]
+        extra_kwargs = {"name": {"required": False}}
 
 
 class ProgressSerializer(serializers.Serializer):
@@ -171,25 +181,7 @@ class AssessmentSerializer(serializers.ModelSerializer):
             raise serializers.ValidationError(
                 {"config": [{"pointer": "", "message": "a config must be a JSON object"}]}
             )
-        engine = copy.deepcopy(config)
-        if model is not None:
-            system = engine.get("system")
-            system = {"type": system} if isinstance(system, str) else dict(system or {})
-            system.pop("model", None)
-            system["fmu"] = model.file.path
-            engine["system"] = system
-        elif isinstance(engine.get("system"), dict) and "fmu" in engine["system"]:
-            raise serializers.ValidationError(
-                {
-                    "config": [
-                        {
-                            "pointer": "/system/fmu",
-                            "message": "upload the FMU as a system model and name it in system_model",
-                        }
-                    ]
-                }
-            )
-        issues = configform.validate(engine)
+        issues = sources.validate(config, site_id=site.pk, system_model=model)
         if issues:
             raise serializers.ValidationError({"config": [i.to_dict() for i in issues]})
         attrs["name"] = str(config.get("name") or "Assessment")[:200]

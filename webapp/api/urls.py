@@ -8,6 +8,7 @@ from webapp.api import live, views
 router = DefaultRouter()
 router.register("sites", views.SiteViewSet, basename="site")
 router.register("system-models", views.SystemModelViewSet, basename="system-model")
+router.register("series", views.SeriesFileViewSet, basename="series")
 router.register("assessments", views.AssessmentViewSet, basename="assessment")
 router.register("live-sessions", live.LiveSessionViewSet, basename="live-session")
 

@@ -15,7 +15,9 @@ from webapp.api import serializers as s
 from webapp.api.permissions import SiteRole
 from webapp.api.renderers import CsvRenderer
 from webapp.assessments import results, timeseries, workflow
-from webapp.assessments.models import Assessment, ScenarioResult, SystemModel
+from webapp.assessments.models import Assessment, ScenarioResult, SeriesFile, SystemModel
+from webapp.assessments.series import store_series
+from webapp.assessments.sources import series_in_use
 from webapp.assessments.uploads import UploadError
 from webapp.sites import access
 
@@ -32,33 +34,38 @@ class SiteViewSet(viewsets.ReadOnlyModelViewSet):
         return access.sites_of(self.request.user).order_by("name")
 
 
-class SystemModelViewSet(
+class UploadViewSet(
     mixins.CreateModelMixin,
     mixins.RetrieveModelMixin,
     mixins.ListModelMixin,
     mixins.DestroyModelMixin,
     viewsets.GenericViewSet,
 ):
-    """Uploaded FMUs. POST multipart/form-data with site, file and optional name to upload;
-    the FMU is checked (size, safe zip, model description, binary for this platform) first."""
+    """Uploaded files of the user's sites: POST multipart/form-data (site, file, optional name
+    and description) checks and stores one with ``store``; DELETE unless ``in_use``."""
 
-    serializer_class = s.SystemModelSerializer
     permission_classes = [SiteRole]
     parser_classes = [parsers.MultiPartParser, parsers.FormParser]
     write_actions = ("create", "destroy")
+    model: type
+    in_use_message = ""
+
+    def store(self, *args, **kwargs):
+        raise NotImplementedError
+
+    def in_use(self, instance) -> bool:
+        raise NotImplementedError
 
     def get_queryset(self):
-        return access.visible(SystemModel.objects.all(), self.request.user).order_by(
+        return access.visible(self.model.objects.all(), self.request.user).order_by(
             "-created_at", "-pk"
         )
 
     def perform_create(self, serializer):
-        from webapp.assessments.views import store_upload
-
         site = serializer.validated_data["site"]
         s.require_engineer(self.request.user, site)
         try:
-            model = store_upload(
+            serializer.instance = self.store(
                 site,
                 serializer.validated_data.get("name", ""),
                 serializer.validated_data["file"],
@@ -67,15 +74,45 @@ class SystemModelViewSet(
             )
         except UploadError as exc:
             raise ValidationError({"file": [exc.message], "code": exc.code}) from None
-        serializer.instance = model
 
     def perform_destroy(self, instance):
-        if instance.assessments.exists():
-            raise ValidationError(
-                {"detail": "assessments use this system model; delete them first"}
-            )
+        if self.in_use(instance):
+            raise ValidationError({"detail": self.in_use_message})
         instance.file.delete(save=False)
         instance.delete()
+
+
+class SystemModelViewSet(UploadViewSet):
+    """Uploaded FMUs. POST multipart/form-data with site, file and optional name to upload;
+    the FMU is checked (size, safe zip, model description, binary for this platform) first."""
+
+    serializer_class = s.SystemModelSerializer
+    model = SystemModel
+    in_use_message = "assessments use this system model; delete them first"
+
+    def store(self, *args, **kwargs):
+        from webapp.assessments.views import store_upload
+
+        return store_upload(*args, **kwargs)
+
+    def in_use(self, instance) -> bool:
+        return instance.assessments.exists()
+
+
+class SeriesFileViewSet(UploadViewSet):
+    """Uploaded measured series (csv with a header row). POST multipart/form-data with site,
+    file and optional name; the file is checked (size, a csv the engine can read) first. A csv
+    input function of a config names one by id: {"function": "csv", "series": ID, ...}."""
+
+    serializer_class = s.SeriesFileSerializer
+    model = SeriesFile
+    in_use_message = "assessments use this series; delete them first"
+
+    def store(self, *args, **kwargs):
+        return store_series(*args, **kwargs)
+
+    def in_use(self, instance) -> bool:
+        return series_in_use(instance)
 
 
 @extend_schema_view(

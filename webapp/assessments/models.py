@@ -6,8 +6,6 @@ compressed (``timeseries``) and a downsampled copy for the pages (``preview``).
 
 from __future__ import annotations
 
-import copy
-
 from django.conf import settings
 from django.db import models
 from django.utils import timezone
@@ -20,35 +18,56 @@ def _fmu_upload_path(instance: SystemModel, filename: str) -> str:
     return f"fmus/site-{instance.site_id}/{instance.sha256}.fmu"
 
 
-class SystemModel(models.Model):
-    """An uploaded FMU of a site, checked before it was stored, with its variables."""
+class Upload(models.Model):
+    """What every uploaded file of a site records; the file is named by its content hash."""
 
-    site = models.ForeignKey(Site, on_delete=models.CASCADE, related_name="system_models")
     name = models.CharField(max_length=200)
     description = models.TextField(blank=True, default="")
-    file = models.FileField(upload_to=_fmu_upload_path, max_length=300)
     original_filename = models.CharField(max_length=255)
     sha256 = models.CharField(max_length=64)
     size_bytes = models.BigIntegerField()
-    fmi_version = models.CharField(max_length=16, blank=True, default="")
-    model_name = models.CharField(max_length=200, blank=True, default="")
-    model_info = models.JSONField(default=dict)
-    warnings = models.JSONField(default=list)
     uploaded_by = models.ForeignKey(
         settings.AUTH_USER_MODEL, null=True, blank=True, on_delete=models.SET_NULL, related_name="+"
     )
     created_at = models.DateTimeField(auto_now_add=True)
 
     class Meta:
+        abstract = True
         ordering = ["-created_at"]
 
     def __str__(self) -> str:
         return self.name
 
+
+class SystemModel(Upload):
+    """An uploaded FMU of a site, checked before it was stored, with its variables."""
+
+    site = models.ForeignKey(Site, on_delete=models.CASCADE, related_name="system_models")
+    file = models.FileField(upload_to=_fmu_upload_path, max_length=300)
+    fmi_version = models.CharField(max_length=16, blank=True, default="")
+    model_name = models.CharField(max_length=200, blank=True, default="")
+    model_info = models.JSONField(default=dict)
+    warnings = models.JSONField(default=list)
+
     def variables(self, causality: str) -> list[dict]:
         """The model description's variables of one causality (input, output, parameter)."""
         key = {"input": "inputs", "output": "outputs", "parameter": "parameters"}[causality]
         return list(self.model_info.get(key, []))
+
+
+def _series_upload_path(instance: SeriesFile, filename: str) -> str:
+    # Named by content hash, like an FMU: the user's file name never becomes a path.
+    return f"series/site-{instance.site_id}/{instance.sha256}.csv"
+
+
+class SeriesFile(Upload):
+    """An uploaded measured series (a csv file with a header row) of a site, checked before it
+    was stored. A config names it by id (``"series": <id>`` of a csv input function)."""
+
+    site = models.ForeignKey(Site, on_delete=models.CASCADE, related_name="series_files")
+    file = models.FileField(upload_to=_series_upload_path, max_length=300)
+    columns = models.JSONField(default=list, help_text="The names of the header row.")
+    n_rows = models.PositiveIntegerField(default=0, help_text="Data rows.")
 
 
 class Status(models.TextChoices):
@@ -119,18 +138,13 @@ class Assessment(models.Model):
         return ""
 
     def engine_config(self) -> dict:
-        """The config for the engine: the uploaded FMU's stored path filled into ``system``."""
-        config = copy.deepcopy(self.config)
-        if self.system_model_id:
-            system = config.get("system")
-            if isinstance(system, str):
-                system = {"type": system}
-            elif not isinstance(system, dict):
-                system = {}
-            system.pop("model", None)
-            system["fmu"] = self.system_model.file.path
-            config["system"] = system
-        return config
+        """The config for the engine: the stored paths of the uploaded FMU and series filled in.
+
+        Raises ConfigError when the config names a path or an upload of another site.
+        """
+        from webapp.assessments.sources import engine_config
+
+        return engine_config(self.config, site_id=self.site_id, system_model=self.system_model)
 
     def progress(self, n_done: int | None = None) -> dict:
         """Scenarios done of total, percent, elapsed and estimated time left (s)."""

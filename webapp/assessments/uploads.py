@@ -1,5 +1,6 @@
-"""Checks an uploaded FMU before it is stored: size, a zip that unpacks safely, a model
-description that parses, and a binary for this platform. Never loads the binary.
+"""Checks an upload before it is stored. An FMU: size, a zip that unpacks safely, a model
+description that parses, and a binary for this platform (the binary is never loaded). A
+measured series: size, and a csv file with a header row within the engine's reading bounds.
 """
 
 from __future__ import annotations
@@ -10,10 +11,13 @@ import stat
 import tempfile
 import zipfile
 import zlib
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 
 from assessment.errors import LoopcheckError
+from assessment.signals import CsvInfo
 
 #: Defaults; the settings may override them (MAX_UPLOAD_BYTES).
 MAX_UNCOMPRESSED_BYTES = 2 * 1024**3
@@ -54,7 +58,7 @@ def library_extension() -> str:
 
 
 def receive(
-    chunks, *, max_bytes: int, folder: str | os.PathLike | None = None
+    chunks, *, max_bytes: int, folder: str | os.PathLike | None = None, suffix: str = ".fmu"
 ) -> tuple[Path, str, int]:
     """Write the upload's byte chunks to a temporary file; (path, sha256, size).
 
@@ -62,22 +66,54 @@ def receive(
     """
     digest = hashlib.sha256()
     size = 0
-    fd, name = tempfile.mkstemp(suffix=".fmu", dir=folder)
+    fd, name = tempfile.mkstemp(suffix=suffix, dir=folder)
     try:
         with os.fdopen(fd, "wb") as out:
             for chunk in chunks:
                 size += len(chunk)
                 if size > max_bytes:
-                    raise UploadError(
-                        f"the file is larger than the upload limit of {max_bytes / 1024**2:.0f} MB",
-                        code="upload_too_large",
-                    )
+                    raise _too_large(max_bytes)
                 digest.update(chunk)
                 out.write(chunk)
     except BaseException:
         os.unlink(name)
         raise
     return Path(name), digest.hexdigest(), size
+
+
+@dataclass(frozen=True)
+class Received:
+    """An upload written to a temporary file: where, its sha256, size (bytes) and the last part
+    of the name the client gave it (kept for display, never used as a path)."""
+
+    path: Path
+    sha256: str
+    size_bytes: int
+    filename: str
+
+
+@contextmanager
+def received(
+    uploaded, *, max_bytes: int, folder: Path, suffix: str, default_name: str
+) -> Iterator[Received]:
+    """An uploaded file (``chunks()``, ``size``, ``name``) in a temporary file below ``folder``,
+    removed again on leaving; UploadError when it is larger than ``max_bytes``."""
+    if uploaded.size is not None and uploaded.size > max_bytes:
+        raise _too_large(max_bytes)
+    folder.mkdir(parents=True, exist_ok=True)
+    path, sha, size = receive(uploaded.chunks(), max_bytes=max_bytes, folder=folder, suffix=suffix)
+    filename = (uploaded.name or "").replace("\\", "/").rsplit("/", 1)[-1][:255] or default_name
+    try:
+        yield Received(path=path, sha256=sha, size_bytes=size, filename=filename)
+    finally:
+        path.unlink(missing_ok=True)
+
+
+def _too_large(max_bytes: int) -> UploadError:
+    return UploadError(
+        f"the file is larger than the upload limit of {max_bytes / 1024**2:g} MB",
+        code="upload_too_large",
+    )
 
 
 def check_archive(
@@ -199,3 +235,15 @@ def check_fmu(path: Path, *, sha256: str, size_bytes: int, **limits) -> CheckedF
     return CheckedFmu(
         path=path, sha256=sha256, size_bytes=size_bytes, info=info.to_dict(), warnings=warnings
     )
+
+
+def check_series(path: Path, *, name: str) -> CsvInfo:
+    """The header and row count of an uploaded csv series (``name``: the uploaded file's name,
+    for messages); raises UploadError when it cannot be a series."""
+    from assessment.errors import ConfigError
+    from assessment.signals import describe_csv
+
+    try:
+        return describe_csv(path, name=name)
+    except ConfigError as exc:
+        raise UploadError(exc.issues[0].message, code="upload_not_csv") from None

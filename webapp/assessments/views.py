@@ -19,16 +19,17 @@ from django.utils.safestring import mark_safe
 from django.views.decorators.http import require_GET, require_POST
 
 from assessment.errors import ConfigIssue
-from webapp.assessments import configform, figures, results, systems, workflow
+from webapp.assessments import configform, figures, results, sources, systems, workflow
 from webapp.assessments.forms import JsonConfigForm, SystemModelForm
 from webapp.assessments.models import (
     ACTIVE_STATUSES,
     Assessment,
     ScenarioResult,
+    SeriesFile,
     Status,
     SystemModel,
 )
-from webapp.assessments.uploads import UploadError, check_fmu, receive
+from webapp.assessments.uploads import UploadError, check_fmu, received
 from webapp.assessments.wording import num, percent
 from webapp.sites import access
 from webapp.sites.models import Role, Site
@@ -80,6 +81,7 @@ def dashboard(request):
     sites = access.sites_of(request.user)
     engineer_sites = list(access.sites_of(request.user, role=Role.ENGINEER))
     models_ = access.visible(SystemModel.objects.select_related("site"), request.user)[:100]
+    series_files = access.visible(SeriesFile.objects.select_related("site"), request.user)[:100]
     return render(
         request,
         "assessments/dashboard.html",
@@ -88,6 +90,7 @@ def dashboard(request):
             "sites": sites,
             "engineer_sites": engineer_sites,
             "system_models": models_,
+            "series_files": series_files,
             "system_types": systems.system_types(),
         },
     )
@@ -122,11 +125,19 @@ def progress(request):
 
 @login_required
 def system_model_upload(request):
+    return upload_page(
+        request, SystemModelForm, store_upload, "system_models/upload.html", "system-model"
+    )
+
+
+def upload_page(request, form_class, store, template: str, detail: str, **context):
+    """The upload form of a site where the user is an engineer: ``store(site, name, file,
+    user, description=...)`` checks and stores; then the object's ``detail`` page."""
     site = engineer_site(request, request.POST.get("site") or request.GET.get("site"))
-    form = SystemModelForm(request.POST or None, request.FILES or None)
+    form = form_class(request.POST or None, request.FILES or None)
     if request.method == "POST" and form.is_valid():
         try:
-            model = store_upload(
+            stored = store(
                 site,
                 form.cleaned_data["name"],
                 form.cleaned_data["file"],
@@ -136,45 +147,38 @@ def system_model_upload(request):
         except UploadError as exc:
             form.add_error("file", exc.message)
         else:
-            messages.success(request, f"{model.name} was checked and stored.")
-            return redirect("system-model", pk=model.pk)
-    return render(request, "system_models/upload.html", {"form": form, "site": site})
+            messages.success(request, f"{stored.name} was checked and stored.")
+            return redirect(detail, pk=stored.pk)
+    return render(request, template, {"form": form, "site": site, **context})
 
 
 def store_upload(site: Site, name: str, uploaded, user, *, description: str = "") -> SystemModel:
     """Check an uploaded FMU and store it as a SystemModel of ``site`` (UploadError if refused)."""
-    if uploaded.size is not None and uploaded.size > settings.MAX_UPLOAD_BYTES:
-        raise UploadError(
-            f"the file is larger than the upload limit of {settings.MAX_UPLOAD_BYTES / 1024**2:.0f} MB",
-            code="upload_too_large",
-        )
-    settings.MEDIA_ROOT.mkdir(parents=True, exist_ok=True)
-    path, sha, size = receive(
-        uploaded.chunks(), max_bytes=settings.MAX_UPLOAD_BYTES, folder=settings.MEDIA_ROOT
-    )
-    try:
-        checked = check_fmu(path, sha256=sha, size_bytes=size)
+    with received(
+        uploaded,
+        max_bytes=settings.MAX_UPLOAD_BYTES,
+        folder=settings.MEDIA_ROOT,
+        suffix=".fmu",
+        default_name="model.fmu",
+    ) as got:
+        checked = check_fmu(got.path, sha256=got.sha256, size_bytes=got.size_bytes)
         model = SystemModel(
             site=site,
             name=name or checked.info.get("model_name") or "FMU",
             description=description,
-            original_filename=(uploaded.name or "model.fmu")
-            .replace("\\", "/")
-            .rsplit("/", 1)[-1][:255],
-            sha256=sha,
-            size_bytes=size,
+            original_filename=got.filename,
+            sha256=got.sha256,
+            size_bytes=got.size_bytes,
             fmi_version=checked.info.get("fmi_version", ""),
             model_name=checked.info.get("model_name", ""),
             model_info=checked.info,
             warnings=checked.warnings,
             uploaded_by=user,
         )
-        with open(path, "rb") as fh:
-            model.file.save(f"{sha}.fmu", File(fh), save=False)
+        with open(got.path, "rb") as fh:
+            model.file.save(f"{got.sha256}.fmu", File(fh), save=False)
         model.save()
         return model
-    finally:
-        path.unlink(missing_ok=True)
 
 
 @login_required
@@ -205,17 +209,6 @@ def system_model_detail(request, pk: int):
 
 
 # --------------------------------------------------------------------------- new / edit
-
-
-def _engine_config(config: dict, choice: systems.SystemChoice) -> dict:
-    engine = copy.deepcopy(config)
-    if choice.system_model is not None:
-        system = engine.get("system")
-        system = {"type": system} if isinstance(system, str) else dict(system or {})
-        system.pop("model", None)
-        system["fmu"] = choice.system_model.file.path
-        engine["system"] = system
-    return engine
 
 
 def _user_config(config: dict, choice: systems.SystemChoice) -> dict:
@@ -354,7 +347,7 @@ def _assessment_form(request, instance: Assessment | None):
         f.set_pointer(f"/doe/disturbances/{i}")
     configform.set_at(config, "/doe/disturbances", [f.spec() for f in rows] + kept_csv)
     config = _user_config(config, choice)
-    issues = configform.validate(_engine_config(config, choice))
+    issues = sources.validate(config, site_id=site.pk, system_model=choice.system_model)
     if issues:
         context["unplaced"] = configform.place_issues(issues, [form, setpoint, *rows])
         return render(request, "assessments/form.html", context)
@@ -390,7 +383,7 @@ def assessment_json(request, pk: int | None = None):
             if model
             else systems.SystemChoice(key="json", label="")
         )
-        issues = configform.validate(_engine_config(config, choice))
+        issues = sources.validate(config, site_id=site.pk, system_model=choice.system_model)
         if not issues:
             a = _save(request, instance, site, choice, config)
             return redirect("assessment", pk=a.pk)
@@ -415,7 +408,7 @@ def systems_example() -> dict:
         )
     return {
         "name": "Assessment",
-        "system": {"fmu": "", "y": "", "u": ""},
+        "system": {"y": "", "u": ""},
         "controller": {"type": "pid", "kp": 1.0, "ti": 300.0},
         "doe": {"setpoint": {"function": "step", "initial": 0.0, "final": 1.0}},
     }

@@ -1,0 +1,128 @@
+"""The files a config from a page or the API refers to: uploads of its own site, by id.
+
+The server's files are not the engineer's, so such a config names no path. The system's FMU is
+the assessment's system model (``system_model``), a controller FMU is a bundled controller, a
+measured series is ``"series": <id>`` of a csv input function, an upload of the same site.
+Everything else that would become a path is refused with an issue at its JSON pointer. The
+command line keeps paths: there the user owns the files.
+
+:func:`engine_config` builds the config the engine runs, with the stored files' paths filled
+in; every web config passes through it, before it is saved and again before it runs.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Iterator
+from typing import Any
+
+from assessment.errors import ConfigError, ConfigIssue
+
+NO_PATH = "a config from the web names no file"
+
+
+def _signals(config: Any) -> Iterator[tuple[str, dict]]:
+    """(pointer, spec) of each input function of a config, whatever else is wrong with it."""
+    doe = config.get("doe") if isinstance(config, dict) else None
+    if not isinstance(doe, dict):
+        return
+    if isinstance(doe.get("setpoint"), dict):
+        yield "/doe/setpoint", doe["setpoint"]
+    disturbances = doe.get("disturbances")
+    if isinstance(disturbances, list):
+        for i, spec in enumerate(disturbances):
+            if isinstance(spec, dict):
+                yield f"/doe/disturbances/{i}", spec
+
+
+def _series_id(spec: dict) -> int | None:
+    value = spec.get("series")
+    return value if type(value) is int else None  # not True/False; the schema says the rest
+
+
+def path_issues(config: Any) -> list[ConfigIssue]:
+    """Every place where ``config`` names a file on the server instead of an upload."""
+    from assessment.controller_fmu import bundled_controllers
+
+    issues = []
+    system = config.get("system") if isinstance(config, dict) else None
+    if isinstance(system, dict) and "fmu" in system:
+        issues.append(
+            ConfigIssue(
+                "/system/fmu",
+                f"{NO_PATH}: upload the FMU as a system model and choose it (system_model)",
+            )
+        )
+    controller = config.get("controller") if isinstance(config, dict) else None
+    if isinstance(controller, dict) and "fmu" in controller:
+        known = bundled_controllers()
+        if not isinstance(controller["fmu"], str) or controller["fmu"] not in known:
+            issues.append(
+                ConfigIssue(
+                    "/controller/fmu",
+                    f"{NO_PATH}: name a bundled controller ({', '.join(known) or 'none built'})",
+                )
+            )
+    for pointer, spec in _signals(config):
+        if "file" in spec:
+            issues.append(
+                ConfigIssue(
+                    f"{pointer}/file",
+                    f"{NO_PATH}: upload the series and give its id in 'series'",
+                )
+            )
+    return issues
+
+
+def engine_config(config: dict, *, site_id: int, system_model=None) -> dict:
+    """``config`` with the stored path of ``system_model`` in /system/fmu and of each uploaded
+    series in its spec's "file"; ``config`` itself is not changed.
+
+    Raises ConfigError at each pointer that names a path (:func:`path_issues`) or a series that
+    is no upload of site ``site_id`` (another site's series looks as if it did not exist).
+    """
+    from webapp.assessments.models import SeriesFile
+
+    issues = path_issues(config)
+    engine = copy.deepcopy(config)
+    if system_model is not None:
+        system = engine.get("system")
+        system = {"type": system} if isinstance(system, str) else dict(system or {})
+        system.pop("model", None)
+        system["fmu"] = system_model.file.path
+        engine["system"] = system
+    specs = [(p, s) for p, s in _signals(engine) if _series_id(s) is not None]
+    ids = {_series_id(s) for _, s in specs}
+    stored = {f.pk: f for f in SeriesFile.objects.filter(site_id=site_id, pk__in=ids)}
+    for pointer, spec in specs:
+        series = stored.get(_series_id(spec))
+        if series is None:
+            issues.append(
+                ConfigIssue(
+                    f"{pointer}/series", f"no uploaded series {spec['series']} at this site"
+                )
+            )
+        elif "file" not in spec:  # a path given by the user is refused above
+            spec["file"] = series.file.path
+    if issues:
+        raise ConfigError(issues)
+    return engine
+
+
+def series_in_use(series) -> bool:
+    """True when an assessment of the series' site names it (a re-run would need it)."""
+    from webapp.assessments.models import Assessment
+
+    configs = Assessment.objects.filter(site_id=series.site_id).values_list("config", flat=True)
+    return any(_series_id(spec) == series.pk for config in configs for _, spec in _signals(config))
+
+
+def validate(config: dict, *, site_id: int, system_model=None) -> list[ConfigIssue]:
+    """Every problem of a web config: the files it refers to first, then the engine's issues."""
+    from webapp.assessments.configform import validate as engine_issues
+
+    try:
+        engine = engine_config(config, site_id=site_id, system_model=system_model)
+    except ConfigError as exc:
+        return list(exc.issues)
+    return engine_issues(engine)
