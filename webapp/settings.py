@@ -1,12 +1,28 @@
 """Django settings of the Loopcheck web app, read from environment variables.
 
 Embedded defaults (no variable set): SQLite under ``var/`` and Celery on kombu's filesystem
-transport under ``var/broker``, so one command runs the whole product with no server.
-Production: ``DATABASE_URL`` (PostgreSQL, via dj-database-url) and ``REDIS_URL`` (broker and
-result backend).
+transport under ``var/broker``, so one command runs the whole product with no server; the
+secret key is generated once and kept in ``var/secret-key`` (readable by the owner only).
+Production: ``DATABASE_URL`` (PostgreSQL, via dj-database-url), ``REDIS_URL`` (broker, result
+backend and the cache that the login throttle counts in) and ``LOOPCHECK_HTTPS=1`` behind a
+TLS-terminating proxy, which needs ``LOOPCHECK_SECRET_KEY``.
 
 Variables:
-    LOOPCHECK_SECRET_KEY      secret key (a fixed development key when unset)
+    LOOPCHECK_HTTPS           "1": served over HTTPS only: secure session and CSRF cookies,
+                              HSTS, redirect of http to https, the proxy's protocol header
+                              trusted; refuses to start without LOOPCHECK_SECRET_KEY
+    LOOPCHECK_SECRET_KEY      secret key (at least 50 random characters); when unset and
+                              LOOPCHECK_HTTPS is off, the key kept in var/secret-key
+    LOOPCHECK_PROXY_SSL_HEADER  with LOOPCHECK_HTTPS: the header by which the proxy says a
+                              request came over https (default X-Forwarded-Proto; the proxy
+                              must set it on every request); "" when gunicorn terminates TLS
+    LOOPCHECK_HSTS_SECONDS    with LOOPCHECK_HTTPS: HSTS max-age (default 31536000, a year)
+    LOOPCHECK_HSTS_INCLUDE_SUBDOMAINS, LOOPCHECK_HSTS_PRELOAD  "0" to leave out (default on)
+    LOOPCHECK_CSRF_TRUSTED_ORIGINS  comma-separated origins, e.g. https://loopcheck.example.org
+    LOOPCHECK_LOGIN_RATE      login attempts (page and POST /api/token/) per client address,
+                              e.g. 10/min (default), 100/hour
+    LOOPCHECK_NUM_PROXIES     proxies in front that append to X-Forwarded-For (default 1 with
+                              LOOPCHECK_HTTPS, else 0: the connection's address counts)
     LOOPCHECK_DEBUG           "1" for Django's debug mode (default off)
     LOOPCHECK_ALLOWED_HOSTS   comma-separated host names (default localhost names)
     LOOPCHECK_VAR_DIR         folder for the SQLite file, uploads and the embedded broker
@@ -18,15 +34,24 @@ Variables:
     LOOPCHECK_MAX_TASKS_PER_CHILD worker process recycling (default 200)
     LOOPCHECK_MAX_UPLOAD_MB   largest FMU upload (default 200)
     LOOPCHECK_MAX_SERIES_MB   largest measured series (csv) upload (default 20, at most 50)
+    LOOPCHECK_LOG_LEVEL       level of the app's own log lines (default INFO)
+
+Errors (every 500, with its traceback) and the app's log lines go to stderr, where gunicorn
+and systemd keep them.
 """
 
 from __future__ import annotations
 
 import os
+import re
+import secrets
+import string
+import tempfile
 from pathlib import Path
 
 import dj_database_url
 import plotly
+from django.core.exceptions import ImproperlyConfigured
 
 BASE_DIR = Path(__file__).resolve().parent.parent
 VAR_DIR = Path(os.environ.get("LOOPCHECK_VAR_DIR", BASE_DIR / "var")).resolve()
@@ -40,9 +65,48 @@ def _flag(name: str, default: bool = False) -> bool:
     return value.strip().lower() in ("1", "true", "yes", "on")
 
 
-SECRET_KEY = os.environ.get(
-    "LOOPCHECK_SECRET_KEY", "loopcheck-development-key-change-me-in-production-0123456789"
-)
+def _kept_secret_key(path: Path) -> str:
+    """The key in ``path``, made once (50 random characters, mode 0600) when there is none.
+
+    Processes that start together (web server and worker) agree: the key is written to a
+    temporary file that is then linked into place, which fails when another was first.
+    """
+    try:
+        key = path.read_text().strip()
+    except FileNotFoundError:
+        key = None
+    if key == "":
+        raise ImproperlyConfigured(
+            f"{path} is empty: delete it (a new key is made) or set LOOPCHECK_SECRET_KEY"
+        )
+    if key:
+        if path.stat().st_mode & 0o077:
+            path.chmod(0o600)
+        return key
+    alphabet = string.ascii_letters + string.digits + "!@#%^&*(-_=+)"
+    key = "".join(secrets.choice(alphabet) for _ in range(50))
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".secret-key-")  # mode 0600
+    try:
+        with os.fdopen(fd, "w") as out:
+            out.write(key + "\n")
+        os.link(tmp, path)
+    except FileExistsError:
+        return path.read_text().strip()
+    finally:
+        os.unlink(tmp)
+    return key
+
+
+HTTPS = _flag("LOOPCHECK_HTTPS")
+SECRET_KEY = os.environ.get("LOOPCHECK_SECRET_KEY", "").strip()
+if not SECRET_KEY and HTTPS:
+    raise ImproperlyConfigured(
+        "LOOPCHECK_HTTPS=1 needs LOOPCHECK_SECRET_KEY: set it to at least 50 random characters, "
+        "the same for the web server and every worker, e.g. the output of "
+        "python -c 'import secrets; print(secrets.token_urlsafe(50))'"
+    )
+if not SECRET_KEY:
+    SECRET_KEY = _kept_secret_key(VAR_DIR / "secret-key")
 DEBUG = _flag("LOOPCHECK_DEBUG")
 ALLOWED_HOSTS = [
     h.strip()
@@ -150,6 +214,30 @@ FILE_UPLOAD_MAX_MEMORY_SIZE = 5 * 1024 * 1024
 
 SESSION_COOKIE_HTTPONLY = True
 X_FRAME_OPTIONS = "DENY"
+CSRF_TRUSTED_ORIGINS = [
+    o.strip() for o in os.environ.get("LOOPCHECK_CSRF_TRUSTED_ORIGINS", "").split(",") if o.strip()
+]
+if HTTPS:
+    SESSION_COOKIE_SECURE = True
+    CSRF_COOKIE_SECURE = True
+    SECURE_SSL_REDIRECT = True
+    SECURE_HSTS_SECONDS = int(os.environ.get("LOOPCHECK_HSTS_SECONDS", "31536000"))
+    SECURE_HSTS_INCLUDE_SUBDOMAINS = _flag("LOOPCHECK_HSTS_INCLUDE_SUBDOMAINS", True)
+    SECURE_HSTS_PRELOAD = _flag("LOOPCHECK_HSTS_PRELOAD", True)
+    _proxy_header = os.environ.get("LOOPCHECK_PROXY_SSL_HEADER", "X-Forwarded-Proto").strip()
+    if _proxy_header:
+        # Trusted only because the proxy in front sets it on every request it forwards.
+        SECURE_PROXY_SSL_HEADER = ("HTTP_" + _proxy_header.upper().replace("-", "_"), "https")
+
+# Login attempts, on the page and at POST /api/token/, per client address (webapp.api.throttle).
+LOGIN_RATE = os.environ.get("LOOPCHECK_LOGIN_RATE", "10/min").strip()
+if not re.fullmatch(r"\d+/(s|sec|m|min|h|hour|d|day)", LOGIN_RATE):
+    raise ImproperlyConfigured(
+        f"LOOPCHECK_LOGIN_RATE={LOGIN_RATE!r} is no rate: give attempts/period, e.g. 10/min"
+    )
+# The client address is the one the proxy in front appends to X-Forwarded-For (with
+# LOOPCHECK_HTTPS), else the connection's: a client cannot pick its own by sending the header.
+NUM_PROXIES = int(os.environ.get("LOOPCHECK_NUM_PROXIES", "1" if HTTPS else "0"))
 
 # --------------------------------------------------------------------------- REST API
 REST_FRAMEWORK = {
@@ -165,6 +253,8 @@ REST_FRAMEWORK = {
         "rest_framework.renderers.JSONRenderer",
         "rest_framework.renderers.BrowsableAPIRenderer",
     ],
+    "DEFAULT_THROTTLE_RATES": {"login": LOGIN_RATE},
+    "NUM_PROXIES": NUM_PROXIES,
 }
 SPECTACULAR_SETTINGS = {
     "TITLE": "Loopcheck API",
@@ -220,11 +310,32 @@ CELERY_RESULT_CHORD_RETRY_INTERVAL = 0.2
 CELERY_BROKER_CONNECTION_RETRY_ON_STARTUP = True
 CELERY_WORKER_HIJACK_ROOT_LOGGER = False
 
+# Throttle counts: in Redis when there is one, so that every web process counts together.
+if REDIS_URL:
+    CACHES = {
+        "default": {
+            "BACKEND": "django.core.cache.backends.redis.RedisCache",
+            "LOCATION": REDIS_URL,
+            "KEY_PREFIX": "loopcheck",
+        }
+    }
+
 LOGGING = {
     "version": 1,
     "disable_existing_loggers": False,
-    "handlers": {"console": {"class": "logging.StreamHandler"}},
+    "formatters": {"plain": {"format": "%(asctime)s %(levelname)s %(name)s: %(message)s"}},
+    "handlers": {
+        "console": {"class": "logging.StreamHandler", "stream": "ext://sys.stderr"},
+        "errors": {
+            "class": "logging.StreamHandler",
+            "stream": "ext://sys.stderr",
+            "formatter": "plain",
+        },
+    },
     "loggers": {
         "webapp": {"handlers": ["console"], "level": os.environ.get("LOOPCHECK_LOG_LEVEL", "INFO")},
+        # Every 500 (ERROR, with the traceback) and refused hosts or requests (security).
+        "django.request": {"handlers": ["errors"], "level": "ERROR", "propagate": False},
+        "django.security": {"handlers": ["errors"], "level": "WARNING", "propagate": False},
     },
 }

@@ -1,9 +1,9 @@
 from django.urls import include, path
 from drf_spectacular.views import SpectacularAPIView, SpectacularRedocView, SpectacularSwaggerView
-from rest_framework.authtoken.views import obtain_auth_token
 from rest_framework.routers import DefaultRouter
 
 from webapp.api import live, views
+from webapp.api.throttle import TokenView
 
 router = DefaultRouter()
 router.register("sites", views.SiteViewSet, basename="site")
@@ -13,7 +13,7 @@ router.register("assessments", views.AssessmentViewSet, basename="assessment")
 router.register("live-sessions", live.LiveSessionViewSet, basename="live-session")
 
 urlpatterns = [
-    path("token/", obtain_auth_token, name="api-token"),
+    path("token/", TokenView.as_view(), name="api-token"),
     path("schema/", SpectacularAPIView.as_view(), name="api-schema"),
     path("docs/", SpectacularSwaggerView.as_view(url_name="api-schema"), name="api-docs"),
     path("redoc/", SpectacularRedocView.as_view(url_name="api-schema"), name="api-redoc"),
