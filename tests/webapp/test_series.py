@@ -232,3 +232,38 @@ def test_the_upload_page_stores_a_series_and_shows_its_columns_and_id(people):
     series = SeriesFile.objects.get(site=people.site_a)
     page = c.get(response["Location"]).content.decode()
     assert "d_meas" in page and f"&quot;series&quot;: {series.pk}" in page
+
+
+# --------------------------------------------------------------------------- what results show
+
+
+def test_results_and_report_name_uploads_without_the_servers_paths(people, settings):
+    from tests.webapp.harness import make_done_assessment
+
+    model = make_system_model(people.site_a, people.engineer)
+    series = upload(people.site_a, people.engineer)
+    a = make_done_assessment(people.site_a, people.engineer)
+    resolved = dict(a.resolved_config)
+    resolved["system"] = {**resolved["system"], "fmu": model.file.path}
+    spec = {"variable": "d", "function": "csv", "series": series.pk, "file": series.file.path}
+    resolved["doe"] = {**resolved["doe"], "disturbances": [{**spec, "column": "d_meas"}]}
+    Assessment.objects.filter(pk=a.pk).update(system_model=model, resolved_config=resolved)
+    api = api_for(people.engineer)
+    body = api.get(f"/api/assessments/{a.pk}/results/").content.decode()
+    assert str(settings.MEDIA_ROOT) not in body
+    config = api.get(f"/api/assessments/{a.pk}/results/").json()["config"]
+    assert config["system"]["fmu"] == model.original_filename
+    assert "file" not in config["doe"]["disturbances"][0]
+    c = Client()
+    c.force_login(people.engineer)
+    report = c.get(f"/assessments/{a.pk}/report.html").content.decode()
+    assert str(settings.MEDIA_ROOT) not in report and model.original_filename in report
+
+
+def test_a_csv_download_writes_no_formula_a_spreadsheet_would_run():
+    from webapp.assessments.results import to_csv
+
+    text = to_csv(["index", "=HYPERLINK(1)"], [[1, -1.5, "-2.5", "@SUM(A1)", "+1+1", "ok", None]])
+    header, row = text.splitlines()
+    assert header == "index,'=HYPERLINK(1)"
+    assert row == "1,-1.5,-2.5,'@SUM(A1),'+1+1,ok,"

@@ -14,6 +14,7 @@ from collections.abc import Iterable
 from assessment import kpi
 from webapp.assessments import timeseries
 from webapp.assessments.models import Assessment, ScenarioResult
+from webapp.assessments.sources import public_config
 
 HEAVY_FIELDS = ("timeseries", "preview")
 KPI_ORDER = kpi.ALL_NAMES
@@ -61,7 +62,7 @@ def results_dict(assessment: Assessment, *, trajectories: str = "none") -> dict:
         else light_rows(assessment)
     )
     return {
-        "config": assessment.resolved_config or assessment.config,
+        "config": public_config(assessment),
         "version": assessment.version,
         "fmu_sha256": assessment.fmu_sha256,
         "seed": assessment.seed,
@@ -111,10 +112,12 @@ def kpi_table(assessment: Assessment) -> tuple[list[str], list[list]]:
 
 
 def to_csv(header: list[str], rows: Iterable[Iterable]) -> str:
-    """CSV text; None and NaN become empty cells, floats keep full precision."""
+    """CSV text; None and NaN become empty cells, floats keep full precision. A text that a
+    spreadsheet would run as a formula (=, +, -, @ first; names and messages come from
+    configs) is written with a leading apostrophe."""
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
-    writer.writerow(header)
+    writer.writerow([_cell(v) for v in header])
     for row in rows:
         writer.writerow([_cell(v) for v in row])
     return buffer.getvalue()
@@ -125,7 +128,18 @@ def _cell(value) -> str:
         return ""
     if isinstance(value, float):
         return "" if not math.isfinite(value) else repr(value)
-    return str(value)
+    text = str(value)
+    if text[:1] in ("=", "+", "-", "@", "\t", "\r") and not _is_number(text):
+        return "'" + text
+    return text
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 def timeseries_table(row: ScenarioResult) -> tuple[list[str], list[list]]:

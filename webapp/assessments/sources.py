@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Iterator
+from pathlib import PurePath
 from typing import Any
 
 from assessment.errors import ConfigError, ConfigIssue
@@ -107,6 +108,23 @@ def engine_config(config: dict, *, site_id: int, system_model=None) -> dict:
     if issues:
         raise ConfigError(issues)
     return engine
+
+
+def public_config(assessment) -> dict:
+    """The assessment's full config (else the config as written) as results show it: the
+    uploaded files named as the engineer knows them (the FMU by its file name, a series by its
+    id), not by where the server keeps them."""
+    config = copy.deepcopy(assessment.resolved_config or assessment.config)
+    system = config.get("system")
+    if isinstance(system, dict) and isinstance(system.get("fmu"), str):
+        if assessment.system_model_id:
+            system["fmu"] = assessment.system_model.original_filename
+        else:
+            system["fmu"] = PurePath(system["fmu"]).name
+    for _, spec in _signals(config):
+        if _series_id(spec) is not None:
+            spec.pop("file", None)
+    return config
 
 
 def series_in_use(series) -> bool:
