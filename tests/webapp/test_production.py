@@ -22,7 +22,9 @@ def django(tmp_path: Path, *args: str, **env: str) -> subprocess.CompletedProces
     clean = {
         k: v
         for k, v in os.environ.items()
-        if not k.startswith("LOOPCHECK_") and k not in ("DATABASE_URL", "REDIS_URL")
+        # Not what the test process set for itself (e.g. DJANGO_ALLOW_ASYNC_UNSAFE by a
+        # browser test), nor this project's settings.
+        if not k.startswith(("LOOPCHECK_", "DJANGO_")) and k not in ("DATABASE_URL", "REDIS_URL")
     }
     clean.update(
         DJANGO_SETTINGS_MODULE="webapp.settings",
