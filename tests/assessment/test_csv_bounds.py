@@ -122,3 +122,10 @@ def test_describe_csv_refuses_what_cannot_be_a_series(tmp_path, text):
     with pytest.raises(ConfigError) as caught:
         signals.describe_csv(path)
     assert caught.value.issues[0].pointer == "/file"
+
+
+def test_a_spreadsheet_export_with_bom_and_crlf_reads_as_written(tmp_path):
+    path = tmp_path / "export.csv"
+    path.write_bytes(b"\xef\xbb\xbftime,x\r\n0,1\r\n10,3\r\n")
+    assert evaluate(csv_spec(path), np.array([5.0]), default_time=0.0).tolist() == [2.0]
+    assert signals.describe_csv(path).columns == ("time", "x")
