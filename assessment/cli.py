@@ -1,7 +1,9 @@
-"""Command line: ``python -m assessment {schema,validate,run}``.
+"""Command line: ``python -m assessment {schema,validate,run,calibrate}``.
 
 ``run CONFIG.json --out DIR [--workers N]`` writes DIR/results.json, DIR/scenarios.csv,
 DIR/timeseries/scenario_NNN.csv (tested and optimal runs) and a self-contained DIR/report.html.
+``calibrate CONFIG.json --out DIR`` fits FMU parameters to a measured trend and writes
+DIR/results.json, DIR/fit.csv and DIR/calibration.html (see ``assessment.calibration``).
 Exit codes: 0 done, 2 invalid config or unusable FMU, 1 anything else.
 """
 
@@ -43,6 +45,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     p_run.add_argument("--out", type=Path, required=True, help="output folder")
     p_run.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
     p_run.add_argument("--quiet", action="store_true", help="no progress bar")
+    p_cal = sub.add_parser("calibrate", help="calibrate FMU parameters to a measured trend")
+    p_cal.add_argument("config", type=Path)
+    p_cal.add_argument("--out", type=Path, required=True, help="output folder")
+    p_cal.add_argument("--quiet", action="store_true", help="no progress lines")
     args = parser.parse_args(argv)
 
     if args.command == "schema":
@@ -58,6 +64,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"{args.config}: valid ({cfg.doe.n_scenarios} scenarios, {cfg.doe.method})")
         return EXIT_OK
     try:
+        if args.command == "calibrate":
+            return calibrate(args.config, args.out, progress=not args.quiet)
         return run(args.config, args.out, workers=args.workers, progress=not args.quiet)
     except OSError as exc:  # e.g. an output folder that cannot be written
         print(
@@ -72,15 +80,21 @@ def _print_config_errors(path: Path, exc: ConfigError) -> None:
         print(f"  {issue.pointer or '/'}: {issue.message}", file=sys.stderr)
 
 
-def run(config_path: Path, out: Path, *, workers: int = 1, progress: bool = True) -> int:
-    """Plan, run every scenario (in ``workers`` processes), summarise, write the outputs."""
+def _load(loader, config_path: Path):
+    """loader(config_path), or None after printing why the config cannot be used."""
     try:
-        planned = pipeline.plan(config_path)
+        return loader(config_path)
     except ConfigError as exc:
         _print_config_errors(config_path, exc)
-        return EXIT_INVALID
     except LoopcheckError as exc:
         print(f"{config_path}: {exc}", file=sys.stderr)
+    return None
+
+
+def run(config_path: Path, out: Path, *, workers: int = 1, progress: bool = True) -> int:
+    """Plan, run every scenario (in ``workers`` processes), summarise, write the outputs."""
+    planned = _load(pipeline.plan, config_path)
+    if planned is None:
         return EXIT_INVALID
     config, scenarios = planned["config"], planned["scenarios"]
     results = []
@@ -112,6 +126,47 @@ def run(config_path: Path, out: Path, *, workers: int = 1, progress: bool = True
     write_outputs(out, planned, results, summary, series=False)
     _print_summary(out, summary)
     return EXIT_OK
+
+
+def calibrate(config_path: Path, out: Path, *, progress: bool = True) -> int:
+    """Load a calibration config with its trend, calibrate, write the outputs."""
+    from assessment import calibration, calibration_report
+    from assessment.calibration_config import load_calibration
+
+    setup = _load(load_calibration, config_path)
+    if setup is None:
+        return EXIT_INVALID
+    for note in setup.notes:
+        print(f"trend: {note}", file=sys.stderr)
+
+    def report(info: dict) -> None:
+        if info["phase"] == "screening":
+            print(f"[{info['stage']}] screening {info['tuner']}", file=sys.stderr)
+        else:
+            print(
+                f"[{info['stage']}] simulation {info['evaluations']}: "
+                f"objective {info['objective']:.5g}",
+                file=sys.stderr,
+            )
+
+    result = calibration.calibrate(setup, progress=report if progress else None)
+    calibration_report.write(out, result, setup)
+    _print_calibration(out, result)
+    return EXIT_OK
+
+
+def _print_calibration(out: Path, result: dict) -> None:
+    print(f"{result['simulations']} simulations, {result['wall_time']:.1f} s")
+    for name, p in result["parameters"].items():
+        se = p["standard_error"]
+        note = "" if p["identifiable"] else f"  weakly identifiable: {p['reason']}"
+        print(f"{name} = {p['value']:.6g} +- {se:.2g} (start {p['start']:.6g}){note}")
+    for part in ("calibration", "validation"):
+        values = result["nrmse"].get(part)
+        if values:
+            text = ", ".join(f"{k} {v:.4f}" for k, v in values.items())
+            print(f"NRMSE on {part} data: {text}")
+    print(f"plot: {os.path.abspath(out / 'calibration.html')}")
 
 
 def _scenario_key(parameters: dict) -> str:

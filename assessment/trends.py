@@ -112,7 +112,7 @@ class Series:
 
     def segments(self, *, min_samples: int = 2) -> list[tuple[int, int]]:
         """Index ranges [i0, i1) of the runs of valid samples (at least ``min_samples``)."""
-        return [(a, b) for a, b in _runs(self.valid) if b - a >= min_samples]
+        return [(a, b) for a, b in runs(self.valid) if b - a >= min_samples]
 
     def window(self, start: float, stop: float) -> Series:
         """The samples with start <= t <= stop (s since the epoch)."""
@@ -146,7 +146,7 @@ def iso(t: float) -> str:
     return datetime.fromtimestamp(t, UTC).isoformat().replace("+00:00", "Z")
 
 
-def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+def runs(mask: np.ndarray) -> list[tuple[int, int]]:
     """[i0, i1) of each run of True in a boolean array."""
     m = np.concatenate([[False], np.asarray(mask, dtype=bool), [False]])
     edges = np.flatnonzero(m[1:] != m[:-1])
@@ -446,7 +446,7 @@ class _TimeReader:
                 code="trend_timezone",
             ) from None
         self.skipped: dict[int, None] = {}  # lines of local times that do not exist
-        self.repeated = 0
+        self.repeated: dict[int, None] = {}  # lines in the hour repeated
 
     def notes(self) -> list[str]:
         out = []
@@ -459,7 +459,7 @@ class _TimeReader:
             )
         if self.repeated:
             out.append(
-                f"{self.repeated} row(s) fall in the hour {self.zone_name} repeats when daylight "
+                f"{len(self.repeated)} row(s) fall in the hour {self.zone_name} repeats when daylight "
                 "saving time ends; they were placed by the order of the log"
             )
         return out
@@ -517,7 +517,7 @@ class _TimeReader:
                 continue
             second = kind == "second"
             if kind != "plain":
-                self.repeated += 1
+                self.repeated[line] = None
             previous = value
             out[k] = t
         return out[keep], keep
@@ -579,7 +579,7 @@ def resample(
         col[_in_gaps(grid, stamps, max_gap)] = math.nan
         values[name] = col
         valid &= np.isfinite(col)
-    gaps = [(float(grid[a]), float(grid[b - 1])) for a, b in _runs(~valid)]
+    gaps = [(float(grid[a]), float(grid[b - 1])) for a, b in runs(~valid)]
     notes = list(trend.notes)
     for a, b in gaps:
         notes.append(f"gap from {iso(a)} to {iso(b)} cut out")

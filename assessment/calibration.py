@@ -1,0 +1,544 @@
+"""Calibration of an FMU's parameters to a measured trend (paper section 3.2).
+
+The measured inputs drive the FMU open loop over each calibration class (a named interval);
+the goals compare a measured point with an FMU output by the NRMSE of eq. 5, normalised by the
+range (max - min) of the measured values over the scored samples. The objective is the weighted
+sum of the goals' NRMSE. Classes run in order; each keeps the values the previous ones fitted.
+
+Simulations: the trend is cut into segments at its gaps; each segment is simulated from the
+FMU's initialisation with the inputs of its first sample, and the first ``warmup`` seconds of
+each segment are simulated but not scored (the model settles from its start state). Inputs at
+t_k are held over [t_k, t_k+1), as the trend resampling holds them; the output at t_k+1 is
+compared with the measured value at t_k+1.
+
+Methods:
+
+- ``least_squares`` (default): scipy's bounded trust-region reflective least squares on the
+  residuals r = sqrt(w_g / n_g) (y_sim - y_meas) / span_g, whose sum of squares is
+  sum_g w_g NRMSE_g^2 (the same minimum as the NRMSE of every goal when the model can fit;
+  the square weighs a worse goal more). The tuners are scaled to [0, 1] over their bounds and
+  the Jacobian comes from forward differences (p + 1 simulations per iteration). A
+  calibration problem is a smooth residual fit with few parameters, which is what this method
+  is for: it needs tens of simulations where a population method needs a thousand.
+- ``differential_evolution``: scipy's default differential evolution on sum_g w_g NRMSE_g (a
+  global search, for objectives with several minima or residuals that are not smooth, e.g. a
+  model with switching), capped at ``max_evaluations``.
+
+Both are deterministic for a seed. After the fit the Jacobian at the optimum (forward
+differences) gives the standard errors s^2 (J^T J)^-1 with s^2 = sum r^2 / (m - p), the
+correlation of the tuners and the condition number of J with unit-norm columns; a tuner is
+identifiable when ``standard_errors`` (default 3) standard errors stay within ``tolerance``
+(default 5 %) of its value, else reported as weakly identifiable. Before the fit a one-at-a-time screening simulates each tuner at its two
+bounds (the others at their current values) and ranks the tuners by the weighted normalised
+RMS change of the goals.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import json
+import math
+import time
+import warnings
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from assessment import __version__
+from assessment.calibration_config import CalibrationClass, CalibrationSetup, Goal, Tuner
+from assessment.errors import SimulationError
+from assessment.fmu import FmuWarning, open_system
+from assessment.measured import nrmse
+from assessment.trends import runs
+
+PENALTY = 10.0  # NRMSE charged to every goal of a simulation that failed
+
+Progress = Callable[[dict], None]
+
+
+class _Budget(Exception):
+    """The fit spent its simulations."""
+
+
+class Simulator:
+    """Runs the FMU open loop over segments of the setup's trend.
+
+    ``count`` is the number of segment runs so far, ``evaluations`` of whole-class
+    simulations (one objective evaluation each).
+    """
+
+    def __init__(
+        self,
+        fmu_path,
+        *,
+        t: np.ndarray,
+        inputs: dict[str, np.ndarray],
+        outputs: Sequence[str],
+        fixed: dict[str, Any] | None = None,
+        fmi_type: str = "auto",
+    ):
+        """t: sample times (s, shape (n,), equally spaced); inputs: FMU input -> values at t
+        (shape (n,)); outputs: the FMU variables to record; fixed: parameters held."""
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", FmuWarning)
+            self.system = open_system(fmu_path, fmi_type=fmi_type, parameters=fixed or {})
+        self.fixed = dict(fixed or {})
+        self.t = np.asarray(t, dtype=float) - float(t[0])
+        self.h = float(self.t[1] - self.t[0])
+        self.in_names = list(inputs)
+        columns = [
+            np.broadcast_to(np.asarray(v, dtype=float), self.t.shape) for v in inputs.values()
+        ]
+        self.u = np.ascontiguousarray(np.column_stack(columns), dtype=float)
+        self.out_names = list(outputs)
+        self.count = 0
+
+    @classmethod
+    def from_setup(cls, setup: CalibrationSetup) -> Simulator:
+        s = setup.series
+        inputs = {var: s.values[p] for var, p in setup.inputs.items()}
+        inputs.update(setup.constant_inputs)
+        return cls(
+            setup.fmu_path,
+            t=s.t,
+            inputs=inputs,
+            outputs=sorted({g.simulated for g in setup.goals}),
+            fixed=setup.fixed,
+            fmi_type=setup.data["fmi_type"],
+        )
+
+    def run(self, values: dict[str, float], i0: int, i1: int) -> dict[str, np.ndarray]:
+        """Outputs (name -> shape (i1 - i0,)) at samples i0..i1-1 with the tuners at
+        ``values``. Raises SimulationError when the FMU fails."""
+        self.count += 1
+        system, h = self.system, self.h
+        system.parameters = {**self.fixed, **values}
+        start = dict(zip(self.in_names, self.u[i0].tolist(), strict=True))
+        system.initialize(t0=float(self.t[i0]), inputs=start)
+        port_in, port_out = system.port(self.in_names), system.port(self.out_names)
+        write, _ = port_in.fast()
+        _, read = port_out.fast()
+        step = system.stepper()
+        dest, size = ctypes.addressof(port_in.values), 8 * len(self.in_names)
+        row, base = self.u.strides[0], self.u.ctypes.data
+        view = np.ctypeslib.as_array(port_out.values)
+        out = np.empty((i1 - i0, len(self.out_names)))
+        read()
+        out[0] = view
+        t0 = float(self.t[i0])
+        for j in range(1, i1 - i0):
+            ctypes.memmove(dest, base + (i0 + j - 1) * row, size)
+            status = write()
+            if status <= 1:
+                status = step(t0 + (j - 1) * h, h)
+            if status > 1:
+                raise system.failure(system.status_text(status), t0 + (j - 1) * h)
+            read()
+            out[j] = view
+        return {n: out[:, i] for i, n in enumerate(self.out_names)}
+
+
+@dataclass
+class Objective:
+    """The goals over a set of intervals: measured values, spans and weights per goal, and the
+    simulation of the tuners in ``names`` with the other parameters at ``base``."""
+
+    sim: Simulator
+    setup: CalibrationSetup
+    intervals: Sequence[tuple[float, float]]
+    goals: Sequence[Goal]
+    tuners: Sequence[Tuner] = ()
+    base: dict[str, float] = field(default_factory=dict)
+
+    def __post_init__(self):
+        s, warmup = self.setup.series, float(self.setup.data["warmup"])
+        self.segments = []  # (i0, i1, first scored index)
+        for a, b in self.intervals:
+            inside = s.valid & (s.t >= a - 1e-6) & (s.t <= b + 1e-6)
+            for i0, i1 in runs(inside):
+                first = i0 + int(math.ceil(warmup / s.step - 1e-9))
+                if i1 - first >= 2:
+                    self.segments.append((i0, i1, first))
+        if not self.segments:
+            raise ValueError("no interval holds a gap-free stretch longer than the warm-up")
+        scored = np.concatenate([np.arange(f, i1) for _, i1, f in self.segments])
+        self.scored = scored
+        self.measured = {g.name: s.values[g.measured][scored] for g in self.goals}
+        self.spans = {n: float(np.ptp(v)) or 1.0 for n, v in self.measured.items()}
+        total = sum(g.weight for g in self.goals)
+        self.weights = {g.name: g.weight / total for g in self.goals}
+        self.low = np.array([t.low for t in self.tuners])
+        self.width = np.array([t.high - t.low for t in self.tuners])
+        self.evaluations = 0
+
+    # ---- parameters
+
+    def values(self, x: np.ndarray) -> dict[str, float]:
+        """Tuner values (FMU units) of the normalised point x in [0, 1]^p, over ``base``."""
+        p = self.low + self.width * np.clip(np.asarray(x, dtype=float), 0.0, 1.0)
+        return {**self.base, **{t.name: float(v) for t, v in zip(self.tuners, p, strict=True)}}
+
+    def normalise(self, values: dict[str, float]) -> np.ndarray:
+        return np.array(
+            [(values[t.name] - t.low) / w for t, w in zip(self.tuners, self.width, strict=True)]
+        )
+
+    # ---- simulation
+
+    def simulate(self, values: dict[str, float]) -> dict[str, np.ndarray] | None:
+        """Simulated goal outputs at the scored samples, or None if the FMU failed."""
+        self.evaluations += 1
+        parts: dict[str, list] = {g.simulated: [] for g in self.goals}
+        try:
+            for i0, i1, first in self.segments:
+                out = self.sim.run(values, i0, i1)
+                for name in parts:
+                    parts[name].append(out[name][first - i0 :])
+        except SimulationError:
+            return None
+        return {n: np.concatenate(v) for n, v in parts.items()}
+
+    def residuals_of(self, simulated: dict[str, np.ndarray] | None) -> np.ndarray:
+        blocks = []
+        for g in self.goals:
+            y = self.measured[g.name]
+            scale = math.sqrt(self.weights[g.name] / y.size) / self.spans[g.name]
+            if simulated is None:
+                blocks.append(np.full(y.size, PENALTY * math.sqrt(self.weights[g.name] / y.size)))
+            else:
+                blocks.append(scale * (simulated[g.simulated] - y))
+        return np.concatenate(blocks)
+
+    def nrmse(self, simulated: dict[str, np.ndarray] | None) -> dict[str, float]:
+        """NRMSE (eq. 5) per goal; PENALTY for a failed simulation."""
+        if simulated is None:
+            return {g.name: PENALTY for g in self.goals}
+        return {g.name: nrmse(self.measured[g.name], simulated[g.simulated]) for g in self.goals}
+
+    def objective(self, per_goal: dict[str, float]) -> float:
+        """Weighted sum of the goals' NRMSE (weights normalised to sum 1)."""
+        return float(sum(self.weights[n] * v for n, v in per_goal.items()))
+
+
+# --------------------------------------------------------------------------- screening
+
+
+def screen(obj: Objective, values: dict[str, float], *, progress: Progress | None = None) -> list:
+    """One-at-a-time screening: each tuner at its low and its high bound, the others at
+    ``values``. Returns [{"name", "effect", "relative", "rank"}] sorted by effect, where
+    effect = sum_g w_g RMS(y(high) - y(low)) / span_g (the change of the goals between the two
+    bounds, normalised as the NRMSE) and relative = effect / the largest effect."""
+    rows = []
+    for t in obj.tuners:
+        low = obj.simulate({**values, t.name: t.low})
+        high = obj.simulate({**values, t.name: t.high})
+        if low is None or high is None:
+            effect = math.inf
+        else:
+            effect = sum(
+                obj.weights[g.name]
+                * float(np.sqrt(np.mean((high[g.simulated] - low[g.simulated]) ** 2)))
+                / obj.spans[g.name]
+                for g in obj.goals
+            )
+        rows.append({"name": t.name, "effect": effect})
+        if progress:
+            progress({"phase": "screening", "tuner": t.name, "evaluations": obj.evaluations})
+    rows.sort(key=lambda r: -r["effect"])
+    top = rows[0]["effect"] if rows and math.isfinite(rows[0]["effect"]) else 0.0
+    for rank, r in enumerate(rows, start=1):
+        r["rank"] = rank
+        r["relative"] = r["effect"] / top if top > 0 and math.isfinite(r["effect"]) else None
+    return rows
+
+
+# --------------------------------------------------------------------------- fitting
+
+
+class _Tracker:
+    """Counts evaluations, keeps the best point and the trace (evaluations, seconds, best)."""
+
+    def __init__(self, obj: Objective, budget: int, progress: Progress | None, stage: str):
+        self.obj, self.budget, self.progress, self.stage = obj, budget, progress, stage
+        self.best_x: np.ndarray | None = None
+        self.best = math.inf
+        self.trace: list[tuple[int, float, float]] = []
+        self.t0 = time.perf_counter()
+
+    def evaluate(self, x: np.ndarray) -> tuple[np.ndarray, float]:
+        if self.obj.evaluations >= self.budget:
+            raise _Budget
+        simulated = self.obj.simulate(self.obj.values(x))
+        value = self.obj.objective(self.obj.nrmse(simulated))
+        if value < self.best:
+            self.best, self.best_x = value, np.array(x, dtype=float)
+            if self.progress:
+                self.progress(
+                    {
+                        "phase": "fit",
+                        "stage": self.stage,
+                        "evaluations": self.obj.evaluations,
+                        "objective": value,
+                    }
+                )
+        self.trace.append((self.obj.evaluations, time.perf_counter() - self.t0, self.best))
+        return self.obj.residuals_of(simulated), value
+
+
+def fit_least_squares(obj: Objective, x0: np.ndarray, tracker: _Tracker) -> dict:
+    """Bounded trust-region reflective least squares from x0 (normalised)."""
+    from scipy.optimize import least_squares
+
+    try:
+        res = least_squares(
+            lambda x: tracker.evaluate(x)[0],
+            np.clip(x0, 0.0, 1.0),
+            bounds=(0.0, 1.0),
+            method="trf",
+            jac="2-point",
+            diff_step=1e-3,
+            x_scale=1.0,
+            ftol=1e-8,
+            xtol=1e-6,
+            gtol=1e-8,
+            max_nfev=10 * tracker.budget,
+        )
+        return {"success": bool(res.success), "message": str(res.message)}
+    except _Budget:
+        return {"success": False, "message": "the simulation budget (max_evaluations) is spent"}
+
+
+def fit_differential_evolution(obj: Objective, seed: int, tracker: _Tracker) -> dict:
+    """scipy's differential evolution with its default settings, capped by the budget."""
+    from scipy.optimize import differential_evolution
+
+    try:
+        res = differential_evolution(
+            lambda x: tracker.evaluate(x)[1], [(0.0, 1.0)] * len(obj.tuners), seed=seed
+        )
+        return {"success": bool(res.success), "message": str(res.message)}
+    except _Budget:
+        return {"success": False, "message": "the simulation budget (max_evaluations) is spent"}
+
+
+def jacobian(obj: Objective, x: np.ndarray, r0: np.ndarray, *, step: float = 1e-3) -> np.ndarray:
+    """Forward-difference Jacobian of the residuals at x (normalised tuners), shape (m, p);
+    steps inwards at an upper bound."""
+    cols = []
+    for i in range(x.size):
+        xi = x.copy()
+        h = step if xi[i] + step <= 1.0 else -step
+        xi[i] += h
+        cols.append((obj.residuals_of(obj.simulate(obj.values(xi))) - r0) / h)
+    return np.column_stack(cols)
+
+
+def uncertainty(
+    obj: Objective,
+    x: np.ndarray,
+    r0: np.ndarray,
+    jac: np.ndarray,
+    *,
+    tolerance: float,
+    n_se: float,
+    max_corr: float,
+) -> dict:
+    """Standard errors, correlation and condition number from the Jacobian (module doc)."""
+    values = obj.values(x)
+    m, p = jac.shape
+    s2 = float(r0 @ r0) / max(m - p, 1)
+    jp = jac / obj.width  # d r / d parameter (FMU units)
+    cov = s2 * np.linalg.pinv(jp.T @ jp)
+    se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        corr = cov / np.outer(se, se)
+    corr = np.where(np.isfinite(corr), corr, 0.0)
+    norms = np.linalg.norm(jac, axis=0)
+    scaled = jac / np.where(norms > 0, norms, 1.0)
+    cond = float(np.linalg.cond(scaled)) if p else 1.0
+    names = [t.name for t in obj.tuners]
+    tuners = {}
+    for i, t in enumerate(obj.tuners):
+        v = values[t.name]
+        rse = float(se[i] / abs(v)) if v != 0 else math.inf
+        partners = [names[j] for j in range(p) if j != i and abs(corr[i, j]) >= max_corr]
+        weak = not (norms[i] > 0 and n_se * rse <= tolerance)
+        reason = None
+        if weak:
+            reason = (
+                "the goals do not change with it"
+                if norms[i] == 0
+                else f"{n_se:g} standard errors are {100 * n_se * rse:.2g} % of its value "
+                f"(limit {100 * tolerance:g} %)"
+            )
+            if partners:
+                reason += f"; correlated with {', '.join(partners)}"
+        tuners[t.name] = {
+            "value": v,
+            "standard_error": float(se[i]),
+            "relative_standard_error": rse if math.isfinite(rse) else None,
+            "identifiable": not weak,
+            "reason": reason,
+            "correlated_with": partners,
+            "on_bound": bool(x[i] <= 1e-6 or x[i] >= 1 - 1e-6),
+        }
+    return {
+        "tuners": tuners,
+        "correlation": {"names": names, "matrix": np.round(corr, 6).tolist()},
+        "condition_number": cond,
+        "residual_sigma": math.sqrt(s2),
+    }
+
+
+# --------------------------------------------------------------------------- the whole run
+
+
+def calibrate(
+    setup: CalibrationSetup,
+    *,
+    method: str | None = None,
+    seed: int | None = None,
+    max_evaluations: int | None = None,
+    progress: Progress | None = None,
+) -> dict[str, Any]:
+    """Screen and fit every calibration class in order; NRMSE on calibration and validation.
+
+    method, seed, max_evaluations: None takes the config's. progress: called with a dict at
+    each improvement and screening run. Returns the results document (see :func:`write`).
+    """
+    d = setup.data
+    method = method or d["method"]
+    seed = d["seed"] if seed is None else seed
+    budget = max_evaluations or d["max_evaluations"]
+    sim = Simulator.from_setup(setup)
+    values = {t.name: t.start for t in setup.tuners}
+    stages, started = [], time.perf_counter()
+    for cls in setup.classes:
+        stage = _stage(setup, sim, cls, values, method, seed, budget, progress)
+        values.update(stage["values"])
+        stages.append(stage)
+    intervals = sorted({(c.start, c.stop) for c in setup.classes})
+    result = {
+        "version": __version__,
+        "name": d["name"],
+        "fmu": str(setup.fmu_path),
+        "fmu_sha256": sim.system.sha256,
+        "method": method,
+        "seed": seed,
+        "normalisation": "range (max - min) of the measured values over the scored samples",
+        "objective": "weighted sum of the goals' NRMSE (eq. 5), weights normalised to sum 1",
+        "config": d,
+        "stages": stages,
+        "parameters": _parameters(setup, stages, values),
+        "nrmse": {
+            "start": _nrmse_over(sim, setup, intervals, {t.name: t.start for t in setup.tuners}),
+            "calibration": _nrmse_over(sim, setup, intervals, values),
+            "validation": _nrmse_over(sim, setup, [setup.validation], values)
+            if setup.validation
+            else None,
+        },
+        "model_version": model_version(sim.system.sha256, {**setup.fixed, **values}),
+        "simulations": sim.count,
+        "wall_time": time.perf_counter() - started,
+        "trend": {"notes": setup.notes, "gaps": [list(g) for g in setup.series.gaps]},
+    }
+    return result
+
+
+def _stage(setup, sim, cls: CalibrationClass, values, method, seed, budget, progress) -> dict:
+    goals = [g for g in setup.goals if g.name in cls.goals]
+    tuners = [setup.tuner(n) for n in cls.tuners]
+    obj = Objective(sim, setup, [(cls.start, cls.stop)], goals, tuners, dict(values))
+    report = (lambda info: progress({**info, "stage": cls.name})) if progress else None
+    screening = screen(obj, values, progress=report) if setup.data["screening"] else None
+    start_eval = obj.evaluations
+    tracker = _Tracker(obj, start_eval + budget, report, cls.name)
+    started = time.perf_counter()
+    x0 = obj.normalise(values)
+    if method == "least_squares":
+        outcome = fit_least_squares(obj, x0, tracker)
+    else:
+        outcome = fit_differential_evolution(obj, seed, tracker)
+    fit_time = time.perf_counter() - started
+    x = tracker.best_x if tracker.best_x is not None else x0
+    r0 = obj.residuals_of(obj.simulate(obj.values(x)))
+    jac = jacobian(obj, x, r0)
+    ident = setup.data["identifiability"]
+    unc = uncertainty(
+        obj,
+        x,
+        r0,
+        jac,
+        tolerance=ident["tolerance"],
+        n_se=ident["standard_errors"],
+        max_corr=ident["correlation"],
+    )
+    fitted = {t.name: obj.values(x)[t.name] for t in tuners}
+    return {
+        "name": cls.name,
+        "interval": [cls.start, cls.stop],
+        "tuners": [t.name for t in tuners],
+        "goals": [g.name for g in goals],
+        "screening": screening,
+        "start": {t.name: values[t.name] for t in tuners},
+        "values": fitted,
+        "objective": tracker.best,
+        "nrmse": obj.nrmse(obj.simulate(obj.values(x))),
+        "fit_evaluations": tracker.trace[-1][0] - start_eval if tracker.trace else 0,
+        "fit_time": fit_time,
+        "evaluations": obj.evaluations,
+        "trace": [[n - start_eval, round(t, 4), b] for n, t, b in tracker.trace],
+        "uncertainty": unc,
+        **outcome,
+    }
+
+
+def _nrmse_over(sim, setup, intervals, values) -> dict[str, float]:
+    obj = Objective(sim, setup, intervals, setup.goals, (), dict(values))
+    return obj.nrmse(obj.simulate(dict(values)))
+
+
+def _parameters(setup: CalibrationSetup, stages: list[dict], values: dict) -> dict:
+    out = {}
+    for t in setup.tuners:
+        last = next((s for s in reversed(stages) if t.name in s["tuners"]), None)
+        unc = last["uncertainty"]["tuners"][t.name] if last else {}
+        out[t.name] = {
+            "value": values[t.name],
+            "start": t.start,
+            "bounds": [t.low, t.high],
+            "unit": t.unit,
+            "stage": last["name"] if last else None,
+            **{k: unc.get(k) for k in ("standard_error", "relative_standard_error")},
+            "identifiable": unc.get("identifiable"),
+            "reason": unc.get("reason"),
+        }
+    return out
+
+
+def model_version(fmu_sha256: str, parameters: dict[str, Any]) -> dict:
+    """The calibrated model: the FMU's sha256 with the parameter values; ``id`` is the
+    sha256 of both (sorted JSON), so equal models have equal ids."""
+    body = {"fmu_sha256": fmu_sha256, "parameters": dict(sorted(parameters.items()))}
+    digest = hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()
+    return {**body, "id": digest}
+
+
+def simulated_series(setup: CalibrationSetup, values: dict[str, float]) -> dict[str, np.ndarray]:
+    """FMU output of every goal over the whole trend (NaN in gaps and warm-ups) with the
+    tuners at ``values``, for plots."""
+    sim = Simulator.from_setup(setup)
+    n = setup.series.t.size
+    out = {g.simulated: np.full(n, np.nan) for g in setup.goals}
+    obj = Objective(sim, setup, [(setup.series.t[0], setup.series.t[-1])], setup.goals)
+    for i0, i1, first in obj.segments:
+        try:
+            run = sim.run(values, i0, i1)
+        except SimulationError:
+            continue
+        for name in out:
+            out[name][first:i1] = run[name][first - i0 :]
+    return out

@@ -1,0 +1,280 @@
+"""Load and check a calibration config (``schema/calibration.schema.json``) with its trend.
+
+The result, :class:`CalibrationSetup`, holds the FMU and its model description, the trend
+resampled to the communication step with every point in the unit of the FMU variable it maps
+to, the tuners with bounds and start values, the goals, the calibration classes and the
+validation interval as times (s since the epoch). Every problem is reported at once as a
+ConfigError, each issue with its JSON pointer.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+from dataclasses import dataclass, field
+from datetime import datetime
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import jsonschema
+
+from assessment.config import _fill, _issue_from
+from assessment.errors import ConfigError, ConfigIssue, FmuError
+from assessment.fmu import ModelInfo, describe_model
+from assessment.trends import Series, TrendError, model_units, read_trend, resample
+
+SCHEMA_PATH = Path(__file__).with_name("schema") / "calibration.schema.json"
+
+
+@lru_cache(maxsize=1)
+def calibration_schema() -> dict:
+    """The JSON Schema (draft 2020-12) of a calibration config."""
+    with SCHEMA_PATH.open(encoding="utf-8") as fh:
+        return json.load(fh)
+
+
+@dataclass(frozen=True)
+class Tuner:
+    """A parameter to calibrate: bounds (low, high) and start value, in the FMU's unit."""
+
+    name: str
+    low: float
+    high: float
+    start: float
+    unit: str | None = None
+
+
+@dataclass(frozen=True)
+class Goal:
+    """A measured point against an FMU output, with its weight in the objective."""
+
+    name: str
+    measured: str
+    simulated: str
+    weight: float = 1.0
+
+
+@dataclass(frozen=True)
+class CalibrationClass:
+    """A named interval (s since the epoch) with the tuners and goals calibrated on it."""
+
+    name: str
+    start: float
+    stop: float
+    tuners: tuple[str, ...]
+    goals: tuple[str, ...]
+
+
+@dataclass
+class CalibrationSetup:
+    """Everything a calibration needs, checked (see the module docstring)."""
+
+    data: dict
+    fmu_path: Path
+    info: ModelInfo
+    series: Series
+    fixed: dict[str, Any]
+    inputs: dict[str, str]
+    constant_inputs: dict[str, float]
+    tuners: list[Tuner]
+    goals: list[Goal]
+    classes: list[CalibrationClass]
+    validation: tuple[float, float] | None
+    notes: list[str] = field(default_factory=list)
+
+    def tuner(self, name: str) -> Tuner:
+        return next(t for t in self.tuners if t.name == name)
+
+
+def load_calibration(source: dict | str | Path) -> CalibrationSetup:
+    """Read (a path) or take (a dict) a calibration config, check it against the schema, the
+    FMU's model description and the trend, and return the setup. Raises ConfigError."""
+    if isinstance(source, dict):
+        raw, base = copy.deepcopy(source), Path.cwd()
+    else:
+        path = Path(source)
+        try:
+            raw = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            raise ConfigError([ConfigIssue("", f"cannot read {path.name}: {exc}")]) from None
+        base = path.parent
+    schema = calibration_schema()
+    issues = [_issue_from(e) for e in jsonschema.Draft202012Validator(schema).iter_errors(raw)]
+    if issues:
+        raise ConfigError(sorted(set(issues), key=lambda i: i.pointer))
+    data = copy.deepcopy(raw)
+    _fill(schema, data, schema)
+    fmu_path = _fmu_path(data, base)
+    try:
+        info = describe_model(fmu_path)
+    except FmuError as exc:
+        raise ConfigError([ConfigIssue("/fmu", exc.message)]) from None
+    issues = _model_issues(data, info)
+    if issues:
+        raise ConfigError(issues)
+    series = _series(data, base, info)
+    return _setup(data, fmu_path, info, series)
+
+
+def _fmu_path(data: dict, base: Path) -> Path:
+    if ("fmu" in data) == ("model" in data):
+        raise ConfigError([ConfigIssue("/fmu", "give either 'fmu' (a file) or 'model'")])
+    if "fmu" in data:
+        return (base / data["fmu"]).resolve()
+    from models import fmu_path  # the model library, imported lazily (it may build)
+
+    try:
+        return Path(fmu_path(data["model"]))
+    except (KeyError, ValueError) as exc:
+        raise ConfigError([ConfigIssue("/model", f"unknown bundled model: {exc}")]) from None
+
+
+def _model_issues(data: dict, info: ModelInfo) -> list[ConfigIssue]:
+    issues = []
+    name = Path(info.path).name
+
+    def check(pointer: str, variable: str, kinds: tuple[str, ...], what: str) -> None:
+        v = info.variable(variable)
+        if v is None:
+            issues.append(ConfigIssue(pointer, f"'{variable}' is not a variable of {name}"))
+        elif v.causality not in kinds:
+            issues.append(ConfigIssue(pointer, f"'{variable}' is a {v.causality}, not {what}"))
+
+    for var in data["inputs"]:
+        check(f"/inputs/{var}", var, ("input",), "an input")
+    for var in data["constant_inputs"]:
+        check(f"/constant_inputs/{var}", var, ("input",), "an input")
+    for var in data["parameters"]:
+        check(f"/parameters/{var}", var, ("parameter", "structuralParameter"), "a parameter")
+    for i, g in enumerate(data["goals"]):
+        check(f"/goals/{i}/simulated", g["simulated"], ("output", "local"), "an output")
+    goal_names = [g.get("name", g["measured"]) for g in data["goals"]]
+    tuner_names = [t["name"] for t in data["tuners"]]
+    for i, t in enumerate(data["tuners"]):
+        check(f"/tuners/{i}/name", t["name"], ("parameter",), "a parameter")
+        low, high = t["bounds"]
+        if not (math.isfinite(low) and math.isfinite(high) and low < high):
+            issues.append(ConfigIssue(f"/tuners/{i}/bounds", "must be [low, high] with low < high"))
+        start = _start(t, data, info)
+        if start is not None and not low <= start <= high:
+            issues.append(
+                ConfigIssue(f"/tuners/{i}/start", f"the start {start:g} lies outside the bounds")
+            )
+    for i, c in enumerate(data.get("classes", [])):
+        for j, t in enumerate(c.get("tuners", [])):
+            if t not in tuner_names:
+                issues.append(ConfigIssue(f"/classes/{i}/tuners/{j}", f"'{t}' is not a tuner"))
+        for j, g in enumerate(c.get("goals", [])):
+            if g not in goal_names:
+                issues.append(ConfigIssue(f"/classes/{i}/goals/{j}", f"'{g}' is not a goal name"))
+    return issues
+
+
+def _start(tuner: dict, data: dict, info: ModelInfo) -> float | None:
+    if tuner.get("start") is not None:
+        return float(tuner["start"])
+    if tuner["name"] in data["parameters"]:
+        return float(data["parameters"][tuner["name"]])
+    v = info.variable(tuner["name"])
+    try:
+        return None if v is None or v.start is None else float(v.start)
+    except ValueError:
+        return None
+
+
+def _series(data: dict, base: Path, info: ModelInfo) -> Series:
+    t = data["trend"]
+    mapping = {point: var for var, point in data["inputs"].items()}
+    mapping.update({g["measured"]: g["simulated"] for g in data["goals"]})
+    points = list(mapping)
+    try:
+        trend = read_trend(
+            base / t["file"],
+            time_column=t["time_column"],
+            timezone=t["timezone"],
+            time_format=t["time_format"],
+            layout=t["layout"],
+            points=points,
+            units=t["units"],
+            target_units=model_units(info, mapping),
+            separator=t["separator"],
+            decimal=t["decimal"],
+        )
+        return resample(
+            trend,
+            step=data["step"],
+            max_gap=data["max_gap"],
+            points=points,
+            change_of_value=t["change_of_value"],
+        )
+    except TrendError as exc:
+        raise ConfigError([ConfigIssue("/trend/file", exc.message)]) from None
+
+
+def _time(value: str | float, series: Series, pointer: str) -> float:
+    if isinstance(value, int | float):
+        return float(series.t[0]) + float(value)
+    try:
+        dt = datetime.fromisoformat(value)
+    except ValueError:
+        raise ConfigError([ConfigIssue(pointer, "not an ISO 8601 date-time")]) from None
+    if dt.tzinfo is None:
+        raise ConfigError([ConfigIssue(pointer, "give the time with its offset, e.g. +01:00")])
+    return dt.timestamp()
+
+
+def _setup(data: dict, fmu_path: Path, info: ModelInfo, series: Series) -> CalibrationSetup:
+    tuners = [
+        Tuner(
+            t["name"],
+            float(t["bounds"][0]),
+            float(t["bounds"][1]),
+            _start(t, data, info) if _start(t, data, info) is not None else t["bounds"][0],
+            info.variable(t["name"]).unit,
+        )
+        for t in data["tuners"]
+    ]
+    goals = [
+        Goal(g.get("name", g["measured"]), g["measured"], g["simulated"], float(g["weight"]))
+        for g in data["goals"]
+    ]
+    t_first, t_last = float(series.t[0]), float(series.t[-1])
+    validation = None
+    if "validation" in data:
+        v = data["validation"]
+        validation = (
+            _time(v["start"], series, "/validation/start"),
+            _time(v["stop"], series, "/validation/stop"),
+        )
+    default_stop = validation[0] if validation and validation[0] > t_first else t_last
+    classes = []
+    for i, c in enumerate(data.get("classes") or [{"name": "all"}]):
+        start = _time(c["start"], series, f"/classes/{i}/start") if "start" in c else t_first
+        stop = _time(c["stop"], series, f"/classes/{i}/stop") if "stop" in c else default_stop
+        if not start < stop:
+            raise ConfigError([ConfigIssue(f"/classes/{i}/stop", "must be after the start")])
+        classes.append(
+            CalibrationClass(
+                c["name"],
+                start,
+                stop,
+                tuple(c.get("tuners") or [t.name for t in tuners]),
+                tuple(c.get("goals") or [g.name for g in goals]),
+            )
+        )
+    return CalibrationSetup(
+        data=data,
+        fmu_path=fmu_path,
+        info=info,
+        series=series,
+        fixed=dict(data["parameters"]),
+        inputs=dict(data["inputs"]),
+        constant_inputs={k: float(v) for k, v in data["constant_inputs"].items()},
+        tuners=tuners,
+        goals=goals,
+        classes=classes,
+        validation=validation,
+        notes=list(series.notes),
+    )

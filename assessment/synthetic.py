@@ -1,0 +1,185 @@
+"""A synthetic calibration problem from the bundled reheater, with known true parameters.
+
+The reheater runs open loop (both internal PIs off) on varying commands and boundary
+conditions: pump speed and valve position step between random levels every 10-45 min, the air
+volume flow every 1-3 h, the air inlet temperature follows a daily sine, the supply temperature
+a half-day one. A few parameters are changed from the model description's values by known
+factors (the "true" plant); the outputs of that plant get measurement noise (0.1 K on
+temperatures, 1 % of the value on the flow) and are written as a BMS would log them: local time
+of Europe/Berlin (the default start puts the end of daylight saving time on day 1), semicolons,
+decimal commas, degC, m3/h, the valve position logged on change only, and gaps (rows left out).
+The commands and boundary conditions are written without noise.
+
+The calibration config that goes with it fits the pump characteristic to the flow first, then
+the thermal parameters to the air outlet and forward temperatures, on day 1, and validates on
+day 2.
+"""
+
+from __future__ import annotations
+
+import math
+from datetime import UTC, datetime
+from pathlib import Path
+from zoneinfo import ZoneInfo
+
+import numpy as np
+
+#: parameter -> (true / model description value, bounds)
+DEFAULT_CHANGES = {
+    "V_flow_max": (0.9, (3e-4, 1e-3)),
+    "Q_nom": (0.85, (25000.0, 70000.0)),
+    "tau_air_sensor": (1.5, (20.0, 400.0)),
+    "UA_pipe": (1.6, (0.05, 1.5)),
+}
+FIXED = {"pump_control": 0, "valve_control": 0}
+#: 24 Oct 2026 22:00 UTC: day 1 holds the end of DST in Europe/Berlin (25 Oct 01:00 UTC)
+DEFAULT_START = datetime(2026, 10, 24, 22, 0, tzinfo=UTC).timestamp()
+ZONE = "Europe/Berlin"
+
+
+def _levels(rng, n: int, h: float, low: float, high: float, dwell: tuple[float, float]):
+    out, k = np.empty(n), 0
+    while k < n:
+        length = max(1, int(rng.uniform(*dwell) / h))
+        out[k : k + length] = rng.uniform(low, high)
+        k += length
+    return out
+
+
+def inputs(n: int, h: float, seed: int) -> dict[str, np.ndarray]:
+    """The commands and boundary conditions at t = k*h, k < n (FMU units)."""
+    rng = np.random.default_rng(seed)
+    t = h * np.arange(n)
+    return {
+        "pump_speed": _levels(rng, n, h, 15.0, 95.0, (600.0, 2700.0)),
+        "valve_position": np.round(_levels(rng, n, h, 15.0, 95.0, (600.0, 2700.0)), 1),
+        "T_air_in": 283.15 + 5.0 * np.sin(2 * math.pi * t / 86400.0),
+        "V_air": _levels(rng, n, h, 1.3, 2.0833, (3600.0, 10800.0)),
+        "T_supply": 333.15 + 4.0 * np.sin(2 * math.pi * t / 43200.0 + 1.0),
+    }
+
+
+def reheater_problem(
+    folder: str | Path,
+    *,
+    hours: float = 48.0,
+    step: float = 60.0,
+    seed: int = 0,
+    changes: dict | None = None,
+    start: float = DEFAULT_START,
+    gaps: list[tuple[float, float]] | None = None,
+) -> dict:
+    """Write the trend CSV into ``folder`` and return {"config" (the calibration config,
+    day 1 for the classes, day 2 for validation, each hours/2 long), "true", "nominal",
+    "trend" (path), "inputs", "outputs" (noise-free)}.
+
+    changes: parameter -> (factor, bounds), default DEFAULT_CHANGES. gaps: (from, to) in s
+    from the start whose rows are left out; default one of 45 min on each day.
+    """
+    from assessment.calibration import Simulator
+    from assessment.fmu import describe_model
+    from models import fmu_path
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    changes = DEFAULT_CHANGES if changes is None else changes
+    fmu = fmu_path("reheater")
+    info = describe_model(fmu)
+    nominal = {name: float(info.variable(name).start) for name in changes}
+    true = {name: nominal[name] * f for name, (f, _) in changes.items()}
+    n = int(round(hours * 3600.0 / step)) + 1
+    u = inputs(n, step, seed)
+    t = start + step * np.arange(n)
+    outputs = ["T_air_out", "T_f_out", "V_flow_primary"]
+    sim = Simulator(fmu, t=t, inputs=u, outputs=outputs, fixed=FIXED)
+    clean = sim.run(true, 0, n)
+    rng = np.random.default_rng(seed + 1)
+    measured = {
+        "T_air_out": clean["T_air_out"] + rng.normal(0.0, 0.1, n),
+        "T_f_out": clean["T_f_out"] + rng.normal(0.0, 0.1, n),
+        "V_flow_primary": clean["V_flow_primary"] * (1.0 + rng.normal(0.0, 0.01, n)),
+    }
+    half = hours * 1800.0
+    if gaps is None:
+        gaps = [(0.3 * half, 0.3 * half + 2700.0), (1.5 * half, 1.5 * half + 2700.0)]
+    path = folder / "reheater_trend.csv"
+    _write_csv(path, t - start, start, u, measured, gaps)
+    config = {
+        "name": "synthetic reheater",
+        "model": "reheater",
+        "parameters": dict(FIXED),
+        "trend": {
+            "file": str(path),
+            "timezone": ZONE,
+            "change_of_value": ["valve"],
+        },
+        "step": step,
+        "max_gap": 900.0,
+        "warmup": 1800.0,
+        "inputs": {
+            "pump_speed": "pump",
+            "valve_position": "valve",
+            "T_air_in": "air in",
+            "V_air": "air flow",
+            "T_supply": "supply",
+        },
+        "goals": [
+            {"name": "flow", "measured": "flow", "simulated": "V_flow_primary"},
+            {"name": "air out", "measured": "air out", "simulated": "T_air_out"},
+            {"name": "forward", "measured": "forward", "simulated": "T_f_out"},
+        ],
+        "tuners": [{"name": name, "bounds": list(bounds)} for name, (_, bounds) in changes.items()],
+        "classes": [
+            {
+                "name": "hydraulics",
+                "start": 0.0,
+                "stop": half,
+                "tuners": [x for x in changes if x == "V_flow_max"],
+                "goals": ["flow"],
+            },
+            {
+                "name": "thermal",
+                "start": 0.0,
+                "stop": half,
+                "tuners": [x for x in changes if x != "V_flow_max"],
+                "goals": ["air out", "forward"],
+            },
+        ],
+        "validation": {"start": half, "stop": 2 * half},
+    }
+    if "V_flow_max" not in changes:
+        config["classes"] = config["classes"][1:]
+    return {
+        "config": config,
+        "true": true,
+        "nominal": nominal,
+        "trend": path,
+        "inputs": u,
+        "outputs": clean,
+    }
+
+
+def _write_csv(path: Path, rel: np.ndarray, start: float, u: dict, y: dict, gaps) -> None:
+    zone = ZoneInfo(ZONE)
+    header = "Zeit;pump [%];valve [%];air in [degC];air flow [m3/h];supply [degC];"
+    header += "air out [degC];forward [degC];flow [m3/h]"
+    lines = [header]
+    last_valve = None
+    for k, s in enumerate(rel):
+        if any(a <= s < b for a, b in gaps):
+            continue
+        local = datetime.fromtimestamp(start + s, UTC).astimezone(zone).replace(tzinfo=None)
+        valve = u["valve_position"][k]
+        cells = [
+            f"{u['pump_speed'][k]:.3f}",
+            "" if valve == last_valve else f"{valve:.1f}",
+            f"{u['T_air_in'][k] - 273.15:.3f}",
+            f"{u['V_air'][k] * 3600.0:.2f}",
+            f"{u['T_supply'][k] - 273.15:.3f}",
+            f"{y['T_air_out'][k] - 273.15:.4f}",
+            f"{y['T_f_out'][k] - 273.15:.4f}",
+            f"{y['V_flow_primary'][k] * 3600.0:.5f}",
+        ]
+        last_valve = valve
+        lines.append(local.isoformat(sep=" ") + ";" + ";".join(c.replace(".", ",") for c in cells))
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")

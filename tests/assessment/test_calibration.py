@@ -1,0 +1,189 @@
+"""Calibration against a synthetic plant with known parameters (the bundled reheater with four
+parameters changed), config checks and the command line."""
+
+from __future__ import annotations
+
+import copy
+import json
+
+import pytest
+
+from assessment import cli
+from assessment.calibration import Objective, Simulator, calibrate, model_version
+from assessment.calibration_config import load_calibration
+from assessment.errors import ConfigError
+from assessment.synthetic import reheater_problem
+
+HOURS = 12.0  # 6 h to calibrate, 6 h to validate (the bench runs 2 x 24 h)
+
+
+@pytest.fixture(scope="module")
+def problem(tmp_path_factory):
+    return reheater_problem(tmp_path_factory.mktemp("synthetic"), hours=HOURS)
+
+
+@pytest.fixture(scope="module")
+def calibrated(problem):
+    setup = load_calibration(problem["config"])
+    return setup, calibrate(setup)
+
+
+def true_nrmse(setup, values, interval):
+    obj = Objective(Simulator.from_setup(setup), setup, [interval], setup.goals)
+    return obj.nrmse(obj.simulate(values))
+
+
+def hydraulics_only(problem) -> dict:
+    """Day 1's first class alone: the pump characteristic against the flow."""
+    config = copy.deepcopy(problem["config"])
+    config["tuners"] = [t for t in config["tuners"] if t["name"] == "V_flow_max"]
+    config["classes"] = config["classes"][:1]
+    config["goals"] = [g for g in config["goals"] if g["name"] == "flow"]
+    return config
+
+
+# -- the acceptance set --------------------------------------------------------------------------
+
+
+def test_the_trend_of_the_synthetic_plant_has_its_gaps_and_dst_change(problem):
+    setup = load_calibration(problem["config"])
+    assert len(setup.series.gaps) == 2
+    assert any("repeats when daylight saving time ends" in n for n in setup.notes)
+
+
+@pytest.mark.slow
+def test_identifiable_parameters_are_recovered_within_5_percent(problem, calibrated):
+    _, result = calibrated
+    identified = {n: p for n, p in result["parameters"].items() if p["identifiable"]}
+    assert {"V_flow_max", "Q_nom", "tau_air_sensor"} <= set(identified)
+    for name, p in identified.items():
+        assert p["value"] == pytest.approx(problem["true"][name], rel=0.05), name
+
+
+@pytest.mark.slow
+def test_the_pipe_heat_loss_is_reported_weakly_identifiable(calibrated):
+    _, result = calibrated
+    pipe = result["parameters"]["UA_pipe"]
+    assert pipe["identifiable"] is False
+    assert "standard errors" in pipe["reason"]
+
+
+@pytest.mark.slow
+def test_validation_nrmse_is_within_10_percent_of_the_true_parameters(problem, calibrated):
+    setup, result = calibrated
+    truth = true_nrmse(setup, problem["true"], setup.validation)
+    for goal, value in result["nrmse"]["validation"].items():
+        assert value <= 1.10 * truth[goal], goal
+
+
+@pytest.mark.slow
+def test_calibration_improves_on_the_start(calibrated):
+    _, result = calibrated
+    for goal, value in result["nrmse"]["calibration"].items():
+        assert value < result["nrmse"]["start"][goal], goal
+
+
+@pytest.mark.slow
+def test_screening_ranks_the_coil_above_the_pipe_loss(calibrated):
+    _, result = calibrated
+    thermal = next(s for s in result["stages"] if s["name"] == "thermal")
+    ranking = [row["name"] for row in thermal["screening"]]
+    assert ranking.index("Q_nom") < ranking.index("UA_pipe")
+
+
+@pytest.mark.slow
+def test_the_second_class_keeps_what_the_first_fixed(calibrated):
+    _, result = calibrated
+    hydraulics, thermal = result["stages"]
+    assert thermal["start"].keys().isdisjoint({"V_flow_max"})
+    assert result["parameters"]["V_flow_max"]["value"] == hydraulics["values"]["V_flow_max"]
+    assert result["model_version"]["parameters"]["V_flow_max"] == hydraulics["values"]["V_flow_max"]
+
+
+def test_model_version_is_the_fmu_and_the_parameter_values():
+    a = model_version("ab" * 32, {"x": 1.0, "y": 2.0})
+    assert a == model_version("ab" * 32, {"y": 2.0, "x": 1.0})
+    assert a["id"] != model_version("ab" * 32, {"x": 1.0, "y": 2.5})["id"]
+    assert a["id"] != model_version("cd" * 32, {"x": 1.0, "y": 2.0})["id"]
+
+
+# -- methods -------------------------------------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_least_squares_is_deterministic(problem):
+    setup = load_calibration(hydraulics_only(problem))
+    first, second = calibrate(setup), calibrate(setup)
+    assert first["parameters"] == second["parameters"]
+    assert first["simulations"] == second["simulations"]
+
+
+@pytest.mark.slow
+def test_differential_evolution_reaches_the_least_squares_optimum(problem):
+    setup = load_calibration(hydraulics_only(problem))
+    lsq = calibrate(setup)["parameters"]["V_flow_max"]["value"]
+    de = calibrate(setup, method="differential_evolution", max_evaluations=120)
+    assert de["parameters"]["V_flow_max"]["value"] == pytest.approx(lsq, rel=0.01)
+
+
+# -- config checks -------------------------------------------------------------------------------
+
+
+def pointers(config: dict) -> list[str]:
+    with pytest.raises(ConfigError) as info:
+        load_calibration(config)
+    return [i.pointer for i in info.value.issues]
+
+
+def test_a_tuner_that_is_not_a_parameter(problem):
+    config = hydraulics_only(problem)
+    config["tuners"][0]["name"] = "T_air_out"
+    assert "/tuners/0/name" in pointers(config)
+
+
+def test_a_start_outside_the_bounds(problem):
+    config = hydraulics_only(problem)
+    config["tuners"][0]["start"] = 1.0
+    assert pointers(config) == ["/tuners/0/start"]
+
+
+def test_an_input_that_is_an_output(problem):
+    config = hydraulics_only(problem)
+    config["inputs"]["T_air_out"] = "pump"
+    assert pointers(config) == ["/inputs/T_air_out"]
+
+
+def test_a_point_missing_from_the_trend(problem):
+    config = hydraulics_only(problem)
+    config["goals"][0]["measured"] = "no such point"
+    assert pointers(config) == ["/trend/file"]
+
+
+def test_unknown_keys_are_named(problem):
+    config = hydraulics_only(problem)
+    config["tunerz"] = []
+    assert pointers(config) == ["/tunerz"]
+
+
+# -- command line --------------------------------------------------------------------------------
+
+
+def test_calibrate_command_writes_results_and_plot(problem, tmp_path, capsys):
+    path = tmp_path / "calibration.json"
+    path.write_text(json.dumps(hydraulics_only(problem)), encoding="utf-8")
+    code = cli.main(["calibrate", str(path), "--out", str(tmp_path / "out"), "--quiet"])
+    assert code == cli.EXIT_OK
+    result = json.loads((tmp_path / "out" / "results.json").read_text())
+    assert result["model_version"]["fmu_sha256"] == result["fmu_sha256"]
+    assert "V_flow_max" in result["model_version"]["parameters"]
+    assert (tmp_path / "out" / "calibration.html").stat().st_size > 100_000
+    assert (tmp_path / "out" / "fit.csv").read_text().startswith("time,measured.flow")
+    assert "V_flow_max =" in capsys.readouterr().out
+
+
+def test_calibrate_command_rejects_a_bad_config(tmp_path, capsys):
+    path = tmp_path / "calibration.json"
+    path.write_text(json.dumps({"trend": {"file": "x.csv"}}), encoding="utf-8")
+    code = cli.main(["calibrate", str(path), "--out", str(tmp_path / "out")])
+    assert code == cli.EXIT_INVALID
+    assert "/inputs" in capsys.readouterr().err
