@@ -1,0 +1,179 @@
+"""Calibration: simulations and wall time to reach the noise floor, least squares against
+scipy's default differential evolution, on the synthetic reheater problem.
+
+The problem (``assessment.synthetic``): the bundled reheater with four parameters changed
+(V_flow_max, Q_nom, tau_air_sensor, UA_pipe), two days of varying inputs at 60 s, noise of
+0.1 K and 1 % flow, gaps and the end of DST in the trend. All four tuners are fitted at once in
+one class on day 1 against the flow, the air outlet and the forward temperature, without the
+screening; day 2 validates. "Reached" is the first simulation whose best objective (weighted
+sum of the goals' NRMSE) is within --within (default 1 %) of the objective of the true
+parameters, the noise floor. The differential evolution arm has scipy's defaults
+(popsize 15, tol 0.01, polish) and a cap on simulations (--de-cap), since it needs about a
+thousand on a machine that others share.
+
+Also: the time of one simulation of a day through the engine's loop against a plain Python
+loop over fmpy's FMU2Slave (setReal, doStep, getReal) on the same FMU and inputs.
+
+    python bench/bench_calibration.py [--hours 48] [--de-cap 2000] [--skip-de]
+
+Prints a table; asserts nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from assessment.calibration import Objective, Simulator, calibrate  # noqa: E402
+from assessment.calibration_config import load_calibration  # noqa: E402
+from assessment.synthetic import FIXED, reheater_problem  # noqa: E402
+
+
+def one_class(problem: dict) -> dict:
+    config = copy.deepcopy(problem["config"])
+    day = config["classes"][0]["stop"]
+    config["classes"] = [{"name": "all tuners", "start": 0.0, "stop": day}]
+    config["screening"] = False
+    return config
+
+
+def reached(trace: list, target: float) -> tuple[int | None, float | None]:
+    for evaluations, seconds, best in trace:
+        if best <= target:
+            return evaluations, seconds
+    return None, None
+
+
+def plain_fmpy_day(setup, inputs: dict, values: dict, n: int) -> float:
+    """Seconds of one run of n steps through fmpy's FMU2Slave."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    md = read_model_description(str(setup.fmu_path))
+    unzip = extract(str(setup.fmu_path))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    slave = FMU2Slave(
+        guid=md.guid,
+        unzipDirectory=unzip,
+        modelIdentifier=md.coSimulation.modelIdentifier,
+        instanceName="plain",
+    )
+    slave.instantiate()
+    names = list(inputs)
+    u = np.column_stack([inputs[k] for k in names])
+    in_vr = [vr[k] for k in names]
+    out_vr = [vr[g.simulated] for g in setup.goals]
+    h = setup.series.step
+    started = time.perf_counter()
+    slave.setupExperiment(startTime=0.0)
+    params = {**FIXED, **values}
+    slave.setReal([vr[k] for k in params], [float(v) for v in params.values()])
+    slave.enterInitializationMode()
+    slave.setReal(in_vr, u[0].tolist())
+    slave.exitInitializationMode()
+    for k in range(n):
+        slave.setReal(in_vr, u[k].tolist())
+        slave.doStep(k * h, h)
+        slave.getReal(out_vr)
+    seconds = time.perf_counter() - started
+    slave.terminate()
+    slave.freeInstance()
+    return seconds
+
+
+def engine_day(setup, inputs: dict, values: dict, n: int) -> float:
+    t = setup.series.step * np.arange(len(next(iter(inputs.values()))))
+    outputs = [g.simulated for g in setup.goals]
+    sim = Simulator(setup.fmu_path, t=t, inputs=inputs, outputs=outputs, fixed=FIXED)
+    started = time.perf_counter()
+    sim.run(values, 0, n + 1)
+    return time.perf_counter() - started
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--hours", type=float, default=48.0)
+    ap.add_argument("--de-cap", type=int, default=2000, help="simulations of the DE arm at most")
+    ap.add_argument("--within", type=float, default=0.01)
+    ap.add_argument("--skip-de", action="store_true")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    folder = Path(tempfile.mkdtemp(prefix="bench_calibration_"))
+    problem = reheater_problem(folder, hours=args.hours, seed=args.seed)
+    setup = load_calibration(one_class(problem))
+    cls = setup.classes[0]
+    truth_obj = Objective(Simulator.from_setup(setup), setup, [(cls.start, cls.stop)], setup.goals)
+    floor = truth_obj.objective(truth_obj.nrmse(truth_obj.simulate(problem["true"])))
+    target = floor * (1.0 + args.within)
+    print(
+        f"problem: {args.hours:g} h at 60 s, 4 tuners, day 1 fitted; objective of the true "
+        f"parameters {floor:.6f}, target {target:.6f}"
+    )
+
+    u = problem["inputs"]
+    n_day = int(round(min(24.0, args.hours / 2) * 3600.0 / setup.series.step))
+    plain = statistics.median(plain_fmpy_day(setup, u, problem["true"], n_day) for _ in range(3))
+    ours = statistics.median(engine_day(setup, u, problem["true"], n_day) for _ in range(3))
+    print(f"one simulation of {n_day} steps: engine {ours:.3f} s, plain fmpy loop {plain:.3f} s")
+
+    rows = []
+    arms = [("least squares (trf)", "least_squares", 500)]
+    if not args.skip_de:
+        arms.append(
+            ("differential evolution (scipy defaults)", "differential_evolution", args.de_cap)
+        )
+    for label, method, cap in arms:
+        started = time.perf_counter()
+        result = calibrate(setup, method=method, max_evaluations=cap, seed=args.seed)
+        total = time.perf_counter() - started
+        stage = result["stages"][0]
+        n_hit, t_hit = reached(stage["trace"], target)
+        values = {n: p["value"] for n, p in result["parameters"].items()}
+        errors = {n: 100 * (values[n] / problem["true"][n] - 1) for n in values}
+        rows.append(
+            (
+                label,
+                n_hit,
+                t_hit,
+                stage["fit_evaluations"],
+                stage["fit_time"],
+                stage["objective"],
+                result["nrmse"]["validation"],
+                errors,
+                stage["message"],
+                total,
+            )
+        )
+
+    print()
+    print(
+        "| method | sims to target | wall s to target | sims in fit | fit wall s | final objective | validation NRMSE (flow, air out, forward) | parameter errors % | stop |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|")
+    for label, n_hit, t_hit, n_fit, t_fit, best, val, errors, message, _ in rows:
+        err = ", ".join(f"{k} {v:+.2f}" for k, v in errors.items())
+        vals = ", ".join(f"{v:.5f}" for v in val.values())
+        print(
+            f"| {label} | {n_hit if n_hit is not None else 'not reached'} | "
+            f"{f'{t_hit:.1f}' if t_hit is not None else '-'} | {n_fit} | {t_fit:.1f} | "
+            f"{best:.6f} | {vals} | {err} | {message} |"
+        )
+    if len(rows) == 2 and rows[0][1] and rows[1][1]:
+        print(
+            f"\nDE / least squares to target: {rows[1][1] / rows[0][1]:.1f}x simulations, "
+            f"{rows[1][2] / rows[0][2]:.1f}x wall time"
+        )
+
+
+if __name__ == "__main__":
+    main()
