@@ -6,6 +6,7 @@ from __future__ import annotations
 import copy
 import json
 
+import numpy as np
 import pytest
 
 from assessment import cli
@@ -187,3 +188,83 @@ def test_calibrate_command_rejects_a_bad_config(tmp_path, capsys):
     code = cli.main(["calibrate", str(path), "--out", str(tmp_path / "out")])
     assert code == cli.EXIT_INVALID
     assert "/inputs" in capsys.readouterr().err
+
+
+# -- independent expectations on the FOPDT model -------------------------------------------------
+
+
+def fopdt_problem(tmp_path, *, n: int = 400, sigma: float = 0.05) -> tuple[dict, np.ndarray]:
+    """The FOPDT FMU (K = 0.5 K/%, T = 120 s, L = 20 s) on varying u; measured y with white
+    noise of sigma; y_offset (true 288.15 K) is the tuner. Returns the config and the noise."""
+    from models import fmu_path
+
+    h = 10.0
+    rng = np.random.default_rng(3)
+    u = np.repeat(rng.uniform(10.0, 90.0, n // 20 + 1), 20)[:n]
+    t = h * np.arange(n)
+    params = {"K": 0.5, "T": 120.0, "L": 20.0}
+    sim = Simulator(fmu_path("fopdt"), t=t, inputs={"u": u}, outputs=["y"], fixed=params)
+    clean = sim.run({"y_offset": 288.15}, 0, n)["y"]
+    noise = rng.normal(0.0, sigma, n)
+    lines = ["time,u,y"] + [
+        f"{ti:.0f},{ui:.6f},{yi:.9f}" for ti, ui, yi in zip(t, u, clean + noise, strict=True)
+    ]
+    (tmp_path / "fopdt.csv").write_text("\n".join(lines) + "\n", encoding="utf-8")
+    config = {
+        "fmu": str(fmu_path("fopdt")),
+        "parameters": params,
+        "trend": {"file": str(tmp_path / "fopdt.csv")},
+        "step": h,
+        "warmup": 0.0,
+        "inputs": {"u": "u"},
+        "goals": [{"measured": "y", "simulated": "y"}],
+        "tuners": [{"name": "y_offset", "bounds": [280.0, 300.0], "start": 285.0}],
+        "screening": False,
+    }
+    return config, noise
+
+
+def test_simulator_matches_a_plain_fmpy_loop(tmp_path):
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    from models import fmu_path
+
+    path = fmu_path("fopdt")
+    u = np.linspace(0.0, 100.0, 50)
+    sim = Simulator(path, t=5.0 * np.arange(50), inputs={"u": u}, outputs=["y"], fixed={})
+    ours = sim.run({"K": 0.7}, 0, 50)["y"]
+    md = read_model_description(str(path))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    slave = FMU2Slave(
+        guid=md.guid,
+        unzipDirectory=extract(str(path)),
+        modelIdentifier=md.coSimulation.modelIdentifier,
+        instanceName="plain",
+    )
+    slave.instantiate()
+    slave.setupExperiment(startTime=0.0)
+    slave.setReal([vr["K"]], [0.7])
+    slave.enterInitializationMode()
+    slave.setReal([vr["u"]], [u[0]])
+    slave.exitInitializationMode()
+    plain = [slave.getReal([vr["y"]])[0]]
+    for k in range(49):
+        slave.setReal([vr["u"]], [u[k]])
+        slave.doStep(5.0 * k, 5.0)
+        plain.append(slave.getReal([vr["y"]])[0])
+    slave.terminate()
+    slave.freeInstance()
+    assert ours.tolist() == pytest.approx(plain, abs=1e-12)
+
+
+def test_an_offset_is_fitted_as_the_mean_with_the_standard_error_of_a_mean(tmp_path):
+    # y_sim depends on y_offset linearly with slope 1: the least-squares estimate is the true
+    # offset plus the mean of the noise, its standard error the sample std / sqrt(n).
+    config, noise = fopdt_problem(tmp_path)
+    result = calibrate(load_calibration(config))
+    p = result["parameters"]["y_offset"]
+    assert p["value"] == pytest.approx(288.15 + noise.mean(), abs=1e-6)
+    expected = np.std(noise, ddof=1) / np.sqrt(noise.size)
+    assert p["standard_error"] == pytest.approx(expected, rel=1e-3)
+    assert p["identifiable"] is True
