@@ -8,6 +8,7 @@ scales. ``None`` or an empty unit means "as the FMU has it" and converts to anyt
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable
 
 import numpy as np
@@ -74,6 +75,9 @@ _ALIASES = {
 }
 
 
+_PRINTABLE = re.compile(r"[\w%°/^.*() -]{1,16}")
+
+
 def canonical(unit: str | None) -> str | None:
     """The table's name of ``unit`` (None for no unit). Raises UnitError if unknown."""
     if unit is None or not str(unit).strip():
@@ -82,7 +86,9 @@ def canonical(unit: str | None) -> str | None:
     name = text if text in _UNITS else _ALIASES.get(text, _ALIASES.get(text.lower()))
     if name is None:
         known = ", ".join(_UNITS)
-        raise UnitError(f"unit '{text}' is not known; known units: {known}")
+        # The text may come from a file's header: shown only when it looks like a unit.
+        shown = f"'{text}'" if _PRINTABLE.fullmatch(text) else "(not shown)"
+        raise UnitError(f"unit {shown} is not known; known units: {known}")
     return name
 
 

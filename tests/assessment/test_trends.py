@@ -284,3 +284,10 @@ def test_target_units_come_from_the_model_description(tmp_path):
     trend = read_trend(path, target_units=units)
     assert trend.points["air out"][1] == pytest.approx([293.15])
     assert trend.points["flow"][1] == pytest.approx([1e-3])
+
+
+def test_an_unknown_unit_from_the_file_is_not_echoed_when_it_is_no_unit(tmp_path):
+    path = write(tmp_path, "time,y [<script>alert-1</script>]\n0,1\n")
+    with pytest.raises(TrendError) as info:
+        read_trend(path, target_units={"y": "K"})
+    assert "script" not in info.value.message
