@@ -159,8 +159,9 @@ def _print_calibration(out: Path, result: dict) -> None:
     print(f"{result['simulations']} simulations, {result['wall_time']:.1f} s")
     for name, p in result["parameters"].items():
         se = p["standard_error"]
-        note = "" if p["identifiable"] else f"  weakly identifiable: {p['reason']}"
-        print(f"{name} = {p['value']:.6g} +- {se:.2g} (start {p['start']:.6g}){note}")
+        spread = "" if se is None else f" +- {se:.2g}"
+        note = "" if p["identifiable"] is not False else f"  weakly identifiable: {p['reason']}"
+        print(f"{name} = {p['value']:.6g}{spread} (start {p['start']:.6g}){note}")
     for part in ("calibration", "validation"):
         values = result["nrmse"].get(part)
         if values:

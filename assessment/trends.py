@@ -114,22 +114,6 @@ class Series:
         """Index ranges [i0, i1) of the runs of valid samples (at least ``min_samples``)."""
         return [(a, b) for a, b in runs(self.valid) if b - a >= min_samples]
 
-    def window(self, start: float, stop: float) -> Series:
-        """The samples with start <= t <= stop (s since the epoch)."""
-        keep = (self.t >= start - 1e-6) & (self.t <= stop + 1e-6)
-        i = np.flatnonzero(keep)
-        sl = slice(int(i[0]), int(i[-1]) + 1) if i.size else slice(0, 0)
-        t, valid = self.t[sl], self.valid[sl]
-        return Series(
-            t=t,
-            values={k: v[sl] for k, v in self.values.items()},
-            valid=valid,
-            step=self.step,
-            units=dict(self.units),
-            gaps=[(a, b) for a, b in self.gaps if b >= start and a <= stop],
-            notes=list(self.notes),
-        )
-
 
 def model_units(info, mapping: Mapping[str, str]) -> dict[str, str | None]:
     """point -> the unit of the FMU variable it is mapped to, as the model description
