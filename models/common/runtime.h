@@ -228,8 +228,10 @@ static int rt_steady_state(Instance *inst) {
             f[i] = g[i];
         }
         /* linearly implicit Euler is stable for any dt on a stable plant: keep growing dt,
-         * slower after a step that raised the residual */
-        dt = fmin(fmax(res_new < res ? dt * 4.0 : dt * 0.5, 1e-3), 1e12);
+         * slower after a step that raised the residual. A step that left it unchanged grows
+         * dt too: an integrator whose error the plant does not feel (a PI on a stagnant
+         * circuit) moves at a constant rate until its output reaches a limit. */
+        dt = fmin(fmax(res_new <= res ? dt * 4.0 : dt * 0.5, 1e-3), 1e12);
         res = res_new;
         if (res < best_res) {
             best_res = res;

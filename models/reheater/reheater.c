@@ -89,14 +89,37 @@ static void valve_flows(const Model *m, double pos, double m_w, double *m_a, dou
     }
 }
 
+/* Primary volume flow (m3/s) at pump speed `speed` (%). By the affinity laws the pump's
+ * pressure rise at speed s (share of full speed) and flow Q is s^2 H0 - a Q^2 (H0 =
+ * dp_pump_max, the pressure rise at full speed and zero flow); the circuit takes r Q^2 plus
+ * the opening pressure dp_check_open of the gravity brake in the forward line. So the flow
+ * starts only when s^2 H0 exceeds dp_check_open: Q = Q_max sqrt(x), x = (s^2 - c) / (1 - c),
+ * c = dp_check_open / H0, and a + r follows from Q_max = V_flow_max at full speed. The
+ * brake's plate lifts over the first BRAKE_LIFT of x (its flow there grows linearly with
+ * the excess pressure: sqrt(x) -> x sqrt((1 + BRAKE_LIFT) / (x + BRAKE_LIFT)), still
+ * V_flow_max at full speed), so the flow has no infinite slope at the opening, which no
+ * integrator resolves. */
+#define BRAKE_LIFT 1e-4
+static double primary_flow(const Model *m, double speed) {
+    double s = clamp(speed / 100.0, 0.0, 1.0);
+    double c = V[VR_dp_check_open] / V[VR_dp_pump_max];
+    double x = fmax(s * s - c, 0.0) / (1.0 - c);
+    if (c <= 0.0) return V[VR_V_flow_max] * sqrt(x);
+    return V[VR_V_flow_max] * x / sqrt(x + BRAKE_LIFT) * sqrt(1.0 + BRAKE_LIFT);
+}
+
 static double nominal_water_flow(const Model *m) { /* kg/s */
     return V[VR_Q_nom] / (CP_W * (V[VR_T_w_in_nom] - V[VR_T_w_out_nom]));
 }
 
+#define STAGNANT_SHARE 0.01
 /* Overall coil conductance (W/K) at water flow m_w and air flow m_a (kg/s), given UA_nom. */
 static double coil_conductance(const Model *m, double ua_nom, double m_w, double m_a) {
     double r = V[VR_hA_ratio];
-    double hw = ua_nom * (r + 1.0) * pow(fmax(m_w, 0.0) / nominal_water_flow(m), V[VR_n_water]);
+    /* stagnant water still conducts: the water side keeps STAGNANT_SHARE of its nominal
+     * conductance at zero flow */
+    double hw = ua_nom * (r + 1.0) *
+                fmax(pow(fmax(m_w, 0.0) / nominal_water_flow(m), V[VR_n_water]), STAGNANT_SHARE);
     double ha = ua_nom * (r + 1.0) / r *
                 pow(fmax(m_a, 0.0) / (RHO_A * V[VR_V_air_nom]), V[VR_n_air]);
     if (hw <= 0.0 || ha <= 0.0) return 0.0;
@@ -148,6 +171,9 @@ int model_initialize(Model *m, double time, char *msg, size_t msg_size) {
     REQUIRE(V[VR_V_coil] > 0 && V[VR_C_coil_metal] >= 0, "V_coil must be positive");
     REQUIRE(V[VR_V_flow_max] > 0, "V_flow_max = %g m3/s must be positive", V[VR_V_flow_max]);
     REQUIRE(V[VR_speed_min] > 0 && V[VR_speed_min] <= 100, "speed_min must be in (0, 100] %%");
+    REQUIRE(V[VR_dp_check_open] >= 0 && V[VR_dp_pump_max] > V[VR_dp_check_open],
+            "dp_pump_max = %g Pa must exceed dp_check_open = %g Pa >= 0", V[VR_dp_pump_max],
+            V[VR_dp_check_open]);
     REQUIRE(V[VR_pipe_diameter] > 0 && V[VR_L_supply] > 0 && V[VR_L_forward] > 0 &&
                 V[VR_L_return] > 0 && V[VR_V_module] > 0,
             "pipe diameter, lengths and V_module must be positive");
@@ -177,12 +203,24 @@ int model_initialize(Model *m, double time, char *msg, size_t msg_size) {
     return 0;
 }
 
-/* PI with clamping anti-windup: the output (%) and the integrator's derivative. */
-static double pi_output(double kp, double ti, double e, double integral, double *d_integral) {
+/* PI with clamping anti-windup: the output (%) and the integrator's derivative. While the
+ * steady start iterates, an output beyond its limit drives the integral back to the value at
+ * which the unclamped output equals the limit (tracking with the time constant
+ * STEADY_TRACKING * ti): the steady state of a saturated PI then has its integral at the
+ * limit (the output a hair beyond it), not wherever the iteration left it, and the output
+ * leaves the limit as soon as the error falls. */
+#define STEADY_TRACKING 1e-6
+static double pi_output(const Model *m, double kp, double ti, double e, double integral,
+                        double *d_integral) {
     double u = kp * (e + integral / ti);
+    double u_sat = clamp(u, 0.0, 100.0);
+    if (m->solving_steady) {
+        *d_integral = e + (u_sat - u) / kp / STEADY_TRACKING;
+        return u_sat;
+    }
     int wound = (u > 100.0 && e > 0.0) || (u < 0.0 && e < 0.0);
     *d_integral = wound ? 0.0 : e;
-    return clamp(u, 0.0, 100.0);
+    return u_sat;
 }
 
 /* One pipe of n cells with inflow m_w (kg/s) at t_in; returns the heat loss (W). */
@@ -208,14 +246,14 @@ void model_evaluate(Model *m, double time) {
     double pump_cmd = clamp(V[VR_pump_speed], 0.0, 100.0);
     V[VR_der_pump_integral] = 0.0;
     if (V[VR_pump_control] != 0) {
-        pump_cmd = pi_output(V[VR_pump_kp], V[VR_pump_ti], V[VR_T_air_set] - V[VR_T_air_sensor],
+        pump_cmd = pi_output(m, V[VR_pump_kp], V[VR_pump_ti], V[VR_T_air_set] - V[VR_T_air_sensor],
                              V[VR_pump_integral], &d_int);
         V[VR_der_pump_integral] = d_int;
     }
     double valve_cmd = clamp(V[VR_valve_position], 0.0, 100.0);
     V[VR_der_valve_integral] = 0.0;
     if (V[VR_valve_control] != 0) {
-        valve_cmd = pi_output(V[VR_valve_kp], V[VR_valve_ti], V[VR_T_f_set] - V[VR_T_f_sensor],
+        valve_cmd = pi_output(m, V[VR_valve_kp], V[VR_valve_ti], V[VR_T_f_set] - V[VR_T_f_sensor],
                               V[VR_valve_integral], &d_int);
         V[VR_der_valve_integral] = d_int;
     }
@@ -231,8 +269,7 @@ void model_evaluate(Model *m, double time) {
                                    -valve_rate, valve_rate);
 
     /* hydraulics */
-    double speed = fmax(V[VR_pump_actual], V[VR_speed_min]);
-    double v_flow = V[VR_V_flow_max] * speed / 100.0;
+    double v_flow = primary_flow(m, fmax(V[VR_pump_actual], V[VR_speed_min]));
     double m_w = RHO_W * v_flow;
     double m_s, m_b; /* through the supply port A and the bypass port B */
     valve_flows(m, V[VR_valve_actual], m_w, &m_s, &m_b);

@@ -14,6 +14,7 @@ AIR = 7500.0 / 3600.0  # m3/s
 PUMP_LOOP = {"pump_control": 0, "valve_control": 1}  # the valve held by the internal PI
 VALVE_LOOP = {"pump_control": 1, "valve_control": 0}  # the pump held by the internal PI
 INPUTS = {"T_air_in": 289.15, "T_supply": 333.15, "V_air": AIR}
+BRAKE = {"dp_pump_max": 200000.0, "dp_check_open": 2000.0}  # Pa: shut at 10 % speed
 
 
 @pytest.fixture
@@ -24,7 +25,7 @@ def reheater(fmus):
 
 
 @pytest.mark.parametrize(
-    ("pump", "valve"), [(10.0, 20.0), (40.0, 30.0), (70.0, 60.0), (100.0, 100.0)]
+    ("pump", "valve"), [(15.0, 20.0), (40.0, 30.0), (70.0, 60.0), (100.0, 100.0)]
 )
 def test_steady_state_heat_balance_within_one_percent(reheater, pump, valve):
     reheater.init(inputs={**INPUTS, "pump_speed": pump, "valve_position": valve})
@@ -69,11 +70,45 @@ def test_coil_delivers_its_datasheet_capacity(reheater):
     assert t_ret == pytest.approx(313.15, abs=1e-3)
 
 
+def _start(slave, name: str) -> float:
+    return float(slave.description.modelVariables[slave.vr[name]].start)
+
+
 @pytest.mark.parametrize(("command", "share"), [(0.0, 0.1), (5.0, 0.1), (10.0, 0.1), (55.0, 0.55)])
 def test_pump_runs_at_least_at_minimum_speed(reheater, command, share):
+    """Without a gravity brake (the default) the flow follows the speed (affinity law on a
+    quadratic circuit), and a command below the minimum runs the pump at its minimum."""
     reheater.init(inputs={**INPUTS, "pump_speed": command})
-    v_max = float(reheater.description.modelVariables[reheater.vr["V_flow_max"]].start)
+    v_max = _start(reheater, "V_flow_max")
     assert reheater.get("V_flow_primary")[0] == pytest.approx(share * v_max, rel=1e-12)
+
+
+@pytest.mark.parametrize("command", [0.0, 10.0, 30.0, 55.0, 100.0])
+def test_gravity_brake_takes_its_opening_pressure_from_the_pump_head(reheater, command):
+    """The pump's pressure rise at zero flow is s^2 dp_pump_max; the flow is what is left
+    above the brake's opening pressure over the circuit's quadratic resistance, sized by
+    V_flow_max at full speed: V = V_max sqrt((s^2 dp_max - dp_open) / (dp_max - dp_open)).
+    A 20 mbar brake on a 20 m pump shuts at the minimum speed of 10 %. (The brake's
+    progressive lift just above the opening changes the flow by less than 0.1 % from 30 % speed
+    on.)"""
+    reheater.init(parameters=BRAKE, inputs={**INPUTS, "pump_speed": command})
+    v_max = _start(reheater, "V_flow_max")
+    dp_max, dp_open = BRAKE["dp_pump_max"], BRAKE["dp_check_open"]
+    s = max(command, 10.0) / 100.0
+    head = s * s * dp_max  # Pa, the pump's rise at zero flow
+    expected = v_max * np.sqrt(max(head - dp_open, 0.0) / (dp_max - dp_open))
+    assert reheater.get("V_flow_primary")[0] == pytest.approx(expected, rel=1e-3, abs=1e-12)
+
+
+def test_coil_gives_no_heat_at_the_minimum_speed_behind_a_gravity_brake(reheater):
+    """With the brake shut the air leaves the coil at its inlet temperature: the lowest
+    outlet temperature is the inlet's, for any air inlet (the paper's Fig. 8 scenario starts
+    at 291.5 K with the air at 291.55 K)."""
+    for t_in in (285.0, 291.55, 295.0):
+        reheater.init(
+            parameters={**PUMP_LOOP, **BRAKE}, inputs={**INPUTS, "T_air_in": t_in, "pump_speed": 0}
+        )
+        assert reheater.get("T_air_out")[0] == pytest.approx(t_in, abs=1e-3)
 
 
 def test_valve_end_positions(reheater):
@@ -90,7 +125,7 @@ def test_valve_end_positions(reheater):
 
 def test_more_pump_speed_heats_the_air_more(reheater):
     temps = []
-    for pump in (10.0, 20.0, 40.0, 60.0, 80.0, 100.0):
+    for pump in (11.0, 20.0, 40.0, 60.0, 80.0, 100.0):
         reheater.init(parameters=PUMP_LOOP, inputs={**INPUTS, "pump_speed": pump})
         temps.append(reheater.get("T_air_out")[0])
     assert temps == sorted(temps) and len(set(temps)) == len(temps)
@@ -114,6 +149,47 @@ def test_internal_pump_pi_holds_its_setpoint(reheater):
     reheater.step(2.0, 1800)
     assert reheater.get("T_air_out")[0] == pytest.approx(292.15, abs=0.05)
     assert reheater.get("pump_command")[0] < 60.0
+
+
+@pytest.mark.parametrize(
+    ("parameters", "inputs", "pi", "limit"),
+    [
+        # the pump PI of the valve-loop set-up, the supply too hot: the pump rests at 0 %
+        (VALVE_LOOP, {"T_supply": 338.06}, "pump", 0.0),
+        # the valve PI asked for a forward temperature above the supply: fully open
+        ({**PUMP_LOOP, "T_f_set": 340.0}, {}, "valve", 100.0),
+    ],
+)
+def test_steady_start_leaves_a_saturated_pi_at_its_limit(reheater, parameters, inputs, pi, limit):
+    """From the default inputs, an internal PI that cannot reach its setpoint starts with the
+    integral where the unclamped output equals the limit: I = Ti (u_lim / Kp - e), from the
+    error it sees (the measured output against its setpoint)."""
+    reheater.init(parameters=parameters, inputs=inputs)
+    y_name, r_name = {"pump": ("T_air_out", "T_air_set"), "valve": ("T_f_out", "T_f_set")}[pi]
+    e = _parameter(reheater, parameters, r_name) - reheater.get(y_name)[0]
+    kp, ti = (_start(reheater, f"{pi}_{k}") for k in ("kp", "ti"))
+    integral, command = reheater.get(f"{pi}_integral", f"{pi}_command")
+    assert command == limit
+    assert abs(e) > 1.0  # really out of reach
+    assert integral == pytest.approx(ti * (limit / kp - e), rel=1e-4)
+
+
+def test_pump_pi_leaves_its_limit_once_the_outlet_falls(reheater):
+    """Stepped from its steady start at 0 % (default inputs, supply 338.06 K), the pump PI
+    takes the pump off 0 % within 10 min once the valve closes to 15 % (a wound-up integral
+    of -2540 K s kept it there for 3.4 h)."""
+    reheater.init(parameters=VALVE_LOOP, inputs={"T_supply": 338.06})
+    assert reheater.get("pump_command")[0] == 0.0
+    reheater.set(valve_position=15.0)
+    commands = []
+    for _ in range(600):
+        reheater.step(1.0)
+        commands.append(reheater.get("pump_command")[0])
+    assert max(commands) > 0.0
+
+
+def _parameter(slave, given: dict, name: str) -> float:
+    return float(given.get(name, _start(slave, name)))
 
 
 def test_unreachable_datasheet_point_fails_initialization(reheater):
