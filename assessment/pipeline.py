@@ -157,7 +157,8 @@ def run_tested(
         out["tested"] = {"kpis": p.kpis(traj), "trajectory": traj.to_dict()}
         out["warnings"] = p.warnings
         out["feasible"] = p.infeasible is None
-        out["start"] = {"u": p.start.u, "y": p.start.y}
+        out["start_saturated"] = p.start_saturated
+        out["start"] = {"u": p.start.u, "y": p.start.y, "saturated": p.start_saturated}
 
     return _guarded(_skeleton(scenario), work)
 
@@ -198,6 +199,7 @@ def combine(
     cfg = _config(config)
     out = {**_skeleton(tested), "tested": tested.get("tested"), "reference": None, "eta": None}
     out["feasible"] = tested.get("feasible")
+    out["start_saturated"] = tested.get("start_saturated")
     out["start"] = tested.get("start")
     out["warnings"] = list(dict.fromkeys(tested.get("warnings", [])))
     for part in (tested, reference_part):
@@ -303,7 +305,9 @@ def summarize(
 
     Scenarios whose setpoints the plant cannot hold at all (``feasible`` false: no controller
     can reach them) are counted and shown, but left out of the eta statistics, the worst cases
-    and the choice of the suggestion.
+    and the choice of the suggestion. Scenarios that start saturated (the initial setpoint out
+    of reach, the window's reachable: ``start_saturated``) count like any other; the summary
+    lists them.
 
     The suggestion must serve every operating point, not one: among the cluster centre and the
     optimum of every scenario, it is the parameter set with the lowest geometric mean of
@@ -334,6 +338,8 @@ def summarize(
             {"index": s["index"], "error": s["error"]} for s in results if s["status"] != "ok"
         ],
         "infeasible": [s["index"] for s in ok if s["index"] not in usable_ids],
+        "n_start_saturated": sum(1 for s in usable if s.get("start_saturated")),
+        "start_saturated": [s["index"] for s in usable if s.get("start_saturated")],
         "kpi": index,
         "eta": _stats([e for e in etas if e is not None]),
         "worst_cases": [],

@@ -141,38 +141,41 @@ class PreparedScenario:
         self.inputs = dict(cfg.system.inputs)
         self.r_before = float(r_full[k0])
         self.r = r_full[self.n_init :]
-        self.infeasible = self._infeasibility()
+        self.infeasible, self.start_saturated = self._feasibility()
         self.z = {var: z[self.n_init :] for var, z in z_full.items()}
 
-    def _infeasibility(self) -> str | None:
-        """Why the plant cannot hold this scenario's setpoints at steady state, or None.
+    def _feasibility(self) -> tuple[str | None, bool]:
+        """(why the plant cannot hold this scenario's setpoints at steady state, or None;
+        whether it starts saturated).
 
-        A setpoint outside what the plant holds with u at its limits (at the inputs before the
-        step) cannot be reached by any controller: such a scenario does not test the
-        controller's step response (a heater asked to cool).
+        A setpoint over the window outside what the plant holds with u at its limits (at the
+        inputs before the step) cannot be reached by any controller: such a scenario does not
+        test the controller's step response (a heater asked to cool). An initial setpoint out
+        of reach alone leaves the scenario a step response: it starts from the steady state at
+        the limiting output (``find_steady_state`` gives it), flagged start-saturated.
         """
         lo, hi = self.start.y_span
         if not (math.isfinite(lo) and math.isfinite(hi)):
-            return None  # not searched (u_start given): the scenario's first run has judged it
+            return None, False  # not searched (u_start given): the first run has judged it
         tol = 1e-3 * max(hi - lo, 1e-9)
+
+        def within(value: float) -> bool:
+            return lo - tol <= value <= hi + tol
+
         unit = self.cfg.system.y
-        for value, what in (
-            (self.r_before, "initial"),
-            (float(self.r.min()), "lowest"),
-            (float(self.r.max()), "highest"),
-        ):
-            if not lo - tol <= value <= hi + tol:
+        for value, what in ((float(self.r.min()), "lowest"), (float(self.r.max()), "highest")):
+            if not within(value):
                 return (
-                    f"the {what} setpoint {value:g} lies outside what the plant holds at steady "
-                    f"state with the output between its limits ({lo:g}..{hi:g} for {unit}): no "
-                    "controller can reach it"
-                )
-        return None
+                    f"the {what} setpoint {value:g} of the assessment window lies outside what "
+                    f"the plant holds at steady state with the output between its limits "
+                    f"({lo:g}..{hi:g} for {unit}): no controller can reach it"
+                ), False
+        return None, not within(self.r_before)
 
     @property
     def warnings(self) -> list[str]:
         """What the user should know about this scenario's runs (FMU quirks, an unreachable
-        initial setpoint), each sentence once."""
+        initial setpoint: a start at the output's limit), each sentence once."""
         notes = [*self.system.warnings, *self.start.warnings]
         if self.infeasible:
             notes.append(self.infeasible)

@@ -167,17 +167,17 @@ def test_a_setpoint_step_kicks_the_output_through_the_proportional_term(one_scen
     assert u[0] == pytest.approx(min(max(kick, 0.0), 100.0), abs=1e-6)
 
 
-def test_a_setpoint_the_plant_cannot_hold_marks_the_scenario_infeasible(fopdt_config):
-    # y = 288.15 + 0.5 u + d with u in 0..100 %: the plant holds 286.15..340.15 K at most
-    fopdt_config["doe"]["setpoint"]["initial"] = {"min": 280.0, "max": 296.0}
+def test_a_final_setpoint_the_plant_cannot_hold_marks_the_scenario_infeasible(fopdt_config):
+    # y = 288.15 + 0.5 u + d with u in 0..100 %: the plant holds 288.15 + d .. 338.15 + d K
+    fopdt_config["doe"]["setpoint"]["final"] = {"min": 280.0, "max": 296.0}
     fopdt_config["doe"]["n_scenarios"] = 6
     planned = pipeline.plan(fopdt_config)
     results = [pipeline.run_scenario(planned["config"], s) for s in planned["scenarios"]]
     d = {r["index"]: r["parameters"]["d.value"] for r in results}
     expected = {
-        r["index"] for r in results if r["parameters"]["setpoint.initial"] < 288.15 + d[r["index"]]
+        r["index"] for r in results if r["parameters"]["setpoint.final"] < 288.15 + d[r["index"]]
     }
-    assert expected, "the design should hold at least one unreachable start"
+    assert expected, "the design should hold at least one unreachable final setpoint"
     assert {r["index"] for r in results if r["feasible"] is False} == expected
     assert all(
         "no controller can reach it" in " ".join(r["warnings"])
@@ -189,6 +189,32 @@ def test_a_setpoint_the_plant_cannot_hold_marks_the_scenario_infeasible(fopdt_co
     assert not set(summary["worst_cases"]) & expected
     rows = {r["index"]: r for r in summary["verification"]["scenarios"]}
     assert all(rows[i]["feasible"] is False for i in expected)
+
+
+def test_an_initial_setpoint_out_of_reach_starts_saturated_and_counts(fopdt_config):
+    """Initial setpoints below what the plant holds at u = 0 (288.15 + d K), final ones within:
+    each scenario starts at the steady state of u = 0, y = 288.15 + d, is flagged
+    start_saturated, stays feasible and counts in eta's statistics."""
+    fopdt_config["doe"]["setpoint"]["initial"] = {"min": 280.0, "max": 285.0}
+    fopdt_config["doe"]["n_scenarios"] = 3
+    planned = pipeline.plan(fopdt_config)
+    results = [pipeline.run_scenario(planned["config"], s) for s in planned["scenarios"]]
+    for r in results:
+        assert r["status"] == "ok", r["error"]
+        assert r["feasible"] is True and r["start_saturated"] is True
+        assert r["start"]["u"] == 0.0 and r["start"]["saturated"] is True
+        y0 = 288.15 + r["parameters"]["d.value"]
+        assert r["tested"]["trajectory"]["y"][0] == pytest.approx(y0, abs=1e-6)
+    summary = pipeline.summarize(planned["config"], results)
+    assert summary["infeasible"] == [] and summary["n_infeasible"] == 0
+    assert summary["start_saturated"] == [0, 1, 2] and summary["n_start_saturated"] == 3
+    assert summary["eta"]["mean"] == pytest.approx(np.mean([r["eta"] for r in results]))
+
+
+def test_a_reachable_start_is_not_flagged_saturated(one_scenario):
+    config, scenario = one_scenario
+    result = pipeline.run_scenario(config, scenario)
+    assert result["start_saturated"] is False and result["feasible"] is True
 
 
 def test_a_scenario_the_fmu_refuses_fails_with_its_message_and_the_others_complete():

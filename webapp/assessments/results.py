@@ -49,6 +49,7 @@ def scenario_dict(row: ScenarioResult, *, trajectories: str = "none") -> dict:
         "reference": reference,
         "eta": row.eta,
         "feasible": row.feasible,
+        "start_saturated": bool((row.start or {}).get("saturated")),
         "start": row.start,
     }
 
