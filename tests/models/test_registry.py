@@ -85,6 +85,8 @@ def test_reheater_types_follow_the_paper():
     assert pump["simulation"]["time"] == 3600.0
     assert pump["simulation"]["initialization_time"] == 1800.0
     assert pump["doe"]["setpoint"]["initial"] == {"min": 290.0, "max": 298.0}
+    assert pump["doe"]["setpoint"]["final"] == {"min": 290.0, "max": 298.0}
+    assert pump["doe"]["disturbances"][0]["variable"] == "T_air_in"
     assert pump["doe"]["disturbances"][0]["value"] == {"min": 285.0, "max": 295.0}
     assert pump["system"]["inputs"]["V_air"] == pytest.approx(7500.0 / 3600.0)
     # each loop assessed with the other one held by the model's own controller
