@@ -246,15 +246,15 @@ void model_evaluate(Model *m, double time) {
     double pump_cmd = clamp(V[VR_pump_speed], 0.0, 100.0);
     V[VR_der_pump_integral] = 0.0;
     if (V[VR_pump_control] != 0) {
-        pump_cmd = pi_output(m, V[VR_pump_kp], V[VR_pump_ti], V[VR_T_air_set] - V[VR_T_air_sensor],
-                             V[VR_pump_integral], &d_int);
+        pump_cmd = pi_output(m, V[VR_pump_kp], V[VR_pump_ti],
+                             V[VR_T_air_set] - V[VR_T_air_sensor], V[VR_pump_integral], &d_int);
         V[VR_der_pump_integral] = d_int;
     }
     double valve_cmd = clamp(V[VR_valve_position], 0.0, 100.0);
     V[VR_der_valve_integral] = 0.0;
     if (V[VR_valve_control] != 0) {
-        valve_cmd = pi_output(m, V[VR_valve_kp], V[VR_valve_ti], V[VR_T_f_set] - V[VR_T_f_sensor],
-                              V[VR_valve_integral], &d_int);
+        valve_cmd = pi_output(m, V[VR_valve_kp], V[VR_valve_ti],
+                              V[VR_T_f_set] - V[VR_T_f_sensor], V[VR_valve_integral], &d_int);
         V[VR_der_valve_integral] = d_int;
     }
     V[VR_pump_command] = pump_cmd;
@@ -276,12 +276,12 @@ void model_evaluate(Model *m, double time) {
     double t_sup = V[SUP[N_SUP - 1]], t_ret = V[RET[N_RET - 1]];
     V[VR_V_flow_primary] = v_flow;
     V[VR_V_flow_supply] = m_s / RHO_W;
-    V[VR_supply_fraction] = m_b >= 0.0 ? m_s / m_w : 1.0;
+    V[VR_supply_fraction] = m_b < 0.0 ? 1.0 : (m_w > 0.0 ? m_s / m_w : 0.0);
 
     /* water: supply pipe, mixing volume, forward pipe */
     double loss = pipe(m, SUP, DSUP, N_SUP, V[VR_L_supply], m_s, V[VR_T_supply]);
     /* B flowing backwards carries supply water straight to the return */
-    double t_mix_in = m_b >= 0.0 ? (m_s * t_sup + m_b * t_ret) / m_w : t_sup;
+    double t_mix_in = m_b < 0.0 ? t_sup : (m_w > 0.0 ? (m_s * t_sup + m_b * t_ret) / m_w : t_sup);
     double c_mix = RHO_W * CP_W * V[VR_V_module];
     V[VR_der_T_mix] = m_w * CP_W * (t_mix_in - V[VR_T_mix]) / c_mix;
     loss += pipe(m, FWD, DFWD, N_FWD, V[VR_L_forward], m_w, V[VR_T_mix]);

@@ -174,6 +174,19 @@ def test_steady_start_leaves_a_saturated_pi_at_its_limit(reheater, parameters, i
     assert integral == pytest.approx(ti * (limit / kp - e), rel=1e-4)
 
 
+def test_a_standing_circuit_behind_a_closed_valve_stays_finite(reheater):
+    """Brake shut and valve closed: nothing flows through the module, the outputs are numbers
+    (no 0/0 in the mixing point) and the air leaves at its inlet temperature. The brake opens
+    at 10.25 % here, so the flow at the minimum speed is exactly zero."""
+    shut = {**BRAKE, "dp_check_open": 2100.0}
+    reheater.init(parameters=shut, inputs={**INPUTS, "pump_speed": 0.0, "valve_position": 0.0})
+    assert reheater.get("V_flow_primary")[0] == 0.0
+    reheater.step(10.0, 60)
+    values = reheater.get("T_air_out", "T_f_out", "T_return", "supply_fraction", "Q_supply")
+    assert np.all(np.isfinite(values))
+    assert values[0] == pytest.approx(INPUTS["T_air_in"], abs=1e-3)
+
+
 def test_pump_pi_leaves_its_limit_once_the_outlet_falls(reheater):
     """Stepped from its steady start at 0 % (default inputs, supply 338.06 K), the pump PI
     takes the pump off 0 % within 10 min once the valve closes to 15 % (a wound-up integral
