@@ -163,9 +163,22 @@ def _step_metrics(
     else:
         settling = _NAN
 
-    beyond = float(np.max(sign * d)) - abs(step)
-    overshoot = 100.0 * beyond / abs(step) if beyond > 0 else 0.0
-    return {"rise_time": rise, "settling_time": settling, "overshoot": overshoot}
+    return {
+        "rise_time": rise,
+        "settling_time": settling,
+        "overshoot": overshoot(y, r_before, r_final),
+    }
+
+
+def overshoot(y: np.ndarray, r_before: float, r_final: float) -> float:
+    """Overshoot (%) of y (shape (n,)) for the step r_before -> r_final (module docstring);
+    NaN for a step smaller than 1e-9 * max(1, |r_final|)."""
+    step = r_final - r_before
+    if abs(step) <= 1e-9 * max(1.0, abs(r_final)):
+        return _NAN
+    sign = 1.0 if step > 0 else -1.0
+    beyond = float(np.max(sign * (np.asarray(y, dtype=float) - r_before))) - abs(step)
+    return 100.0 * beyond / abs(step) if beyond > 0 else 0.0
 
 
 def _actuator_metrics(

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from assessment import __version__, analysis, doe, reference, tuning
+from assessment import suggestion as suggestion_module
 from assessment.config import Config, PidConfig, load_config
 from assessment.controllers import Controller
 from assessment.errors import LoopcheckError, SimulationError
@@ -305,16 +306,17 @@ def summarize(
     can reach them) are counted and shown, but left out of the eta statistics, the worst cases
     and the choice of the suggestion.
 
-    The suggestion must serve every operating point, not one: among the cluster centre and the
-    optimum of every scenario, it is the parameter set with the lowest geometric mean of
-    KPI / KPI_opt over the feasible scenarios, polished by a short Nelder-Mead search on that
-    same mean. Td is then set to 0 where that raises the mean by less than ``kpi.td_tolerance``.
-    The verification re-simulates the suggestion on every scenario and reports the improvement
-    1 - KPI_suggested / KPI_tested, its mean over the feasible scenarios and over all.
+    The suggestion must serve every operating point, not one: ``assessment.suggestion`` picks
+    the set with the largest worst-case eta over the feasible scenarios that meets the
+    constraints of ``suggestion.constraints`` on each, keeps the cluster centre (the paper's
+    choice) and the tested controller beside it with their own checks, and re-simulates all
+    three on the holdout sample (``assessment.holdout``). The verification re-simulates the
+    suggestion on every scenario and reports the improvement 1 - KPI_suggested / KPI_tested,
+    its mean over the feasible scenarios and over all.
 
     ``map_fn`` (like the builtin map, the default) spreads the re-simulations over scenarios,
-    e.g. a process pool's map. It is called as ``map_fn(evaluate_candidates, configs,
-    parameters, candidates, starts)``: the second iterable, a scenario's parameters as JSON
+    e.g. a process pool's map. It is called as ``map_fn(fn, configs, parameters, candidates,
+    starts)`` with ``fn`` ``evaluate_candidates`` or ``checks.evaluate_checks``: the second iterable, a scenario's parameters as JSON
     with sorted keys, names the scenario, so a pool can send it to the process that has it
     prepared.
     """
@@ -353,85 +355,22 @@ def summarize(
     summary["cluster"] = cluster.to_dict()
 
     by_index = results_by_index(ok)
-    kpi_opt = {s["index"]: s["reference"]["kpis"][index] for s in ok}
-    scored_ids = [i for i in kpi_opt if i in usable_ids and kpi_opt[i]]
-    config_json = json.dumps(cfg.to_dict(), sort_keys=True)
-    mapper = map_fn or map
-
-    def values_of(x: Sequence[float], ids: Sequence[int]) -> dict[int, float]:
-        return {i: v[0] for i, v in values_of_many([x], ids).items()}
-
-    def values_of_many(xs: Sequence[Sequence[float]], ids: Sequence[int]) -> dict[int, list[float]]:
-        params = [json.dumps(by_index[i]["parameters"], sort_keys=True) for i in ids]
-        starts = [(by_index[i].get("start") or {}).get("u") for i in ids]
-        n = len(ids)
-        rows = mapper(evaluate_candidates, [config_json] * n, params, [list(xs)] * n, starts)
-        return dict(zip(ids, rows, strict=True))
-
-    def score(x: Sequence[float]) -> float:
-        return _geometric_ratio(values_of(x, scored_ids), kpi_opt)
-
-    ref = cfg.simulation.reference
     center = (cluster.kp, cluster.ti, cluster.td)
     eta_by_index = {s["index"]: s["eta"] for s in usable}
-    candidates = _candidates(center, summary["worst_cases"], scored_ids, by_index, eta_by_index)
-    # One pass over the scenarios scores every candidate (one task per scenario in a pool).
-    table = values_of_many(candidates, scored_ids)
-    scores = [
-        (_geometric_ratio({i: table[i][j] for i in table}, kpi_opt), x)
-        for j, x in enumerate(candidates)
-    ]
-    best_score, best_x = min(scores, key=lambda item: item[0])
-    polish = reference.optimize_reference(
-        lambda kp, ti, td: score((kp, ti, td)),
-        bounds={"kp": ref.kp, "ti": ref.ti, "td": ref.td},
-        method="nelder-mead",
-        max_evaluations=SUGGESTION_POLISH_EVALUATIONS,
-        seed=ref.seed,
-        hints=[best_x],
-    )
-    source = "cluster centre" if best_x == center else "optimum of a scenario"
-    if polish.fun < best_score:
-        best_score, best_x, source = polish.fun, polish.x, f"{source}, polished"
-    kp, ti, td = (float(v) for v in best_x)
-    td_dropped = False
-    if td > 0 and score((kp, ti, 0.0)) <= best_score * (1 + cfg.kpi.td_tolerance):
-        td, td_dropped = 0.0, True
-    pid = cfg.reference_pid(kp, ti, td)
-    summary["suggestion"] = {
-        "kp": kp,
-        "ti": ti,
-        "td": td,
-        "td_dropped": td_dropped,
-        "source": source,
-        "score": best_score,
-        "vendor": analysis.vendor_terms(kp, ti, td, u_range=pid.u_max - pid.u_min),
-    }
-    final = values_of((kp, ti, td), list(kpi_opt))
-    rows = []
-    for i in kpi_opt:
-        before = by_index[i]["tested"]["kpis"][index]
-        rows.append(
-            {
-                "index": i,
-                "feasible": i in usable_ids,
-                "kpi_tested": before,
-                "kpi_suggested": final[i],
-                "kpi_optimal": kpi_opt[i],
-                "improvement": analysis.improvement(before, final[i]),
-            }
+    scored_ids = [s["index"] for s in usable if s["reference"]["kpis"][index]]
+    optima = _candidates(center, summary["worst_cases"], scored_ids, by_index, eta_by_index)
+    summary.update(
+        suggestion_module.suggest(
+            cfg, ok, usable_ids, center, optima[1:], tested=tested_gains(cfg), map_fn=map_fn
         )
-    summary["verification"] = {
-        "kpi": index,
-        "scenarios": rows,
-        "mean_improvement": _mean([r["improvement"] for r in rows if r["feasible"]]),
-        "median_improvement": _median([r["improvement"] for r in rows if r["feasible"]]),
-        "mean_improvement_all": _mean([r["improvement"] for r in rows]),
-        "worst_case_mean_improvement": _mean(
-            [r["improvement"] for r in rows if r["index"] in summary["worst_cases"]]
-        ),
-        "n_worse": sum(1 for r in rows if r["improvement"] is not None and r["improvement"] < 0),
-    }
+    )
+    summary["verification"]["worst_case_mean_improvement"] = _mean(
+        [
+            r["improvement"]
+            for r in summary["verification"]["scenarios"]
+            if r["index"] in summary["worst_cases"]
+        ]
+    )
     return jsonable(summary)
 
 
@@ -461,14 +400,6 @@ def _candidates(
         picks = np.unique(np.linspace(0, len(rest) - 1, min(room, len(rest))).round().astype(int))
         out += [optimum(rest[k]) for k in picks]
     return list(dict.fromkeys(out))[:MAX_CANDIDATES]
-
-
-def _geometric_ratio(values: Mapping[int, float], kpi_opt: Mapping[int, float]) -> float:
-    """Geometric mean of KPI / KPI_opt over the scenarios in ``values`` (inf when empty)."""
-    if not values:
-        return math.inf
-    logs = [math.log(max(values[i], 1e-300) / kpi_opt[i]) for i in values]
-    return math.exp(float(np.mean(logs)))
 
 
 #: Prepared scenarios kept per process, most recently used last (see ``prepare``).
@@ -523,10 +454,6 @@ def evaluate_candidates(
         except SimulationError:
             out.append(math.inf)
     return out
-
-
-#: Evaluations of the suggestion's polish; each one simulates every feasible scenario.
-SUGGESTION_POLISH_EVALUATIONS = 30
 
 
 def results_by_index(results: Sequence[Mapping[str, Any]]) -> dict[int, Mapping[str, Any]]:

@@ -47,6 +47,21 @@ def _step_design(
     }
 
 
+def _suggestion(amplitude: float, reversals: float, inputs: dict[str, tuple[float, float]]) -> dict:
+    """Constraints of the suggestion and its holdout: an oscillation ``amplitude`` acceptable
+    in y (unit of y; an overshoot below 0.1 passes on any step), the actuator reversals per hour a plant of this kind tolerates, and the
+    ranges (min, max) of the inputs the DOE holds constant, varied in the holdout."""
+    return {
+        "constraints": {
+            "max_overshoot": 10.0,
+            "overshoot_floor": 0.1,
+            "max_reversals_per_hour": reversals,
+            "oscillation": {"amplitude": amplitude},
+        },
+        "holdout": {"inputs": {k: {"min": lo, "max": hi} for k, (lo, hi) in inputs.items()}},
+    }
+
+
 SYSTEM_TYPES: dict[str, dict] = {
     "reheater-pump-loop": {
         "title": "AHU reheater: pump loop (air outlet temperature by pump speed)",
@@ -73,6 +88,9 @@ SYSTEM_TYPES: dict[str, dict] = {
                 "step": 1.0,
                 "reference": {"kp": [0.5, 50.0], "ti": [30.0, 1500.0], "td": [0.0, 100.0]},
             },
+            "suggestion": _suggestion(
+                0.2, 20.0, {"V_air": (0.5 * _AIR_FLOW, _AIR_FLOW), "T_supply": (328.15, 338.15)}
+            ),
         },
     },
     "reheater-valve-loop": {
@@ -100,6 +118,9 @@ SYSTEM_TYPES: dict[str, dict] = {
                 "step": 1.0,
                 "reference": {"kp": [0.1, 20.0], "ti": [20.0, 2000.0], "td": [0.0, 100.0]},
             },
+            "suggestion": _suggestion(
+                0.2, 20.0, {"T_air_in": (285.0, 295.0), "V_air": (0.5 * _AIR_FLOW, _AIR_FLOW)}
+            ),
         },
     },
     "room-radiator": {
@@ -126,6 +147,7 @@ SYSTEM_TYPES: dict[str, dict] = {
                 "step": 10.0,
                 "reference": {"kp": [1.0, 100.0], "ti": [120.0, 7200.0], "td": [0.0, 600.0]},
             },
+            "suggestion": _suggestion(0.2, 6.0, {"T_supply": (323.15, 343.15)}),
         },
     },
     "fopdt": {
@@ -152,6 +174,7 @@ SYSTEM_TYPES: dict[str, dict] = {
                 "step": 1.0,
                 "reference": {"kp": [0.1, 50.0], "ti": [5.0, 1000.0], "td": [0.0, 100.0]},
             },
+            "suggestion": _suggestion(0.2, 20.0, {}),
         },
     },
 }

@@ -1,0 +1,666 @@
+"""The suggested PID: one parameter set that is safe on every scenario, chosen max-min.
+
+The suggestion maximises the worst case of eta_i(x) = KPI_opt,i / KPI_i(x) over the feasible
+scenarios i (KPI_opt,i the reference's unconstrained optimum, which stays eta's reference)
+subject to the constraints of ``suggestion.constraints`` on every scenario: overshoot of the
+setpoint step, actuator reversals per hour (hysteresis counting, ``oscillation.count_reversals``),
+no sustained oscillation (``oscillation.detect_oscillation``), and optionally gain margin, phase
+margin and Ms on each scenario's identified FOPDT model (``margins``).
+
+The search, and why: the objective needs one simulation per scenario per parameter set, is not
+smooth (a minimum over scenarios, constraints that switch on), and has no gradient. So it
+starts from sets that are good somewhere (the cluster centre of the worst cases' optima, optima
+spread over the scenarios, the tested controller, tuning-rule gains of the median plant model,
+two slower SIMC tunings) and a coarse logarithmic PI grid over the bounds, because the
+constrained optimum is seldom near an unconstrained one, all scored in one pass over the
+scenarios; then a bounded Nelder-Mead search runs from the best of them on the penalised
+objective
+
+    f(x) = 1 - min_i eta_i(x)          if x meets every constraint on every scenario,
+    f(x) = 1 + sum of the excesses     otherwise (each excess relative to its limit),
+
+so any set that meets the constraints beats any that does not, and among those the larger
+worst-case eta wins. Td is then set to 0 where the worst-case eta falls by less than
+``kpi.td_tolerance`` and the constraints still hold.
+
+The paper's choice, the cluster centre, is kept beside the suggestion with its own figures, and
+so is the tested controller. ``holdout`` re-simulates all three on an independent sample over
+the whole envelope; a suggestion that fails a constraint or the holdout is reported as such,
+never as a recommendation.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from assessment import analysis, holdout, margins, reference, tuning
+from assessment.checks import Constraints, Gains, evaluate_checks, excess, violations
+from assessment.config import Config
+
+#: Nelder-Mead evaluations of the robust search; each simulates every feasible scenario.
+ROBUST_EVALUATIONS = 40
+
+#: Points per axis of the PI grid among the robust search's starting sets (inside the bounds).
+GRID_POINTS = 6
+
+# --------------------------------------------------------------------------- margins
+
+
+def margin_rows(
+    x: Gains, models: Mapping[int, dict | None], *, derivative_filter: float, h: float
+) -> dict[int, margins.Margins]:
+    """The margins of (kp, ti, td) on each scenario's identified model (scenarios without a
+    model are left out); the sampled loop's hold adds h/2 of delay."""
+    out = {}
+    for i, model in models.items():
+        try:
+            m = margins.margins_of(
+                model,
+                kp=x[0],
+                ti=x[1],
+                td=x[2],
+                derivative_filter=derivative_filter,
+                extra_delay=h / 2,
+            )
+        except (ValueError, ArithmeticError):
+            m = None
+        if m is not None:
+            out[i] = m
+    return out
+
+
+def margin_summary(rows: Mapping[int, margins.Margins]) -> dict[str, Any]:
+    """The worst margins over the scenarios: min_gain_margin, min_phase_margin (deg), max_ms,
+    and how many models they come from."""
+    if not rows:
+        return {"min_gain_margin": None, "min_phase_margin": None, "max_ms": None, "n_models": 0}
+    return {
+        "min_gain_margin": min(m.gain_margin for m in rows.values()),
+        "min_phase_margin": min(m.phase_margin for m in rows.values()),
+        "max_ms": max(m.ms for m in rows.values()),
+        "n_models": len(rows),
+    }
+
+
+def margin_violations(summary: Mapping[str, Any], cons: Constraints) -> list[str]:
+    out = []
+    gm, pm, ms = summary["min_gain_margin"], summary["min_phase_margin"], summary["max_ms"]
+    if cons.min_gain_margin is not None and gm is not None and gm < cons.min_gain_margin:
+        out.append(f"gain margin {gm:.2f} below {cons.min_gain_margin:g}")
+    if cons.min_phase_margin is not None and pm is not None and pm < cons.min_phase_margin:
+        out.append(f"phase margin {pm:.0f} deg below {cons.min_phase_margin:g} deg")
+    if cons.max_ms is not None and ms is not None and ms > cons.max_ms:
+        out.append(f"Ms {ms:.2f} above {cons.max_ms:g}")
+    return out
+
+
+def margin_excess(summary: Mapping[str, Any], cons: Constraints) -> float:
+    total = 0.0
+    gm, pm, ms = summary["min_gain_margin"], summary["min_phase_margin"], summary["max_ms"]
+    if cons.min_gain_margin is not None and gm is not None:
+        total += max(0.0, cons.min_gain_margin - gm) / cons.min_gain_margin
+    if cons.min_phase_margin is not None and pm is not None:
+        total += max(0.0, cons.min_phase_margin - pm) / max(cons.min_phase_margin, 1.0)
+    if cons.max_ms is not None and ms is not None:
+        total += max(0.0, ms - cons.max_ms) / cons.max_ms
+    return total
+
+
+# --------------------------------------------------------------------------- the max-min choice
+
+
+def eta_of(row: Mapping[str, Any] | None, kpi_opt: float) -> float:
+    """eta of one run against the scenario's optimum: 0 for a failed or diverged run."""
+    value = None if row is None else row.get("kpi")
+    if value is None or not math.isfinite(value):
+        return 0.0
+    return analysis.eta(kpi_opt, value)
+
+
+def penalised(
+    rows: Mapping[int, Mapping[str, Any] | None],
+    kpi_opt: Mapping[int, float],
+    cons: Constraints,
+    extra_excess: float = 0.0,
+    holdout_cons: Constraints | None = None,
+) -> float:
+    """The robust search's objective f (module docstring): eta over the scenarios of
+    ``kpi_opt``, ``cons`` on their runs; the other runs of ``rows`` are operating points that
+    only constrain, with ``holdout_cons`` (default ``cons``)."""
+    full = cons if holdout_cons is None else holdout_cons
+    total = extra_excess + sum(excess(rows[i], cons if i in kpi_opt else full) for i in rows)
+    if total > 0:
+        return 1.0 + total
+    return 1.0 - min(eta_of(rows.get(i), kpi_opt[i]) for i in kpi_opt)
+
+
+def robust_choice(
+    evaluate: Callable[[Sequence[Gains]], list[dict[int, dict]]],
+    candidates: Sequence[Gains],
+    kpi_opt: Mapping[int, float],
+    cons: Constraints,
+    *,
+    bounds: Mapping[str, Sequence[float]],
+    margin_of: Callable[[Gains], dict[str, Any]] | None = None,
+    evaluations: int = ROBUST_EVALUATIONS,
+    td_tolerance: float = 0.0,
+    seed: int = 0,
+    holdout_cons: Constraints | None = None,
+) -> dict[str, Any]:
+    """The max-min choice over the scenarios of ``kpi_opt`` (index -> KPI_opt).
+
+    ``evaluate(xs)`` gives, for each set in ``xs``, its check rows (scenario index -> row of
+    ``trajectory_checks``) over those scenarios; ``margin_of(x)`` the margin summary of a set
+    when margins are constraints. Returns {"x", "objective", "worst_eta", "feasible" (meets
+    every constraint), "source", "td_dropped", "evaluated": [(x, rows)] every set scored}.
+    """
+    seen: dict[Gains, dict[int, dict]] = {}
+
+    def extra(x: Gains) -> float:
+        return margin_excess(margin_of(x), cons) if margin_of and cons.uses_margins else 0.0
+
+    def rows_of(xs: Sequence[Gains]) -> list[dict[int, dict]]:
+        todo = list(dict.fromkeys(x for x in xs if x not in seen))
+        for x, rows in zip(todo, evaluate(todo) if todo else [], strict=True):
+            seen[x] = rows
+        return [seen[x] for x in xs]
+
+    def f(x: Gains) -> float:
+        return penalised(rows_of([x])[0], kpi_opt, cons, extra(x), holdout_cons)
+
+    candidates = [tuple(float(v) for v in x) for x in candidates]
+    scored = [
+        (penalised(r, kpi_opt, cons, extra(x), holdout_cons), k)
+        for k, (x, r) in enumerate(zip(candidates, rows_of(candidates), strict=True))
+    ]
+    best_f, k = min(scored)
+    best_x, source = candidates[k], f"candidate {k}"
+    found = reference.optimize_reference(
+        lambda kp, ti, td: f((float(kp), float(ti), float(td))),
+        bounds=dict(bounds),
+        method="nelder-mead",
+        max_evaluations=evaluations,
+        seed=seed,
+        hints=[best_x],
+    )
+    polished = tuple(float(v) for v in found.x)
+    if found.fun < best_f:
+        best_f, best_x, source = found.fun, polished, f"{source}, Nelder-Mead"
+    td_dropped = False
+    if best_x[2] > 0 and best_f <= 1.0:
+        no_td = (best_x[0], best_x[1], 0.0)
+        f0 = f(no_td)
+        if f0 <= 1.0 and (1.0 - f0) >= (1.0 - best_f) * (1.0 - td_tolerance):
+            best_x, best_f, td_dropped = no_td, f0, True
+    return {
+        "x": best_x,
+        "objective": best_f,
+        "worst_eta": 1.0 - best_f if best_f <= 1.0 else None,
+        "feasible": best_f <= 1.0,
+        "source": source,
+        "td_dropped": td_dropped,
+        "evaluated": list(seen.items()),
+    }
+
+
+def candidate_sets(
+    center: Gains,
+    optima: Sequence[Gains],
+    models: Sequence[dict | None],
+    bounds: Mapping[str, Sequence[float]],
+    *,
+    tested: Gains | None = None,
+    grid: int = GRID_POINTS,
+) -> list[Gains]:
+    """The starting sets of the robust search, clipped into the bounds: the cluster centre,
+    the given optima, the tested controller, the tuning rules' gains of the median identified
+    plant model, SIMC PIs with the closed-loop time constant at 1 and 3 times the model's time
+    constant (slow and safe), and a ``grid`` x ``grid`` PI grid, logarithmic in Kp and Ti over
+    the bounds (the constrained optimum is seldom near an unconstrained one)."""
+    out = [center, *optima] + ([tested] if tested is not None else [])
+    usable = [m for m in models if m and m.get("gain")]
+    if usable:
+        median = tuning.FopdtModel(
+            gain=float(np.median([abs(m["gain"]) for m in usable])),
+            time_constant=float(np.median([m["time_constant"] for m in usable])),
+            dead_time=float(np.median([m["dead_time"] for m in usable])),
+        )
+        out += list(tuning.rule_gains(median).values())
+        k, t, dead = median.gain, median.time_constant, median.dead_time
+        for factor in (1.0, 3.0):
+            lam = factor * t
+            out.append((t / (k * (lam + dead)), min(t, 4.0 * (lam + dead)), 0.0))
+    (kp_lo, kp_hi), (ti_lo, ti_hi) = bounds["kp"], bounds["ti"]
+    for kp in np.geomspace(kp_lo, kp_hi, grid + 2)[1:-1]:
+        for ti in np.geomspace(ti_lo, ti_hi, grid + 2)[1:-1]:
+            out.append((float(kp), float(ti), float(bounds["td"][0])))
+    return list(dict.fromkeys(clip(x, bounds) for x in out))
+
+
+def clip(x: Sequence[float | None], bounds: Mapping[str, Sequence[float]]) -> Gains:
+    """(kp, ti, td) inside the bounds (a missing Ti becomes the upper bound of Ti)."""
+    values = []
+    for name, v in zip(("kp", "ti", "td"), x, strict=True):
+        lo, hi = (float(b) for b in bounds[name])
+        v = hi if v is None else float(v)
+        values.append(min(max(v, lo), hi))
+    return values[0], values[1], values[2]
+
+
+# --------------------------------------------------------------------------- per-set report
+
+
+def set_report(
+    x: Gains,
+    rows: Mapping[int, Mapping[str, Any] | None],
+    kpi_opt: Mapping[int, float],
+    kpi_tested: Mapping[int, float],
+    usable: set[int],
+    cons: Constraints,
+    margin_summary_: Mapping[str, Any],
+    *,
+    u_range: float,
+) -> dict[str, Any]:
+    """The figures of one parameter set on the DOE's scenarios: gains, vendor terms, worst and
+    mean eta, the checks (worst overshoot, most reversals per hour, whether any scenario
+    oscillates, the margins), the constraint violations and the verification."""
+    feasible_rows = {i: r for i, r in rows.items() if i in usable}
+    etas = [eta_of(r, kpi_opt[i]) for i, r in feasible_rows.items()]
+    overshoots = [
+        r["overshoot"] for r in feasible_rows.values() if r and r.get("overshoot") is not None
+    ]
+    reversals = [
+        r["reversals_per_hour"] for r in feasible_rows.values() if r and "reversals_per_hour" in r
+    ]
+    broken = [
+        {"index": i, "reason": "; ".join(v)}
+        for i, r in feasible_rows.items()
+        if (v := violations(r, cons))
+    ]
+    broken += [{"index": None, "reason": v} for v in margin_violations(margin_summary_, cons)]
+    improvements = {
+        i: analysis.improvement(kpi_tested[i], r["kpi"] if r else math.inf)
+        for i, r in rows.items()
+        if i in kpi_tested
+    }
+    feasible_improvements = [v for i, v in improvements.items() if i in usable]
+    return {
+        "kp": x[0],
+        "ti": x[1],
+        "td": x[2],
+        "vendor": analysis.vendor_terms(x[0], x[1], x[2], u_range=u_range),
+        "worst_eta": min(etas) if etas else None,
+        "mean_eta": float(np.mean(etas)) if etas else None,
+        "checks": {
+            "max_overshoot": max(overshoots) if overshoots else None,
+            "max_reversals_per_hour": max(reversals) if reversals else None,
+            "oscillating": any(bool(r and r.get("oscillating")) for r in feasible_rows.values()),
+            "n_oscillating": sum(bool(r and r.get("oscillating")) for r in feasible_rows.values()),
+            "margins": dict(margin_summary_),
+        },
+        "constraints_met": not broken,
+        "violations": broken,
+        "mean_improvement": _mean(feasible_improvements),
+        "mean_improvement_all": _mean(list(improvements.values())),
+        "n_worse": sum(1 for v in improvements.values() if v is not None and v < 0),
+    }
+
+
+def _mean(values: Sequence[float | None]) -> float | None:
+    vals = [v for v in values if v is not None and math.isfinite(v)]
+    return float(np.mean(vals)) if vals else None
+
+
+# --------------------------------------------------------------------------- gain scheduling
+
+
+def scheduling_hint(
+    evaluated: Sequence[tuple[Gains, Mapping[int, Mapping[str, Any]]]],
+    chosen: Gains,
+    parameters: Mapping[int, Mapping[str, float]],
+    kpi_opt: Mapping[int, float],
+    cons: Constraints,
+    *,
+    min_gain: float,
+    min_region: int = 3,
+) -> dict[str, Any]:
+    """Whether per-region sets beat the one set by more than ``min_gain`` of its mean eta.
+
+    Regions: the feasible scenarios split at the median of one design parameter (each
+    parameter tried; at least ``min_region`` scenarios a side). Each region takes, among the
+    sets the search has scored (no new simulation), the one with the largest worst-case eta in
+    the region that meets the constraints there. The gain is mean eta with the regions' sets
+    over mean eta with ``chosen``, minus 1; the best split is reported. Returns {"worthwhile",
+    "gain", "min_gain", "mean_eta_single", "mean_eta_scheduled", "parameter", "regions":
+    [{"range": [lo, hi], "scenarios", "kp", "ti", "td", "worst_eta", "mean_eta"}]}.
+    """
+    table = dict(evaluated)
+    ids = [i for i in kpi_opt if i in parameters]
+    base = table.get(chosen)
+    out: dict[str, Any] = {"worthwhile": False, "gain": None, "min_gain": min_gain}
+    if base is None or len(ids) < 2 * min_region:
+        return out
+    single = float(np.mean([eta_of(base.get(i), kpi_opt[i]) for i in ids]))
+    out["mean_eta_single"] = single
+    best = None
+    for name in parameters[ids[0]]:
+        values = np.array([parameters[i][name] for i in ids], dtype=float)
+        cut = float(np.median(values))
+        sides = [
+            [i for i, v in zip(ids, values, strict=True) if v <= cut],
+            [i for i, v in zip(ids, values, strict=True) if v > cut],
+        ]
+        if min(len(s) for s in sides) < min_region:
+            continue
+        regions = [_region_set(table, side, kpi_opt, cons) for side in sides]
+        if any(r is None for r in regions):
+            continue
+        scheduled = float(np.mean([e for r in regions for e in r["etas"]]))
+        if best is None or scheduled > best[0]:
+            lo, hi = float(values.min()), float(values.max())
+            ranges = [[lo, cut], [cut, hi]]
+            best = (scheduled, name, regions, ranges)
+    if best is None:
+        return out
+    scheduled, name, regions, ranges = best
+    gain = scheduled / single - 1.0 if single > 0 else math.inf
+    out.update(
+        worthwhile=gain > min_gain,
+        gain=gain,
+        mean_eta_scheduled=scheduled,
+        parameter=name,
+        regions=[
+            {
+                "range": rng,
+                "scenarios": r["ids"],
+                "kp": r["x"][0],
+                "ti": r["x"][1],
+                "td": r["x"][2],
+                "worst_eta": min(r["etas"]),
+                "mean_eta": float(np.mean(r["etas"])),
+            }
+            for r, rng in zip(regions, ranges, strict=True)
+        ],
+    )
+    return out
+
+
+def _region_set(table, ids, kpi_opt, cons) -> dict[str, Any] | None:
+    """The scored set with the largest worst-case eta over ``ids`` that meets the constraints
+    there, with its etas; None if no set does."""
+    best = None
+    for x, rows in table.items():
+        if any(excess(rows.get(i), cons) > 0 for i in ids):
+            continue
+        etas = [eta_of(rows.get(i), kpi_opt[i]) for i in ids]
+        if best is None or min(etas) > min(best["etas"]):
+            best = {"x": x, "etas": etas, "ids": list(ids)}
+    return best
+
+
+# --------------------------------------------------------------------------- the whole choice
+
+
+def suggest(
+    cfg: Config,
+    ok: Sequence[Mapping[str, Any]],
+    usable_ids: set[int],
+    center: Gains,
+    optima: Sequence[Gains],
+    *,
+    tested: Gains | None,
+    map_fn: Callable | None = None,
+) -> dict[str, Any]:
+    """The robust suggestion beside the cluster centre and the tested controller, each with its
+    checks on the DOE's scenarios and on the holdout.
+
+    ``ok``: the scenarios that ran; ``usable_ids``: the feasible ones; ``center``: the cluster
+    centre of the worst cases' optima; ``optima``: more starting sets; ``tested``: the tested
+    controller's (kp, ti, td) when known. ``map_fn`` as for ``pipeline.summarize``. Returns the
+    summary's "suggestion", "verification", "cluster_choice", "tested_checks", "holdout",
+    "scheduling" and "comparison".
+    """
+    index = cfg.kpi.index
+    by_index = {s["index"]: s for s in ok}
+    kpi_opt = {i: s["reference"]["kpis"][index] for i, s in by_index.items()}
+    kpi_tested = {i: s["tested"]["kpis"][index] for i, s in by_index.items()}
+    scored = [i for i in kpi_opt if i in usable_ids and kpi_opt[i]]
+    models = {i: by_index[i]["reference"].get("plant_model") for i in scored}
+    config_json = json.dumps(cfg.to_dict(), sort_keys=True)
+    mapper = map_fn or map
+    cons = Constraints.of(cfg)
+    ref = cfg.simulation.reference
+    bounds = {"kp": ref.kp, "ti": ref.ti, "td": ref.td}
+    pid = cfg.reference_pid(1.0, None, 0.0)
+    u_range = pid.u_max - pid.u_min
+
+    cache: dict[tuple[Gains, Any], dict] = {}
+    calls = {
+        i: (config_json, json.dumps(by_index[i]["parameters"], sort_keys=True)) for i in ok_ids(ok)
+    }
+    starts = {i: (by_index[i].get("start") or {}).get("u") for i in calls}
+
+    def evaluate(xs: Sequence[Gains], keys: Sequence[Any]) -> list[dict[Any, dict]]:
+        """Check rows of each set on each scenario or added point, simulating what is new."""
+        todo = {k: [x for x in dict.fromkeys(xs) if (x, k) not in cache] for k in keys}
+        todo = {k: v for k, v in todo.items() if v}
+        ks = list(todo)
+        table = mapper(
+            evaluate_checks,
+            [calls[k][0] for k in ks],
+            [calls[k][1] for k in ks],
+            [[list(x) for x in todo[k]] for k in ks],
+            [starts.get(k) for k in ks],
+        )
+        for k, rows_k in zip(ks, table, strict=True):
+            for x, row in zip(todo[k], rows_k, strict=True):
+                cache[(x, k)] = row
+        return [{k: cache[(x, k)] for k in keys} for x in xs]
+
+    def margins_for(x: Gains) -> dict[str, Any]:
+        rows = margin_rows(
+            x, models, derivative_filter=pid.derivative_filter, h=cfg.simulation.step
+        )
+        return margin_summary(rows)
+
+    share = float((cfg.data.get("suggestion") or {}).get("design_share", 0.5))
+    starts_sets = candidate_sets(center, optima, list(models.values()), bounds, tested=tested)
+    texts = holdout.config_texts(cfg)
+    added: list[Any] = []
+    refinements = []
+    rounds = holdout.holdout_settings(cfg)["refine_rounds"]
+    for round_ in range(rounds + 1):
+        keys = scored + added
+        choice = robust_choice(
+            lambda xs, keys=keys: evaluate(xs, keys),
+            starts_sets,
+            {i: kpi_opt[i] for i in scored},
+            cons.tightened(share),
+            bounds=bounds,
+            margin_of=margins_for,
+            td_tolerance=cfg.kpi.td_tolerance,
+            seed=ref.seed,
+            holdout_cons=cons,
+        )
+        sets: dict[str, Gains] = {"suggestion": choice["x"], "cluster": tuple(center)}
+        if tested is not None:
+            sets["tested"] = tested
+        held = holdout.run_holdout(cfg, sets, map_fn=map_fn, round_=round_)
+        failures = (held.get("suggestion") or {}).get("failures") or []
+        if not failures or not choice["feasible"] or round_ == rounds:
+            break
+        # The points it fails join the search as constraints; the next holdout is a new sample.
+        for f in failures:
+            key = ("holdout", round_, len(added))
+            calls[key] = (texts[f["kind"]], json.dumps(f["parameters"], sort_keys=True))
+            added.append(key)
+        refinements.append(
+            {
+                "kp": choice["x"][0],
+                "ti": choice["x"][1],
+                "td": choice["x"][2],
+                "holdout_failures": len(failures),
+                "n": held["suggestion"]["n"],
+            }
+        )
+    rows = dict(zip(sets, evaluate(list(sets.values()), list(kpi_opt)), strict=True))
+    reports = {
+        name: set_report(
+            x, rows[name], kpi_opt, kpi_tested, set(scored), cons, margins_for(x), u_range=u_range
+        )
+        for name, x in sets.items()
+    }
+    for name, report in reports.items():
+        report["holdout"] = held.get(name)
+    sug = reports["suggestion"]
+    sug.update(
+        source=choice["source"],
+        td_dropped=choice["td_dropped"],
+        search=(
+            "max-min of eta over the feasible scenarios under the constraints: the cluster "
+            "centre, scenario optima and tuning-rule sets scored in one pass, then a bounded "
+            f"Nelder-Mead search of at most {ROBUST_EVALUATIONS} sets on the penalised worst case"
+        ),
+        score=choice["worst_eta"],
+        refinements=refinements,
+    )
+    sug.update(_verdict(sug, choice["feasible"]))
+    scheduling = scheduling_hint(
+        choice["evaluated"],
+        choice["x"],
+        {i: by_index[i]["parameters"] for i in scored},
+        {i: kpi_opt[i] for i in scored},
+        cons,
+        min_gain=float(
+            ((cfg.data.get("suggestion") or {}).get("scheduling") or {}).get("min_gain", 0.1)
+        ),
+    )
+    return {
+        "suggestion": sug,
+        "verification": _verification(
+            index, rows["suggestion"], kpi_opt, kpi_tested, usable_ids, cons
+        ),
+        "cluster_choice": reports["cluster"],
+        "tested_checks": reports.get("tested"),
+        "holdout": held.get("suggestion"),
+        "scheduling": scheduling,
+        "comparison": [
+            _comparison_row(label, reports[name])
+            for name, label in (
+                ("tested", "tested controller"),
+                ("suggestion", "robust suggestion"),
+                ("cluster", "cluster choice (paper)"),
+            )
+            if name in reports
+        ],
+    }
+
+
+def _verdict(report: Mapping[str, Any], feasible: bool) -> dict[str, Any]:
+    """Whether the suggestion is a recommendation, and the sentence that says why (not)."""
+    held = report.get("holdout")
+    improvement = report.get("mean_improvement")
+    gain = (
+        ""
+        if improvement is None
+        else f" Verified mean improvement over the feasible scenarios: {100 * improvement:.0f} %."
+    )
+    if not feasible or not report["constraints_met"]:
+        reasons = "; ".join(
+            (f"scenario {v['index']}: " if v["index"] is not None else "") + v["reason"]
+            for v in report["violations"][:5]
+        )
+        return {
+            "recommended": False,
+            "status": "fails_constraints",
+            "statement": (
+                "No parameter set within the reference bounds meets the constraints on every "
+                f"scenario; the best found is shown, not recommended ({reasons})." + gain
+            ),
+        }
+    if held and held["n_pass"] < held["n"]:
+        return {
+            "recommended": False,
+            "status": "fails_holdout",
+            "statement": (
+                f"The suggestion meets the constraints on the scenarios but fails "
+                f"{held['n'] - held['n_pass']} of {held['n']} holdout points (listed): it is not "
+                "a recommendation." + gain
+            ),
+        }
+    where = f" and all {held['n']} holdout points" if held else ""
+    return {
+        "recommended": True,
+        "status": "recommended",
+        "statement": f"The suggestion meets the constraints on every feasible scenario{where}."
+        + gain,
+    }
+
+
+def _verification(index, rows, kpi_opt, kpi_tested, usable_ids, cons) -> dict[str, Any]:
+    """The suggestion on every scenario that ran (the summary's "verification")."""
+    out = []
+    for i in kpi_opt:
+        row = rows.get(i) or {}
+        after = row.get("kpi", math.inf)
+        out.append(
+            {
+                "index": i,
+                "feasible": i in usable_ids,
+                "kpi_tested": kpi_tested[i],
+                "kpi_suggested": after,
+                "kpi_optimal": kpi_opt[i],
+                "improvement": analysis.improvement(kpi_tested[i], after),
+                "overshoot": row.get("overshoot"),
+                "reversals_per_hour": row.get("reversals_per_hour"),
+                "oscillating": row.get("oscillating"),
+                "violations": violations(row, cons) if i in usable_ids else [],
+            }
+        )
+    feasible = [r["improvement"] for r in out if r["feasible"]]
+    return {
+        "kpi": index,
+        "scenarios": out,
+        "mean_improvement": _mean(feasible),
+        "median_improvement": _median(feasible),
+        "mean_improvement_all": _mean([r["improvement"] for r in out]),
+        "n_worse": sum(1 for r in out if r["improvement"] is not None and r["improvement"] < 0),
+    }
+
+
+def _median(values: Sequence[float | None]) -> float | None:
+    vals = [v for v in values if v is not None and math.isfinite(v)]
+    return float(np.median(vals)) if vals else None
+
+
+def _comparison_row(label: str, report: Mapping[str, Any]) -> dict[str, Any]:
+    """One row of the side-by-side table of the pages and the report."""
+    checks, held = report["checks"], report.get("holdout") or {}
+    m = checks["margins"]
+    return {
+        "set": label,
+        "kp": report["kp"],
+        "ti": report["ti"],
+        "td": report["td"],
+        "max_overshoot": checks["max_overshoot"],
+        "max_reversals_per_hour": checks["max_reversals_per_hour"],
+        "oscillating": checks["oscillating"],
+        "min_gain_margin": m["min_gain_margin"],
+        "min_phase_margin": m["min_phase_margin"],
+        "max_ms": m["max_ms"],
+        "constraints_met": report["constraints_met"],
+        "holdout_n": held.get("n"),
+        "holdout_pass": held.get("n_pass"),
+        "holdout_pass_rate": (held["n_pass"] / held["n"]) if held.get("n") else None,
+        "mean_improvement": report["mean_improvement"],
+        "worst_eta": report["worst_eta"],
+    }
+
+
+def ok_ids(ok: Sequence[Mapping[str, Any]]) -> list[int]:
+    return [s["index"] for s in ok]
