@@ -1,0 +1,88 @@
+"""The holdout sample: what it varies, and its verdict on real runs of the FOPDT FMU."""
+
+from __future__ import annotations
+
+import copy
+
+import pytest
+
+from assessment import holdout, pipeline
+from assessment.config import load_config
+from assessment.scenario import design_parameters
+
+
+@pytest.fixture
+def valve_cfg():
+    return load_config(
+        {
+            "system": "reheater-valve-loop",
+            "controller": {"type": "pid", "kp": 1.5, "ti": 850.0},
+        },
+        check_model=False,
+    )
+
+
+def test_the_held_inputs_become_sampled_disturbances_over_a_longer_window(valve_cfg):
+    configs = holdout.holdout_configs(valve_cfg)
+    data = configs["setpoint"]
+    assert "T_air_in" not in data["system"]["inputs"] and "V_air" not in data["system"]["inputs"]
+    extra = {d["variable"]: d for d in data["doe"]["disturbances"]}
+    assert extra["T_air_in"]["value"] == {"min": 285.0, "max": 295.0}
+    assert extra["V_air"]["value"]["min"] == pytest.approx(0.5 * 7500 / 3600)
+    assert data["simulation"]["time"] == 1800.0 + 3 * 3600.0
+    names = [p.name for p in design_parameters(load_config(data, check_model=False))]
+    assert names == [
+        "setpoint.initial",
+        "setpoint.final",
+        "T_supply.value",
+        "T_air_in.value",
+        "V_air.value",
+    ]
+
+
+def test_the_disturbance_points_hold_the_setpoint_and_step_the_doe_disturbance(valve_cfg):
+    data = holdout.holdout_configs(valve_cfg)["disturbance"]
+    assert data["doe"]["setpoint"] == {
+        "function": "constant",
+        "value": {"min": 296.0, "max": 304.0},
+    }
+    supply = data["doe"]["disturbances"][0]
+    assert supply == {
+        "variable": "T_supply",
+        "function": "step",
+        "initial": {"min": 328.15, "max": 338.15},
+        "final": {"min": 328.15, "max": 338.15},
+    }
+
+
+def test_the_points_fill_the_envelope_apart_from_the_doe(valve_cfg):
+    configs = holdout.holdout_configs(valve_cfg)
+    points = holdout.holdout_points(valve_cfg, configs, 50, seed=2)
+    kinds = [p["kind"] for p in points]
+    assert kinds.count("setpoint") == 35 and kinds.count("disturbance") == 15
+    t_air = [p["parameters"]["T_air_in.value"] for p in points]
+    assert min(t_air) >= 285.0 and max(t_air) <= 295.0 and max(t_air) - min(t_air) > 8.0
+    doe = pipeline.plan(valve_cfg.to_dict())["scenarios"]
+    doe_finals = {round(s["parameters"]["setpoint.final"], 9) for s in doe}
+    assert not doe_finals & {round(p["parameters"].get("setpoint.final", 0), 9) for p in points}
+
+
+def test_a_stable_set_passes_and_an_oscillating_one_fails_with_its_points(fopdt_config):
+    config = copy.deepcopy(fopdt_config)
+    config["suggestion"] = {"holdout": {"n_points": 6, "time_factor": 2.0}}
+    cfg = load_config(config)
+    # K = 0.5, T = 120 s, L = 20 s: the ultimate gain is about 20 %/K
+    held = holdout.run_holdout(cfg, {"calm": (1.0, 400.0, 0.0), "wild": (30.0, 20.0, 0.0)})
+    calm, wild = held["calm"], held["wild"]
+    assert calm["n"] + calm["n_infeasible"] >= 6 and calm["n"] >= 6
+    assert calm["n_pass"] == calm["n"] and calm["failures"] == []
+    assert wild["n_pass"] < wild["n"] and wild["n_oscillating"] > 0
+    failure = wild["failures"][0]
+    assert "oscillation" in failure["reason"] and failure["parameters"]
+    assert calm["time"] == 2.0 * 1500.0
+
+
+def test_no_holdout_when_it_has_no_points(fopdt_config):
+    config = copy.deepcopy(fopdt_config)
+    config["suggestion"] = {"holdout": {"n_points": 0}}
+    assert holdout.run_holdout(load_config(config), {"a": (1.0, 400.0, 0.0)}) == {}

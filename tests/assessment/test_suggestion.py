@@ -1,0 +1,180 @@
+"""The robust max-min choice, its penalty and the gain-scheduling hint on constructed cases
+whose answer is known by hand or by brute force (no simulation)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from assessment.checks import Constraints, excess, violations
+from assessment.suggestion import (
+    candidate_sets,
+    clip,
+    penalised,
+    robust_choice,
+    scheduling_hint,
+)
+
+CONS = Constraints(
+    max_overshoot=10.0,
+    overshoot_floor=0.0,
+    max_reversals_per_hour=20.0,
+    reversal_deadband=1.0,
+    check_oscillation=True,
+    amplitude=0.2,
+    count=4,
+    min_half_period=10.0,
+    min_gain_margin=None,
+    min_phase_margin=None,
+    max_ms=None,
+)
+BOUNDS = {"kp": (0.5, 10.0), "ti": (10.0, 1000.0), "td": (0.0, 0.0)}
+
+
+def row(kpi, overshoot=0.0, reversals=0.0, oscillating=False, overshoot_abs=1.0):
+    return {
+        "kpi": kpi,
+        "overshoot": overshoot,
+        "overshoot_abs": overshoot_abs,
+        "reversals_per_hour": reversals,
+        "oscillating": oscillating,
+        "oscillation_amplitude": 0.5 if oscillating else 0.0,
+        "feasible": True,
+        "failed": None,
+    }
+
+
+def constructed(x):
+    """Two scenarios whose optima pull Kp apart (2 and 6) and agree on Ti = 100; scenario 0
+    overshoots 5 % per unit of Kp above 1, so the 10 % limit caps Kp at 3."""
+    kp, ti, _ = x
+    shape = 20 * math.log(ti / 100.0) ** 2
+    return {
+        0: row(1 + (kp - 2) ** 2 + shape, overshoot=max(0.0, 5 * (kp - 1))),
+        1: row(1 + (kp - 6) ** 2 + shape),
+    }
+
+
+def test_the_robust_choice_is_the_constrained_max_min():
+    choice = robust_choice(
+        lambda xs: [constructed(x) for x in xs],
+        [(8.0, 500.0, 0.0), (1.0, 20.0, 0.0)],
+        {0: 1.0, 1: 1.0},
+        CONS,
+        bounds=BOUNDS,
+        evaluations=200,
+    )
+    # by hand: worst eta 1 / (1 + (kp - 6)^2) rises with Kp up to the cap Kp = 3, Ti = 100
+    assert choice["feasible"]
+    assert choice["x"][0] == pytest.approx(3.0, abs=0.02)
+    assert choice["x"][1] == pytest.approx(100.0, rel=0.05)
+    assert choice["worst_eta"] == pytest.approx(0.1, abs=2e-3)
+    # and by brute force over a grid of the feasible sets
+    grid = [(kp, 100.0, 0.0) for kp in np.linspace(0.5, 10.0, 951)]
+    feasible = [x for x in grid if not violations(constructed(x)[0], CONS)]
+    best = max(min(1 / constructed(x)[i]["kpi"] for i in (0, 1)) for x in feasible)
+    assert choice["worst_eta"] == pytest.approx(best, abs=2e-3)
+
+
+def test_without_the_constraint_the_max_min_sits_between_the_optima():
+    loose = Constraints(**{**CONS.__dict__, "max_overshoot": None})
+    choice = robust_choice(
+        lambda xs: [constructed(x) for x in xs],
+        [(8.0, 500.0, 0.0)],
+        {0: 1.0, 1: 1.0},
+        loose,
+        bounds=BOUNDS,
+        evaluations=200,
+    )
+    assert choice["x"][0] == pytest.approx(4.0, abs=0.02)  # 1 + (kp-2)^2 = 1 + (kp-6)^2
+    assert choice["worst_eta"] == pytest.approx(0.2, abs=2e-3)
+
+
+def test_any_set_that_meets_the_constraints_beats_any_that_does_not():
+    kpi_opt = {0: 1.0}
+    meets = {0: row(1000.0)}  # eta 0.001
+    breaks = {0: row(1.0, overshoot=10.5)}  # eta 1, 0.5 % over the limit
+    assert penalised(meets, kpi_opt, CONS) == pytest.approx(0.999)
+    assert penalised(breaks, kpi_opt, CONS) == pytest.approx(1.05)
+    assert penalised(meets, kpi_opt, CONS) < penalised(breaks, kpi_opt, CONS)
+
+
+def test_each_broken_limit_is_named_and_weighed():
+    r = row(5.0, overshoot=30.0, reversals=30.0, oscillating=True)
+    reasons = violations(r, CONS)
+    assert len(reasons) == 3
+    assert "overshoot 30.0 %" in reasons[0] and "30.0 actuator reversals" in reasons[1]
+    assert "oscillation" in reasons[2]
+    assert excess(r, CONS) == pytest.approx(2.0 + 0.5 + 1.0)
+    assert violations(row(5.0), CONS) == [] and excess(row(5.0), CONS) == 0.0
+
+
+def test_an_overshoot_below_the_floor_passes_on_a_tiny_step():
+    floored = Constraints(**{**CONS.__dict__, "overshoot_floor": 0.1})
+    tiny = row(1.0, overshoot=50.0, overshoot_abs=0.05)  # 50 % of a 0.1 K step
+    assert violations(tiny, floored) == [] and violations(tiny, CONS) != []
+
+
+def test_a_failed_run_breaks_the_constraints():
+    failed = {"kpi": math.inf, "failed": "the FMU stopped", "feasible": None}
+    assert violations(failed, CONS) == ["the run failed: the FMU stopped"]
+    assert excess(failed, CONS) == 1.0
+
+
+def test_tightened_constraints_scale_the_limits():
+    half = CONS.tightened(0.5)
+    assert (half.max_overshoot, half.max_reversals_per_hour) == (5.0, 10.0)
+    assert half.check_oscillation and half.amplitude == CONS.amplitude
+
+
+def test_candidates_lie_inside_the_bounds_and_include_the_tested_controller():
+    sets = candidate_sets(
+        (20.0, 5.0, 3.0),
+        [(2.0, 100.0, 0.0)],
+        [{"gain": 0.5, "time_constant": 120.0, "dead_time": 20.0}],
+        BOUNDS,
+        tested=(1.0, None, 0.0),
+        grid=3,
+    )
+    assert sets[0] == (10.0, 10.0, 0.0)  # the centre, clipped
+    assert (1.0, 1000.0, 0.0) in sets  # no integral action: Ti at its upper bound
+    assert len(sets) == len(set(sets)) and len(sets) >= 2 + 1 + 3 + 2 + 9 - 1
+    for kp, ti, td in sets:
+        assert 0.5 <= kp <= 10.0 and 10.0 <= ti <= 1000.0 and td == 0.0
+    assert clip((0.1, 5000.0, 1.0), BOUNDS) == (0.5, 1000.0, 0.0)
+
+
+def test_the_scheduling_hint_gives_regions_and_their_sets():
+    # six scenarios over p in 0..5; set A is perfect where p < 3, set B where p >= 3, the
+    # single set C is half as good everywhere
+    params = {i: {"p": float(i)} for i in range(6)}
+    kpi_opt = dict.fromkeys(range(6), 1.0)
+    a, b, c = (1.0, 50.0, 0.0), (5.0, 50.0, 0.0), (3.0, 50.0, 0.0)
+    evaluated = [
+        (a, {i: row(1.0 if i < 3 else 10.0) for i in range(6)}),
+        (b, {i: row(10.0 if i < 3 else 1.0) for i in range(6)}),
+        (c, {i: row(2.0) for i in range(6)}),
+    ]
+    hint = scheduling_hint(evaluated, c, params, kpi_opt, CONS, min_gain=0.1)
+    assert hint["worthwhile"] and hint["parameter"] == "p"
+    assert hint["mean_eta_single"] == pytest.approx(0.5)
+    assert hint["mean_eta_scheduled"] == pytest.approx(1.0)
+    assert hint["gain"] == pytest.approx(1.0)
+    low, high = hint["regions"]
+    assert (low["kp"], high["kp"]) == (1.0, 5.0)
+    assert low["scenarios"] == [0, 1, 2] and high["scenarios"] == [3, 4, 5]
+    assert low["range"] == [0.0, 2.5] and high["range"] == [2.5, 5.0]
+
+
+def test_no_scheduling_hint_when_one_set_serves_everywhere():
+    params = {i: {"p": float(i)} for i in range(6)}
+    kpi_opt = dict.fromkeys(range(6), 1.0)
+    c = (3.0, 50.0, 0.0)
+    evaluated = [
+        (c, {i: row(1.02) for i in range(6)}),
+        ((1.0, 50.0, 0.0), {i: row(1.0) for i in range(6)}),
+    ]
+    hint = scheduling_hint(evaluated, c, params, kpi_opt, CONS, min_gain=0.1)
+    assert not hint["worthwhile"] and hint["gain"] == pytest.approx(0.02, abs=1e-9)

@@ -1,0 +1,101 @@
+"""The summary's suggestion on real runs: its checks, the holdout and the sets beside it."""
+
+from __future__ import annotations
+
+import copy
+import json
+
+import pytest
+
+from assessment import kpi, pipeline
+from assessment.config import load_config
+from assessment.scenario import PreparedScenario
+
+#: The conftest's FOPDT loop (K = 0.5 K/%, T = 120 s, L = 20 s; 900 s windows), once per module.
+CONFIG = {
+    "system": {
+        "y": "y",
+        "u": "u",
+        "parameters": {"K": 0.5, "T": 120.0, "L": 20.0, "y_offset": 288.15},
+    },
+    "controller": {"type": "pid", "kp": 1.0, "ti": 400.0},
+    "doe": {
+        "n_scenarios": 4,
+        "seed": 7,
+        "setpoint": {
+            "function": "step",
+            "initial": {"min": 292.0, "max": 296.0},
+            "final": {"min": 292.0, "max": 296.0},
+        },
+        "disturbances": [
+            {"variable": "d", "function": "constant", "value": {"min": -2.0, "max": 2.0}}
+        ],
+    },
+    "simulation": {
+        "time": 1500.0,
+        "initialization_time": 600.0,
+        "step": 1.0,
+        "reference": {"td": [0.0, 60.0], "max_evaluations": 60},
+    },
+}
+
+
+@pytest.fixture(scope="module")
+def summarized(fopdt_fmu):
+    config = copy.deepcopy(CONFIG)
+    config["system"]["fmu"] = str(fopdt_fmu)
+    config["suggestion"] = {"holdout": {"n_points": 10, "time_factor": 2.0}}
+    planned = pipeline.plan(config)
+    results = [pipeline.run_scenario(planned["config"], s) for s in planned["scenarios"]]
+    return planned, results, pipeline.summarize(planned["config"], results)
+
+
+def test_the_suggestion_carries_its_checks_and_the_holdout(summarized):
+    _, _, summary = summarized
+    sug = summary["suggestion"]
+    assert set(sug["checks"]) >= {
+        "max_overshoot",
+        "max_reversals_per_hour",
+        "oscillating",
+        "margins",
+    }
+    assert set(sug["checks"]["margins"]) >= {"min_gain_margin", "min_phase_margin", "max_ms"}
+    held = summary["holdout"]
+    assert held["n"] >= 10 and 0 <= held["n_pass"] <= held["n"]
+    assert len(held["failures"]) == held["n"] - held["n_pass"]
+    assert sug["recommended"] == (sug["constraints_met"] and held["n_pass"] == held["n"])
+    json.dumps(summary, allow_nan=False)
+
+
+def test_the_cluster_choice_and_the_tested_controller_stand_beside_it(summarized):
+    _, _, summary = summarized
+    names = [row["set"] for row in summary["comparison"]]
+    assert names == ["tested controller", "robust suggestion", "cluster choice (paper)"]
+    cluster = summary["cluster_choice"]
+    assert (cluster["kp"], cluster["ti"]) == (summary["cluster"]["kp"], summary["cluster"]["ti"])
+    assert summary["tested_checks"]["kp"] == 1.0 and summary["tested_checks"]["holdout"]["n"] >= 10
+
+
+def test_the_suggestions_worst_eta_is_no_worse_than_the_tested_controllers(summarized):
+    _, _, summary = summarized
+    # the tested controller is one of the search's starting sets; here it meets the constraints
+    tested = summary["tested_checks"]
+    assert tested["constraints_met"]
+    assert summary["suggestion"]["worst_eta"] >= tested["worst_eta"] - 1e-12
+
+
+def test_the_reported_overshoot_is_the_kpi_of_an_independent_run(summarized):
+    planned, _, summary = summarized
+    sug = summary["suggestion"]
+    cfg = load_config(planned["config"])
+    worst = 0.0
+    for scenario in planned["scenarios"]:
+        prep = PreparedScenario(cfg, scenario["parameters"])
+        traj = prep.simulate(cfg.reference_pid(sug["kp"], sug["ti"], sug["td"]))
+        worst = max(worst, prep.kpis(traj)["overshoot"])
+        row = next(
+            r for r in summary["verification"]["scenarios"] if r["index"] == scenario["index"]
+        )
+        itae = kpi.integral_kpi("itae", traj.t - 600.0, traj.r - traj.y)
+        assert row["kpi_suggested"] == pytest.approx(itae, rel=1e-9)
+    assert sug["checks"]["max_overshoot"] == pytest.approx(worst, rel=1e-9, abs=1e-12)
