@@ -260,9 +260,15 @@ def _print_summary(out: Path, summary: dict) -> None:
         print(f"eta ({summary['kpi']}): mean {eta['mean']:.3f}, min {eta['min']:.3f}")
     sug = summary.get("suggestion")
     if sug:
-        print(
-            f"suggested PID: Kp = {sug['kp']:.4g} %/K, Ti = {sug['ti']:.4g} s, Td = {sug['td']:.4g} s"
+        what = (
+            "suggested PID" if sug.get("recommended", True) else "best PID found (NOT recommended)"
         )
+        print(f"{what}: Kp = {sug['kp']:.4g} %/K, Ti = {sug['ti']:.4g} s, Td = {sug['td']:.4g} s")
+        held = summary.get("holdout")
+        if held:
+            print(f"holdout: {held['n_pass']} of {held['n']} operating points pass")
+        if sug.get("statement"):
+            print(sug["statement"])
     ver = summary.get("verification")
     if ver and ver["mean_improvement"] is not None:
         print(

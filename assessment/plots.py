@@ -438,6 +438,89 @@ td.l:first-child { white-space: nowrap; }
 """
 
 
+def comparison_cells(row: dict) -> list[str]:
+    """One row of the side-by-side checks (``summary.comparison``) as text cells, in the order
+    of ``COMPARISON_HEADER``."""
+    held = (
+        f"{row['holdout_pass']} of {row['holdout_n']}" if row.get("holdout_n") is not None else "—"
+    )
+    return [
+        _e(row.get("set")),
+        f"{_fmt(row.get('kp'))} · {_fmt(row.get('ti'))} · {_fmt(row.get('td'))}",
+        _fmt(row.get("max_overshoot"), 3),
+        _fmt(row.get("max_reversals_per_hour"), 3),
+        "yes" if row.get("oscillating") else "no",
+        f"{_fmt(row.get('min_gain_margin'), 3)} · {_fmt(row.get('min_phase_margin'), 3)}° · "
+        f"{_fmt(row.get('max_ms'), 3)}",
+        "yes" if row.get("constraints_met") else "no",
+        held,
+        _percent(row.get("mean_improvement")),
+        _fmt(row.get("worst_eta"), 3),
+    ]
+
+
+#: Column heads of the side-by-side checks.
+COMPARISON_HEADER = [
+    "parameter set",
+    "Kp · Ti · Td",
+    "max overshoot %",
+    "max reversals / h",
+    "oscillates",
+    "margins GM · PM · Ms",
+    "meets constraints",
+    "holdout passed",
+    "mean improvement",
+    "worst η",
+]
+
+
+def _checks_section(summary: dict) -> str:
+    """The checks of the tested controller, the suggestion and the cluster choice side by
+    side, the suggestion's failing holdout points and the gain-scheduling hint."""
+    rows = summary.get("comparison") or []
+    if not rows:
+        return ""
+    out = [
+        "<h3>Checks side by side</h3>",
+        "<p>Overshoot, reversals and oscillation on the feasible scenarios (the worst of them); "
+        "margins on each scenario's identified plant model (the smallest gain and phase margin, "
+        "the largest Ms); the holdout re-simulates each set on an independent sample over the "
+        "whole envelope, over a longer window.</p>",
+        _table(COMPARISON_HEADER, [comparison_cells(r) for r in rows]),
+    ]
+    held = summary.get("holdout") or {}
+    failures = held.get("failures") or []
+    if failures:
+        out.append(
+            f"<details><summary>Holdout points the suggestion fails ({len(failures)})</summary>"
+        )
+        out.append(
+            _table(
+                ["operating point", "why"],
+                [
+                    [
+                        _e(", ".join(f"{k} = {_fmt(v)}" for k, v in f["parameters"].items())),
+                        _e(f["reason"]),
+                    ]
+                    for f in failures
+                ],
+            )
+        )
+        out.append("</details>")
+    hint = summary.get("scheduling") or {}
+    if hint.get("worthwhile"):
+        regions = "; ".join(
+            f"{_e(hint['parameter'])} {_fmt(r['range'][0])}–{_fmt(r['range'][1])}: Kp "
+            f"{_fmt(r['kp'])}, Ti {_fmt(r['ti'])}, Td {_fmt(r['td'])}"
+            for r in hint["regions"]
+        )
+        out.append(
+            f"<p>Gain scheduling would pay: per-region sets raise the mean η by "
+            f"{_percent(hint['gain'])} (more than {_percent(hint['min_gain'])}): {regions}.</p>"
+        )
+    return "\n".join(out)
+
+
 def _fmt(value: Any, digits: int = 4) -> str:
     """A number for people: '—' for none, thousands separators for large values."""
     number = _number(value)
@@ -757,7 +840,14 @@ def report_html(results: dict) -> str:
 
     # Suggestion
     suggestion = summary.get("suggestion") or {}
-    add("<h2>Suggested parameters</h2>")
+    recommended = suggestion.get("recommended", True)
+    add(
+        "<h2>Suggested parameters</h2>"
+        if recommended
+        else "<h2>Best parameters found: not a recommendation</h2>"
+    )
+    if suggestion.get("statement"):
+        add(f'<p class="{"lead" if recommended else "bad"}">{_e(suggestion["statement"])}</p>')
     if suggestion.get("kp") is not None:
         vendor = suggestion.get("vendor") or {}
         ti_now = controller.get("ti")
@@ -771,19 +861,13 @@ def report_html(results: dict) -> str:
         ]
         head = ["parameter", "now" if controller.get("type") == "pid" else "—", "suggested"]
         add(_table(head, rows))
-        cluster = summary.get("cluster") or {}
-        if suggestion.get("source") and suggestion["source"] != "cluster centre":
-            note = (
-                f"Taken from the {_e(suggestion['source'])}, which scored best over all scenarios"
-            )
-        else:
-            note = "The centre of the optimal parameters of the worst cases"
-        if cluster.get("members"):
-            note += f" (cluster of scenarios {_e(', '.join(str(m) for m in cluster['members']))})"
-        note += "."
+        note = _e(suggestion.get("search") or "")
+        if note:
+            note = note[0].upper() + note[1:] + "."
         if suggestion.get("td_dropped"):
             note += " Td is set to 0: the derivative action changed the KPI too little to matter."
         add(f"<p>{note} Xp = output span / Kp; Tn = Ti; Tv = Td.</p>")
+        add(_checks_section(summary))
     else:
         add("<p>No suggestion (no successful worst case).</p>")
 

@@ -90,6 +90,11 @@ def report_text(assessment, rows) -> dict:
             out["change"] += (
                 " The derivative part is not needed: it would change the result by very little."
             )
+        if suggestion.get("recommended") is False:
+            out["change"] = (
+                "We do not recommend a change yet: " + suggestion.get("statement", "") + " "
+                "The best setting found was " + out["change"][len("Set the controller to ") :]
+            )
     verification = summary.get("verification") or {}
     if verification.get("mean_improvement") is not None:
         out["improvement"] = (
