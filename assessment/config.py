@@ -334,6 +334,16 @@ def _apply_system_type(raw: dict) -> tuple[dict, list[ConfigIssue]]:
         return raw, [ConfigIssue(pointer, f"unknown system type '{name}'{hint}")]
     merged = deep_merge(preset, user)
     merged["system"]["type"] = name
+    # A setpoint of another function (e.g. constant, for disturbance steps) replaces the
+    # preset's instead of merging its parameters into it.
+    setpoint = (
+        (user.get("doe") or {}).get("setpoint") if isinstance(user.get("doe"), Mapping) else None
+    )
+    preset_setpoint = (preset.get("doe") or {}).get("setpoint") or {}
+    if isinstance(setpoint, Mapping) and setpoint.get("function") != preset_setpoint.get(
+        "function"
+    ):
+        merged["doe"]["setpoint"] = copy.deepcopy(dict(setpoint))
     return merged, []
 
 

@@ -99,3 +99,40 @@ def test_the_reported_overshoot_is_the_kpi_of_an_independent_run(summarized):
         itae = kpi.integral_kpi("itae", traj.t - 600.0, traj.r - traj.y)
         assert row["kpi_suggested"] == pytest.approx(itae, rel=1e-9)
     assert sug["checks"]["max_overshoot"] == pytest.approx(worst, rel=1e-9, abs=1e-12)
+
+
+def test_a_constant_setpoint_replaces_the_system_types_step():
+    cfg = load_config(
+        {
+            "system": "fopdt",
+            "controller": {"type": "pid", "kp": 1.0, "ti": 100.0},
+            "doe": {"setpoint": {"function": "constant", "value": {"min": 295.0, "max": 300.0}}},
+        },
+        check_model=False,
+    )
+    assert dict(cfg.doe.setpoint.spec) == {
+        "function": "constant",
+        "value": {"min": 295.0, "max": 300.0},
+    }
+
+
+def test_disturbance_steps_at_a_constant_setpoint_run_and_are_checked_without_overshoot(
+    fopdt_fmu,
+):
+    config = copy.deepcopy(CONFIG)
+    config["system"]["fmu"] = str(fopdt_fmu)
+    config["doe"]["n_scenarios"] = 2
+    config["doe"]["setpoint"] = {"function": "constant", "value": {"min": 293.0, "max": 295.0}}
+    config["doe"]["disturbances"] = [
+        {"variable": "d", "function": "step", "initial": 0.0, "final": {"min": 1.0, "max": 3.0}}
+    ]
+    config["suggestion"] = {"holdout": {"n_points": 0}}
+    planned = pipeline.plan(config)
+    assert planned["parameter_names"] == ["setpoint.value", "d.final"]
+    results = [pipeline.run_scenario(planned["config"], s) for s in planned["scenarios"]]
+    assert all(r["status"] == "ok" and 0 < r["eta"] <= 1 + 1e-9 for r in results)
+    summary = pipeline.summarize(planned["config"], results)
+    # the load step moves y off a setpoint that does not move: no step, no overshoot
+    assert summary["suggestion"]["checks"]["max_overshoot"] is None
+    assert all(r["overshoot"] is None for r in summary["verification"]["scenarios"])
+    assert summary["holdout"] is None
