@@ -20,7 +20,10 @@ objective
     f(x) = 1 + sum of the excesses     otherwise (each excess relative to its limit),
 
 so any set that meets the constraints beats any that does not, and among those the larger
-worst-case eta wins. Td is then set to 0 where the worst-case eta falls by less than
+worst-case eta wins. On the DOE's scenarios the search holds the set to ``design_share`` of the
+overshoot and reversal limits, leaving the rest of each limit for operating points it has not
+seen; with ``holdout.refine_rounds`` the holdout points it fails join the search as constraints
+(with the full limits) and a fresh holdout sample judges the new set. Td is then set to 0 where the worst-case eta falls by less than
 ``kpi.td_tolerance`` and the constraints still hold.
 
 The paper's choice, the cluster centre, is kept beside the suggestion with its own figures, and
