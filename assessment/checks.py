@@ -149,6 +149,25 @@ def evaluate_checks(
     return out
 
 
+def evaluate_point(
+    config_json: str,
+    parameters_json: str,
+    candidates: Sequence[Sequence[float | None]],
+    u_start: float | None = None,
+) -> list[dict[str, Any]]:
+    """``evaluate_checks`` for an operating point that only checks: a point whose setpoints the
+    plant cannot hold is not simulated ({"feasible": False} for each set)."""
+    from assessment import pipeline  # the pipeline imports this module
+
+    try:
+        prep = pipeline._prepared(config_json, parameters_json, u_start)
+    except LoopcheckError as exc:
+        return [_failed(exc.message)] * len(candidates)
+    if prep.infeasible is not None:
+        return [{"kpi": None, "failed": None, "feasible": False}] * len(candidates)
+    return evaluate_checks(config_json, parameters_json, candidates, u_start)
+
+
 def _failed(reason: str) -> dict[str, Any]:
     return {"kpi": math.inf, "failed": reason, "feasible": None}
 

@@ -12,7 +12,7 @@ The DOE's scenarios vary only what its design names; the holdout varies more and
   rejection);
 - a window after the step of ``time_factor`` times the simulation time.
 
-Every point runs each parameter set through ``checks.evaluate_checks`` (the same map_fn as
+Every point runs each parameter set through ``checks.evaluate_point`` (the same map_fn as
 the verification, so workers share the work); a point passes for a set when its run meets the
 constraints (overshoot only where the setpoint steps). Points whose setpoints the plant cannot
 hold at all are counted apart, as in the DOE. Up to ``MAX_ROUNDS`` samples are drawn until at
@@ -168,7 +168,7 @@ def run_holdout(
         params = [json.dumps(p["parameters"], sort_keys=True) for p in points]
         cfgs = [texts[p["kind"]] for p in points]
         rows = list(
-            mapper(checks.evaluate_checks, cfgs, params, [xs] * len(points), [None] * len(points))
+            mapper(checks.evaluate_point, cfgs, params, [xs] * len(points), [None] * len(points))
         )
         for p, r in zip(points, rows, strict=True):
             ran.append((p, r))

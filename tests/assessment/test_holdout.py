@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import copy
+import json
 
 import pytest
 
-from assessment import holdout, pipeline
+from assessment import checks, holdout, pipeline
 from assessment.config import load_config
 from assessment.scenario import design_parameters
 
@@ -86,3 +87,16 @@ def test_no_holdout_when_it_has_no_points(fopdt_config):
     config = copy.deepcopy(fopdt_config)
     config["suggestion"] = {"holdout": {"n_points": 0}}
     assert holdout.run_holdout(load_config(config), {"a": (1.0, 400.0, 0.0)}) == {}
+
+
+def test_a_point_the_plant_cannot_hold_is_counted_apart(fopdt_config):
+    cfg = load_config(fopdt_config)
+    text = json.dumps(cfg.to_dict(), sort_keys=True)
+    # y = 288.15 + 0.5 u + d with u in 0..100: at most 338.15 K
+    far = json.dumps({"setpoint.initial": 350.0, "setpoint.final": 351.0, "d.value": 0.0})
+    near = json.dumps({"setpoint.initial": 293.0, "setpoint.final": 295.0, "d.value": 0.0})
+    assert checks.evaluate_point(text, far, [(1.0, 400.0, 0.0)]) == [
+        {"kpi": None, "failed": None, "feasible": False}
+    ]
+    (row,) = checks.evaluate_point(text, near, [(1.0, 400.0, 0.0)])
+    assert row["feasible"] and row["kpi"] > 0 and row["overshoot"] == 0.0
