@@ -786,8 +786,13 @@ def report_html(results: dict) -> str:
         )
         mean_improvement = _number((summary.get("verification") or {}).get("mean_improvement"))
         if mean_improvement is not None:
+            which = (
+                "the suggested parameters below"
+                if (summary.get("suggestion") or {}).get("recommended", True)
+                else "the best parameters found below (not a recommendation)"
+            )
             parts[-1] += (
-                f" With the suggested parameters below, the {kpi_label} improves by "
+                f" With {which}, the {kpi_label} improves by "
                 f"<b>{_percent(mean_improvement)}</b> on average."
             )
         parts[-1] += "</p>"

@@ -526,8 +526,9 @@ def suggest(
         td_dropped=choice["td_dropped"],
         search=(
             "max-min of eta over the feasible scenarios under the constraints: the cluster "
-            "centre, scenario optima and tuning-rule sets scored in one pass, then a bounded "
-            f"Nelder-Mead search of at most {ROBUST_EVALUATIONS} sets on the penalised worst case"
+            "centre, scenario optima, the tested controller, tuning-rule sets and a PI grid "
+            "scored in one pass, then a bounded Nelder-Mead search of at most "
+            f"{ROBUST_EVALUATIONS} sets on the penalised worst case"
         ),
         score=choice["worst_eta"],
         refinements=refinements,
