@@ -316,7 +316,7 @@ def summarize(
 
     ``map_fn`` (like the builtin map, the default) spreads the re-simulations over scenarios,
     e.g. a process pool's map. It is called as ``map_fn(fn, configs, parameters, candidates,
-    starts)`` with ``fn`` ``evaluate_candidates`` or ``checks.evaluate_checks``: the second iterable, a scenario's parameters as JSON
+    starts)`` with ``fn`` ``evaluate_candidates``, ``checks.evaluate_checks`` or ``checks.evaluate_point``: the second iterable, a scenario's parameters as JSON
     with sorted keys, names the scenario, so a pool can send it to the process that has it
     prepared.
     """

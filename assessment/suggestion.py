@@ -139,7 +139,7 @@ def penalised(
     total = extra_excess + sum(excess(rows[i], cons if i in kpi_opt else full) for i in rows)
     if total > 0:
         return 1.0 + total
-    return 1.0 - min(eta_of(rows.get(i), kpi_opt[i]) for i in kpi_opt)
+    return 1.0 - min((eta_of(rows.get(i), kpi_opt[i]) for i in kpi_opt), default=1.0)
 
 
 def robust_choice(
@@ -432,7 +432,8 @@ def suggest(
     by_index = {s["index"]: s for s in ok}
     kpi_opt = {i: s["reference"]["kpis"][index] for i, s in by_index.items()}
     kpi_tested = {i: s["tested"]["kpis"][index] for i, s in by_index.items()}
-    scored = [i for i in kpi_opt if i in usable_ids and kpi_opt[i]]
+    # A scenario whose optimum has a zero KPI has no finite eta to maximise; it still constrains.
+    scored = [i for i in kpi_opt if i in usable_ids and kpi_opt[i]] or sorted(usable_ids)
     models = {i: by_index[i]["reference"].get("plant_model") for i in scored}
     config_json = json.dumps(cfg.to_dict(), sort_keys=True)
     mapper = map_fn or map
@@ -444,7 +445,7 @@ def suggest(
 
     cache: dict[tuple[Gains, Any], dict] = {}
     calls = {
-        i: (config_json, json.dumps(by_index[i]["parameters"], sort_keys=True)) for i in ok_ids(ok)
+        i: (config_json, json.dumps(s["parameters"], sort_keys=True)) for i, s in by_index.items()
     }
     starts = {i: (by_index[i].get("start") or {}).get("u") for i in calls}
 
@@ -664,7 +665,3 @@ def _comparison_row(label: str, report: Mapping[str, Any]) -> dict[str, Any]:
         "mean_improvement": report["mean_improvement"],
         "worst_eta": report["worst_eta"],
     }
-
-
-def ok_ids(ok: Sequence[Mapping[str, Any]]) -> list[int]:
-    return [s["index"] for s in ok]
