@@ -49,7 +49,7 @@ def holdout_settings(cfg: Config) -> dict[str, Any]:
             k: (float(v["min"]), float(v["max"])) for k, v in (h.get("inputs") or {}).items()
         },
         "disturbance_steps": float(h.get("disturbance_steps", 0.3)),
-        "refine_rounds": int(h.get("refine_rounds", 0)),
+        "refine_rounds": int(h.get("refine_rounds", 1)),
     }
 
 

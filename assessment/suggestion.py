@@ -22,8 +22,10 @@ objective
 so any set that meets the constraints beats any that does not, and among those the larger
 worst-case eta wins. On the DOE's scenarios the search holds the set to ``design_share`` of the
 overshoot and reversal limits, leaving the rest of each limit for operating points it has not
-seen; with ``holdout.refine_rounds`` the holdout points it fails join the search as constraints
-(with the full limits) and a fresh holdout sample judges the new set. Td is then set to 0 where the worst-case eta falls by less than
+seen. With ``holdout.refine_rounds`` (default 1) the holdout points it fails join the search as
+constraints (with the full limits) and a fresh holdout sample judges the new set; a refined set
+that no longer improves on the tested controller on average is dropped for the one before it,
+which is reported with the points it fails. Td is then set to 0 where the worst-case eta falls by less than
 ``kpi.td_tolerance`` and the constraints still hold.
 
 The paper's choice, the cluster centre, is kept beside the suggestion with its own figures, and
@@ -478,6 +480,7 @@ def suggest(
     added: list[Any] = []
     refinements = []
     rounds = holdout.holdout_settings(cfg)["refine_rounds"]
+    previous = None
     for round_ in range(rounds + 1):
         keys = scored + added
         choice = robust_choice(
@@ -491,10 +494,24 @@ def suggest(
             seed=ref.seed,
             holdout_cons=cons,
         )
+        gain = _mean(
+            [
+                analysis.improvement(kpi_tested[i], r.get("kpi", math.inf))
+                for i, r in evaluate([choice["x"]], scored)[0].items()
+            ]
+        )
+        if previous is not None and not (gain is not None and gain > 0):
+            # Safe on the failed points only by giving up on performance: report the set
+            # before this refinement, with the holdout points it fails.
+            choice, sets, held = previous
+            refinements[-1]["kept"] = False
+            break
         sets: dict[str, Gains] = {"suggestion": choice["x"], "cluster": tuple(center)}
         if tested is not None:
             sets["tested"] = tested
         held = holdout.run_holdout(cfg, sets, map_fn=map_fn, round_=round_)
+        if refinements:
+            refinements[-1]["kept"] = True
         failures = (held.get("suggestion") or {}).get("failures") or []
         if not failures or not choice["feasible"] or round_ == rounds:
             break
@@ -512,6 +529,7 @@ def suggest(
                 "n": held["suggestion"]["n"],
             }
         )
+        previous = (choice, sets, held)
     rows = dict(zip(sets, evaluate(list(sets.values()), list(kpi_opt)), strict=True))
     reports = {
         name: set_report(
