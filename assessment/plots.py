@@ -516,7 +516,9 @@ def _checks_section(summary: dict) -> str:
         )
         out.append(
             f"<p>Gain scheduling would pay: per-region sets raise the mean η by "
-            f"{_percent(hint['gain'])} (more than {_percent(hint['min_gain'])}): {regions}.</p>"
+            f"{_percent(hint['gain'])} (more than {_percent(hint['min_gain'])}): {regions}. "
+            "Each region's set meets the constraints on that region's scenarios; the holdout has "
+            "not checked it.</p>"
         )
     return "\n".join(out)
 
