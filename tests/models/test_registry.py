@@ -22,7 +22,9 @@ EXAMPLES = sorted((ROOT / "examples").glob("*.json"))
 def _merge(base: dict, over: dict) -> dict:
     out = copy.deepcopy(base)
     for key, value in over.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
+        # a signal of another function replaces the system type's, as the config loader does
+        both = isinstance(value, dict) and isinstance(out.get(key), dict)
+        if both and value.get("function") == out[key].get("function"):
             out[key] = _merge(out[key], value)
         else:
             out[key] = copy.deepcopy(value)
