@@ -607,13 +607,20 @@ def _verdict(report: Mapping[str, Any], feasible: bool) -> dict[str, Any]:
             ),
         }
     if held and held["n_pass"] < held["n"]:
+        refined = report.get("refinements") or []
+        tried = (
+            " Held to those points as well, no set within the bounds improves on the tested "
+            "controller on average: this plant cannot give both here."
+            if refined and refined[-1].get("kept") is False
+            else ""
+        )
         return {
             "recommended": False,
             "status": "fails_holdout",
             "statement": (
                 f"The suggestion meets the constraints on the scenarios but fails "
                 f"{held['n'] - held['n_pass']} of {held['n']} holdout points (listed): it is not "
-                "a recommendation." + gain
+                "a recommendation." + tried + gain
             ),
         }
     where = f" and all {held['n']} holdout points" if held else ""

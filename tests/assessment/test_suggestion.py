@@ -10,6 +10,7 @@ import pytest
 
 from assessment.checks import Constraints, excess, violations
 from assessment.suggestion import (
+    _verdict,
     candidate_sets,
     clip,
     penalised,
@@ -178,3 +179,31 @@ def test_no_scheduling_hint_when_one_set_serves_everywhere():
     ]
     hint = scheduling_hint(evaluated, c, params, kpi_opt, CONS, min_gain=0.1)
     assert not hint["worthwhile"] and hint["gain"] == pytest.approx(0.02, abs=1e-9)
+
+
+def report_of(*, met=True, n=50, n_pass=50, refinements=()):
+    return {
+        "constraints_met": met,
+        "violations": [] if met else [{"index": 3, "reason": "overshoot 30.0 % above 10 %"}],
+        "holdout": {"n": n, "n_pass": n_pass},
+        "mean_improvement": 0.72,
+        "refinements": list(refinements),
+    }
+
+
+def test_only_a_set_that_passes_everything_is_recommended():
+    ok = _verdict(report_of(), True)
+    assert (
+        ok["recommended"] and ok["status"] == "recommended" and "all 50 holdout" in ok["statement"]
+    )
+    broken = _verdict(report_of(met=False), False)
+    assert not broken["recommended"] and "scenario 3: overshoot 30.0 %" in broken["statement"]
+    held = _verdict(report_of(n_pass=47), True)
+    assert not held["recommended"] and held["status"] == "fails_holdout"
+    assert "fails 3 of 50 holdout points" in held["statement"] and "72 %" in held["statement"]
+    assert "cannot give both" not in held["statement"]
+
+
+def test_a_dropped_refinement_says_the_plant_cannot_give_both():
+    dropped = _verdict(report_of(n_pass=47, refinements=[{"kept": False}]), True)
+    assert "cannot give both" in dropped["statement"]
