@@ -553,6 +553,14 @@ def _semantic_issues(data: dict, base: Path) -> list[ConfigIssue]:
     if ctrl["type"] == "fmu":
         issues.extend(_controller_fmu_issues(ctrl, data["doe"], base))
 
+    held = ((data.get("suggestion") or {}).get("holdout") or {}).get("inputs") or {}
+    for name, rng in held.items():
+        if rng["min"] > rng["max"]:
+            add(
+                _pointer(["suggestion", "holdout", "inputs", name, "min"]),
+                f"min ({rng['min']:g}) is greater than max ({rng['max']:g})",
+            )
+
     doe = data["doe"]
     signals = [("/doe/setpoint", doe["setpoint"])] + [
         (f"/doe/disturbances/{i}", d) for i, d in enumerate(doe["disturbances"])
@@ -723,6 +731,8 @@ def model_issues(cfg: Config) -> list[ConfigIssue]:
         (f"/doe/disturbances/{i}/variable", d.variable, ("input",))
         for i, d in enumerate(cfg.doe.disturbances)
     ]
+    held = ((cfg.data.get("suggestion") or {}).get("holdout") or {}).get("inputs") or {}
+    wanted += [(_pointer(["suggestion", "holdout", "inputs", k]), k, ("input",)) for k in held]
     issues = []
     for pointer, name, causalities in wanted:
         var = names.get(name)

@@ -9,6 +9,7 @@ import pytest
 
 from assessment import checks, holdout, pipeline
 from assessment.config import load_config
+from assessment.errors import ConfigError
 from assessment.scenario import design_parameters
 
 
@@ -100,3 +101,18 @@ def test_a_point_the_plant_cannot_hold_is_counted_apart(fopdt_config):
     ]
     (row,) = checks.evaluate_point(text, near, [(1.0, 400.0, 0.0)])
     assert row["feasible"] and row["kpi"] > 0 and row["overshoot"] == 0.0
+
+
+def test_a_held_input_range_is_checked_by_name_and_order(fopdt_config):
+    config = copy.deepcopy(fopdt_config)
+    config["suggestion"] = {
+        "holdout": {"inputs": {"d": {"min": 2.0, "max": 1.0}, "T_nowhere": {"min": 0, "max": 1}}}
+    }
+    with pytest.raises(ConfigError) as caught:
+        load_config(config)
+    pointers = [i.pointer for i in caught.value.issues]
+    assert "/suggestion/holdout/inputs/d/min" in pointers
+    config["suggestion"]["holdout"]["inputs"]["d"] = {"min": 1.0, "max": 2.0}
+    with pytest.raises(ConfigError) as caught:
+        load_config(config)
+    assert [i.pointer for i in caught.value.issues] == ["/suggestion/holdout/inputs/T_nowhere"]
