@@ -334,6 +334,16 @@ def _apply_system_type(raw: dict) -> tuple[dict, list[ConfigIssue]]:
         return raw, [ConfigIssue(pointer, f"unknown system type '{name}'{hint}")]
     merged = deep_merge(preset, user)
     merged["system"]["type"] = name
+    # A setpoint of another function (e.g. constant, for disturbance steps) replaces the
+    # preset's instead of merging its parameters into it.
+    setpoint = (
+        (user.get("doe") or {}).get("setpoint") if isinstance(user.get("doe"), Mapping) else None
+    )
+    preset_setpoint = (preset.get("doe") or {}).get("setpoint") or {}
+    if isinstance(setpoint, Mapping) and setpoint.get("function") != preset_setpoint.get(
+        "function"
+    ):
+        merged["doe"]["setpoint"] = copy.deepcopy(dict(setpoint))
     return merged, []
 
 
@@ -553,6 +563,14 @@ def _semantic_issues(data: dict, base: Path) -> list[ConfigIssue]:
     if ctrl["type"] == "fmu":
         issues.extend(_controller_fmu_issues(ctrl, data["doe"], base))
 
+    held = ((data.get("suggestion") or {}).get("holdout") or {}).get("inputs") or {}
+    for name, rng in held.items():
+        if rng["min"] > rng["max"]:
+            add(
+                _pointer(["suggestion", "holdout", "inputs", name, "min"]),
+                f"min ({rng['min']:g}) is greater than max ({rng['max']:g})",
+            )
+
     doe = data["doe"]
     signals = [("/doe/setpoint", doe["setpoint"])] + [
         (f"/doe/disturbances/{i}", d) for i, d in enumerate(doe["disturbances"])
@@ -723,6 +741,8 @@ def model_issues(cfg: Config) -> list[ConfigIssue]:
         (f"/doe/disturbances/{i}/variable", d.variable, ("input",))
         for i, d in enumerate(cfg.doe.disturbances)
     ]
+    held = ((cfg.data.get("suggestion") or {}).get("holdout") or {}).get("inputs") or {}
+    wanted += [(_pointer(["suggestion", "holdout", "inputs", k]), k, ("input",)) for k in held]
     issues = []
     for pointer, name, causalities in wanted:
         var = names.get(name)
