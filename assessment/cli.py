@@ -2,7 +2,7 @@
 
 ``run CONFIG.json --out DIR [--workers N]`` writes DIR/results.json, DIR/scenarios.csv,
 DIR/timeseries/scenario_NNN.csv (tested and optimal runs) and a self-contained DIR/report.html.
-Exit codes: 0 done, 2 invalid config or unusable FMU, 1 anything else.
+Exit codes (also in ``--help`` and the README): see :data:`EXIT_CODES`.
 """
 
 from __future__ import annotations
@@ -11,6 +11,7 @@ import argparse
 import csv
 import json
 import os
+import re
 import sys
 import threading
 from collections.abc import Iterator, Sequence
@@ -25,18 +26,30 @@ from assessment.errors import ConfigError, LoopcheckError
 from assessment.workers import Workers
 from assessment.workers import pool as workers_pool
 
-EXIT_OK, EXIT_FAILED, EXIT_INVALID = 0, 1, 2
+EXIT_OK, EXIT_FAILED, EXIT_INVALID, EXIT_NONE_ASSESSED = 0, 1, 2, 3
+
+#: What each exit code of ``run`` and ``validate`` means.
+EXIT_CODES = {
+    EXIT_OK: "done (run: at least one scenario assessed)",
+    EXIT_FAILED: "the results could not be written, or an unexpected error",
+    EXIT_INVALID: "invalid config or unusable FMU (every problem is printed; nothing runs)",
+    EXIT_NONE_ASSESSED: "run: no scenario could be assessed (each cause is printed once; "
+    "results.json, scenarios.csv and report.html are written all the same)",
+}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m assessment",
         description="Simulation-based assessment of closed-loop controllers against an FMU.",
+        epilog="exit codes: " + "; ".join(f"{k} {v}" for k, v in EXIT_CODES.items()),
     )
     parser.add_argument("--version", action="version", version=f"loopcheck {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     sub.add_parser("schema", help="print the JSON Schema of a config")
-    p_val = sub.add_parser("validate", help="check a config; exit 0, or 2 with every error")
+    p_val = sub.add_parser(
+        "validate", help="check a config and its FMU; exit 0, or 2 with every error"
+    )
     p_val.add_argument("config", type=Path)
     p_run = sub.add_parser("run", help="run an assessment and write its results")
     p_run.add_argument("config", type=Path)
@@ -100,8 +113,6 @@ def run(config_path: Path, out: Path, *, workers: int = 1, progress: bool = True
             if warm.ident is None and len(scenarios) - len(results) < processes:
                 warm.start()
             bar.update(1)
-            if result["status"] != "ok":
-                bar.write(f"scenario {result['index']} failed: {result['error']['message']}")
         bar.close()
         results.sort(key=lambda s: s["index"])
         # The suggestion's polish and verification re-simulate every scenario: each on the
@@ -110,8 +121,32 @@ def run(config_path: Path, out: Path, *, workers: int = 1, progress: bool = True
         summary = pipeline.summarize(config, results, map_fn=mapper)
     warm.join()
     write_outputs(out, planned, results, summary, series=False)
-    _print_summary(out, summary)
+    _print_summary(out, summary, results)
+    if results and summary["n_ok"] == 0:
+        return EXIT_NONE_ASSESSED
     return EXIT_OK
+
+
+def _scenario_list(indices: Sequence[int]) -> str:
+    shown = ", ".join(str(i) for i in indices[:10])
+    more = f" and {len(indices) - 10} more" if len(indices) > 10 else ""
+    return f"scenario{'s' if len(indices) > 1 else ''} {shown}{more}"
+
+
+def failure_causes(results: Sequence[dict]) -> list[tuple[str, list[int]]]:
+    """The distinct reasons of the failed scenarios, each with the scenarios it failed, in
+    the order of their first scenario. Reasons that differ only in their figures (the time
+    of the failure, a value) are one cause, told by the message of its first scenario."""
+    causes: dict[str, tuple[str, list[int]]] = {}
+    for s in sorted(results, key=lambda s: s["index"]):
+        if s["status"] != "ok":
+            message = s["error"]["message"]
+            key = f"{s['error'].get('code')}:{_FIGURES.sub('#', message)}"
+            causes.setdefault(key, (message, []))[1].append(s["index"])
+    return list(causes.values())
+
+
+_FIGURES = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
 
 
 def _scenario_key(parameters: dict) -> str:
@@ -250,12 +285,16 @@ def _write_scenarios_csv(path: Path, names: list[str], results: list[dict], summ
             w.writerow(["" if v is None else v for v in row])
 
 
-def _print_summary(out: Path, summary: dict) -> None:
+def _print_summary(out: Path, summary: dict, results: Sequence[dict]) -> None:
     eta = summary["eta"]
     print(
         f"{summary['n_ok']} of {summary['n_scenarios']} scenarios done, "
         f"{summary['n_failed']} failed"
     )
+    sys.stdout.flush()
+    for reason, indices in failure_causes(results):  # each cause once, not per scenario
+        which = "every scenario" if len(indices) == len(results) else _scenario_list(indices)
+        print(f"{which} failed: {reason}", file=sys.stderr)
     if eta["mean"] is not None:
         print(f"eta ({summary['kpi']}): mean {eta['mean']:.3f}, min {eta['min']:.3f}")
     sug = summary.get("suggestion")

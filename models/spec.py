@@ -95,6 +95,7 @@ class ModelSpec:
     directory: Path = field(compare=False)
     kind: str = "system"
     sampled: bool = False
+    checks_outputs: bool = False  # the C file implements model_check_outputs
 
     @property
     def states(self) -> list[Variable]:
@@ -141,10 +142,11 @@ def _kind_of(path: Path) -> str:
     return json.loads(path.read_text()).get("kind", "system")
 
 
-def load_spec(name: str) -> ModelSpec:
-    """Read models/<name>/model.json. Raises KeyError for an unknown model, ValueError for a
-    malformed table."""
-    path = MODELS_DIR / name / "model.json"
+def load_spec(name: str | Path) -> ModelSpec:
+    """Read models/<name>/model.json, or <name>/model.json when ``name`` is a folder (a Path:
+    test models live outside the library). Raises KeyError for an unknown model, ValueError
+    for a malformed table."""
+    path = (name if isinstance(name, Path) else MODELS_DIR / name) / "model.json"
     if not path.is_file():
         raise KeyError(name)
     raw = json.loads(path.read_text())
@@ -233,9 +235,10 @@ def load_spec(name: str) -> ModelSpec:
         solver_step=float(raw.get("solver_step", 0.1)),
         default_experiment=dict(raw.get("default_experiment", {})),
         variables=tuple(variables),
-        directory=path.parent,
+        directory=path.parent.resolve(),
         kind=kind,
         sampled=sampled,
+        checks_outputs=bool(raw.get("checks_outputs", False)),
     )
 
 
@@ -258,6 +261,8 @@ def generate_header(spec: ModelSpec) -> str:
     ]
     if spec.sampled:
         lines.append("#define MODEL_SAMPLED 1")
+    if spec.checks_outputs:
+        lines.append("#define MODEL_CHECKS_OUTPUTS 1")
     lines += [f"#define VR_{v.c_name} {v.vr}" for v in spec.variables]
     starts = ", ".join(_c_double(v.start if v.start is not None else 0.0) for v in spec.variables)
     kinds = "".join(v.kind for v in spec.variables)

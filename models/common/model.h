@@ -60,6 +60,12 @@ void model_evaluate(Model *m, double time);
  * delays). Returns 0, or -1 when out of memory. */
 int model_record_inputs(Model *m, double time);
 
+#ifdef MODEL_CHECKS_OUTPUTS
+/* Called before outputs are read: returns 0, or -1 with a reason in msg when the model's
+ * state is outside what it can represent (the read then fails with that reason logged). */
+int model_check_outputs(const Model *m, char *msg, size_t msg_size);
+#endif
+
 #ifdef MODEL_SAMPLED
 /* A sampled (discrete-time) model, e.g. a controller: called by doStep from `time` to
  * `time + h` after model_evaluate has computed the outputs at `time` from the inputs set

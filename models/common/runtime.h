@@ -338,6 +338,13 @@ static int rt_get_reals(Instance *inst, const unsigned *vr, size_t n, double *va
         return 0;
     }
     if (inst->mode != MODE_INSTANTIATED) rt_update(inst);
+#ifdef MODEL_CHECKS_OUTPUTS
+    char why[256];
+    if (inst->mode != MODE_INSTANTIATED && model_check_outputs(&inst->m, why, sizeof why) != 0) {
+        rt_log(inst, 1, "%s: %s", fn, why);
+        return -1;
+    }
+#endif
     for (size_t i = 0; i < n; i++) value[i] = vr[i] == 0 ? inst->time : inst->m.v[vr[i]];
     return 0;
 }

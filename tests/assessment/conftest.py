@@ -52,3 +52,50 @@ def fopdt_config(fopdt_fmu):
             },
         }
     )
+
+
+@pytest.fixture(scope="session")
+def tank_fmu(tmp_path_factory):
+    """The test tank (tests/fmus/tank): level in m, falls as the outlet valve opens."""
+    from tests.fmus import build_test_fmu
+
+    return build_test_fmu("tank", tmp_path_factory.mktemp("tank"))
+
+
+@pytest.fixture
+def tank_config(tank_fmu):
+    """A level loop on the tank (reverse-acting: more opening, lower level); 900 s windows."""
+    return copy.deepcopy(
+        {
+            "name": "tank level loop",
+            "system": {"fmu": str(tank_fmu), "y": "level", "u": "u"},
+            "controller": {"type": "pid", "kp": 20.0, "ti": 300.0, "action": "reverse"},
+            "doe": {
+                "n_scenarios": 3,
+                "seed": 3,
+                "setpoint": {
+                    "function": "step",
+                    "initial": {"min": 1.0, "max": 1.2},
+                    "final": {"min": 1.3, "max": 1.5},
+                },
+                "disturbances": [
+                    {
+                        "variable": "q_in",
+                        "function": "constant",
+                        "value": {"min": 0.004, "max": 0.006},
+                    }
+                ],
+            },
+            "simulation": {
+                "time": 1500.0,
+                "initialization_time": 600.0,
+                "step": 1.0,
+                "reference": {
+                    "kp": [1.0, 500.0],
+                    "ti": [10.0, 2000.0],
+                    "td": [0.0, 60.0],
+                    "max_evaluations": 30,
+                },
+            },
+        }
+    )
