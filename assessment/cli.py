@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from assessment import __version__, kpi, pipeline
-from assessment.config import load_config, schema
+from assessment.config import schema
 from assessment.errors import ConfigError, LoopcheckError
 from assessment.workers import Workers
 from assessment.workers import pool as workers_pool
@@ -64,7 +64,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_OK
     if args.command == "validate":
         try:
-            cfg = load_config(args.config)
+            cfg = pipeline.check(args.config)
         except ConfigError as exc:
             _print_config_errors(args.config, exc)
             return EXIT_INVALID

@@ -64,7 +64,7 @@ class SystemConfig:
     y: str
     u: str
     r: str | None
-    inputs: Mapping[str, float]
+    inputs: Mapping[str, float | int | bool]
     parameters: Mapping[str, Any]
     outputs: tuple[str, ...]
     u_scale: float = 1.0
@@ -699,31 +699,28 @@ def model_issues(cfg: Config) -> list[ConfigIssue]:
         info = describe_model(path)
     except FmuError as exc:
         return [ConfigIssue("/system/fmu" if cfg.system.fmu_path else "/system/model", exc.message)]
-    names = {v.name: v for v in info.variables}
-    wanted: list[tuple[str, str, tuple[str, ...]]] = [
-        ("/system/y", cfg.system.y, ("output", "local")),
-        ("/system/u", cfg.system.u, ("input",)),
-    ]
-    if cfg.system.r:
-        wanted.append(("/system/r", cfg.system.r, ("input",)))
-    wanted += [(f"/system/inputs/{k}", k, ("input",)) for k in cfg.system.inputs]
-    wanted += [(f"/system/parameters/{k}", k, ("parameter",)) for k in cfg.system.parameters]
-    wanted += [(f"/system/outputs/{i}", k, ()) for i, k in enumerate(cfg.system.outputs)]
-    wanted += [
-        (f"/doe/disturbances/{i}/variable", d.variable, ("input",))
-        for i, d in enumerate(cfg.doe.disturbances)
-    ]
+    from assessment.fmu import binary_issue, interface_issue, role_issue
+
+    where = "/system/fmu" if cfg.system.fmu_path else "/system/model"
     issues = []
-    for pointer, name, causalities in wanted:
-        var = names.get(name)
-        if var is None:
-            hint = _did_you_mean(name, names) or ""
-            issues.append(ConfigIssue(pointer, f"the FMU has no variable '{name}'{hint}"))
-        elif causalities and var.causality not in causalities:
-            issues.append(
-                ConfigIssue(
-                    pointer,
-                    f"'{name}' is a {var.causality} of the FMU; it must be a {' or '.join(causalities)}",
-                )
-            )
+    problem = interface_issue(info, cfg.system.fmi_type)
+    if problem:
+        issues.append(ConfigIssue("/system/fmi_type", problem))
+    else:
+        problem = binary_issue(info)
+        if problem:
+            issues.append(ConfigIssue(where, problem))
+    wanted = [("/system/y", cfg.system.y), ("/system/u", cfg.system.u)]
+    if cfg.system.r:
+        wanted.append(("/system/r", cfg.system.r))
+    wanted += [(_pointer(["system", "inputs", k]), k) for k in cfg.system.inputs]
+    wanted += [(_pointer(["system", "parameters", k]), k) for k in cfg.system.parameters]
+    wanted += [(f"/system/outputs/{i}", k) for i, k in enumerate(cfg.system.outputs)]
+    wanted += [
+        (f"/doe/disturbances/{i}/variable", d.variable) for i, d in enumerate(cfg.doe.disturbances)
+    ]
+    for pointer, name in wanted:
+        issue = role_issue(info, pointer, name)
+        if issue is not None:
+            issues.append(issue)
     return issues

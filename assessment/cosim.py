@@ -568,10 +568,7 @@ def simulate(
             )
         system.set_state(start.state)
         if inputs:
-            port = system.port(list(inputs))
-            port.values[:] = list(inputs.values())
-            if port.write() > 1:
-                raise system.failure("setting the constant inputs failed", t0)
+            system.set_inputs(inputs)
         u_start = start.u
     else:
         z0 = {name: float(a.z[j, 0]) for j, name in enumerate(a.z_names)}

@@ -46,7 +46,7 @@ from typing import Any
 
 import numpy as np
 
-from assessment.errors import ConfigIssue, FmuError, SimulationError
+from assessment.errors import ConfigIssue, FmuError, LoopcheckError, SimulationError
 
 FLOAT_TYPES = ("Real", "Float64")
 _INPUT_POINTER = re.compile(r"^/system/(u|r|inputs/.+)$|^/doe/disturbances/\d+/variable$")
@@ -763,47 +763,32 @@ class FmuSystem:
     def check_variables(
         self, mapping: Mapping[str, str], *, inputs: Iterable[str] | None = None
     ) -> None:
-        """Check mapped names against the model description.
+        """Check mapped names against the model description by the one rule of
+        :data:`ROLE_RULES` (the rule validate applies too).
 
-        mapping: JSON pointer -> variable name (e.g. {"/system/y": "T_air_out"}). inputs: the
-        pointers whose variables must be float inputs (or tunable float parameters); None
-        infers them from the config's pointers (/system/u, /system/r, /system/inputs/*,
-        /doe/disturbances/*/variable); the others must be floats, parameters excepted.
-        Raises FmuError (fmu_variable_unknown; fmu_variable_not_input or fmu_variable_type for
-        a wrong kind) with the first pointer and ``issues`` listing every problem, unknown names
-        with their close matches. When the mapping holds /system/y and /system/u and nothing is bound yet, binds
-        them (call :meth:`bind` for r and u_scale).
+        mapping: JSON pointer -> variable name (e.g. {"/system/y": "T_air_out"}); each
+        pointer's role follows from it (:func:`role_of`). inputs: pointers to check as driven
+        inputs (like /system/u) whatever they are called; None: by the pointers alone.
+        Raises FmuError (fmu_variable_unknown; fmu_variable_not_input for an input of the wrong
+        kind, fmu_variable_type for another field) with the first pointer and ``issues``
+        listing every problem, unknown names with their close matches. When the mapping holds
+        /system/y and /system/u and nothing is bound yet, binds them (call :meth:`bind` for r
+        and u_scale).
         """
-        if inputs is None:
-            inputs = [p for p in mapping if _INPUT_POINTER.match(p)]
-        must_input = set(inputs)
         unknown = [(p, n) for p, n in mapping.items() if self.info.variable(n) is None]
         if unknown:
             raise _unknown(self.info, unknown)
-        issues, kinds = [], set()
+        driven = set(inputs or ())
+        issues, input_roles = [], False
         for p, n in mapping.items():
-            v = self.info.variable(n)
-            if p in must_input and not _settable_float(v):
-                names = ", ".join(x.name for x in self.info.inputs if x.is_float) or "none"
-                kinds.add("fmu_variable_not_input")
-                issues.append(
-                    ConfigIssue(
-                        p,
-                        f"'{n}' is a {v.variability} {v.causality} of type {v.type} in "
-                        f"{self.path.name}, not a float input (or tunable parameter); its float "
-                        f"inputs: {names}",
-                    )
-                )
-            elif p not in must_input and not p.startswith("/system/parameters/"):
-                if not v.is_float:
-                    kinds.add("fmu_variable_type")
-                    issues.append(ConfigIssue(p, f"'{n}' has type {v.type}, not a float"))
+            issue = role_issue(self.info, "/system/u" if p in driven else p, n)
+            if issue is not None:
+                issues.append(ConfigIssue(p, issue.message))
+                input_roles |= p in driven or role_of(p) in ("driven", "held")
         if issues:
             err = FmuError(
                 "; ".join(f"{i.pointer}: {i.message}" for i in issues),
-                code="fmu_variable_not_input"
-                if "fmu_variable_not_input" in kinds
-                else "fmu_variable_type",
+                code="fmu_variable_not_input" if input_roles else "fmu_variable_type",
                 pointer=issues[0].pointer,
             )
             err.issues = issues
@@ -901,6 +886,24 @@ class FmuSystem:
                 code="simulation_init_failed",
             ) from exc
         self.time = float(t0)
+
+    def set_inputs(self, values: Mapping[str, Any]) -> None:
+        """Set inputs now (name -> value): the floats in one call, others one by one.
+        Raises SimulationError when the FMU refuses."""
+        floats = {n: v for n, v in values.items() if self.variable(n).is_float}
+        if floats:
+            port = self.port(list(floats))
+            port.values[:] = [float(v) for v in floats.values()]
+            if port.write() > 1:
+                raise self.failure("setting the constant inputs failed", self.time)
+        for name, value in values.items():
+            if name not in floats:
+                try:
+                    self._set_any(name, value)
+                except FmuError:
+                    raise
+                except Exception as exc:  # noqa: BLE001 - fmpy raises FMICallException
+                    raise self.failure(f"setting {name} = {value!r} failed", self.time) from exc
 
     def _set_any(self, name: str, value: Any) -> None:
         v = self.variable(name)
@@ -1160,8 +1163,77 @@ class FmuSystem:
 
 def _settable_float(v: VariableInfo) -> bool:
     """A float the master may set between steps: an input, or a tunable parameter."""
-    return v.is_float and (
-        v.causality == "input" or (v.causality == "parameter" and v.variability == "tunable")
+    return v.is_float and _settable(v)
+
+
+def _settable(v: VariableInfo) -> bool:
+    return v.causality == "input" or (v.causality == "parameter" and v.variability == "tunable")
+
+
+#: The types Loopcheck can hold constant (system.inputs): floats, integers, Booleans.
+HELD_TYPES = (*FLOAT_TYPES, "Float32", "Integer", "Enumeration", "Boolean") + tuple(
+    f"{s}Int{n}" for s in ("", "U") for n in (8, 16, 32, 64)
+)
+
+#: What the variable mapped at each kind of config field must be, as a phrase; the one rule
+#: for validate (``assessment.config.model_issues``) and run (:meth:`FmuSystem.check_variables`).
+ROLE_RULES = {
+    "measured": "a float output (or a local float variable)",
+    "driven": "a float input (or a tunable float parameter)",
+    "held": "an input (or a tunable parameter) of type float, integer or Boolean",
+    "recorded": "a float variable",
+    "parameter": "a parameter",
+}
+
+
+def role_of(pointer: str) -> str:
+    """The role (a key of ROLE_RULES) of the config field at ``pointer``."""
+    if pointer == "/system/y":
+        return "measured"
+    if pointer.startswith("/system/inputs/"):
+        return "held"
+    if pointer.startswith("/system/outputs/"):
+        return "recorded"
+    if pointer.startswith("/system/parameters/"):
+        return "parameter"
+    if _INPUT_POINTER.match(pointer):
+        return "driven"
+    return "recorded"
+
+
+def fits_role(v: VariableInfo, role: str) -> bool:
+    """Whether variable ``v`` can serve in ``role`` (see ROLE_RULES)."""
+    if role == "measured":
+        return v.is_float and v.causality in ("output", "local")
+    if role == "driven":
+        return _settable_float(v)
+    if role == "held":
+        return _settable(v) and v.type in HELD_TYPES
+    if role == "parameter":
+        return v.causality in ("parameter", "structuralParameter")
+    return v.is_float
+
+
+def role_issue(info: ModelInfo, pointer: str, name: str) -> ConfigIssue | None:
+    """Why ``name`` cannot be mapped at ``pointer`` (None if it can): an unknown name with its
+    close matches, or a variable of the wrong kind with the ones that would do."""
+    v = info.variable(name)
+    if v is None:
+        return _unknown(info, [(pointer, name)]).issues[0]
+    role = role_of(pointer)
+    if fits_role(v, role):
+        return None
+    fitting = [x.name for x in info.variables if fits_role(x, role) and x.causality != "local"]
+    shown = ", ".join(fitting[:8]) + (f" (+{len(fitting) - 8} more)" if len(fitting) > 8 else "")
+    hint = ""
+    if role == "parameter" and _settable(v):
+        hint = "; an input is held constant under system.inputs, not system.parameters"
+    elif role == "driven" and v.type in HELD_TYPES and _settable(v):
+        hint = "; an input of this type can be held constant under system.inputs"
+    return ConfigIssue(
+        pointer,
+        f"'{name}' is a {v.variability} {v.causality} of type {v.type} in "
+        f"{Path(info.path).name}, not {ROLE_RULES[role]}{hint}; candidates: {shown or 'none'}",
     )
 
 
@@ -1184,6 +1256,108 @@ def _unknown(info: ModelInfo, pairs: list[tuple[str, str]]) -> FmuError:
     )
     err.issues = issues
     return err
+
+
+def probe(
+    path: str | os.PathLike,
+    *,
+    fmi_type: str = "auto",
+    parameters: Mapping[str, Any] | None = None,
+    inputs: Mapping[str, Any] | None = None,
+    timeout: float = 120.0,
+) -> LoopcheckError | None:
+    """Load, instantiate and initialise the FMU once, in a child process (an FMU that crashes
+    or hangs takes only the child), as every run will: the error a run would meet, or None.
+
+    parameters and inputs: start values, as :func:`open_system` and
+    :meth:`FmuSystem.initialize` take them. timeout: s before the child is killed.
+    """
+    import json
+    import select
+    import signal
+
+    read_end, write_end = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: report and leave without running the parent's exit handlers
+        os.close(read_end)
+        payload: dict = {}
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                system = open_system(path, fmi_type=fmi_type, parameters=parameters)
+                system.initialize(inputs=inputs)
+        except LoopcheckError as exc:
+            payload = {**exc.to_dict(), "kind": type(exc).__name__}
+        except BaseException as exc:  # noqa: BLE001 - whatever it is, the parent reports it
+            payload = {"code": "fmu_load_failed", "message": f"{type(exc).__name__}: {exc}"}
+        os.write(write_end, json.dumps(payload).encode())
+        os._exit(0)
+    os.close(write_end)
+    name = Path(path).name
+    try:
+        ready, _, _ = select.select([read_end], [], [], timeout)
+        data = b""
+        if ready:
+            while chunk := os.read(read_end, 1 << 16):
+                data += chunk
+        else:
+            os.kill(pid, signal.SIGKILL)
+    finally:
+        os.close(read_end)
+        _, status = os.waitpid(pid, 0)
+    if not data:
+        if not ready:
+            why = f"loading and initialising it did not finish within {timeout:g} s"
+        elif os.WIFSIGNALED(status):
+            why = f"loading and initialising it crashed the process (signal {os.WTERMSIG(status)})"
+        else:
+            why = "loading and initialising it ended the process"
+        return FmuError(f"{name}: {why}", code="fmu_load_failed")
+    payload = json.loads(data)
+    if not payload:
+        return None
+    cls = SimulationError if payload.get("kind") == "SimulationError" else FmuError
+    return cls(payload["message"], code=payload["code"], pointer=payload.get("pointer"))
+
+
+def interface_of(info: ModelInfo, fmi_type: str) -> str:
+    """The interface ("cs" or "me") that ``fmi_type`` ("auto", "cs", "me") picks."""
+    if fmi_type == "auto":
+        return "cs" if info.supports_cs else "me"
+    return fmi_type
+
+
+def interface_issue(info: ModelInfo, fmi_type: str) -> str | None:
+    """Why the FMU cannot run as ``fmi_type``, with the remedy; None if it can."""
+    name = Path(info.path).name
+    if not (info.supports_cs or info.supports_me):
+        return f"{name} declares neither co-simulation nor model exchange"
+    kind = interface_of(info, fmi_type)
+    if kind == "cs" and not info.supports_cs:
+        return f"{name} does not support co-simulation; set system.fmi_type to 'me' or 'auto'"
+    if kind == "me" and not info.supports_me:
+        return f"{name} does not support model exchange; set system.fmi_type to 'cs' or 'auto'"
+    return None
+
+
+def binary_issue(info: ModelInfo) -> str | None:
+    """Why the FMU has no binary for this machine (from the archive's listing), or None."""
+    import fmpy
+
+    folder = fmpy.platform_tuple if info.fmi_version.startswith("3") else fmpy.platform
+    if folder in info.platforms:
+        return None
+    name = Path(info.path).name
+    others = ", ".join(info.platforms) or "none"
+    hint = (
+        "; it carries C sources only, which Loopcheck does not build"
+        if info.has_sources and not info.platforms
+        else "; export it again with a binary for this platform"
+    )
+    return (
+        f"{name} has no binary for this platform (binaries/{folder}/; binaries in the FMU: "
+        f"{others}){hint}"
+    )
 
 
 def open_system(
@@ -1213,20 +1387,10 @@ def open_system(
     info, notes = _INFOS[sha]
     for note in notes:
         warnings.warn(note, FmuWarning, stacklevel=2)
-    if fmi_type == "auto":
-        kind = "cs" if info.supports_cs else "me"
-    else:
-        kind = fmi_type
-    if kind == "cs" and not info.supports_cs:
-        raise FmuError(
-            f"{path.name} does not support co-simulation; use model exchange ('me')",
-            code="fmu_unsupported",
-        )
-    if kind == "me" and not info.supports_me:
-        raise FmuError(
-            f"{path.name} does not support model exchange; use co-simulation ('cs')",
-            code="fmu_unsupported",
-        )
+    problem = interface_issue(info, fmi_type)
+    if problem:
+        raise FmuError(problem, code="fmu_unsupported", pointer="/system/fmi_type")
+    kind = interface_of(info, fmi_type)
     parameters = dict(parameters or {})
     unknown = [(f"/system/parameters/{n}", n) for n in parameters if info.variable(n) is None]
     if unknown:

@@ -23,10 +23,10 @@ from typing import Any
 
 import numpy as np
 
-from assessment import __version__, analysis, doe, reference, tuning
+from assessment import __version__, analysis, doe, fmu, reference, tuning
 from assessment.config import Config, PidConfig, load_config
 from assessment.controllers import Controller
-from assessment.errors import LoopcheckError, SimulationError
+from assessment.errors import ConfigError, ConfigIssue, LoopcheckError, SimulationError
 from assessment.scenario import PreparedScenario, design_parameters
 
 
@@ -37,7 +37,7 @@ def plan(config: Mapping[str, Any] | str | Path) -> dict:
     "scenarios": [{"index", "parameters": name -> value}], "seed", "version", "fmu_sha256",
     "warnings"}. Raises ConfigError for a config that cannot run.
     """
-    cfg = load_config(config)
+    cfg = check(config)
     dims = design_parameters(cfg)
     warnings = []
     if dims:
@@ -65,6 +65,25 @@ def plan(config: Mapping[str, Any] | str | Path) -> dict:
         "fmu_sha256": file_sha256(cfg.system.resolve_fmu()),
         "warnings": warnings,
     }
+
+
+def check(config: Mapping[str, Any] | str | Path) -> Config:
+    """The config, validated, and its FMU loaded, instantiated and initialised once in a child
+    process (:func:`assessment.fmu.probe`): what ``validate`` checks and ``plan`` relies on.
+
+    Raises ConfigError with every problem (the FMU's at /system/fmu or /system/model).
+    """
+    cfg = load_config(config)
+    problem = fmu.probe(
+        cfg.system.resolve_fmu(),
+        fmi_type=cfg.system.fmi_type,
+        parameters=dict(cfg.system.parameters),
+        inputs=dict(cfg.system.inputs),
+    )
+    if problem is not None:
+        where = "/system/fmu" if cfg.system.fmu_path is not None else "/system/model"
+        raise ConfigError([ConfigIssue(problem.pointer or where, problem.message)])
+    return cfg
 
 
 def file_sha256(path: str | Path) -> str:

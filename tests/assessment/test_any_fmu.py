@@ -4,8 +4,13 @@
 from __future__ import annotations
 
 import json
+import re
+import subprocess
+
+import pytest
 
 from assessment.cli import EXIT_NONE_ASSESSED, main
+from tests.assessment.test_fmu import rewrite
 
 
 def write(tmp_path, config, name="cfg.json"):
@@ -40,3 +45,68 @@ def test_the_exit_codes_are_in_the_help(capsys):
         pass
     text = " ".join(capsys.readouterr().out.split())
     assert "exit codes:" in text and "3 run: no scenario could be assessed" in text
+
+
+# --------------------------------------------------------------------------- validate == run
+
+
+def validate(tmp_path, config, capsys):
+    code = main(["validate", str(write(tmp_path, config))])
+    return code, capsys.readouterr().err
+
+
+def test_validate_loads_the_binary_and_names_a_missing_library(
+    tmp_path, tank_fmu, tank_config, capsys
+):
+    (tmp_path / "gone.c").write_text("int gone(void) { return 1; }\n")
+    (tmp_path / "model.c").write_text("int gone(void);\nint use(void) { return gone(); }\n")
+    gcc = ["gcc", "-shared", "-fPIC", "-o"]
+    subprocess.run([*gcc, "libloopcheckgone.so", "gone.c"], cwd=tmp_path, check=True)
+    subprocess.run([*gcc, "m.so", "model.c", "-L.", "-lloopcheckgone"], cwd=tmp_path, check=True)
+    (tmp_path / "libloopcheckgone.so").unlink()
+    so = (tmp_path / "m.so").read_bytes()
+    path = rewrite(tank_fmu, tmp_path / "deps.fmu", replace={"binaries/linux64/tank.so": so})
+    tank_config["system"]["fmu"] = str(path)
+    code, err = validate(tmp_path, tank_config, capsys)
+    assert code == 2
+    assert "/system/fmu" in err and "libloopcheckgone.so" in err
+
+
+def test_validate_refuses_an_interface_the_fmu_lacks(tmp_path, tank_fmu, tank_config, capsys):
+    md = lambda s: re.sub(r"<CoSimulation[^>]*/>", "", s)  # noqa: E731
+    tank_config["system"]["fmu"] = str(rewrite(tank_fmu, tmp_path / "me.fmu", md=md))
+    tank_config["system"]["fmi_type"] = "cs"
+    code, err = validate(tmp_path, tank_config, capsys)
+    assert code == 2
+    assert "/system/fmi_type: me.fmu does not support co-simulation; set system.fmi_type" in err
+
+
+def test_validate_refuses_an_fmu_without_a_binary_for_this_platform(
+    tmp_path, tank_fmu, tank_config, capsys
+):
+    moved = {"binaries/linux64/tank.so": "binaries/win64/tank.dll"}
+    tank_config["system"]["fmu"] = str(rewrite(tank_fmu, tmp_path / "win.fmu", rename=moved))
+    code, err = validate(tmp_path, tank_config, capsys)
+    assert code == 2 and "/system/fmu: win.fmu has no binary for this platform" in err
+
+
+def test_validate_initialises_the_fmu_with_its_parameters(tmp_path, tank_config, capsys):
+    tank_config["system"]["parameters"] = {"A": -1.0}
+    code, err = validate(tmp_path, tank_config, capsys)
+    assert code == 2 and "the cross-section A = -1 m2 must be positive" in err
+
+
+def test_validate_and_run_apply_one_rule_to_u(tmp_path, tank_fmu, tank_config, capsys):
+    from assessment import fmu
+    from assessment.errors import FmuError
+
+    tank_config["system"]["u"] = "A"  # a fixed parameter: it cannot change between steps
+    code, err = validate(tmp_path, tank_config, capsys)
+    expected = (
+        "'A' is a fixed parameter of type Real in tank.fmu, not a float input (or a tunable "
+        "float parameter); candidates: u, q_in"
+    )
+    assert code == 2 and f"/system/u: {expected}" in err
+    with pytest.raises(FmuError) as e:
+        fmu.open_system(tank_fmu).check_variables({"/system/y": "level", "/system/u": "A"})
+    assert e.value.issues[0].message == expected and e.value.code == "fmu_variable_not_input"
