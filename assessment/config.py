@@ -341,13 +341,38 @@ def validation_issues(data: Mapping[str, Any]) -> list[ConfigIssue]:
     """Every schema violation of ``data`` as ConfigIssues, sorted by pointer."""
     issues = {}
     for error in _validator().iter_errors(data):
-        issue = _issue_from(error)
-        issues.setdefault((issue.pointer, issue.message), issue)
+        for leaf in _meant_errors(error):
+            issue = _issue_from(leaf)
+            issues.setdefault((issue.pointer, issue.message), issue)
     return sorted(issues.values(), key=lambda i: (i.pointer, i.message))
 
 
 def _pointer(path) -> str:
     return "".join("/" + str(p).replace("~", "~0").replace("/", "~1") for p in path)
+
+
+def _meant_errors(error: ValidationError) -> list[ValidationError]:
+    """The errors of the branch of a oneOf/anyOf that the user meant, every one of them (so a
+    typo inside ``system`` reads as that key's error, not as "must be a text"): the branches
+    whose type or discriminating constant the value does not have are not meant; of the
+    others, the one with the fewest errors. Any other error stands for itself."""
+    if error.validator not in ("oneOf", "anyOf") or not error.context:
+        return [error]
+    branches: dict[int, list[ValidationError]] = {}
+    for sub in error.context:
+        branches.setdefault(sub.relative_schema_path[0], []).append(sub)
+    meant = {i: errs for i, errs in branches.items() if not any(map(_not_meant, errs))}
+    if not meant:
+        return [error]
+    errors = min(meant.values(), key=len)
+    return [leaf for sub in errors for leaf in _meant_errors(sub)]
+
+
+def _not_meant(error: ValidationError) -> bool:
+    """An error that says the value is of another kind than the branch: a wrong type of the
+    value itself, or a wrong constant of one of its keys (the branch's discriminator)."""
+    depth = len(error.relative_path)
+    return (error.validator == "type" and depth == 0) or (error.validator == "const" and depth == 1)
 
 
 def _issue_from(error: ValidationError) -> ConfigIssue:

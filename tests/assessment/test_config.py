@@ -184,3 +184,27 @@ def test_deep_merge_objects_merge_lists_replace():
 
 def test_schema_is_draft_2020_12():
     assert schema()["$schema"].endswith("2020-12/schema")
+
+
+@pytest.mark.parametrize(
+    "key, value, pointer, words",
+    [
+        ("fmi_typ", "cs", "/system/fmi_typ", "unknown key 'fmi_typ' (did you mean 'fmi_type'?)"),
+        ("u_scale", -1, "/system/u_scale", "must be greater than 0, not -1"),
+        ("inputs", {"d": "on"}, "/system/inputs/d", 'must be a number or true or false, not "on"'),
+    ],
+)
+def test_an_error_inside_system_names_its_key_not_the_whole_object(
+    fopdt_config, key, value, pointer, words
+):
+    fopdt_config["system"][key] = value
+    with pytest.raises(ConfigError) as e:
+        load_config(fopdt_config)
+    assert [(i.pointer, i.message) for i in e.value.issues] == [(pointer, words)]
+
+
+def test_a_system_of_another_type_still_says_what_it_must_be(fopdt_config):
+    fopdt_config["system"] = 3
+    with pytest.raises(ConfigError) as e:
+        load_config(fopdt_config)
+    assert e.value.issues[0].pointer == "/system" and "not 3" in e.value.issues[0].message

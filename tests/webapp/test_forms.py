@@ -114,6 +114,7 @@ FIELD_OF = {
     "/controller/kp": "kp",
     "/doe/n_scenarios": "n_scenarios",
     "/doe/setpoint/final": "sp-final",
+    "/doe/setpoint/final/min": "sp-final",  # a range without its lower end
     "/simulation/initialization_time": "initialization_time",
 }
 
