@@ -292,7 +292,12 @@ def _print_summary(out: Path, summary: dict, results: Sequence[dict]) -> None:
         f"{summary['n_failed']} failed"
     )
     sys.stdout.flush()
+    notes = summary.get("warnings") or []
+    for note in notes:
+        print(f"warning: {note}", file=sys.stderr)
     for reason, indices in failure_causes(results):  # each cause once, not per scenario
+        if any(reason in note for note in notes):
+            continue
         which = "every scenario" if len(indices) == len(results) else _scenario_list(indices)
         print(f"{which} failed: {reason}", file=sys.stderr)
     if eta["mean"] is not None:

@@ -85,7 +85,9 @@ class SteadyState:
     lies within [y(u_min), y(u_max)] (else u is the nearer limit); state: the saved FMU point at
     t_end; t: t_end (s); drift: y(t_end) - y at 90 % of the run (K), large when not yet steady;
     nfev: initialisation runs spent; warnings: sentences for the user; y_span: (low, high) y
-    at t_end with u held at u_min and at u_max, what the plant can hold at these inputs (K).
+    at t_end with u held at u_min and at u_max, what the plant can hold at these inputs (K);
+    sense: +1 when y(t_end) rises with u between those runs, -1 when it falls, 0 when it does
+    not move (or was not searched).
     """
 
     u: float
@@ -98,6 +100,7 @@ class SteadyState:
     nfev: int = 0
     warnings: list[str] = field(default_factory=list)
     y_span: tuple[float, float] = (-math.inf, math.inf)
+    sense: int = 0
 
 
 def _steps(t0: float, t_end: float, h: float) -> int:
@@ -352,8 +355,8 @@ def find_steady_state(
     """The constant u in [u_min, u_max] (%) whose open-loop run from t0 to t_end (s) ends at
     y(t_end) = y_target; Brent's method on u since y(t_end) is monotone in u.
 
-    action: "direct" (y rises with u) or "reverse"; used to check the system's sense (a
-    mismatch gives a warning). inputs: the constant FMU inputs of the initialisation (the
+    action: "direct" (y rises with u), "reverse" or "auto"; used to check the system's sense
+    (a mismatch gives a warning; "auto" takes the sense found, see ``SteadyState.sense``). inputs: the constant FMU inputs of the initialisation (the
     disturbances at their initial values). r: the setpoint sent to the FMU's setpoint input, if
     any (default y_target). If y_target cannot be reached, u is the nearer limit and
     reachable=False. Leaves the FMU at t_end and saves that point in ``state``.
@@ -384,7 +387,7 @@ def find_steady_state(
         notes.append(
             f"y does not respond to u between {u_min:g} and {u_max:g} % within {t_end - t0:g} s"
         )
-    elif rising != (action == "direct"):
+    elif action != "auto" and rising != (action == "direct"):
         notes.append(
             f"the system responds to u in the {'direct' if rising else 'reverse'} sense (y "
             f"{'rises' if rising else 'falls'} with u) but the controller is {action}-acting; "
@@ -426,6 +429,7 @@ def find_steady_state(
         nfev=nfev,
         warnings=notes,
         y_span=(min(f_lo, f_hi) + y_target, max(f_lo, f_hi) + y_target),
+        sense=(f_hi > f_lo) - (f_hi < f_lo),
     )
 
 

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from assessment import __version__, analysis, doe, fmu, reference, tuning
+from assessment import __version__, analysis, doe, fmu, plant, reference, tuning
 from assessment.config import Config, PidConfig, load_config
 from assessment.controllers import Controller
 from assessment.errors import ConfigError, ConfigIssue, LoopcheckError, SimulationError
@@ -171,12 +171,15 @@ def run_tested(
 
     def work(out: dict[str, Any]) -> None:
         p = prep or prepare(cfg, scenario["parameters"])
+        out["start"] = {"u": p.start.u, "y": p.start.y, "action": p.action}
+        wrong = plant.action_mismatch(cfg, p)
+        if wrong:
+            raise SimulationError(wrong, code=plant.ACTION_MISMATCH)
         under_test = controller if controller is not None else tested_controller(cfg, p.h)
         traj = p.simulate(under_test)
         out["tested"] = {"kpis": p.kpis(traj), "trajectory": traj.to_dict()}
         out["warnings"] = p.warnings
         out["feasible"] = p.infeasible is None
-        out["start"] = {"u": p.start.u, "y": p.start.y}
 
     return _guarded(_skeleton(scenario), work)
 
@@ -360,6 +363,7 @@ def summarize(
         "suggestion": None,
         "verification": None,
     }
+    summary["warnings"] = plant.run_warnings(cfg, results)
     if not usable:
         return jsonable(summary)
     wc = cfg.kpi.worst_cases

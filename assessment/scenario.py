@@ -11,6 +11,7 @@ and nothing else.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 from dataclasses import dataclass
@@ -118,7 +119,8 @@ class PreparedScenario:
         inputs = dict(cfg.system.inputs)
         inputs.update({var: float(z[k0]) for var, z in z_full.items()})
         limits = self._limits()
-        if u_start is None:
+        # With action "auto" the search also gives the plant's sense: it cannot be skipped.
+        if u_start is None or cfg.controller.get("action") == "auto":
             self.start = cosim.find_steady_state(
                 self.system,
                 y_target=float(r_full[k0]),
@@ -180,7 +182,17 @@ class PreparedScenario:
 
     def _limits(self) -> tuple[float, float, str]:
         c = self.cfg.controller
-        return float(c.get("u_min", 0.0)), float(c.get("u_max", 100.0)), c.get("action", "direct")
+        return float(c.get("u_min", 0.0)), float(c.get("u_max", 100.0)), self.action
+
+    @property
+    def action(self) -> str:
+        """The loop's action: the config's, or for "auto" the sense the plant showed in the
+        steady-state search ("reverse" when y falls with u, else "direct")."""
+        stated = self.cfg.controller.get("action", "direct")
+        if stated != "auto":
+            return stated
+        start = getattr(self, "start", None)
+        return "reverse" if start is not None and start.sense < 0 else "direct"
 
     def _variable_pointers(self) -> dict[str, str]:
         s = self.cfg.system
@@ -196,6 +208,8 @@ class PreparedScenario:
     def simulate(self, pid: PidConfig | Controller, *, record: bool = True) -> cosim.Trajectory:
         """One closed-loop run over the assessment window, from the start state: a built-in PID
         given by its parameters (the compiled loop), or any Controller (the Python loop)."""
+        if isinstance(pid, PidConfig) and pid.action == "auto":
+            pid = dataclasses.replace(pid, action=self.action)
         controller = make_controller(pid, self.h) if isinstance(pid, PidConfig) else pid
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", fmu.FmuWarning)

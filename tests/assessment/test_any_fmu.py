@@ -110,3 +110,38 @@ def test_validate_and_run_apply_one_rule_to_u(tmp_path, tank_fmu, tank_config, c
     with pytest.raises(FmuError) as e:
         fmu.open_system(tank_fmu).check_variables({"/system/y": "level", "/system/u": "A"})
     assert e.value.issues[0].message == expected and e.value.code == "fmu_variable_not_input"
+
+
+# --------------------------------------------------------------------------- the loop's action
+
+
+def test_a_controller_acting_against_the_plant_gets_a_verdict_not_an_eta(
+    tmp_path, tank_config, capsys
+):
+    tank_config["controller"]["action"] = "direct"  # the level falls as the valve opens
+    code, out = run(tmp_path, tank_config)
+    assert code == EXIT_NONE_ASSESSED
+    err = capsys.readouterr().err
+    assert err.count("wrong action: level falls with u") == 1
+    assert "set controller.action to 'reverse'" in err
+    document = json.loads((out / "results.json").read_text())
+    codes = {s["error"]["code"] for s in document["scenarios"]}
+    assert codes == {"action_mismatch"}
+    summary = document["summary"]
+    assert summary["suggestion"] is None and summary["eta"]["mean"] is None
+    assert any("wrong action" in w for w in summary["warnings"])
+
+
+def test_action_auto_takes_the_plants_sense(tmp_path, tank_config, capsys):
+    from assessment import pipeline
+
+    planned = pipeline.plan(tank_config)
+    stated = pipeline.run_scenario(planned["config"], planned["scenarios"][0])
+    tank_config["controller"]["action"] = "auto"
+    planned = pipeline.plan(tank_config)
+    auto = pipeline.run_scenario(planned["config"], planned["scenarios"][0])
+    assert auto["start"]["action"] == "reverse"
+    assert auto["tested"]["kpis"] == stated["tested"]["kpis"]
+    assert auto["eta"] == stated["eta"]
+    summary = pipeline.summarize(planned["config"], [auto])
+    assert any("'auto'" in w and "'reverse'" in w for w in summary["warnings"])
