@@ -87,7 +87,8 @@ class SteadyState:
     nfev: initialisation runs spent; warnings: sentences for the user; y_span: (low, high) y
     at t_end with u held at u_min and at u_max, what the plant can hold at these inputs (K);
     sense: +1 when y(t_end) rises with u between those runs, -1 when it falls, 0 when it does
-    not move (or was not searched).
+    not move (or was not searched); swing: max - min of y over the last 10 % of the run (K),
+    large when it oscillates.
     """
 
     u: float
@@ -101,6 +102,7 @@ class SteadyState:
     warnings: list[str] = field(default_factory=list)
     y_span: tuple[float, float] = (-math.inf, math.inf)
     sense: int = 0
+    swing: float = 0.0
 
 
 def _steps(t0: float, t_end: float, h: float) -> int:
@@ -426,6 +428,7 @@ def find_steady_state(
         t=t0 + n * h,
         y_target=float(y_target),
         drift=float(traj.y[-1] - traj.y[late]),
+        swing=float(np.ptp(traj.y[late:])),
         nfev=nfev,
         warnings=notes,
         y_span=(min(f_lo, f_hi) + y_target, max(f_lo, f_hi) + y_target),
@@ -520,6 +523,7 @@ def hold_output(
 
     traj = run()
     state = system.get_state(replay=run)
+    late = max(0, min(n, round(0.9 * n)))
     return SteadyState(
         u=float(u),
         y=float(traj.y[-1]),
@@ -527,6 +531,8 @@ def hold_output(
         state=state,
         t=t0 + n * h,
         y_target=float(y_target),
+        drift=float(traj.y[-1] - traj.y[late]),
+        swing=float(np.ptp(traj.y[late:])),
         nfev=1,
     )
 

@@ -171,7 +171,14 @@ def run_tested(
 
     def work(out: dict[str, Any]) -> None:
         p = prep or prepare(cfg, scenario["parameters"])
-        out["start"] = {"u": p.start.u, "y": p.start.y, "action": p.action}
+        out["start"] = {
+            "u": p.start.u,
+            "y": p.start.y,
+            "action": p.action,
+            "steady": p.unsteady is None,
+            "drift": p.start.drift,
+            "swing": p.start.swing,
+        }
         wrong = plant.action_mismatch(cfg, p)
         if wrong:
             raise SimulationError(wrong, code=plant.ACTION_MISMATCH)

@@ -1,5 +1,6 @@
 """What the open-loop runs of a scenario say about the plant, checked before its verdicts are
-trusted: the sense in which y responds to u (against the controller's action).
+trusted: the sense in which y responds to u (against the controller's action), and whether
+the plant is steady when the step comes (the quasi-steady state the method assumes).
 
 Every check reads the runs the scenario made anyway (the steady-state search holds u at u_min
 and at u_max for the initialization time), so none costs a simulation.
@@ -8,10 +9,15 @@ and at u_max for the initialization time), so none costs a simulation.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
 
 from assessment.config import Config
-from assessment.scenario import PreparedScenario
+from assessment.cosim import SteadyState
+
+if TYPE_CHECKING:
+    from assessment.scenario import PreparedScenario
 
 #: The error code of a scenario whose controller acts against the plant's sense.
 ACTION_MISMATCH = "action_mismatch"
@@ -39,6 +45,47 @@ def action_mismatch(cfg: Config, prep: PreparedScenario) -> str | None:
     )
 
 
+def unsteady_start(
+    start: SteadyState,
+    *,
+    r_before: float,
+    r: np.ndarray,
+    settling_band: float,
+    late_span: float,
+    y_name: str,
+    me_hint: bool,
+) -> str | None:
+    """Why the plant is not at a quasi-steady state when the step comes (a warning with the
+    figures and the remedy), or None.
+
+    The start is not steady when y changes over the last 10 % of the initialization
+    (``late_span`` s: ``start.drift`` end to end, or ``start.swing`` peak to peak) by more than
+    the settling band of the setpoint's largest change from r_before: KPIs measured against
+    that band would hold the plant's own motion. A setpoint that never changes gives None.
+    me_hint: the FMU runs as co-simulation and also supports model exchange.
+    """
+    change = float(np.max(np.abs(np.asarray(r, dtype=float) - r_before))) if len(r) else 0.0
+    if change == 0:
+        return None
+    band = settling_band * change
+    motion = max(abs(start.drift), start.swing)
+    if not motion > band:
+        return None
+    remedy = "a longer simulation.initialization_time"
+    if me_hint:
+        remedy += (
+            " or system.fmi_type 'me' (a co-simulation solver with a fixed step can oscillate)"
+        )
+    remedy += ", or a smaller simulation.step"
+    return (
+        f"the plant is not steady at the step: {y_name} still moves over the last "
+        f"{late_span:g} s of the initialization (change {start.drift:+.4g}, swing "
+        f"{start.swing:.4g}), more than the settling band ({100 * settling_band:g} % of the "
+        f"setpoint change {change:.4g}, i.e. {band:.4g}); this scenario's KPIs include that "
+        f"motion and it is not judged infeasible. Remedy: {remedy}"
+    )
+
+
 def run_warnings(cfg: Config, results: Sequence[Mapping[str, Any]]) -> list[str]:
     """What the whole run should say about the plant once (not per scenario): a wrong action,
     and the action that "auto" chose."""
@@ -48,6 +95,14 @@ def run_warnings(cfg: Config, results: Sequence[Mapping[str, Any]]) -> list[str]
         notes.append(
             f"{len(mismatched)} of {len(results)} scenarios not assessed: "
             + mismatched[0]["error"]["message"]
+        )
+    unsteady = [s for s in results if (s.get("start") or {}).get("steady") is False]
+    if unsteady:
+        notes.append(
+            f"{len(unsteady)} of {len(results)} scenarios start from a plant that is not steady "
+            f"(scenario {unsteady[0]['index']}: "
+            + next(w for w in unsteady[0]["warnings"] if "not steady" in w)
+            + ")"
         )
     if cfg.controller.get("action") == "auto":
         chosen = sorted({(s.get("start") or {}).get("action") for s in results} - {None})

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from assessment import cosim, fmu, kpi, signals
+from assessment import cosim, fmu, kpi, plant, signals
 from assessment.config import Config, PidConfig
 from assessment.controllers import ConstantOutput, Controller, PidController
 
@@ -143,6 +143,15 @@ class PreparedScenario:
         self.inputs = dict(cfg.system.inputs)
         self.r_before = float(r_full[k0])
         self.r = r_full[self.n_init :]
+        self.unsteady = plant.unsteady_start(
+            self.start,
+            r_before=self.r_before,
+            r=self.r,
+            settling_band=cfg.kpi.settling_band,
+            late_span=self.t_step - round(0.9 * self.n_init) * self.h,
+            y_name=cfg.system.y,
+            me_hint=self.system.fmi_type == "cs" and self.system.info.supports_me,
+        )
         self.infeasible = self._infeasibility()
         self.z = {var: z[self.n_init :] for var, z in z_full.items()}
 
@@ -153,6 +162,8 @@ class PreparedScenario:
         step) cannot be reached by any controller: such a scenario does not test the
         controller's step response (a heater asked to cool).
         """
+        if self.unsteady:
+            return None  # what a plant still moving ends at says nothing about what it holds
         lo, hi = self.start.y_span
         if not (math.isfinite(lo) and math.isfinite(hi)):
             return None  # not searched (u_start given): the scenario's first run has judged it
@@ -176,6 +187,8 @@ class PreparedScenario:
         """What the user should know about this scenario's runs (FMU quirks, an unreachable
         initial setpoint), each sentence once."""
         notes = [*self.system.warnings, *self.start.warnings]
+        if self.unsteady:
+            notes.append(self.unsteady)
         if self.infeasible:
             notes.append(self.infeasible)
         return list(dict.fromkeys(notes))

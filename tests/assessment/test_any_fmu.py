@@ -145,3 +145,49 @@ def test_action_auto_takes_the_plants_sense(tmp_path, tank_config, capsys):
     assert auto["eta"] == stated["eta"]
     summary = pipeline.summarize(planned["config"], [auto])
     assert any("'auto'" in w and "'reverse'" in w for w in summary["warnings"])
+
+
+# --------------------------------------------------------------------------- steady start
+
+
+def ramping(tank_config, final):
+    """The tank still filling from 0.3 m when the step comes (it starts far from steady)."""
+    tank_config["system"]["parameters"] = {"steady_start": 0, "h_start": 0.3}
+    tank_config["doe"]["setpoint"]["final"] = final
+    return tank_config
+
+
+def test_a_plant_still_moving_at_the_step_is_warned_with_figures_and_remedy(
+    tmp_path, tank_config, capsys
+):
+    code, out = run(tmp_path, ramping(tank_config, {"min": 1.3, "max": 1.5}))
+    assert code == 0
+    err = capsys.readouterr().err
+    assert err.count("not steady at the step") == 1  # once for the run
+    assert "3 of 3 scenarios start from a plant that is not steady" in err
+    document = json.loads((out / "results.json").read_text())
+    first = document["scenarios"][0]
+    assert first["start"]["steady"] is False and first["start"]["drift"] > 0
+    note = next(w for w in first["warnings"] if "not steady" in w)
+    assert f"change {first['start']['drift']:+.4g}" in note
+    assert "longer simulation.initialization_time" in note and "fmi_type 'me'" in note
+
+
+def test_a_start_that_is_not_steady_is_never_judged_infeasible(tmp_path, tank_config):
+    from assessment import pipeline
+
+    # 2.2 m lies above every level the still-filling tank reaches by the step (1.8 m at a
+    # closed valve), yet the tank holds it at steady state (about 0.2 % opening).
+    planned = pipeline.plan(ramping(tank_config, 2.2))
+    result = pipeline.run_scenario(planned["config"], planned["scenarios"][0])
+    assert result["status"] == "ok" and result["start"]["steady"] is False
+    assert result["feasible"] is True
+
+
+def test_a_steady_start_gets_no_warning(tmp_path, tank_config):
+    from assessment import pipeline
+
+    planned = pipeline.plan(tank_config)
+    result = pipeline.run_scenario(planned["config"], planned["scenarios"][0])
+    assert result["start"]["steady"] is True
+    assert not any("not steady" in w for w in result["warnings"])
