@@ -241,7 +241,7 @@ def _run_python(
     names = a.z_names
     with_z = bool(names) and not isinstance(controller, PidController)
     step = controller.step if controller is not None else None
-    u = a.u.tolist()
+    u = system.u_trace = a.u.tolist()  # the failure message reads u of its step from it
     y = [0.0] * (n + 1)
     extra = [[0.0] * (n + 1) for _ in range(n_rec)]
     isfinite = math.isfinite
@@ -292,10 +292,29 @@ def _run_python(
 
 
 def _run(system, a, controller, t0, h, use_native) -> None:
-    if use_native:
-        _run_native(system, a, controller, t0, h)
-    else:
-        _run_python(system, a, controller, t0, h)
+    bus = _bus(system)
+    # A failure names the inputs of its step (u as the controller gave it and as the FMU got it).
+    u_now = a.u if use_native else None
+
+    def inputs_at(k: int, u_now=u_now) -> str:
+        k = min(max(k, 0), a.n)
+        uk = float((u_now if u_now is not None else system.u_trace)[k])
+        shown = [f"u = {uk:.6g} %"]
+        if bus.u_scale != 1:
+            shown[0] += f" ({bus.u} = {uk * bus.u_scale:.6g})"
+        if bus.r:
+            shown.append(f"{bus.r} = {a.r[k]:.6g}")
+        shown += [f"{name} = {a.z[j, k]:.6g}" for j, name in enumerate(a.z_names)]
+        return ", ".join(shown)
+
+    system.inputs_at = inputs_at
+    try:
+        if use_native:
+            _run_native(system, a, controller, t0, h)
+        else:
+            _run_python(system, a, controller, t0, h)
+    finally:
+        system.inputs_at = None
     system.time = t0 + a.n * h
 
 
@@ -373,7 +392,16 @@ def find_steady_state(
     last: list = [None, None]  # the u of the run the FMU is at now, and its trajectory
 
     def run(u: float) -> Trajectory:
-        traj = run_open_loop(system, u=u, t0=t0, n_steps=n, h=h, inputs=inputs, r=r0, native=native)
+        try:
+            traj = run_open_loop(
+                system, u=u, t0=t0, n_steps=n, h=h, inputs=inputs, r=r0, native=native
+            )
+        except SimulationError as exc:
+            raise SimulationError(
+                f"{exc.message} (in the search for the steady state at the initial setpoint "
+                f"{y_target:g}: u held at {u:g} % from t = {t0:g} s)",
+                code=exc.code,
+            ) from exc
         last[:] = [u, traj]
         return traj
 

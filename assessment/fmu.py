@@ -12,7 +12,7 @@
   the reason to run an FMU as model exchange is usually that it is stiff and its own
   co-simulation solver diverges; an explicit fixed-step method (RK4) would fail on exactly
   those models and would miss events, while CVode's error control and BDF handle both.
-- Quirks of FMUs exported by other tools (see the field notes) give an :class:`FmuWarning`
+- Quirks of FMUs exported by other tools give an :class:`FmuWarning`
   (also kept in ``FmuSystem.warnings`` / ``ModelInfo.warnings``), not a crash: a declared stop
   time (we never pass a stop time to the FMU), a model description that fails strict
   validation, a binary whose file name differs from the model identifier.
@@ -118,6 +118,7 @@ class ModelInfo:
     platforms: tuple[str, ...]
     has_sources: bool
     warnings: tuple[str, ...] = ()
+    log_categories: tuple[str, ...] = ()
 
     @property
     def inputs(self) -> list[VariableInfo]:
@@ -147,6 +148,7 @@ class ModelInfo:
         d["parameters"] = [v.name for v in self.parameters]
         d["platforms"] = list(self.platforms)
         d["warnings"] = list(self.warnings)
+        d["log_categories"] = list(self.log_categories)
         return d
 
 
@@ -275,6 +277,7 @@ def describe_model(path: str | os.PathLike) -> ModelInfo:
         platforms=tuple(platforms),
         has_sources=any(n.startswith("sources/") and n.endswith(".c") for n in names),
         warnings=tuple(notes),
+        log_categories=tuple(c.name for c in md.logCategories),
     )
     for note in notes:
         warnings.warn(note, FmuWarning, stacklevel=2)
@@ -343,6 +346,19 @@ def _extract(path: Path, sha: str) -> Path:
 
 
 # --------------------------------------------------------------------------- logging
+
+
+#: Log categories that carry the FMU's warnings and errors (the FMI standard's logStatus*,
+#: and tools' own names for them); call traces and event logs are left off: they would log
+#: every call of every step.
+_REASON_CATEGORY = re.compile(r"status|error|warning|fatal|discard|assert|singular|nonlinear", re.I)
+
+
+def debug_categories(info: ModelInfo) -> list[str]:
+    """The declared log categories Loopcheck switches on (fmi2SetDebugLogging): those that
+    tell why a model fails. Empty when the FMU declares none (logging then stays off, and
+    the FMU logs its errors without being asked, as the standard requires)."""
+    return [c for c in info.log_categories if _REASON_CATEGORY.search(c)]
 
 
 @dataclass(frozen=True)
@@ -549,6 +565,7 @@ class _Instance:
         warnings.warn(text, FmuWarning, stacklevel=3)
 
     def _instantiate(self) -> None:
+        categories = debug_categories(self.info)
         try:
             if self.fmi3:
                 log_id = self.log_id
@@ -556,13 +573,15 @@ class _Instance:
                 def log3(env, status, category, message):
                     _record(log_id, status, category, message)
 
-                self.fmu.instantiate(logMessage=log3)
+                self.fmu.instantiate(logMessage=log3, loggingOn=bool(categories))
             else:
                 # Every struct handed to an instance stays alive: a replaced instance is leaked,
                 # never freed (see the module docstring).
                 self.callbacks = _fmi2_callbacks(self.log_id)
                 self._all_callbacks.append(self.callbacks)
-                self.fmu.instantiate(callbacks=self.callbacks)
+                self.fmu.instantiate(callbacks=self.callbacks, loggingOn=bool(categories))
+            if categories:
+                self.fmu.setDebugLogging(True, categories)
         except Exception as exc:  # noqa: BLE001
             raise FmuError(
                 f"{self.path.name}: the FMU cannot be instantiated ({exc}){self.log_text()}",
@@ -579,7 +598,11 @@ class _Instance:
         return comp.value if isinstance(comp, c_void_p) else int(comp)
 
     def log_text(self, last: int = 5) -> str:
-        msgs = [str(m) for m in list(self.log)[-last:] if m.message]
+        """The FMU's last messages as a clause: its warnings and errors, or if it gave none,
+        whatever it logged last."""
+        said = [m for m in self.log if m.message]
+        worse = [m for m in said if m.status != "OK"]
+        msgs = [str(m) for m in (worse or said)[-last:]]
         return ("; the FMU says: " + " | ".join(msgs)) if msgs else ""
 
     def reset(self) -> None:
@@ -738,6 +761,9 @@ class FmuSystem:
         self.bus: Bus | None = None
         self.time = 0.0
         self._warned_horizon = False
+        #: While a run is on: step -> the inputs of that step as a phrase, for failures.
+        self.inputs_at: Callable[[int], str] | None = None
+        self.u_trace: list[float] = []  # u of the Python loop's run, step by step
         self._solver = None
         self._next_event_time: float | None = None
         self._vr_cache: dict[tuple[str, ...], np.ndarray] = {}
@@ -857,7 +883,7 @@ class FmuSystem:
 
     def initialize(self, *, t0: float = 0.0, inputs: Mapping[str, float] | None = None) -> None:
         """Reset the instance and initialise it at time t0 (s) with the parameters and the
-        float ``inputs`` (name -> value). No stop time is passed (see the field notes)."""
+        float ``inputs`` (name -> value). No stop time is passed: FMUs that declare one may refuse to run past it."""
         inst, fmu = self._inst, self._inst.fmu
         if not inst.fmi3:
             _claim_fmi2_logger()
@@ -1005,10 +1031,15 @@ class FmuSystem:
         """A SimulationError for a failed run at time t, with the FMU's messages and hints."""
         where = f"t = {t:g} s" + (f" (step {step})" if step is not None else "")
         text = f"{self.path.name}: simulation failed at {where}: {what}{self._inst.log_text()}"
+        if step is not None and self.inputs_at is not None:
+            # A read after a step fails on what the step before it was given.
+            k = step - 1 if what.startswith("reading") and step > 0 else step
+            text += f"; the inputs of step {k}: {self.inputs_at(k)}"
         stop = self.info.default_experiment.stop_time
         if stop is not None and t >= stop - 1e-9 * max(1.0, abs(stop)):
             text += f". The model declares a stop time of {stop:g} s"
-        if self.fmi_type == "cs" and self.info.supports_me:
+        diverged = what.startswith("doStep") or "not a finite number" in what
+        if diverged and self.fmi_type == "cs" and self.info.supports_me:
             text += (
                 ". The FMU also supports model exchange: models that diverge as co-simulation "
                 "(stiff ones) often run with system.fmi_type = 'me'"

@@ -179,6 +179,7 @@ def run_tested(
             "drift": p.start.drift,
             "swing": p.start.swing,
         }
+        out["warnings"] = p.warnings  # kept should the run fail
         wrong = plant.action_mismatch(cfg, p)
         if wrong:
             raise SimulationError(wrong, code=plant.ACTION_MISMATCH)

@@ -101,7 +101,7 @@ def run_warnings(cfg: Config, results: Sequence[Mapping[str, Any]]) -> list[str]
         notes.append(
             f"{len(unsteady)} of {len(results)} scenarios start from a plant that is not steady "
             f"(scenario {unsteady[0]['index']}: "
-            + next(w for w in unsteady[0]["warnings"] if "not steady" in w)
+            + next((w for w in unsteady[0].get("warnings", []) if "not steady" in w), "")
             + ")"
         )
     if cfg.controller.get("action") == "auto":

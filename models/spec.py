@@ -96,6 +96,7 @@ class ModelSpec:
     kind: str = "system"
     sampled: bool = False
     checks_outputs: bool = False  # the C file implements model_check_outputs
+    log_categories: tuple[str, ...] = ()  # declared in the model description
 
     @property
     def states(self) -> list[Variable]:
@@ -239,6 +240,7 @@ def load_spec(name: str | Path) -> ModelSpec:
         kind=kind,
         sampled=sampled,
         checks_outputs=bool(raw.get("checks_outputs", False)),
+        log_categories=tuple(raw.get("log_categories", ())),
     )
 
 
@@ -346,6 +348,14 @@ def _units(spec: ModelSpec) -> list[str]:
     return sorted({v.unit for v in spec.variables if v.unit and v.unit != "1"})
 
 
+def _log_categories(spec: ModelSpec) -> list[str]:
+    """The LogCategories element (the same in FMI 2.0 and 3.0), if the model declares any."""
+    if not spec.log_categories:
+        return []
+    items = [f"    <Category name={quoteattr(c)}/>" for c in spec.log_categories]
+    return ["  <LogCategories>", *items, "  </LogCategories>"]
+
+
 def _experiment(spec: ModelSpec) -> str:
     attrs = "".join(f" {k}={quoteattr(_fmt(v))}" for k, v in spec.default_experiment.items())
     return f"  <DefaultExperiment{attrs}/>"
@@ -408,6 +418,7 @@ def _xml_fmi2(spec: ModelSpec) -> str:
         ' canSerializeFMUstate="false" providesDirectionalDerivative="false"/>'
     )
     out += _unit_definitions(spec)
+    out += _log_categories(spec)
     out.append(_experiment(spec))
     out.append("  <ModelVariables>")
     for v in spec.variables:
@@ -451,6 +462,7 @@ def _xml_fmi3(spec: ModelSpec) -> str:
         ' canSerializeFMUState="false" hasEventMode="false" providesIntermediateUpdate="false"/>'
     )
     out += _unit_definitions(spec)
+    out += _log_categories(spec)
     out.append(_experiment(spec))
     out.append("  <ModelVariables>")
     for v in spec.variables:

@@ -191,3 +191,55 @@ def test_a_steady_start_gets_no_warning(tmp_path, tank_config):
     result = pipeline.run_scenario(planned["config"], planned["scenarios"][0])
     assert result["start"]["steady"] is True
     assert not any("not steady" in w for w in result["warnings"])
+
+
+# --------------------------------------------------------------------------- the FMU's own reason
+
+
+def overflowing(tank_config, fmi_type="auto"):
+    """An inflow step that the slow controller lets overflow the 1.9 m tank in the window."""
+    tank_config["system"].update(
+        parameters={"h_max": 1.9, "steady_start": 0, "h_start": 1.0}, fmi_type=fmi_type
+    )
+    tank_config["controller"].update(kp=1.0, ti=3000.0, u_min=20.0)
+    tank_config["doe"]["disturbances"] = [
+        {
+            "variable": "q_in",
+            "function": "step",
+            "initial": 0.005,
+            "final": {"min": 0.02, "max": 0.03},
+        }
+    ]
+    return tank_config
+
+
+@pytest.mark.parametrize("fmi_type", ["cs", "me"])  # the compiled loop and the Python loop
+def test_a_failure_gives_the_fmus_message_and_the_inputs_of_the_step(
+    tmp_path, tank_config, fmi_type
+):
+    from assessment import pipeline
+
+    planned = pipeline.plan(overflowing(tank_config, fmi_type))
+    result = pipeline.run_scenario(planned["config"], planned["scenarios"][0])
+    message = result["error"]["message"]
+    assert "the FMU says: [ERROR] fmi2GetReal: the tank overflows: level 1.9" in message
+    step = int(re.search(r"\(step (\d+)\)", message).group(1))
+    assert f"the inputs of step {step - 1}: u = " in message and "q_in = 0.02" in message
+
+
+def test_a_failure_in_the_steady_state_search_names_the_u_it_held(tmp_path, tank_config):
+    from assessment import pipeline
+
+    tank_config["system"]["parameters"] = {"h_max": 1.25}
+    planned = pipeline.plan(tank_config)
+    result = pipeline.run_scenario(planned["config"], planned["scenarios"][0])
+    assert "the search for the steady state" in result["error"]["message"]
+    assert "u held at 0 % from t = 0 s" in result["error"]["message"]
+
+
+def test_logging_is_switched_on_for_the_categories_that_tell_why(tank_fmu):
+    from assessment import fmu
+
+    info = fmu.describe_model(tank_fmu)
+    assert info.log_categories == ("logAll", "logStatusError")
+    assert fmu.debug_categories(info) == ["logStatusError"]
