@@ -33,8 +33,9 @@ EXIT_CODES = {
     EXIT_OK: "done (run: at least one scenario assessed)",
     EXIT_FAILED: "the results could not be written, or an unexpected error",
     EXIT_INVALID: "invalid config or unusable FMU (every problem is printed; nothing runs)",
-    EXIT_NONE_ASSESSED: "run: no scenario could be assessed (each cause is printed once; "
-    "results.json, scenarios.csv and report.html are written all the same)",
+    EXIT_NONE_ASSESSED: "run: no scenario could be assessed, every one failed or is infeasible "
+    "(each cause is printed once; results.json, scenarios.csv and report.html are written "
+    "all the same)",
 }
 
 
@@ -122,7 +123,7 @@ def run(config_path: Path, out: Path, *, workers: int = 1, progress: bool = True
     warm.join()
     write_outputs(out, planned, results, summary, series=False)
     _print_summary(out, summary, results)
-    if results and summary["n_ok"] == 0:
+    if results and summary["n_ok"] - summary["n_infeasible"] == 0:
         return EXIT_NONE_ASSESSED
     return EXIT_OK
 

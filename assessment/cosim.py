@@ -293,6 +293,8 @@ def _run_python(
 
 def _run(system, a, controller, t0, h, use_native) -> None:
     bus = _bus(system)
+    # The compiled loop exchanges Float64 only; other ports (Float32, integers) run in Python.
+    use_native = use_native and system.all_float64(a.inputs + a.outputs)
     # A failure names the inputs of its step (u as the controller gave it and as the FMU got it).
     u_now = a.u if use_native else None
 

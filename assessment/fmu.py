@@ -735,6 +735,64 @@ class RealPort:
         return write, read
 
 
+class MixedPort:
+    """A port over variables of other types than Float64 (FMI 3 Float32 and Int*, FMI 2
+    Integer, Booleans), with RealPort's interface: ``values`` holds them as doubles, each
+    ``write()``/``read()`` makes one FMI call per type (integers rounded, Booleans 0/1)."""
+
+    def __init__(self, inst: _Instance, variables: list[VariableInfo]):
+        self._inst = inst
+        self.n = len(variables)
+        self.values = (c_double * self.n)()
+        prefix = "fmi3" if inst.fmi3 else "fmi2"
+        by_type: dict[str, list[int]] = {}
+        for i, v in enumerate(variables):
+            by_type.setdefault(_fmi_type_name(v.type, inst.fmi3), []).append(i)
+        self._groups = []
+        for name, idx in by_type.items():
+            get_fn = inst.fmu._functions[f"{prefix}Get{name}"]
+            set_fn = inst.fmu._functions[f"{prefix}Set{name}"]
+            ctype = get_fn.argtypes[3]._type_
+            vr = (c_uint * len(idx))(*(variables[i].value_reference for i in idx))
+            buf = (ctype * len(idx))()
+            kind = "bool" if name == "Boolean" else "float" if name.startswith("Float") else "int"
+            self._groups.append((idx, vr, buf, get_fn, set_fn, kind))
+
+    def _call(self, fn, vr, buf) -> int:
+        comp, n = self._inst.fmu.component, len(vr)
+        return fn(comp, vr, n, buf, n) if self._inst.fmi3 else fn(comp, vr, n, buf)
+
+    def write(self) -> int:
+        status = 0
+        for idx, vr, buf, _, set_fn, kind in self._groups:
+            for j, i in enumerate(idx):
+                x = self.values[i]
+                buf[j] = bool(x) if kind == "bool" else x if kind == "float" else round(x)
+            status = max(status, self._call(set_fn, vr, buf))
+        return status
+
+    def read(self) -> int:
+        status = 0
+        for idx, vr, buf, get_fn, _, _ in self._groups:
+            status = max(status, self._call(get_fn, vr, buf))
+            for j, i in enumerate(idx):
+                self.values[i] = float(buf[j])
+        return status
+
+    def fast(self) -> tuple[Callable[[], int], Callable[[], int]]:
+        """(write, read), as RealPort gives them."""
+        return self.write, self.read
+
+
+def _fmi_type_name(t: str, fmi3: bool) -> str:
+    """The FMI function suffix of a variable type ("Real" -> "Float64" in FMI 3)."""
+    if t in FLOAT_TYPES:
+        return "Float64" if fmi3 else "Real"
+    if t == "Enumeration":
+        return "Int64" if fmi3 else "Integer"
+    return t
+
+
 class _NoInput:
     """fmpy's CVode wrapper applies an input table in its root function; ours are set per step."""
 
@@ -849,14 +907,24 @@ class FmuSystem:
             vrs = self._vr_cache[key] = np.asarray(refs, dtype=np.uint32)
         return vrs
 
-    def port(self, names: Iterable[str]) -> RealPort:
-        """A RealPort over float variables ``names`` (one FMI call per read or write); the
-        same names give the same port (and buffer)."""
+    def port(self, names: Iterable[str]) -> RealPort | MixedPort:
+        """A port over variables ``names``: a RealPort when all are Float64 (one FMI call per
+        read or write), else a MixedPort (one call per type); the same names give the same
+        port (and buffer)."""
         key = tuple(names)
         port = self._ports.get(key)
         if port is None:
-            port = self._ports[key] = RealPort(self._inst, self.value_references(key).tolist())
+            if self.all_float64(key):
+                port = RealPort(self._inst, self.value_references(key).tolist())
+            else:
+                port = MixedPort(self._inst, [self.variable(n) for n in key])
+            self._ports[key] = port
         return port
+
+    def all_float64(self, names: Iterable[str]) -> bool:
+        """Whether every variable of ``names`` is a Float64 (Real): what the compiled loop
+        and RealPort exchange."""
+        return all(self.variable(n).is_float for n in names)
 
     # ---- running
 
@@ -916,7 +984,7 @@ class FmuSystem:
     def set_inputs(self, values: Mapping[str, Any]) -> None:
         """Set inputs now (name -> value): the floats in one call, others one by one.
         Raises SimulationError when the FMU refuses."""
-        floats = {n: v for n, v in values.items() if self.variable(n).is_float}
+        floats = {n: v for n, v in values.items() if self.variable(n).type in NUMERIC_TYPES}
         if floats:
             port = self.port(list(floats))
             port.values[:] = [float(v) for v in floats.values()]
@@ -1192,27 +1260,27 @@ class FmuSystem:
         return (3 if inst.fmi3 else 2, inst.component_address(), *inst.addresses)
 
 
-def _settable_float(v: VariableInfo) -> bool:
-    """A float the master may set between steps: an input, or a tunable parameter."""
-    return v.is_float and _settable(v)
-
-
 def _settable(v: VariableInfo) -> bool:
     return v.causality == "input" or (v.causality == "parameter" and v.variability == "tunable")
 
 
-#: The types Loopcheck can hold constant (system.inputs): floats, integers, Booleans.
-HELD_TYPES = (*FLOAT_TYPES, "Float32", "Integer", "Enumeration", "Boolean") + tuple(
+#: The types of the loop's signals y, u, r, z: floats and integers (FMI 3 Float32 and Int*,
+#: FMI 2 Integer), exchanged as doubles.
+NUMERIC_TYPES = (*FLOAT_TYPES, "Float32", "Integer") + tuple(
     f"{s}Int{n}" for s in ("", "U") for n in (8, 16, 32, 64)
 )
+#: The types Loopcheck can hold constant (system.inputs) and switch by an input function
+#: (a disturbance): numbers and Booleans (0 false, anything else true).
+HELD_TYPES = (*NUMERIC_TYPES, "Enumeration", "Boolean")
 
 #: What the variable mapped at each kind of config field must be, as a phrase; the one rule
 #: for validate (``assessment.config.model_issues``) and run (:meth:`FmuSystem.check_variables`).
 ROLE_RULES = {
-    "measured": "a float output (or a local float variable)",
-    "driven": "a float input (or a tunable float parameter)",
+    "measured": "a numeric (float or integer) output, or a local numeric variable",
+    "driven": "a numeric (float or integer) input, or a tunable numeric parameter",
+    "switched": "an input (or a tunable parameter) of type float, integer or Boolean",
     "held": "an input (or a tunable parameter) of type float, integer or Boolean",
-    "recorded": "a float variable",
+    "recorded": "a numeric (float or integer) variable",
     "parameter": "a parameter",
 }
 
@@ -1227,6 +1295,8 @@ def role_of(pointer: str) -> str:
         return "recorded"
     if pointer.startswith("/system/parameters/"):
         return "parameter"
+    if pointer.startswith("/doe/disturbances/"):
+        return "switched"
     if _INPUT_POINTER.match(pointer):
         return "driven"
     return "recorded"
@@ -1234,15 +1304,16 @@ def role_of(pointer: str) -> str:
 
 def fits_role(v: VariableInfo, role: str) -> bool:
     """Whether variable ``v`` can serve in ``role`` (see ROLE_RULES)."""
+    numeric = v.type in NUMERIC_TYPES
     if role == "measured":
-        return v.is_float and v.causality in ("output", "local")
+        return numeric and v.causality in ("output", "local")
     if role == "driven":
-        return _settable_float(v)
-    if role == "held":
+        return numeric and _settable(v)
+    if role in ("held", "switched"):
         return _settable(v) and v.type in HELD_TYPES
     if role == "parameter":
         return v.causality in ("parameter", "structuralParameter")
-    return v.is_float
+    return numeric
 
 
 def role_issue(info: ModelInfo, pointer: str, name: str) -> ConfigIssue | None:

@@ -175,6 +175,7 @@ def run_tested(
             "u": p.start.u,
             "y": p.start.y,
             "action": p.action,
+            "sense": p.start.sense,
             "steady": p.unsteady is None,
             "drift": p.start.drift,
             "swing": p.start.swing,

@@ -96,6 +96,15 @@ def run_warnings(cfg: Config, results: Sequence[Mapping[str, Any]]) -> list[str]
             f"{len(mismatched)} of {len(results)} scenarios not assessed: "
             + mismatched[0]["error"]["message"]
         )
+    searched = [s for s in results if "sense" in (s.get("start") or {})]
+    deaf = [s for s in searched if s["start"]["sense"] == 0]
+    if deaf:
+        notes.append(
+            f"{cfg.system.y} does not respond to u ({cfg.system.u}) in {len(deaf)} of "
+            f"{len(results)} scenarios: u held at either limit for the initialization time "
+            f"ends at the same {cfg.system.y}. Check the mapping of u; an overwrite input acts "
+            "only while its Boolean _activate input is true (set it under system.inputs)"
+        )
     unsteady = [s for s in results if (s.get("start") or {}).get("steady") is False]
     if unsteady:
         notes.append(

@@ -19,6 +19,9 @@ COMMON_DIR = MODELS_DIR / "common"
 GENERATION_TOOL = "Loopcheck models 0.1.0"
 
 _CAUSALITIES = {"parameter", "input", "output", "local"}
+#: Variable types of the table: the element name in FMI 3.0 (FMI 2.0 writes Float32 as Real and
+#: Int32 as Integer) and the character of VAR_TYPE in the generated header.
+TYPES = {"Real": "r", "Float32": "f", "Int32": "i", "Boolean": "b"}
 #: What a model is in a loop: the controlled system (a plant) or a controller.
 KINDS = ("system", "controller")
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
@@ -44,6 +47,7 @@ class Variable:
     dependencies: tuple[str, ...] = ()  # an output's direct inputs; empty: all (undeclared)
     min: float | None = None  # validity range of an input: the FMU refuses values outside it
     max: float | None = None
+    type: str = "Real"  # one of TYPES; the glue stores every value as a double
 
     @property
     def causality(self) -> str:
@@ -57,7 +61,7 @@ class Variable:
 
     @property
     def variability(self) -> str:
-        if self.discrete:
+        if self.discrete or (self.type in ("Int32", "Boolean") and self.kind in "iol"):
             return "discrete"
         return {"p": "fixed", "t": "tunable"}.get(self.kind, "continuous")
 
@@ -205,7 +209,12 @@ def load_spec(name: str | Path) -> ModelSpec:
             dependencies=tuple(e.get("dependencies", ())),
             min=float(e["min"]) if "min" in e else None,
             max=float(e["max"]) if "max" in e else None,
+            type=e.get("type", "Real"),
         )
+        if var.type not in TYPES:
+            raise ValueError(f"{path}: {name}: type must be one of {', '.join(TYPES)}")
+        if var.type != "Real" and vkind in ("x", "p", "t"):
+            raise ValueError(f"{path}: {name}: states and parameters are Real")
         if (var.min is not None or var.max is not None) and vkind != "i":
             raise ValueError(f"{path}: {name}: only inputs declare a validity range")
         variables.append(var)
@@ -268,11 +277,13 @@ def generate_header(spec: ModelSpec) -> str:
     lines += [f"#define VR_{v.c_name} {v.vr}" for v in spec.variables]
     starts = ", ".join(_c_double(v.start if v.start is not None else 0.0) for v in spec.variables)
     kinds = "".join(v.kind for v in spec.variables)
+    types = "".join(TYPES[v.type] for v in spec.variables)
     names = ", ".join(json.dumps(v.name) for v in spec.variables)
     lines += [
         "#ifdef LOOPCHECK_GLUE",
         f"static const double START_VALUES[N_VARS] = {{{starts}}};",
         f'static const char VAR_KIND[N_VARS + 1] = "{kinds}";',
+        f'static const char VAR_TYPE[N_VARS + 1] = "{types}";',
         f"static const char *const VAR_NAMES[N_VARS] = {{{names}}};",
         "static const double VAR_MIN[N_VARS] = {"
         + ", ".join("-INFINITY" if v.min is None else _c_double(v.min) for v in spec.variables)
@@ -313,14 +324,14 @@ def _value_attributes(v: Variable, *, derivative: int | None) -> str:
     """Unit, validity range, start, nominal and the derivative's state (an index in FMI 2.0,
     a value reference in FMI 3.0): FMI 2.0 puts them on Real, FMI 3.0 on Float64."""
     attrs = ""
-    if v.unit and v.unit != "1":
+    if v.unit and v.unit != "1" and v.type in ("Real", "Float32"):
         attrs += f" unit={quoteattr(v.unit)}"
     if v.min is not None:
         attrs += f' min="{_fmt(v.min)}"'
     if v.max is not None:
         attrs += f' max="{_fmt(v.max)}"'
     if v.kind in ("p", "t", "i"):
-        attrs += f' start="{_fmt(v.start)}"'
+        attrs += f' start="{_start(v)}"'
     if v.kind == "x" and v.nominal != 1.0:
         attrs += f' nominal="{_fmt(v.nominal)}"'
     if v.kind == "d":
@@ -330,6 +341,22 @@ def _value_attributes(v: Variable, *, derivative: int | None) -> str:
 
 def _fmt(x: float) -> str:
     return repr(float(x))
+
+
+def _start(v: Variable) -> str:
+    if v.type == "Boolean":
+        return "true" if v.start else "false"
+    if v.type == "Int32":
+        return str(int(v.start))
+    return _fmt(v.start)
+
+
+def _element(v: Variable, fmi_version: str) -> str:
+    """The type element of a variable: Real/Integer/Boolean in FMI 2.0, Float64/Float32/
+    Int32/Boolean in FMI 3.0."""
+    if fmi_version == "2.0":
+        return {"Int32": "Integer", "Boolean": "Boolean"}.get(v.type, "Real")
+    return {"Real": "Float64"}.get(v.type, v.type)
 
 
 def _unit_definitions(spec: ModelSpec) -> list[str]:
@@ -423,7 +450,10 @@ def _xml_fmi2(spec: ModelSpec) -> str:
     out.append("  <ModelVariables>")
     for v in spec.variables:
         real = _value_attributes(v, derivative=index.get(v.derivative_of))
-        out.append(f"    <ScalarVariable {_variable_attributes(v)}><Real{real}/></ScalarVariable>")
+        out.append(
+            f"    <ScalarVariable {_variable_attributes(v)}>"
+            f"<{_element(v, '2.0')}{real}/></ScalarVariable>"
+        )
     out.append("  </ModelVariables>")
     out.append("  <ModelStructure>")
     outputs = [v for v in spec.variables if v.kind == "o"]
@@ -467,7 +497,7 @@ def _xml_fmi3(spec: ModelSpec) -> str:
     out.append("  <ModelVariables>")
     for v in spec.variables:
         attrs = _variable_attributes(v) + _value_attributes(v, derivative=v.derivative_of)
-        out.append(f"    <Float64 {attrs}/>")
+        out.append(f"    <{_element(v, '3.0')} {attrs}/>")
     out.append("  </ModelVariables>")
     out.append("  <ModelStructure>")
     out += [

@@ -121,16 +121,38 @@ fmi2Status fmi2Reset(fmi2Component c) {
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                        fmi2Real value[]) {
     CHECK("fmi2GetReal");
-    return rt_get_reals(INST, vr, nvr, value, "fmi2GetReal") == 0 ? fmi2OK : fmi2Error;
+    return rt_get_reals(INST, vr, nvr, value, "rf", "fmi2GetReal") == 0 ? fmi2OK : fmi2Error;
 }
 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                        const fmi2Real value[]) {
     CHECK("fmi2SetReal");
-    return rt_set_reals(INST, vr, nvr, value, "fmi2SetReal") == 0 ? fmi2OK : fmi2Error;
+    return rt_set_reals(INST, vr, nvr, value, "rf", "fmi2SetReal") == 0 ? fmi2OK : fmi2Error;
 }
 
-/* The models have Real variables only. */
+/* Integer and Boolean variables are held as doubles like the Real ones. */
+#define TYPED_GET(fn, T, type, convert)                                                      \
+    fmi2Status fn(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, T value[]) {   \
+        CHECK(#fn);                                                                          \
+        double buf[nvr + 1];                                                                 \
+        if (rt_get_reals(INST, vr, nvr, buf, type, #fn) != 0) return fmi2Error;             \
+        for (size_t i = 0; i < nvr; i++) value[i] = convert;                                 \
+        return fmi2OK;                                                                       \
+    }
+#define TYPED_SET(fn, T, type)                                                               \
+    fmi2Status fn(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,                \
+                  const T value[]) {                                                         \
+        CHECK(#fn);                                                                          \
+        double buf[nvr + 1];                                                                 \
+        for (size_t i = 0; i < nvr; i++) buf[i] = (double)value[i];                          \
+        return rt_set_reals(INST, vr, nvr, buf, type, #fn) == 0 ? fmi2OK : fmi2Error;        \
+    }
+TYPED_GET(fmi2GetInteger, fmi2Integer, "i", (fmi2Integer)lround(buf[i]))
+TYPED_GET(fmi2GetBoolean, fmi2Boolean, "b", buf[i] != 0 ? fmi2True : fmi2False)
+TYPED_SET(fmi2SetInteger, fmi2Integer, "i")
+TYPED_SET(fmi2SetBoolean, fmi2Boolean, "b")
+
+/* The models have no String variables. */
 #define NO_VARIABLES(fn, T)                                                                  \
     fmi2Status fn(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, T value[]) {   \
         (void)vr;                                                                            \
@@ -140,11 +162,7 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
         rt_log(INST, 1, "%s: this model has no such variables", #fn);                        \
         return fmi2Error;                                                                    \
     }
-NO_VARIABLES(fmi2GetInteger, fmi2Integer)
-NO_VARIABLES(fmi2GetBoolean, fmi2Boolean)
 NO_VARIABLES(fmi2GetString, fmi2String)
-NO_VARIABLES(fmi2SetInteger, const fmi2Integer)
-NO_VARIABLES(fmi2SetBoolean, const fmi2Boolean)
 NO_VARIABLES(fmi2SetString, const fmi2String)
 
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {

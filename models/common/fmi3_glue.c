@@ -171,7 +171,8 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
                           size_t nValueReferences, fmi3Float64 values[], size_t nValues) {
     CHECK("fmi3GetFloat64");
     if (nValues != nValueReferences) return unsupported(instance, "arrays");
-    return rt_get_reals(INST, valueReferences, nValueReferences, values, "fmi3GetFloat64") == 0
+    return rt_get_reals(INST, valueReferences, nValueReferences, values, "r", "fmi3GetFloat64") ==
+                   0
                ? fmi3OK
                : fmi3Error;
 }
@@ -180,12 +181,43 @@ fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
                           size_t nValueReferences, const fmi3Float64 values[], size_t nValues) {
     CHECK("fmi3SetFloat64");
     if (nValues != nValueReferences) return unsupported(instance, "arrays");
-    return rt_set_reals(INST, valueReferences, nValueReferences, values, "fmi3SetFloat64") == 0
+    return rt_set_reals(INST, valueReferences, nValueReferences, values, "r", "fmi3SetFloat64") ==
+                   0
                ? fmi3OK
                : fmi3Error;
 }
 
-/* The models have Float64 variables only. */
+/* Float32, Int32 and Boolean variables are held as doubles like the Float64 ones. */
+#define TYPED_GET(fn, T, type, convert)                                                      \
+    fmi3Status fn(fmi3Instance instance, const fmi3ValueReference valueReferences[],         \
+                  size_t nValueReferences, T values[], size_t nValues) {                     \
+        CHECK(#fn);                                                                          \
+        if (nValues != nValueReferences) return unsupported(instance, "arrays");             \
+        double buf[nValueReferences + 1];                                                    \
+        if (rt_get_reals(INST, valueReferences, nValueReferences, buf, type, #fn) != 0)      \
+            return fmi3Error;                                                                \
+        for (size_t i = 0; i < nValueReferences; i++) values[i] = convert;                   \
+        return fmi3OK;                                                                       \
+    }
+#define TYPED_SET(fn, T, type)                                                               \
+    fmi3Status fn(fmi3Instance instance, const fmi3ValueReference valueReferences[],         \
+                  size_t nValueReferences, const T values[], size_t nValues) {               \
+        CHECK(#fn);                                                                          \
+        if (nValues != nValueReferences) return unsupported(instance, "arrays");             \
+        double buf[nValueReferences + 1];                                                    \
+        for (size_t i = 0; i < nValueReferences; i++) buf[i] = (double)values[i];            \
+        return rt_set_reals(INST, valueReferences, nValueReferences, buf, type, #fn) == 0    \
+                   ? fmi3OK                                                                  \
+                   : fmi3Error;                                                              \
+    }
+TYPED_GET(fmi3GetFloat32, fmi3Float32, "f", (fmi3Float32)buf[i])
+TYPED_GET(fmi3GetInt32, fmi3Int32, "i", (fmi3Int32)lround(buf[i]))
+TYPED_GET(fmi3GetBoolean, fmi3Boolean, "b", buf[i] != 0)
+TYPED_SET(fmi3SetFloat32, fmi3Float32, "f")
+TYPED_SET(fmi3SetInt32, fmi3Int32, "i")
+TYPED_SET(fmi3SetBoolean, fmi3Boolean, "b")
+
+/* The models have no other variables. */
 #define NO_GET(fn, T)                                                                        \
     fmi3Status fn(fmi3Instance instance, const fmi3ValueReference valueReferences[],         \
                   size_t nValueReferences, T values[], size_t nValues) {                     \
@@ -204,27 +236,21 @@ fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
         if (!instance) return fmi3Error;                                                     \
         return nValueReferences == 0 ? fmi3OK : unsupported(instance, #fn);                  \
     }
-NO_GET(fmi3GetFloat32, fmi3Float32)
 NO_GET(fmi3GetInt8, fmi3Int8)
 NO_GET(fmi3GetUInt8, fmi3UInt8)
 NO_GET(fmi3GetInt16, fmi3Int16)
 NO_GET(fmi3GetUInt16, fmi3UInt16)
-NO_GET(fmi3GetInt32, fmi3Int32)
 NO_GET(fmi3GetUInt32, fmi3UInt32)
 NO_GET(fmi3GetInt64, fmi3Int64)
 NO_GET(fmi3GetUInt64, fmi3UInt64)
-NO_GET(fmi3GetBoolean, fmi3Boolean)
 NO_GET(fmi3GetString, fmi3String)
-NO_SET(fmi3SetFloat32, fmi3Float32)
 NO_SET(fmi3SetInt8, fmi3Int8)
 NO_SET(fmi3SetUInt8, fmi3UInt8)
 NO_SET(fmi3SetInt16, fmi3Int16)
 NO_SET(fmi3SetUInt16, fmi3UInt16)
-NO_SET(fmi3SetInt32, fmi3Int32)
 NO_SET(fmi3SetUInt32, fmi3UInt32)
 NO_SET(fmi3SetInt64, fmi3Int64)
 NO_SET(fmi3SetUInt64, fmi3UInt64)
-NO_SET(fmi3SetBoolean, fmi3Boolean)
 NO_SET(fmi3SetString, fmi3String)
 
 fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference valueReferences[],

@@ -142,8 +142,9 @@ static void rt_derivatives_at(Instance *inst, double t, double *dx) {
     for (int i = 0; i < N_STATES; i++) dx[i] = inst->m.v[DERIVATIVE_VRS[i]];
 }
 
-/* ---- steady start ---- */
+/* ---- steady start (models with a steady_start parameter) ---- */
 
+#ifdef VR_steady_start
 /* Solve A x = b in place (A n-by-n row-major, b -> x) by Gaussian elimination with partial
  * pivoting. Returns 0, or -1 when A is singular. */
 static int rt_solve(int n, double *A, double *b) {
@@ -177,7 +178,6 @@ static int rt_solve(int n, double *A, double *b) {
     return 0;
 }
 
-#ifdef VR_steady_start
 static double rt_residual(const double *f) {
     double r = 0.0;
     for (int i = 0; i < N_STATES; i++) r = fmax(r, fabs(f[i]) / STATE_NOMINALS[i]);
@@ -281,6 +281,16 @@ static int rt_check_vr(Instance *inst, unsigned vr, const char *fn) {
     return 0;
 }
 
+/* Is vr one of `types` (characters of VAR_TYPE: r Real/Float64, f Float32, i Int32,
+ * b Boolean)? Returns 0 or -1 (logged). */
+static int rt_check_type(Instance *inst, unsigned vr, const char *types, const char *fn) {
+    if (strchr(types, VAR_TYPE[vr]) == NULL) {
+        rt_log(inst, 1, "%s: %s has another type", fn, VAR_NAMES[vr]);
+        return -1;
+    }
+    return 0;
+}
+
 /* May the importer set variable vr in the current mode? Returns 0 or -1 (logged). */
 static int rt_check_settable(Instance *inst, unsigned vr) {
     char kind = VAR_KIND[vr];
@@ -296,10 +306,12 @@ static int rt_check_settable(Instance *inst, unsigned vr) {
 }
 
 static int rt_set_reals(Instance *inst, const unsigned *vr, size_t n, const double *value,
-                        const char *fn) {
+                        const char *types, const char *fn) {
     int inputs_changed = 0;
     for (size_t i = 0; i < n; i++) {
-        if (rt_check_vr(inst, vr[i], fn) != 0 || rt_check_settable(inst, vr[i]) != 0) return -1;
+        if (rt_check_vr(inst, vr[i], fn) != 0 || rt_check_type(inst, vr[i], types, fn) != 0 ||
+            rt_check_settable(inst, vr[i]) != 0)
+            return -1;
         if (!isfinite(value[i])) {
             rt_log(inst, 1, "%s: %s = %g is not a finite number", fn, VAR_NAMES[vr[i]],
                    value[i]);
@@ -323,9 +335,10 @@ static int rt_set_reals(Instance *inst, const unsigned *vr, size_t n, const doub
 }
 
 static int rt_get_reals(Instance *inst, const unsigned *vr, size_t n, double *value,
-                        const char *fn) {
+                        const char *types, const char *fn) {
     for (size_t i = 0; i < n; i++)
-        if (rt_check_vr(inst, vr[i], fn) != 0) return -1;
+        if (rt_check_vr(inst, vr[i], fn) != 0 || rt_check_type(inst, vr[i], types, fn) != 0)
+            return -1;
     if (inst->mode == MODE_INITIALIZATION) {
         /* Initial unknowns: what the values will be once initialization ends, computed on a
          * copy so that parameters may still change. */

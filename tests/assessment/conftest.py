@@ -99,3 +99,41 @@ def tank_config(tank_fmu):
             },
         }
     )
+
+
+@pytest.fixture(scope="session")
+def overwrite_fmus(tmp_path_factory):
+    """FMI version -> the test plant whose actuator is overwritten while a Boolean input is
+    true, with Float32 and Int32 ports (tests/fmus/overwrite)."""
+    from tests.fmus import build_test_fmu
+
+    out = tmp_path_factory.mktemp("overwrite")
+    return {v: build_test_fmu("overwrite", out, fmi_version=v) for v in ("2.0", "3.0")}
+
+
+@pytest.fixture
+def overwrite_config(overwrite_fmus):
+    """A heating loop on the overwrite plant (K = 0.2 K/%, T = 120 s), the FMI 2.0 build, u
+    the overwrite value; 900 s windows."""
+    return copy.deepcopy(
+        {
+            "name": "overwrite loop",
+            "system": {"fmu": str(overwrite_fmus["2.0"]), "y": "y", "u": "u_ove"},
+            "controller": {"type": "pid", "kp": 5.0, "ti": 200.0},
+            "doe": {
+                "n_scenarios": 2,
+                "seed": 3,
+                "setpoint": {
+                    "function": "step",
+                    "initial": {"min": 292.0, "max": 294.0},
+                    "final": {"min": 295.0, "max": 297.0},
+                },
+            },
+            "simulation": {
+                "time": 1500.0,
+                "initialization_time": 600.0,
+                "step": 1.0,
+                "reference": {"max_evaluations": 20},
+            },
+        }
+    )

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import json
+import math
 import re
 import subprocess
 
@@ -103,8 +104,8 @@ def test_validate_and_run_apply_one_rule_to_u(tmp_path, tank_fmu, tank_config, c
     tank_config["system"]["u"] = "A"  # a fixed parameter: it cannot change between steps
     code, err = validate(tmp_path, tank_config, capsys)
     expected = (
-        "'A' is a fixed parameter of type Real in tank.fmu, not a float input (or a tunable "
-        "float parameter); candidates: u, q_in"
+        "'A' is a fixed parameter of type Real in tank.fmu, not a numeric (float or integer) "
+        "input, or a tunable numeric parameter; candidates: u, q_in"
     )
     assert code == 2 and f"/system/u: {expected}" in err
     with pytest.raises(FmuError) as e:
@@ -243,3 +244,94 @@ def test_logging_is_switched_on_for_the_categories_that_tell_why(tank_fmu):
     info = fmu.describe_model(tank_fmu)
     assert info.log_categories == ("logAll", "logStatusError")
     assert fmu.debug_categories(info) == ["logStatusError"]
+
+
+# --------------------------------------------------------------------------- port types
+
+
+def first_scenario(config):
+    from assessment import pipeline
+
+    planned = pipeline.plan(config)
+    return pipeline.run_scenario(planned["config"], planned["scenarios"][0])
+
+
+def test_a_boolean_activate_input_held_true_lets_the_overwrite_act(
+    tmp_path, overwrite_config, capsys
+):
+    overwrite_config["system"]["inputs"] = {"u_ove_activate": True}
+    assert validate(tmp_path, overwrite_config, capsys)[0] == 0
+    code, out = run(tmp_path, overwrite_config)
+    assert code == 0
+    scenarios = json.loads((out / "results.json").read_text())["scenarios"]
+    assert all(s["status"] == "ok" and s["feasible"] for s in scenarios)
+    # Steady at the initial setpoint: y = y_offset + K u, so u = (r - 288.15) / 0.2 %.
+    r0 = scenarios[0]["parameters"]["setpoint.initial"]
+    assert scenarios[0]["start"]["u"] == pytest.approx((r0 - 288.15) / 0.2, rel=1e-6)
+
+
+def test_an_overwrite_without_its_activate_input_is_said_once_for_the_run(
+    tmp_path, overwrite_config, capsys
+):
+    code, _ = run(tmp_path, overwrite_config)
+    assert code == EXIT_NONE_ASSESSED  # every scenario infeasible: y never moves
+    err = capsys.readouterr().err
+    assert err.count("y does not respond to u (u_ove) in 2 of 2 scenarios") == 1
+    assert "_activate input is true (set it under system.inputs)" in err
+
+
+def test_a_boolean_input_switched_by_an_input_function(overwrite_config):
+    # The overwrite is released at 1000 s: the actuator falls back to u_int = 0 % and y
+    # settles at y_offset = 288.15 K whatever the controller does.
+    overwrite_config["doe"]["disturbances"] = [
+        {"variable": "u_ove_activate", "function": "step", "initial": 1, "final": 0, "time": 1000}
+    ]
+    result = first_scenario(overwrite_config)
+    assert result["status"] == "ok"
+    t = result["tested"]["trajectory"]["t"]
+    y = result["tested"]["trajectory"]["y"]
+    assert y[t.index(1000.0)] > 291.0
+    assert y[-1] == pytest.approx(288.15 + (y[t.index(1000.0)] - 288.15) * math.exp(-500 / 120))
+
+
+@pytest.mark.parametrize(
+    "version, u, y",
+    [
+        ("3.0", "u_f32", "y_f32"),
+        ("3.0", "u_i32", "y"),
+        ("2.0", "u_i32", "y"),
+        ("3.0", "u_ove", "y"),
+    ],
+)
+def test_float32_and_integer_ports_run_like_float64_ones(
+    overwrite_fmus, overwrite_config, version, u, y
+):
+    if u == "u_ove":
+        overwrite_config["system"]["inputs"] = {"u_ove_activate": True}
+    overwrite_config["system"].update(fmu=str(overwrite_fmus[version]), u=u, y=y)
+    got = first_scenario(overwrite_config)
+    overwrite_config["system"].update(fmu=str(overwrite_fmus["2.0"]), u="u_ove", y="y")
+    overwrite_config["system"]["inputs"] = {"u_ove_activate": True}
+    want = first_scenario(overwrite_config)
+    assert got["status"] == "ok"
+    # Single precision carries 7 digits; whole percent moves the steady output by <= 0.1 K.
+    tol = 0.15 if u == "u_i32" else 1e-3
+    assert got["start"]["y"] == pytest.approx(want["start"]["y"], abs=tol)
+    ty, wy = got["tested"]["trajectory"]["y"], want["tested"]["trajectory"]["y"]
+    assert max(abs(a - b) for a, b in zip(ty, wy, strict=True)) < (0.5 if u == "u_i32" else 1e-3)
+
+
+def test_an_integer_output_is_a_valid_y(tmp_path, overwrite_fmus, overwrite_config, capsys):
+    overwrite_config["system"].update(fmu=str(overwrite_fmus["3.0"]), u="u_f32", y="y_i32")
+    assert validate(tmp_path, overwrite_config, capsys)[0] == 0
+    result = first_scenario(overwrite_config)
+    assert result["status"] == "ok"
+    assert all(v == round(v) for v in result["tested"]["trajectory"]["y"])
+
+
+def test_a_boolean_cannot_be_u(tmp_path, overwrite_config, capsys):
+    overwrite_config["system"]["u"] = "u_ove_activate"
+    code, err = validate(tmp_path, overwrite_config, capsys)
+    assert code == 2
+    assert "'u_ove_activate' is a discrete input of type Boolean" in err
+    assert "an input of this type can be held constant under system.inputs" in err

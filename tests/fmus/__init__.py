@@ -12,4 +12,5 @@ def build_test_fmu(name: str, out_dir: Path, *, fmi_version: str = "2.0") -> Pat
     from models.builder import build_fmu
     from models.spec import load_spec
 
+    Path(out_dir).mkdir(parents=True, exist_ok=True)
     return build_fmu(load_spec(FMUS_DIR / name), fmi_version, Path(out_dir))
