@@ -14,6 +14,7 @@ import os
 import re
 import sys
 import threading
+import warnings
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -39,6 +40,21 @@ EXIT_CODES = {
 }
 
 
+def _print_warnings_once() -> None:
+    """Python warnings (an FMU's quirks among them) reach stderr as one line each, worded as
+    Loopcheck says things and once per text, not as source lines with a category name."""
+    seen: set[str] = set()
+
+    def show(message, category, filename, lineno, file=None, line=None) -> None:
+        text = str(message)
+        if text not in seen:
+            seen.add(text)
+            print(f"warning: {text}", file=sys.stderr)
+
+    warnings.showwarning = show
+    warnings.simplefilter("always", UserWarning)  # every text once, wherever it was raised
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m assessment",
@@ -58,6 +74,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p_run.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
     p_run.add_argument("--quiet", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
+    _print_warnings_once()
 
     if args.command == "schema":
         json.dump(schema(), sys.stdout, indent=2)

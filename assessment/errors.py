@@ -56,6 +56,9 @@ class ConfigError(LoopcheckError):
             "issues": [i.to_dict() for i in self.issues],
         }
 
+    def __str__(self) -> str:
+        return self.message  # it names every pointer already
+
 
 class FmuError(LoopcheckError):
     """An FMU that cannot be opened, loaded or used (missing file, not a zip, no binary, ...)."""

@@ -171,6 +171,7 @@ class _Counter:
         self.cache: dict[tuple, float] = {}
         self.best_s: np.ndarray | None = None
         self.best_f = math.inf
+        self.converged = True  # whether the last simplex met its tolerances (not its budget)
 
     def best_elsewhere(self, distance: float, axis: int | None = None) -> np.ndarray | None:
         """The best point evaluated at least ``distance`` (max norm, or along ``axis``) from
@@ -234,18 +235,25 @@ def optimize_reference(
             for s in starts:
                 count(s)
             _run_nm(count, count.best_s, max_evaluations)
-            message = "Nelder-Mead converged"
+            message = "Nelder-Mead converged" if count.converged else _spent(count)
         elif method == "auto":
             _run_auto(count, box, seed, hints, kp_edge)
-            message = "converged"
+            message = "converged" if count.converged else _spent(count)
         else:
             raise ValueError(f"unknown reference method '{method}'")
         success = True
     except _Budget:
-        message, success = f"stopped at the budget of {max_evaluations} simulations", True
+        message, success = _spent(count), True
     if not math.isfinite(count.best_f):
         return _result(count, box, False, "every simulation of the reference failed")
     return _result(count, box, success, message)
+
+
+def _spent(count: _Counter) -> str:
+    return (
+        f"stopped at its budget of {count.budget} simulations ({count.nfev} run) before the "
+        "last simplex converged"
+    )
 
 
 def _result(count: _Counter, box: _Box, success: bool, message: str) -> OptimizationResult:
@@ -353,7 +361,7 @@ def _run_nm(
         vertices.append(p)
     scale = count.best_f if math.isfinite(count.best_f) and count.best_f > 0 else 1.0
     to_box = on or (lambda q: q)
-    simplex.minimize(
+    count.converged = simplex.minimize(
         lambda q: count(to_box(q)) / scale,
         np.array(vertices),
         lo=lo,
@@ -362,7 +370,7 @@ def _run_nm(
         xatol=xatol,
         fatol=fatol,
         adaptive=d > 2,
-    )
+    ).converged
 
 
 def _run_de(count: _Counter, box: _Box, seed: int) -> None:

@@ -111,6 +111,7 @@ class PreparedScenario:
             fmi_type=cfg.system.fmi_type,
             parameters=dict(cfg.system.parameters),
         )
+        self.system.warn_horizon(float(sim.time))  # the whole run, not the first of its parts
         self.system.check_variables(self._variable_pointers())
         self.system.bind(y=cfg.system.y, u=cfg.system.u, r=cfg.system.r, u_scale=cfg.system.u_scale)
         # Values just before the window hold during the initialization: the quasi-steady state

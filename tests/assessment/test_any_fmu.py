@@ -335,3 +335,33 @@ def test_a_boolean_cannot_be_u(tmp_path, overwrite_config, capsys):
     assert code == 2
     assert "'u_ove_activate' is a discrete input of type Boolean" in err
     assert "an input of this type can be held constant under system.inputs" in err
+
+
+def test_the_stop_time_warning_quotes_the_runs_horizon(tank_config):
+    # The tank declares a stop time of 3600 s; the initialization alone runs past it.
+    tank_config["doe"]["n_scenarios"] = 1
+    tank_config["system"]["parameters"] = {"h_max": 100.0}  # a closed valve fills it for long
+    tank_config["simulation"].update(time=5000.0, initialization_time=4000.0)
+    tank_config["simulation"]["reference"]["max_evaluations"] = 10
+    result = first_scenario(tank_config)
+    notes = [w for w in result["warnings"] if "stop time" in w]
+    assert notes == [
+        "tank.fmu declares a stop time of 3600 s; Loopcheck runs it to 5000 s and never passes "
+        "a stop time to the FMU"
+    ]
+
+
+def test_an_fmu_quirk_is_one_loopcheck_warning_not_a_python_one(
+    tmp_path, tank_fmu, tank_config, capsys
+):
+    lax = rewrite(  # units used but not defined: strict validation fails, reading does not
+        tank_fmu,
+        tmp_path / "lax.fmu",
+        md=lambda s: re.sub(r"<UnitDefinitions>.*?</UnitDefinitions>", "", s, flags=re.S),
+    )
+    tank_config["system"]["fmu"] = str(lax)
+    code, _ = run(tmp_path, tank_config)
+    assert code == 0
+    err = capsys.readouterr().err
+    assert err.count("warning: lax.fmu: the model description fails strict validation") == 1
+    assert "FmuWarning" not in err and ".py:" not in err

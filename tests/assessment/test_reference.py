@@ -130,3 +130,17 @@ def test_a_second_valley_in_ti_is_found_from_a_start_in_the_first():
     )
     assert res.ti == pytest.approx(40.0, rel=0.1)
     assert res.fun == pytest.approx(1.0, abs=5e-3)
+
+
+@pytest.mark.parametrize("method", ["auto", "nelder-mead"])
+def test_the_message_says_whether_the_search_converged_or_ran_out(method):
+    bounds = {"kp": (0.1, 10.0), "ti": (10.0, 1000.0), "td": (0.0, 60.0)}
+    short = optimize_reference(bowl, bounds=bounds, method=method, max_evaluations=20)
+    assert short.nfev <= 20  # a simplex may stop one short of it, as the search did with 149
+    assert short.message == (
+        f"stopped at its budget of 20 simulations ({short.nfev} run) before the last simplex "
+        "converged"
+    )
+    ample = optimize_reference(bowl, bounds=bounds, method=method, max_evaluations=3000)
+    assert ample.nfev < 3000 and ample.message.endswith("converged")
+    assert not ample.message.startswith("stopped")
