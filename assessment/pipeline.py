@@ -25,7 +25,7 @@ import numpy as np
 
 from assessment import __version__, analysis, doe, fmu, plant, reference, tuning
 from assessment.config import Config, PidConfig, load_config
-from assessment.controllers import Controller
+from assessment.controllers import ConstantOutput, Controller
 from assessment.errors import ConfigError, ConfigIssue, LoopcheckError, SimulationError
 from assessment.scenario import PreparedScenario, design_parameters
 
@@ -295,11 +295,11 @@ def optimize_scenario(
 
     gains = tested_gains(cfg)
     hints = [gains] if gains is not None and gains[1] is not None else []
-    model, tests = None, 0
+    fit, tests = None, 0
     if ref.method != "differential-evolution":
-        model, tests = identify_plant(prep), 1
-        if model is not None:
-            hints += list(tuning.rule_gains(model).values())
+        fit, tests = identify_plant(prep)
+        if fit.reliable:
+            hints += list(tuning.rule_gains(fit.model).values())
     found = reference.optimize_reference(
         objective,
         bounds={"kp": ref.kp, "ti": ref.ti, "td": ref.td},
@@ -310,18 +310,26 @@ def optimize_scenario(
         kp_edge=prep.kick_edge(),
     )
     return dataclasses.replace(
-        found, nfev=found.nfev + tests, plant_model=model.to_dict() if model else None
+        found, nfev=found.nfev + tests, plant_model=fit.to_dict() if fit else None
     )
 
 
-def identify_plant(prep: PreparedScenario) -> tuning.FopdtModel | None:
-    """The FOPDT model of the plant at the scenario's start, from an open-loop step test; None
-    if the test fails or the response does not fit."""
+def identify_plant(prep: PreparedScenario) -> tuple[tuning.PlantFit, int]:
+    """The FOPDT model of the plant at the scenario's start from an open-loop step test, or why
+    none is trusted, and the simulations it took: one, and one more for the plant's own motion
+    (the output held where it was) when the start is not steady."""
     try:
         trajectory, du = prep.step_test()
-    except SimulationError:
-        return None
-    return tuning.fit_step_response(trajectory.t, trajectory.y, du)
+        free = None
+        if prep.unsteady:
+            free = prep.simulate(ConstantOutput(prep.start.u), record=False).y
+    except SimulationError as exc:
+        return tuning.PlantFit(None, f"the step test failed: {exc.message}"), 1
+    searched = math.isfinite(prep.start.y_span[0])  # else the sense was not looked for
+    fit = tuning.identify_step_response(
+        trajectory.t, trajectory.y, du, y_free=free, sense=prep.start.sense if searched else None
+    )
+    return fit, 1 if free is None else 2
 
 
 def summarize(

@@ -54,6 +54,74 @@ def fit_step_response(t: np.ndarray, y: np.ndarray, du: float) -> FopdtModel | N
     return FopdtModel(gain=final / du, time_constant=time_constant, dead_time=dead_time)
 
 
+@dataclass(frozen=True)
+class PlantFit:
+    """What the step test tells: a model to start the search from, or why none is trusted
+    (``reason``: a sentence; the model is then left out, never reported)."""
+
+    model: FopdtModel | None
+    reason: str | None = None
+
+    @property
+    def reliable(self) -> bool:
+        return self.model is not None and self.reason is None
+
+    def to_dict(self) -> dict:
+        if self.reliable:
+            return {**self.model.to_dict(), "reliable": True}
+        return {"reliable": False, "reason": self.reason}
+
+
+#: A response that still changes by more than this fraction of its size over the last 10 %
+#: of the test has not settled: its "final" value, hence the gain, is not yet known.
+SETTLED = 0.05
+
+
+def identify_step_response(
+    t: np.ndarray,
+    y: np.ndarray,
+    du: float,
+    *,
+    y_free: np.ndarray | None = None,
+    sense: int | None = None,
+) -> PlantFit:
+    """The FOPDT model of an output step ``du`` at t[0] (response ``y``), with the plant's own
+    motion separated and the fit checked.
+
+    y_free: the plant's run over the same times with the output held where it was (shape of
+    ``y``), subtracted from y (superposition: exact for a linear plant), when the plant was not
+    steady at t[0]. sense: the direction y moves with u in the plant's other open-loop runs
+    (+1, -1; 0 when it did not move there; None: not known, not checked). The fit is refused when the plant did not
+    respond, the response does not fit, its gain has the other sign than ``sense``, or it had
+    not settled by the end of the test.
+    """
+    y = np.asarray(y, dtype=float)
+    if y_free is not None:
+        y = y - (np.asarray(y_free, dtype=float) - float(y_free[0]))
+    if sense == 0:
+        return PlantFit(None, "y does not respond to u in the open-loop runs at u_min and u_max")
+    model = fit_step_response(t, y, du)
+    if model is None:
+        return PlantFit(None, "the step response does not move, or does not reach 63.2 % of it")
+    if sense is not None and (model.gain > 0) != (sense > 0):
+        return PlantFit(
+            None,
+            f"the fitted gain {model.gain:+.3g} has the other sign than the plant's response "
+            "between u_min and u_max: the step test shows something else than the step",
+        )
+    dy = y - y[0]
+    late = round(0.9 * (len(dy) - 1))
+    tail = abs(float(dy[-1] - dy[late]))
+    if tail > SETTLED * abs(float(dy[-1])):
+        return PlantFit(
+            None,
+            f"the step response still changes by {100 * tail / abs(float(dy[-1])):.0f} % of "
+            f"its size over the last 10 % of the test ({float(t[-1] - t[0]):g} s): it had not "
+            "settled, so its gain is not known",
+        )
+    return PlantFit(model)
+
+
 def _crossing(t: np.ndarray, frac: np.ndarray, level: float) -> float | None:
     above = np.nonzero(frac >= level)[0]
     if len(above) == 0:

@@ -365,3 +365,39 @@ def test_an_fmu_quirk_is_one_loopcheck_warning_not_a_python_one(
     err = capsys.readouterr().err
     assert err.count("warning: lax.fmu: the model description fails strict validation") == 1
     assert "FmuWarning" not in err and ".py:" not in err
+
+
+# --------------------------------------------------------------------------- the step test's model
+
+
+def test_the_step_test_separates_the_plants_own_motion(fopdt_config):
+    # The bundled FOPDT (K = 0.5 K/%, T = 120 s, L = 20 s) started 10 K off its steady state
+    # still moves at the step; being linear, the step's own response is the fitted one.
+    fopdt_config["system"]["parameters"].update(steady_start=0, y_start=283.15)
+    fopdt_config["doe"]["disturbances"] = []
+    fopdt_config["simulation"]["initialization_time"] = 300.0
+    fopdt_config["simulation"]["time"] = 1500.0
+    result = first_scenario(fopdt_config)
+    assert result["start"]["steady"] is False
+    model = result["reference"]["plant_model"]
+    assert model["reliable"] is True
+    assert model["gain"] == pytest.approx(0.5, rel=0.01)
+    assert model["time_constant"] == pytest.approx(120.0, rel=0.03)
+    assert model["dead_time"] == pytest.approx(20.0, abs=1.5)
+
+
+def test_a_plant_that_does_not_respond_gets_no_model(overwrite_config):
+    result = first_scenario(overwrite_config)  # the overwrite is not activated
+    assert result["reference"]["plant_model"] == {
+        "reliable": False,
+        "reason": "y does not respond to u in the open-loop runs at u_min and u_max",
+    }
+
+
+def test_a_step_response_that_has_not_settled_gets_no_model(fopdt_config):
+    fopdt_config["system"]["parameters"]["T"] = 2000.0  # a window of 900 s shows its start
+    fopdt_config["doe"]["disturbances"] = []
+    result = first_scenario(fopdt_config)
+    model = result["reference"]["plant_model"]
+    assert model["reliable"] is False and "had not settled" in model["reason"]
+    assert "gain" not in model

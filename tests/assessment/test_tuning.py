@@ -69,7 +69,9 @@ def test_the_step_test_of_the_bundled_plant_identifies_its_parameters(prepared):
     # 20 % of the range towards the setpoint, or as far as the limit allows (at least half)
     assert np.all(trajectory.u == trajectory.u[0])
     assert du == pytest.approx(trajectory.u[0] - prep.start.u) and 10.0 <= abs(du) <= 20.0
-    model = pipeline.identify_plant(prep)
+    fit, runs = pipeline.identify_plant(prep)
+    model = fit.model
+    assert fit.reliable and runs == 1
     assert model.gain == pytest.approx(0.5, rel=0.01)
     assert model.time_constant == pytest.approx(120.0, rel=0.02)
     assert model.dead_time == pytest.approx(20.0, abs=1.0)
