@@ -322,8 +322,10 @@ def _print_summary(out: Path, summary: dict, results: Sequence[dict]) -> None:
         print(f"eta ({summary['kpi']}): mean {eta['mean']:.3f}, min {eta['min']:.3f}")
     sug = summary.get("suggestion")
     if sug:
+        kp_unit = (summary.get("units") or {}).get("kp", "%/K")
         print(
-            f"suggested PID: Kp = {sug['kp']:.4g} %/K, Ti = {sug['ti']:.4g} s, Td = {sug['td']:.4g} s"
+            f"suggested PID: Kp = {sug['kp']:.4g} {kp_unit}, Ti = {sug['ti']:.4g} s, "
+            f"Td = {sug['td']:.4g} s"
         )
     ver = summary.get("verification")
     if ver and ver["mean_improvement"] is not None:

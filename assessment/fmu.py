@@ -1285,6 +1285,21 @@ ROLE_RULES = {
 }
 
 
+def loop_units(info: ModelInfo, *, y: str, u: str, u_scale: float = 1.0) -> dict[str, str]:
+    """The units of the loop's signals from the model description: {"y", "u", "kp"}.
+
+    y: the unit of the FMU's y (declared on it or its type; "1" when it has none). u: the
+    controller's output; it is percent unless the FMU input takes u as it comes (u_scale 1)
+    in a unit of its own, and a fraction ("1") taken from percent (u_scale 0.01) is percent
+    too. kp: [u]/[y].
+    """
+    y_var, u_var = info.variable(y), info.variable(u)
+    y_unit = (y_var.unit if y_var is not None else None) or "1"
+    fmu_u = u_var.unit if u_var is not None else None
+    u_unit = fmu_u if u_scale == 1 and fmu_u and fmu_u != "1" else "%"
+    return {"y": y_unit, "u": u_unit, "kp": f"{u_unit}/{y_unit}" if y_unit != "1" else u_unit}
+
+
 def role_of(pointer: str) -> str:
     """The role (a key of ROLE_RULES) of the config field at ``pointer``."""
     if pointer == "/system/y":

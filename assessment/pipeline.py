@@ -381,6 +381,7 @@ def summarize(
         "verification": None,
     }
     summary["warnings"] = plant.run_warnings(cfg, results)
+    summary["units"] = plant.units(cfg)
     if not usable:
         return jsonable(summary)
     wc = cfg.kpi.worst_cases

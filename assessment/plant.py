@@ -36,9 +36,12 @@ def action_mismatch(cfg: Config, prep: PreparedScenario) -> str | None:
     lo, hi = prep.start.y_span
     at_min, at_max = (lo, hi) if sense > 0 else (hi, lo)
     needed = "direct" if sense > 0 else "reverse"
+    unit = units(cfg)
+    y_unit = "" if unit["y"] == "1" else f" {unit['y']}"
     return (
         f"wrong action: {cfg.system.y} {'rises' if sense > 0 else 'falls'} with u "
-        f"({at_min:.6g} with u held at {u_min:g} %, {at_max:.6g} at {u_max:g} % for the "
+        f"({at_min:.6g}{y_unit} with u held at {u_min:g} {unit['u']}, {at_max:.6g}{y_unit} at "
+        f"{u_max:g} {unit['u']} for the "
         f"initialization time) but the controller is {stated}-acting, so its loop would run "
         f"away from the setpoint; set controller.action to '{needed}' (or 'auto' to take the "
         "plant's sense), or check the mapping of u"
@@ -84,6 +87,24 @@ def unsteady_start(
         f"setpoint change {change:.4g}, i.e. {band:.4g}); this scenario's KPIs include that "
         f"motion and it is not judged infeasible. Remedy: {remedy}"
     )
+
+
+def units(cfg: Config) -> dict[str, str]:
+    """The units of y, u and Kp of the config's loop (see :func:`assessment.fmu.loop_units`);
+    K, % and %/K when the model description cannot be read."""
+    import warnings
+
+    from assessment import fmu
+    from assessment.errors import LoopcheckError
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            info = fmu.describe_model(cfg.system.resolve_fmu())
+    except (LoopcheckError, OSError):
+        return {"y": "K", "u": "%", "kp": "%/K"}
+    s = cfg.system
+    return fmu.loop_units(info, y=s.y, u=s.u, u_scale=s.u_scale)
 
 
 def run_warnings(cfg: Config, results: Sequence[Mapping[str, Any]]) -> list[str]:

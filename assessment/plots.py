@@ -260,8 +260,9 @@ def eta_over_parameters_figure(scenarios: list[dict]) -> go.Figure:
     return _figure(eta_over_parameters_spec(scenarios))
 
 
-def eta_over_parameters_spec(scenarios: list[dict]) -> dict:
-    """:func:`eta_over_parameters_figure` as plotly JSON ({"data", "layout"}), not validated."""
+def eta_over_parameters_spec(scenarios: list[dict], *, kp_unit: str = "%/K") -> dict:
+    """:func:`eta_over_parameters_figure` as plotly JSON ({"data", "layout"}), not validated;
+    kp_unit: the unit of Kp on its axis ([u]/[y])."""
     rows = [
         s
         for s in scenarios
@@ -270,8 +271,8 @@ def eta_over_parameters_spec(scenarios: list[dict]) -> dict:
     ]
     etas = [_number(s["eta"]) for s in rows]
     points = {
-        "hovertemplate": "%{text}<br>Kp %{x:.3g} %/K<br>Ti %{y:.3g} s<br>Td %{z:.3g} s"
-        "<extra></extra>",
+        "hovertemplate": f"%{{text}}<br>Kp %{{x:.3g}} {kp_unit}<br>Ti %{{y:.3g}} s"
+        "<br>Td %{z:.3g} s<extra></extra>",
         "marker": _eta_colours(etas),
         "mode": "markers",
         "name": "scenarios",
@@ -287,7 +288,7 @@ def eta_over_parameters_spec(scenarios: list[dict]) -> dict:
         "title": {"text": "η over the optimal PID parameters"},
         "template": "plotly_white",
         "scene": {
-            "xaxis": {"title": {"text": "Kp (%/K)"}, "type": "log"},
+            "xaxis": {"title": {"text": f"Kp ({kp_unit})"}, "type": "log"},
             "yaxis": {"title": {"text": "Ti (s)"}, "type": "log"},
             "zaxis": {"title": {"text": "Td (s)"}},
             "camera": _camera(),
@@ -495,17 +496,17 @@ def _system_text(system: Any) -> str:
     return ", ".join(parts)
 
 
-def _controller_text(controller: dict) -> str:
+def _controller_text(controller: dict, units: dict) -> str:
     kind = controller.get("type", "—")
     if kind != "pid":
         return f"{_e(kind)} controller"
     ti = controller.get("ti")
     return (
-        f"PID, Kp = {_fmt(controller.get('kp'))} %/K, "
+        f"PID, Kp = {_fmt(controller.get('kp'))} {_e(units['kp'])}, "
         f"Ti = {_fmt(ti) + ' s' if ti is not None else 'none (no integral action)'}, "
         f"Td = {_fmt(controller.get('td', 0.0))} s, output {_fmt(controller.get('u_min', 0.0))}"
-        f"–{_fmt(controller.get('u_max', 100.0))} %, {_e(controller.get('action', 'direct'))} "
-        "action"
+        f"–{_fmt(controller.get('u_max', 100.0))} {_e(units['u'])}, "
+        f"{_e(controller.get('action', 'direct'))} action"
     )
 
 
@@ -637,6 +638,7 @@ def report_html(results: dict) -> str:
     simulation = config.get("simulation") or {}
     doe = config.get("doe") or {}
     controller = config.get("controller") or {}
+    units = {"y": "K", "u": "%", "kp": "%/K", **(summary.get("units") or {})}
     title = config.get("name") or "Assessment"
     t_step = _number(simulation.get("initialization_time"))
 
@@ -660,7 +662,7 @@ def report_html(results: dict) -> str:
     disturbances = doe.get("disturbances") or []
     rows = [
         ["System", _system_text(config.get("system"))],
-        ["Controller under test", _controller_text(controller)],
+        ["Controller under test", _controller_text(controller, units)],
         [
             "Scenarios",
             f"{_e(n_total)} ({_e(doe.get('method', 'lhs'))} sampling, seed "
@@ -762,10 +764,14 @@ def report_html(results: dict) -> str:
         vendor = suggestion.get("vendor") or {}
         ti_now = controller.get("ti")
         rows = [
-            ["Kp (%/K)", _fmt(controller.get("kp")), _fmt(suggestion.get("kp"))],
+            [f"Kp ({_e(units['kp'])})", _fmt(controller.get("kp")), _fmt(suggestion.get("kp"))],
             ["Ti (s)", _fmt(ti_now) if ti_now is not None else "none", _fmt(suggestion.get("ti"))],
             ["Td (s)", _fmt(controller.get("td", 0.0)), _fmt(suggestion.get("td"))],
-            ["proportional band Xp (K)", _vendor_now(controller, "xp"), _fmt(vendor.get("xp"))],
+            [
+                f"proportional band Xp ({_e(units['y'])})",
+                _vendor_now(controller, "xp"),
+                _fmt(vendor.get("xp")),
+            ],
             ["reset time Tn (s)", _vendor_now(controller, "tn"), _fmt(vendor.get("tn"))],
             ["derivative time Tv (s)", _vendor_now(controller, "tv"), _fmt(vendor.get("tv"))],
         ]
@@ -826,6 +832,7 @@ def report_html(results: dict) -> str:
                 step_response_spec(
                     first,
                     t_step=t_step,
+                    y_unit=units["y"],
                     title=f"Worst case: scenario {first.get('index')} (η = {_fmt(first.get('eta'), 3)})",
                 )
             )
@@ -834,7 +841,8 @@ def report_html(results: dict) -> str:
     else:
         add("<p>No step response to show (no worst case with a stored trajectory).</p>")
     if any(_usable(s) for s in scenarios):
-        add('<div class="figure">' + _figure_html(eta_over_parameters_spec(scenarios)) + "</div>")
+        spec = eta_over_parameters_spec(scenarios, kp_unit=units["kp"])
+        add('<div class="figure">' + _figure_html(spec) + "</div>")
         add(
             '<div class="figure">'
             + _figure_html(eta_over_scenarios_spec(scenarios, names))

@@ -401,3 +401,26 @@ def test_a_step_response_that_has_not_settled_gets_no_model(fopdt_config):
     model = result["reference"]["plant_model"]
     assert model["reliable"] is False and "had not settled" in model["reason"]
     assert "gain" not in model
+
+
+# --------------------------------------------------------------------------- units
+
+
+def test_the_units_of_y_and_u_come_from_the_model_description(tmp_path, tank_config, capsys):
+    code, out = run(tmp_path, tank_config)
+    assert code == 0
+    assert "suggested PID: Kp = " in (text := capsys.readouterr().out) and " %/m, Ti" in text
+    document = json.loads((out / "results.json").read_text())
+    assert document["summary"]["units"] == {"y": "m", "u": "%", "kp": "%/m"}
+    report = (out / "report.html").read_text()
+    assert "Kp (%/m)" in report and "proportional band Xp (m)" in report
+    assert "Kp = 20 %/m" in report and "%/K" not in report
+
+
+def test_a_temperature_loop_keeps_kelvin(fopdt_fmu):
+    from assessment import fmu
+
+    info = fmu.describe_model(fopdt_fmu)
+    assert fmu.loop_units(info, y="y", u="u") == {"y": "K", "u": "%", "kp": "%/K"}
+    # a scale other than 1 means the controller speaks percent
+    assert fmu.loop_units(info, y="y", u="d", u_scale=0.01)["u"] == "%"
