@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import ctypes
 import difflib
+import functools
 import hashlib
 import itertools
 import math
@@ -793,6 +794,66 @@ def _fmi_type_name(t: str, fmi3: bool) -> str:
     return t
 
 
+@functools.lru_cache(maxsize=1)
+def _cvode_step_calls():
+    """CVodeGetLastStep, CVodeSetInitStep and CVodeSetStopTime of the SUNDIALS library fmpy
+    ships."""
+    from fmpy.sundials.libraries import sundials_cvode
+
+    get_last, set_init = sundials_cvode.CVodeGetLastStep, sundials_cvode.CVodeSetInitStep
+    set_stop = sundials_cvode.CVodeSetStopTime
+    get_last.argtypes, set_init.argtypes = [c_void_p, POINTER(c_double)], [c_void_p, c_double]
+    set_stop.argtypes = [c_void_p, c_double]
+    get_last.restype = set_init.restype = set_stop.restype = c_int
+    return get_last, set_init, set_stop
+
+
+class _RawStateCalls:
+    """The calls CVode's right-hand side and root functions make, straight to the FMU's C
+    functions (fmpy's checked wrappers cost several times the model's own work per call).
+    A failing status cannot raise inside the solver's callback: it is kept in ``failed``
+    (a phrase) for the step to raise."""
+
+    def __init__(self, inst: _Instance):
+        f, prefix = inst.fmu._functions, "fmi3" if inst.fmi3 else "fmi2"
+        comp = c_void_p(inst.component_address())
+        vec = ctypes.CFUNCTYPE(c_int, c_void_p, POINTER(c_double), c_size_t)
+
+        def raw(name: str, proto):
+            return proto(_Instance.address(f[name]))
+
+        set_time = raw(f"{prefix}SetTime", ctypes.CFUNCTYPE(c_int, c_void_p, c_double))
+        set_x = raw(f"{prefix}SetContinuousStates", vec)
+        get_x = raw(f"{prefix}GetContinuousStates", vec)
+        get_dx = raw("fmi3GetContinuousStateDerivatives" if inst.fmi3 else "fmi2GetDerivatives", vec)
+        get_z = raw(f"{prefix}GetEventIndicators", vec)
+        get_nominals = raw(f"{prefix}GetNominalsOfContinuousStates", vec)
+        flag = c_bool if inst.fmi3 else c_int
+        completed = raw(
+            f"{prefix}CompletedIntegratorStep",
+            ctypes.CFUNCTYPE(c_int, c_void_p, flag, POINTER(flag), POINTER(flag)),
+        )
+        enter_event, terminate = flag(), flag()
+        self.failed: str | None = None
+
+        def check(status: int, what: str) -> None:
+            if status > 1 and self.failed is None:
+                self.failed = f"{what} returned {_STATUS[min(status, 5)]}"
+
+        self.set_time = lambda t: check(set_time(comp, t), "setting the time")
+        self.set_x = lambda x, n: check(set_x(comp, x, n), "setting the states")
+        self.get_x = lambda x, n: check(get_x(comp, x, n), "reading the states")
+        self.get_dx = lambda dx, n: check(get_dx(comp, dx, n), "reading the derivatives")
+        self.get_z = lambda z, n: check(get_z(comp, z, n), "reading the event indicators")
+        self.get_nominals = lambda x, n: check(get_nominals(comp, x, n), "reading the nominals")
+
+        def completed_step() -> tuple[bool, bool]:
+            check(completed(comp, 0, enter_event, terminate), "completedIntegratorStep")
+            return bool(enter_event.value), bool(terminate.value)
+
+        self.completed_step = completed_step
+
+
 class _NoInput:
     """fmpy's CVode wrapper applies an input table in its root function; ours are set per step."""
 
@@ -823,11 +884,28 @@ class FmuSystem:
         self.inputs_at: Callable[[int], str] | None = None
         self.u_trace: list[float] = []  # u of the Python loop's run, step by step
         self._solver = None
+        self._solver_calls: _RawStateCalls | None = None
+        self._me_tolerance: float | None = None
+        self._solver_component: int | None = None
+        self._me_fresh = True  # the next model-exchange step restarts the solver
         self._next_event_time: float | None = None
         self._vr_cache: dict[tuple[str, ...], np.ndarray] = {}
         self._ports: dict[tuple[str, ...], RealPort] = {}
 
     # ---- names
+
+    @property
+    def me_tolerance(self) -> float:
+        """CVode's relative tolerance for model exchange: min(the default experiment's (or
+        1e-6), 1e-8) unless set (before the first model-exchange step)."""
+        if self._me_tolerance is not None:
+            return self._me_tolerance
+        return min(self.info.default_experiment.tolerance or 1e-6, 1e-8)
+
+    @me_tolerance.setter
+    def me_tolerance(self, value: float) -> None:
+        self._me_tolerance = float(value)
+        self._solver = None
 
     @property
     def fmi3(self) -> bool:
@@ -1121,27 +1199,30 @@ class FmuSystem:
         self._event_iteration()
         self._inst.fmu.enterContinuousTimeMode()
         self._ensure_solver(t0)
+        self._me_fresh = True
 
     def _ensure_solver(self, t0: float) -> None:
-        fmu, md = self._inst.fmu, self._inst.md
-        if self._solver is None:
+        md = self._inst.md
+        comp = self._inst.component_address()
+        if self._solver is None or self._solver_component != comp:
             from fmpy.sundials import CVodeSolver
 
-            tol = self.info.default_experiment.tolerance or 1e-6
+            calls = _RawStateCalls(self._inst)
             self._solver = CVodeSolver(
                 nx=md.numberOfContinuousStates,
                 nz=md.numberOfEventIndicators,
-                get_x=fmu.getContinuousStates,
-                set_x=fmu.setContinuousStates,
-                get_dx=fmu.getContinuousStateDerivatives if self.fmi3 else fmu.getDerivatives,
-                get_z=fmu.getEventIndicators,
-                get_nominals=fmu.getNominalsOfContinuousStates,
-                set_time=fmu.setTime,
+                get_x=calls.get_x,
+                set_x=calls.set_x,
+                get_dx=calls.get_dx,
+                get_z=calls.get_z,
+                get_nominals=calls.get_nominals,
+                set_time=calls.set_time,
                 input=_NoInput(),
                 startTime=t0,
-                relativeTolerance=min(tol, 1e-8),
+                relativeTolerance=self.me_tolerance,
                 maxNumSteps=5000,
             )
+            self._solver_calls, self._solver_component = calls, comp
 
     def _event_iteration(self) -> None:
         fmu = self._inst.fmu
@@ -1164,30 +1245,53 @@ class FmuSystem:
         )
         t_end = t + h
         time = t
-        solver.reset(time)  # the inputs changed at t: restart the multistep method there
+        calls = self._solver_calls
+        if self._me_fresh:  # a new run, or a restored state: the solver starts there
+            self._restart(time)
+            self._me_fresh = False
+        # CVode never steps past the communication point (it would integrate with the
+        # inputs of this step beyond it). At the next one the inputs may jump: the multistep
+        # method goes on, its error control shortening the step there, which keeps its
+        # Jacobian (a restart would compute it anew by finite differences, one evaluation
+        # per state, at every communication point).
+        _cvode_step_calls()[2](solver.cvode_mem, t_end)
         try:
             while time < t_end and not math.isclose(time, t_end, rel_tol=1e-12, abs_tol=1e-12):
                 target, time_event = t_end, False
                 ne = self._next_event_time
                 if ne is not None and ne <= t_end + 1e-12 * max(1.0, abs(t_end)):
                     target, time_event = min(ne, t_end), True
-                state_event, _, time = solver.step(time, target)
-                fmu.setTime(time)
+                returned, roots, time = solver.step(time, target)
+                state_event = returned and bool(roots.any())  # not the stop time's return
+                calls.set_time(time)
                 step_event = False
                 if self._needs_completed_step:
-                    step_event, terminate = fmu.completedIntegratorStep(False)
+                    step_event, terminate = calls.completed_step()
                     if terminate:
                         raise self.failure("the FMU requested termination", time)
+                if calls.failed:
+                    what, calls.failed = calls.failed, None
+                    raise self.failure(what, time)
                 time_event = time_event and math.isclose(time, target, rel_tol=1e-12, abs_tol=1e-12)
                 if state_event or time_event or step_event:
                     fmu.enterEventMode()
                     self._event_iteration()
                     fmu.enterContinuousTimeMode()
-                    solver.reset(time)
+                    self._restart(time)
         except SimulationError:
             raise
         except Exception as exc:  # noqa: BLE001 - CVode RuntimeError, FMICallException
             raise self.failure(str(exc), time) from exc
+
+    def _restart(self, time: float) -> None:
+        """Restart CVode at ``time`` (inputs changed, or an event) with the step it last took
+        as its first: its own estimate of a first step costs several evaluations each time."""
+        solver, last = self._solver, c_double()
+        get_last, set_init, _ = _cvode_step_calls()
+        get_last(solver.cvode_mem, byref(last))
+        solver.reset(time)
+        if last.value > 0:
+            set_init(solver.cvode_mem, last.value)
 
     # ---- state
 
@@ -1235,6 +1339,7 @@ class FmuSystem:
             self._inst.initialized = True
             self.time = state.time
             self._next_event_time = state.next_event_time
+            self._me_fresh = True
         elif state.replay is not None:
             state.replay()
         else:
