@@ -825,7 +825,9 @@ class _RawStateCalls:
         set_time = raw(f"{prefix}SetTime", ctypes.CFUNCTYPE(c_int, c_void_p, c_double))
         set_x = raw(f"{prefix}SetContinuousStates", vec)
         get_x = raw(f"{prefix}GetContinuousStates", vec)
-        get_dx = raw("fmi3GetContinuousStateDerivatives" if inst.fmi3 else "fmi2GetDerivatives", vec)
+        get_dx = raw(
+            "fmi3GetContinuousStateDerivatives" if inst.fmi3 else "fmi2GetDerivatives", vec
+        )
         get_z = raw(f"{prefix}GetEventIndicators", vec)
         get_nominals = raw(f"{prefix}GetNominalsOfContinuousStates", vec)
         flag = c_bool if inst.fmi3 else c_int
