@@ -7,8 +7,9 @@
   start with a reset (fmi2Reset/fmi3Reset), never with free + instantiate: fmpy's freeInstance
   also unloads the shared library, and instantiating again afterwards can crash the process.
 - Model exchange is integrated with fmpy's CVode (BDF, variable step, state and time events,
-  relative tolerance min(the default experiment's, 1e-8), restarted at every communication
-  point since the inputs jump there):
+  relative tolerance min(the default experiment's, 1e-8); it never steps past a communication
+  point and goes on across the jumps of the inputs there, its error control shortening the
+  step, so that its Jacobian is kept; restarted where a run starts and at events):
   the reason to run an FMU as model exchange is usually that it is stiff and its own
   co-simulation solver diverges; an explicit fixed-step method (RK4) would fail on exactly
   those models and would miss events, while CVode's error control and BDF handle both.
@@ -808,6 +809,10 @@ def _cvode_step_calls():
     return get_last, set_init, set_stop
 
 
+class _SolverFailed(Exception):
+    """CVode could not make a step: args (its message, the time it reached)."""
+
+
 class _RawStateCalls:
     """The calls CVode's right-hand side and root functions make, straight to the FMU's C
     functions (fmpy's checked wrappers cost several times the model's own work per call).
@@ -1238,52 +1243,71 @@ class FmuSystem:
 
     def _me_step(self, t: float, h: float) -> None:
         self._ensure_solver(t)
-        fmu, solver = self._inst.fmu, self._solver
         me = self._inst.md.modelExchange
         self._needs_completed_step = (
             not me.completedIntegratorStepNotNeeded
             if self.fmi3
             else me.needsCompletedIntegratorStep
         )
-        t_end = t + h
-        time = t
-        calls = self._solver_calls
         if self._me_fresh:  # a new run, or a restored state: the solver starts there
-            self._restart(time)
+            self._restart(t)
             self._me_fresh = False
         # CVode never steps past the communication point (it would integrate with the
         # inputs of this step beyond it). At the next one the inputs may jump: the multistep
         # method goes on, its error control shortening the step there, which keeps its
         # Jacobian (a restart would compute it anew by finite differences, one evaluation
-        # per state, at every communication point).
-        _cvode_step_calls()[2](solver.cvode_mem, t_end)
+        # per state, at every communication point). Should it fail on a jump, the step is
+        # made again from a restart at t.
+        calls, nx = self._solver_calls, self._solver.nx
+        saved = (c_double * nx)()
+        calls.get_x(saved, nx)
+        _cvode_step_calls()[2](self._solver.cvode_mem, t + h)
         try:
-            while time < t_end and not math.isclose(time, t_end, rel_tol=1e-12, abs_tol=1e-12):
-                target, time_event = t_end, False
-                ne = self._next_event_time
-                if ne is not None and ne <= t_end + 1e-12 * max(1.0, abs(t_end)):
-                    target, time_event = min(ne, t_end), True
+            self._me_integrate(t, t + h)
+        except _SolverFailed:
+            calls.set_time(t)
+            calls.set_x(saved, nx)
+            self._restart(t)
+            try:
+                self._me_integrate(t, t + h)
+            except _SolverFailed as exc:
+                raise self.failure(exc.args[0], exc.args[1]) from exc
+
+    def _me_integrate(self, t: float, t_end: float) -> None:
+        """CVode from t to t_end with the FMU's events; _SolverFailed when CVode gives up."""
+        fmu, solver, calls = self._inst.fmu, self._solver, self._solver_calls
+        time = t
+        while time < t_end and not math.isclose(time, t_end, rel_tol=1e-12, abs_tol=1e-12):
+            target, time_event = t_end, False
+            ne = self._next_event_time
+            if ne is not None and ne <= t_end + 1e-12 * max(1.0, abs(t_end)):
+                target, time_event = min(ne, t_end), True
+            try:
                 returned, roots, time = solver.step(time, target)
-                state_event = returned and bool(roots.any())  # not the stop time's return
-                calls.set_time(time)
-                step_event = False
-                if self._needs_completed_step:
-                    step_event, terminate = calls.completed_step()
-                    if terminate:
-                        raise self.failure("the FMU requested termination", time)
-                if calls.failed:
-                    what, calls.failed = calls.failed, None
-                    raise self.failure(what, time)
-                time_event = time_event and math.isclose(time, target, rel_tol=1e-12, abs_tol=1e-12)
-                if state_event or time_event or step_event:
+            except RuntimeError as exc:  # CVode's error: the step could not be made
+                calls.failed = None
+                raise _SolverFailed(str(exc), time) from exc
+            state_event = returned and bool(roots.any())  # not the stop time's return
+            calls.set_time(time)
+            step_event = False
+            if self._needs_completed_step:
+                step_event, terminate = calls.completed_step()
+                if terminate:
+                    raise self.failure("the FMU requested termination", time)
+            if calls.failed:
+                what, calls.failed = calls.failed, None
+                raise self.failure(what, time)
+            time_event = time_event and math.isclose(time, target, rel_tol=1e-12, abs_tol=1e-12)
+            if state_event or time_event or step_event:
+                try:
                     fmu.enterEventMode()
                     self._event_iteration()
                     fmu.enterContinuousTimeMode()
-                    self._restart(time)
-        except SimulationError:
-            raise
-        except Exception as exc:  # noqa: BLE001 - CVode RuntimeError, FMICallException
-            raise self.failure(str(exc), time) from exc
+                except SimulationError:
+                    raise
+                except Exception as exc:  # noqa: BLE001 - fmpy's FMICallException
+                    raise self.failure(str(exc), time) from exc
+                self._restart(time)
 
     def _restart(self, time: float) -> None:
         """Restart CVode at ``time`` (inputs changed, or an event) with the step it last took
