@@ -444,3 +444,26 @@ def test_model_exchange_follows_an_input_that_jumps_at_every_step(fopdt_fmu):
     for k in range(200):
         x.append(x[-1] * a + 2.0 * u[k] * (1 - a))
     assert np.max(np.abs(traj.y - np.array(x))) < 1e-5
+
+
+def test_a_plant_that_still_swings_at_the_step_is_warned_not_judged_infeasible(tmp_path):
+    from assessment import pipeline
+    from tests.fmus import build_test_fmu
+
+    # Started 1 m below the level it settles at (x = K u = 0.5 m for y = 1.5 m), at rest,
+    # damped over about 2000 s: it still swings by about a metre through the last 60 s of a
+    # 600 s initialization.
+    path = build_test_fmu("oscillator", tmp_path)
+    config = {
+        "name": "swinging plant",
+        "system": {"fmu": str(path), "y": "y", "u": "u", "parameters": {"x_start": -0.5}},
+        "controller": {"type": "pid", "kp": 20.0, "ti": 300.0},
+        "doe": {"n_scenarios": 1, "setpoint": {"function": "step", "initial": 1.5, "final": 2.0}},
+        "simulation": {"time": 1500.0, "initialization_time": 600.0, "step": 1.0},
+    }
+    planned = pipeline.plan(config)
+    result = pipeline.run_scenario(planned["config"], planned["scenarios"][0])
+    assert result["start"]["steady"] is False
+    assert result["start"]["swing"] > 0.1 and result["feasible"] is True
+    note = next(w for w in result["warnings"] if "not steady" in w)
+    assert f"swing {result['start']['swing']:.4g}" in note

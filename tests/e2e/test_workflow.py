@@ -132,10 +132,27 @@ def _broken_binary_fmu() -> bytes:
     return out.getvalue()
 
 
-def test_a_failing_scenario_shows_its_reason(people_tx, worker):
+def test_a_binary_that_cannot_load_fails_the_plan_with_its_reason(people_tx, worker):
     model = make_system_model(people_tx.site_a, people_tx.engineer, data=_broken_binary_fmu())
     config = fopdt_config(2)
     config["system"] = {"y": "y", "u": "u"}
+    a = Assessment.objects.create(
+        site=people_tx.site_a, name="broken", config=config, system_model=model
+    )
+    workflow.start(a)
+    a = wait_done(a.pk, timeout=60)
+    assert a.status == Status.FAILED and not ScenarioResult.objects.filter(assessment=a).exists()
+    assert "cannot be loaded" in a.error["message"]
+
+
+def test_a_failing_scenario_shows_its_reason(people_tx, worker, tmp_path):
+    from tests.fmus import build_test_fmu
+
+    tank = build_test_fmu("tank", tmp_path).read_bytes()  # overflows in every scenario's run
+    model = make_system_model(people_tx.site_a, people_tx.engineer, data=tank)
+    config = fopdt_config(2)
+    config["system"] = {"y": "level", "u": "u", "parameters": {"h_max": 1.25}}
+    config["doe"]["disturbances"] = [{"variable": "q_in", "function": "constant", "value": 0.005}]
     a = Assessment.objects.create(
         site=people_tx.site_a, name="broken", config=config, system_model=model
     )
