@@ -724,7 +724,8 @@ def model_issues(cfg: Config) -> list[ConfigIssue]:
         info = describe_model(path)
     except FmuError as exc:
         return [ConfigIssue("/system/fmu" if cfg.system.fmu_path else "/system/model", exc.message)]
-    from assessment.fmu import binary_issue, interface_issue, role_issue
+    from assessment.fmu import binary_issue
+    from assessment.requirements import interface_issue, role_issue
 
     where = "/system/fmu" if cfg.system.fmu_path else "/system/model"
     issues = []

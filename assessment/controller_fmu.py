@@ -42,6 +42,7 @@ from typing import TYPE_CHECKING, Any
 
 from assessment import fmu
 from assessment.errors import ConfigIssue, FmuError, SimulationError
+from assessment.requirements import settable
 
 if TYPE_CHECKING:
     from assessment.config import Config
@@ -140,10 +141,6 @@ def _close(name: str, names: list[str]) -> str:
     return f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
 
 
-def _settable(v: fmu.VariableInfo) -> bool:
-    return v.causality == "input" or (v.causality == "parameter" and v.variability == "tunable")
-
-
 def mapping_problems(info: fmu.ModelInfo, mapping: ControllerMapping) -> list[MappingProblem]:
     """Every mapped name that ``info`` (the controller FMU's model description) does not have,
     or has with the wrong kind: u a float output, r/y/z float inputs (or tunable parameters),
@@ -176,7 +173,7 @@ def mapping_problems(info: fmu.ModelInfo, mapping: ControllerMapping) -> list[Ma
                     f"{what}, not an output; its outputs: {outs}",
                 )
         elif role == "input":
-            if not (v.is_float and _settable(v)):
+            if not (v.is_float and settable(v)):
                 ins = ", ".join(x.name for x in info.inputs if x.is_float) or "none"
                 add(
                     "fmu_variable_not_input",

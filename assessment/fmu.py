@@ -26,8 +26,6 @@
 from __future__ import annotations
 
 import ctypes
-import difflib
-import functools
 import hashlib
 import itertools
 import math
@@ -40,7 +38,7 @@ import warnings
 import zipfile
 from collections import deque
 from collections.abc import Callable, Iterable, Mapping
-from ctypes import POINTER, byref, c_bool, c_double, c_int, c_size_t, c_uint, c_void_p
+from ctypes import byref, c_bool, c_double, c_int, c_void_p
 from dataclasses import asdict, dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -49,11 +47,26 @@ from typing import Any
 import numpy as np
 
 from assessment.errors import ConfigIssue, FmuError, LoopcheckError, SimulationError
+from assessment.rawcalls import STATUS as _STATUS
+from assessment.rawcalls import (
+    MixedPort,
+    NoInput,
+    RealPort,
+    SolverFailed,
+    StateCalls,
+    cvode_step_calls,
+)
+from assessment.requirements import (
+    FLOAT_TYPES,
+    NUMERIC_TYPES,
+    interface_issue,
+    interface_of,
+    role_issue,
+    role_of,
+)
+from assessment.requirements import unknown_variables as _unknown
 
-FLOAT_TYPES = ("Real", "Float64")
-_INPUT_POINTER = re.compile(r"^/system/(u|r|inputs/.+)$|^/doe/disturbances/\d+/variable$")
 INTERFACES = ("auto", "cs", "me")
-_STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
 TERMINATED = 100  # stepper status: an FMI 3 FMU set terminateSimulation
 
 
@@ -674,200 +687,6 @@ class Bus:
     u_scale: float = 1.0
 
 
-class RealPort:
-    """Reads or writes a fixed list of float variables in one FMI call (preallocated arrays).
-
-    ``values`` (a ctypes double array of length n) is the buffer: ``write()`` sends it,
-    ``read()`` fills it; both return the FMI status (0 OK, 1 warning, > 1 failed).
-    """
-
-    def __init__(self, inst: _Instance, vrs: list[int]):
-        self._inst = inst
-        self.n = len(vrs)
-        self.vr = (c_uint * self.n)(*vrs)
-        self.values = (c_double * self.n)()
-        self._vr_p = ctypes.cast(self.vr, POINTER(c_uint))
-        self._val_p = ctypes.cast(self.values, POINTER(c_double))
-
-    def write(self) -> int:
-        inst = self._inst
-        if inst.fmi3:
-            return inst.set_real_fn(inst.fmu.component, self._vr_p, self.n, self._val_p, self.n)
-        return inst.set_real_fn(inst.fmu.component, self._vr_p, self.n, self._val_p)
-
-    def read(self) -> int:
-        inst = self._inst
-        if inst.fmi3:
-            return inst.get_real_fn(inst.fmu.component, self._vr_p, self.n, self._val_p, self.n)
-        return inst.get_real_fn(inst.fmu.component, self._vr_p, self.n, self._val_p)
-
-    def fast(self) -> tuple[Callable[[], int], Callable[[], int]]:
-        """(write, read) as closures over the raw FMI calls with prebuilt arguments, for tight
-        loops (about half the cost of a call through fmpy's prototypes). Take them anew for
-        each run: they hold the instance pointer of the moment."""
-        inst, size = self._inst, c_size_t(self.n)
-        comp = c_void_p(inst.component_address())
-        vr, val = c_void_p(ctypes.addressof(self.vr)), c_void_p(ctypes.addressof(self.values))
-        keep = (self.vr, self.values)  # the closures keep the buffers alive
-        if inst.fmi3:
-            proto = ctypes.CFUNCTYPE(c_int, c_void_p, c_void_p, c_size_t, c_void_p, c_size_t)
-            set_fn, get_fn = (
-                proto(inst.address(inst.set_real_fn)),
-                proto(inst.address(inst.get_real_fn)),
-            )
-
-            def write(keep=keep) -> int:
-                return set_fn(comp, vr, size, val, size)
-
-            def read(keep=keep) -> int:
-                return get_fn(comp, vr, size, val, size)
-        else:
-            proto = ctypes.CFUNCTYPE(c_int, c_void_p, c_void_p, c_size_t, c_void_p)
-            set_fn, get_fn = (
-                proto(inst.address(inst.set_real_fn)),
-                proto(inst.address(inst.get_real_fn)),
-            )
-
-            def write(keep=keep) -> int:
-                return set_fn(comp, vr, size, val)
-
-            def read(keep=keep) -> int:
-                return get_fn(comp, vr, size, val)
-
-        return write, read
-
-
-class MixedPort:
-    """A port over variables of other types than Float64 (FMI 3 Float32 and Int*, FMI 2
-    Integer, Booleans), with RealPort's interface: ``values`` holds them as doubles, each
-    ``write()``/``read()`` makes one FMI call per type (integers rounded, Booleans 0/1)."""
-
-    def __init__(self, inst: _Instance, variables: list[VariableInfo]):
-        self._inst = inst
-        self.n = len(variables)
-        self.values = (c_double * self.n)()
-        prefix = "fmi3" if inst.fmi3 else "fmi2"
-        by_type: dict[str, list[int]] = {}
-        for i, v in enumerate(variables):
-            by_type.setdefault(_fmi_type_name(v.type, inst.fmi3), []).append(i)
-        self._groups = []
-        for name, idx in by_type.items():
-            get_fn = inst.fmu._functions[f"{prefix}Get{name}"]
-            set_fn = inst.fmu._functions[f"{prefix}Set{name}"]
-            ctype = get_fn.argtypes[3]._type_
-            vr = (c_uint * len(idx))(*(variables[i].value_reference for i in idx))
-            buf = (ctype * len(idx))()
-            kind = "bool" if name == "Boolean" else "float" if name.startswith("Float") else "int"
-            self._groups.append((idx, vr, buf, get_fn, set_fn, kind))
-
-    def _call(self, fn, vr, buf) -> int:
-        comp, n = self._inst.fmu.component, len(vr)
-        return fn(comp, vr, n, buf, n) if self._inst.fmi3 else fn(comp, vr, n, buf)
-
-    def write(self) -> int:
-        status = 0
-        for idx, vr, buf, _, set_fn, kind in self._groups:
-            for j, i in enumerate(idx):
-                x = self.values[i]
-                buf[j] = bool(x) if kind == "bool" else x if kind == "float" else round(x)
-            status = max(status, self._call(set_fn, vr, buf))
-        return status
-
-    def read(self) -> int:
-        status = 0
-        for idx, vr, buf, get_fn, _, _ in self._groups:
-            status = max(status, self._call(get_fn, vr, buf))
-            for j, i in enumerate(idx):
-                self.values[i] = float(buf[j])
-        return status
-
-    def fast(self) -> tuple[Callable[[], int], Callable[[], int]]:
-        """(write, read), as RealPort gives them."""
-        return self.write, self.read
-
-
-def _fmi_type_name(t: str, fmi3: bool) -> str:
-    """The FMI function suffix of a variable type ("Real" -> "Float64" in FMI 3)."""
-    if t in FLOAT_TYPES:
-        return "Float64" if fmi3 else "Real"
-    if t == "Enumeration":
-        return "Int64" if fmi3 else "Integer"
-    return t
-
-
-@functools.lru_cache(maxsize=1)
-def _cvode_step_calls():
-    """CVodeGetLastStep, CVodeSetInitStep and CVodeSetStopTime of the SUNDIALS library fmpy
-    ships."""
-    from fmpy.sundials.libraries import sundials_cvode
-
-    get_last, set_init = sundials_cvode.CVodeGetLastStep, sundials_cvode.CVodeSetInitStep
-    set_stop = sundials_cvode.CVodeSetStopTime
-    get_last.argtypes, set_init.argtypes = [c_void_p, POINTER(c_double)], [c_void_p, c_double]
-    set_stop.argtypes = [c_void_p, c_double]
-    get_last.restype = set_init.restype = set_stop.restype = c_int
-    return get_last, set_init, set_stop
-
-
-class _SolverFailed(Exception):
-    """CVode could not make a step: args (its message, the time it reached)."""
-
-
-class _RawStateCalls:
-    """The calls CVode's right-hand side and root functions make, straight to the FMU's C
-    functions (fmpy's checked wrappers cost several times the model's own work per call).
-    A failing status cannot raise inside the solver's callback: it is kept in ``failed``
-    (a phrase) for the step to raise."""
-
-    def __init__(self, inst: _Instance):
-        f, prefix = inst.fmu._functions, "fmi3" if inst.fmi3 else "fmi2"
-        comp = c_void_p(inst.component_address())
-        vec = ctypes.CFUNCTYPE(c_int, c_void_p, POINTER(c_double), c_size_t)
-
-        def raw(name: str, proto):
-            return proto(_Instance.address(f[name]))
-
-        set_time = raw(f"{prefix}SetTime", ctypes.CFUNCTYPE(c_int, c_void_p, c_double))
-        set_x = raw(f"{prefix}SetContinuousStates", vec)
-        get_x = raw(f"{prefix}GetContinuousStates", vec)
-        get_dx = raw(
-            "fmi3GetContinuousStateDerivatives" if inst.fmi3 else "fmi2GetDerivatives", vec
-        )
-        get_z = raw(f"{prefix}GetEventIndicators", vec)
-        get_nominals = raw(f"{prefix}GetNominalsOfContinuousStates", vec)
-        flag = c_bool if inst.fmi3 else c_int
-        completed = raw(
-            f"{prefix}CompletedIntegratorStep",
-            ctypes.CFUNCTYPE(c_int, c_void_p, flag, POINTER(flag), POINTER(flag)),
-        )
-        enter_event, terminate = flag(), flag()
-        self.failed: str | None = None
-
-        def check(status: int, what: str) -> None:
-            if status > 1 and self.failed is None:
-                self.failed = f"{what} returned {_STATUS[min(status, 5)]}"
-
-        self.set_time = lambda t: check(set_time(comp, t), "setting the time")
-        self.set_x = lambda x, n: check(set_x(comp, x, n), "setting the states")
-        self.get_x = lambda x, n: check(get_x(comp, x, n), "reading the states")
-        self.get_dx = lambda dx, n: check(get_dx(comp, dx, n), "reading the derivatives")
-        self.get_z = lambda z, n: check(get_z(comp, z, n), "reading the event indicators")
-        self.get_nominals = lambda x, n: check(get_nominals(comp, x, n), "reading the nominals")
-
-        def completed_step() -> tuple[bool, bool]:
-            check(completed(comp, 0, enter_event, terminate), "completedIntegratorStep")
-            return bool(enter_event.value), bool(terminate.value)
-
-        self.completed_step = completed_step
-
-
-class _NoInput:
-    """fmpy's CVode wrapper applies an input table in its root function; ours are set per step."""
-
-    def apply(self, *args, **kwargs) -> None:
-        pass
-
-
 class FmuSystem:
     """An opened FMU: the controlled system of a loop.
 
@@ -891,7 +710,7 @@ class FmuSystem:
         self.inputs_at: Callable[[int], str] | None = None
         self.u_trace: list[float] = []  # u of the Python loop's run, step by step
         self._solver = None
-        self._solver_calls: _RawStateCalls | None = None
+        self._solver_calls: StateCalls | None = None
         self._me_tolerance: float | None = None
         self._solver_component: int | None = None
         self._me_fresh = True  # the next model-exchange step restarts the solver
@@ -1214,7 +1033,7 @@ class FmuSystem:
         if self._solver is None or self._solver_component != comp:
             from fmpy.sundials import CVodeSolver
 
-            calls = _RawStateCalls(self._inst)
+            calls = StateCalls(self._inst)
             self._solver = CVodeSolver(
                 nx=md.numberOfContinuousStates,
                 nz=md.numberOfEventIndicators,
@@ -1224,7 +1043,7 @@ class FmuSystem:
                 get_z=calls.get_z,
                 get_nominals=calls.get_nominals,
                 set_time=calls.set_time,
-                input=_NoInput(),
+                input=NoInput(),
                 startTime=t0,
                 relativeTolerance=self.me_tolerance,
                 maxNumSteps=5000,
@@ -1261,20 +1080,20 @@ class FmuSystem:
         calls, nx = self._solver_calls, self._solver.nx
         saved = (c_double * nx)()
         calls.get_x(saved, nx)
-        _cvode_step_calls()[2](self._solver.cvode_mem, t + h)
+        cvode_step_calls()[2](self._solver.cvode_mem, t + h)
         try:
             self._me_integrate(t, t + h)
-        except _SolverFailed:
+        except SolverFailed:
             calls.set_time(t)
             calls.set_x(saved, nx)
             self._restart(t)
             try:
                 self._me_integrate(t, t + h)
-            except _SolverFailed as exc:
+            except SolverFailed as exc:
                 raise self.failure(exc.args[0], exc.args[1]) from exc
 
     def _me_integrate(self, t: float, t_end: float) -> None:
-        """CVode from t to t_end with the FMU's events; _SolverFailed when CVode gives up."""
+        """CVode from t to t_end with the FMU's events; SolverFailed when CVode gives up."""
         fmu, solver, calls = self._inst.fmu, self._solver, self._solver_calls
         time = t
         while time < t_end and not math.isclose(time, t_end, rel_tol=1e-12, abs_tol=1e-12):
@@ -1286,7 +1105,7 @@ class FmuSystem:
                 returned, roots, time = solver.step(time, target)
             except RuntimeError as exc:  # CVode's error: the step could not be made
                 calls.failed = None
-                raise _SolverFailed(str(exc), time) from exc
+                raise SolverFailed(str(exc), time) from exc
             state_event = returned and bool(roots.any())  # not the stop time's return
             calls.set_time(time)
             step_event = False
@@ -1313,7 +1132,7 @@ class FmuSystem:
         """Restart CVode at ``time`` (inputs changed, or an event) with the step it last took
         as its first: its own estimate of a first step costs several evaluations each time."""
         solver, last = self._solver, c_double()
-        get_last, set_init, _ = _cvode_step_calls()
+        get_last, set_init, _ = cvode_step_calls()
         get_last(solver.cvode_mem, byref(last))
         solver.reset(time)
         if last.value > 0:
@@ -1391,121 +1210,6 @@ class FmuSystem:
         return (3 if inst.fmi3 else 2, inst.component_address(), *inst.addresses)
 
 
-def _settable(v: VariableInfo) -> bool:
-    return v.causality == "input" or (v.causality == "parameter" and v.variability == "tunable")
-
-
-#: The types of the loop's signals y, u, r, z: floats and integers (FMI 3 Float32 and Int*,
-#: FMI 2 Integer), exchanged as doubles.
-NUMERIC_TYPES = (*FLOAT_TYPES, "Float32", "Integer") + tuple(
-    f"{s}Int{n}" for s in ("", "U") for n in (8, 16, 32, 64)
-)
-#: The types Loopcheck can hold constant (system.inputs) and switch by an input function
-#: (a disturbance): numbers and Booleans (0 false, anything else true).
-HELD_TYPES = (*NUMERIC_TYPES, "Enumeration", "Boolean")
-
-#: What the variable mapped at each kind of config field must be, as a phrase; the one rule
-#: for validate (``assessment.config.model_issues``) and run (:meth:`FmuSystem.check_variables`).
-ROLE_RULES = {
-    "measured": "a numeric (float or integer) output, or a local numeric variable",
-    "driven": "a numeric (float or integer) input, or a tunable numeric parameter",
-    "switched": "an input (or a tunable parameter) of type float, integer or Boolean",
-    "held": "an input (or a tunable parameter) of type float, integer or Boolean",
-    "recorded": "a numeric (float or integer) variable",
-    "parameter": "a parameter",
-}
-
-
-def loop_units(info: ModelInfo, *, y: str, u: str, u_scale: float = 1.0) -> dict[str, str]:
-    """The units of the loop's signals from the model description: {"y", "u", "kp"}.
-
-    y: the unit of the FMU's y (declared on it or its type; "1" when it has none). u: the
-    controller's output; it is percent unless the FMU input takes u as it comes (u_scale 1)
-    in a unit of its own, and a fraction ("1") taken from percent (u_scale 0.01) is percent
-    too. kp: [u]/[y].
-    """
-    y_var, u_var = info.variable(y), info.variable(u)
-    y_unit = (y_var.unit if y_var is not None else None) or "1"
-    fmu_u = u_var.unit if u_var is not None else None
-    u_unit = fmu_u if u_scale == 1 and fmu_u and fmu_u != "1" else "%"
-    return {"y": y_unit, "u": u_unit, "kp": f"{u_unit}/{y_unit}" if y_unit != "1" else u_unit}
-
-
-def role_of(pointer: str) -> str:
-    """The role (a key of ROLE_RULES) of the config field at ``pointer``."""
-    if pointer == "/system/y":
-        return "measured"
-    if pointer.startswith("/system/inputs/"):
-        return "held"
-    if pointer.startswith("/system/outputs/"):
-        return "recorded"
-    if pointer.startswith("/system/parameters/"):
-        return "parameter"
-    if pointer.startswith("/doe/disturbances/"):
-        return "switched"
-    if _INPUT_POINTER.match(pointer):
-        return "driven"
-    return "recorded"
-
-
-def fits_role(v: VariableInfo, role: str) -> bool:
-    """Whether variable ``v`` can serve in ``role`` (see ROLE_RULES)."""
-    numeric = v.type in NUMERIC_TYPES
-    if role == "measured":
-        return numeric and v.causality in ("output", "local")
-    if role == "driven":
-        return numeric and _settable(v)
-    if role in ("held", "switched"):
-        return _settable(v) and v.type in HELD_TYPES
-    if role == "parameter":
-        return v.causality in ("parameter", "structuralParameter")
-    return numeric
-
-
-def role_issue(info: ModelInfo, pointer: str, name: str) -> ConfigIssue | None:
-    """Why ``name`` cannot be mapped at ``pointer`` (None if it can): an unknown name with its
-    close matches, or a variable of the wrong kind with the ones that would do."""
-    v = info.variable(name)
-    if v is None:
-        return _unknown(info, [(pointer, name)]).issues[0]
-    role = role_of(pointer)
-    if fits_role(v, role):
-        return None
-    fitting = [x.name for x in info.variables if fits_role(x, role) and x.causality != "local"]
-    shown = ", ".join(fitting[:8]) + (f" (+{len(fitting) - 8} more)" if len(fitting) > 8 else "")
-    hint = ""
-    if role == "parameter" and _settable(v):
-        hint = "; an input is held constant under system.inputs, not system.parameters"
-    elif role == "driven" and v.type in HELD_TYPES and _settable(v):
-        hint = "; an input of this type can be held constant under system.inputs"
-    return ConfigIssue(
-        pointer,
-        f"'{name}' is a {v.variability} {v.causality} of type {v.type} in "
-        f"{Path(info.path).name}, not {ROLE_RULES[role]}{hint}; candidates: {shown or 'none'}",
-    )
-
-
-def _unknown(info: ModelInfo, pairs: list[tuple[str, str]]) -> FmuError:
-    names = [v.name for v in info.variables]
-    issues = []
-    for pointer, name in pairs:
-        close = difflib.get_close_matches(name, names, n=3, cutoff=0.6)
-        if not close:
-            lowered = {n.lower(): n for n in names}
-            close = [lowered[c] for c in difflib.get_close_matches(name.lower(), lowered, n=3)]
-        hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
-        issues.append(
-            ConfigIssue(pointer, f"'{name}' is not a variable of {Path(info.path).name}{hint}")
-        )
-    err = FmuError(
-        "; ".join((f"{i.pointer}: " if i.pointer else "") + i.message for i in issues),
-        code="fmu_variable_unknown",
-        pointer=issues[0].pointer or None,
-    )
-    err.issues = issues
-    return err
-
-
 def probe(
     path: str | os.PathLike,
     *,
@@ -1566,26 +1270,6 @@ def probe(
         return None
     cls = SimulationError if payload.get("kind") == "SimulationError" else FmuError
     return cls(payload["message"], code=payload["code"], pointer=payload.get("pointer"))
-
-
-def interface_of(info: ModelInfo, fmi_type: str) -> str:
-    """The interface ("cs" or "me") that ``fmi_type`` ("auto", "cs", "me") picks."""
-    if fmi_type == "auto":
-        return "cs" if info.supports_cs else "me"
-    return fmi_type
-
-
-def interface_issue(info: ModelInfo, fmi_type: str) -> str | None:
-    """Why the FMU cannot run as ``fmi_type``, with the remedy; None if it can."""
-    name = Path(info.path).name
-    if not (info.supports_cs or info.supports_me):
-        return f"{name} declares neither co-simulation nor model exchange"
-    kind = interface_of(info, fmi_type)
-    if kind == "cs" and not info.supports_cs:
-        return f"{name} does not support co-simulation; set system.fmi_type to 'me' or 'auto'"
-    if kind == "me" and not info.supports_me:
-        return f"{name} does not support model exchange; set system.fmi_type to 'cs' or 'auto'"
-    return None
 
 
 def binary_issue(info: ModelInfo) -> str | None:

@@ -90,11 +90,12 @@ def unsteady_start(
 
 
 def units(cfg: Config) -> dict[str, str]:
-    """The units of y, u and Kp of the config's loop (see :func:`assessment.fmu.loop_units`);
+    """The units of y, u and Kp of the config's loop (see
+    :func:`assessment.requirements.loop_units`);
     K, % and %/K when the model description cannot be read."""
     import warnings
 
-    from assessment import fmu
+    from assessment import fmu, requirements
     from assessment.errors import LoopcheckError
 
     try:
@@ -104,7 +105,7 @@ def units(cfg: Config) -> dict[str, str]:
     except (LoopcheckError, OSError):
         return {"y": "K", "u": "%", "kp": "%/K"}
     s = cfg.system
-    return fmu.loop_units(info, y=s.y, u=s.u, u_scale=s.u_scale)
+    return requirements.loop_units(info, y=s.y, u=s.u, u_scale=s.u_scale)
 
 
 def run_warnings(cfg: Config, results: Sequence[Mapping[str, Any]]) -> list[str]:

@@ -419,12 +419,12 @@ def test_the_units_of_y_and_u_come_from_the_model_description(tmp_path, tank_con
 
 
 def test_a_temperature_loop_keeps_kelvin(fopdt_fmu):
-    from assessment import fmu
+    from assessment import fmu, requirements
 
     info = fmu.describe_model(fopdt_fmu)
-    assert fmu.loop_units(info, y="y", u="u") == {"y": "K", "u": "%", "kp": "%/K"}
+    assert requirements.loop_units(info, y="y", u="u") == {"y": "K", "u": "%", "kp": "%/K"}
     # a scale other than 1 means the controller speaks percent
-    assert fmu.loop_units(info, y="y", u="d", u_scale=0.01)["u"] == "%"
+    assert requirements.loop_units(info, y="y", u="d", u_scale=0.01)["u"] == "%"
 
 
 # --------------------------------------------------------------------------- model exchange

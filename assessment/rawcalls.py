@@ -1,0 +1,220 @@
+"""The raw FMI calls of the tight loops, with prebuilt arguments (fmpy's checked wrappers cost
+several times a model's own work per call): the ports that read and write the loop's
+variables, and the calls model exchange's CVode makes. Part of :mod:`assessment.fmu`, which
+alone uses them.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+from collections.abc import Callable
+from ctypes import POINTER, c_bool, c_double, c_int, c_size_t, c_uint, c_void_p
+from typing import TYPE_CHECKING
+
+from assessment.requirements import FLOAT_TYPES
+
+if TYPE_CHECKING:
+    from assessment.fmu import VariableInfo, _Instance
+
+#: FMI status names by value.
+STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
+
+
+def _address(fn) -> int:
+    """The C address of a ctypes function."""
+    return ctypes.cast(fn, c_void_p).value
+
+
+class RealPort:
+    """Reads or writes a fixed list of float variables in one FMI call (preallocated arrays).
+
+    ``values`` (a ctypes double array of length n) is the buffer: ``write()`` sends it,
+    ``read()`` fills it; both return the FMI status (0 OK, 1 warning, > 1 failed).
+    """
+
+    def __init__(self, inst: _Instance, vrs: list[int]):
+        self._inst = inst
+        self.n = len(vrs)
+        self.vr = (c_uint * self.n)(*vrs)
+        self.values = (c_double * self.n)()
+        self._vr_p = ctypes.cast(self.vr, POINTER(c_uint))
+        self._val_p = ctypes.cast(self.values, POINTER(c_double))
+
+    def write(self) -> int:
+        inst = self._inst
+        if inst.fmi3:
+            return inst.set_real_fn(inst.fmu.component, self._vr_p, self.n, self._val_p, self.n)
+        return inst.set_real_fn(inst.fmu.component, self._vr_p, self.n, self._val_p)
+
+    def read(self) -> int:
+        inst = self._inst
+        if inst.fmi3:
+            return inst.get_real_fn(inst.fmu.component, self._vr_p, self.n, self._val_p, self.n)
+        return inst.get_real_fn(inst.fmu.component, self._vr_p, self.n, self._val_p)
+
+    def fast(self) -> tuple[Callable[[], int], Callable[[], int]]:
+        """(write, read) as closures over the raw FMI calls with prebuilt arguments, for tight
+        loops (about half the cost of a call through fmpy's prototypes). Take them anew for
+        each run: they hold the instance pointer of the moment."""
+        inst, size = self._inst, c_size_t(self.n)
+        comp = c_void_p(inst.component_address())
+        vr, val = c_void_p(ctypes.addressof(self.vr)), c_void_p(ctypes.addressof(self.values))
+        keep = (self.vr, self.values)  # the closures keep the buffers alive
+        if inst.fmi3:
+            proto = ctypes.CFUNCTYPE(c_int, c_void_p, c_void_p, c_size_t, c_void_p, c_size_t)
+            set_fn, get_fn = (
+                proto(_address(inst.set_real_fn)),
+                proto(_address(inst.get_real_fn)),
+            )
+
+            def write(keep=keep) -> int:
+                return set_fn(comp, vr, size, val, size)
+
+            def read(keep=keep) -> int:
+                return get_fn(comp, vr, size, val, size)
+        else:
+            proto = ctypes.CFUNCTYPE(c_int, c_void_p, c_void_p, c_size_t, c_void_p)
+            set_fn, get_fn = (
+                proto(_address(inst.set_real_fn)),
+                proto(_address(inst.get_real_fn)),
+            )
+
+            def write(keep=keep) -> int:
+                return set_fn(comp, vr, size, val)
+
+            def read(keep=keep) -> int:
+                return get_fn(comp, vr, size, val)
+
+        return write, read
+
+
+class MixedPort:
+    """A port over variables of other types than Float64 (FMI 3 Float32 and Int*, FMI 2
+    Integer, Booleans), with RealPort's interface: ``values`` holds them as doubles, each
+    ``write()``/``read()`` makes one FMI call per type (integers rounded, Booleans 0/1)."""
+
+    def __init__(self, inst: _Instance, variables: list[VariableInfo]):
+        self._inst = inst
+        self.n = len(variables)
+        self.values = (c_double * self.n)()
+        prefix = "fmi3" if inst.fmi3 else "fmi2"
+        by_type: dict[str, list[int]] = {}
+        for i, v in enumerate(variables):
+            by_type.setdefault(_fmi_type_name(v.type, inst.fmi3), []).append(i)
+        self._groups = []
+        for name, idx in by_type.items():
+            get_fn = inst.fmu._functions[f"{prefix}Get{name}"]
+            set_fn = inst.fmu._functions[f"{prefix}Set{name}"]
+            ctype = get_fn.argtypes[3]._type_
+            vr = (c_uint * len(idx))(*(variables[i].value_reference for i in idx))
+            buf = (ctype * len(idx))()
+            kind = "bool" if name == "Boolean" else "float" if name.startswith("Float") else "int"
+            self._groups.append((idx, vr, buf, get_fn, set_fn, kind))
+
+    def _call(self, fn, vr, buf) -> int:
+        comp, n = self._inst.fmu.component, len(vr)
+        return fn(comp, vr, n, buf, n) if self._inst.fmi3 else fn(comp, vr, n, buf)
+
+    def write(self) -> int:
+        status = 0
+        for idx, vr, buf, _, set_fn, kind in self._groups:
+            for j, i in enumerate(idx):
+                x = self.values[i]
+                buf[j] = bool(x) if kind == "bool" else x if kind == "float" else round(x)
+            status = max(status, self._call(set_fn, vr, buf))
+        return status
+
+    def read(self) -> int:
+        status = 0
+        for idx, vr, buf, get_fn, _, _ in self._groups:
+            status = max(status, self._call(get_fn, vr, buf))
+            for j, i in enumerate(idx):
+                self.values[i] = float(buf[j])
+        return status
+
+    def fast(self) -> tuple[Callable[[], int], Callable[[], int]]:
+        """(write, read), as RealPort gives them."""
+        return self.write, self.read
+
+
+def _fmi_type_name(t: str, fmi3: bool) -> str:
+    """The FMI function suffix of a variable type ("Real" -> "Float64" in FMI 3)."""
+    if t in FLOAT_TYPES:
+        return "Float64" if fmi3 else "Real"
+    if t == "Enumeration":
+        return "Int64" if fmi3 else "Integer"
+    return t
+
+
+@functools.lru_cache(maxsize=1)
+def cvode_step_calls():
+    """CVodeGetLastStep, CVodeSetInitStep and CVodeSetStopTime of the SUNDIALS library fmpy
+    ships."""
+    from fmpy.sundials.libraries import sundials_cvode
+
+    get_last, set_init = sundials_cvode.CVodeGetLastStep, sundials_cvode.CVodeSetInitStep
+    set_stop = sundials_cvode.CVodeSetStopTime
+    get_last.argtypes, set_init.argtypes = [c_void_p, POINTER(c_double)], [c_void_p, c_double]
+    set_stop.argtypes = [c_void_p, c_double]
+    get_last.restype = set_init.restype = set_stop.restype = c_int
+    return get_last, set_init, set_stop
+
+
+class SolverFailed(Exception):
+    """CVode could not make a step: args (its message, the time it reached)."""
+
+
+class StateCalls:
+    """The calls CVode's right-hand side and root functions make, straight to the FMU's C
+    functions (fmpy's checked wrappers cost several times the model's own work per call).
+    A failing status cannot raise inside the solver's callback: it is kept in ``failed``
+    (a phrase) for the step to raise."""
+
+    def __init__(self, inst: _Instance):
+        f, prefix = inst.fmu._functions, "fmi3" if inst.fmi3 else "fmi2"
+        comp = c_void_p(inst.component_address())
+        vec = ctypes.CFUNCTYPE(c_int, c_void_p, POINTER(c_double), c_size_t)
+
+        def raw(name: str, proto):
+            return proto(_address(f[name]))
+
+        set_time = raw(f"{prefix}SetTime", ctypes.CFUNCTYPE(c_int, c_void_p, c_double))
+        set_x = raw(f"{prefix}SetContinuousStates", vec)
+        get_x = raw(f"{prefix}GetContinuousStates", vec)
+        get_dx = raw(
+            "fmi3GetContinuousStateDerivatives" if inst.fmi3 else "fmi2GetDerivatives", vec
+        )
+        get_z = raw(f"{prefix}GetEventIndicators", vec)
+        get_nominals = raw(f"{prefix}GetNominalsOfContinuousStates", vec)
+        flag = c_bool if inst.fmi3 else c_int
+        completed = raw(
+            f"{prefix}CompletedIntegratorStep",
+            ctypes.CFUNCTYPE(c_int, c_void_p, flag, POINTER(flag), POINTER(flag)),
+        )
+        enter_event, terminate = flag(), flag()
+        self.failed: str | None = None
+
+        def check(status: int, what: str) -> None:
+            if status > 1 and self.failed is None:
+                self.failed = f"{what} returned {STATUS[min(status, 5)]}"
+
+        self.set_time = lambda t: check(set_time(comp, t), "setting the time")
+        self.set_x = lambda x, n: check(set_x(comp, x, n), "setting the states")
+        self.get_x = lambda x, n: check(get_x(comp, x, n), "reading the states")
+        self.get_dx = lambda dx, n: check(get_dx(comp, dx, n), "reading the derivatives")
+        self.get_z = lambda z, n: check(get_z(comp, z, n), "reading the event indicators")
+        self.get_nominals = lambda x, n: check(get_nominals(comp, x, n), "reading the nominals")
+
+        def completed_step() -> tuple[bool, bool]:
+            check(completed(comp, 0, enter_event, terminate), "completedIntegratorStep")
+            return bool(enter_event.value), bool(terminate.value)
+
+        self.completed_step = completed_step
+
+
+class NoInput:
+    """fmpy's CVode wrapper applies an input table in its root function; ours are set per step."""
+
+    def apply(self, *args, **kwargs) -> None:
+        pass
