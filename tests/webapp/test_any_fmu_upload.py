@@ -57,3 +57,23 @@ def test_the_form_offers_every_input_and_refuses_a_boolean_u_by_the_engines_rule
 def test_the_form_accepts_float32_ports(eng):
     response = post(eng, y="y_f32", u="u_f32")
     assert response.status_code == 302, response.content.decode()[:2000]
+
+
+def test_the_plain_report_speaks_the_units_of_the_model():
+    from types import SimpleNamespace
+
+    from webapp.assessments.wording import report_text
+
+    a = SimpleNamespace(
+        resolved_config={"controller": {"type": "pid", "kp": 20.0, "ti": 300.0}},
+        config={},
+        summary={
+            "units": {"y": "m", "u": "%", "kp": "%/m"},
+            "suggestion": {"kp": 50.0, "ti": 60.0, "td": 0.0, "vendor": {"xp": 2.0, "tn": 60.0}},
+        },
+        parameter_names=[],
+        system_label="a tank",
+    )
+    text = report_text(a, [])
+    assert "Kp = 20.0 %/m" in text["what"]
+    assert "Kp = 50.0 %/m" in text["change"] and "Xp = 2.00 m" in text["change"]

@@ -35,11 +35,11 @@ def percent(fraction) -> str:
     return f"{100.0 * fraction:.0f} %" if math.isfinite(fraction) else "—"
 
 
-def _controller_sentence(controller: dict) -> str:
+def _controller_sentence(controller: dict, kp_unit: str = "%/K") -> str:
     if controller.get("type") == "pid":
         ti = controller.get("ti")
         parts = [
-            f"Kp = {num(controller.get('kp'))} %/K",
+            f"Kp = {num(controller.get('kp'))} {kp_unit}",
             "no integral action" if ti is None else f"Ti = {num(ti)} s",
         ]
         parts.append(f"Td = {num(controller.get('td', 0.0))} s")
@@ -52,13 +52,15 @@ def report_text(assessment, rows) -> dict:
     config = assessment.resolved_config or assessment.config
     summary = assessment.summary or {}
     kpi = summary.get("kpi") or (config.get("kpi") or {}).get("index", "itae")
+    units = {"y": "K", "kp": "%/K", **(summary.get("units") or {})}  # of the model's y and u
     ranges = []
     for name in assessment.parameter_names:
         values = [r.parameters.get(name) for r in rows if r.parameters.get(name) is not None]
         if values:
             ranges.append(f"{name} from {num(min(values))} to {num(max(values))}")
     what = (
-        f"We tested {_controller_sentence(config.get('controller', {}))} on a simulation model "
+        f"We tested {_controller_sentence(config.get('controller', {}), units['kp'])} on a "
+        "simulation model "
         f"of {assessment.system_label} in {len(rows)} operating situations"
     )
     what += " (" + "; ".join(ranges) + ")." if ranges else "."
@@ -80,10 +82,11 @@ def report_text(assessment, rows) -> dict:
         vendor = suggestion.get("vendor") or {}
         ti = suggestion.get("ti")
         out["change"] = (
-            f"Set the controller to Kp = {num(suggestion.get('kp'))} %/K, "
+            f"Set the controller to Kp = {num(suggestion.get('kp'))} {units['kp']}, "
             + ("no integral action" if ti is None else f"Ti = {num(ti)} s")
             + f", Td = {num(suggestion.get('td'))} s. In the terms many controllers use: "
-            f"proportional band Xp = {num(vendor.get('xp'))} K, reset time Tn = {num(vendor.get('tn'))} s, "
+            f"proportional band Xp = {num(vendor.get('xp'))} {units['y']}, "
+            f"reset time Tn = {num(vendor.get('tn'))} s, "
             f"derivative time Tv = {num(vendor.get('tv'))} s."
         )
         if suggestion.get("td_dropped"):
