@@ -64,7 +64,7 @@ class SystemConfig:
     y: str
     u: str
     r: str | None
-    inputs: Mapping[str, float]
+    inputs: Mapping[str, float | int | bool]
     parameters: Mapping[str, Any]
     outputs: tuple[str, ...]
     u_scale: float = 1.0
@@ -351,13 +351,38 @@ def validation_issues(data: Mapping[str, Any]) -> list[ConfigIssue]:
     """Every schema violation of ``data`` as ConfigIssues, sorted by pointer."""
     issues = {}
     for error in _validator().iter_errors(data):
-        issue = _issue_from(error)
-        issues.setdefault((issue.pointer, issue.message), issue)
+        for leaf in _meant_errors(error):
+            issue = _issue_from(leaf)
+            issues.setdefault((issue.pointer, issue.message), issue)
     return sorted(issues.values(), key=lambda i: (i.pointer, i.message))
 
 
 def _pointer(path) -> str:
     return "".join("/" + str(p).replace("~", "~0").replace("/", "~1") for p in path)
+
+
+def _meant_errors(error: ValidationError) -> list[ValidationError]:
+    """The errors of the branch of a oneOf/anyOf that the user meant, every one of them (so a
+    typo inside ``system`` reads as that key's error, not as "must be a text"): the branches
+    whose type or discriminating constant the value does not have are not meant; of the
+    others, the one with the fewest errors. Any other error stands for itself."""
+    if error.validator not in ("oneOf", "anyOf") or not error.context:
+        return [error]
+    branches: dict[int, list[ValidationError]] = {}
+    for sub in error.context:
+        branches.setdefault(sub.relative_schema_path[0], []).append(sub)
+    meant = {i: errs for i, errs in branches.items() if not any(map(_not_meant, errs))}
+    if not meant:
+        return [error]
+    errors = min(meant.values(), key=len)
+    return [leaf for sub in errors for leaf in _meant_errors(sub)]
+
+
+def _not_meant(error: ValidationError) -> bool:
+    """An error that says the value is of another kind than the branch: a wrong type of the
+    value itself, or a wrong constant of one of its keys (the branch's discriminator)."""
+    depth = len(error.relative_path)
+    return (error.validator == "type" and depth == 0) or (error.validator == "const" and depth == 1)
 
 
 def _issue_from(error: ValidationError) -> ConfigIssue:
@@ -727,33 +752,31 @@ def model_issues(cfg: Config) -> list[ConfigIssue]:
         info = describe_model(path)
     except FmuError as exc:
         return [ConfigIssue("/system/fmu" if cfg.system.fmu_path else "/system/model", exc.message)]
-    names = {v.name: v for v in info.variables}
-    wanted: list[tuple[str, str, tuple[str, ...]]] = [
-        ("/system/y", cfg.system.y, ("output", "local")),
-        ("/system/u", cfg.system.u, ("input",)),
-    ]
+    from assessment.fmu import binary_issue
+    from assessment.requirements import interface_issue, role_issue
+
+    where = "/system/fmu" if cfg.system.fmu_path else "/system/model"
+    issues = []
+    problem = interface_issue(info, cfg.system.fmi_type)
+    if problem:
+        issues.append(ConfigIssue("/system/fmi_type", problem))
+    else:
+        problem = binary_issue(info)
+        if problem:
+            issues.append(ConfigIssue(where, problem))
+    wanted = [("/system/y", cfg.system.y), ("/system/u", cfg.system.u)]
     if cfg.system.r:
-        wanted.append(("/system/r", cfg.system.r, ("input",)))
-    wanted += [(f"/system/inputs/{k}", k, ("input",)) for k in cfg.system.inputs]
-    wanted += [(f"/system/parameters/{k}", k, ("parameter",)) for k in cfg.system.parameters]
-    wanted += [(f"/system/outputs/{i}", k, ()) for i, k in enumerate(cfg.system.outputs)]
+        wanted.append(("/system/r", cfg.system.r))
+    wanted += [(_pointer(["system", "inputs", k]), k) for k in cfg.system.inputs]
+    wanted += [(_pointer(["system", "parameters", k]), k) for k in cfg.system.parameters]
+    wanted += [(f"/system/outputs/{i}", k) for i, k in enumerate(cfg.system.outputs)]
     wanted += [
-        (f"/doe/disturbances/{i}/variable", d.variable, ("input",))
-        for i, d in enumerate(cfg.doe.disturbances)
+        (f"/doe/disturbances/{i}/variable", d.variable) for i, d in enumerate(cfg.doe.disturbances)
     ]
     held = ((cfg.data.get("suggestion") or {}).get("holdout") or {}).get("inputs") or {}
-    wanted += [(_pointer(["suggestion", "holdout", "inputs", k]), k, ("input",)) for k in held]
-    issues = []
-    for pointer, name, causalities in wanted:
-        var = names.get(name)
-        if var is None:
-            hint = _did_you_mean(name, names) or ""
-            issues.append(ConfigIssue(pointer, f"the FMU has no variable '{name}'{hint}"))
-        elif causalities and var.causality not in causalities:
-            issues.append(
-                ConfigIssue(
-                    pointer,
-                    f"'{name}' is a {var.causality} of the FMU; it must be a {' or '.join(causalities)}",
-                )
-            )
+    wanted += [(_pointer(["suggestion", "holdout", "inputs", k]), k) for k in held]
+    for pointer, name in wanted:
+        issue = role_issue(info, pointer, name)
+        if issue is not None:
+            issues.append(issue)
     return issues

@@ -85,7 +85,10 @@ class SteadyState:
     lies within [y(u_min), y(u_max)] (else u is the nearer limit); state: the saved FMU point at
     t_end; t: t_end (s); drift: y(t_end) - y at 90 % of the run (K), large when not yet steady;
     nfev: initialisation runs spent; warnings: sentences for the user; y_span: (low, high) y
-    at t_end with u held at u_min and at u_max, what the plant can hold at these inputs (K).
+    at t_end with u held at u_min and at u_max, what the plant can hold at these inputs (K);
+    sense: +1 when y(t_end) rises with u between those runs, -1 when it falls, 0 when it does
+    not move (or was not searched); swing: max - min of y over the last 10 % of the run (K),
+    large when it oscillates.
     """
 
     u: float
@@ -98,6 +101,8 @@ class SteadyState:
     nfev: int = 0
     warnings: list[str] = field(default_factory=list)
     y_span: tuple[float, float] = (-math.inf, math.inf)
+    sense: int = 0
+    swing: float = 0.0
 
 
 def _steps(t0: float, t_end: float, h: float) -> int:
@@ -236,7 +241,7 @@ def _run_python(
     names = a.z_names
     with_z = bool(names) and not isinstance(controller, PidController)
     step = controller.step if controller is not None else None
-    u = a.u.tolist()
+    u = system.u_trace = a.u.tolist()  # the failure message reads u of its step from it
     y = [0.0] * (n + 1)
     extra = [[0.0] * (n + 1) for _ in range(n_rec)]
     isfinite = math.isfinite
@@ -287,10 +292,31 @@ def _run_python(
 
 
 def _run(system, a, controller, t0, h, use_native) -> None:
-    if use_native:
-        _run_native(system, a, controller, t0, h)
-    else:
-        _run_python(system, a, controller, t0, h)
+    bus = _bus(system)
+    # The compiled loop exchanges Float64 only; other ports (Float32, integers) run in Python.
+    use_native = use_native and system.all_float64(a.inputs + a.outputs)
+    # A failure names the inputs of its step (u as the controller gave it and as the FMU got it).
+    u_now = a.u if use_native else None
+
+    def inputs_at(k: int, u_now=u_now) -> str:
+        k = min(max(k, 0), a.n)
+        uk = float((u_now if u_now is not None else system.u_trace)[k])
+        shown = [f"u = {uk:.6g} %"]
+        if bus.u_scale != 1:
+            shown[0] += f" ({bus.u} = {uk * bus.u_scale:.6g})"
+        if bus.r:
+            shown.append(f"{bus.r} = {a.r[k]:.6g}")
+        shown += [f"{name} = {a.z[j, k]:.6g}" for j, name in enumerate(a.z_names)]
+        return ", ".join(shown)
+
+    system.inputs_at = inputs_at
+    try:
+        if use_native:
+            _run_native(system, a, controller, t0, h)
+        else:
+            _run_python(system, a, controller, t0, h)
+    finally:
+        system.inputs_at = None
     system.time = t0 + a.n * h
 
 
@@ -352,8 +378,8 @@ def find_steady_state(
     """The constant u in [u_min, u_max] (%) whose open-loop run from t0 to t_end (s) ends at
     y(t_end) = y_target; Brent's method on u since y(t_end) is monotone in u.
 
-    action: "direct" (y rises with u) or "reverse"; used to check the system's sense (a
-    mismatch gives a warning). inputs: the constant FMU inputs of the initialisation (the
+    action: "direct" (y rises with u), "reverse" or "auto"; used to check the system's sense
+    (a mismatch gives a warning; "auto" takes the sense found, see ``SteadyState.sense``). inputs: the constant FMU inputs of the initialisation (the
     disturbances at their initial values). r: the setpoint sent to the FMU's setpoint input, if
     any (default y_target). If y_target cannot be reached, u is the nearer limit and
     reachable=False. Leaves the FMU at t_end and saves that point in ``state``.
@@ -368,7 +394,16 @@ def find_steady_state(
     last: list = [None, None]  # the u of the run the FMU is at now, and its trajectory
 
     def run(u: float) -> Trajectory:
-        traj = run_open_loop(system, u=u, t0=t0, n_steps=n, h=h, inputs=inputs, r=r0, native=native)
+        try:
+            traj = run_open_loop(
+                system, u=u, t0=t0, n_steps=n, h=h, inputs=inputs, r=r0, native=native
+            )
+        except SimulationError as exc:
+            raise SimulationError(
+                f"{exc.message} (in the search for the steady state at the initial setpoint "
+                f"{y_target:g}: u held at {u:g} % from t = {t0:g} s)",
+                code=exc.code,
+            ) from exc
         last[:] = [u, traj]
         return traj
 
@@ -384,7 +419,7 @@ def find_steady_state(
         notes.append(
             f"y does not respond to u between {u_min:g} and {u_max:g} % within {t_end - t0:g} s"
         )
-    elif rising != (action == "direct"):
+    elif action != "auto" and rising != (action == "direct"):
         notes.append(
             f"the system responds to u in the {'direct' if rising else 'reverse'} sense (y "
             f"{'rises' if rising else 'falls'} with u) but the controller is {action}-acting; "
@@ -423,9 +458,11 @@ def find_steady_state(
         t=t0 + n * h,
         y_target=float(y_target),
         drift=float(traj.y[-1] - traj.y[late]),
+        swing=float(np.ptp(traj.y[late:])),
         nfev=nfev,
         warnings=notes,
         y_span=(min(f_lo, f_hi) + y_target, max(f_lo, f_hi) + y_target),
+        sense=(f_hi > f_lo) - (f_hi < f_lo),
     )
 
 
@@ -516,6 +553,7 @@ def hold_output(
 
     traj = run()
     state = system.get_state(replay=run)
+    late = max(0, min(n, round(0.9 * n)))
     return SteadyState(
         u=float(u),
         y=float(traj.y[-1]),
@@ -523,6 +561,8 @@ def hold_output(
         state=state,
         t=t0 + n * h,
         y_target=float(y_target),
+        drift=float(traj.y[-1] - traj.y[late]),
+        swing=float(np.ptp(traj.y[late:])),
         nfev=1,
     )
 
@@ -568,10 +608,7 @@ def simulate(
             )
         system.set_state(start.state)
         if inputs:
-            port = system.port(list(inputs))
-            port.values[:] = list(inputs.values())
-            if port.write() > 1:
-                raise system.failure("setting the constant inputs failed", t0)
+            system.set_inputs(inputs)
         u_start = start.u
     else:
         z0 = {name: float(a.z[j, 0]) for j, name in enumerate(a.z_names)}

@@ -7,12 +7,13 @@
   start with a reset (fmi2Reset/fmi3Reset), never with free + instantiate: fmpy's freeInstance
   also unloads the shared library, and instantiating again afterwards can crash the process.
 - Model exchange is integrated with fmpy's CVode (BDF, variable step, state and time events,
-  relative tolerance min(the default experiment's, 1e-8), restarted at every communication
-  point since the inputs jump there):
+  relative tolerance min(the default experiment's, 1e-8); it never steps past a communication
+  point and goes on across the jumps of the inputs there, its error control shortening the
+  step, so that its Jacobian is kept; restarted where a run starts and at events):
   the reason to run an FMU as model exchange is usually that it is stiff and its own
   co-simulation solver diverges; an explicit fixed-step method (RK4) would fail on exactly
   those models and would miss events, while CVode's error control and BDF handle both.
-- Quirks of FMUs exported by other tools (see the field notes) give an :class:`FmuWarning`
+- Quirks of FMUs exported by other tools give an :class:`FmuWarning`
   (also kept in ``FmuSystem.warnings`` / ``ModelInfo.warnings``), not a crash: a declared stop
   time (we never pass a stop time to the FMU), a model description that fails strict
   validation, a binary whose file name differs from the model identifier.
@@ -25,7 +26,6 @@
 from __future__ import annotations
 
 import ctypes
-import difflib
 import hashlib
 import itertools
 import math
@@ -38,7 +38,7 @@ import warnings
 import zipfile
 from collections import deque
 from collections.abc import Callable, Iterable, Mapping
-from ctypes import POINTER, byref, c_bool, c_double, c_int, c_size_t, c_uint, c_void_p
+from ctypes import byref, c_bool, c_double, c_int, c_void_p
 from dataclasses import asdict, dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -46,12 +46,27 @@ from typing import Any
 
 import numpy as np
 
-from assessment.errors import ConfigIssue, FmuError, SimulationError
+from assessment.errors import ConfigIssue, FmuError, LoopcheckError, SimulationError
+from assessment.rawcalls import STATUS as _STATUS
+from assessment.rawcalls import (
+    MixedPort,
+    NoInput,
+    RealPort,
+    SolverFailed,
+    StateCalls,
+    cvode_step_calls,
+)
+from assessment.requirements import (
+    FLOAT_TYPES,
+    NUMERIC_TYPES,
+    interface_issue,
+    interface_of,
+    role_issue,
+    role_of,
+)
+from assessment.requirements import unknown_variables as _unknown
 
-FLOAT_TYPES = ("Real", "Float64")
-_INPUT_POINTER = re.compile(r"^/system/(u|r|inputs/.+)$|^/doe/disturbances/\d+/variable$")
 INTERFACES = ("auto", "cs", "me")
-_STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
 TERMINATED = 100  # stepper status: an FMI 3 FMU set terminateSimulation
 
 
@@ -118,6 +133,7 @@ class ModelInfo:
     platforms: tuple[str, ...]
     has_sources: bool
     warnings: tuple[str, ...] = ()
+    log_categories: tuple[str, ...] = ()
 
     @property
     def inputs(self) -> list[VariableInfo]:
@@ -147,6 +163,7 @@ class ModelInfo:
         d["parameters"] = [v.name for v in self.parameters]
         d["platforms"] = list(self.platforms)
         d["warnings"] = list(self.warnings)
+        d["log_categories"] = list(self.log_categories)
         return d
 
 
@@ -275,6 +292,7 @@ def describe_model(path: str | os.PathLike) -> ModelInfo:
         platforms=tuple(platforms),
         has_sources=any(n.startswith("sources/") and n.endswith(".c") for n in names),
         warnings=tuple(notes),
+        log_categories=tuple(c.name for c in md.logCategories),
     )
     for note in notes:
         warnings.warn(note, FmuWarning, stacklevel=2)
@@ -343,6 +361,19 @@ def _extract(path: Path, sha: str) -> Path:
 
 
 # --------------------------------------------------------------------------- logging
+
+
+#: Log categories that carry the FMU's warnings and errors (the FMI standard's logStatus*,
+#: and tools' own names for them); call traces and event logs are left off: they would log
+#: every call of every step.
+_REASON_CATEGORY = re.compile(r"status|error|warning|fatal|discard|assert|singular|nonlinear", re.I)
+
+
+def debug_categories(info: ModelInfo) -> list[str]:
+    """The declared log categories Loopcheck switches on (fmi2SetDebugLogging): those that
+    tell why a model fails. Empty when the FMU declares none (logging then stays off, and
+    the FMU logs its errors without being asked, as the standard requires)."""
+    return [c for c in info.log_categories if _REASON_CATEGORY.search(c)]
 
 
 @dataclass(frozen=True)
@@ -549,6 +580,7 @@ class _Instance:
         warnings.warn(text, FmuWarning, stacklevel=3)
 
     def _instantiate(self) -> None:
+        categories = debug_categories(self.info)
         try:
             if self.fmi3:
                 log_id = self.log_id
@@ -556,13 +588,15 @@ class _Instance:
                 def log3(env, status, category, message):
                     _record(log_id, status, category, message)
 
-                self.fmu.instantiate(logMessage=log3)
+                self.fmu.instantiate(logMessage=log3, loggingOn=bool(categories))
             else:
                 # Every struct handed to an instance stays alive: a replaced instance is leaked,
                 # never freed (see the module docstring).
                 self.callbacks = _fmi2_callbacks(self.log_id)
                 self._all_callbacks.append(self.callbacks)
-                self.fmu.instantiate(callbacks=self.callbacks)
+                self.fmu.instantiate(callbacks=self.callbacks, loggingOn=bool(categories))
+            if categories:
+                self.fmu.setDebugLogging(True, categories)
         except Exception as exc:  # noqa: BLE001
             raise FmuError(
                 f"{self.path.name}: the FMU cannot be instantiated ({exc}){self.log_text()}",
@@ -579,7 +613,11 @@ class _Instance:
         return comp.value if isinstance(comp, c_void_p) else int(comp)
 
     def log_text(self, last: int = 5) -> str:
-        msgs = [str(m) for m in list(self.log)[-last:] if m.message]
+        """The FMU's last messages as a clause: its warnings and errors, or if it gave none,
+        whatever it logged last."""
+        said = [m for m in self.log if m.message]
+        worse = [m for m in said if m.status != "OK"]
+        msgs = [str(m) for m in (worse or said)[-last:]]
         return ("; the FMU says: " + " | ".join(msgs)) if msgs else ""
 
     def reset(self) -> None:
@@ -649,76 +687,6 @@ class Bus:
     u_scale: float = 1.0
 
 
-class RealPort:
-    """Reads or writes a fixed list of float variables in one FMI call (preallocated arrays).
-
-    ``values`` (a ctypes double array of length n) is the buffer: ``write()`` sends it,
-    ``read()`` fills it; both return the FMI status (0 OK, 1 warning, > 1 failed).
-    """
-
-    def __init__(self, inst: _Instance, vrs: list[int]):
-        self._inst = inst
-        self.n = len(vrs)
-        self.vr = (c_uint * self.n)(*vrs)
-        self.values = (c_double * self.n)()
-        self._vr_p = ctypes.cast(self.vr, POINTER(c_uint))
-        self._val_p = ctypes.cast(self.values, POINTER(c_double))
-
-    def write(self) -> int:
-        inst = self._inst
-        if inst.fmi3:
-            return inst.set_real_fn(inst.fmu.component, self._vr_p, self.n, self._val_p, self.n)
-        return inst.set_real_fn(inst.fmu.component, self._vr_p, self.n, self._val_p)
-
-    def read(self) -> int:
-        inst = self._inst
-        if inst.fmi3:
-            return inst.get_real_fn(inst.fmu.component, self._vr_p, self.n, self._val_p, self.n)
-        return inst.get_real_fn(inst.fmu.component, self._vr_p, self.n, self._val_p)
-
-    def fast(self) -> tuple[Callable[[], int], Callable[[], int]]:
-        """(write, read) as closures over the raw FMI calls with prebuilt arguments, for tight
-        loops (about half the cost of a call through fmpy's prototypes). Take them anew for
-        each run: they hold the instance pointer of the moment."""
-        inst, size = self._inst, c_size_t(self.n)
-        comp = c_void_p(inst.component_address())
-        vr, val = c_void_p(ctypes.addressof(self.vr)), c_void_p(ctypes.addressof(self.values))
-        keep = (self.vr, self.values)  # the closures keep the buffers alive
-        if inst.fmi3:
-            proto = ctypes.CFUNCTYPE(c_int, c_void_p, c_void_p, c_size_t, c_void_p, c_size_t)
-            set_fn, get_fn = (
-                proto(inst.address(inst.set_real_fn)),
-                proto(inst.address(inst.get_real_fn)),
-            )
-
-            def write(keep=keep) -> int:
-                return set_fn(comp, vr, size, val, size)
-
-            def read(keep=keep) -> int:
-                return get_fn(comp, vr, size, val, size)
-        else:
-            proto = ctypes.CFUNCTYPE(c_int, c_void_p, c_void_p, c_size_t, c_void_p)
-            set_fn, get_fn = (
-                proto(inst.address(inst.set_real_fn)),
-                proto(inst.address(inst.get_real_fn)),
-            )
-
-            def write(keep=keep) -> int:
-                return set_fn(comp, vr, size, val)
-
-            def read(keep=keep) -> int:
-                return get_fn(comp, vr, size, val)
-
-        return write, read
-
-
-class _NoInput:
-    """fmpy's CVode wrapper applies an input table in its root function; ours are set per step."""
-
-    def apply(self, *args, **kwargs) -> None:
-        pass
-
-
 class FmuSystem:
     """An opened FMU: the controlled system of a loop.
 
@@ -738,12 +706,32 @@ class FmuSystem:
         self.bus: Bus | None = None
         self.time = 0.0
         self._warned_horizon = False
+        #: While a run is on: step -> the inputs of that step as a phrase, for failures.
+        self.inputs_at: Callable[[int], str] | None = None
+        self.u_trace: list[float] = []  # u of the Python loop's run, step by step
         self._solver = None
+        self._solver_calls: StateCalls | None = None
+        self._me_tolerance: float | None = None
+        self._solver_component: int | None = None
+        self._me_fresh = True  # the next model-exchange step restarts the solver
         self._next_event_time: float | None = None
         self._vr_cache: dict[tuple[str, ...], np.ndarray] = {}
         self._ports: dict[tuple[str, ...], RealPort] = {}
 
     # ---- names
+
+    @property
+    def me_tolerance(self) -> float:
+        """CVode's relative tolerance for model exchange: min(the default experiment's (or
+        1e-6), 1e-8) unless set (before the first model-exchange step)."""
+        if self._me_tolerance is not None:
+            return self._me_tolerance
+        return min(self.info.default_experiment.tolerance or 1e-6, 1e-8)
+
+    @me_tolerance.setter
+    def me_tolerance(self, value: float) -> None:
+        self._me_tolerance = float(value)
+        self._solver = None
 
     @property
     def fmi3(self) -> bool:
@@ -763,47 +751,32 @@ class FmuSystem:
     def check_variables(
         self, mapping: Mapping[str, str], *, inputs: Iterable[str] | None = None
     ) -> None:
-        """Check mapped names against the model description.
+        """Check mapped names against the model description by the one rule of
+        :data:`ROLE_RULES` (the rule validate applies too).
 
-        mapping: JSON pointer -> variable name (e.g. {"/system/y": "T_air_out"}). inputs: the
-        pointers whose variables must be float inputs (or tunable float parameters); None
-        infers them from the config's pointers (/system/u, /system/r, /system/inputs/*,
-        /doe/disturbances/*/variable); the others must be floats, parameters excepted.
-        Raises FmuError (fmu_variable_unknown; fmu_variable_not_input or fmu_variable_type for
-        a wrong kind) with the first pointer and ``issues`` listing every problem, unknown names
-        with their close matches. When the mapping holds /system/y and /system/u and nothing is bound yet, binds
-        them (call :meth:`bind` for r and u_scale).
+        mapping: JSON pointer -> variable name (e.g. {"/system/y": "T_air_out"}); each
+        pointer's role follows from it (:func:`role_of`). inputs: pointers to check as driven
+        inputs (like /system/u) whatever they are called; None: by the pointers alone.
+        Raises FmuError (fmu_variable_unknown; fmu_variable_not_input for an input of the wrong
+        kind, fmu_variable_type for another field) with the first pointer and ``issues``
+        listing every problem, unknown names with their close matches. When the mapping holds
+        /system/y and /system/u and nothing is bound yet, binds them (call :meth:`bind` for r
+        and u_scale).
         """
-        if inputs is None:
-            inputs = [p for p in mapping if _INPUT_POINTER.match(p)]
-        must_input = set(inputs)
         unknown = [(p, n) for p, n in mapping.items() if self.info.variable(n) is None]
         if unknown:
             raise _unknown(self.info, unknown)
-        issues, kinds = [], set()
+        driven = set(inputs or ())
+        issues, input_roles = [], False
         for p, n in mapping.items():
-            v = self.info.variable(n)
-            if p in must_input and not _settable_float(v):
-                names = ", ".join(x.name for x in self.info.inputs if x.is_float) or "none"
-                kinds.add("fmu_variable_not_input")
-                issues.append(
-                    ConfigIssue(
-                        p,
-                        f"'{n}' is a {v.variability} {v.causality} of type {v.type} in "
-                        f"{self.path.name}, not a float input (or tunable parameter); its float "
-                        f"inputs: {names}",
-                    )
-                )
-            elif p not in must_input and not p.startswith("/system/parameters/"):
-                if not v.is_float:
-                    kinds.add("fmu_variable_type")
-                    issues.append(ConfigIssue(p, f"'{n}' has type {v.type}, not a float"))
+            issue = role_issue(self.info, "/system/u" if p in driven else p, n)
+            if issue is not None:
+                issues.append(ConfigIssue(p, issue.message))
+                input_roles |= p in driven or role_of(p) in ("driven", "held")
         if issues:
             err = FmuError(
                 "; ".join(f"{i.pointer}: {i.message}" for i in issues),
-                code="fmu_variable_not_input"
-                if "fmu_variable_not_input" in kinds
-                else "fmu_variable_type",
+                code="fmu_variable_not_input" if input_roles else "fmu_variable_type",
                 pointer=issues[0].pointer,
             )
             err.issues = issues
@@ -838,14 +811,24 @@ class FmuSystem:
             vrs = self._vr_cache[key] = np.asarray(refs, dtype=np.uint32)
         return vrs
 
-    def port(self, names: Iterable[str]) -> RealPort:
-        """A RealPort over float variables ``names`` (one FMI call per read or write); the
-        same names give the same port (and buffer)."""
+    def port(self, names: Iterable[str]) -> RealPort | MixedPort:
+        """A port over variables ``names``: a RealPort when all are Float64 (one FMI call per
+        read or write), else a MixedPort (one call per type); the same names give the same
+        port (and buffer)."""
         key = tuple(names)
         port = self._ports.get(key)
         if port is None:
-            port = self._ports[key] = RealPort(self._inst, self.value_references(key).tolist())
+            if self.all_float64(key):
+                port = RealPort(self._inst, self.value_references(key).tolist())
+            else:
+                port = MixedPort(self._inst, [self.variable(n) for n in key])
+            self._ports[key] = port
         return port
+
+    def all_float64(self, names: Iterable[str]) -> bool:
+        """Whether every variable of ``names`` is a Float64 (Real): what the compiled loop
+        and RealPort exchange."""
+        return all(self.variable(n).is_float for n in names)
 
     # ---- running
 
@@ -872,7 +855,7 @@ class FmuSystem:
 
     def initialize(self, *, t0: float = 0.0, inputs: Mapping[str, float] | None = None) -> None:
         """Reset the instance and initialise it at time t0 (s) with the parameters and the
-        float ``inputs`` (name -> value). No stop time is passed (see the field notes)."""
+        float ``inputs`` (name -> value). No stop time is passed: FMUs that declare one may refuse to run past it."""
         inst, fmu = self._inst, self._inst.fmu
         if not inst.fmi3:
             _claim_fmi2_logger()
@@ -901,6 +884,24 @@ class FmuSystem:
                 code="simulation_init_failed",
             ) from exc
         self.time = float(t0)
+
+    def set_inputs(self, values: Mapping[str, Any]) -> None:
+        """Set inputs now (name -> value): the floats in one call, others one by one.
+        Raises SimulationError when the FMU refuses."""
+        floats = {n: v for n, v in values.items() if self.variable(n).type in NUMERIC_TYPES}
+        if floats:
+            port = self.port(list(floats))
+            port.values[:] = [float(v) for v in floats.values()]
+            if port.write() > 1:
+                raise self.failure("setting the constant inputs failed", self.time)
+        for name, value in values.items():
+            if name not in floats:
+                try:
+                    self._set_any(name, value)
+                except FmuError:
+                    raise
+                except Exception as exc:  # noqa: BLE001 - fmpy raises FMICallException
+                    raise self.failure(f"setting {name} = {value!r} failed", self.time) from exc
 
     def _set_any(self, name: str, value: Any) -> None:
         v = self.variable(name)
@@ -1002,10 +1003,15 @@ class FmuSystem:
         """A SimulationError for a failed run at time t, with the FMU's messages and hints."""
         where = f"t = {t:g} s" + (f" (step {step})" if step is not None else "")
         text = f"{self.path.name}: simulation failed at {where}: {what}{self._inst.log_text()}"
+        if step is not None and self.inputs_at is not None:
+            # A read after a step fails on what the step before it was given.
+            k = step - 1 if what.startswith("reading") and step > 0 else step
+            text += f"; the inputs of step {k}: {self.inputs_at(k)}"
         stop = self.info.default_experiment.stop_time
         if stop is not None and t >= stop - 1e-9 * max(1.0, abs(stop)):
             text += f". The model declares a stop time of {stop:g} s"
-        if self.fmi_type == "cs" and self.info.supports_me:
+        diverged = what.startswith("doStep") or "not a finite number" in what
+        if diverged and self.fmi_type == "cs" and self.info.supports_me:
             text += (
                 ". The FMU also supports model exchange: models that diverge as co-simulation "
                 "(stiff ones) often run with system.fmi_type = 'me'"
@@ -1019,27 +1025,30 @@ class FmuSystem:
         self._event_iteration()
         self._inst.fmu.enterContinuousTimeMode()
         self._ensure_solver(t0)
+        self._me_fresh = True
 
     def _ensure_solver(self, t0: float) -> None:
-        fmu, md = self._inst.fmu, self._inst.md
-        if self._solver is None:
+        md = self._inst.md
+        comp = self._inst.component_address()
+        if self._solver is None or self._solver_component != comp:
             from fmpy.sundials import CVodeSolver
 
-            tol = self.info.default_experiment.tolerance or 1e-6
+            calls = StateCalls(self._inst)
             self._solver = CVodeSolver(
                 nx=md.numberOfContinuousStates,
                 nz=md.numberOfEventIndicators,
-                get_x=fmu.getContinuousStates,
-                set_x=fmu.setContinuousStates,
-                get_dx=fmu.getContinuousStateDerivatives if self.fmi3 else fmu.getDerivatives,
-                get_z=fmu.getEventIndicators,
-                get_nominals=fmu.getNominalsOfContinuousStates,
-                set_time=fmu.setTime,
-                input=_NoInput(),
+                get_x=calls.get_x,
+                set_x=calls.set_x,
+                get_dx=calls.get_dx,
+                get_z=calls.get_z,
+                get_nominals=calls.get_nominals,
+                set_time=calls.set_time,
+                input=NoInput(),
                 startTime=t0,
-                relativeTolerance=min(tol, 1e-8),
+                relativeTolerance=self.me_tolerance,
                 maxNumSteps=5000,
             )
+            self._solver_calls, self._solver_component = calls, comp
 
     def _event_iteration(self) -> None:
         fmu = self._inst.fmu
@@ -1053,39 +1062,81 @@ class FmuSystem:
 
     def _me_step(self, t: float, h: float) -> None:
         self._ensure_solver(t)
-        fmu, solver = self._inst.fmu, self._solver
         me = self._inst.md.modelExchange
         self._needs_completed_step = (
             not me.completedIntegratorStepNotNeeded
             if self.fmi3
             else me.needsCompletedIntegratorStep
         )
-        t_end = t + h
-        time = t
-        solver.reset(time)  # the inputs changed at t: restart the multistep method there
+        if self._me_fresh:  # a new run, or a restored state: the solver starts there
+            self._restart(t)
+            self._me_fresh = False
+        # CVode never steps past the communication point (it would integrate with the
+        # inputs of this step beyond it). At the next one the inputs may jump: the multistep
+        # method goes on, its error control shortening the step there, which keeps its
+        # Jacobian (a restart would compute it anew by finite differences, one evaluation
+        # per state, at every communication point). Should it fail on a jump, the step is
+        # made again from a restart at t.
+        calls, nx = self._solver_calls, self._solver.nx
+        saved = (c_double * nx)()
+        calls.get_x(saved, nx)
+        cvode_step_calls()[2](self._solver.cvode_mem, t + h)
         try:
-            while time < t_end and not math.isclose(time, t_end, rel_tol=1e-12, abs_tol=1e-12):
-                target, time_event = t_end, False
-                ne = self._next_event_time
-                if ne is not None and ne <= t_end + 1e-12 * max(1.0, abs(t_end)):
-                    target, time_event = min(ne, t_end), True
-                state_event, _, time = solver.step(time, target)
-                fmu.setTime(time)
-                step_event = False
-                if self._needs_completed_step:
-                    step_event, terminate = fmu.completedIntegratorStep(False)
-                    if terminate:
-                        raise self.failure("the FMU requested termination", time)
-                time_event = time_event and math.isclose(time, target, rel_tol=1e-12, abs_tol=1e-12)
-                if state_event or time_event or step_event:
+            self._me_integrate(t, t + h)
+        except SolverFailed:
+            calls.set_time(t)
+            calls.set_x(saved, nx)
+            self._restart(t)
+            try:
+                self._me_integrate(t, t + h)
+            except SolverFailed as exc:
+                raise self.failure(exc.args[0], exc.args[1]) from exc
+
+    def _me_integrate(self, t: float, t_end: float) -> None:
+        """CVode from t to t_end with the FMU's events; SolverFailed when CVode gives up."""
+        fmu, solver, calls = self._inst.fmu, self._solver, self._solver_calls
+        time = t
+        while time < t_end and not math.isclose(time, t_end, rel_tol=1e-12, abs_tol=1e-12):
+            target, time_event = t_end, False
+            ne = self._next_event_time
+            if ne is not None and ne <= t_end + 1e-12 * max(1.0, abs(t_end)):
+                target, time_event = min(ne, t_end), True
+            try:
+                returned, roots, time = solver.step(time, target)
+            except RuntimeError as exc:  # CVode's error: the step could not be made
+                calls.failed = None
+                raise SolverFailed(str(exc), time) from exc
+            state_event = returned and bool(roots.any())  # not the stop time's return
+            calls.set_time(time)
+            step_event = False
+            if self._needs_completed_step:
+                step_event, terminate = calls.completed_step()
+                if terminate:
+                    raise self.failure("the FMU requested termination", time)
+            if calls.failed:
+                what, calls.failed = calls.failed, None
+                raise self.failure(what, time)
+            time_event = time_event and math.isclose(time, target, rel_tol=1e-12, abs_tol=1e-12)
+            if state_event or time_event or step_event:
+                try:
                     fmu.enterEventMode()
                     self._event_iteration()
                     fmu.enterContinuousTimeMode()
-                    solver.reset(time)
-        except SimulationError:
-            raise
-        except Exception as exc:  # noqa: BLE001 - CVode RuntimeError, FMICallException
-            raise self.failure(str(exc), time) from exc
+                except SimulationError:
+                    raise
+                except Exception as exc:  # noqa: BLE001 - fmpy's FMICallException
+                    raise self.failure(str(exc), time) from exc
+                self._restart(time)
+
+    def _restart(self, time: float) -> None:
+        """Restart CVode at ``time`` (inputs changed, or an event) with the step it last took
+        as its first: its own estimate of a first step costs several evaluations each time."""
+        solver, last = self._solver, c_double()
+        get_last, set_init, _ = cvode_step_calls()
+        get_last(solver.cvode_mem, byref(last))
+        solver.reset(time)
+        if last.value > 0:
+            set_init(solver.cvode_mem, last.value)
 
     # ---- state
 
@@ -1133,6 +1184,7 @@ class FmuSystem:
             self._inst.initialized = True
             self.time = state.time
             self._next_event_time = state.next_event_time
+            self._me_fresh = True
         elif state.replay is not None:
             state.replay()
         else:
@@ -1158,32 +1210,86 @@ class FmuSystem:
         return (3 if inst.fmi3 else 2, inst.component_address(), *inst.addresses)
 
 
-def _settable_float(v: VariableInfo) -> bool:
-    """A float the master may set between steps: an input, or a tunable parameter."""
-    return v.is_float and (
-        v.causality == "input" or (v.causality == "parameter" and v.variability == "tunable")
-    )
+def probe(
+    path: str | os.PathLike,
+    *,
+    fmi_type: str = "auto",
+    parameters: Mapping[str, Any] | None = None,
+    inputs: Mapping[str, Any] | None = None,
+    timeout: float = 120.0,
+) -> LoopcheckError | None:
+    """Load, instantiate and initialise the FMU once, in a child process (an FMU that crashes
+    or hangs takes only the child), as every run will: the error a run would meet, or None.
+
+    parameters and inputs: start values, as :func:`open_system` and
+    :meth:`FmuSystem.initialize` take them. timeout: s before the child is killed.
+    """
+    import json
+    import select
+    import signal
+
+    read_end, write_end = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: report and leave without running the parent's exit handlers
+        os.close(read_end)
+        payload: dict = {}
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                system = open_system(path, fmi_type=fmi_type, parameters=parameters)
+                system.initialize(inputs=inputs)
+        except LoopcheckError as exc:
+            payload = {**exc.to_dict(), "kind": type(exc).__name__}
+        except BaseException as exc:  # noqa: BLE001 - whatever it is, the parent reports it
+            payload = {"code": "fmu_load_failed", "message": f"{type(exc).__name__}: {exc}"}
+        os.write(write_end, json.dumps(payload).encode())
+        os._exit(0)
+    os.close(write_end)
+    name = Path(path).name
+    try:
+        ready, _, _ = select.select([read_end], [], [], timeout)
+        data = b""
+        if ready:
+            while chunk := os.read(read_end, 1 << 16):
+                data += chunk
+        else:
+            os.kill(pid, signal.SIGKILL)
+    finally:
+        os.close(read_end)
+        _, status = os.waitpid(pid, 0)
+    if not data:
+        if not ready:
+            why = f"loading and initialising it did not finish within {timeout:g} s"
+        elif os.WIFSIGNALED(status):
+            why = f"loading and initialising it crashed the process (signal {os.WTERMSIG(status)})"
+        else:
+            why = "loading and initialising it ended the process"
+        return FmuError(f"{name}: {why}", code="fmu_load_failed")
+    payload = json.loads(data)
+    if not payload:
+        return None
+    cls = SimulationError if payload.get("kind") == "SimulationError" else FmuError
+    return cls(payload["message"], code=payload["code"], pointer=payload.get("pointer"))
 
 
-def _unknown(info: ModelInfo, pairs: list[tuple[str, str]]) -> FmuError:
-    names = [v.name for v in info.variables]
-    issues = []
-    for pointer, name in pairs:
-        close = difflib.get_close_matches(name, names, n=3, cutoff=0.6)
-        if not close:
-            lowered = {n.lower(): n for n in names}
-            close = [lowered[c] for c in difflib.get_close_matches(name.lower(), lowered, n=3)]
-        hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
-        issues.append(
-            ConfigIssue(pointer, f"'{name}' is not a variable of {Path(info.path).name}{hint}")
-        )
-    err = FmuError(
-        "; ".join((f"{i.pointer}: " if i.pointer else "") + i.message for i in issues),
-        code="fmu_variable_unknown",
-        pointer=issues[0].pointer or None,
+def binary_issue(info: ModelInfo) -> str | None:
+    """Why the FMU has no binary for this machine (from the archive's listing), or None."""
+    import fmpy
+
+    folder = fmpy.platform_tuple if info.fmi_version.startswith("3") else fmpy.platform
+    if folder in info.platforms:
+        return None
+    name = Path(info.path).name
+    others = ", ".join(info.platforms) or "none"
+    hint = (
+        "; it carries C sources only, which Loopcheck does not build"
+        if info.has_sources and not info.platforms
+        else "; export it again with a binary for this platform"
     )
-    err.issues = issues
-    return err
+    return (
+        f"{name} has no binary for this platform (binaries/{folder}/; binaries in the FMU: "
+        f"{others}){hint}"
+    )
 
 
 def open_system(
@@ -1213,20 +1319,10 @@ def open_system(
     info, notes = _INFOS[sha]
     for note in notes:
         warnings.warn(note, FmuWarning, stacklevel=2)
-    if fmi_type == "auto":
-        kind = "cs" if info.supports_cs else "me"
-    else:
-        kind = fmi_type
-    if kind == "cs" and not info.supports_cs:
-        raise FmuError(
-            f"{path.name} does not support co-simulation; use model exchange ('me')",
-            code="fmu_unsupported",
-        )
-    if kind == "me" and not info.supports_me:
-        raise FmuError(
-            f"{path.name} does not support model exchange; use co-simulation ('cs')",
-            code="fmu_unsupported",
-        )
+    problem = interface_issue(info, fmi_type)
+    if problem:
+        raise FmuError(problem, code="fmu_unsupported", pointer="/system/fmi_type")
+    kind = interface_of(info, fmi_type)
     parameters = dict(parameters or {})
     unknown = [(f"/system/parameters/{n}", n) for n in parameters if info.variable(n) is None]
     if unknown:

@@ -23,11 +23,11 @@ from typing import Any
 
 import numpy as np
 
-from assessment import __version__, analysis, doe, reference, tuning
+from assessment import __version__, analysis, doe, fmu, plant, reference, tuning
 from assessment import suggestion as suggestion_module
 from assessment.config import Config, PidConfig, load_config
-from assessment.controllers import Controller
-from assessment.errors import LoopcheckError, SimulationError
+from assessment.controllers import ConstantOutput, Controller
+from assessment.errors import ConfigError, ConfigIssue, LoopcheckError, SimulationError
 from assessment.scenario import PreparedScenario, design_parameters
 
 
@@ -38,7 +38,7 @@ def plan(config: Mapping[str, Any] | str | Path) -> dict:
     "scenarios": [{"index", "parameters": name -> value}], "seed", "version", "fmu_sha256",
     "warnings"}. Raises ConfigError for a config that cannot run.
     """
-    cfg = load_config(config)
+    cfg = check(config)
     dims = design_parameters(cfg)
     warnings = []
     if dims:
@@ -66,6 +66,25 @@ def plan(config: Mapping[str, Any] | str | Path) -> dict:
         "fmu_sha256": file_sha256(cfg.system.resolve_fmu()),
         "warnings": warnings,
     }
+
+
+def check(config: Mapping[str, Any] | str | Path) -> Config:
+    """The config, validated, and its FMU loaded, instantiated and initialised once in a child
+    process (:func:`assessment.fmu.probe`): what ``validate`` checks and ``plan`` relies on.
+
+    Raises ConfigError with every problem (the FMU's at /system/fmu or /system/model).
+    """
+    cfg = load_config(config)
+    problem = fmu.probe(
+        cfg.system.resolve_fmu(),
+        fmi_type=cfg.system.fmi_type,
+        parameters=dict(cfg.system.parameters),
+        inputs=dict(cfg.system.inputs),
+    )
+    if problem is not None:
+        where = "/system/fmu" if cfg.system.fmu_path is not None else "/system/model"
+        raise ConfigError([ConfigIssue(problem.pointer or where, problem.message)])
+    return cfg
 
 
 def file_sha256(path: str | Path) -> str:
@@ -153,13 +172,26 @@ def run_tested(
 
     def work(out: dict[str, Any]) -> None:
         p = prep or prepare(cfg, scenario["parameters"])
+        out["start"] = {
+            "u": p.start.u,
+            "y": p.start.y,
+            "action": p.action,
+            "sense": p.start.sense,
+            "steady": p.unsteady is None,
+            "drift": p.start.drift,
+            "swing": p.start.swing,
+            "saturated": p.start_saturated,
+        }
+        out["warnings"] = p.warnings  # kept should the run fail
+        wrong = plant.action_mismatch(cfg, p)
+        if wrong:
+            raise SimulationError(wrong, code=plant.ACTION_MISMATCH)
         under_test = controller if controller is not None else tested_controller(cfg, p.h)
         traj = p.simulate(under_test)
         out["tested"] = {"kpis": p.kpis(traj), "trajectory": traj.to_dict()}
         out["warnings"] = p.warnings
         out["feasible"] = p.infeasible is None
         out["start_saturated"] = p.start_saturated
-        out["start"] = {"u": p.start.u, "y": p.start.y, "saturated": p.start_saturated}
 
     return _guarded(_skeleton(scenario), work)
 
@@ -267,11 +299,11 @@ def optimize_scenario(
 
     gains = tested_gains(cfg)
     hints = [gains] if gains is not None and gains[1] is not None else []
-    model, tests = None, 0
+    fit, tests = None, 0
     if ref.method != "differential-evolution":
-        model, tests = identify_plant(prep), 1
-        if model is not None:
-            hints += list(tuning.rule_gains(model).values())
+        fit, tests = identify_plant(prep)
+        if fit.reliable:
+            hints += list(tuning.rule_gains(fit.model).values())
     found = reference.optimize_reference(
         objective,
         bounds={"kp": ref.kp, "ti": ref.ti, "td": ref.td},
@@ -282,18 +314,26 @@ def optimize_scenario(
         kp_edge=prep.kick_edge(),
     )
     return dataclasses.replace(
-        found, nfev=found.nfev + tests, plant_model=model.to_dict() if model else None
+        found, nfev=found.nfev + tests, plant_model=fit.to_dict() if fit else None
     )
 
 
-def identify_plant(prep: PreparedScenario) -> tuning.FopdtModel | None:
-    """The FOPDT model of the plant at the scenario's start, from an open-loop step test; None
-    if the test fails or the response does not fit."""
+def identify_plant(prep: PreparedScenario) -> tuple[tuning.PlantFit, int]:
+    """The FOPDT model of the plant at the scenario's start from an open-loop step test, or why
+    none is trusted, and the simulations it took: one, and one more for the plant's own motion
+    (the output held where it was) when the start is not steady."""
     try:
         trajectory, du = prep.step_test()
-    except SimulationError:
-        return None
-    return tuning.fit_step_response(trajectory.t, trajectory.y, du)
+        free = None
+        if prep.unsteady:
+            free = prep.simulate(ConstantOutput(prep.start.u), record=False).y
+    except SimulationError as exc:
+        return tuning.PlantFit(None, f"the step test failed: {exc.message}"), 1
+    searched = math.isfinite(prep.start.y_span[0])  # else the sense was not looked for
+    fit = tuning.identify_step_response(
+        trajectory.t, trajectory.y, du, y_free=free, sense=prep.start.sense if searched else None
+    )
+    return fit, 1 if free is None else 2
 
 
 def summarize(
@@ -349,6 +389,8 @@ def summarize(
         "suggestion": None,
         "verification": None,
     }
+    summary["warnings"] = plant.run_warnings(cfg, results)
+    summary["units"] = plant.units(cfg)
     if not usable:
         return jsonable(summary)
     wc = cfg.kpi.worst_cases

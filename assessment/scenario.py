@@ -11,13 +11,14 @@ and nothing else.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
-from assessment import cosim, fmu, kpi, signals
+from assessment import cosim, fmu, kpi, plant, signals
 from assessment.config import Config, PidConfig
 from assessment.controllers import ConstantOutput, Controller, PidController
 
@@ -110,6 +111,7 @@ class PreparedScenario:
             fmi_type=cfg.system.fmi_type,
             parameters=dict(cfg.system.parameters),
         )
+        self.system.warn_horizon(float(sim.time))  # the whole run, not the first of its parts
         self.system.check_variables(self._variable_pointers())
         self.system.bind(y=cfg.system.y, u=cfg.system.u, r=cfg.system.r, u_scale=cfg.system.u_scale)
         # Values just before the window hold during the initialization: the quasi-steady state
@@ -118,7 +120,8 @@ class PreparedScenario:
         inputs = dict(cfg.system.inputs)
         inputs.update({var: float(z[k0]) for var, z in z_full.items()})
         limits = self._limits()
-        if u_start is None:
+        # With action "auto" the search also gives the plant's sense: it cannot be skipped.
+        if u_start is None or cfg.controller.get("action") == "auto":
             self.start = cosim.find_steady_state(
                 self.system,
                 y_target=float(r_full[k0]),
@@ -141,6 +144,15 @@ class PreparedScenario:
         self.inputs = dict(cfg.system.inputs)
         self.r_before = float(r_full[k0])
         self.r = r_full[self.n_init :]
+        self.unsteady = plant.unsteady_start(
+            self.start,
+            r_before=self.r_before,
+            r=self.r,
+            settling_band=cfg.kpi.settling_band,
+            late_span=self.t_step - round(0.9 * self.n_init) * self.h,
+            y_name=cfg.system.y,
+            me_hint=self.system.fmi_type == "cs" and self.system.info.supports_me,
+        )
         self.infeasible, self.start_saturated = self._feasibility()
         self.z = {var: z[self.n_init :] for var, z in z_full.items()}
 
@@ -154,6 +166,8 @@ class PreparedScenario:
         of reach alone leaves the scenario a step response: it starts from the steady state at
         the limiting output (``find_steady_state`` gives it), flagged start-saturated.
         """
+        if self.unsteady:
+            return None, False  # what a still moving plant ends at says nothing of what it holds
         lo, hi = self.start.y_span
         if not (math.isfinite(lo) and math.isfinite(hi)):
             return None, False  # not searched (u_start given): the first run has judged it
@@ -177,13 +191,25 @@ class PreparedScenario:
         """What the user should know about this scenario's runs (FMU quirks, an unreachable
         initial setpoint: a start at the output's limit), each sentence once."""
         notes = [*self.system.warnings, *self.start.warnings]
+        if self.unsteady:
+            notes.append(self.unsteady)
         if self.infeasible:
             notes.append(self.infeasible)
         return list(dict.fromkeys(notes))
 
     def _limits(self) -> tuple[float, float, str]:
         c = self.cfg.controller
-        return float(c.get("u_min", 0.0)), float(c.get("u_max", 100.0)), c.get("action", "direct")
+        return float(c.get("u_min", 0.0)), float(c.get("u_max", 100.0)), self.action
+
+    @property
+    def action(self) -> str:
+        """The loop's action: the config's, or for "auto" the sense the plant showed in the
+        steady-state search ("reverse" when y falls with u, else "direct")."""
+        stated = self.cfg.controller.get("action", "direct")
+        if stated != "auto":
+            return stated
+        start = getattr(self, "start", None)
+        return "reverse" if start is not None and start.sense < 0 else "direct"
 
     def _variable_pointers(self) -> dict[str, str]:
         s = self.cfg.system
@@ -199,6 +225,8 @@ class PreparedScenario:
     def simulate(self, pid: PidConfig | Controller, *, record: bool = True) -> cosim.Trajectory:
         """One closed-loop run over the assessment window, from the start state: a built-in PID
         given by its parameters (the compiled loop), or any Controller (the Python loop)."""
+        if isinstance(pid, PidConfig) and pid.action == "auto":
+            pid = dataclasses.replace(pid, action=self.action)
         controller = make_controller(pid, self.h) if isinstance(pid, PidConfig) else pid
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", fmu.FmuWarning)
