@@ -22,6 +22,7 @@ import numpy as np
 from assessment import __version__, kpi, pipeline
 from assessment.config import load_config, schema
 from assessment.errors import ConfigError, LoopcheckError
+from assessment.sandbox import SandboxError
 from assessment.workers import Workers
 from assessment.workers import pool as workers_pool
 
@@ -92,9 +93,9 @@ def run(config_path: Path, out: Path, *, workers: int = 1, progress: bool = True
     # otherwise: from the start in a single process (its simulations run compiled, without the
     # GIL), once fewer scenarios are left than workers with a pool.
     warm = threading.Thread(target=_warm_up_tail, daemon=True)
+    # Every simulation runs in a sandboxed worker process, with one worker too: a scenario that
+    # crashes its process, hangs or exceeds a limit fails with that reason, the others go on.
     with workers_pool(processes) as pool:
-        if pool is None:
-            warm.start()
         for result in _run_all(pool, config, scenarios, series_dir):
             results.append(result)
             if warm.ident is None and len(scenarios) - len(results) < processes:
@@ -106,8 +107,11 @@ def run(config_path: Path, out: Path, *, workers: int = 1, progress: bool = True
         results.sort(key=lambda s: s["index"])
         # The suggestion's polish and verification re-simulate every scenario: each on the
         # worker that ran it.
-        mapper = None if pool is None else pool.map_by_key
-        summary = pipeline.summarize(config, results, map_fn=mapper)
+        try:
+            summary = pipeline.summarize(config, results, map_fn=pool.map_by_key)
+        except SandboxError as exc:
+            bar.write(f"no suggestion: its re-simulations failed: {exc.message}")
+            summary = pipeline.summary_without_suggestion(config, results, exc)
     warm.join()
     write_outputs(out, planned, results, summary, series=False)
     _print_summary(out, summary)
@@ -121,15 +125,15 @@ def _scenario_key(parameters: dict) -> str:
 
 
 def _run_all(
-    pool: Workers | None, config: dict, scenarios: list[dict], series_dir: Path
+    pool: Workers, config: dict, scenarios: list[dict], series_dir: Path
 ) -> Iterator[dict]:
-    if pool is None:
-        for s in scenarios:
-            yield _run_and_write(config, s, series_dir)
-        return
     calls = [(config, s, series_dir) for s in scenarios]
     keys = [_scenario_key(s["parameters"]) for s in scenarios]
-    yield from pool.run_each(_run_and_write, calls, keys)
+
+    def failed(call: tuple, error: SandboxError) -> dict:
+        return pipeline.failed_result(call[1], error)
+
+    yield from pool.run_each(_run_and_write, calls, keys, on_failure=failed)
 
 
 class _NoBar:

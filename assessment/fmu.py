@@ -24,6 +24,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import difflib
 import hashlib
@@ -37,7 +38,7 @@ import tempfile
 import warnings
 import zipfile
 from collections import deque
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from ctypes import POINTER, byref, c_bool, c_double, c_int, c_size_t, c_uint, c_void_p
 from dataclasses import asdict, dataclass, field
 from functools import cached_property
@@ -46,6 +47,7 @@ from typing import Any
 
 import numpy as np
 
+from assessment import archive, sandbox
 from assessment.errors import ConfigIssue, FmuError, SimulationError
 
 FLOAT_TYPES = ("Real", "Float64")
@@ -303,6 +305,18 @@ def file_sha256(path: str | os.PathLike) -> str:
     return _SHA[key]
 
 
+@contextlib.contextmanager
+def _same_working_directory() -> Iterator[None]:
+    """fmpy changes into the binary's folder to load it and does not change back when the
+    load fails: this puts the process's working directory back on every path."""
+    before = os.getcwd()
+    try:
+        yield
+    finally:
+        if os.getcwd() != before:
+            os.chdir(before)
+
+
 def _extract_root() -> Path:
     """Where FMUs are unpacked: one folder per FMU content (sha256), shared by every process.
 
@@ -324,14 +338,7 @@ def _extract(path: Path, sha: str) -> Path:
         if not target.exists():
             tmp = Path(tempfile.mkdtemp(dir=root, prefix=".unpacking-"))
             try:
-                with zipfile.ZipFile(path) as zf:
-                    for name in zf.namelist():
-                        if name.startswith("/") or ".." in Path(name).parts or "\\" in name:
-                            raise FmuError(
-                                f"{path.name}: the archive holds an unsafe path '{name}'",
-                                code="fmu_not_zip",
-                            )
-                    zf.extractall(tmp)
+                archive.extract(path, tmp)  # bounded: a zip bomb is refused
                 os.replace(tmp, target)  # atomic: a reader sees all of it or nothing
             except OSError:
                 if not target.exists():
@@ -480,12 +487,13 @@ class _Instance:
         self.md = read_model_description(str(unzip), validate=False)
         cls = self._fmpy_class()
         try:
-            self.fmu = cls(
-                guid=info.guid,
-                unzipDirectory=str(unzip),
-                modelIdentifier=identifier,
-                instanceName=f"loopcheck{self.log_id}",
-            )
+            with _same_working_directory():
+                self.fmu = cls(
+                    guid=info.guid,
+                    unzipDirectory=str(unzip),
+                    modelIdentifier=identifier,
+                    instanceName=f"loopcheck{self.log_id}",
+                )
         except Exception as exc:  # noqa: BLE001 - fmpy wraps OSError and AttributeError
             raise _load_error(path, library, rel, exc) from exc
         self._instantiate()
@@ -577,6 +585,11 @@ class _Instance:
     def component_address(self) -> int:
         comp = self.fmu.component
         return comp.value if isinstance(comp, c_void_p) else int(comp)
+
+    def step_address(self) -> int:
+        """The address to call for doStep: counted by the sandbox's guard when sandboxed."""
+        own = self.address(self.do_step_fn)
+        return sandbox.guard_step(self.component_address(), own, fmi3=self.fmi3)
 
     def log_text(self, last: int = 5) -> str:
         msgs = [str(m) for m in list(self.log)[-last:] if m.message]
@@ -937,6 +950,7 @@ class FmuSystem:
 
         Raises SimulationError with the FMU's own messages.
         """
+        sandbox.beat(t)
         if self.fmi_type == "me":
             self._me_step(t, h)
             return
@@ -974,7 +988,7 @@ class FmuSystem:
             proto = ctypes.CFUNCTYPE(
                 c_int, c_void_p, c_double, c_double, c_bool, c_void_p, c_void_p, c_void_p, c_void_p
             )
-            fn = proto(inst.address(inst.do_step_fn))
+            fn = proto(inst.step_address())
             flags = [c_bool(), c_bool(), c_bool(), c_double()]
             event, term, early, last = (c_void_p(ctypes.addressof(x)) for x in flags)
 
@@ -982,9 +996,7 @@ class FmuSystem:
                 status = fn(comp, t, h, False, event, term, early, last)
                 return TERMINATED if status <= 1 and flags[1].value else status
         else:
-            fn = ctypes.CFUNCTYPE(c_int, c_void_p, c_double, c_double, c_int)(
-                inst.address(inst.do_step_fn)
-            )
+            fn = ctypes.CFUNCTYPE(c_int, c_void_p, c_double, c_double, c_int)(inst.step_address())
 
             def step(t: float, h: float) -> int:
                 return fn(comp, t, h, 0)
@@ -1052,6 +1064,7 @@ class FmuSystem:
         self._next_event_time = next_time if defined else None
 
     def _me_step(self, t: float, h: float) -> None:
+        sandbox.beat(t)
         self._ensure_solver(t)
         fmu, solver = self._inst.fmu, self._solver
         me = self._inst.md.modelExchange
@@ -1155,7 +1168,14 @@ class FmuSystem:
             inst.addresses = tuple(
                 inst.address(f) for f in (inst.do_step_fn, inst.set_real_fn, inst.get_real_fn)
             )
-        return (3 if inst.fmi3 else 2, inst.component_address(), *inst.addresses)
+        _, set_real, get_real = inst.addresses
+        return (
+            3 if inst.fmi3 else 2,
+            inst.component_address(),
+            inst.step_address(),
+            set_real,
+            get_real,
+        )
 
 
 def _settable_float(v: VariableInfo) -> bool:

@@ -435,6 +435,35 @@ def summarize(
     return jsonable(summary)
 
 
+def failed_result(scenario: Mapping[str, Any], error: LoopcheckError) -> dict:
+    """The result of a scenario that could not run: status "failed" and ``error``'s reason."""
+    return {
+        **_skeleton(scenario),
+        "status": "failed",
+        "error": {"code": error.code, "message": error.message},
+        "tested": None,
+        "reference": None,
+        "eta": None,
+    }
+
+
+def summary_without_suggestion(
+    config: Mapping[str, Any] | Config, results: Sequence[Mapping[str, Any]], error: LoopcheckError
+) -> dict:
+    """The summary when the suggestion's re-simulations could not run (their process crashed,
+    hung or exceeded a limit): counts and eta statistics, no suggestion, and why."""
+    unusable = [{**s, "feasible": False} for s in results]  # no re-simulation without one
+    summary = summarize(config, unusable)
+    ok = [s for s in results if s["status"] == "ok"]
+    usable = {s["index"] for s in ok if s.get("feasible") is not False}
+    etas = [s["eta"] for s in ok if s["index"] in usable and s["eta"] is not None]
+    summary["n_infeasible"] = len(ok) - len(usable)
+    summary["infeasible"] = [s["index"] for s in ok if s["index"] not in usable]
+    summary["eta"] = jsonable(_stats(etas))
+    summary["suggestion_error"] = {"code": error.code, "message": error.message}
+    return summary
+
+
 #: At most this many parameter sets compete for the suggestion (each costs one run per scenario).
 MAX_CANDIDATES = 12
 

@@ -10,13 +10,17 @@ not depend on the number of workers: only where a call runs does.
 from __future__ import annotations
 
 import contextlib
-import multiprocessing
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from multiprocessing.connection import Connection, wait
+from multiprocessing.connection import wait
+
+from assessment.sandbox import POLL_S, Limits, Sandbox, SandboxError
 
 
 class Workers:
     """Worker processes, each fed through its own pipe, so that the caller picks the worker.
+
+    Each worker is a :class:`~assessment.sandbox.Sandbox`: a scenario that crashes it, hangs
+    or exceeds a limit ends with that reason and a fresh process takes the worker's place.
 
     A process keeps the scenarios it prepared (``pipeline.prepare``); the suggestion's polish
     and verification re-simulate every scenario a dozen times, so each re-simulation goes to
@@ -24,51 +28,49 @@ class Workers:
     once more. ``owner`` maps a scenario's key (its parameters as JSON) to that process.
     """
 
-    def __init__(self, n: int) -> None:
+    def __init__(self, n: int, limits: Limits | None = None) -> None:
         # fork: the workers inherit the imported engine (no re-import per process); the parent
         # has loaded no FMU binary yet, and each child opens its own instance.
-        method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
-        ctx = multiprocessing.get_context(method)
-        self._conns: list[Connection] = []
-        self._procs: list[multiprocessing.process.BaseProcess] = []
-        for _ in range(n):
-            here, there = ctx.Pipe()
-            proc = ctx.Process(target=serve, args=(there,), daemon=True)
-            proc.start()
-            there.close()
-            self._conns.append(here)
-            self._procs.append(proc)
+        self._boxes = [Sandbox(limits) for _ in range(n)]
+        for box in self._boxes:
+            box.start()
         self.owner: dict[str, int] = {}
 
     def __len__(self) -> int:
-        return len(self._procs)
+        return len(self._boxes)
 
-    def _send(self, worker: int, fn: Callable, calls: list[tuple]) -> None:
-        # A worker that died cannot take it: the reply it never sends says so (_receive).
-        with contextlib.suppress(OSError):
-            self._conns[worker].send((fn, calls))
+    def _ended(self, workers: Iterable[int]) -> Iterator[tuple[int, list | None, Exception | None]]:
+        """(worker, results, error) of each of ``workers`` as its call ends: by a reply, by the
+        error it raised, or by a SandboxError when it crashed, hung or exceeded a limit."""
+        pending = set(workers)
+        while pending:
+            conns = {self._boxes[w].conn: w for w in pending}
+            ready = {conns[c] for c in wait(list(conns), timeout=POLL_S)}
+            for w in sorted(pending - ready):
+                error = self._boxes[w].check()
+                if error is not None:
+                    pending.discard(w)
+                    yield w, None, error
+            for w in sorted(ready):
+                pending.discard(w)
+                try:
+                    yield w, self._boxes[w].receive(), None
+                except Exception as exc:  # noqa: BLE001 - the caller decides
+                    yield w, None, exc
 
-    def _receive(self, worker: int) -> tuple[list | None, BaseException | None]:
-        """A worker's reply: (results, None) or (None, the error it raised or died of)."""
-        try:
-            status, value = self._conns[worker].recv()
-        except EOFError:
-            proc = self._procs[worker]
-            proc.join(1.0)
-            died = RuntimeError(
-                f"a worker process died (pid {proc.pid}, exit code {proc.exitcode})"
-            )
-            return None, died
-        return (value, None) if status == "ok" else (None, value)
-
-    def _drain(self, workers: Iterable[int]) -> None:
-        """Read and drop the replies still due, so the next call reads its own."""
-        for worker in workers:
-            self._receive(worker)
-
-    def run_each(self, fn: Callable, calls: Sequence[tuple], keys: Sequence[str]) -> Iterator:
+    def run_each(
+        self,
+        fn: Callable,
+        calls: Sequence[tuple],
+        keys: Sequence[str],
+        *,
+        on_failure: Callable[[tuple, SandboxError], object] | None = None,
+    ) -> Iterator:
         """``fn(*call)`` for every call, in the order given, one at a time on whichever worker
-        is free; yields the results as they come. Remembers which worker ran which key."""
+        is free; yields the results as they come. Remembers which worker ran which key.
+
+        A call whose process crashed, hung or exceeded a limit yields ``on_failure(call,
+        error)`` (without it the SandboxError is raised); any other error is raised."""
         todo = iter(range(len(calls)))
         running: dict[int, int] = {}  # worker -> the call it runs
 
@@ -76,21 +78,28 @@ class Workers:
             i = next(todo, None)
             if i is not None:
                 running[worker] = i
-                self._send(worker, fn, [calls[i]])
+                self._boxes[worker].submit(fn, [calls[i]])
 
         for worker in range(len(self)):
             feed(worker)
         while running:
-            for conn in wait([self._conns[w] for w in running]):
-                worker = self._conns.index(conn)
-                i = running.pop(worker)
-                feed(worker)  # before reading the reply: the worker starts while it is unpickled
-                results, error = self._receive(worker)
-                if error is not None:
-                    self._drain(running)
-                    raise error
+            worker, results, error = next(self._ended(list(running)))
+            i = running.pop(worker)
+            if error is None:
+                feed(worker)  # before handing the result on: the worker starts meanwhile
                 self.owner[keys[i]] = worker
                 yield results[0]
+            elif isinstance(error, SandboxError) and on_failure is not None:
+                feed(worker)
+                yield on_failure(calls[i], error)
+            else:
+                self._drain(running)
+                raise error
+
+    def _drain(self, workers: Iterable[int]) -> None:
+        """Wait for the replies still due and drop them, so the next call reads its own."""
+        for _ in self._ended(list(workers)):
+            pass
 
     def map_by_key(self, fn: Callable, *iterables: Sequence, key: int = 1) -> list:
         """``list(map(fn, *iterables))``, one batch per worker: an item goes to the worker that
@@ -112,11 +121,10 @@ class Workers:
             self.owner[calls[i][key]] = worker
         busy = [w for w, batch in enumerate(batches) if batch]
         for worker in busy:
-            self._send(worker, fn, [calls[i] for i in batches[worker]])
+            self._boxes[worker].submit(fn, [calls[i] for i in batches[worker]])
         out: list = [None] * len(calls)
         errors = []
-        for worker in busy:
-            results, error = self._receive(worker)
+        for worker, results, error in self._ended(busy):
             if error is not None:
                 errors.append(error)
                 continue
@@ -127,44 +135,14 @@ class Workers:
         return out
 
     def close(self) -> None:
-        for conn in self._conns:
-            with contextlib.suppress(OSError):
-                conn.send(None)
-            conn.close()
-        for proc in self._procs:
-            proc.join(5.0)
-            if proc.is_alive():
-                proc.terminate()
-
-
-def serve(conn: Connection) -> None:
-    """A worker's loop: run the batches it is sent, reply with the results or the error."""
-    while True:
-        try:
-            job = conn.recv()
-        except EOFError:
-            return
-        if job is None:
-            return
-        fn, calls = job
-        try:
-            reply = ("ok", [fn(*call) for call in calls])
-        except Exception as exc:  # noqa: BLE001 - the parent raises it
-            reply = ("error", exc)
-        try:
-            conn.send(reply)
-        except OSError:  # the parent has gone
-            return
-        except Exception as exc:  # noqa: BLE001 - e.g. an error that does not pickle
-            conn.send(("error", RuntimeError(f"{type(exc).__name__}: {exc}")))
+        for box in self._boxes:
+            box.close()
 
 
 @contextlib.contextmanager
-def pool(workers: int) -> Iterator[Workers | None]:
-    if workers <= 1:
-        yield None
-        return
-    pool = Workers(workers)
+def pool(workers: int, limits: Limits | None = None) -> Iterator[Workers]:
+    """``workers`` (at least one) sandboxed worker processes, closed on exit."""
+    pool = Workers(max(1, workers), limits)
     try:
         yield pool
     finally:

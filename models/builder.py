@@ -103,7 +103,7 @@ def compile_binary(spec: ModelSpec, fmi_version: str, work_dir: Path) -> Path:
         f"-I{work_dir}",
         f"-I{COMMON_DIR.name}",
         f"-I{fmi_headers_dir()}",
-        f"{spec.directory.name}/{spec.source}",
+        _source_arg(spec),
         f"{COMMON_DIR.name}/{glue}",
         "-o",
         str(out),
@@ -116,6 +116,14 @@ def compile_binary(spec: ModelSpec, fmi_version: str, work_dir: Path) -> Path:
             "model_build_failed",
         )
     return out
+
+
+def _source_arg(spec: ModelSpec) -> str:
+    """The model's C file for gcc, relative to models/ for bundled models (the binary then
+    does not depend on where the checkout is), absolute for a model elsewhere."""
+    if spec.directory.parent == MODELS_DIR:
+        return f"{spec.directory.name}/{spec.source}"
+    return str(spec.directory / spec.source)
 
 
 def _write_zip(target: Path, files: dict[str, bytes]) -> None:

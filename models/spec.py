@@ -141,10 +141,10 @@ def _kind_of(path: Path) -> str:
     return json.loads(path.read_text()).get("kind", "system")
 
 
-def load_spec(name: str) -> ModelSpec:
-    """Read models/<name>/model.json. Raises KeyError for an unknown model, ValueError for a
-    malformed table."""
-    path = MODELS_DIR / name / "model.json"
+def load_spec(name: str, *, directory: Path | None = None) -> ModelSpec:
+    """Read models/<name>/model.json (or ``directory``/model.json, e.g. a test model).
+    Raises KeyError for an unknown model, ValueError for a malformed table."""
+    path = (MODELS_DIR / name if directory is None else Path(directory)) / "model.json"
     if not path.is_file():
         raise KeyError(name)
     raw = json.loads(path.read_text())

@@ -106,18 +106,21 @@ def cache_dir() -> Path:
     return Path(env) if env else Path.home() / ".cache" / "loopcheck"
 
 
-def library_path() -> Path:
-    """Where the library of the current loop.c lives (keyed by the source and the flags)."""
-    digest = hashlib.sha256(SOURCE.read_bytes() + " ".join(CFLAGS).encode()).hexdigest()[:16]
-    return cache_dir() / f"loopcheck-loop-{digest}.so"
+def library_path(source: Path = SOURCE) -> Path:
+    """Where the library of the current ``source`` (default loop.c) lives (keyed by the
+    source and the flags)."""
+    digest = hashlib.sha256(source.read_bytes() + " ".join(CFLAGS).encode()).hexdigest()[:16]
+    name = "loop" if source == SOURCE else source.stem
+    return cache_dir() / f"loopcheck-{name}-{digest}.so"
 
 
-def build(target: Path | None = None) -> Path:
-    """Compile loop.c into ``target`` (default :func:`library_path`) unless it is there already.
+def build(target: Path | None = None, *, source: Path = SOURCE) -> Path:
+    """Compile ``source`` (default loop.c) into ``target`` (default :func:`library_path`)
+    unless it is there already.
 
     Raises OSError (gcc missing) or subprocess.CalledProcessError (compile error).
     """
-    target = target or library_path()
+    target = target or library_path(source)
     if target.exists():
         return target
     gcc = shutil.which(os.environ.get("CC", "gcc")) or shutil.which("gcc")
@@ -128,7 +131,7 @@ def build(target: Path | None = None) -> Path:
     os.close(fd)
     try:
         subprocess.run(
-            [gcc, *CFLAGS, "-o", tmp, str(SOURCE), "-lm"],
+            [gcc, *CFLAGS, "-o", tmp, str(source), "-lm"],
             check=True,
             capture_output=True,
             text=True,

@@ -123,3 +123,33 @@ def test_an_output_folder_that_cannot_be_written_is_one_message(tmp_path, fopdt_
 
 
 # -- the worker processes ------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_run_writes_results_for_what_finished_when_an_fmu_crashes(tmp_path, workers, capsys):
+    from tests.assessment import faulty
+
+    fmu = faulty.build(tmp_path)
+    config = faulty.config(fmu, faulty.CRASH, fault_d=0.0)
+    out = tmp_path / "out"
+    assert (
+        main(
+            [
+                "run",
+                str(write(tmp_path, config)),
+                "--out",
+                str(out),
+                "--quiet",
+                "--workers",
+                str(workers),
+            ]
+        )
+        == 0
+    )
+    doc = json.loads((out / "results.json").read_text())
+    by_d = {s["parameters"]["d.value"] > 0: s for s in doc["scenarios"]}
+    crashed, ran = by_d[True], by_d[False]
+    assert crashed["status"] == "failed" and crashed["error"]["code"] == "fmu_crashed"
+    assert crashed["error"]["message"] == "the FMU crashed with SIGSEGV in fmi2DoStep at t = 700 s"
+    assert ran["status"] == "ok"
+    assert "crashed with SIGSEGV" in capsys.readouterr().err
