@@ -310,18 +310,24 @@ class Sandbox:
         raises Cancelled when it returns true."""
         self.submit(fn, [args])
         asked = time.monotonic()
-        while True:
-            assert self.conn is not None
-            if wait([self.conn], timeout=POLL_S):
-                return self.receive()[0]
-            error = self.check()
-            if error is not None:
-                raise error
-            if should_stop is not None and time.monotonic() - asked > 2.0:
-                asked = time.monotonic()
-                if should_stop():
-                    self.kill()
-                    raise Cancelled()
+        try:
+            while True:
+                assert self.conn is not None
+                if wait([self.conn], timeout=POLL_S):
+                    break
+                error = self.check()
+                if error is not None:
+                    raise error
+                if should_stop is not None and time.monotonic() - asked > 2.0:
+                    asked = time.monotonic()
+                    if should_stop():
+                        raise Cancelled()
+        except BaseException:
+            # Cancelled, over a limit, or interrupted (a task's time limit): never leave the
+            # abandoned call running.
+            self.kill()
+            raise
+        return self.receive()[0]
 
     def map(self, fn: Callable, *iterables: Sequence) -> list:
         """``list(map(fn, *iterables))`` in the child (the summary's re-simulations)."""

@@ -11,12 +11,22 @@ import os
 import threading
 
 from celery import Celery
+from celery.signals import worker_ready
 
 os.environ.setdefault("DJANGO_SETTINGS_MODULE", "webapp.settings")
 
 app = Celery("webapp")
 app.config_from_object("django.conf:settings", namespace="CELERY")
 app.autodiscover_tasks(["webapp.assessments"])
+
+
+@worker_ready.connect
+def _start_watchdog(**_) -> None:
+    """Each worker's main process sweeps the leases of running runs (webapp.assessments.watchdog):
+    tasks of a lost worker or a lost queue are sent again."""
+    from webapp.assessments import watchdog
+
+    watchdog.start_thread()
 
 
 def reconfigure(**conf) -> None:

@@ -185,8 +185,13 @@ if REDIS_URL:
     CELERY_BROKER_URL = REDIS_URL
     CELERY_RESULT_BACKEND = REDIS_URL
     CELERY_BROKER_TRANSPORT_OPTIONS = {
-        # A task whose worker died is delivered again after this many seconds.
-        "visibility_timeout": float(os.environ.get("LOOPCHECK_VISIBILITY_TIMEOUT", "900")),
+        # Redis hands an unacknowledged task out again after this many seconds. It must exceed
+        # the longest batch task, or a task still running is delivered twice; so it is long,
+        # and it is only the backstop. A killed worker's task is sent again by the watchdog
+        # (webapp.assessments.watchdog) once its lease is silent for LOOPCHECK_LEASE_S (45 s,
+        # swept every 15 s): the loss is the scenario in flight plus at most a minute. A late
+        # redelivery of a task that runs elsewhere finds its lease alive and does nothing.
+        "visibility_timeout": float(os.environ.get("LOOPCHECK_VISIBILITY_TIMEOUT", "3600")),
         # How often a worker looks for such tasks (s); kombu scans every interval * throttle.
         "unacked_restore_interval": float(os.environ.get("LOOPCHECK_RESTORE_INTERVAL", "10")),
         "unacked_restore_throttle": 1,

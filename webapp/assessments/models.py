@@ -279,3 +279,31 @@ class ScenarioPart(models.Model):
                 fields=["assessment", "index", "kind"], name="one_part_per_scenario_and_kind"
             )
         ]
+
+
+class TaskLease(models.Model):
+    """A batch task of a run while it is out: which scenario it runs and when it last showed
+    progress. The watchdog (webapp.assessments.watchdog) sends a batch again whose lease went
+    silent; a scenario whose task was lost twice while running it is failed, not run again."""
+
+    assessment = models.ForeignKey(Assessment, on_delete=models.CASCADE, related_name="leases")
+    run_token = models.CharField(max_length=32)
+    batch = models.PositiveIntegerField()
+    indices = models.JSONField(default=list, help_text="The scenario indices of the batch.")
+    current = models.IntegerField(null=True, blank=True, help_text="The scenario in flight.")
+    losses = models.PositiveIntegerField(
+        default=0, help_text="Deliveries that found `current` in flight: its worker was lost."
+    )
+    resent = models.PositiveIntegerField(default=0, help_text="Times the watchdog sent it again.")
+    holder = models.CharField(
+        max_length=32, blank=True, default="", help_text="The delivery that runs it, if any."
+    )
+    beat_at = models.DateTimeField(default=timezone.now)
+    done = models.BooleanField(default=False)
+
+    class Meta:
+        constraints = [
+            models.UniqueConstraint(
+                fields=["assessment", "run_token", "batch"], name="one_lease_per_batch"
+            )
+        ]

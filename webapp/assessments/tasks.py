@@ -10,13 +10,15 @@ only redoes the scenario that was in flight.
 from __future__ import annotations
 
 import logging
+import os
 import time
 
 from celery import chord, shared_task
+from celery.exceptions import SoftTimeLimitExceeded
 from django.db import InterfaceError, OperationalError
 from django.utils import timezone
 
-from webapp.assessments import liveflow, workflow
+from webapp.assessments import liveflow, watchdog, workflow
 from webapp.assessments.models import Assessment, ScenarioResult, Status
 
 log = logging.getLogger("webapp.tasks")
@@ -84,11 +86,13 @@ def plan_assessment(self, assessment_id: int, token: str) -> int:
     if liveflow.is_external(plan["config"]):
         # Live sessions for the tested runs, reference tasks beside them (liveflow).
         return liveflow.launch(Assessment.objects.get(pk=assessment_id), token)
+    batches = workflow.scenario_batches(n)
+    watchdog.plant(assessment_id, token, batches)
     header = [
         run_scenarios.si(assessment_id, token, batch).set(
             task_id=workflow.batch_task_id(assessment_id, token, j)
         )
-        for j, batch in enumerate(workflow.scenario_batches(n))
+        for j, batch in enumerate(batches)
     ]
     callback = summarize_assessment.si(assessment_id, token).set(
         task_id=workflow.summary_task_id(assessment_id, token)
@@ -97,40 +101,108 @@ def plan_assessment(self, assessment_id: int, token: str) -> int:
     return n
 
 
-@shared_task(bind=True, acks_late=True, **_RETRY)
+#: Backstop limits of a batch task (s): each simulation is bounded by its sandbox (no progress
+#: for LOOPCHECK_SANDBOX_STALL_S, CPU time per scenario), so these catch only what runs outside
+#: it (a database that blocks). The soft limit stores the batch's remaining scenarios as failed
+#: with the reason; the hard limit, a minute later, ends the process.
+BATCH_SOFT_LIMIT_S = float(os.environ.get("LOOPCHECK_BATCH_TIME_LIMIT_S", str(6 * 3600)))
+
+
+@shared_task(
+    bind=True,
+    acks_late=True,
+    soft_time_limit=BATCH_SOFT_LIMIT_S,
+    time_limit=BATCH_SOFT_LIMIT_S + 60,
+    **_RETRY,
+)
 def run_scenarios(self, assessment_id: int, token: str, indices: list[int]) -> int:
-    """Run and store each scenario of ``indices`` that is not stored yet; returns how many ran."""
+    """Run and store each scenario of ``indices`` that is not stored yet; returns how many ran.
+
+    Each scenario runs in this process's sandbox (a supervised child process): a crash, a hang
+    or runaway memory fails that scenario with the reason, and the worker goes on. The batch's
+    lease (watchdog) tells which scenario is in flight; one in flight when this task was lost
+    twice is failed instead of run again."""
     from assessment import pipeline
-    from assessment.errors import LoopcheckError
+    from assessment.sandbox import Cancelled, SandboxError
 
     a = _current(assessment_id, token, ("resolved_config", "plan"))
     if a is None:
         return 0
+    held = watchdog.take(assessment_id, token, indices)
+    if held is None:
+        return 0  # another delivery of this batch runs it
     done = set(
         ScenarioResult.objects.filter(assessment_id=assessment_id, index__in=indices).values_list(
             "index", flat=True
         )
     )
     ran = 0
-    for index in indices:
-        if index in done:
-            continue
-        if ran and _current(assessment_id, token) is None:
-            break  # cancelled while this batch ran
-        scenario = a.plan[index]
-        t0 = time.perf_counter()
-        try:
-            result = pipeline.run_scenario(a.resolved_config, scenario)
-        except LoopcheckError as exc:
-            result = _failed_result(scenario, exc.to_dict())
-        except Exception as exc:  # noqa: BLE001 - one broken scenario must not stop the others
-            log.exception("scenario %s of assessment %s raised", index, assessment_id)
-            result = _failed_result(
-                scenario, {"code": "internal_error", "message": f"{type(exc).__name__}: {exc}"}
-            )
-        workflow.store_scenario(assessment_id, result, duration_s=time.perf_counter() - t0)
-        ran += 1
+
+    def stop() -> bool:
+        held.beat()
+        return _current(assessment_id, token) is None
+
+    try:
+        for index in indices:
+            if index in done:
+                continue
+            if ran and _current(assessment_id, token) is None:
+                break  # cancelled while this batch ran
+            scenario = a.plan[index]
+            if index == held.lost:
+                error = watchdog.lost_twice_error()
+                workflow.store_scenario(assessment_id, _failed_result(scenario, error))
+                continue
+            held.running(index)
+            t0 = time.perf_counter()
+            try:
+                result = _sandbox().call(
+                    pipeline.run_scenario, a.resolved_config, scenario, should_stop=stop
+                )
+            except Cancelled:
+                break
+            except SandboxError as exc:
+                result = _failed_result(scenario, exc.to_dict())
+            except Exception as exc:  # noqa: BLE001 - one broken scenario must not stop the others
+                log.exception("scenario %s of assessment %s raised", index, assessment_id)
+                result = _failed_result(
+                    scenario, {"code": "internal_error", "message": f"{type(exc).__name__}: {exc}"}
+                )
+            workflow.store_scenario(assessment_id, result, duration_s=time.perf_counter() - t0)
+            ran += 1
+    except SoftTimeLimitExceeded:
+        _fail_rest(assessment_id, a.plan, indices)
+    held.finish()
     return ran
+
+
+def _fail_rest(assessment_id: int, plan: list[dict], indices: list[int]) -> None:
+    """Store the scenarios of ``indices`` not stored yet as failed: the task's time was up."""
+    stored = set(
+        ScenarioResult.objects.filter(assessment_id=assessment_id, index__in=indices).values_list(
+            "index", flat=True
+        )
+    )
+    error = {
+        "code": "time_limit",
+        "message": f"the task ran longer than its time limit of {BATCH_SOFT_LIMIT_S:g} s",
+    }
+    for index in indices:
+        if index not in stored:
+            workflow.store_scenario(assessment_id, _failed_result(plan[index], error))
+
+
+_BOX = None
+
+
+def _sandbox():
+    """This worker process's sandbox (one supervised simulation process, kept across tasks)."""
+    global _BOX
+    from assessment.sandbox import Sandbox
+
+    if _BOX is None:
+        _BOX = Sandbox()
+    return _BOX
 
 
 def _failed_result(scenario: dict, error: dict) -> dict:
@@ -165,8 +237,13 @@ def summarize_assessment(self, assessment_id: int, token: str) -> bool:
         status=Status.SUMMARIZING
     )
     scenarios = [scenario_dict(r) for r in light_rows(a)]
+    from assessment.sandbox import SandboxError
+
     try:
-        summary = pipeline.summarize(a.resolved_config, scenarios)
+        # The suggestion's re-simulations run FMU code: in the sandbox too.
+        summary = pipeline.summarize(a.resolved_config, scenarios, map_fn=_sandbox().map)
+    except SandboxError as exc:
+        summary = pipeline.summary_without_suggestion(a.resolved_config, scenarios, exc)
     except LoopcheckError as exc:
         _fail(assessment_id, token, exc.to_dict())
         return False

@@ -1,0 +1,231 @@
+"""Leases and the watchdog over a run's progress: lost tasks are sent again, or the run fails.
+
+Each batch task of a run holds a lease (TaskLease): the scenario in flight and when the task
+last showed progress (``beat`` every few seconds while a scenario runs, from the loop that
+supervises the simulation process). Every worker's main process sweeps the leases every
+``SWEEP_S`` seconds (:func:`start_thread`):
+
+- a lease silent for ``LEASE_S`` seconds while a delivery held it: the worker was lost
+  (killed, out of memory, its host gone). The batch is sent again; the scenario in flight runs
+  again, and the ones stored stay. A killed worker so costs the scenario in flight plus at
+  most LEASE_S + SWEEP_S seconds (one minute).
+- batches not started while no task of any run moved for LEASE_S seconds: the queued tasks
+  were lost (a broker restarted without its data). Each is sent again.
+- every scenario stored but no summary LEASE_S seconds later: the summary task was lost; it is
+  sent again.
+- a batch sent again ``MAX_RESENDS`` times and still lost: the run fails with that reason;
+  Resume on its page runs what is missing.
+
+A delivery of a batch whose lease is alive (another delivery runs it) does nothing, and a
+scenario whose task was lost twice while running it is failed ("its worker was lost twice")
+rather than run a third time: a scenario that kills its worker does not do so forever.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import threading
+import time
+import uuid
+from dataclasses import dataclass
+from datetime import datetime, timedelta
+
+from django.db import transaction
+from django.utils import timezone
+
+from webapp.assessments.models import Assessment, ScenarioResult, Status, TaskLease
+
+log = logging.getLogger("webapp.watchdog")
+
+#: A lease that did not move for this long (s) belongs to a lost task.
+LEASE_S = float(os.environ.get("LOOPCHECK_LEASE_S", "45"))
+#: How often each worker sweeps (s).
+SWEEP_S = float(os.environ.get("LOOPCHECK_SWEEP_S", "15"))
+#: A batch lost again after this many resends fails the run.
+MAX_RESENDS = 3
+#: A scenario in flight when its task was lost this many times is failed.
+MAX_LOSSES = 2
+#: Beats are written at most this often (s): several times per LEASE_S.
+BEAT_S = min(5.0, LEASE_S / 4)
+
+
+def _silent_since(now: datetime | None = None) -> datetime:
+    return (now or timezone.now()) - timedelta(seconds=LEASE_S)
+
+
+def plant(assessment_id: int, token: str, batches: list[list[int]]) -> None:
+    """One lease per batch when the run is planned (so lost queued tasks are noticed too)."""
+    TaskLease.objects.bulk_create(
+        [
+            TaskLease(assessment_id=assessment_id, run_token=token, batch=b[0], indices=b)
+            for b in batches
+        ],
+        ignore_conflicts=True,
+    )
+
+
+@dataclass
+class Held:
+    """A lease held by the delivery that runs its batch (``holder``)."""
+
+    pk: int
+    holder: str
+    lost: int | None  # the scenario in flight when the task was lost MAX_LOSSES times
+    beaten: float = 0.0
+
+    def _mine(self):
+        return TaskLease.objects.filter(pk=self.pk, holder=self.holder)
+
+    def running(self, index: int) -> None:
+        """``index`` is in flight from now on."""
+        self._mine().exclude(current=index).update(losses=0)
+        self._mine().update(current=index, beat_at=timezone.now())
+
+    def beat(self) -> None:
+        """Progress: the scenario in flight is still supervised (at most every BEAT_S s)."""
+        now = time.monotonic()
+        if now - self.beaten >= BEAT_S:
+            self.beaten = now
+            self._mine().update(beat_at=timezone.now())
+
+    def finish(self) -> None:
+        self._mine().update(done=True, current=None, holder="", beat_at=timezone.now())
+
+
+def take(assessment_id: int, token: str, indices: list[int]) -> Held | None:
+    """The lease of a batch for the delivery that starts it, or None when another delivery
+    holds it and is alive (this one is a duplicate and does nothing)."""
+    holder = uuid.uuid4().hex
+    with transaction.atomic():
+        lease, _ = TaskLease.objects.select_for_update().get_or_create(
+            assessment_id=assessment_id,
+            run_token=token,
+            batch=indices[0],
+            defaults={"indices": indices},
+        )
+        if lease.holder and lease.beat_at >= _silent_since():
+            return None
+        if lease.current is not None:  # the delivery before this one was lost mid-scenario
+            lease.losses += 1
+        lease.done, lease.holder, lease.beat_at = False, holder, timezone.now()
+        lease.save(update_fields=["losses", "done", "holder", "beat_at"])
+    lost = lease.current if lease.current is not None and lease.losses >= MAX_LOSSES else None
+    return Held(pk=lease.pk, holder=holder, lost=lost)
+
+
+def lost_twice_error(losses: int = MAX_LOSSES) -> dict:
+    return {
+        "code": "worker_lost",
+        "message": f"the worker running this scenario was lost {losses} times (killed, or "
+        "out of memory): it is not run again",
+    }
+
+
+# --------------------------------------------------------------------------- the sweep
+
+
+def sweep(now: datetime | None = None) -> list[str]:
+    """One pass over the running runs; returns what it did, one line per action."""
+    now = now or timezone.now()
+    silent = _silent_since(now)
+    actions: list[str] = []
+    running = Assessment.objects.filter(status=Status.RUNNING).only(
+        "pk", "run_token", "n_scenarios"
+    )
+    # Batches still queued are lost only when no task of any run moves: workers busy with
+    # another run are no loss.
+    busy = TaskLease.objects.filter(done=False, current__isnull=False, beat_at__gte=silent).exists()
+    for a in running:
+        leases = list(TaskLease.objects.filter(assessment=a, run_token=a.run_token, done=False))
+        stored = ScenarioResult.objects.filter(assessment=a).count()
+        if not leases:
+            actions += _summary_lost(a, stored, silent, now)
+            continue
+        lost = [
+            lease
+            for lease in leases
+            if lease.beat_at < silent and (lease.holder or lease.current is not None or not busy)
+        ]
+        for lease in lost:
+            actions.append(_resend(a, lease, now))
+    return [x for x in actions if x]
+
+
+def _summary_lost(a: Assessment, stored: int, silent: datetime, now: datetime) -> list[str]:
+    last = (
+        TaskLease.objects.filter(assessment=a, run_token=a.run_token)
+        .order_by("-beat_at")
+        .values_list("beat_at", flat=True)
+        .first()
+    )
+    if stored < a.n_scenarios or last is None or last >= silent:
+        return []
+    from webapp.assessments import workflow
+    from webapp.assessments.tasks import summarize_assessment
+
+    TaskLease.objects.filter(assessment=a, run_token=a.run_token).update(beat_at=now)
+    summarize_assessment.si(a.pk, a.run_token).apply_async(
+        task_id=workflow.summary_task_id(a.pk, a.run_token) + f"-{int(now.timestamp())}"
+    )
+    return [f"assessment {a.pk}: summary sent again"]
+
+
+def _resend(a: Assessment, lease: TaskLease, now: datetime) -> str:
+    from webapp.assessments.tasks import run_scenarios
+
+    span = f"scenarios {lease.indices[0]}-{lease.indices[-1]}"
+    if len(lease.indices) == 1:
+        span = f"scenario {lease.indices[0]}"
+    if lease.resent >= MAX_RESENDS:
+        error = {
+            "code": "tasks_lost",
+            "message": f"the task of {span} was lost {lease.resent + 1} times (no worker "
+            "finished it: workers stopped or killed?); Resume runs what is missing",
+        }
+        Assessment.objects.filter(pk=a.pk, run_token=a.run_token, status=Status.RUNNING).update(
+            status=Status.FAILED, error=error, finished_at=now
+        )
+        return f"assessment {a.pk}: failed, {span} lost"
+    # The lost delivery no longer holds it; the next sweep waits LEASE_S from now.
+    updated = TaskLease.objects.filter(pk=lease.pk, beat_at=lease.beat_at).update(
+        resent=lease.resent + 1, beat_at=now, holder=""
+    )
+    if not updated:  # another worker's sweep took it
+        return ""
+    run_scenarios.si(a.pk, a.run_token, lease.indices).apply_async()
+    return f"assessment {a.pk}: {span} sent again"
+
+
+def progress_stalled(a: Assessment, now: datetime | None = None) -> bool:
+    """True when a running run showed no progress for LEASE_S seconds (its page then shows
+    no time left)."""
+    if a.status != Status.RUNNING:
+        return False
+    last = (
+        TaskLease.objects.filter(assessment=a, run_token=a.run_token)
+        .order_by("-beat_at")
+        .values_list("beat_at", flat=True)
+        .first()
+    )
+    return last is not None and last < _silent_since(now)
+
+
+def _loop(stop: threading.Event) -> None:
+    from django.db import close_old_connections
+
+    while not stop.wait(SWEEP_S):
+        try:
+            for action in sweep():
+                log.warning("watchdog: %s", action)
+        except Exception:  # noqa: BLE001 - the next sweep tries again
+            log.exception("watchdog sweep failed")
+        finally:
+            close_old_connections()
+
+
+def start_thread() -> threading.Event:
+    """Sweep every SWEEP_S seconds in a daemon thread; set the returned event to stop it."""
+    stop = threading.Event()
+    threading.Thread(target=_loop, args=(stop,), name="loopcheck-watchdog", daemon=True).start()
+    return stop
