@@ -40,5 +40,8 @@ def reconfigure(**conf) -> None:
         app._pool.force_close_all()
         app._pool = None
     app.__dict__.pop("amqp", None)  # its queues and producer pool follow the new settings
+    from kombu import pools
+
+    pools.reset()  # kombu's process-wide producer pools hold the connection pools closed above
     app._backend_cache = None
     app._local = threading.local()

@@ -147,6 +147,12 @@ class Assessment(models.Model):
                 left = elapsed / n_done * (total - n_done)
             elif self.is_active and total and n_done >= total:
                 left = 0.0
+        # A run whose tasks showed no progress for a while has no time left to show.
+        from webapp.assessments import watchdog
+
+        stalled = watchdog.progress_stalled(self, now)
+        if stalled:
+            left = None
         if self.status == Status.DONE:
             percent = 100.0
         elif total:
@@ -162,6 +168,7 @@ class Assessment(models.Model):
             "percent": round(percent, 1),
             "elapsed_s": None if elapsed is None else round(elapsed, 1),
             "time_left_s": None if left is None else round(left, 1),
+            "stalled": stalled,
             "error": self.error,
         }
 

@@ -9,8 +9,9 @@ supervises the simulation process). Every worker's main process sweeps the lease
   (killed, out of memory, its host gone). The batch is sent again; the scenario in flight runs
   again, and the ones stored stay. A killed worker so costs the scenario in flight plus at
   most LEASE_S + SWEEP_S seconds (one minute).
-- batches not started while no task of any run moved for LEASE_S seconds: the queued tasks
-  were lost (a broker restarted without its data). Each is sent again.
+- batches not started while the queue is empty and no task of any run moved for LEASE_S
+  seconds: the queued tasks were lost (a broker restarted without its data). Each is sent
+  again.
 - every scenario stored but no summary LEASE_S seconds later: the summary task was lost; it is
   sent again.
 - a batch sent again ``MAX_RESENDS`` times and still lost: the run fails with that reason;
@@ -133,23 +134,40 @@ def sweep(now: datetime | None = None) -> list[str]:
     running = Assessment.objects.filter(status=Status.RUNNING).only(
         "pk", "run_token", "n_scenarios"
     )
-    # Batches still queued are lost only when no task of any run moves: workers busy with
-    # another run are no loss.
+    if not running.exists():
+        return actions
+    # Batches not started are lost only when the queue is empty and no task of any run moves:
+    # queued behind other work, or waiting for a worker to restart, is no loss.
     busy = TaskLease.objects.filter(done=False, current__isnull=False, beat_at__gte=silent).exists()
+    idle = not busy and _queue_length() == 0
     for a in running:
         leases = list(TaskLease.objects.filter(assessment=a, run_token=a.run_token, done=False))
         stored = ScenarioResult.objects.filter(assessment=a).count()
         if not leases:
             actions += _summary_lost(a, stored, silent, now)
             continue
-        lost = [
-            lease
-            for lease in leases
-            if lease.beat_at < silent and (lease.holder or lease.current is not None or not busy)
-        ]
-        for lease in lost:
-            actions.append(_resend(a, lease, now))
+        for lease in leases:
+            if lease.beat_at >= silent:
+                continue
+            held = bool(lease.holder) or lease.current is not None
+            if held or idle:
+                actions.append(_resend(a, lease, now, count=held))
     return [x for x in actions if x]
+
+
+def _queue_length() -> int | None:
+    """Messages waiting in the task queue (None when the broker cannot tell)."""
+    from webapp.celery import app
+
+    try:
+        with app.connection_for_read() as conn:
+            name = app.conf.task_default_queue
+            # kombu's virtual channels (Redis, filesystem) count a queue's messages in _size;
+            # a passive declare fails for a queue whose binding a restarted Redis lost.
+            return int(conn.default_channel._size(name))
+    except Exception:  # noqa: BLE001 - an unknown length: do not resend queued batches
+        log.debug("could not read the queue length", exc_info=True)
+        return None
 
 
 def _summary_lost(a: Assessment, stored: int, silent: datetime, now: datetime) -> list[str]:
@@ -171,13 +189,15 @@ def _summary_lost(a: Assessment, stored: int, silent: datetime, now: datetime) -
     return [f"assessment {a.pk}: summary sent again"]
 
 
-def _resend(a: Assessment, lease: TaskLease, now: datetime) -> str:
+def _resend(a: Assessment, lease: TaskLease, now: datetime, *, count: bool) -> str:
+    """Send a lost batch again; ``count``: a delivery held it (the resends of a batch lost
+    from the queue before any worker took it are not counted)."""
     from webapp.assessments.tasks import run_scenarios
 
     span = f"scenarios {lease.indices[0]}-{lease.indices[-1]}"
     if len(lease.indices) == 1:
         span = f"scenario {lease.indices[0]}"
-    if lease.resent >= MAX_RESENDS:
+    if count and lease.resent >= MAX_RESENDS:
         error = {
             "code": "tasks_lost",
             "message": f"the task of {span} was lost {lease.resent + 1} times (no worker "
@@ -189,7 +209,7 @@ def _resend(a: Assessment, lease: TaskLease, now: datetime) -> str:
         return f"assessment {a.pk}: failed, {span} lost"
     # The lost delivery no longer holds it; the next sweep waits LEASE_S from now.
     updated = TaskLease.objects.filter(pk=lease.pk, beat_at=lease.beat_at).update(
-        resent=lease.resent + 1, beat_at=now, holder=""
+        resent=lease.resent + int(count), beat_at=now, holder=""
     )
     if not updated:  # another worker's sweep took it
         return ""

@@ -74,10 +74,26 @@ def start(assessment: Assessment, *, resume: bool = False) -> Assessment:
         locked.finished_at = None
         locked.save()
         token, pk = locked.run_token, locked.pk
-        transaction.on_commit(
-            lambda: plan_assessment.apply_async((pk, token), task_id=plan_task_id(pk, token))
-        )
+        transaction.on_commit(lambda: _send_plan(plan_assessment, pk, token))
+    locked.refresh_from_db(fields=["status", "error"])
     return locked
+
+
+def _send_plan(task, pk: int, token: str) -> None:
+    """Queue the plan task; when the broker cannot take it, the run fails with that reason
+    (and can be resumed) instead of staying queued."""
+    try:
+        task.apply_async((pk, token), task_id=plan_task_id(pk, token))
+    except Exception as exc:  # noqa: BLE001 - kombu's and redis's connection errors differ
+        log.warning("could not queue assessment %s", pk, exc_info=True)
+        error = {
+            "code": "broker_unavailable",
+            "message": f"the task queue cannot be reached ({type(exc).__name__}: {exc}); "
+            "start it again once the queue is back",
+        }
+        Assessment.objects.filter(pk=pk, run_token=token, status=Status.QUEUED).update(
+            status=Status.FAILED, error=error, finished_at=timezone.now()
+        )
 
 
 def cancel(assessment: Assessment) -> bool:

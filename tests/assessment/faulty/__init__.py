@@ -16,6 +16,7 @@ def build(out_dir: Path, fmi_version: str = "2.0") -> Path:
     from models.builder import build_fmu
     from models.spec import load_spec
 
+    out_dir.mkdir(parents=True, exist_ok=True)
     return build_fmu(load_spec("faulty", directory=HERE), fmi_version, out_dir)
 
 
