@@ -22,6 +22,7 @@ from typing import Any
 import jsonschema
 from jsonschema.exceptions import ValidationError, best_match
 
+from assessment import cost, jsonguard
 from assessment.errors import ConfigError, ConfigIssue
 from assessment.signals import check_spec
 
@@ -250,7 +251,7 @@ def load_config(
     if issues:
         raise ConfigError(issues)
     data = fill_defaults(merged)
-    issues = _semantic_issues(data, base)
+    issues = _semantic_issues(data, base) + cost.cost_issues(data)
     if issues:
         raise ConfigError(issues)
     _absolutise_paths(data, base)
@@ -266,6 +267,7 @@ def load_config(
 
 def _read(source: Mapping[str, Any] | str | Path) -> tuple[dict, Path | None]:
     if isinstance(source, Mapping):
+        _refuse_nonfinite(source)  # before the deep copy: it would recurse into any depth
         return copy.deepcopy(dict(source)), None
     text: str
     file_dir: Path | None = None
@@ -286,15 +288,17 @@ def _read(source: Mapping[str, Any] | str | Path) -> tuple[dict, Path | None]:
         file_dir = path.resolve().parent
     else:
         text = str(source)
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise ConfigError(
-            [ConfigIssue("", f"not valid JSON: {exc.msg} at line {exc.lineno}, column {exc.colno}")]
-        ) from None
+    data = jsonguard.parse(text)  # size and depth limits first
     if not isinstance(data, dict):
         raise ConfigError([ConfigIssue("", "a config must be a JSON object")])
+    _refuse_nonfinite(data)
     return data, file_dir
+
+
+def _refuse_nonfinite(data: Mapping[str, Any]) -> None:
+    issues = jsonguard.nonfinite_issues(data)
+    if issues:
+        raise ConfigError(issues)
 
 
 def deep_merge(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict:

@@ -162,6 +162,13 @@ REST_FRAMEWORK = {
         "rest_framework.renderers.JSONRenderer",
         "rest_framework.renderers.BrowsableAPIRenderer",
     ],
+    # Size and depth limits before parsing; NaN and Infinity refused (webapp.api.parsers).
+    "DEFAULT_PARSER_CLASSES": [
+        "webapp.api.parsers.GuardedJSONParser",
+        "rest_framework.parsers.FormParser",
+        "rest_framework.parsers.MultiPartParser",
+    ],
+    "EXCEPTION_HANDLER": "webapp.api.parsers.exception_handler",
 }
 SPECTACULAR_SETTINGS = {
     "TITLE": "Loopcheck API",

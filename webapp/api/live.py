@@ -521,13 +521,13 @@ class LiveSessionViewSet(viewsets.ReadOnlyModelViewSet):
 
     @extend_schema(request=None, responses=LiveSessionSerializer)
     @action(detail=True, methods=["post"])
-    def resume(self, request, pk=None):
+    def resume(self, request, pk=None, format=None):
         """Continue an ended session at the step where it stopped (a new attempt replays the
         outputs received so far)."""
         return self._again(request, resume=True)
 
     @extend_schema(request=None, responses=LiveSessionSerializer)
     @action(detail=True, methods=["post"])
-    def restart(self, request, pk=None):
+    def restart(self, request, pk=None, format=None):
         """Run an ended session again from step 0."""
         return self._again(request, resume=False)

@@ -143,7 +143,7 @@ class AssessmentViewSet(viewsets.ModelViewSet):
 
     @extend_schema(request=None, responses=s.AssessmentDetailSerializer)
     @action(detail=True, methods=["post"])
-    def start(self, request, pk=None):
+    def start(self, request, pk=None, format=None):
         """Run the assessment (again); ?resume=1 keeps the scenarios already stored."""
         a = self._get()
         try:
@@ -158,7 +158,7 @@ class AssessmentViewSet(viewsets.ModelViewSet):
 
     @extend_schema(request=None, responses=s.AssessmentDetailSerializer)
     @action(detail=True, methods=["post"])
-    def cancel(self, request, pk=None):
+    def cancel(self, request, pk=None, format=None):
         """Stop the remaining work; stored scenarios stay."""
         a = self._get()
         if not workflow.cancel(a):
@@ -171,7 +171,7 @@ class AssessmentViewSet(viewsets.ModelViewSet):
 
     @extend_schema(request=None, responses=s.AssessmentSerializer)
     @action(detail=True, methods=["post"])
-    def clone(self, request, pk=None):
+    def clone(self, request, pk=None, format=None):
         """A new draft with the same config and system model."""
         a = self._get()
         copy_ = workflow.clone(a, user=request.user)
@@ -185,7 +185,7 @@ class AssessmentViewSet(viewsets.ModelViewSet):
         parameters=[OpenApiParameter("timeseries", str, enum=["none", "preview", "full"])],
     )
     @action(detail=True, methods=["get"])
-    def results(self, request, pk=None):
+    def results(self, request, pk=None, format=None):
         """results.json: config with defaults, every scenario, the summary (and time series on request)."""
         a = self._get()
         mode = request.query_params.get("timeseries", "none")
@@ -195,7 +195,7 @@ class AssessmentViewSet(viewsets.ModelViewSet):
 
     @extend_schema(responses=s.TableSerializer, parameters=[FORMAT])
     @action(detail=True, methods=["get"], renderer_classes=[JSONRenderer, CsvRenderer])
-    def kpis(self, request, pk=None):
+    def kpis(self, request, pk=None, format=None):
         """One row per scenario: parameters, eta, tested KPIs, optimal PID and its KPIs."""
         a = self._get()
         header, table = results.kpi_table(a)
@@ -203,7 +203,7 @@ class AssessmentViewSet(viewsets.ModelViewSet):
 
     @extend_schema(responses=s.ScenarioSerializer(many=True))
     @action(detail=True, methods=["get"])
-    def scenarios(self, request, pk=None):
+    def scenarios(self, request, pk=None, format=None):
         """The scenario results (paginated), without time series."""
         a = self._get()
         qs = results.light_rows(a)
@@ -212,7 +212,7 @@ class AssessmentViewSet(viewsets.ModelViewSet):
 
     @extend_schema(responses=s.ScenarioSerializer)
     @action(detail=True, methods=["get"], url_path=r"scenarios/(?P<index>\d+)")
-    def scenario(self, request, pk=None, index=None):
+    def scenario(self, request, pk=None, index=None, format=None):
         """One scenario result."""
         a = self._get()
         row = get_object_or_404(results.light_rows(a), index=int(index))
@@ -228,7 +228,7 @@ class AssessmentViewSet(viewsets.ModelViewSet):
         url_path=r"scenarios/(?P<index>\d+)/timeseries",
         renderer_classes=[JSONRenderer, CsvRenderer],
     )
-    def timeseries(self, request, pk=None, index=None):
+    def timeseries(self, request, pk=None, index=None, format=None):
         """The time series of one scenario, tested and optimal runs; CSV has one column per series."""
         a = self._get()
         row = get_object_or_404(ScenarioResult.objects.filter(assessment=a), index=int(index))

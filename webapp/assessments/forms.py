@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import json
-
 from django import forms
 
 
@@ -32,13 +30,17 @@ class JsonConfigForm(forms.Form):
         self.fields["system_model"].queryset = site_models
 
     def clean_config(self) -> dict:
+        from assessment import jsonguard
+        from assessment.errors import ConfigError
+
         text = self.cleaned_data["config"]
         try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise forms.ValidationError(
-                f"not valid JSON: {exc.msg} at line {exc.lineno}, column {exc.colno}"
-            ) from None
+            data = jsonguard.parse(text)  # size and depth limits before parsing
+        except ConfigError as exc:
+            raise forms.ValidationError(exc.issues[0].message) from None
+        issues = jsonguard.nonfinite_issues(data)
+        if issues:
+            raise forms.ValidationError("; ".join(f"{i.pointer}: {i.message}" for i in issues))
         if not isinstance(data, dict):
             raise forms.ValidationError("a config must be a JSON object")
         return data
