@@ -1,7 +1,8 @@
 """Django settings of the Loopcheck web app, read from environment variables.
 
-Embedded defaults (no variable set): SQLite under ``var/`` and Celery on kombu's filesystem
-transport under ``var/broker``, so one command runs the whole product with no server.
+Embedded defaults (no variable set): SQLite under ``var/`` and a Redis that ``manage.py serve``
+starts itself on a unix socket under ``var/redis``, so one command runs the whole product with
+no server installed.
 Production: ``DATABASE_URL`` (PostgreSQL, via dj-database-url) and ``REDIS_URL`` (broker and
 result backend).
 
@@ -186,35 +187,28 @@ SPECTACULAR_SETTINGS = {
 }
 
 # --------------------------------------------------------------------------- Celery
+from webapp import broker as _broker  # noqa: E402 - the embedded Redis's addresses
+
 REDIS_URL = os.environ.get("REDIS_URL", "").strip()
-BROKER_DIR = VAR_DIR / "broker"
-if REDIS_URL:
-    CELERY_BROKER_URL = REDIS_URL
-    CELERY_RESULT_BACKEND = REDIS_URL
-    CELERY_BROKER_TRANSPORT_OPTIONS = {
-        # Redis hands an unacknowledged task out again after this many seconds. It must exceed
-        # the longest batch task, or a task still running is delivered twice; so it is long,
-        # and it is only the backstop. A killed worker's task is sent again by the watchdog
-        # (webapp.assessments.watchdog) once its lease is silent for LOOPCHECK_LEASE_S (45 s,
-        # swept every 15 s): the loss is the scenario in flight plus at most a minute. A late
-        # redelivery of a task that runs elsewhere finds its lease alive and does nothing.
-        "visibility_timeout": float(os.environ.get("LOOPCHECK_VISIBILITY_TIMEOUT", "3600")),
-        # How often a worker looks for such tasks (s); kombu scans every interval * throttle.
-        "unacked_restore_interval": float(os.environ.get("LOOPCHECK_RESTORE_INTERVAL", "10")),
-        "unacked_restore_throttle": 1,
-    }
-else:
-    for _sub in ("queue", "results", "control"):
-        (BROKER_DIR / _sub).mkdir(parents=True, exist_ok=True)
-    CELERY_BROKER_URL = "filesystem://"
-    CELERY_BROKER_TRANSPORT_OPTIONS = {
-        "data_folder_in": str(BROKER_DIR / "queue"),
-        "data_folder_out": str(BROKER_DIR / "queue"),
-        "control_folder": str(BROKER_DIR / "control"),
-        "store_processed": False,  # consumed messages are deleted, not kept
-        "polling_interval": 0.05,  # ~50 ms round trip instead of ~1 s at the default
-    }
-    CELERY_RESULT_BACKEND = f"file://{BROKER_DIR / 'results'}"
+# Without REDIS_URL, `manage.py serve` starts a Redis of its own on a unix socket under
+# VAR_DIR (webapp.broker): one broker path for tasks and live channels in every mode.
+EMBEDDED_REDIS = not REDIS_URL
+if EMBEDDED_REDIS:
+    REDIS_URL = _broker.url(VAR_DIR)
+CELERY_BROKER_URL = _broker.for_celery(REDIS_URL)
+CELERY_RESULT_BACKEND = CELERY_BROKER_URL
+CELERY_BROKER_TRANSPORT_OPTIONS = {
+    # Redis hands an unacknowledged task out again after this many seconds. It must exceed
+    # the longest batch task, or a task still running is delivered twice; so it is long,
+    # and it is only the backstop. A killed worker's task is sent again by the watchdog
+    # (webapp.assessments.watchdog) once its lease is silent for LOOPCHECK_LEASE_S (45 s,
+    # swept every 15 s): the loss is the scenario in flight plus at most a minute. A late
+    # redelivery of a task that runs elsewhere finds its lease alive and does nothing.
+    "visibility_timeout": float(os.environ.get("LOOPCHECK_VISIBILITY_TIMEOUT", "3600")),
+    # How often a worker looks for such tasks (s); kombu scans every interval * throttle.
+    "unacked_restore_interval": float(os.environ.get("LOOPCHECK_RESTORE_INTERVAL", "10")),
+    "unacked_restore_throttle": 1,
+}
 CELERY_TASK_DEFAULT_QUEUE = os.environ.get("LOOPCHECK_QUEUE", "loopcheck")
 CELERY_TASK_ACKS_LATE = True
 CELERY_TASK_REJECT_ON_WORKER_LOST = True

@@ -1,6 +1,6 @@
 """The run command on its embedded defaults (no Redis, no database server): ``manage.py serve``
 bootstraps, prints how to log in, and runs an assessment through a real worker process on
-kombu's filesystem transport, driven here over HTTP like a BMS would."""
+the Redis that the command starts itself, driven here over HTTP like a BMS would."""
 
 from __future__ import annotations
 
@@ -87,9 +87,14 @@ def test_serve_runs_the_whole_product_without_servers():
         a = wait_for(done, timeout=120, interval=0.3, what="the assessment")
         assert a["status"] == "done", (TMP / "serve.log").read_text()[-3000:]
         assert a["progress"]["n_done"] == 4 and a["summary"]["n_ok"] == 4
-        # The embedded broker leaves no messages behind.
+        # The embedded broker is a real Redis on a unix socket, and no message is left in it.
+        import redis
+
+        from webapp import broker
+
+        client = redis.Redis.from_url(broker.url(var))
         time.sleep(0.5)
-        assert list((var / "broker" / "queue").iterdir()) == []
+        assert client.llen("loopcheck") == 0 and client.hlen("unacked") == 0
     finally:
         proc.send_signal(signal.SIGTERM)  # serve stops its worker itself
         try:
@@ -105,3 +110,4 @@ def test_serve_runs_the_whole_product_without_servers():
     except ProcessLookupError:
         alive = False
     assert not alive, "serve left a process running"
+    assert not broker.socket_path(var).exists() or not broker._answers(broker.socket_path(var))

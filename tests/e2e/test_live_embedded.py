@@ -1,10 +1,9 @@
 """A live session on the embedded defaults (no Redis, no database server): ``manage.py serve``
-with kombu's filesystem broker, SQLite and the file channel store under var/live, driven by the
-reference client over HTTP."""
+with the Redis it starts itself (tasks and the live channel) and SQLite, driven by the reference
+client over HTTP."""
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import subprocess
@@ -80,10 +79,14 @@ def test_a_live_assessment_runs_on_the_embedded_defaults():
         a = wait_for(done, timeout=120, interval=0.3, what="the assessment")
         assert a["status"] == "done", log_path.read_text()[-3000:]
         rows = call(f"{base}/api/assessments/{created['id']}/scenarios/", token=token)["results"]
-        # The session went through files, not Redis.
-        (folder,) = list((var / "live").iterdir())
-        state = json.loads((folder / "state.json").read_text())
-        assert state["state"] == "done"
+        # The session went through the embedded Redis, as it does through a configured one.
+        import redis
+
+        from webapp import broker
+
+        client = redis.Redis.from_url(broker.url(var))
+        (key,) = [k for k in client.scan_iter("loopcheck:live:*") if k.count(b":") == 2]
+        assert client.hget(key, "state") == b"done"
     finally:
         proc.send_signal(signal.SIGTERM)
         try:

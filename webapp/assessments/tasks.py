@@ -255,7 +255,7 @@ def summarize_assessment(self, assessment_id: int, token: str) -> bool:
 
 
 def _forget_results(assessment_id: int, token: str, n: int) -> None:
-    """Drop the stored task results of this run (the filesystem backend keeps files forever)."""
+    """Drop the stored task results of this run (they would stay until they expire)."""
     from webapp.celery import app
 
     ids = [

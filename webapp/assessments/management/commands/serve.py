@@ -1,13 +1,12 @@
 """``python manage.py serve``: bootstrap, a Celery worker process and the web server, together.
 
-The worker runs on the broker the settings name (Redis with REDIS_URL, else the embedded
-filesystem transport) and is stopped when the server stops.
+The worker runs on the Redis the settings name: REDIS_URL, else the embedded one that this
+command starts on a unix socket under VAR_DIR (webapp.broker) and stops with the server.
 """
 
 from __future__ import annotations
 
 import os
-import shutil
 import signal
 import socket
 import subprocess
@@ -17,6 +16,8 @@ import time
 from django.conf import settings
 from django.core.management import call_command
 from django.core.management.base import BaseCommand
+
+from webapp import broker
 
 
 class Command(BaseCommand):
@@ -33,9 +34,8 @@ class Command(BaseCommand):
 
     def handle(self, *args, addrport, concurrency, no_worker, **options):
         host, _, port = addrport.rpartition(":")
+        redis = broker.start(settings.VAR_DIR) if settings.EMBEDDED_REDIS else None
         call_command("bootstrap", url=f"http://{host or '127.0.0.1'}:{port}/")
-        if not settings.REDIS_URL:
-            clean_embedded_broker()
         worker = None if no_worker else start_worker(concurrency)
 
         def stop(signum, frame):
@@ -54,6 +54,7 @@ class Command(BaseCommand):
                 except subprocess.TimeoutExpired:
                     worker.kill()
                     worker.wait(timeout=10)
+            broker.stop(redis)
 
 
 def worker_command(
@@ -65,7 +66,8 @@ def worker_command(
     lean: bool | None = None,
 ) -> list[str]:
     """The command line of a worker for these settings: the default queue unless ``queue``;
-    ``lean`` (default: on the filesystem transport) turns gossip, mingle and heartbeat off."""
+    ``lean`` (default: with the embedded Redis, one worker) turns gossip, mingle and heartbeat
+    off."""
     cmd = [
         sys.executable,
         "-m",
@@ -82,8 +84,8 @@ def worker_command(
         cmd.append(f"--concurrency={concurrency}")
     if name:
         cmd += ["-n", name]
-    if lean if lean is not None else not settings.REDIS_URL:
-        # The filesystem transport polls files: no gossip, mingle or heartbeat traffic.
+    if lean if lean is not None else settings.EMBEDDED_REDIS:
+        # A single local worker has no peers to gossip or mingle with.
         cmd += ["--without-gossip", "--without-mingle", "--without-heartbeat"]
     return cmd
 
@@ -93,22 +95,6 @@ def start_worker(concurrency: int | None = None) -> subprocess.Popen:
     proc = subprocess.Popen(worker_command(concurrency), cwd=settings.BASE_DIR, env=env)
     time.sleep(0.5)
     return proc
-
-
-def clean_embedded_broker() -> None:
-    """Drop stale exchange tables and old result files of the filesystem broker."""
-    control = settings.BROKER_DIR / "control"
-    if control.is_dir():
-        shutil.rmtree(control)
-    control.mkdir(parents=True, exist_ok=True)
-    results = settings.BROKER_DIR / "results"
-    cutoff = time.time() - settings.CELERY_RESULT_EXPIRES
-    for path in results.glob("*"):
-        try:
-            if path.stat().st_mtime < cutoff:
-                path.unlink()
-        except OSError:
-            pass
 
 
 def answer_without_delay() -> None:
