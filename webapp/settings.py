@@ -14,6 +14,7 @@ Variables:
     DATABASE_URL              e.g. postgres://user@127.0.0.1:5432/loopcheck
     REDIS_URL                 e.g. redis://127.0.0.1:6379/0
     LOOPCHECK_QUEUE           Celery queue name (default "loopcheck")
+    LOOPCHECK_LIVE_QUEUE      queue of live sessions (default "<LOOPCHECK_QUEUE>-live")
     LOOPCHECK_VISIBILITY_TIMEOUT  s after which Redis redelivers an unacknowledged task
     LOOPCHECK_RESTORE_INTERVAL    s between a worker's scans for such tasks (default 10)
     LOOPCHECK_MAX_TASKS_PER_CHILD worker process recycling (default 200)
@@ -210,6 +211,11 @@ CELERY_BROKER_TRANSPORT_OPTIONS = {
     "unacked_restore_throttle": 1,
 }
 CELERY_TASK_DEFAULT_QUEUE = os.environ.get("LOOPCHECK_QUEUE", "loopcheck")
+# Live sessions wait on a controller step by step and hold their worker process while they
+# run: their own queue, consumed by their own worker, so a session never waits behind an
+# assessment's scenarios and an assessment never waits behind sessions.
+LIVE_QUEUE = os.environ.get("LOOPCHECK_LIVE_QUEUE", f"{CELERY_TASK_DEFAULT_QUEUE}-live")
+CELERY_TASK_ROUTES = {"webapp.assessments.tasks.run_live_session": {"queue": LIVE_QUEUE}}
 CELERY_TASK_ACKS_LATE = True
 CELERY_TASK_REJECT_ON_WORKER_LOST = True
 CELERY_WORKER_PREFETCH_MULTIPLIER = 1

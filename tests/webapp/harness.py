@@ -48,6 +48,7 @@ def configure() -> None:
         broker_url=REDIS_URL,
         result_backend=REDIS_URL,
         task_default_queue=QUEUE,
+        task_routes={"webapp.assessments.tasks.run_live_session": {"queue": f"{QUEUE}-live"}},
         broker_transport_options={"visibility_timeout": 30.0},
     )
 
@@ -148,7 +149,10 @@ class Worker:
         concurrency: int = 2,
         visibility_timeout: float = 30.0,
         extra_env: dict | None = None,
+        cwd: Path | None = None,
     ):
+        self.cwd = cwd or ROOT
+        self.tag = uuid.uuid4().hex[:4]
         self.concurrency = concurrency
         self.visibility_timeout = visibility_timeout
         self.extra_env = extra_env or {}
@@ -166,6 +170,7 @@ class Worker:
             LOOPCHECK_VISIBILITY_TIMEOUT=str(self.visibility_timeout),
             LOOPCHECK_RESTORE_INTERVAL="1",
             PYTHONWARNINGS="ignore",
+            PYTHONPATH=str(ROOT),
         )
         env.update(self.extra_env)
         return env
@@ -174,21 +179,26 @@ class Worker:
         self.starts += 1
         from webapp.assessments.management.commands.serve import worker_command
 
+        # One worker on both queues: the tests that need a live session's own worker say so.
         cmd = worker_command(
-            self.concurrency, queue=QUEUE, name=f"test-{RUN_ID}-{self.starts}@%h", lean=True
+            self.concurrency,
+            queue=f"{QUEUE},{QUEUE}-live",
+            name=f"test-{RUN_ID}-{self.tag}-{self.starts}@%h",
+            lean=True,
         )
         log = open(self.log_path, "a")  # noqa: SIM115 - the child writes to it for its whole life
         log.write(f"\n==== start {self.starts}\n")
         log.flush()
+        self.cwd.mkdir(parents=True, exist_ok=True)
         self.proc = subprocess.Popen(
             cmd,
-            cwd=ROOT,
+            cwd=self.cwd,
             env=self.env(),
             stdout=log,
             stderr=subprocess.STDOUT,
             start_new_session=True,
         )
-        marker = f"test-{RUN_ID}-{self.starts}@"
+        marker = f"test-{RUN_ID}-{self.tag}-{self.starts}@"
 
         def ready():
             if self.proc.poll() is not None:
@@ -231,7 +241,7 @@ def purge_queue() -> None:
     import redis
 
     client = redis.Redis.from_url(REDIS_URL)
-    client.delete(QUEUE)
+    client.delete(QUEUE, f"{QUEUE}-live")
 
 
 # --------------------------------------------------------------------------- stored results

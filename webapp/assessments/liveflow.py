@@ -24,7 +24,7 @@ from django.db import transaction
 from django.utils import timezone
 
 from assessment import live
-from webapp.assessments import livestore
+from webapp.assessments import blobs, livestore
 from webapp.assessments.models import (
     ACTIVE_STATUSES,
     LIVE_ACTIVE,
@@ -203,7 +203,8 @@ def run_session(assessment: Assessment, session_id: int, attempt: int) -> live.L
         replay = [float(row[4]) for row in trajectory_rows(session)]
     scenario = assessment.plan[session.index]
     channel = livestore.StoreChannel(livestore.store(), session.pk, attempt)
-    outcome = live.run_live(assessment.resolved_config, scenario, channel, replay=replay)
+    config = blobs.localize(assessment.resolved_config, assessment)  # this host's FMU copy
+    outcome = live.run_live(config, scenario, channel, replay=replay)
     info = channel.info.to_dict() if channel.info is not None else session.info
     LiveSession.objects.filter(pk=session_id, attempt=attempt).update(
         state=outcome.state,
@@ -233,7 +234,8 @@ def run_references(assessment: Assessment, indices: Iterable[int]) -> int:
     for index in indices:
         if index in done:
             continue
-        part = pipeline.run_reference(assessment.resolved_config, assessment.plan[index])
+        config = blobs.localize(assessment.resolved_config, assessment)
+        part = pipeline.run_reference(config, assessment.plan[index])
         store_part(assessment.pk, index, REFERENCE, part)
         try_combine(assessment, index)
         ran += 1

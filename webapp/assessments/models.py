@@ -128,7 +128,9 @@ class Assessment(models.Model):
             elif not isinstance(system, dict):
                 system = {}
             system.pop("model", None)
-            system["fmu"] = self.system_model.file.path
+            from webapp.assessments import blobs
+
+            system["fmu"] = blobs.fmu_path(self.system_model)  # this host's copy
             config["system"] = system
         return config
 
@@ -314,3 +316,13 @@ class TaskLease(models.Model):
                 fields=["assessment", "run_token", "batch"], name="one_lease_per_batch"
             )
         ]
+
+
+class StoredFile(models.Model):
+    """An uploaded file's bytes in the database, content-addressed: what a worker on any host
+    needs (webapp.assessments.blobs caches it per host by its sha256)."""
+
+    sha256 = models.CharField(max_length=64, primary_key=True)
+    size_bytes = models.BigIntegerField()
+    data = models.BinaryField()
+    created_at = models.DateTimeField(auto_now_add=True)

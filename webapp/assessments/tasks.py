@@ -18,7 +18,7 @@ from celery.exceptions import SoftTimeLimitExceeded
 from django.db import InterfaceError, OperationalError
 from django.utils import timezone
 
-from webapp.assessments import liveflow, watchdog, workflow
+from webapp.assessments import blobs, liveflow, watchdog, workflow
 from webapp.assessments.models import Assessment, ScenarioResult, Status
 
 log = logging.getLogger("webapp.tasks")
@@ -137,6 +137,7 @@ def run_scenarios(self, assessment_id: int, token: str, indices: list[int]) -> i
         )
     )
     ran = 0
+    config = blobs.localize(a.resolved_config, a)  # the uploaded FMU as this host has it
 
     def stop() -> bool:
         held.beat()
@@ -156,9 +157,7 @@ def run_scenarios(self, assessment_id: int, token: str, indices: list[int]) -> i
             held.running(index)
             t0 = time.perf_counter()
             try:
-                result = _sandbox().call(
-                    pipeline.run_scenario, a.resolved_config, scenario, should_stop=stop
-                )
+                result = _sandbox().call(pipeline.run_scenario, config, scenario, should_stop=stop)
             except Cancelled:
                 break
             except SandboxError as exc:
@@ -241,7 +240,8 @@ def summarize_assessment(self, assessment_id: int, token: str) -> bool:
 
     try:
         # The suggestion's re-simulations run FMU code: in the sandbox too.
-        summary = pipeline.summarize(a.resolved_config, scenarios, map_fn=_sandbox().map)
+        config = blobs.localize(a.resolved_config, a)
+        summary = pipeline.summarize(config, scenarios, map_fn=_sandbox().map)
     except SandboxError as exc:
         summary = pipeline.summary_without_suggestion(a.resolved_config, scenarios, exc)
     except LoopcheckError as exc:

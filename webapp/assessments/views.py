@@ -172,6 +172,9 @@ def store_upload(site: Site, name: str, uploaded, user, *, description: str = ""
         with open(path, "rb") as fh:
             model.file.save(f"{sha}.fmu", File(fh), save=False)
         model.save()
+        from webapp.assessments import blobs
+
+        blobs.store(sha, path)  # in the database too: workers on other hosts read it there
         return model
     finally:
         path.unlink(missing_ok=True)

@@ -21,7 +21,7 @@ from webapp import broker
 
 
 class Command(BaseCommand):
-    help = "Run the whole product: bootstrap, one Celery worker process, the web server."
+    help = "Run the whole product: bootstrap, the Celery workers (tasks, live sessions), the web server."
 
     def add_arguments(self, parser):
         parser.add_argument(
@@ -36,7 +36,7 @@ class Command(BaseCommand):
         host, _, port = addrport.rpartition(":")
         redis = broker.start(settings.VAR_DIR) if settings.EMBEDDED_REDIS else None
         call_command("bootstrap", url=f"http://{host or '127.0.0.1'}:{port}/")
-        worker = None if no_worker else start_worker(concurrency)
+        workers = [] if no_worker else start_workers(concurrency)
 
         def stop(signum, frame):
             raise SystemExit(0)
@@ -47,8 +47,10 @@ class Command(BaseCommand):
         try:
             call_command("runserver", addrport, use_reloader=False, use_threading=True)
         finally:
-            if worker is not None and worker.poll() is None:
-                worker.send_signal(signal.SIGTERM)  # warm shutdown: the task in hand finishes
+            for worker in workers:
+                if worker.poll() is None:
+                    worker.send_signal(signal.SIGTERM)  # warm shutdown: tasks in hand finish
+            for worker in workers:
                 try:
                     worker.wait(timeout=60)
                 except subprocess.TimeoutExpired:
@@ -90,11 +92,20 @@ def worker_command(
     return cmd
 
 
-def start_worker(concurrency: int | None = None) -> subprocess.Popen:
+#: Worker processes for live sessions: each holds one while its controller answers.
+LIVE_CONCURRENCY = int(os.environ.get("LOOPCHECK_LIVE_CONCURRENCY", "4"))
+
+
+def start_workers(concurrency: int | None = None) -> list[subprocess.Popen]:
+    """One worker on the task queue and one on the live-session queue."""
     env = dict(os.environ, DJANGO_SETTINGS_MODULE="webapp.settings")
-    proc = subprocess.Popen(worker_command(concurrency), cwd=settings.BASE_DIR, env=env)
+    commands = [
+        worker_command(concurrency, name="tasks@%h"),
+        worker_command(LIVE_CONCURRENCY, queue=settings.LIVE_QUEUE, name="live@%h"),
+    ]
+    procs = [subprocess.Popen(cmd, cwd=settings.BASE_DIR, env=env) for cmd in commands]
     time.sleep(0.5)
-    return proc
+    return procs
 
 
 def answer_without_delay() -> None:

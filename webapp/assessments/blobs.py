@@ -1,0 +1,69 @@
+"""Uploaded files in the database, content-addressed by sha256, cached on each host.
+
+A worker needs nothing from the web host's disk: the bytes of an uploaded FMU are stored in the
+database (StoredFile) when it is uploaded, and a worker that needs them writes them once into
+its own cache (``$LOOPCHECK_CACHE_DIR/uploads/<sha256>.fmu``, checked against the hash, renamed
+into place atomically), so any number of worker hosts share only the database and Redis.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import os
+import tempfile
+from pathlib import Path
+
+from webapp.assessments.models import StoredFile
+
+
+def store(sha256: str, path: Path) -> None:
+    """Keep the file at ``path`` (whose content hashes to ``sha256``) in the database."""
+    if StoredFile.objects.filter(pk=sha256).exists():
+        return
+    data = Path(path).read_bytes()
+    StoredFile.objects.get_or_create(
+        sha256=sha256, defaults={"size_bytes": len(data), "data": data}
+    )
+
+
+def _cache_dir() -> Path:
+    from assessment.native import cache_dir
+
+    folder = cache_dir() / "uploads"
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder
+
+
+def local_path(sha256: str, *, suffix: str = ".fmu") -> Path | None:
+    """This host's copy of a stored file, fetched from the database at first use (None when
+    the database does not hold it)."""
+    target = _cache_dir() / f"{sha256}{suffix}"
+    if target.is_file():
+        return target
+    row = StoredFile.objects.filter(pk=sha256).first()
+    if row is None:
+        return None
+    data = bytes(row.data)
+    if hashlib.sha256(data).hexdigest() != sha256:
+        raise ValueError(f"the stored file {sha256} does not match its hash")
+    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=".fetch-")
+    with os.fdopen(fd, "wb") as fh:
+        fh.write(data)
+    os.replace(tmp, target)  # a reader sees the whole file or none
+    return target
+
+
+def fmu_path(system_model) -> str:
+    """Where this host reads an uploaded model's FMU: its cached copy, else the media file."""
+    local = local_path(system_model.sha256)
+    return str(local) if local is not None else system_model.file.path
+
+
+def localize(config: dict, assessment) -> dict:
+    """``config`` (a resolved config) with its uploaded FMU at this host's path."""
+    if not assessment.system_model_id or not isinstance(config.get("system"), dict):
+        return config
+    out = copy.deepcopy(config)
+    out["system"]["fmu"] = fmu_path(assessment.system_model)
+    return out
