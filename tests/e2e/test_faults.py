@@ -10,13 +10,20 @@ import pytest
 
 from tests.assessment import faulty
 from tests.e2e.redis_server import RedisServer
-from tests.webapp.harness import TMP, Worker, fopdt_config, make_system_model, purge_queue, wait_for
+from tests.webapp.harness import (
+    TMP,
+    Worker,
+    fopdt_config,
+    make_system_model,
+    purge_queue,
+    wait_ended,
+    wait_for,
+)
 from webapp.assessments import workflow
 from webapp.assessments.models import Assessment, ScenarioResult, Status, TaskLease
 
 pytestmark = [pytest.mark.redis, pytest.mark.slow, pytest.mark.django_db(transaction=True)]
 
-ENDED = [Status.DONE, Status.FAILED, Status.CANCELLED]
 #: A short lease for the tests: lost tasks are sent again after 3 s instead of 45 s.
 FAST_WATCHDOG = {"LOOPCHECK_LEASE_S": "3", "LOOPCHECK_SWEEP_S": "0.5"}
 
@@ -37,12 +44,7 @@ def faulty_assessment(people, fmu, fault, *, fault_d: float = 0.0) -> Assessment
 
 
 def ended(a: Assessment, timeout: float) -> Assessment:
-    return wait_for(
-        lambda: Assessment.objects.filter(pk=a.pk, status__in=ENDED).first(),
-        timeout=timeout,
-        interval=0.2,
-        what=f"assessment {a.pk} to end",
-    )
+    return wait_ended(a, timeout=timeout)
 
 
 def rows(a: Assessment) -> dict[int, ScenarioResult]:

@@ -7,7 +7,7 @@ import time
 
 import pytest
 
-from tests.webapp.harness import Worker, fopdt_config, purge_queue, wait_for
+from tests.webapp.harness import Worker, fopdt_config, purge_queue, wait_ended, wait_for
 from webapp.assessments import workflow
 from webapp.assessments.models import Assessment, ScenarioResult, Status
 
@@ -35,14 +35,9 @@ def test_killed_worker_restarted_completes_every_scenario(people_tx):
         assert a.status == Status.RUNNING and at_kill < n
 
         worker.start()
-        a = wait_for(
-            lambda: Assessment.objects.filter(
-                pk=a.pk, status__in=[Status.DONE, Status.FAILED]
-            ).first(),
-            timeout=180,
-            interval=0.2,
-            what="the assessment to complete after the restart",
-        )
+        t0 = time.monotonic()
+        a = wait_ended(a, timeout=180)
+        print(f"killed at {at_kill}/{n}: done {time.monotonic() - t0:.1f} s after the restart")
     finally:
         worker.stop()
     assert a.status == Status.DONE, (a.error, worker.log()[-3000:])

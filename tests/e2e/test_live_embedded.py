@@ -21,7 +21,7 @@ def test_a_live_assessment_runs_on_the_embedded_defaults():
     env = {
         k: v
         for k, v in os.environ.items()
-        if k not in ("REDIS_URL", "DATABASE_URL", "LOOPCHECK_QUEUE", "LOOPCHECK_LIVE_STORE")
+        if k not in ("REDIS_URL", "DATABASE_URL", "LOOPCHECK_QUEUE")
     }
     env.update(
         LOOPCHECK_VAR_DIR=str(var),

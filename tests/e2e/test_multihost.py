@@ -9,7 +9,14 @@ import re
 
 import pytest
 
-from tests.webapp.harness import TMP, Worker, fopdt_config, make_system_model, purge_queue, wait_for
+from tests.webapp.harness import (
+    TMP,
+    Worker,
+    fopdt_config,
+    make_system_model,
+    purge_queue,
+    wait_ended,
+)
 from webapp.assessments import workflow
 from webapp.assessments.models import Assessment, ScenarioResult, Status
 
@@ -42,14 +49,7 @@ def test_two_hosts_complete_one_assessment_from_the_database_alone(people_tx):
         for w in workers:
             w.start()
         workflow.start(a)
-        a = wait_for(
-            lambda: Assessment.objects.filter(
-                pk=a.pk, status__in=[Status.DONE, Status.FAILED]
-            ).first(),
-            timeout=180,
-            interval=0.2,
-            what="the assessment",
-        )
+        a = wait_ended(a, timeout=180)
         logs = [w.log() for w in workers]
     finally:
         for w in workers:

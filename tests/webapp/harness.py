@@ -127,6 +127,20 @@ def wait_for(predicate, *, timeout: float, interval: float = 0.1, what: str = "c
 # --------------------------------------------------------------------------- workers
 
 
+def wait_ended(assessment, *, timeout: float):
+    """The assessment once it is done or failed (fails the test after ``timeout`` s)."""
+    from webapp.assessments.models import Assessment, Status
+
+    return wait_for(
+        lambda: Assessment.objects.filter(
+            pk=assessment.pk, status__in=[Status.DONE, Status.FAILED, Status.CANCELLED]
+        ).first(),
+        timeout=timeout,
+        interval=0.2,
+        what=f"assessment {assessment.pk} to end",
+    )
+
+
 def database_url() -> str:
     """The URL of the database this test process uses (the test database once it exists)."""
     from django.db import connection

@@ -16,14 +16,11 @@ from webapp.assessments import livestore
 TOKEN = "secret-token"
 
 
-@pytest.fixture(params=["redis", "files"])
-def store(request, tmp_path):
-    if request.param == "redis":
-        import redis
+@pytest.fixture()
+def store():
+    import redis
 
-        s = livestore.RedisStore(redis.Redis.from_url(REDIS_URL))
-    else:
-        s = livestore.FileStore(tmp_path / "live")
+    s = livestore.RedisStore(redis.Redis.from_url(REDIS_URL))
     sid = random.randrange(10**8, 10**9)  # a key space no other test uses
     s.prepare(sid, 1, TOKEN, clear=True)
     yield s, sid

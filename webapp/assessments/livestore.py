@@ -1,17 +1,14 @@
 """Where the web processes and the worker running a live session meet: one key space per session.
 
-Two stores with the same operations and the same rules:
+One store, in every mode (the embedded default runs a Redis too):
 
-- :class:`RedisStore` (with REDIS_URL): a hash ``loopcheck:live:<id>`` (the session's current
+- :class:`RedisStore`: a hash ``loopcheck:live:<id>`` (the session's current
   state and observation), per attempt a list of messages to the loop (``...:a<n>:u``: the
   controller's u, a stop, a cancel) and one reply list per answered step
   (``...:a<n>:reply:<k>``: the observation that follows, or how the session ended), the
   trajectory list (``...:traj``) and a lease the loop refreshes while it is alive. Every check
   and change that must not interleave is one Lua script, so a step is claimed exactly once and
   a timeout is final (BOPTEST-Service uses the same pattern).
-- :class:`FileStore` (the embedded default, no Redis): the same under ``var/live/<id>/``, with
-  the state in a JSON file changed under an advisory lock (``fcntl.flock``) and replies as
-  files the waiting side polls for. Slower, but the same protocol.
 
 Tokens are kept as their SHA-256 in the store. The engine side is :class:`StoreChannel`, an
 ``assessment.live.Channel``; the API views call the web side (``submit``, ``wait_reply``,
@@ -20,16 +17,12 @@ Tokens are kept as their SHA-256 in the store. The engine side is :class:`StoreC
 
 from __future__ import annotations
 
-import contextlib
-import fcntl
 import hashlib
 import json
-import os
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
-from pathlib import Path
 
 from assessment import live
 
@@ -367,259 +360,6 @@ def _verdict(res: list) -> Verdict:
 # --------------------------------------------------------------------------- files
 
 
-class FileStore(LiveStore):
-    """The store in a folder (embedded default): ``<root>/<id>/state.json`` under a lock,
-    ``inbox-a<n>.json`` (messages to the loop), ``reply-a<n>-<k>.json``, ``traj.jsonl``."""
-
-    def __init__(self, root: str | Path):
-        self.root = Path(root)
-        self.root.mkdir(parents=True, exist_ok=True)
-
-    def _dir(self, sid: int) -> Path:
-        return self.root / str(int(sid))
-
-    @contextlib.contextmanager
-    def _locked(self, sid: int, *, create: bool = False):
-        d = self._dir(sid)
-        if create:
-            d.mkdir(parents=True, exist_ok=True)
-        elif not d.is_dir():
-            yield None
-            return
-        with open(d / "lock", "a+") as fh:
-            fcntl.flock(fh, fcntl.LOCK_EX)
-            try:
-                state = self._read(sid)
-                box = {"state": state}
-                yield box
-                if box["state"] is not state or box.get("dirty"):
-                    self._write_json(d / "state.json", box["state"])
-            finally:
-                fcntl.flock(fh, fcntl.LOCK_UN)
-
-    def _read(self, sid: int) -> dict | None:
-        try:
-            return json.loads((self._dir(sid) / "state.json").read_text())
-        except (FileNotFoundError, json.JSONDecodeError):
-            return None
-
-    @staticmethod
-    def _write_json(path: Path, value) -> None:
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        tmp.write_text(json.dumps(value))
-        os.replace(tmp, path)
-
-    @staticmethod
-    def _write_text(path: Path, text: str) -> None:
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        tmp.write_text(text)
-        os.replace(tmp, path)
-
-    def _append_rows(self, sid: int, rows: Sequence[str]) -> None:
-        if rows:
-            with open(self._dir(sid) / "traj.jsonl", "a") as fh:
-                fh.write("".join(r + "\n" for r in rows))
-
-    def _push(self, sid: int, attempt, message: str) -> None:
-        path = self._dir(sid) / f"inbox-a{attempt}.json"
-        try:
-            box = json.loads(path.read_text())
-        except FileNotFoundError:
-            box = []
-        box.append(message)
-        self._write_json(path, box)
-
-    def prepare(self, sid, attempt, token, *, clear):
-        with self._locked(sid, create=True) as box:
-            d = self._dir(sid)
-            for f in d.glob("inbox-*"):
-                f.unlink(missing_ok=True)
-            for f in d.glob("reply-*"):
-                f.unlink(missing_ok=True)
-            if clear:
-                (d / "traj.jsonl").unlink(missing_ok=True)
-            (d / "lease").unlink(missing_ok=True)
-            box["state"] = {
-                "attempt": str(attempt),
-                "token": token_hash(token),
-                "state": live.QUEUED,
-                "step": "-1",
-            }
-
-    def snapshot(self, sid):
-        state = self._read(sid)
-        if state is None:
-            return None
-        try:
-            with open(self._dir(sid) / "traj.jsonl") as fh:
-                state["n_rows"] = sum(1 for _ in fh)
-        except FileNotFoundError:
-            state["n_rows"] = 0
-        return state
-
-    def submit(self, sid, token, step, u):
-        with self._locked(sid) as box:
-            s = box["state"] if box else None
-            if not s:
-                return Verdict("missing")
-            if s.get("token") != token_hash(token):
-                return Verdict("token")
-            if s["state"] not in ACCEPTING:
-                return Verdict("state", state=s["state"])
-            if s["step"] != str(step):
-                return Verdict("step", state=s["state"], expected=int(s["step"]))
-            lo, hi = float(s.get("umin", "-inf")), float(s.get("umax", "inf"))
-            if not lo <= u <= hi:
-                return Verdict("range", state=s["state"], limits=(lo, hi))
-            s.update(step="-1", state=live.RUNNING)
-            box["dirty"] = True
-            self._push(sid, s["attempt"], f"u {step} {u!r}")
-            return Verdict("ok", attempt=int(s["attempt"]))
-
-    def wait_reply(self, sid, attempt, step, timeout):
-        path = self._dir(sid) / f"reply-a{attempt}-{step}.json"
-        if not _poll(path.exists, timeout):
-            return None
-        data = path.read_bytes()
-        path.unlink(missing_ok=True)
-        return data
-
-    def control(self, sid, kind, *, token=None, message=""):
-        with self._locked(sid) as box:
-            s = box["state"] if box else None
-            if not s:
-                return "missing"
-            if token is not None and s.get("token") != token_hash(token):
-                return "token"
-            if kind == "cancel" and s["state"] == live.QUEUED:
-                s.update(state=live.CANCELLED, step="-1")
-                box["dirty"] = True
-                return "ok"
-            if s["state"] not in ACCEPTING:
-                return s["state"]
-            self._push(sid, s["attempt"], f"{kind} {message}")
-            s["step"] = "-1"
-            box["dirty"] = True
-            return "ok"
-
-    def rows(self, sid, start=0):
-        try:
-            with open(self._dir(sid) / "traj.jsonl") as fh:
-                lines = fh.read().splitlines()
-        except FileNotFoundError:
-            return []
-        return [json.loads(x) for x in lines[start:] if x]
-
-    def alive(self, sid):
-        try:
-            return float((self._dir(sid) / "lease").read_text()) > time.time()
-        except (FileNotFoundError, ValueError):
-            return False
-
-    def discard(self, sid):
-        import shutil
-
-        shutil.rmtree(self._dir(sid), ignore_errors=True)
-
-    def _lease(self, sid: int) -> None:
-        self._write_text(self._dir(sid) / "lease", repr(time.time() + LEASE_S))
-
-    def begin(self, sid, attempt, info, u_min, u_max):
-        with self._locked(sid) as box:
-            s = box["state"] if box else None
-            if not s or s["attempt"] != str(attempt) or s["state"] == live.CANCELLED:
-                return False
-            (self._dir(sid) / "traj.jsonl").unlink(missing_ok=True)
-            s.update(info=info, umin=repr(u_min), umax=repr(u_max), step="-1")
-            box["dirty"] = True
-            self._lease(sid)
-            return True
-
-    def publish(self, sid, attempt, step, obs, state, reply_to, rows):
-        with self._locked(sid) as box:
-            s = box["state"] if box else None
-            if not s or s["attempt"] != str(attempt):
-                return False
-            self._append_rows(sid, rows)
-            s.update(step=str(step), obs=obs, state=state)
-            box["dirty"] = True
-            self._lease(sid)
-        # The reply after the state: the controller's next call must find the new step.
-        if reply_to is not None:
-            self._write_text(self._dir(sid) / f"reply-a{attempt}-{reply_to}.json", obs)
-        return True
-
-    def _pop(self, sid: int, attempt: int) -> str | None:
-        path = self._dir(sid) / f"inbox-a{attempt}.json"
-        try:
-            box = json.loads(path.read_text())
-        except FileNotFoundError:
-            return None
-        if not box:
-            return None
-        first, rest = box[0], box[1:]
-        if rest:
-            self._write_json(path, rest)
-        else:
-            path.unlink(missing_ok=True)
-        return first
-
-    def receive(self, sid, attempt, step, timeout):
-        inbox = self._dir(sid) / f"inbox-a{attempt}.json"
-        end = time.monotonic() + timeout
-        while True:
-            left = end - time.monotonic()
-            if left <= 0:
-                with self._locked(sid) as box:
-                    s = box["state"] if box else None
-                    if not s or s["attempt"] != str(attempt):
-                        return live.Answer("lost", message="the session was restarted elsewhere")
-                    message = self._pop(sid, attempt)
-                    if message is not None:
-                        return _answer(message)
-                    s.update(step="-1", state=live.TIMED_OUT)
-                    box["dirty"] = True
-                    return live.Answer("timeout")
-            if _poll(inbox.exists, min(left, CHUNK_S)):
-                with self._locked(sid) as box:
-                    message = self._pop(sid, attempt)
-                if message is not None:
-                    return _answer(message)
-                continue
-            self._lease(sid)
-            s = self._read(sid)
-            if not s or s["attempt"] != str(attempt):
-                return live.Answer("lost", message="the session was restarted elsewhere")
-
-    def end(self, sid, attempt, state, message, error, reply_to, rows):
-        with self._locked(sid) as box:
-            s = box["state"] if box else None
-            if not s or s["attempt"] != str(attempt):
-                return False
-            self._append_rows(sid, rows)
-            s.update(state=state, step="-1", obs=message, error=error)
-            box["dirty"] = True
-            (self._dir(sid) / "lease").unlink(missing_ok=True)
-            (self._dir(sid) / f"inbox-a{attempt}.json").unlink(missing_ok=True)
-        if reply_to is not None:
-            self._write_text(self._dir(sid) / f"reply-a{attempt}-{reply_to}.json", message)
-        return True
-
-
-def _poll(ready, timeout: float) -> bool:
-    """Poll ``ready()`` with a growing pause (0.2 ms .. 10 ms) until true or ``timeout`` s."""
-    end = time.monotonic() + timeout
-    pause = 0.0002
-    while True:
-        if ready():
-            return True
-        left = end - time.monotonic()
-        if left <= 0:
-            return False
-        time.sleep(min(pause, left))
-        pause = min(pause * 1.5, 0.01)
-
-
 # --------------------------------------------------------------------------- the loop's channel
 
 
@@ -702,22 +442,14 @@ class StoreChannel:
 
 
 @lru_cache(maxsize=4)
-def _store_for(kind: str, where: str) -> LiveStore:
-    if kind == "redis":
-        import redis
+def _store_for(where: str) -> LiveStore:
+    import redis
 
-        return RedisStore(redis.Redis.from_url(where, health_check_interval=30))
-    return FileStore(where)
+    return RedisStore(redis.Redis.from_url(where, health_check_interval=30))
 
 
 def store() -> LiveStore:
-    """The store these settings name: Redis with REDIS_URL, else files under VAR_DIR/live
-    (LOOPCHECK_LIVE_STORE=files forces the files)."""
+    """The store of these settings: the Redis of REDIS_URL (the embedded one without it)."""
     from django.conf import settings
 
-    kind = os.environ.get("LOOPCHECK_LIVE_STORE", "").strip() or (
-        "redis" if settings.REDIS_URL else "files"
-    )
-    if kind == "redis":
-        return _store_for("redis", settings.REDIS_URL)
-    return _store_for("files", str(Path(settings.VAR_DIR) / "live"))
+    return _store_for(settings.REDIS_URL)
