@@ -192,3 +192,30 @@ def test_a_start_while_redis_is_down_fails_with_the_reason(people_tx, own_redis)
     a.refresh_from_db()
     assert a.status == Status.FAILED
     assert a.error["code"] == "broker_unavailable"
+
+
+def test_cancel_frees_the_process_of_a_hanging_fmu_and_the_next_run_goes_ahead(
+    people_tx, faulty_fmu
+):
+    purge_queue()
+    stuck = faulty_assessment(people_tx, faulty_fmu, faulty.HANG, fault_d=-1e300)
+    after = Assessment.objects.create(
+        site=people_tx.site_a, name="next", config=fopdt_config(2, evaluations=20)
+    )
+    worker = Worker(concurrency=1, extra_env={"LOOPCHECK_SANDBOX_STALL_S": "600"})
+    try:
+        worker.start()
+        workflow.start(stuck)
+        wait_for(
+            lambda: TaskLease.objects.filter(assessment=stuck, current__isnull=False).exists(),
+            timeout=60,
+            what="the hanging scenario in flight",
+        )
+        workflow.cancel(stuck)
+        workflow.start(after)
+        after = ended(after, timeout=90)
+        log = worker.log()
+    finally:
+        worker.stop()
+    assert after.status == Status.DONE, log[-3000:]
+    assert not ScenarioResult.objects.filter(assessment=stuck).exists()
