@@ -419,5 +419,17 @@ class Sandbox:
         self.kill()
 
 
+_SHARED: dict[int, Sandbox] = {}
+
+
+def shared() -> Sandbox:
+    """This process's sandbox, kept across calls (a forked process gets its own): a worker's
+    simulations share one supervised child and its prepared scenarios."""
+    box = _SHARED.get(os.getpid())
+    if box is None:
+        box = _SHARED[os.getpid()] = Sandbox()
+    return box
+
+
 def _map(fn: Callable, iterables: list[list]) -> list:
     return list(map(fn, *iterables))

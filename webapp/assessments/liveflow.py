@@ -223,7 +223,7 @@ def run_session(assessment: Assessment, session_id: int, attempt: int) -> live.L
 
 def run_references(assessment: Assessment, indices: Iterable[int]) -> int:
     """Optimise and keep the reference of each scenario of ``indices`` not kept yet."""
-    from assessment import pipeline
+    from assessment import pipeline, sandbox
 
     done = set(
         ScenarioPart.objects.filter(
@@ -235,7 +235,11 @@ def run_references(assessment: Assessment, indices: Iterable[int]) -> int:
         if index in done:
             continue
         config = blobs.localize(assessment.resolved_config, assessment)
-        part = pipeline.run_reference(config, assessment.plan[index])
+        scenario = assessment.plan[index]
+        try:  # FMU code: in this process's sandbox, like the scenarios of other runs
+            part = sandbox.shared().call(pipeline.run_reference, config, scenario)
+        except sandbox.SandboxError as exc:
+            part = pipeline.failed_result(scenario, exc)
         store_part(assessment.pk, index, REFERENCE, part)
         try_combine(assessment, index)
         ran += 1

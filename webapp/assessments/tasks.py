@@ -191,17 +191,11 @@ def _fail_rest(assessment_id: int, plan: list[dict], indices: list[int]) -> None
             workflow.store_scenario(assessment_id, _failed_result(plan[index], error))
 
 
-_BOX = None
-
-
 def _sandbox():
     """This worker process's sandbox (one supervised simulation process, kept across tasks)."""
-    global _BOX
-    from assessment.sandbox import Sandbox
+    from assessment import sandbox
 
-    if _BOX is None:
-        _BOX = Sandbox()
-    return _BOX
+    return sandbox.shared()
 
 
 def _failed_result(scenario: dict, error: dict) -> dict:

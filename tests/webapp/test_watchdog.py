@@ -1,0 +1,94 @@
+"""The leases of a run and the watchdog's sweep, without a worker: a silent lease held by a
+delivery is sent again, one lost too often fails the run with the reason, a second delivery of
+a batch that runs elsewhere does nothing, and a run that is not moving shows no time left."""
+
+from __future__ import annotations
+
+from datetime import timedelta
+
+import pytest
+import redis
+from django.utils import timezone
+
+from tests.webapp.harness import QUEUE, REDIS_URL, fopdt_config, purge_queue
+from webapp.assessments import watchdog
+from webapp.assessments.models import Assessment, Status, TaskLease
+
+pytestmark = [pytest.mark.django_db, pytest.mark.redis]
+
+
+@pytest.fixture()
+def running(people):
+    purge_queue()
+    now = timezone.now()
+    a = Assessment.objects.create(
+        site=people.site_a,
+        name="r",
+        config=fopdt_config(4),
+        status=Status.RUNNING,
+        run_token="t" * 32,
+        n_scenarios=4,
+        started_at=now - timedelta(seconds=100),
+    )
+    watchdog.plant(a.pk, a.run_token, [[0], [1], [2], [3]])
+    return a
+
+
+def silence(a, seconds: float) -> None:
+    TaskLease.objects.filter(assessment=a).update(
+        beat_at=timezone.now() - timedelta(seconds=seconds)
+    )
+
+
+def queued() -> int:
+    return redis.Redis.from_url(REDIS_URL).llen(QUEUE)
+
+
+def test_a_silent_lease_held_by_a_delivery_is_sent_again(running):
+    held = watchdog.take(running.pk, running.run_token, [1])
+    held.running(1)
+    TaskLease.objects.exclude(batch=1).update(done=True)
+    silence(running, watchdog.LEASE_S + 1)
+    assert watchdog.sweep() == [f"assessment {running.pk}: scenario 1 sent again"]
+    assert queued() == 1
+    assert watchdog.sweep() == []  # the next sweep waits LEASE_S from the resend
+
+
+def test_a_second_delivery_of_a_batch_that_runs_does_nothing(running):
+    held = watchdog.take(running.pk, running.run_token, [2])
+    held.running(2)
+    assert watchdog.take(running.pk, running.run_token, [2]) is None
+
+
+def test_a_scenario_lost_twice_in_flight_is_named_for_failing(running):
+    for _ in range(watchdog.MAX_LOSSES):
+        held = watchdog.take(running.pk, running.run_token, [3])
+        assert held.lost is None
+        held.running(3)
+        silence(running, watchdog.LEASE_S + 1)  # its worker is gone
+    assert watchdog.take(running.pk, running.run_token, [3]).lost == 3
+
+
+def test_a_batch_lost_after_every_resend_fails_the_run_with_the_reason(running):
+    TaskLease.objects.exclude(batch=0).update(done=True)
+    TaskLease.objects.filter(batch=0).update(holder="x", current=0, resent=watchdog.MAX_RESENDS)
+    silence(running, watchdog.LEASE_S + 1)
+    watchdog.sweep()
+    running.refresh_from_db()
+    assert running.status == Status.FAILED and running.error["code"] == "tasks_lost"
+    assert "scenario 0 was lost 4 times" in running.error["message"]
+
+
+def test_queued_batches_are_not_lost_while_the_queue_holds_messages(running):
+    from webapp.assessments.tasks import run_scenarios
+
+    run_scenarios.si(running.pk, "other", [0]).apply_async()  # a message waits in the queue
+    silence(running, watchdog.LEASE_S + 1)
+    assert watchdog.sweep() == []
+
+
+def test_a_run_that_is_not_moving_shows_no_time_left(running):
+    assert running.progress(2)["time_left_s"] is not None
+    silence(running, watchdog.LEASE_S + 1)
+    p = running.progress(2)
+    assert p["time_left_s"] is None and p["stalled"] is True
