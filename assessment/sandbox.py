@@ -11,7 +11,8 @@ memory without end. Every simulation of the CLI and of the web workers runs in a
 - a progress watchdog: every doStep passes through a guard (``native/guard.c``) that counts it
   and records its communication point in memory shared with the parent; no step for
   ``stall_s`` seconds is a hang and the parent kills the child;
-- no core dumps, and the child dies with its parent (``PR_SET_PDEATHSIG``).
+- no network where the kernel allows it (a network namespace of its own), no core dumps, and
+  the child dies with its parent (``PR_SET_PDEATHSIG``).
 
 A call that ends so raises :class:`SandboxError` with the reason, e.g. "the FMU crashed with
 SIGSEGV in fmi2DoStep at t = 1234 s"; the child is gone, and the next call forks a fresh one.
@@ -146,6 +147,23 @@ def _limit_cpu(cpu_s: float) -> None:
         resource.setrlimit(resource.RLIMIT_CPU, (soft, hard))
 
 
+_CLONE_NEWNET, _CLONE_NEWUSER = 0x40000000, 0x10000000
+
+
+def _no_network() -> bool:
+    """Move this process into a network namespace of its own (no interface but a loopback
+    that is down), so FMU code reaches no host; True when that worked. Needs CAP_SYS_ADMIN
+    or unprivileged user namespaces; without either the child keeps the network."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+    except OSError:
+        return False
+    for flags in (_CLONE_NEWNET, _CLONE_NEWUSER | _CLONE_NEWNET):
+        if libc.unshare(flags) == 0:
+            return True
+    return False
+
+
 def _die_with_parent() -> None:
     with contextlib.suppress(Exception):
         libc = ctypes.CDLL(None, use_errno=True)
@@ -161,6 +179,7 @@ def _child(conn: Connection, slots: ctypes.Array, limits: Limits, parent: int) -
     if os.getppid() != parent:
         return
     _set_limits(limits)
+    _no_network()
     _SLOTS = slots
     lib = _guard_library()
     if lib is not None:

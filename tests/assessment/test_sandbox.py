@@ -116,3 +116,35 @@ def test_limits_from_the_environment():
     assert Limits.from_env(env) == Limits(stall_s=5.0, memory_mb=100.0)
     with pytest.raises(ValueError, match="LOOPCHECK_SANDBOX_CPU_S"):
         Limits.from_env({"LOOPCHECK_SANDBOX_CPU_S": "nan"})
+
+
+def _connect(port: int) -> str:
+    import socket
+
+    try:
+        socket.create_connection(("127.0.0.1", port), timeout=2).close()
+    except OSError as exc:
+        return type(exc).__name__
+    return "connected"
+
+
+def test_sandboxed_code_reaches_no_host():
+    import socket
+
+    with socket.socket() as server:
+        server.bind(("127.0.0.1", 0))
+        server.listen()
+        port = server.getsockname()[1]
+        assert _connect(port) == "connected"  # the parent reaches it
+        box = Sandbox(Limits())
+        try:
+            if not box.call(_probe_namespace):
+                pytest.skip("this kernel gives an unprivileged process no network namespace")
+            assert box.call(_connect, port) != "connected"
+        finally:
+            box.close()
+
+
+def _probe_namespace() -> bool:
+    """True when this process has a network namespace of its own."""
+    return os.readlink("/proc/self/ns/net") != os.readlink(f"/proc/{os.getppid()}/ns/net")
