@@ -101,21 +101,23 @@ def test_a_scenario_whose_worker_is_killed_twice_is_failed_and_the_others_comple
     a = faulty_assessment(people_tx, faulty_fmu, faulty.HANG, fault_d=(d[-1] + d[-2]) / 2)
     env = {"LOOPCHECK_SANDBOX_STALL_S": "600", **FAST_WATCHDOG}
     worker = Worker(concurrency=1, extra_env=env)
-    kills = []
+    kills, holders = [], [""]
     try:
         worker.start()
         workflow.start(a)
         for _ in range(2):
+            # A new delivery holds the hanging scenario (not the one killed before).
             lease = wait_for(
                 lambda: (
                     TaskLease.objects.filter(assessment=a, current__isnull=False)
-                    .exclude(holder="")
+                    .exclude(holder__in=holders)
                     .filter(indices__0__in=hanging(a))
                     .first()
                 ),
                 timeout=90,
                 what="a hanging scenario in flight",
             )
+            holders.append(lease.holder)
             time.sleep(1.0)  # it is stuck, not finishing
             kills.append(lease.current)
             worker.kill()
