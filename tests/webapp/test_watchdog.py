@@ -92,3 +92,18 @@ def test_a_run_that_is_not_moving_shows_no_time_left(running):
     silence(running, watchdog.LEASE_S + 1)
     p = running.progress(2)
     assert p["time_left_s"] is None and p["stalled"] is True
+
+
+def test_a_run_queued_while_the_queue_is_empty_gets_its_plan_sent_again(people):
+    purge_queue()
+    a = Assessment.objects.create(
+        site=people.site_a,
+        name="q",
+        config=fopdt_config(2),
+        status=Status.QUEUED,
+        run_token="q" * 32,
+        queued_at=timezone.now() - timedelta(seconds=watchdog.LEASE_S + 1),
+    )
+    assert watchdog.sweep() == [f"assessment {a.pk}: plan sent again"]
+    assert queued() == 1
+    assert watchdog.sweep() == []  # the queue holds it now

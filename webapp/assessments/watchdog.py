@@ -13,7 +13,8 @@ supervises the simulation process). Every worker's main process sweeps the lease
   seconds: the queued tasks were lost (a broker restarted without its data). Each is sent
   again.
 - every scenario stored but no summary LEASE_S seconds later: the summary task was lost; it is
-  sent again.
+  sent again. A run still queued LEASE_S seconds after its start while the queue is empty: its
+  plan task was lost; it is sent again.
 - a batch sent again ``MAX_RESENDS`` times and still lost: the run fails with that reason;
   Resume on its page runs what is missing.
 
@@ -134,12 +135,15 @@ def sweep(now: datetime | None = None) -> list[str]:
     running = Assessment.objects.filter(status=Status.RUNNING).only(
         "pk", "run_token", "n_scenarios"
     )
-    if not running.exists():
+    waiting = Assessment.objects.filter(status=Status.QUEUED, queued_at__lt=silent)
+    if not running.exists() and not waiting.exists():
         return actions
-    # Batches not started are lost only when the queue is empty and no task of any run moves:
+    # Tasks not started are lost only when the queue is empty and no task of any run moves:
     # queued behind other work, or waiting for a worker to restart, is no loss.
     busy = TaskLease.objects.filter(done=False, current__isnull=False, beat_at__gte=silent).exists()
     idle = not busy and _queue_length() == 0
+    if idle:
+        actions += [_plan_lost(a, now) for a in waiting]
     for a in running:
         leases = list(TaskLease.objects.filter(assessment=a, run_token=a.run_token, done=False))
         stored = ScenarioResult.objects.filter(assessment=a).count()
@@ -153,6 +157,21 @@ def sweep(now: datetime | None = None) -> list[str]:
             if held or idle:
                 actions.append(_resend(a, lease, now, count=held))
     return [x for x in actions if x]
+
+
+def _plan_lost(a: Assessment, now: datetime) -> str:
+    """A run queued for LEASE_S while the queue is empty: its plan task was lost; send it
+    again (the plan task does nothing for a run that is no longer queued)."""
+    from webapp.assessments import workflow
+    from webapp.assessments.tasks import plan_assessment
+
+    if not Assessment.objects.filter(pk=a.pk, queued_at=a.queued_at).update(queued_at=now):
+        return ""  # another worker's sweep took it
+    plan_assessment.apply_async(
+        (a.pk, a.run_token),
+        task_id=workflow.plan_task_id(a.pk, a.run_token) + f"-{int(now.timestamp())}",
+    )
+    return f"assessment {a.pk}: plan sent again"
 
 
 def _queue_length() -> int | None:
