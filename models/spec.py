@@ -147,11 +147,14 @@ def _kind_of(path: Path) -> str:
     return json.loads(path.read_text()).get("kind", "system")
 
 
-def load_spec(name: str | Path) -> ModelSpec:
-    """Read models/<name>/model.json, or <name>/model.json when ``name`` is a folder (a Path:
-    test models live outside the library). Raises KeyError for an unknown model, ValueError
-    for a malformed table."""
-    path = (name if isinstance(name, Path) else MODELS_DIR / name) / "model.json"
+def load_spec(name: str | Path, *, directory: Path | None = None) -> ModelSpec:
+    """Read models/<name>/model.json, or <name>/model.json when ``name`` is a folder (a Path),
+    or ``directory``/model.json (test models live outside the library). Raises KeyError for an
+    unknown model, ValueError for a malformed table."""
+    if directory is not None:
+        path = Path(directory) / "model.json"
+    else:
+        path = (name if isinstance(name, Path) else MODELS_DIR / name) / "model.json"
     if not path.is_file():
         raise KeyError(name)
     raw = json.loads(path.read_text())

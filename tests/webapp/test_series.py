@@ -147,7 +147,10 @@ def test_an_uploaded_series_is_accepted_by_id_and_its_path_filled_in_to_run(peop
     a = Assessment.objects.get(pk=response.json()["id"])
     assert "file" not in a.config["doe"]["disturbances"][0]
     spec = a.engine_config()["doe"]["disturbances"][0]
-    assert spec["file"] == series.file.path and spec["series"] == series.pk
+    # This host's copy of the stored bytes (any worker host fetches them from the database).
+    assert spec["series"] == series.pk
+    with series.file.open("rb") as fh:
+        assert open(spec["file"], "rb").read() == fh.read()
 
 
 def test_the_series_api_stores_a_checked_upload_named_by_content_hash(people):

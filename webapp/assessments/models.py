@@ -161,6 +161,12 @@ class Assessment(models.Model):
                 left = elapsed / n_done * (total - n_done)
             elif self.is_active and total and n_done >= total:
                 left = 0.0
+        # A run whose tasks showed no progress for a while has no time left to show.
+        from webapp.assessments import watchdog
+
+        stalled = watchdog.progress_stalled(self, now)
+        if stalled:
+            left = None
         if self.status == Status.DONE:
             percent = 100.0
         elif total:
@@ -176,6 +182,7 @@ class Assessment(models.Model):
             "percent": round(percent, 1),
             "elapsed_s": None if elapsed is None else round(elapsed, 1),
             "time_left_s": None if left is None else round(left, 1),
+            "stalled": stalled,
             "error": self.error,
         }
 
@@ -293,3 +300,41 @@ class ScenarioPart(models.Model):
                 fields=["assessment", "index", "kind"], name="one_part_per_scenario_and_kind"
             )
         ]
+
+
+class TaskLease(models.Model):
+    """A batch task of a run while it is out: which scenario it runs and when it last showed
+    progress. The watchdog (webapp.assessments.watchdog) sends a batch again whose lease went
+    silent; a scenario whose task was lost twice while running it is failed, not run again."""
+
+    assessment = models.ForeignKey(Assessment, on_delete=models.CASCADE, related_name="leases")
+    run_token = models.CharField(max_length=32)
+    batch = models.PositiveIntegerField()
+    indices = models.JSONField(default=list, help_text="The scenario indices of the batch.")
+    current = models.IntegerField(null=True, blank=True, help_text="The scenario in flight.")
+    losses = models.PositiveIntegerField(
+        default=0, help_text="Deliveries that found `current` in flight: its worker was lost."
+    )
+    resent = models.PositiveIntegerField(default=0, help_text="Times the watchdog sent it again.")
+    holder = models.CharField(
+        max_length=32, blank=True, default="", help_text="The delivery that runs it, if any."
+    )
+    beat_at = models.DateTimeField(default=timezone.now)
+    done = models.BooleanField(default=False)
+
+    class Meta:
+        constraints = [
+            models.UniqueConstraint(
+                fields=["assessment", "run_token", "batch"], name="one_lease_per_batch"
+            )
+        ]
+
+
+class StoredFile(models.Model):
+    """An uploaded file's bytes in the database, content-addressed: what a worker on any host
+    needs (webapp.assessments.blobs caches it per host by its sha256)."""
+
+    sha256 = models.CharField(max_length=64, primary_key=True)
+    size_bytes = models.BigIntegerField()
+    data = models.BinaryField()
+    created_at = models.DateTimeField(auto_now_add=True)

@@ -16,6 +16,7 @@ from django.shortcuts import get_object_or_404, render
 from django.views.decorators.http import require_GET
 
 from assessment.signals import MAX_CSV_BYTES
+from webapp.assessments import blobs
 from webapp.assessments.models import SeriesFile
 from webapp.assessments.uploads import check_series, received
 from webapp.sites import access
@@ -54,6 +55,7 @@ def store_series(site: Site, name: str, uploaded, user, *, description: str = ""
         with open(got.path, "rb") as fh:
             series.file.save(f"{got.sha256}.csv", File(fh), save=False)
         series.save()
+        blobs.store(got.sha256, got.path)  # in the database too: other hosts read it there
         return series
 
 

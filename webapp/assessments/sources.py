@@ -22,7 +22,7 @@ from assessment.errors import ConfigError, ConfigIssue
 NO_PATH = "a config from the web names no file"
 
 
-def _signals(config: Any) -> Iterator[tuple[str, dict]]:
+def signal_specs(config: Any) -> Iterator[tuple[str, dict]]:
     """(pointer, spec) of each input function of a config, whatever else is wrong with it."""
     doe = config.get("doe") if isinstance(config, dict) else None
     if not isinstance(doe, dict):
@@ -36,7 +36,7 @@ def _signals(config: Any) -> Iterator[tuple[str, dict]]:
                 yield f"/doe/disturbances/{i}", spec
 
 
-def _series_id(spec: dict) -> int | None:
+def series_id(spec: dict) -> int | None:
     value = spec.get("series")
     return value if type(value) is int else None  # not True/False; the schema says the rest
 
@@ -64,7 +64,7 @@ def path_issues(config: Any) -> list[ConfigIssue]:
                     f"{NO_PATH}: name a bundled controller ({', '.join(known) or 'none built'})",
                 )
             )
-    for pointer, spec in _signals(config):
+    for pointer, spec in signal_specs(config):
         if "file" in spec:
             issues.append(
                 ConfigIssue(
@@ -82,6 +82,7 @@ def engine_config(config: dict, *, site_id: int, system_model=None) -> dict:
     Raises ConfigError at each pointer that names a path (:func:`path_issues`) or a series that
     is no upload of site ``site_id`` (another site's series looks as if it did not exist).
     """
+    from webapp.assessments import blobs
     from webapp.assessments.models import SeriesFile
 
     issues = path_issues(config)
@@ -90,13 +91,13 @@ def engine_config(config: dict, *, site_id: int, system_model=None) -> dict:
         system = engine.get("system")
         system = {"type": system} if isinstance(system, str) else dict(system or {})
         system.pop("model", None)
-        system["fmu"] = system_model.file.path
+        system["fmu"] = blobs.fmu_path(system_model)  # this host's copy
         engine["system"] = system
-    specs = [(p, s) for p, s in _signals(engine) if _series_id(s) is not None]
-    ids = {_series_id(s) for _, s in specs}
+    specs = [(p, s) for p, s in signal_specs(engine) if series_id(s) is not None]
+    ids = {series_id(s) for _, s in specs}
     stored = {f.pk: f for f in SeriesFile.objects.filter(site_id=site_id, pk__in=ids)}
     for pointer, spec in specs:
-        series = stored.get(_series_id(spec))
+        series = stored.get(series_id(spec))
         if series is None:
             issues.append(
                 ConfigIssue(
@@ -104,7 +105,7 @@ def engine_config(config: dict, *, site_id: int, system_model=None) -> dict:
                 )
             )
         elif "file" not in spec:  # a path given by the user is refused above
-            spec["file"] = series.file.path
+            spec["file"] = blobs.file_path(series, suffix=".csv")
     if issues:
         raise ConfigError(issues)
     return engine
@@ -121,8 +122,8 @@ def public_config(assessment) -> dict:
             system["fmu"] = assessment.system_model.original_filename
         else:
             system["fmu"] = PurePath(system["fmu"]).name
-    for _, spec in _signals(config):
-        if _series_id(spec) is not None:
+    for _, spec in signal_specs(config):
+        if series_id(spec) is not None:
             spec.pop("file", None)
     return config
 
@@ -132,7 +133,9 @@ def series_in_use(series) -> bool:
     from webapp.assessments.models import Assessment
 
     configs = Assessment.objects.filter(site_id=series.site_id).values_list("config", flat=True)
-    return any(_series_id(spec) == series.pk for config in configs for _, spec in _signals(config))
+    return any(
+        series_id(spec) == series.pk for config in configs for _, spec in signal_specs(config)
+    )
 
 
 def validate(config: dict, *, site_id: int, system_model=None) -> list[ConfigIssue]:

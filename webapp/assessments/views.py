@@ -19,7 +19,7 @@ from django.utils.safestring import mark_safe
 from django.views.decorators.http import require_GET, require_POST
 
 from assessment.errors import ConfigIssue
-from webapp.assessments import configform, figures, results, sources, systems, workflow
+from webapp.assessments import blobs, configform, figures, results, sources, systems, workflow
 from webapp.assessments.forms import JsonConfigForm, SystemModelForm
 from webapp.assessments.models import (
     ACTIVE_STATUSES,
@@ -178,6 +178,7 @@ def store_upload(site: Site, name: str, uploaded, user, *, description: str = ""
         with open(got.path, "rb") as fh:
             model.file.save(f"{got.sha256}.fmu", File(fh), save=False)
         model.save()
+        blobs.store(got.sha256, got.path)  # in the database too: other hosts read it there
         return model
 
 

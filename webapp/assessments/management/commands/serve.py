@@ -1,13 +1,12 @@
 """``python manage.py serve``: bootstrap, a Celery worker process and the web server, together.
 
-The worker runs on the broker the settings name (Redis with REDIS_URL, else the embedded
-filesystem transport) and is stopped when the server stops.
+The worker runs on the Redis the settings name: REDIS_URL, else the embedded one that this
+command starts on a unix socket under VAR_DIR (webapp.broker) and stops with the server.
 """
 
 from __future__ import annotations
 
 import os
-import shutil
 import signal
 import socket
 import subprocess
@@ -18,9 +17,11 @@ from django.conf import settings
 from django.core.management import call_command
 from django.core.management.base import BaseCommand
 
+from webapp import broker
+
 
 class Command(BaseCommand):
-    help = "Run the whole product: bootstrap, one Celery worker process, the web server."
+    help = "Run the whole product: bootstrap, the Celery workers (tasks, live sessions), the web server."
 
     def add_arguments(self, parser):
         parser.add_argument(
@@ -33,10 +34,9 @@ class Command(BaseCommand):
 
     def handle(self, *args, addrport, concurrency, no_worker, **options):
         host, _, port = addrport.rpartition(":")
+        redis = broker.start(settings.VAR_DIR) if settings.EMBEDDED_REDIS else None
         call_command("bootstrap", url=f"http://{host or '127.0.0.1'}:{port}/")
-        if not settings.REDIS_URL:
-            clean_embedded_broker()
-        worker = None if no_worker else start_worker(concurrency)
+        workers = [] if no_worker else start_workers(concurrency)
 
         def stop(signum, frame):
             raise SystemExit(0)
@@ -47,13 +47,16 @@ class Command(BaseCommand):
         try:
             call_command("runserver", addrport, use_reloader=False, use_threading=True)
         finally:
-            if worker is not None and worker.poll() is None:
-                worker.send_signal(signal.SIGTERM)  # warm shutdown: the task in hand finishes
+            for worker in workers:
+                if worker.poll() is None:
+                    worker.send_signal(signal.SIGTERM)  # warm shutdown: tasks in hand finish
+            for worker in workers:
                 try:
                     worker.wait(timeout=60)
                 except subprocess.TimeoutExpired:
                     worker.kill()
                     worker.wait(timeout=10)
+            broker.stop(redis)
 
 
 def worker_command(
@@ -65,7 +68,8 @@ def worker_command(
     lean: bool | None = None,
 ) -> list[str]:
     """The command line of a worker for these settings: the default queue unless ``queue``;
-    ``lean`` (default: on the filesystem transport) turns gossip, mingle and heartbeat off."""
+    ``lean`` (default: with the embedded Redis, one worker) turns gossip, mingle and heartbeat
+    off."""
     cmd = [
         sys.executable,
         "-m",
@@ -82,33 +86,26 @@ def worker_command(
         cmd.append(f"--concurrency={concurrency}")
     if name:
         cmd += ["-n", name]
-    if lean if lean is not None else not settings.REDIS_URL:
-        # The filesystem transport polls files: no gossip, mingle or heartbeat traffic.
+    if lean if lean is not None else settings.EMBEDDED_REDIS:
+        # A single local worker has no peers to gossip or mingle with.
         cmd += ["--without-gossip", "--without-mingle", "--without-heartbeat"]
     return cmd
 
 
-def start_worker(concurrency: int | None = None) -> subprocess.Popen:
+#: Worker processes for live sessions: each holds one while its controller answers.
+LIVE_CONCURRENCY = int(os.environ.get("LOOPCHECK_LIVE_CONCURRENCY", "4"))
+
+
+def start_workers(concurrency: int | None = None) -> list[subprocess.Popen]:
+    """One worker on the task queue and one on the live-session queue."""
     env = dict(os.environ, DJANGO_SETTINGS_MODULE="webapp.settings")
-    proc = subprocess.Popen(worker_command(concurrency), cwd=settings.BASE_DIR, env=env)
+    commands = [
+        worker_command(concurrency, name="tasks@%h"),
+        worker_command(LIVE_CONCURRENCY, queue=settings.LIVE_QUEUE, name="live@%h"),
+    ]
+    procs = [subprocess.Popen(cmd, cwd=settings.BASE_DIR, env=env) for cmd in commands]
     time.sleep(0.5)
-    return proc
-
-
-def clean_embedded_broker() -> None:
-    """Drop stale exchange tables and old result files of the filesystem broker."""
-    control = settings.BROKER_DIR / "control"
-    if control.is_dir():
-        shutil.rmtree(control)
-    control.mkdir(parents=True, exist_ok=True)
-    results = settings.BROKER_DIR / "results"
-    cutoff = time.time() - settings.CELERY_RESULT_EXPIRES
-    for path in results.glob("*"):
-        try:
-            if path.stat().st_mtime < cutoff:
-                path.unlink()
-        except OSError:
-            pass
+    return procs
 
 
 def answer_without_delay() -> None:
