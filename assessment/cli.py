@@ -108,6 +108,9 @@ def run(config_path: Path, out: Path, *, workers: int = 1, progress: bool = True
         # worker that ran it.
         mapper = None if pool is None else pool.map_by_key
         summary = pipeline.summarize(config, results, map_fn=mapper)
+    for s in results:  # a reference the cross-check replaced has a new optimal run
+        if (s.get("reference") or {}).get("beaten_by") is not None:
+            write_series(series_dir, s)
     warm.join()
     write_outputs(out, planned, results, summary, series=False)
     _print_summary(out, summary)

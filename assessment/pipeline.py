@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from assessment import __version__, analysis, doe, reference, tuning
+from assessment import __version__, analysis, crosscheck, doe, reference, tuning
 from assessment.config import Config, PidConfig, load_config
 from assessment.controllers import Controller
 from assessment.errors import LoopcheckError, SimulationError
@@ -255,13 +255,7 @@ def optimize_scenario(
     ``plant_model`` of the result holds that model.
     """
     ref = cfg.simulation.reference
-
-    def objective(kp: float, ti: float, td: float) -> float:
-        try:
-            return prep.index_value(cfg.reference_pid(kp, ti, td))
-        except SimulationError:
-            return math.inf  # a gain set that crashes the model is simply a bad one
-
+    objective = reference.scenario_objective(prep)
     gains = tested_gains(cfg)
     hints = [gains] if gains is not None and gains[1] is not None else []
     model, tests = None, 0
@@ -321,6 +315,11 @@ def summarize(
     cfg = _config(config)
     index = cfg.kpi.index
     results = sorted(results, key=lambda s: s["index"])
+    # Other scenarios' optima may beat a reference: those references (and etas) are replaced
+    # in ``results`` before anything is derived from them.
+    cross_kpi = crosscheck.cross_check(
+        cfg, results, evaluate=evaluate_candidates, polish=polish_candidate, map_fn=map_fn
+    )
     ok = [s for s in results if s["status"] == "ok"]
     usable = [s for s in ok if s.get("feasible") is not False]
     usable_ids = {s["index"] for s in usable}
@@ -340,6 +339,7 @@ def summarize(
         "cluster": None,
         "suggestion": None,
         "verification": None,
+        "cross_kpi": cross_kpi,
     }
     if not usable:
         return jsonable(summary)
@@ -449,17 +449,8 @@ def _candidates(
     """The cluster centre, the worst cases' optima, then optima spread evenly over the other
     scenarios ordered by eta, ``MAX_CANDIDATES`` at most (scoring them all is quadratic)."""
 
-    def optimum(i: int) -> tuple[float, ...]:
-        return tuple(float(by_index[i]["reference"][k]) for k in ("kp", "ti", "td"))
-
-    out = [center] + [optimum(i) for i in worst if i in scored_ids]
-    rest = sorted(
-        (i for i in scored_ids if i not in worst), key=lambda i: (eta_by_index.get(i) or 0.0, i)
-    )
-    room = max(0, MAX_CANDIDATES - len(out))
-    if rest and room:
-        picks = np.unique(np.linspace(0, len(rest) - 1, min(room, len(rest))).round().astype(int))
-        out += [optimum(rest[k]) for k in picks]
+    sources = crosscheck.candidate_sources(worst, scored_ids, eta_by_index, MAX_CANDIDATES - 1)
+    out = [center] + [crosscheck.optimum_of(by_index[i]) for i in sources]
     return list(dict.fromkeys(out))[:MAX_CANDIDATES]
 
 
@@ -523,6 +514,22 @@ def evaluate_candidates(
         except SimulationError:
             out.append(math.inf)
     return out
+
+
+def polish_candidate(
+    config_json: str,
+    parameters_json: str,
+    start: Sequence[float],
+    u_start: float | None = None,
+) -> dict | None:
+    """The cross-check's polish from ``start`` (kp, ti, td) on one scenario, prepared once per
+    process as in ``evaluate_candidates``: a reference dict (see ``crosscheck.polish_on``), or
+    None if the scenario cannot be prepared."""
+    try:
+        prep = _prepared(config_json, parameters_json, u_start)
+        return jsonable(crosscheck.polish_on(prep, start))
+    except LoopcheckError:
+        return None
 
 
 #: Evaluations of the suggestion's polish; each one simulates every feasible scenario.

@@ -18,6 +18,7 @@ Method ``auto``, in this order:
 5. polishing from the best point with fresh, halving simplices for as long as they gain.
 
 ``nelder-mead`` skips the space filling and starts from the hints or the box centre;
+``polish`` evaluates the hints and polishes the best of them as step 5 does;
 ``differential-evolution`` is scipy's (populations are expensive: a baseline, not the default).
 
 The KPI of a saturating loop with clamping anti-windup is a fine staircase, not a smooth
@@ -43,6 +44,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from assessment import doe, simplex
+from assessment.errors import SimulationError
 
 Objective = Callable[[float, float, float], float]
 
@@ -203,6 +205,21 @@ class _Counter:
         return f
 
 
+def scenario_objective(prep) -> Objective:
+    """The reference's objective on a prepared scenario (``scenario.PreparedScenario``): the
+    index KPI of the reference PID (kp, ti, td), one simulation; inf for gains that crash the
+    model (simply a bad set)."""
+    cfg = prep.cfg
+
+    def objective(kp: float, ti: float, td: float) -> float:
+        try:
+            return prep.index_value(cfg.reference_pid(kp, ti, td))
+        except SimulationError:
+            return math.inf
+
+    return objective
+
+
 def optimize_reference(
     objective: Objective,
     *,
@@ -238,6 +255,11 @@ def optimize_reference(
         elif method == "auto":
             _run_auto(count, box, seed, hints, kp_edge)
             message = "converged"
+        elif method == "polish":
+            for h in hints:
+                count(box.to_unit(h))
+            _descend(count, max_evaluations, size=0.05)
+            message = "polished"
         else:
             raise ValueError(f"unknown reference method '{method}'")
         success = True

@@ -23,7 +23,7 @@ from scipy import optimize
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from assessment import pipeline  # noqa: E402
+from assessment import analysis, crosscheck, pipeline  # noqa: E402
 from assessment.config import load_config  # noqa: E402
 from assessment.reference import optimize_reference  # noqa: E402
 from assessment.scenario import PreparedScenario  # noqa: E402
@@ -80,6 +80,44 @@ def evaluations_to_within(trace: list[float], target: float) -> int | None:
     return None
 
 
+def strict_best(prep, cfg, bounds, index: int) -> tuple[float, tuple, int, int | None]:
+    """The grid-and-polish optimum and DE run to convergence of one scenario: the best value,
+    its point, the grid's cost, and DE's simulations to within 1 % of the best."""
+
+    def objective(kp, ti, td, trace=None):
+        v = prep.index_value(cfg.reference_pid(kp, ti, td))
+        if trace is not None:
+            trace.append(v)
+        return v
+
+    f_best, x_best, n_best = best_known(objective, bounds)
+    trace_de: list[float] = []
+    de = optimize_reference(
+        lambda *x, tr=trace_de: objective(*x, trace=tr),
+        bounds=bounds,
+        method="differential-evolution",
+        max_evaluations=20000,
+        seed=index,
+    )
+    if de.fun < f_best:
+        f_best, x_best = de.fun, de.x
+    return f_best, tuple(x_best), n_best, evaluations_to_within(trace_de, f_best * 1.01)
+
+
+def cached_best(cache_path: Path | None, key: str, compute) -> dict:
+    """``compute()`` -> {"f", "x", "grid_cost", "de_to_1pct"}, kept in the JSON file
+    ``cache_path`` under ``key`` (the best known costs thousands of simulations a scenario)."""
+    cache = json.loads(cache_path.read_text()) if cache_path and cache_path.exists() else {}
+    if key not in cache:
+        f, x, n, de = compute()
+        cache = json.loads(cache_path.read_text()) if cache_path and cache_path.exists() else {}
+        cache[key] = {"f": f, "x": list(x), "grid_cost": n, "de_to_1pct": de}
+        if cache_path:
+            cache_path.parent.mkdir(parents=True, exist_ok=True)
+            cache_path.write_text(json.dumps(cache, indent=1, sort_keys=True))
+    return cache[key]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("config", nargs="?", type=Path, default=DEFAULT_CONFIG)
@@ -92,6 +130,13 @@ def main() -> None:
         default=None,
         help="plan --scenarios scenarios with this DOE seed instead of the config's plan",
     )
+    ap.add_argument(
+        "--cache",
+        type=Path,
+        default=Path("out/bench-reference-best.json"),
+        help="JSON file that keeps each scenario's grid-and-DE optimum between runs",
+    )
+    ap.add_argument("--best-only", action="store_true", help="compute the best known only")
     args = ap.parse_args()
     source: Path | dict = args.config
     if args.doe_seed is not None:  # (a config with relative paths: run it from its folder)
@@ -103,71 +148,120 @@ def main() -> None:
     cfg = load_config(raw, check_model=False)
     ref = cfg.simulation.reference
     bounds = {"kp": ref.kp, "ti": ref.ti, "td": ref.td}
-    rows, gaps = [], []
+    preps, best = {}, {}
+    t0 = time.perf_counter()
     for s in planned["scenarios"][: args.scenarios]:
         prep = PreparedScenario(cfg, s["parameters"])
         if prep.infeasible:
             continue
-
-        def objective(kp, ti, td, trace=None, prep=prep):
-            v = prep.index_value(cfg.reference_pid(kp, ti, td))
-            if trace is not None:
-                trace.append(v)
-            return v
-
-        t0 = time.perf_counter()
-        f_best, x_best, n_best = best_known(objective, bounds)
-        t_best = time.perf_counter() - t0
-        # the default method as the pipeline runs it: step test, tuning-rule starts, search
-        runs = [
-            pipeline.optimize_scenario(cfg, prep, seed_offset=s["index"] + 1000 * k)
-            for k in range(args.seeds)
-        ]
-        trace_de: list[float] = []
-        de = optimize_reference(
-            lambda *x, tr=trace_de: objective(*x, trace=tr),
-            bounds=bounds,
-            method="differential-evolution",
-            max_evaluations=20000,
-            seed=s["index"],
+        preps[s["index"]] = (s, prep)
+        key = "|".join(
+            [args.config.name, str(args.doe_seed), json.dumps(s["parameters"], sort_keys=True)]
         )
-        # The landscape can hold several basins: the best known is the best any method found.
-        for f, x in [(r.fun, r.x) for r in runs] + [(de.fun, de.x)]:
-            if f < f_best:
-                f_best, x_best = f, x
-        run_gaps = [r.fun / f_best - 1 for r in runs]
-        gaps += run_gaps
-        rows.append(
-            (
-                s["index"],
-                f_best,
-                n_best,
-                t_best,
-                max(run_gaps),
-                max(r.nfev for r in runs),
-                evaluations_to_within(trace_de, f_best * 1.01),
-                len(trace_de),
-                x_best,
-                runs[0].x,
-            )
+        best[s["index"]] = cached_best(
+            args.cache,
+            key,
+            lambda prep=prep, s=s: strict_best(prep, cfg, bounds, s["index"]),
         )
+    print(f"best known of {len(best)} scenarios: {time.perf_counter() - t0:.0f} s")
+    if args.best_only:
+        return
+    report_runs(args, cfg, preps, best)
+
+
+def run_seed(cfg, preps: dict, k: int) -> list[dict]:
+    """The default method on every scenario with seed ``k``, then the cross-check across them:
+    per scenario {"index", "before", "after", "nfev", "cross_nfev", "beaten_by", "seen"}
+    (before/after: the reference KPI without and with the cross-check; seen: every value the
+    cross-check scored there)."""
+    index = cfg.kpi.index
+    results, runs = [], {}
+    for i, (s, prep) in preps.items():
+        run = pipeline.optimize_scenario(cfg, prep, seed_offset=i + 1000 * k)
+        runs[i] = run
+        tested = prep.index_value(cfg.pid())
+        results.append(
+            {
+                "index": i,
+                "parameters": s["parameters"],
+                "status": "ok",
+                "feasible": True,
+                "start": {"u": prep.start.u},
+                "tested": {"kpis": {index: tested}},
+                "reference": {**run.to_dict(), "kpis": {index: run.fun}},
+                "eta": analysis.eta(run.fun, tested),
+            }
+        )
+    by_key = {json.dumps(s["parameters"], sort_keys=True): prep for s, prep in preps.values()}
+
+    def evaluate(config_json, parameters_json, xs, u_start=None):
+        prep = by_key[parameters_json]
+        return [prep.index_value(cfg.reference_pid(*x)) for x in xs]
+
+    def polish(config_json, parameters_json, start, u_start=None):
+        new = crosscheck.polish_on(by_key[parameters_json], start)
+        return {**new, "kpis": {index: new["fun"]}}
+
+    scored = crosscheck.cross_check(cfg, results, evaluate=evaluate, polish=polish)
+    seen: dict[int, list[float]] = {}
+    for row in scored:
+        if row["kpi"] is not None:
+            seen.setdefault(row["target"], []).append(row["kpi"])
+    return [
+        {
+            "index": r["index"],
+            "before": runs[r["index"]].fun,
+            "after": r["reference"]["fun"],
+            "nfev": runs[r["index"]].nfev,
+            "cross_nfev": r["reference"].get("cross_nfev", 0),
+            "beaten_by": r["reference"].get("beaten_by"),
+            "seen": seen.get(r["index"], []),
+        }
+        for r in results
+    ]
+
+
+def report_runs(args, cfg, preps: dict, best: dict) -> None:
+    """Runs over ``args.seeds`` seeds, the best known made strict with everything they found,
+    and the table of gaps before and after the cross-check."""
+    per_seed = [run_seed(cfg, preps, k) for k in range(args.seeds)]
+    f_best = {i: b["f"] for i, b in best.items()}
+    for rows in per_seed:
+        for r in rows:
+            f_best[r["index"]] = min([f_best[r["index"]], r["before"], r["after"], *r["seen"]])
     print(f"config: {args.config}  budget: {args.budget}  runs per scenario: {args.seeds}")
     print(
-        f"{'scen':>4} {'best known':>12} {'cost':>6} {'auto gap':>9} {'auto nfev':>9} "
-        f"{'DE ->1%':>8} {'DE nfev':>8}  best (Kp, Ti, Td) / auto"
+        f"{'scen':>4} {'best known':>12} {'grid':>6} {'DE ->1%':>8} {'gap before':>11} "
+        f"{'gap after':>10} {'nfev':>5} {'cross':>5} {'beaten':>6}  best (Kp, Ti, Td)"
     )
-    for r in rows:
+    gaps = {"before": [], "after": []}
+    for i, b in best.items():
+        rows = [r for rs in per_seed for r in rs if r["index"] == i]
+        g = {w: [r[w] / f_best[i] - 1 for r in rows] for w in gaps}
+        for w in gaps:
+            gaps[w] += g[w]
+        x = b["x"]
         print(
-            f"{r[0]:>4} {r[1]:>12.5g} {r[2]:>6} {100 * r[4]:>8.2f}% {r[5]:>9} "
-            f"{str(r[6]):>8} {r[7]:>8}  ({r[8][0]:.3g}, {r[8][1]:.3g}, {r[8][2]:.3g}) / "
-            f"({r[9][0]:.3g}, {r[9][1]:.3g}, {r[9][2]:.3g})"
+            f"{i:>4} {f_best[i]:>12.5g} {b['grid_cost']:>6} {str(b['de_to_1pct']):>8} "
+            f"{100 * max(g['before']):>10.2f}% {100 * max(g['after']):>9.2f}% "
+            f"{max(r['nfev'] for r in rows):>5} {max(r['cross_nfev'] for r in rows):>5} "
+            f"{sum(r['beaten_by'] is not None for r in rows):>6}  "
+            f"({x[0]:.3g}, {x[1]:.3g}, {x[2]:.3g})"
         )
-    if gaps:
-        hits = sum(g <= 0.01 for g in gaps)
+    flat = [r for rs in per_seed for r in rs]
+    search = float(np.mean([r["nfev"] for r in flat]))
+    cross = float(np.mean([r["cross_nfev"] for r in flat]))
+    for w, label in (("before", "search alone"), ("after", "with the cross-check")):
+        gs = gaps[w]
         print(
-            f"auto within 1 % of the best known: {hits}/{len(gaps)} runs; worst gap "
-            f"{100 * max(gaps):.2f} %, median {100 * float(np.median(gaps)):.2f} %"
+            f"{label:>21}: within 1 % {sum(v <= 0.01 for v in gs)}/{len(gs)} runs, beyond 5 % "
+            f"{sum(v > 0.05 for v in gs)}; worst {100 * max(gs):.2f} %, median "
+            f"{100 * float(np.median(gs)):.2f} %"
         )
+    print(
+        f"simulations per scenario run, mean: search {search:.1f}, cross-check {cross:.1f}, "
+        f"together {search + cross:.1f}"
+    )
 
 
 if __name__ == "__main__":

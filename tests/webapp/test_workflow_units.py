@@ -177,3 +177,37 @@ def test_compare_pairs_scenarios_by_index(people):
     page = c.get(f"/assessments/compare/?a={a.pk}&b={b.pk}").content.decode()
     assert 'id="compare-table"' in page and "0.900" in page
     assert "do not share the same scenarios" not in page  # same config, same plan
+
+
+def test_the_summary_task_stores_a_reference_the_cross_check_replaced(people):
+    """Scenario 1 stored with the tested PI as its reference (eta 1): the other scenario's
+    optimum beats it, and the task writes the new reference, its KPIs, eta and series."""
+    import copy
+
+    from webapp.assessments import timeseries
+    from webapp.assessments.results import results_dict
+    from webapp.assessments.tasks import summarize_assessment
+
+    a = make_done_assessment(people.site_a, people.engineer)
+    bad = copy.deepcopy(computed_fopdt(2)["scenarios"][1])
+    tested = bad["tested"]
+    bad["reference"].update(kp=1.0, ti=400.0, td=0.0, kpis=dict(tested["kpis"]))
+    bad["reference"]["trajectory"] = tested["trajectory"]
+    for key in ("cross_checked", "beaten_by", "cross_nfev", "search"):
+        bad["reference"].pop(key, None)
+    bad["eta"] = 1.0
+    workflow.store_scenario(a.pk, bad)
+    Assessment.objects.filter(pk=a.pk).update(status=Status.RUNNING, summary=None)
+    assert summarize_assessment.run(a.pk, a.run_token) is True
+    row = ScenarioResult.objects.get(assessment=a, index=1)
+    assert row.reference["beaten_by"] == 0 and row.reference["cross_checked"] is True
+    assert row.kpi_reference["itae"] < tested["kpis"]["itae"]
+    assert row.eta == pytest.approx(row.kpi_reference["itae"] / tested["kpis"]["itae"])
+    series = timeseries.unpack(row.timeseries)
+    assert series["reference"]["y"].tolist() != tested["trajectory"]["y"]
+    assert series["tested"]["y"].tolist() == pytest.approx(tested["trajectory"]["y"])
+    doc = results_dict(Assessment.objects.get(pk=a.pk))
+    assert [s["reference"]["cross_checked"] for s in doc["scenarios"]] == [True, True]
+    assert doc["summary"]["eta"]["max"] == pytest.approx(
+        max(doc["scenarios"][i]["eta"] for i in (0, 1))
+    )

@@ -170,6 +170,7 @@ def summarize_assessment(self, assessment_id: int, token: str) -> bool:
     except LoopcheckError as exc:
         _fail(assessment_id, token, exc.to_dict())
         return False
+    workflow.store_cross_check(assessment_id, scenarios)
     Assessment.objects.filter(pk=assessment_id, run_token=token, status=Status.SUMMARIZING).update(
         status=Status.DONE, summary=summary, finished_at=timezone.now()
     )

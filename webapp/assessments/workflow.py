@@ -164,3 +164,31 @@ def store_scenario(assessment_id: int, result: dict, *, duration_s: float | None
     ScenarioResult.objects.bulk_create(
         [row], update_conflicts=True, unique_fields=["assessment", "index"], update_fields=fields
     )
+
+
+def store_cross_check(assessment_id: int, scenarios: list[dict]) -> None:
+    """Write back what the summary's cross-check changed in ``scenarios``: every reference's
+    ``cross_checked``/``beaten_by``; for a reference it replaced (it carries its new optimal
+    run), the reference, its KPIs, eta and the reference time series too."""
+    for s in scenarios:
+        reference = dict(s.get("reference") or {})
+        if "cross_checked" not in reference:
+            continue
+        kpis = reference.pop("kpis", None) or {}
+        trajectory = reference.pop("trajectory", None)
+        rows = ScenarioResult.objects.filter(assessment_id=assessment_id, index=int(s["index"]))
+        if trajectory is None:
+            rows.update(reference=reference)
+            continue
+        row = rows.first()
+        if row is None:
+            continue
+        runs = timeseries.as_lists(timeseries.unpack(row.timeseries))
+        runs["reference"] = trajectory
+        rows.update(
+            reference=reference,
+            kpi_reference=kpis,
+            eta=s.get("eta"),
+            timeseries=timeseries.pack(runs),
+            preview=timeseries.pack_preview(runs),
+        )
