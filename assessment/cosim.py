@@ -52,6 +52,9 @@ class Trajectory:
     u: np.ndarray
     z: dict[str, np.ndarray] = field(default_factory=dict)
     outputs: dict[str, np.ndarray] = field(default_factory=dict)
+    #: A run stopped by ``stop_above``: the running KPI when it stopped (above the limit) and
+    #: the samples computed; the series hold only those first samples then. None: ran to the end.
+    abandoned: tuple[float, int] | None = None
 
     def to_dict(self) -> dict:
         """JSON-ready: lists of floats."""
@@ -183,7 +186,8 @@ def _run_native(
     pid: PidController | None,
     t0: float,
     h: float,
-) -> None:
+    stop: tuple[str, float] | None = None,
+) -> tuple[float, int] | None:
     lib = _native.load()
     bus = _bus(system)
     vr_in, vr_out = system.value_references(a.inputs), system.value_references(a.outputs)
@@ -201,7 +205,7 @@ def _run_native(
         a.n, t0, h, bus.u_scale,
         len(a.inputs), vr_in.ctypes.data, 1 if bus.r else 0, len(a.z_names), ad["r"], ad["z"],
         len(a.outputs), vr_out.ctypes.data, ad["y"], ad["u"], ad["extra"], ad["in_buf"],
-        ad["out_buf"],
+        ad["out_buf"], _native.KPI_CODES[stop[0]] if stop else 0, stop[1] if stop else 0.0,
     )  # fmt: skip
     res = _native.Result()
     reason = lib.loopcheck_run(
@@ -211,9 +215,22 @@ def _run_native(
         s = pid.state
         s.integral, s.derivative = c_pid.integral, c_pid.derivative
         s.y_prev, s.u_hold, s.counter = c_pid.y_prev, c_pid.u_hold, c_pid.counter
+    if reason == _native.ABANDONED:
+        return io.running, io.done
     if reason != _native.OK:
         status = _STATUS[res.status] if 0 <= res.status < len(_STATUS) else str(res.status)
         raise system.failure(_REASONS[reason].format(status=status), res.time, step=res.step)
+    return None
+
+
+def _integrand(name: str) -> Callable[[float, float], float]:
+    """f(e, tau) of the integral KPI ``name`` (kpi.integral_kpi's integrands)."""
+    return {
+        "iae": lambda e, tau: abs(e),
+        "itae": lambda e, tau: tau * abs(e),
+        "ise": lambda e, tau: e * e,
+        "itse": lambda e, tau: tau * e * e,
+    }[name]
 
 
 def _run_python(
@@ -222,7 +239,8 @@ def _run_python(
     controller: Controller | None,
     t0: float,
     h: float,
-) -> None:
+    stop: tuple[str, float] | None = None,
+) -> tuple[float, int] | None:
     # Locals and raw FMI closures: the per-step cost here is what the Python loop adds.
     bus = _bus(system)
     port_in, port_out = system.port(a.inputs), system.port(a.outputs)
@@ -249,6 +267,11 @@ def _run_python(
     yk = y[0] = vout[0]
     for j in range(n_rec):
         extra[j][0] = vout[j + 1]
+    # The running KPI of the early abandonment (as in loop.c): trapezoids of f(e, tau = k h).
+    g = _integrand(stop[0]) if stop else None
+    limit = stop[1] if stop else math.inf
+    g_prev = g(r[0] - yk, 0.0) if g else 0.0
+    running = 0.0
     for k in range(n):
         t = t0 + k * h
         if not isfinite(yk):
@@ -275,6 +298,14 @@ def _run_python(
         yk = y[k + 1] = vout[0]
         for j in range(n_rec):
             extra[j][k + 1] = vout[j + 1]
+        if g is not None:
+            g_next = g(r[k + 1] - yk, (k + 1) * h)
+            running += 0.5 * h * (g_prev + g_next)
+            g_prev = g_next
+            if running > limit:
+                a.y[:] = y
+                a.u[:] = u
+                return running, k + 2
     if not isfinite(yk):
         raise fail_y(n)
     if step is not None:
@@ -284,14 +315,14 @@ def _run_python(
     a.u[:] = u
     for j in range(n_rec):
         a.extra[j] = extra[j]
+    return None
 
 
-def _run(system, a, controller, t0, h, use_native) -> None:
-    if use_native:
-        _run_native(system, a, controller, t0, h)
-    else:
-        _run_python(system, a, controller, t0, h)
-    system.time = t0 + a.n * h
+def _run(system, a, controller, t0, h, use_native, stop=None) -> tuple[float, int] | None:
+    run = _run_native if use_native else _run_python
+    stopped = run(system, a, controller, t0, h, stop)
+    system.time = t0 + (a.n if stopped is None else stopped[1] - 1) * h
+    return stopped
 
 
 def _start_inputs(
@@ -542,6 +573,7 @@ def simulate(
     u0: float = 0.0,
     r_before: float | None = None,
     native: bool | None = None,
+    stop_above: tuple[str, float] | None = None,
 ) -> Trajectory:
     """Closed loop from t0 for n_steps steps of h (s).
 
@@ -552,6 +584,10 @@ def simulate(
     r_before: the setpoint the start state was settled at (default r[0]); the controller
     resets bumpless against it, so a step at t0 acts through P and D at once.
     native: None = the compiled loop where possible, False = always the Python loop.
+    stop_above: (KPI name, limit): stop the run once that integral KPI of e = r - y over
+    tau = t - t0 ("iae", "itae", "ise" or "itse", trapezoidal as ``kpi.integral_kpi``), summed
+    as the samples come in, exceeds the limit: its integrand is never negative, so the final
+    KPI exceeds it too. Such a run is returned with ``abandoned`` set.
     Raises SimulationError with the FMU's message when the FMU fails.
     """
     bus = _bus(system)
@@ -582,7 +618,9 @@ def simulate(
     # output through the proportional (and derivative) term at once, as a real PID does.
     r_reset = float(a.r[0]) if r_before is None else float(r_before)
     controller.reset(r0=r_reset, y0=y0, u0=u_start)
-    _run(system, a, controller, t0, h, _use_native(system, controller, native))
+    stopped = _run(
+        system, a, controller, t0, h, _use_native(system, controller, native), stop_above
+    )
     t = t0 + h * np.arange(n_steps + 1)
     return Trajectory(
         t=t,
@@ -591,4 +629,5 @@ def simulate(
         u=a.u,
         z={name: a.z[j].copy() for j, name in enumerate(a.z_names)},
         outputs=dict(zip(a.record, a.extra, strict=True)),
+        abandoned=stopped,
     )

@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from assessment import analysis, reference
+from assessment.kpi import Partial
 
 #: Shared sources scored on every scenario: the suggestion's candidates less its cluster centre
 #: (scoring all optima on all scenarios would be quadratic).
@@ -127,12 +128,13 @@ def cross_check(
     neighbours: int = NEIGHBOURS,
 ) -> list[dict]:
     """Cross-check the references of ``results`` (scenario results of one run, changed in
-    place) and return the scored values [{"source", "target", "kpi"}] (source: the scenario
-    whose optimum ran, target: the scenario it ran on; kpi null where the run failed).
+    place) and return the scored values [{"source", "target", "kpi", "at_least"}] (source:
+    the scenario whose optimum ran, target: the scenario it ran on; kpi null where the run
+    failed or stopped early, worse than the reference: ``at_least`` is then its KPI so far).
 
     The feasible scenarios with a reference are checked. ``evaluate(config_json,
-    parameters_json, candidates, u_start)`` gives the index KPI of each (kp, ti, td) on one
-    scenario (``pipeline.evaluate_candidates``); ``polish(config_json, parameters_json,
+    parameters_json, candidates, u_start, limit)`` gives the index KPI of each (kp, ti, td) on
+    one scenario, or a ``kpi.Partial`` above ``limit`` (``pipeline.evaluate_candidates``); ``polish(config_json, parameters_json,
     start, u_start)`` the polished reference from ``start`` on one scenario (:func:`polish_on`
     with the pipeline's prepared scenarios), or None. ``map_fn`` (builtin map by default)
     spreads both over the scenarios, keyed by the second iterable.
@@ -168,14 +170,16 @@ def cross_check(
     params = [_key(by_index[i]) for i in targets]
     starts = [(by_index[i].get("start") or {}).get("u") for i in targets]
     xs = [[optimum_of(by_index[j]) for j in sources[i]] for i in targets]
-    rows = list(mapper(evaluate, [config_json] * len(targets), params, xs, starts))
+    # A source matters only if it beats the reference: its run stops once it is worse.
+    own = {i: float(by_index[i]["reference"]["kpis"][index]) for i in targets}
+    limits = [own[i] for i in targets]
+    rows = list(mapper(evaluate, [config_json] * len(targets), params, xs, starts, limits))
     scored, beaten = [], {}
     for i, values in zip(targets, rows, strict=True):
-        own = float(by_index[i]["reference"]["kpis"][index])
-        best_j, best_v = None, own * (1 - MARGIN)
+        best_j, best_v = None, own[i] * (1 - MARGIN)
         for j, v in zip(sources[i], values, strict=True):
-            scored.append({"source": j, "target": i, "kpi": v if _finite(v) else None})
-            if _finite(v) and v < best_v:
+            scored.append(_scored(j, i, v))
+            if _finite(v) and not isinstance(v, Partial) and v < best_v:
                 best_j, best_v = j, v
         by_index[i]["reference"].update(
             cross_checked=True, beaten_by=best_j, cross_nfev=len(values)
@@ -229,6 +233,7 @@ def polish_on(prep, start: Sequence[float], *, budget: int = POLISH_EVALUATIONS)
         method="polish",
         max_evaluations=budget,
         hints=[tuple(start)],
+        abandon=True,
     )
     best = prep.simulate(cfg.reference_pid(*found.x))
     return {
@@ -240,6 +245,17 @@ def polish_on(prep, start: Sequence[float], *, budget: int = POLISH_EVALUATIONS)
         "on_bound": list(found.on_bound),
         "kpis": prep.kpis(best),
         "trajectory": best.to_dict(),
+    }
+
+
+def _scored(source: int, target: int, v: float) -> dict:
+    """One cross-check run: its KPI, or (``at_least``) the bound at which it stopped early."""
+    partial = isinstance(v, Partial)
+    return {
+        "source": source,
+        "target": target,
+        "kpi": None if partial or not _finite(v) else float(v),
+        "at_least": float(v) if partial else None,
     }
 
 

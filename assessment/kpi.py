@@ -56,6 +56,22 @@ ALL_NAMES = KPI_NAMES + STEP_NAMES + ACTUATOR_NAMES
 _NAN = float("nan")
 
 
+class Partial(float):
+    """An integral KPI known from below: a run stopped early, at ``fraction`` of its window
+    (0..1), once its running value (this float) exceeded the limit it was given; the KPI of
+    the whole window is at least this."""
+
+    fraction: float
+
+    def __new__(cls, value: float, fraction: float) -> Partial:
+        obj = super().__new__(cls, value)
+        obj.fraction = float(fraction)
+        return obj
+
+    def __reduce__(self):  # (it crosses process pipes)
+        return (Partial, (float(self), self.fraction))
+
+
 def integral_kpi(name: str, tau: np.ndarray, e: np.ndarray) -> float:
     """One integral KPI ("iae", "itae", "ise" or "itse") of the error e over times tau.
 

@@ -271,6 +271,7 @@ def optimize_scenario(
         seed=ref.seed + seed_offset,
         hints=hints,
         kp_edge=prep.kick_edge(),
+        abandon=True,
     )
     return dataclasses.replace(
         found, nfev=found.nfev + tests, plant_model=model.to_dict() if model else None
@@ -495,12 +496,14 @@ def evaluate_candidates(
     parameters_json: str,
     candidates: Sequence[Sequence[float]],
     u_start: float | None = None,
+    limit: float | None = None,
 ) -> list[float]:
     """The index KPI of each (kp, ti, td) on one scenario; inf where the run fails.
 
     The scenario is prepared once per process and kept, so repeated calls (a polish) cost one
     simulation per candidate; ``u_start``, the steady output its first run found, spares a
-    process that did not run it the search for the start state.
+    process that did not run it the search for the start state. With a ``limit``, a run whose
+    KPI exceeds it stops early and gives a ``kpi.Partial`` (a lower bound above the limit).
     """
     try:
         prep = _prepared(config_json, parameters_json, u_start)
@@ -510,7 +513,7 @@ def evaluate_candidates(
     out = []
     for x in candidates:
         try:
-            out.append(prep.index_value(cfg.reference_pid(*x)))
+            out.append(prep.index_value(cfg.reference_pid(*x), limit=limit))
         except SimulationError:
             out.append(math.inf)
     return out

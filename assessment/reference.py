@@ -45,6 +45,7 @@ import numpy as np
 
 from assessment import doe, simplex
 from assessment.errors import SimulationError
+from assessment.kpi import Partial
 
 Objective = Callable[[float, float, float], float]
 
@@ -69,6 +70,10 @@ class OptimizationResult:
     message: str
     on_bound: list[str] = field(default_factory=list)
     plant_model: dict | None = None
+    #: Simulations started (re-runs of an abandoned point too) and the windows they simulated
+    #: together (an abandoned run counts its share): runs - windows is what abandonment saved.
+    runs: int = 0
+    windows: float = 0.0
 
     @property
     def kp(self) -> float:
@@ -164,56 +169,104 @@ class _Budget(Exception):
     """Raised inside the objective when the evaluation budget is spent."""
 
 
-class _Counter:
-    """Counts and caches evaluations, remembers the best, stops at the budget."""
+# An abandoned run stops once its running KPI exceeds the limit by this share: the running sum
+# and the KPI of the whole run are summed in different orders (a relative difference of about
+# 1e-13 for these windows), so a run stopped past it is surely worse than the limit.
+ABANDON_MARGIN = 1e-9
+# Space-filling points need their exact value only if they may become the best (or the best
+# of another basin, which ``best_elsewhere`` re-runs when needed): they run up to this
+# multiple of the best value so far.
+FILL_LIMIT = 2.0
 
-    def __init__(self, objective: Objective, box: _Box, budget: int):
-        self.objective, self.box, self.budget = objective, box, budget
+
+class _Counter:
+    """Counts and caches evaluations, remembers the best, stops at the budget.
+
+    ``nfev`` counts distinct points (the budget); with ``abandon`` the objective is called
+    with a limit and may return a ``Partial`` (kept in the cache as a lower bound): a point
+    asked for again with a higher limit than its bound runs again, which costs a simulation but
+    no budget, so the search visits the same points in the same order as without it.
+    """
+
+    def __init__(self, objective: Objective, box: _Box, budget: int, abandon: bool = False):
+        self.objective, self.box, self.budget, self.abandon = objective, box, budget, abandon
         self.nfev = 0
+        self.runs = 0
+        self.windows = 0.0
         self.cache: dict[tuple, float] = {}
+        self.points: dict[tuple, np.ndarray] = {}  # key -> the point first evaluated there
         self.best_s: np.ndarray | None = None
         self.best_f = math.inf
 
     def best_elsewhere(self, distance: float, axis: int | None = None) -> np.ndarray | None:
         """The best point evaluated at least ``distance`` (max norm, or along ``axis``) from
-        the best one."""
+        the best one (a lower bound that might be it is run again to the end first)."""
 
         def away(key: tuple) -> bool:
             d = np.abs(np.array(key) - self.best_s)
             return (d[axis] if axis is not None else np.max(d)) >= distance
 
-        far = [(f, key) for key, f in self.cache.items() if math.isfinite(f) and away(key)]
-        return np.array(min(far)[1]) if far else None
+        while True:
+            far = [(f, key) for key, f in self.cache.items() if math.isfinite(f) and away(key)]
+            if not far:
+                return None
+            f, key = min(far)
+            if not isinstance(f, Partial):
+                return np.array(key)
+            self._run(self.points[key], key, math.inf)
 
-    def __call__(self, s: np.ndarray) -> float:
-        s = np.clip(np.asarray(s, dtype=float), 0.0, 1.0)
-        key = tuple(np.round(s, 9))
-        if key in self.cache:
-            return self.cache[key]
-        if self.nfev >= self.budget:
-            raise _Budget
-        self.nfev += 1
+    def _run(self, s: np.ndarray, key: tuple, limit: float) -> float:
+        self.runs += 1
         try:
-            f = float(self.objective(*self.box.to_params(s)))
+            if self.abandon and math.isfinite(limit):
+                f = self.objective(*self.box.to_params(s), limit * (1 + ABANDON_MARGIN))
+            else:
+                f = self.objective(*self.box.to_params(s))
         except (ArithmeticError, ValueError):
             f = math.inf
-        if not math.isfinite(f):
-            f = math.inf
+        if isinstance(f, Partial):
+            self.windows += f.fraction
+        else:
+            self.windows += 1.0
+            f = float(f) if math.isfinite(f) else math.inf
         self.cache[key] = f
+        return f
+
+    def __call__(self, s: np.ndarray, limit: float = math.inf) -> float:
+        """The objective at unit point ``s``; exact up to ``limit``: above it, inf may come
+        back instead (with ``abandon``)."""
+        s = np.clip(np.asarray(s, dtype=float), 0.0, 1.0)
+        key = tuple(np.round(s, 9))
+        f = self.cache.get(key)
+        if f is None:
+            if self.nfev >= self.budget:
+                raise _Budget
+            self.nfev += 1
+            self.points[key] = s
+            f = self._run(s, key, limit)
+        elif isinstance(f, Partial) and not f > limit * (1 + ABANDON_MARGIN):
+            f = self._run(self.points[key], key, limit)
+        if isinstance(f, Partial):
+            return math.inf
         if f < self.best_f:
             self.best_f, self.best_s = f, s.copy()
         return f
+
+    def fill(self, s: np.ndarray) -> float:
+        """A space-filling or start point: exact up to ``FILL_LIMIT`` times the best so far."""
+        return self(s, FILL_LIMIT * self.best_f)
 
 
 def scenario_objective(prep) -> Objective:
     """The reference's objective on a prepared scenario (``scenario.PreparedScenario``): the
     index KPI of the reference PID (kp, ti, td), one simulation; inf for gains that crash the
-    model (simply a bad set)."""
+    model (simply a bad set). With ``limit`` it may stop early and give a ``Partial`` above
+    it (see ``optimize_reference``'s ``abandon``)."""
     cfg = prep.cfg
 
-    def objective(kp: float, ti: float, td: float) -> float:
+    def objective(kp: float, ti: float, td: float, limit: float | None = None) -> float:
         try:
-            return prep.index_value(cfg.reference_pid(kp, ti, td))
+            return prep.index_value(cfg.reference_pid(kp, ti, td), limit=limit)
         except SimulationError:
             return math.inf
 
@@ -229,16 +282,25 @@ def optimize_reference(
     seed: int = 0,
     hints: Sequence[Sequence[float]] = (),
     kp_edge: float | None = None,
+    abandon: bool = False,
 ) -> OptimizationResult:
     """Minimise ``objective(kp, ti, td)`` within ``bounds`` {"kp": (lo, hi), "ti": .., "td": ..}.
 
     ``hints`` are (kp, ti, td) starting guesses (e.g. the tested controller), clipped into the
     bounds. ``kp_edge`` is the Kp above which the step's kick saturates the output (see the
     module's docstring), if known. Deterministic for a given seed. At most ``max_evaluations``
-    objective calls.
+    distinct points.
+
+    ``abandon``: early abandonment. ``objective(kp, ti, td, limit)`` is called with the value
+    the search's next decision compares the point with, and may stop its simulation once the
+    KPI exceeds it, returning a ``kpi.Partial``: the same points are visited in the same order
+    and the same optimum found, with less simulated time (``runs``, ``windows`` of the result).
+    Not for differential evolution.
     """
     box = _Box(bounds)
-    count = _Counter(objective, box, max_evaluations)
+    count = _Counter(
+        objective, box, max_evaluations, abandon and method != "differential-evolution"
+    )
     if box.dim == 0:
         count(np.zeros(0))
         return _result(count, box, True, "all parameters fixed by their bounds")
@@ -249,7 +311,7 @@ def optimize_reference(
         elif method == "nelder-mead":
             starts = [box.to_unit(h) for h in hints] or [np.full(box.dim, 0.5)]
             for s in starts:
-                count(s)
+                count.fill(s)
             _run_nm(count, count.best_s, max_evaluations)
             message = "Nelder-Mead converged"
         elif method == "auto":
@@ -257,7 +319,7 @@ def optimize_reference(
             message = "converged"
         elif method == "polish":
             for h in hints:
-                count(box.to_unit(h))
+                count.fill(box.to_unit(h))
             _descend(count, max_evaluations, size=0.05)
             message = "polished"
         else:
@@ -279,6 +341,8 @@ def _result(count: _Counter, box: _Box, success: bool, message: str) -> Optimiza
         success=success and math.isfinite(count.best_f),
         message=message,
         on_bound=box.on_bound(s),
+        runs=count.runs,
+        windows=count.windows,
     )
 
 
@@ -302,9 +366,9 @@ def _run_auto(
     # most of the budget (about a tenth of it, at least 3 per free dimension).
     n0 = max(3 * box.dim, count.budget // 10)
     for h in hints:
-        count(box.to_unit(h))
+        count.fill(box.to_unit(h))
     for s in doe.sample_lhs(n0, np.tile([0.0, 1.0], (box.dim, 1)), seed):
-        count(s)
+        count.fill(s)
     edge = box.just_above("kp", kp_edge)
     reserve = int(EDGE_SHARE * count.budget) if edge is not None else 0
     _run_nm(count, count.best_s, count.budget - reserve, size=0.15, **ROUGH)
@@ -376,7 +440,7 @@ def _run_nm(
     scale = count.best_f if math.isfinite(count.best_f) and count.best_f > 0 else 1.0
     to_box = on or (lambda q: q)
     simplex.minimize(
-        lambda q: count(to_box(q)) / scale,
+        lambda q, limit: count(to_box(q), limit * scale) / scale,
         np.array(vertices),
         lo=lo,
         hi=np.ones(d),
@@ -384,6 +448,7 @@ def _run_nm(
         xatol=xatol,
         fatol=fatol,
         adaptive=d > 2,
+        bounded=True,
     )
 
 

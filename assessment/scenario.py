@@ -193,9 +193,16 @@ class PreparedScenario:
             names[f"/doe/disturbances/{i}/variable"] = d.variable
         return names
 
-    def simulate(self, pid: PidConfig | Controller, *, record: bool = True) -> cosim.Trajectory:
+    def simulate(
+        self,
+        pid: PidConfig | Controller,
+        *,
+        record: bool = True,
+        stop_above: tuple[str, float] | None = None,
+    ) -> cosim.Trajectory:
         """One closed-loop run over the assessment window, from the start state: a built-in PID
-        given by its parameters (the compiled loop), or any Controller (the Python loop)."""
+        given by its parameters (the compiled loop), or any Controller (the Python loop);
+        ``stop_above`` as in ``cosim.simulate``."""
         controller = make_controller(pid, self.h) if isinstance(pid, PidConfig) else pid
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", fmu.FmuWarning)
@@ -211,6 +218,7 @@ class PreparedScenario:
                 start=self.start,
                 r_before=self.r_before,
                 record=self.cfg.system.outputs if record else (),
+                stop_above=stop_above,
             )
 
     def kpis(self, trajectory: cosim.Trajectory) -> dict[str, float]:
@@ -259,7 +267,15 @@ class PreparedScenario:
             u1 = min(max(u0 - du, u_min), u_max)
         return self.simulate(ConstantOutput(u1), record=False), u1 - u0
 
-    def index_value(self, pid: PidConfig) -> float:
-        """The index KPI (ITAE by default) of ``pid``: the reference's objective, one simulation."""
-        traj = self.simulate(pid, record=False)
-        return kpi.integral_kpi(self.cfg.kpi.index, traj.t - self.t_step, traj.r - traj.y)
+    def index_value(self, pid: PidConfig, *, limit: float | None = None) -> float:
+        """The index KPI (ITAE by default) of ``pid``: the reference's objective, one simulation.
+
+        With a ``limit``, a run whose KPI exceeds it stops there and gives a ``kpi.Partial``
+        (a value above the limit, the KPI's lower bound) instead."""
+        index = self.cfg.kpi.index
+        stop = (index, limit) if limit is not None and math.isfinite(limit) else None
+        traj = self.simulate(pid, record=False, stop_above=stop)
+        if traj.abandoned is not None:
+            running, done = traj.abandoned
+            return kpi.Partial(running, (done - 1) / max(len(traj.t) - 1, 1))
+        return kpi.integral_kpi(index, traj.t - self.t_step, traj.r - traj.y)

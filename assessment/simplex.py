@@ -36,11 +36,20 @@ def minimize(
     xatol: float = 1e-4,
     fatol: float = 1e-4,
     adaptive: bool = False,
+    bounded: bool = False,
 ) -> SimplexResult:
     """Minimise ``f`` from the initial ``simplex`` (n + 1 rows of n coordinates) within [lo, hi].
 
     Stops when every vertex lies within ``xatol`` (max norm) of the best and every value within
     ``fatol`` of the best value, or after ``maxfev`` calls of ``f``.
+
+    ``bounded``: ``f`` is called as ``f(x, limit)`` and needs to be exact only up to ``limit``:
+    where the value exceeds it, any value above ``limit`` (e.g. inf) gives the same search.
+    The limit is the one value each decision compares the point with: the worst vertex for a
+    reflection (a reflected point at least as bad as it is contracted away whatever its value)
+    and an inside contraction (accepted only below it), the reflected value for an expansion
+    (kept only below it) and an outside contraction (kept only at or below it); inf for the
+    initial and shrunk vertices, whose values the simplex keeps.
     """
     sim = np.clip(np.array(simplex, dtype=float), lo, hi)
     n = sim.shape[1]
@@ -52,10 +61,10 @@ def minimize(
         rho, chi, psi, sigma = 1.0, 2.0, 0.5, 0.5
     nfev = 0
 
-    def call(x: np.ndarray) -> float:
+    def call(x: np.ndarray, limit: float = np.inf) -> float:
         nonlocal nfev
         nfev += 1
-        return float(f(x))
+        return float(f(x, limit) if bounded else f(x))
 
     fsim = np.empty(n + 1)
     for i in range(n + 1):
@@ -76,13 +85,13 @@ def minimize(
         centroid = sim[:-1].mean(axis=0)
         worst = sim[-1]
         xr = np.clip((1 + rho) * centroid - rho * worst, lo, hi)
-        fr = call(xr)
+        fr = call(xr, fsim[-1])
         if fr < fsim[0]:
             if nfev >= maxfev:
                 sim[-1], fsim[-1] = xr, fr
                 break
             xe = np.clip((1 + rho * chi) * centroid - rho * chi * worst, lo, hi)
-            fe = call(xe)
+            fe = call(xe, fr)
             sim[-1], fsim[-1] = (xe, fe) if fe < fr else (xr, fr)
             continue
         if fr < fsim[-2]:
@@ -92,13 +101,13 @@ def minimize(
             break
         if fr < fsim[-1]:  # outside contraction
             xc = np.clip((1 + psi * rho) * centroid - psi * rho * worst, lo, hi)
-            fc = call(xc)
+            fc = call(xc, fr)
             if fc <= fr:
                 sim[-1], fsim[-1] = xc, fc
                 continue
         else:  # inside contraction
             xc = np.clip((1 - psi) * centroid + psi * worst, lo, hi)
-            fc = call(xc)
+            fc = call(xc, fsim[-1])
             if fc < fsim[-1]:
                 sim[-1], fsim[-1] = xc, fc
                 continue

@@ -194,9 +194,14 @@ def run_seed(cfg, preps: dict, k: int) -> list[dict]:
         )
     by_key = {json.dumps(s["parameters"], sort_keys=True): prep for s, prep in preps.values()}
 
-    def evaluate(config_json, parameters_json, xs, u_start=None):
+    scoring = {"runs": 0, "windows": 0.0}
+
+    def evaluate(config_json, parameters_json, xs, u_start=None, limit=None):
         prep = by_key[parameters_json]
-        return [prep.index_value(cfg.reference_pid(*x)) for x in xs]
+        out = [prep.index_value(cfg.reference_pid(*x), limit=limit) for x in xs]
+        scoring["runs"] += len(out)
+        scoring["windows"] += sum(getattr(v, "fraction", 1.0) for v in out)
+        return out
 
     def polish(config_json, parameters_json, start, u_start=None):
         new = crosscheck.polish_on(by_key[parameters_json], start)
@@ -216,6 +221,11 @@ def run_seed(cfg, preps: dict, k: int) -> list[dict]:
             "cross_nfev": r["reference"].get("cross_nfev", 0),
             "beaten_by": r["reference"].get("beaten_by"),
             "seen": seen.get(r["index"], []),
+            # windows simulated by the search with abandonment, and without (its step test
+            # apart: one run per distinct point)
+            "windows": runs[r["index"]].windows,
+            "windows_full": runs[r["index"]].nfev - 1,
+            "scoring": scoring,
         }
         for r in results
     ]
@@ -261,6 +271,18 @@ def report_runs(args, cfg, preps: dict, best: dict) -> None:
     print(
         f"simulations per scenario run, mean: search {search:.1f}, cross-check {cross:.1f}, "
         f"together {search + cross:.1f}"
+    )
+    window = cfg.simulation.time - cfg.simulation.initialization_time
+    done = sum(r["windows"] for r in flat)
+    full = sum(r["windows_full"] for r in flat)
+    scoring = {id(r["scoring"]): r["scoring"] for r in flat}.values()
+    s_runs = sum(v["runs"] for v in scoring)
+    s_done = sum(v["windows"] for v in scoring)
+    print(
+        f"early abandonment, search: {done * window:.4g} simulated s instead of "
+        f"{full * window:.4g} (saved {(full - done) * window:.4g} s, {100 * (1 - done / full):.1f} "
+        f"%); cross-check scoring: {s_done * window:.4g} s instead of {s_runs * window:.4g} "
+        f"(saved {100 * (1 - s_done / max(s_runs, 1)):.1f} %)"
     )
 
 

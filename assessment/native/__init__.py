@@ -22,8 +22,10 @@ from pathlib import Path
 SOURCE = Path(__file__).with_name("loop.c")
 CFLAGS = ("-O2", "-Wall", "-Werror", "-shared", "-fPIC")
 
-# Reasons of a failed run (enum in loop.c).
-OK, DO_STEP, SET, GET, NOT_FINITE, TERMINATED = range(6)
+# Reasons of a failed run (enum in loop.c); ABANDONED: stopped early, not a failure.
+OK, DO_STEP, SET, GET, NOT_FINITE, TERMINATED, ABANDONED = range(7)
+# Running KPIs of the early abandonment (lc_io.kpi).
+KPI_CODES = {"iae": 1, "itae": 2, "ise": 3, "itse": 4}
 
 
 class NativeLoopWarning(UserWarning):
@@ -67,7 +69,8 @@ class Pid(Structure):
 
 class Io(Structure):
     """lc_io: step count, time grid, value references and the preallocated arrays (pointers
-    as addresses: c_void_p here, typed pointers in loop.c; the same layout)."""
+    as addresses: c_void_p here, typed pointers in loop.c; the same layout); the running KPI
+    of the early abandonment (kpi 0: none), its limit, and what the run reached."""
 
     _fields_ = [
         ("n_steps", c_long),
@@ -87,6 +90,10 @@ class Io(Structure):
         ("extra", c_void_p),
         ("in_buf", c_void_p),
         ("out_buf", c_void_p),
+        ("kpi", c_int),
+        ("limit", c_double),
+        ("running", c_double),
+        ("done", c_long),
     ]
 
 

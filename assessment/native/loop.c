@@ -16,6 +16,11 @@
  * After the last step u[n] is computed from y[n] as well, so every array holds n + 1 values.
  * doStep gets noSetFMUStatePriorToCurrentPoint = false: every run of a scenario restores the
  * FMU state saved at the start of the window, an earlier point.
+ *
+ * Early abandonment: with kpi set (1 IAE, 2 ITAE, 3 ISE, 4 ITSE), the loop sums that KPI of
+ * e = r - y over tau = k h by the trapezoidal rule as the samples come in; its integrand is
+ * never negative, so the running sum only grows, and once it exceeds limit the final KPI does
+ * too: the run stops there (LC_ABANDONED, running = the sum, done = samples computed).
  */
 #include <math.h>
 #include <stdbool.h>
@@ -63,9 +68,21 @@ typedef struct {
     double *extra;           /* (n_out - 1, n_steps + 1), row-major */
     double *in_buf;          /* (n_in) scratch */
     double *out_buf;         /* (n_out) scratch */
+    int kpi;                 /* 0: no running KPI; 1 iae, 2 itae, 3 ise, 4 itse */
+    double limit;            /* stop once the running KPI exceeds it */
+    double running;          /* out: the running KPI */
+    long done;               /* out: samples computed (n_steps + 1 when the run completed) */
 } lc_io;
 
-enum { LC_OK = 0, LC_DO_STEP = 1, LC_SET = 2, LC_GET = 3, LC_NOT_FINITE = 4, LC_TERMINATED = 5 };
+enum {
+    LC_OK = 0,
+    LC_DO_STEP = 1,
+    LC_SET = 2,
+    LC_GET = 3,
+    LC_NOT_FINITE = 4,
+    LC_TERMINATED = 5,
+    LC_ABANDONED = 6
+};
 
 typedef struct {
     int reason;      /* LC_* */
@@ -126,6 +143,21 @@ static void store_outputs(const lc_io *io, long k)
         io->extra[(j - 1) * stride + k] = io->out_buf[j];
 }
 
+/* The integrand of the running KPI at sample k (tau = k h). */
+static double integrand(int kpi, double e, double tau)
+{
+    switch (kpi) {
+    case 1:
+        return fabs(e);
+    case 2:
+        return tau * fabs(e);
+    case 3:
+        return e * e;
+    default:
+        return tau * e * e;
+    }
+}
+
 static int fail(lc_result *res, int reason, int status, long k, const lc_io *io)
 {
     res->reason = reason;
@@ -136,7 +168,7 @@ static int fail(lc_result *res, int reason, int status, long k, const lc_io *io)
 }
 
 /* Runs io->n_steps steps; returns LC_OK or the reason of the failure (details in res). */
-int loopcheck_run(const lc_fmu *f, lc_pid *pid, const lc_io *io, lc_result *res)
+int loopcheck_run(const lc_fmu *f, lc_pid *pid, lc_io *io, lc_result *res)
 {
     long n = io->n_steps, stride = n + 1;
     size_t i0 = io->has_r ? 2 : 1;
@@ -151,6 +183,9 @@ int loopcheck_run(const lc_fmu *f, lc_pid *pid, const lc_io *io, lc_result *res)
     if (status > 1)
         return fail(res, LC_GET, status, 0, io);
     store_outputs(io, 0);
+    io->done = 1;
+    io->running = 0.0;
+    double g_prev = io->kpi ? integrand(io->kpi, io->r[0] - io->y[0], 0.0) : 0.0;
 
     for (long k = 0; k < n; k++) {
         double t = io->t0 + (double)k * io->h;
@@ -184,6 +219,14 @@ int loopcheck_run(const lc_fmu *f, lc_pid *pid, const lc_io *io, lc_result *res)
         if (status > 1)
             return fail(res, LC_GET, status, k + 1, io);
         store_outputs(io, k + 1);
+        io->done = k + 2;
+        if (io->kpi) {
+            double g = integrand(io->kpi, io->r[k + 1] - io->y[k + 1], (double)(k + 1) * io->h);
+            io->running += 0.5 * io->h * (g_prev + g);
+            g_prev = g;
+            if (io->running > io->limit)
+                return fail(res, LC_ABANDONED, 0, k + 1, io);
+        }
     }
     if (!isfinite(io->y[n]))
         return fail(res, LC_NOT_FINITE, 0, n, io);

@@ -61,7 +61,7 @@ def _results(ref_kp: dict[int, float]) -> list[dict]:
     return out
 
 
-def _evaluate(config_json, parameters_json, xs, u_start=None):
+def _evaluate(config_json, parameters_json, xs, u_start=None, limit=None):
     i = int(json.loads(parameters_json)["a"])
     return [_kpi(i, x) for x in xs]
 
