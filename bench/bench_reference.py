@@ -169,11 +169,9 @@ def main() -> None:
     report_runs(args, cfg, preps, best)
 
 
-def run_seed(cfg, preps: dict, k: int) -> list[dict]:
-    """The default method on every scenario with seed ``k``, then the cross-check across them:
-    per scenario {"index", "before", "after", "nfev", "cross_nfev", "beaten_by", "seen"}
-    (before/after: the reference KPI without and with the cross-check; seen: every value the
-    cross-check scored there)."""
+def searched(cfg, preps: dict, k: int) -> tuple[list[dict], dict]:
+    """The default method on every scenario of ``preps`` with seed ``k``: the scenario results
+    the cross-check reads (index KPI only) and the search results by index."""
     index = cfg.kpi.index
     results, runs = [], {}
     for i, (s, prep) in preps.items():
@@ -192,22 +190,39 @@ def run_seed(cfg, preps: dict, k: int) -> list[dict]:
                 "eta": analysis.eta(run.fun, tested),
             }
         )
-    by_key = {json.dumps(s["parameters"], sort_keys=True): prep for s, prep in preps.values()}
+    return results, runs
 
-    scoring = {"runs": 0, "windows": 0.0}
+
+def cross_checked(cfg, preps: dict, results: list[dict]) -> tuple[list[dict], dict]:
+    """The cross-check of ``results`` in this process: its scored values and what it cost
+    {"runs", "windows" (scoring runs and the windows they simulated), "polish" (runs)}."""
+    index = cfg.kpi.index
+    by_key = {json.dumps(s["parameters"], sort_keys=True): prep for s, prep in preps.values()}
+    cost = {"runs": 0, "windows": 0.0, "polish": 0}
 
     def evaluate(config_json, parameters_json, xs, u_start=None, limit=None):
         prep = by_key[parameters_json]
         out = [prep.index_value(cfg.reference_pid(*x), limit=limit) for x in xs]
-        scoring["runs"] += len(out)
-        scoring["windows"] += sum(getattr(v, "fraction", 1.0) for v in out)
+        cost["runs"] += len(out)
+        cost["windows"] += sum(getattr(v, "fraction", 1.0) for v in out)
         return out
 
     def polish(config_json, parameters_json, start, u_start=None):
         new = crosscheck.polish_on(by_key[parameters_json], start)
+        cost["polish"] += new["nfev"]
         return {**new, "kpis": {index: new["fun"]}}
 
     scored = crosscheck.cross_check(cfg, results, evaluate=evaluate, polish=polish)
+    return scored, cost
+
+
+def run_seed(cfg, preps: dict, k: int) -> list[dict]:
+    """The default method on every scenario with seed ``k``, then the cross-check across them:
+    per scenario {"index", "before", "after", "nfev", "cross_nfev", "beaten_by", "seen", ...}
+    (before/after: the reference KPI without and with the cross-check; seen: every value the
+    cross-check scored there)."""
+    results, runs = searched(cfg, preps, k)
+    scored, scoring = cross_checked(cfg, preps, results)
     seen: dict[int, list[float]] = {}
     for row in scored:
         if row["kpi"] is not None:

@@ -123,3 +123,39 @@ def test_an_output_folder_that_cannot_be_written_is_one_message(tmp_path, fopdt_
 
 
 # -- the worker processes ------------------------------------------------------------------------
+
+
+def test_a_reference_the_cross_check_replaced_is_in_results_and_its_series(tmp_path):
+    # The FOPDT example with 8 scenarios and searches of 30 simulations: the optima of
+    # scenarios 1, 3 and 6 beat the references of 0, 2, 3 and 7.
+    from pathlib import Path
+
+    fopdt_config = json.loads((Path(__file__).parents[2] / "examples" / "fopdt.json").read_text())
+    fopdt_config["doe"]["n_scenarios"] = 8
+    fopdt_config["simulation"]["reference"]["max_evaluations"] = 30
+    cfg = write(tmp_path, fopdt_config)
+    out = tmp_path / "out"
+    assert main(["run", str(cfg), "--out", str(out), "--quiet"]) == 0
+    results = json.loads((out / "results.json").read_text())
+    scenarios = results["scenarios"]
+    assert all(s["reference"]["cross_checked"] for s in scenarios)
+    replaced = [s for s in scenarios if s["reference"]["beaten_by"] is not None]
+    assert replaced, "the constructed case needs a beaten reference"
+    from assessment.config import load_config
+    from assessment.scenario import PreparedScenario
+
+    conf = load_config(results["config"])
+    for s in replaced:
+        ref = s["reference"]
+        assert ref["kpis"]["itae"] < ref["search"]["fun"]
+        assert s["eta"] == pytest.approx(ref["kpis"]["itae"] / s["tested"]["kpis"]["itae"])
+        prep = PreparedScenario(conf, s["parameters"])
+        again = prep.simulate(conf.reference_pid(ref["kp"], ref["ti"], ref["td"]))
+        with (out / "timeseries" / f"scenario_{s['index']:03d}.csv").open() as fh:
+            y_optimal = [float(r["y_optimal"]) for r in csv.DictReader(fh)]
+        assert y_optimal == pytest.approx(again.y.tolist(), abs=1e-9)
+    on_replaced = [
+        r for r in results["summary"]["cross_kpi"] if r["target"] == replaced[0]["index"]
+    ]
+    source = replaced[0]["reference"]["beaten_by"]
+    assert any(r["source"] == source and r["kpi"] is not None for r in on_replaced)
