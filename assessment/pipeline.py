@@ -272,10 +272,16 @@ def optimize_scenario(
         hints=hints,
         kp_edge=prep.kick_edge(),
         abandon=True,
+        budget_in_windows=BUDGET_IN_WINDOWS,
     )
     return dataclasses.replace(
         found, nfev=found.nfev + tests, plant_model=model.to_dict() if model else None
     )
+
+
+#: The reference's budget counts simulated windows (an abandoned run costs its share), so what
+#: early abandonment saves buys further search points.
+BUDGET_IN_WINDOWS = False
 
 
 def identify_plant(prep: PreparedScenario) -> tuning.FopdtModel | None:

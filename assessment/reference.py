@@ -182,14 +182,24 @@ FILL_LIMIT = 2.0
 class _Counter:
     """Counts and caches evaluations, remembers the best, stops at the budget.
 
-    ``nfev`` counts distinct points (the budget); with ``abandon`` the objective is called
+    ``nfev`` counts distinct points, the budget (or, with ``in_windows``, the simulated
+    windows: an abandoned run costs its share, so the savings buy more points); with
+    ``abandon`` the objective is called
     with a limit and may return a ``Partial`` (kept in the cache as a lower bound): a point
     asked for again with a higher limit than its bound runs again, which costs a simulation but
     no budget, so the search visits the same points in the same order as without it.
     """
 
-    def __init__(self, objective: Objective, box: _Box, budget: int, abandon: bool = False):
+    def __init__(
+        self,
+        objective: Objective,
+        box: _Box,
+        budget: int,
+        abandon: bool = False,
+        in_windows: bool = False,
+    ):
         self.objective, self.box, self.budget, self.abandon = objective, box, budget, abandon
+        self.in_windows = in_windows
         self.nfev = 0
         self.runs = 0
         self.windows = 0.0
@@ -239,7 +249,7 @@ class _Counter:
         key = tuple(np.round(s, 9))
         f = self.cache.get(key)
         if f is None:
-            if self.nfev >= self.budget:
+            if self.spent >= self.budget:
                 raise _Budget
             self.nfev += 1
             self.points[key] = s
@@ -251,6 +261,11 @@ class _Counter:
         if f < self.best_f:
             self.best_f, self.best_s = f, s.copy()
         return f
+
+    @property
+    def spent(self) -> float:
+        """What the budget has paid for: distinct points, or simulated windows."""
+        return self.windows if self.in_windows else self.nfev
 
     def fill(self, s: np.ndarray) -> float:
         """A space-filling or start point: exact up to ``FILL_LIMIT`` times the best so far."""
@@ -283,6 +298,7 @@ def optimize_reference(
     hints: Sequence[Sequence[float]] = (),
     kp_edge: float | None = None,
     abandon: bool = False,
+    budget_in_windows: bool = False,
 ) -> OptimizationResult:
     """Minimise ``objective(kp, ti, td)`` within ``bounds`` {"kp": (lo, hi), "ti": .., "td": ..}.
 
@@ -295,12 +311,14 @@ def optimize_reference(
     the search's next decision compares the point with, and may stop its simulation once the
     KPI exceeds it, returning a ``kpi.Partial``: the same points are visited in the same order
     and the same optimum found, with less simulated time (``runs``, ``windows`` of the result).
-    Not for differential evolution.
+    Not for differential evolution. ``budget_in_windows`` (with ``abandon``): the budget
+    counts simulated windows instead of points, so what abandonment saves buys further points
+    (``nfev`` may then exceed ``max_evaluations``; ``windows`` does not, but for the run that
+    crosses it).
     """
     box = _Box(bounds)
-    count = _Counter(
-        objective, box, max_evaluations, abandon and method != "differential-evolution"
-    )
+    abandon = abandon and method != "differential-evolution"
+    count = _Counter(objective, box, max_evaluations, abandon, abandon and budget_in_windows)
     if box.dim == 0:
         count(np.zeros(0))
         return _result(count, box, True, "all parameters fixed by their bounds")
@@ -374,7 +392,7 @@ def _run_auto(
     _run_nm(count, count.best_s, count.budget - reserve, size=0.15, **ROUGH)
     # Before polishing, a second basin: a descent from the best point seen at another Ti (the
     # landscape often holds a second valley there).
-    if count.nfev < count.budget - reserve:
+    if count.spent < count.budget - reserve:
         axis = box.free.index("ti") if "ti" in box.free else None
         far = count.best_elsewhere(DISTINCT, axis)
         if far is not None:
@@ -390,7 +408,7 @@ def _run_auto(
 def _descend(count: _Counter, until: int, *, size: float) -> None:
     """Nelder-Mead from the best point until ``until`` evaluations; restarted from the optimum
     with a fresh simplex of half the size for as long as a restart gains."""
-    while count.nfev < until:
+    while count.spent < until:
         before = count.best_f
         _run_nm(count, count.best_s, until, size=size)
         if not count.best_f < before * (1 - 1e-3):
@@ -444,7 +462,7 @@ def _run_nm(
         np.array(vertices),
         lo=lo,
         hi=np.ones(d),
-        maxfev=max(1, until - count.nfev),
+        maxfev=max(1, math.ceil(until - count.spent)),
         xatol=xatol,
         fatol=fatol,
         adaptive=d > 2,

@@ -137,7 +137,15 @@ def main() -> None:
         help="JSON file that keeps each scenario's grid-and-DE optimum between runs",
     )
     ap.add_argument("--best-only", action="store_true", help="compute the best known only")
+    ap.add_argument(
+        "--budget-in",
+        choices=["runs", "windows"],
+        default=None,
+        help="what the search budget counts (default: the pipeline's choice)",
+    )
     args = ap.parse_args()
+    if args.budget_in is not None:
+        pipeline.BUDGET_IN_WINDOWS = args.budget_in == "windows"
     source: Path | dict = args.config
     if args.doe_seed is not None:  # (a config with relative paths: run it from its folder)
         source = json.loads(args.config.read_text())
@@ -254,7 +262,10 @@ def report_runs(args, cfg, preps: dict, best: dict) -> None:
     for rows in per_seed:
         for r in rows:
             f_best[r["index"]] = min([f_best[r["index"]], r["before"], r["after"], *r["seen"]])
-    print(f"config: {args.config}  budget: {args.budget}  runs per scenario: {args.seeds}")
+    print(
+        f"config: {args.config}  budget: {args.budget} "
+        f"{'windows' if pipeline.BUDGET_IN_WINDOWS else 'runs'}  runs per scenario: {args.seeds}"
+    )
     print(
         f"{'scen':>4} {'best known':>12} {'grid':>6} {'DE ->1%':>8} {'gap before':>11} "
         f"{'gap after':>10} {'nfev':>5} {'cross':>5} {'beaten':>6}  best (Kp, Ti, Td)"
