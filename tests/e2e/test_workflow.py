@@ -63,20 +63,20 @@ def test_api_run_completes_and_matches_the_pipeline(people_tx, worker):
     a = wait_done(created.json()["id"])
     assert a.status == Status.DONE, (a.error, worker.log()[-3000:])
 
-    # Every planned scenario is stored once, and equals the pipeline run in this process.
+    # Every planned scenario is stored once, and equals the pipeline run in this process
+    # (with the references the summary's cross-check replaced).
     plan = pipeline.plan(config)
+    results = [pipeline.run_scenario(plan["config"], s) for s in plan["scenarios"]]
+    expected_summary = pipeline.summarize(plan["config"], results)
     rows = list(ScenarioResult.objects.filter(assessment=a).order_by("index"))
     assert [r.index for r in rows] == list(range(6))
-    for row, scenario in zip(rows, plan["scenarios"], strict=True):
+    for row, scenario, expected in zip(rows, plan["scenarios"], results, strict=True):
         assert row.parameters == scenario["parameters"]
-        expected = pipeline.run_scenario(plan["config"], scenario)
         assert row.status == expected["status"] == "ok"
         assert row.eta == pytest.approx(expected["eta"], rel=1e-9)
         assert row.kpi_tested["itae"] == pytest.approx(expected["tested"]["kpis"]["itae"], rel=1e-9)
         assert row.reference["kp"] == pytest.approx(expected["reference"]["kp"], rel=1e-9)
-    expected_summary = pipeline.summarize(
-        plan["config"], [pipeline.run_scenario(plan["config"], s) for s in plan["scenarios"]]
-    )
+        assert row.reference["beaten_by"] == expected["reference"]["beaten_by"]
     assert a.summary["worst_cases"] == expected_summary["worst_cases"]
     assert a.summary["suggestion"]["kp"] == pytest.approx(
         expected_summary["suggestion"]["kp"], rel=1e-9
