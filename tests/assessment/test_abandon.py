@@ -132,3 +132,19 @@ def test_the_reference_search_visits_the_same_points_with_abandonment(prep, meth
     for x, v in runs[True]:
         assert v == exact[x] or (isinstance(v, kpi.Partial) and v <= exact[x])
     assert found[True].windows < found[False].windows == found[False].runs
+
+
+def test_a_budget_in_windows_buys_further_points_with_what_abandonment_saves(prep):
+    cfg = prep.cfg
+    ref = cfg.simulation.reference
+    found = reference.optimize_reference(
+        reference.scenario_objective(prep),
+        bounds={"kp": ref.kp, "ti": ref.ti, "td": ref.td},
+        max_evaluations=60,
+        seed=3,
+        kp_edge=prep.kick_edge(),
+        abandon=True,
+        budget_in_windows=True,
+    )
+    assert found.nfev > 60
+    assert found.windows <= 60 + 1  # the run that crosses the budget completes
