@@ -262,6 +262,19 @@ class _Counter:
             self.best_f, self.best_s = f, s.copy()
         return f
 
+    def runners_up(self, n: int, distance: float) -> list[np.ndarray]:
+        """The ``n`` best points (exact values only) each at least ``distance`` (max norm)
+        from the best and from each other, best first."""
+        chosen = [self.best_s]
+        exact = [(f, k) for k, f in self.cache.items() if not isinstance(f, Partial)]
+        for f, key in sorted(exact):
+            if len(chosen) > n or not math.isfinite(f):
+                break
+            s = self.points[key]
+            if all(np.max(np.abs(s - c)) >= distance for c in chosen):
+                chosen.append(s)
+        return chosen[1:]
+
     @property
     def spent(self) -> float:
         """What the budget has paid for: distinct points, or simulated windows."""
@@ -311,14 +324,14 @@ def optimize_reference(
     the search's next decision compares the point with, and may stop its simulation once the
     KPI exceeds it, returning a ``kpi.Partial``: the same points are visited in the same order
     and the same optimum found, with less simulated time (``runs``, ``windows`` of the result).
-    Not for differential evolution. ``budget_in_windows`` (with ``abandon``): the budget
-    counts simulated windows instead of points, so what abandonment saves buys further points
-    (``nfev`` may then exceed ``max_evaluations``; ``windows`` does not, but for the run that
-    crosses it).
+    Not for differential evolution. ``budget_in_windows`` (with ``abandon``, method
+    ``auto``): the search as without it, then what abandonment saved (the budget less the
+    windows simulated) goes to further descents (``nfev`` may then exceed
+    ``max_evaluations``; ``windows`` does not, but for the run that crosses it).
     """
     box = _Box(bounds)
     abandon = abandon and method != "differential-evolution"
-    count = _Counter(objective, box, max_evaluations, abandon, abandon and budget_in_windows)
+    count = _Counter(objective, box, max_evaluations, abandon)
     if box.dim == 0:
         count(np.zeros(0))
         return _result(count, box, True, "all parameters fixed by their bounds")
@@ -333,8 +346,13 @@ def optimize_reference(
             _run_nm(count, count.best_s, max_evaluations)
             message = "Nelder-Mead converged"
         elif method == "auto":
-            _run_auto(count, box, seed, hints, kp_edge)
             message = "converged"
+            try:
+                _run_auto(count, box, seed, hints, kp_edge)
+            except _Budget:
+                message = f"stopped at the budget of {max_evaluations} simulations"
+            if abandon and budget_in_windows:
+                _spend_savings(count)
         elif method == "polish":
             for h in hints:
                 count.fill(box.to_unit(h))
@@ -403,6 +421,23 @@ def _run_auto(
         else:
             _search_above(count, edge, count.budget)
     _descend(count, count.budget, size=0.05)
+
+
+# Distance (max norm, unit box) between the runners-up that the saved windows descend from.
+RUNNER_UP = 0.03
+
+
+def _spend_savings(count: _Counter) -> None:
+    """The budget in windows from here on: what early abandonment saved goes to small descents
+    from the two next-best distinct points, then a polish from the best. The KPI's best
+    points are narrow steps; the runners-up often sit next to a better one."""
+    count.in_windows = True
+    try:
+        for start in count.runners_up(2, RUNNER_UP):
+            _run_nm(count, start, count.budget, size=RUNNER_UP)
+        _descend(count, count.budget, size=RUNNER_UP)
+    except _Budget:
+        pass
 
 
 def _descend(count: _Counter, until: int, *, size: float) -> None:
