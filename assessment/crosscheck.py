@@ -134,9 +134,10 @@ def cross_check(
 
     The feasible scenarios with a reference are checked. ``evaluate(config_json,
     parameters_json, candidates, u_start, limit)`` gives the index KPI of each (kp, ti, td) on
-    one scenario, or a ``kpi.Partial`` above ``limit`` (``pipeline.evaluate_candidates``); ``polish(config_json, parameters_json,
-    start, u_start)`` the polished reference from ``start`` on one scenario (:func:`polish_on`
-    with the pipeline's prepared scenarios), or None. ``map_fn`` (builtin map by default)
+    one scenario, or a ``kpi.Partial`` above ``limit`` (``pipeline.evaluate_candidates``);
+    ``polish(config_json, parameters_json, start, u_start)`` the polished reference from
+    ``start`` on one scenario (:func:`polish_on` with the pipeline's prepared scenarios), or
+    None. ``map_fn`` (builtin map by default)
     spreads both over the scenarios, keyed by the second iterable.
     """
     index = cfg.kpi.index
@@ -221,8 +222,9 @@ def _replace(cfg, result: MutableMapping[str, Any], new: Mapping[str, Any] | Non
         result["eta"] = analysis.eta(new["kpis"][index], tested[index])
 
 
-def polish_on(prep, start: Sequence[float], *, budget: int = POLISH_EVALUATIONS) -> dict:
-    """A Nelder-Mead polish from ``start`` (kp, ti, td) on one prepared scenario: the
+def polish_on(prep, start: Sequence[float], *, budget: int | None = None) -> dict:
+    """A Nelder-Mead polish from ``start`` (kp, ti, td) on one prepared scenario, ``budget``
+    simulations (None: ``POLISH_EVALUATIONS``): the
     reference dict {"kp", "ti", "td", "fun", "nfev", "on_bound", "kpis", "trajectory"} of the
     best point it visits (``start`` is its first)."""
     cfg = prep.cfg
@@ -231,7 +233,7 @@ def polish_on(prep, start: Sequence[float], *, budget: int = POLISH_EVALUATIONS)
         reference.scenario_objective(prep),
         bounds={"kp": ref.kp, "ti": ref.ti, "td": ref.td},
         method="polish",
-        max_evaluations=budget,
+        max_evaluations=POLISH_EVALUATIONS if budget is None else budget,
         hints=[tuple(start)],
         abandon=True,
     )

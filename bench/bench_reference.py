@@ -138,12 +138,18 @@ def main() -> None:
     )
     ap.add_argument("--best-only", action="store_true", help="compute the best known only")
     ap.add_argument(
+        "--cached-only", action="store_true", help="only the scenarios whose best is cached"
+    )
+    ap.add_argument(
         "--budget-in",
         choices=["runs", "windows"],
         default=None,
         help="what the search budget counts (default: the pipeline's choice)",
     )
+    ap.add_argument("--polish", type=int, default=None, help="simulations of a repair's polish")
     args = ap.parse_args()
+    if args.polish is not None:
+        crosscheck.POLISH_EVALUATIONS = args.polish
     if args.budget_in is not None:
         pipeline.BUDGET_IN_WINDOWS = args.budget_in == "windows"
     source: Path | dict = args.config
@@ -166,6 +172,8 @@ def main() -> None:
         key = "|".join(
             [args.config.name, str(args.doe_seed), json.dumps(s["parameters"], sort_keys=True)]
         )
+        if args.cached_only and key not in json.loads(args.cache.read_text()):
+            continue
         best[s["index"]] = cached_best(
             args.cache,
             key,
@@ -261,7 +269,9 @@ def report_runs(args, cfg, preps: dict, best: dict) -> None:
     f_best = {i: b["f"] for i, b in best.items()}
     for rows in per_seed:
         for r in rows:
-            f_best[r["index"]] = min([f_best[r["index"]], r["before"], r["after"], *r["seen"]])
+            if r["index"] in f_best:
+                f_best[r["index"]] = min([f_best[r["index"]], r["before"], r["after"], *r["seen"]])
+    per_seed = [[r for r in rows if r["index"] in f_best] for rows in per_seed]
     print(
         f"config: {args.config}  budget: {args.budget} "
         f"{'windows' if pipeline.BUDGET_IN_WINDOWS else 'runs'}  runs per scenario: {args.seeds}"
