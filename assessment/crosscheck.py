@@ -13,7 +13,8 @@ cross-check scores other scenarios' optima on each scenario:
 
 So each scenario costs at most ``MAX_SHARED + k`` simulations and the whole check is linear in
 the number of scenarios. Where an optimum of another scenario beats a scenario's own reference,
-a Nelder-Mead polish starts from it on that scenario (``POLISH_EVALUATIONS`` simulations), and
+a Nelder-Mead polish starts from it on that scenario (``POLISH_EVALUATIONS`` simulations, or
+``SHORT_POLISH_EVALUATIONS`` where it beat the reference by less than ``LARGE_GAIN``), and
 the better of the two replaces the reference, and so the scenario's eta.
 
 Each checked scenario's reference gets ``cross_checked`` (true), ``beaten_by`` (the index of
@@ -38,8 +39,12 @@ from assessment.kpi import Partial
 MAX_SHARED = 11
 #: Nearest neighbours whose optima are scored on a scenario.
 NEIGHBOURS = 4
-#: Simulations of the polish from an optimum that beat a reference.
-POLISH_EVALUATIONS = 40
+#: Simulations of the polish from an optimum that beat a reference by ``LARGE_GAIN`` or more
+#: (another basin: the valve loop's repairs need about this many), and below it (the same
+#: basin, a neighbouring step of the KPI's staircase).
+POLISH_EVALUATIONS = 80
+SHORT_POLISH_EVALUATIONS = 20
+LARGE_GAIN = 0.01
 #: A source beats a reference when its KPI is lower by more than this share (rounding of a
 #: re-simulation is far below it).
 MARGIN = 1e-9
@@ -135,8 +140,8 @@ def cross_check(
     The feasible scenarios with a reference are checked. ``evaluate(config_json,
     parameters_json, candidates, u_start, limit)`` gives the index KPI of each (kp, ti, td) on
     one scenario, or a ``kpi.Partial`` above ``limit`` (``pipeline.evaluate_candidates``);
-    ``polish(config_json, parameters_json, start, u_start)`` the polished reference from
-    ``start`` on one scenario (:func:`polish_on` with the pipeline's prepared scenarios), or
+    ``polish(config_json, parameters_json, start, u_start, budget)`` the polished reference
+    from ``start`` on one scenario in ``budget`` simulations (:func:`polish_on` with the pipeline's prepared scenarios), or
     None. ``map_fn`` (builtin map by default)
     spreads both over the scenarios, keyed by the second iterable.
     """
@@ -175,7 +180,7 @@ def cross_check(
     own = {i: float(by_index[i]["reference"]["kpis"][index]) for i in targets}
     limits = [own[i] for i in targets]
     rows = list(mapper(evaluate, [config_json] * len(targets), params, xs, starts, limits))
-    scored, beaten = [], {}
+    scored, beaten, gain = [], {}, {}
     for i, values in zip(targets, rows, strict=True):
         best_j, best_v = None, own[i] * (1 - MARGIN)
         for j, v in zip(sources[i], values, strict=True):
@@ -186,7 +191,7 @@ def cross_check(
             cross_checked=True, beaten_by=best_j, cross_nfev=len(values)
         )
         if best_j is not None:
-            beaten[i] = best_j
+            beaten[i], gain[i] = best_j, 1 - best_v / own[i]
     if beaten:
         ids = sorted(beaten)
         polished = mapper(
@@ -195,6 +200,10 @@ def cross_check(
             [_key(by_index[i]) for i in ids],
             [optimum_of(by_index[beaten[i]]) for i in ids],
             [(by_index[i].get("start") or {}).get("u") for i in ids],
+            [
+                POLISH_EVALUATIONS if gain[i] >= LARGE_GAIN else SHORT_POLISH_EVALUATIONS
+                for i in ids
+            ],
         )
         for i, new in zip(ids, polished, strict=True):
             _replace(cfg, by_index[i], new)

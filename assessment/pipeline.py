@@ -281,7 +281,7 @@ def optimize_scenario(
 
 #: The reference's budget counts simulated windows (an abandoned run costs its share), so what
 #: early abandonment saves buys further search points.
-BUDGET_IN_WINDOWS = False
+BUDGET_IN_WINDOWS = True
 
 
 def identify_plant(prep: PreparedScenario) -> tuning.FopdtModel | None:
@@ -530,13 +530,14 @@ def polish_candidate(
     parameters_json: str,
     start: Sequence[float],
     u_start: float | None = None,
+    budget: int | None = None,
 ) -> dict | None:
-    """The cross-check's polish from ``start`` (kp, ti, td) on one scenario, prepared once per
-    process as in ``evaluate_candidates``: a reference dict (see ``crosscheck.polish_on``), or
-    None if the scenario cannot be prepared."""
+    """The cross-check's polish from ``start`` (kp, ti, td) on one scenario in ``budget``
+    simulations, prepared once per process as in ``evaluate_candidates``: a reference dict (see
+    ``crosscheck.polish_on``), or None if the scenario cannot be prepared."""
     try:
         prep = _prepared(config_json, parameters_json, u_start)
-        return jsonable(crosscheck.polish_on(prep, start))
+        return jsonable(crosscheck.polish_on(prep, start, budget=budget))
     except LoopcheckError:
         return None
 

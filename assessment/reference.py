@@ -57,7 +57,7 @@ _LOG = {"kp": True, "ti": True, "td": False}
 class OptimizationResult:
     """The outcome of one reference optimisation.
 
-    ``x`` = (kp, ti, td) in %/K, s, s; ``fun`` the KPI there; ``nfev`` simulations spent;
+    ``x`` = (kp, ti, td) in %/K, s, s; ``fun`` the KPI there; ``nfev`` points simulated;
     ``on_bound`` names the bounds the optimum sits on (e.g. "kp_upper"): the bounds may be too
     tight there. ``plant_model`` is the identified plant model the search started from, if any
     (set by the caller).
@@ -98,6 +98,7 @@ class OptimizationResult:
             "message": self.message,
             "on_bound": list(self.on_bound),
             "plant_model": self.plant_model,
+            "windows": self.windows,
         }
 
 

@@ -146,7 +146,9 @@ def main() -> None:
         default=None,
         help="what the search budget counts (default: the pipeline's choice)",
     )
-    ap.add_argument("--polish", type=int, default=None, help="simulations of a repair's polish")
+    ap.add_argument(
+        "--polish", type=int, default=None, help="simulations of a repair's (long) polish"
+    )
     args = ap.parse_args()
     if args.polish is not None:
         crosscheck.POLISH_EVALUATIONS = args.polish
@@ -223,8 +225,8 @@ def cross_checked(cfg, preps: dict, results: list[dict]) -> tuple[list[dict], di
         cost["windows"] += sum(getattr(v, "fraction", 1.0) for v in out)
         return out
 
-    def polish(config_json, parameters_json, start, u_start=None):
-        new = crosscheck.polish_on(by_key[parameters_json], start)
+    def polish(config_json, parameters_json, start, u_start=None, budget=None):
+        new = crosscheck.polish_on(by_key[parameters_json], start, budget=budget)
         cost["polish"] += new["nfev"]
         return {**new, "kpis": {index: new["fun"]}}
 

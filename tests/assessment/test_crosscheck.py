@@ -66,13 +66,13 @@ def _evaluate(config_json, parameters_json, xs, u_start=None, limit=None):
     return [_kpi(i, x) for x in xs]
 
 
-def _polish(config_json, parameters_json, start, u_start=None):
+def _polish(config_json, parameters_json, start, u_start=None, budget=None):
     i = int(json.loads(parameters_json)["a"])
     found = reference.optimize_reference(
         lambda kp, ti, td: _kpi(i, (kp, ti, td)),
         bounds={"kp": (0.1, 50.0), "ti": (100.0, 100.0), "td": (0.0, 0.0)},
         method="polish",
-        max_evaluations=crosscheck.POLISH_EVALUATIONS,
+        max_evaluations=budget,
         hints=[start],
     )
     return {"kp": found.kp, "ti": found.ti, "td": found.td, "fun": found.fun,
