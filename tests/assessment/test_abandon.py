@@ -148,3 +148,32 @@ def test_a_budget_in_windows_buys_further_points_with_what_abandonment_saves(pre
     )
     assert found.nfev > 60
     assert found.windows <= 60 + 1  # the run that crosses the budget completes
+
+
+def test_with_the_budget_in_windows_the_search_begins_with_the_same_points(prep):
+    cfg = prep.cfg
+    ref = cfg.simulation.reference
+    seen = {False: [], True: []}
+
+    def objective(key):
+        def f(kp, ti, td, limit=None):
+            seen[key].append((kp, ti, td))
+            return prep.index_value(cfg.reference_pid(kp, ti, td), limit=limit)
+
+        return f
+
+    found = {
+        w: reference.optimize_reference(
+            objective(w),
+            bounds={"kp": ref.kp, "ti": ref.ti, "td": ref.td},
+            max_evaluations=60,
+            seed=3,
+            kp_edge=prep.kick_edge(),
+            abandon=w,
+            budget_in_windows=w,
+        )
+        for w in (False, True)
+    }
+    first = list(dict.fromkeys(seen[True]))
+    assert first[: len(seen[False])] == seen[False] and len(first) > len(seen[False])
+    assert found[True].fun <= found[False].fun
