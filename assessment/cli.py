@@ -155,6 +155,9 @@ def run(config_path: Path, out: Path, *, workers: int = 1, progress: bool = True
         except SandboxError as exc:
             bar.write(f"no suggestion: its re-simulations failed: {exc.message}")
             summary = pipeline.summary_without_suggestion(config, results, exc)
+    for s in results:  # a reference the cross-check replaced has a new optimal run
+        if (s.get("reference") or {}).get("beaten_by") is not None:
+            write_series(series_dir, s)
     warm.join()
     write_outputs(out, planned, results, summary, series=False)
     _print_summary(out, summary, results)

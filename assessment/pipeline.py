@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from assessment import __version__, analysis, doe, fmu, plant, reference, tuning
+from assessment import __version__, analysis, crosscheck, doe, fmu, plant, reference, tuning
 from assessment import suggestion as suggestion_module
 from assessment.config import Config, PidConfig, load_config
 from assessment.controllers import ConstantOutput, Controller
@@ -290,13 +290,7 @@ def optimize_scenario(
     ``plant_model`` of the result holds that model.
     """
     ref = cfg.simulation.reference
-
-    def objective(kp: float, ti: float, td: float) -> float:
-        try:
-            return prep.index_value(cfg.reference_pid(kp, ti, td))
-        except SimulationError:
-            return math.inf  # a gain set that crashes the model is simply a bad one
-
+    objective = reference.scenario_objective(prep)
     gains = tested_gains(cfg)
     hints = [gains] if gains is not None and gains[1] is not None else []
     fit, tests = None, 0
@@ -312,10 +306,17 @@ def optimize_scenario(
         seed=ref.seed + seed_offset,
         hints=hints,
         kp_edge=prep.kick_edge(),
+        abandon=True,
+        budget_in_windows=BUDGET_IN_WINDOWS,
     )
     return dataclasses.replace(
         found, nfev=found.nfev + tests, plant_model=fit.to_dict() if fit else None
     )
+
+
+#: The reference's budget counts simulated windows (an abandoned run costs its share), so what
+#: early abandonment saves buys further search points.
+BUDGET_IN_WINDOWS = True
 
 
 def identify_plant(prep: PreparedScenario) -> tuple[tuning.PlantFit, int]:
@@ -367,6 +368,11 @@ def summarize(
     cfg = _config(config)
     index = cfg.kpi.index
     results = sorted(results, key=lambda s: s["index"])
+    # Other scenarios' optima may beat a reference: those references (and etas) are replaced
+    # in ``results`` before anything is derived from them.
+    cross_kpi = crosscheck.cross_check(
+        cfg, results, evaluate=evaluate_candidates, polish=polish_candidate, map_fn=map_fn
+    )
     ok = [s for s in results if s["status"] == "ok"]
     usable = [s for s in ok if s.get("feasible") is not False]
     usable_ids = {s["index"] for s in usable}
@@ -388,6 +394,7 @@ def summarize(
         "cluster": None,
         "suggestion": None,
         "verification": None,
+        "cross_kpi": cross_kpi,
     }
     summary["warnings"] = plant.run_warnings(cfg, results)
     summary["units"] = plant.units(cfg)
@@ -465,17 +472,8 @@ def _candidates(
     """The cluster centre, the worst cases' optima, then optima spread evenly over the other
     scenarios ordered by eta, ``MAX_CANDIDATES`` at most (scoring them all is quadratic)."""
 
-    def optimum(i: int) -> tuple[float, ...]:
-        return tuple(float(by_index[i]["reference"][k]) for k in ("kp", "ti", "td"))
-
-    out = [center] + [optimum(i) for i in worst if i in scored_ids]
-    rest = sorted(
-        (i for i in scored_ids if i not in worst), key=lambda i: (eta_by_index.get(i) or 0.0, i)
-    )
-    room = max(0, MAX_CANDIDATES - len(out))
-    if rest and room:
-        picks = np.unique(np.linspace(0, len(rest) - 1, min(room, len(rest))).round().astype(int))
-        out += [optimum(rest[k]) for k in picks]
+    sources = crosscheck.candidate_sources(worst, scored_ids, eta_by_index, MAX_CANDIDATES - 1)
+    out = [center] + [crosscheck.optimum_of(by_index[i]) for i in sources]
     return list(dict.fromkeys(out))[:MAX_CANDIDATES]
 
 
@@ -512,12 +510,14 @@ def evaluate_candidates(
     parameters_json: str,
     candidates: Sequence[Sequence[float]],
     u_start: float | None = None,
+    limit: float | None = None,
 ) -> list[float]:
     """The index KPI of each (kp, ti, td) on one scenario; inf where the run fails.
 
     The scenario is prepared once per process and kept, so repeated calls (a polish) cost one
     simulation per candidate; ``u_start``, the steady output its first run found, spares a
-    process that did not run it the search for the start state.
+    process that did not run it the search for the start state. With a ``limit``, a run whose
+    KPI exceeds it stops early and gives a ``kpi.Partial`` (a lower bound above the limit).
     """
     try:
         prep = _prepared(config_json, parameters_json, u_start)
@@ -527,10 +527,27 @@ def evaluate_candidates(
     out = []
     for x in candidates:
         try:
-            out.append(prep.index_value(cfg.reference_pid(*x)))
+            out.append(prep.index_value(cfg.reference_pid(*x), limit=limit))
         except SimulationError:
             out.append(math.inf)
     return out
+
+
+def polish_candidate(
+    config_json: str,
+    parameters_json: str,
+    start: Sequence[float],
+    u_start: float | None = None,
+    budget: int | None = None,
+) -> dict | None:
+    """The cross-check's polish from ``start`` (kp, ti, td) on one scenario in ``budget``
+    simulations, prepared once per process as in ``evaluate_candidates``: a reference dict (see
+    ``crosscheck.polish_on``), or None if the scenario cannot be prepared."""
+    try:
+        prep = _prepared(config_json, parameters_json, u_start)
+        return jsonable(crosscheck.polish_on(prep, start, budget=budget))
+    except LoopcheckError:
+        return None
 
 
 def results_by_index(results: Sequence[Mapping[str, Any]]) -> dict[int, Mapping[str, Any]]:

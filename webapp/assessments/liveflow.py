@@ -51,7 +51,9 @@ def is_external(config: dict | None) -> bool:
 
 
 def new_token() -> str:
-    return secrets.token_urlsafe(24)
+    # Hex, not url-safe base64: a token that starts with "-" reads as an option on a command
+    # line (``python -m assessment.client --token ...``).
+    return secrets.token_hex(24)
 
 
 # --------------------------------------------------------------------------- parts
