@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from assessment import __version__, kpi, pipeline
+from assessment import __version__, kpi, outcome, pipeline
 from assessment.config import load_config, schema
 from assessment.errors import ConfigError, LoopcheckError
 from assessment.workers import Workers
@@ -168,7 +168,7 @@ def write_outputs(
         (out / "timeseries").mkdir(exist_ok=True)
         for s in results:
             write_series(out / "timeseries", s)
-    slim = [_without_trajectories(s) for s in results]
+    slim = [outcome.public(_without_trajectories(s)) for s in results]
     document = {
         "version": planned["version"],
         "fmu_sha256": planned["fmu_sha256"],
@@ -233,20 +233,22 @@ def _run_and_write(config: dict, scenario: dict, series_dir: Path) -> dict:
 def _write_scenarios_csv(path: Path, names: list[str], results: list[dict], summary: dict) -> None:
     kpi_names = list(kpi.ALL_NAMES)
     worst = set(summary.get("worst_cases") or [])
-    header = ["index", "status", *names, "eta", "worst_case", "kp_opt", "ti_opt", "td_opt"]
-    header += [f"tested_{k}" for k in kpi_names] + [f"optimal_{k}" for k in kpi_names] + ["error"]
+    header = ["index", "status", "feasible", *names, "eta", "worst_case"]
+    header += ["kp_opt", "ti_opt", "td_opt"]
+    header += [f"tested_{k}" for k in kpi_names] + [f"optimal_{k}" for k in kpi_names] + ["reason"]
     with path.open("w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
         w.writerow(header)
         for s in results:
-            ok = s["status"] == "ok"
+            o = outcome.of(s)
             ref = s["reference"] or {}
             tk = (s["tested"] or {}).get("kpis", {})
             rk = ref.get("kpis", {})
-            row: list[Any] = [s["index"], s["status"], *(s["parameters"][n] for n in names)]
+            row: list[Any] = [s["index"], o.status, o.feasible]
+            row += [s["parameters"][n] for n in names]
             row += [s["eta"], s["index"] in worst, ref.get("kp"), ref.get("ti"), ref.get("td")]
             row += [tk.get(k) for k in kpi_names] + [rk.get(k) for k in kpi_names]
-            row += ["" if ok else s["error"]["message"]]
+            row += [o.reason]
             w.writerow(["" if v is None else v for v in row])
 
 

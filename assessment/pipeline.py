@@ -157,7 +157,8 @@ def run_tested(
         out["tested"] = {"kpis": p.kpis(traj), "trajectory": traj.to_dict()}
         out["warnings"] = p.warnings
         out["feasible"] = p.infeasible is None
-        out["start"] = {"u": p.start.u, "y": p.start.y}
+        out["infeasible_reason"] = p.infeasible
+        out["start"] = {"u": p.start.u, "y": p.start.y, "r": p.r_before}
 
     return _guarded(_skeleton(scenario), work)
 
@@ -198,6 +199,7 @@ def combine(
     cfg = _config(config)
     out = {**_skeleton(tested), "tested": tested.get("tested"), "reference": None, "eta": None}
     out["feasible"] = tested.get("feasible")
+    out["infeasible_reason"] = tested.get("infeasible_reason")
     out["start"] = tested.get("start")
     out["warnings"] = list(dict.fromkeys(tested.get("warnings", [])))
     for part in (tested, reference_part):

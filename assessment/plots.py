@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from assessment import narrative, outcome
 from assessment.analysis import vendor_terms
 
 if TYPE_CHECKING:
@@ -26,6 +27,8 @@ TESTED_COLOUR = "#c0392b"
 OPTIMAL_COLOUR = "#2471a3"
 SETPOINT_COLOUR = "#555555"
 FAILED_COLOUR = "#aaaaaa"
+INFEASIBLE_COLOUR = "#7f8c8d"
+EXCLUDED_COLOURS = {outcome.INFEASIBLE: INFEASIBLE_COLOUR, outcome.FAILED: FAILED_COLOUR}
 ETA_SCALE = "Viridis"
 
 # A view from a little further out than plotly's default, so that the axis titles of a 3-D
@@ -82,7 +85,8 @@ def _number(value: Any) -> float | None:
 
 
 def _usable(scenario: dict) -> bool:
-    return scenario.get("status") == "ok" and _number(scenario.get("eta")) is not None
+    """The scenario counts in η (see ``assessment.outcome``) and has one."""
+    return outcome.of(scenario).counted and _number(scenario.get("eta")) is not None
 
 
 def _eta_colours(etas: list[float]) -> dict:
@@ -167,6 +171,7 @@ def step_response_spec(
         source = tested or reference
         origin = float(source["t"][0]) if source else 0.0
     runs = [(tested, "tested controller", TESTED_COLOUR)]
+    before = _steady_state(scenario, tested or reference)
     ref = scenario.get("reference") or {}
     if reference is not None:
         label = "optimal reference PID"
@@ -186,6 +191,8 @@ def step_response_spec(
             trajectory["u"],
             max_points=max_points,
         )
+        if before is not None:
+            t, y, r, u = _with_steady_state(before, t, y, r, u)
         minutes = (t - origin) / 60.0
         if not data:
             data.append(
@@ -225,10 +232,13 @@ def step_response_spec(
                 "yaxis": "y2",
             }
         )
+    o = outcome.of(scenario)
     if title is None:
         title = f"Step response, scenario {scenario.get('index', '')}"
         eta = _number(scenario.get("eta"))
-        if eta is not None:
+        if o.status == outcome.INFEASIBLE:
+            title += " (infeasible: no η)"
+        elif eta is not None:
             title += f" (η = {_fmt(eta)})"
     layout = {
         "xaxis": {"anchor": "y", "domain": [0.0, 1.0], "matches": "x2", "showticklabels": False},
@@ -248,7 +258,74 @@ def step_response_spec(
         "legend": {"orientation": "h", "y": -0.15},
         "margin": {"l": 60, "r": 20, "t": 60, "b": 40},
     }
+    if before is not None and data:
+        layout["shapes"] = [_before_step_shade(before, origin)]
+        layout["annotations"] = [
+            {
+                "text": "before the step: steady state",
+                "x": (before["t0"] - origin) / 60.0,
+                "xanchor": "left",
+                "xref": "x",
+                "y": 1.0,
+                "yanchor": "bottom",
+                "yref": "paper",
+                "showarrow": False,
+                "font": {"size": 11, "color": SETPOINT_COLOUR},
+            }
+        ]
+    if o.status == outcome.INFEASIBLE:
+        layout["title"]["text"] += f"<br><sub>{_wrap(o.reason, 110)}</sub>"
+        layout["margin"]["t"] = 90
     return {"data": data, "layout": layout}
+
+
+#: The part before the step that the step response shows, as a fraction of the window.
+PRE_STEP_FRACTION = 0.15
+
+
+def _steady_state(scenario: dict, trajectory: dict | None) -> dict | None:
+    """Where the scenario starts: {"t0": first time (s), "t": start of the drawn steady part,
+    "y", "u", "r": the setpoint before the step} from its ``start``, or None without one."""
+    start = scenario.get("start") or {}
+    if trajectory is None or _number(start.get("y")) is None or _number(start.get("u")) is None:
+        return None
+    t = trajectory["t"]
+    t0, span = float(t[0]), float(t[-1]) - float(t[0])
+    r = _number(start.get("r"))
+    return {
+        "t0": t0,
+        "t": t0 - PRE_STEP_FRACTION * span,
+        "y": float(start["y"]),
+        "u": float(start["u"]),
+        "r": float(trajectory["r"][0]) if r is None else r,
+    }
+
+
+def _with_steady_state(before: dict, t, y, r, u) -> tuple[np.ndarray, ...]:
+    """The series with the steady state before the step in front: constant from
+    ``before["t"]`` to the first sample (the setpoint at its value before the step)."""
+    t0 = float(t[0])
+    return (
+        np.concatenate([[before["t"], t0], t]),
+        np.concatenate([[before["y"], before["y"]], y]),
+        np.concatenate([[before["r"], before["r"]], r]),
+        np.concatenate([[before["u"], before["u"]], u]),
+    )
+
+
+def _before_step_shade(before: dict, origin: float) -> dict:
+    return {
+        "type": "rect",
+        "xref": "x",
+        "yref": "paper",
+        "x0": (before["t"] - origin) / 60.0,
+        "x1": (before["t0"] - origin) / 60.0,
+        "y0": 0.0,
+        "y1": 1.0,
+        "fillcolor": "#f0f0f0",
+        "line": {"width": 0},
+        "layer": "below",
+    }
 
 
 def eta_over_parameters_figure(scenarios: list[dict]) -> go.Figure:
@@ -261,41 +338,80 @@ def eta_over_parameters_figure(scenarios: list[dict]) -> go.Figure:
 
 
 def eta_over_parameters_spec(scenarios: list[dict]) -> dict:
-    """:func:`eta_over_parameters_figure` as plotly JSON ({"data", "layout"}), not validated."""
-    rows = [
-        s
-        for s in scenarios
-        if _usable(s)
-        and all(_number((s.get("reference") or {}).get(k)) is not None for k in ("kp", "ti", "td"))
-    ]
+    """:func:`eta_over_parameters_figure` as plotly JSON ({"data", "layout"}), not validated.
+
+    Scenarios without η that have an optimum (infeasible ones) are grey points outside the
+    colour scale."""
+
+    def placed(s: dict) -> bool:
+        ref = s.get("reference") or {}
+        return all(_number(ref.get(k)) is not None for k in ("kp", "ti", "td"))
+
+    def coords(rows: list[dict]) -> dict:
+        return {
+            axis: [s["reference"][k] for s in rows]
+            for axis, k in zip("xyz", ("kp", "ti", "td"), strict=True)
+        }
+
+    rows = [s for s in scenarios if _usable(s) and placed(s)]
     etas = [_number(s["eta"]) for s in rows]
+    hover = "<br>Kp %{x:.3g} %/K<br>Ti %{y:.3g} s<br>Td %{z:.3g} s<extra></extra>"
     points = {
-        "hovertemplate": "%{text}<br>Kp %{x:.3g} %/K<br>Ti %{y:.3g} s<br>Td %{z:.3g} s"
-        "<extra></extra>",
+        "hovertemplate": "%{text}" + hover,
         "marker": _eta_colours(etas),
         "mode": "markers",
         "name": "scenarios",
         "text": [
             f"scenario {s.get('index')}<br>η = {_fmt(e)}" for s, e in zip(rows, etas, strict=True)
         ],
-        "x": [s["reference"]["kp"] for s in rows],
-        "y": [s["reference"]["ti"] for s in rows],
-        "z": [s["reference"]["td"] for s in rows],
+        **coords(rows),
         "type": "scatter3d",
     }
+    data = [points]
+    for status, excluded in _excluded([s for s in scenarios if placed(s)]):
+        trace = _excluded_trace(status, excluded, scene=True)
+        data.append({**trace, "hovertemplate": "%{text}" + hover, **coords(excluded)})
+    every = [s for s in scenarios if placed(s)]
     layout = {
         "title": {"text": "η over the optimal PID parameters"},
         "template": "plotly_white",
         "scene": {
-            "xaxis": {"title": {"text": "Kp (%/K)"}, "type": "log"},
-            "yaxis": {"title": {"text": "Ti (s)"}, "type": "log"},
+            "xaxis": {
+                "title": {"text": "Kp (%/K)"},
+                "type": "log",
+                **_log_ticks([s["reference"]["kp"] for s in every]),
+            },
+            "yaxis": {
+                "title": {"text": "Ti (s)"},
+                "type": "log",
+                **_log_ticks([s["reference"]["ti"] for s in every]),
+            },
             "zaxis": {"title": {"text": "Td (s)"}},
             "camera": _camera(),
         },
+        "legend": {"x": 0.0, "y": 1.0, "xanchor": "left", "bgcolor": "rgba(255,255,255,0.7)"},
         "margin": {"l": 0, "r": 0, "t": 50, "b": 0},
         "height": _HEIGHT_3D,
     }
-    return {"data": [points], "layout": layout}
+    return {"data": data, "layout": layout}
+
+
+def _log_ticks(values: Sequence[float], *, max_ticks: int = 6) -> dict:
+    """tickvals/ticktext for a log axis over ``values`` that do not overlap: 1-2-5 steps over
+    a narrow range, decades (every second, third ... one when there are many) over a wide one.
+    Empty when there is nothing positive to place."""
+    positive = [float(v) for v in values if _number(v) is not None and float(v) > 0]
+    if not positive:
+        return {}
+    lo, hi = math.floor(math.log10(min(positive))), math.ceil(math.log10(max(positive)))
+    hi = max(hi, lo + 1)
+    ticks = [m * 10.0**k for k in range(lo, hi + 1) for m in (1, 2, 5)]
+    ticks = [t for t in ticks if min(positive) / 1.5 <= t <= max(positive) * 1.5]
+    if len(ticks) > max_ticks:
+        decades = [10.0**k for k in range(lo, hi + 1)]
+        step = math.ceil(len(decades) / max_ticks)
+        ticks = decades[::step]
+    return {"tickvals": ticks, "ticktext": [_fmt(t) for t in ticks]}
 
 
 def eta_over_scenarios_figure(scenarios: list[dict], parameter_names: list[str]) -> go.Figure:
@@ -312,7 +428,6 @@ def eta_over_scenarios_spec(scenarios: list[dict], parameter_names: list[str]) -
     """:func:`eta_over_scenarios_figure` as plotly JSON ({"data", "layout"}), not validated."""
     names = list(parameter_names)
     ok = [s for s in scenarios if _usable(s)]
-    failed = [s for s in scenarios if not _usable(s)]
     etas = [_number(s["eta"]) for s in ok]
     text = [f"scenario {s.get('index')}<br>η = {_fmt(e)}" for s, e in zip(ok, etas, strict=True)]
 
@@ -326,67 +441,38 @@ def eta_over_scenarios_spec(scenarios: list[dict], parameter_names: list[str]) -
         # Top left, clear of the colour bar on the right.
         "legend": {"x": 0.0, "y": 1.0, "xanchor": "left", "bgcolor": "rgba(255,255,255,0.7)"},
     }
-    failed_marker = {"color": FAILED_COLOUR, "symbol": "x", "size": 6}
-    if len(names) == 3:
+    scene = len(names) == 3
+    if 2 <= len(names) <= 3:
+        axes = ("x", "y", "z")[: len(names)]
         data.append(
             {
                 "hovertemplate": "%{text}<extra></extra>",
-                "marker": _eta_colours(etas),
+                "marker": _eta_colours(etas) if scene else {**_eta_colours(etas), "size": 9},
                 "mode": "markers",
                 "name": "scenarios",
                 "text": text,
-                "x": column(ok, names[0]),
-                "y": column(ok, names[1]),
-                "z": column(ok, names[2]),
-                "type": "scatter3d",
+                **{axis: column(ok, name) for axis, name in zip(axes, names, strict=True)},
+                "type": "scatter3d" if scene else "scatter",
             }
         )
-        if failed:
+        for status, rows in _excluded(scenarios):
             data.append(
                 {
-                    # 3-D markers other than circles are font glyphs; a grey circle always draws.
-                    "marker": {"color": FAILED_COLOUR, "opacity": 0.6, "size": 4},
-                    "mode": "markers",
-                    "name": "failed",
-                    "x": column(failed, names[0]),
-                    "y": column(failed, names[1]),
-                    "z": column(failed, names[2]),
-                    "type": "scatter3d",
+                    **_excluded_trace(status, rows, scene=scene),
+                    **{axis: column(rows, name) for axis, name in zip(axes, names, strict=True)},
                 }
             )
-        layout["scene"] = {
-            axis: {"title": {"text": name}}
-            for axis, name in zip(("xaxis", "yaxis", "zaxis"), names, strict=True)
-        }
-        layout["scene"]["camera"] = _camera()
-        layout["margin"] = {"l": 0, "r": 0, "t": 50, "b": 0}
-        layout["height"] = _HEIGHT_3D
-    elif len(names) == 2:
-        data.append(
-            {
-                "hovertemplate": "%{text}<extra></extra>",
-                "marker": {**_eta_colours(etas), "size": 9},
-                "mode": "markers",
-                "name": "scenarios",
-                "text": text,
-                "x": column(ok, names[0]),
-                "y": column(ok, names[1]),
-                "type": "scatter",
+        if scene:
+            layout["scene"] = {
+                f"{axis}axis": {"title": {"text": name}}
+                for axis, name in zip(axes, names, strict=True)
             }
-        )
-        if failed:
-            data.append(
-                {
-                    "marker": {**failed_marker, "size": 9},
-                    "mode": "markers",
-                    "name": "failed",
-                    "x": column(failed, names[0]),
-                    "y": column(failed, names[1]),
-                    "type": "scatter",
-                }
-            )
-        layout["xaxis"] = {"title": {"text": names[0]}}
-        layout["yaxis"] = {"title": {"text": names[1]}}
+            layout["scene"]["camera"] = _camera()
+            layout["margin"] = {"l": 0, "r": 0, "t": 50, "b": 0}
+            layout["height"] = _HEIGHT_3D
+        else:
+            layout["xaxis"] = {"title": {"text": names[0]}}
+            layout["yaxis"] = {"title": {"text": names[1]}}
     elif len(names) <= 1:
         data.append(
             {
@@ -415,6 +501,47 @@ def eta_over_scenarios_spec(scenarios: list[dict], parameter_names: list[str]) -
         )
         layout["height"] = 250 * min(len(names), 4)
     return {"data": data, "layout": layout}
+
+
+def _excluded(scenarios: list[dict]) -> list[tuple[str, list[dict]]]:
+    """The scenarios left out of η, grouped by status (infeasible, failed), in that order."""
+    groups: dict[str, list[dict]] = {outcome.INFEASIBLE: [], outcome.FAILED: []}
+    for s in scenarios:
+        if not _usable(s):
+            status = outcome.of(s).status
+            groups[status if status in groups else outcome.FAILED].append(s)
+    return [(status, rows) for status, rows in groups.items() if rows]
+
+
+def _excluded_trace(status: str, rows: list[dict], *, scene: bool) -> dict:
+    """Grey markers of scenarios without η: no colour scale, a legend entry of their own, the
+    reason in the hover text."""
+    size = 4 if scene else 9
+    marker: dict[str, Any] = {"color": EXCLUDED_COLOURS[status], "size": size, "opacity": 0.7}
+    if not scene:  # 3-D markers other than circles are font glyphs; a circle always draws
+        marker["symbol"] = "circle-open" if status == outcome.INFEASIBLE else "x"
+    return {
+        "hovertemplate": "%{text}<extra></extra>",
+        "marker": marker,
+        "mode": "markers",
+        "name": f"{status} (no η)",
+        "text": [
+            f"scenario {s.get('index')}: {_e(status)}<br>{_wrap(outcome.of(s).reason)}"
+            for s in rows
+        ],
+        "type": "scatter3d" if scene else "scatter",
+    }
+
+
+def _wrap(text: str, width: int = 60) -> str:
+    """``text`` escaped, broken into lines of about ``width`` characters for a hover label."""
+    lines, line = [], ""
+    for word in str(text).split():
+        if line and len(line) + len(word) > width:
+            lines.append(line)
+            line = ""
+        line = f"{line} {word}".strip()
+    return "<br>".join(_e(x) for x in [*lines, line] if x)
 
 
 # -- report --------------------------------------------------------------------------------------
@@ -453,8 +580,7 @@ def _fmt(value: Any, digits: int = 4) -> str:
 
 
 def _percent(value: Any) -> str:
-    number = _number(value)
-    return "—" if number is None else f"{100 * number:.0f} %"
+    return narrative.percent(value)
 
 
 def _e(text: Any) -> str:
@@ -690,26 +816,20 @@ def report_html(results: dict) -> str:
     ]
     add(_table(None, rows, left=2))
 
-    # In brief
+    # In brief: the same sentences as the web app's report (assessment.narrative)
     stats = summary.get("eta") or {}
+    text = narrative.report_text(results)
     add("<h2>Result in brief</h2>")
-    mean_eta = _number(stats.get("mean"))
-    if mean_eta is not None:
-        add(
-            f'<p class="lead">On average the controller reaches <b>{_percent(mean_eta)}</b> of '
-            f"what a well-tuned PID achieves on this system ({kpi_label} index η, mean over "
-            f"{_e(n_ok - int(summary.get('n_infeasible') or 0))} feasible scenarios; the worst "
-            f"scenario reaches {_percent(stats.get('min'))})."
-        )
-        mean_improvement = _number((summary.get("verification") or {}).get("mean_improvement"))
-        if mean_improvement is not None:
-            parts[-1] += (
-                f" With the suggested parameters below, the {kpi_label} improves by "
-                f"<b>{_percent(mean_improvement)}</b> on average."
-            )
-        parts[-1] += "</p>"
+    add(f'<p id="what">{_e(text["what"])}</p>')
+    if text["how_well"]:
+        lead = "lead" if _number(stats.get("mean")) is not None else "lead bad"
+        add(f'<p class="{lead}" id="how-well">{_e(text["how_well"])}</p>')
     else:
         add('<p class="lead bad">No scenario was assessed successfully.</p>')
+    if text["improvement"]:
+        add(f'<p id="improvement">{_e(text["improvement"])}</p>')
+    for caveat in text["caveats"]:
+        add(f'<p class="warn">{_e(caveat)}</p>')
     add(
         _table(
             ["η", "mean", "median", "min", "max"],
@@ -784,8 +904,15 @@ def report_html(results: dict) -> str:
         if suggestion.get("td_dropped"):
             note += " Td is set to 0: the derivative action changed the KPI too little to matter."
         add(f"<p>{note} Xp = output span / Kp; Tn = Ti; Tv = Td.</p>")
+        caveat = narrative.bound_caveat(suggestion, config)
+        if caveat:
+            add(f'<p class="warn" id="bound-caveat">{_e(caveat)}</p>')
     else:
         add("<p>No suggestion (no successful worst case).</p>")
+
+    if text["next_steps"]:
+        add("<h2>What to do next</h2>")
+        add("<ol>" + "".join(f"<li>{_e(step)}</li>" for step in text["next_steps"]) + "</ol>")
 
     # Verification
     verification = summary.get("verification") or {}

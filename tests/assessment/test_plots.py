@@ -297,9 +297,9 @@ def test_report_figures_are_the_validated_figures(results):
 def test_report_holds_the_key_numbers_and_escapes_text(results):
     page = report_html(results)
     assert "Reheater &lt;pump&gt; loop" in page and "<pump>" not in page
-    assert "reaches <b>26 %</b>" in page  # mean eta 0.2552
-    assert "the worst scenario reaches 1 %" in page  # eta 0.0104
-    assert "85 %" in page  # mean verified improvement
+    assert "achieves 26 % of what" in page  # mean eta 0.2552
+    assert "The worst situation reaches 1 %" in page  # eta 0.0104
+    assert "falls by 85 % on average" in page  # mean verified improvement
     assert "11.25" in page and "8.889" in page and "300" in page  # Kp, Xp, Tn suggested
     assert "83.33" in page  # Xp of the tested controller: 100 / 1.2
     assert "<td>869,501</td><td>9064</td>" in page  # worst case ITAE tested / optimal

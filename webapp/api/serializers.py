@@ -217,7 +217,13 @@ class AssessmentDetailSerializer(AssessmentSerializer):
 
 
 class ScenarioSerializer(serializers.ModelSerializer):
-    """One scenario: its parameters, status and reason, eta, KPIs and the optimal PID."""
+    """One scenario: its parameters, status (ok, infeasible, failed) and reason, eta (null
+    where it does not count), KPIs and the optimal PID."""
+
+    status = serializers.SerializerMethodField()
+    feasible = serializers.SerializerMethodField()
+    reason = serializers.SerializerMethodField()
+    eta = serializers.SerializerMethodField()
 
     class Meta:
         model = ScenarioResult
@@ -225,6 +231,8 @@ class ScenarioSerializer(serializers.ModelSerializer):
             "index",
             "parameters",
             "status",
+            "feasible",
+            "reason",
             "error",
             "warnings",
             "eta",
@@ -233,6 +241,18 @@ class ScenarioSerializer(serializers.ModelSerializer):
             "reference",
             "duration_s",
         ]
+
+    def get_status(self, row) -> str:
+        return row.outcome.status
+
+    def get_feasible(self, row) -> bool | None:
+        return row.outcome.feasible
+
+    def get_reason(self, row) -> str:
+        return row.outcome.reason
+
+    def get_eta(self, row) -> float | None:
+        return row.eta if row.outcome.counted else None
 
 
 class TableSerializer(serializers.Serializer):

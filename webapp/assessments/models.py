@@ -12,6 +12,7 @@ from django.conf import settings
 from django.db import models
 from django.utils import timezone
 
+from assessment import outcome
 from webapp.sites.models import Site
 
 
@@ -179,8 +180,11 @@ class ScenarioResult(models.Model):
     feasible = models.BooleanField(
         null=True, blank=True, help_text="False: no controller can reach the setpoints."
     )
+    infeasible_reason = models.TextField(
+        blank=True, default="", help_text="Why no controller can reach the setpoints."
+    )
     start = models.JSONField(
-        null=True, blank=True, help_text="The steady point the window starts from: u, y."
+        null=True, blank=True, help_text="The steady point the window starts from: u, y, r."
     )
     kpi_tested = models.JSONField(default=dict)
     kpi_reference = models.JSONField(default=dict)
@@ -200,6 +204,18 @@ class ScenarioResult(models.Model):
 
     def __str__(self) -> str:
         return f"{self.assessment_id}#{self.index}"
+
+    @property
+    def outcome(self) -> outcome.Outcome:
+        """Status, reason and notes as every page, CSV and API answer shows them."""
+        return outcome.decide(
+            status=self.status,
+            feasible=self.feasible,
+            reason=self.infeasible_reason,
+            error=self.error,
+            warnings=self.warnings or (),
+            start_saturated=bool(getattr(self, "start_saturated", False)),
+        )
 
 
 class LiveState(models.TextChoices):

@@ -11,7 +11,7 @@ import io
 import math
 from collections.abc import Iterable
 
-from assessment import kpi
+from assessment import kpi, outcome
 from webapp.assessments import timeseries
 from webapp.assessments.models import Assessment, ScenarioResult
 
@@ -49,6 +49,7 @@ def scenario_dict(row: ScenarioResult, *, trajectories: str = "none") -> dict:
         "reference": reference,
         "eta": row.eta,
         "feasible": row.feasible,
+        "infeasible_reason": row.infeasible_reason or None,
         "start": row.start,
     }
 
@@ -66,7 +67,7 @@ def results_dict(assessment: Assessment, *, trajectories: str = "none") -> dict:
         "fmu_sha256": assessment.fmu_sha256,
         "seed": assessment.seed,
         "parameter_names": assessment.parameter_names,
-        "scenarios": [scenario_dict(r, trajectories=trajectories) for r in rows],
+        "scenarios": [outcome.public(scenario_dict(r, trajectories=trajectories)) for r in rows],
         "summary": assessment.summary,
     }
 
@@ -82,30 +83,32 @@ def kpi_names(rows: Iterable[ScenarioResult]) -> list[str]:
 
 
 def kpi_table(assessment: Assessment) -> tuple[list[str], list[list]]:
-    """One row per scenario: index, status, parameters, eta, tested KPIs, optimum, error."""
+    """One row per scenario: index, status (ok, infeasible, failed), feasible, parameters, eta
+    (empty where it does not count), tested KPIs, optimum, the reason it does not count."""
     rows = list(light_rows(assessment))
     names = kpi_names(rows)
     params = list(assessment.parameter_names)
     header = (
-        ["index", "status"]
+        ["index", "status", "feasible"]
         + params
         + ["eta"]
         + [f"tested_{k}" for k in names]
         + ["optimal_kp", "optimal_ti", "optimal_td"]
         + [f"optimal_{k}" for k in names]
-        + ["error"]
+        + ["reason"]
     )
     table = []
     for row in rows:
         ref = row.reference or {}
+        o = row.outcome
         table.append(
-            [row.index, row.status]
+            [row.index, o.status, o.feasible]
             + [row.parameters.get(p) for p in params]
-            + [row.eta]
+            + [row.eta if o.counted else None]
             + [(row.kpi_tested or {}).get(k) for k in names]
             + [ref.get("kp"), ref.get("ti"), ref.get("td")]
             + [(row.kpi_reference or {}).get(k) for k in names]
-            + [(row.error or {}).get("message", "")]
+            + [o.reason]
         )
     return header, table
 

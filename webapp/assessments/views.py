@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import copy
 import json
-import math
 
 from django.conf import settings
 from django.contrib import messages
@@ -18,8 +17,17 @@ from django.utils.html import escape
 from django.utils.safestring import mark_safe
 from django.views.decorators.http import require_GET, require_POST
 
+from assessment import narrative, outcome
 from assessment.errors import ConfigIssue
-from webapp.assessments import configform, figures, results, systems, workflow
+from webapp.assessments import (
+    comparison,
+    configform,
+    figures,
+    rerun,
+    results,
+    systems,
+    workflow,
+)
 from webapp.assessments.forms import JsonConfigForm, SystemModelForm
 from webapp.assessments.models import (
     ACTIVE_STATUSES,
@@ -454,6 +462,17 @@ def assessment_action(request, pk: int, action: str):
             request, f"Cloned as draft '{copy_.name}': change what you need and run it."
         )
         return redirect("assessment-edit", pk=copy_.pk)
+    if action == "rerun-suggested":
+        try:
+            copy_ = rerun.start_with_suggestion(a, user=request.user)
+        except workflow.WorkflowError as exc:
+            messages.error(request, str(exc))
+            return redirect("assessment", pk=a.pk)
+        if copy_ is None:
+            messages.error(request, "There is no suggestion this controller can take.")
+            return redirect("assessment", pk=a.pk)
+        messages.success(request, f"'{copy_.name}' runs with the suggested PID.")
+        return redirect(f"{reverse('compare')}?a={a.pk}&b={copy_.pk}")
     if action == "delete":
         if a.is_active:
             messages.error(request, "Cancel the assessment before deleting it.")
@@ -517,10 +536,19 @@ def assessment_detail(request, pk: int):
         rows, a.parameter_names, kpi_names, index_kpi, worst, verification
     )
     ok_rows = [r for r in rows if r.status == "ok"]
+    document = {
+        "config": a.resolved_config or a.config,
+        "scenarios": scenarios,
+        "summary": a.summary,
+        "parameter_names": a.parameter_names,
+    }
     return render(
         request,
         "assessments/detail.html",
         {
+            "bound_caveat": narrative.bound_caveat(summary.get("suggestion"), document["config"]),
+            "next_steps": narrative.next_steps(document),
+            "can_rerun": rerun.suggested_controller(a) is not None,
             "a": a,
             "progress": a.progress(len(rows)),
             "table_html": table_html,
@@ -546,29 +574,35 @@ def _cell(value, digits: int = 3) -> str:
     return f'<td data-v="{sort}">{escape(num(value, digits))}</td>'
 
 
+def _status_cell(r) -> str:
+    o = r.outcome
+    reason = f'<div class="reason">{escape(o.reason)}</div>' if o.reason else ""
+    notes = "".join(f'<div class="note">{escape(n)}</div>' for n in o.notes)
+    return (
+        f'<td data-v="{o.order}"><span class="status {o.status}" '
+        f'title="{escape(outcome.MEANING[o.status])}">{o.status}</span>{reason}{notes}</td>'
+    )
+
+
 def scenario_rows_html(rows, parameter_names, kpi_names, index_kpi, worst, verification) -> str:
     """The scenario table's body, built here: a template loop over ~3000 cells is the slowest
-    part of the results page. Every value is escaped."""
+    part of the results page. Every value is escaped. A scenario that does not count in eta
+    (infeasible, failed) shows its reason and a greyed eta that sorts last."""
     out = []
     for r in rows:
         ref = r.reference or {}
-        classes = ("worst" if r.index in worst else "") + (" failed" if r.status != "ok" else "")
+        o = r.outcome
+        classes = ("worst" if r.index in worst else "") + ("" if o.counted else f" {o.status}")
         cells = [
             f'<td data-v="{r.index}"><a href="#" data-show-scenario="{r.index}">{r.index}</a></td>',
-            (
-                "<td>ok</td>"
-                if r.feasible is not False
-                else '<td><span class="status infeasible" title="No controller can reach this '
-                "scenario's setpoints: left out of eta, worst cases and the suggestion.\">"
-                "infeasible</span></td>"
-            )
-            if r.status == "ok"
-            else f'<td><span class="status failed">failed</span><div class="reason">'
-            f"{escape((r.error or {}).get('message', ''))}</div></td>",
+            _status_cell(r),
         ]
         cells += [_cell(r.parameters.get(p), 4) for p in parameter_names]
-        eta = "" if r.eta is None else repr(float(r.eta))
-        cells.append(f'<td data-v="{eta}"><b>{escape(num(r.eta))}</b></td>')
+        if o.counted:
+            eta = "" if r.eta is None else repr(float(r.eta))
+            cells.append(f'<td data-v="{eta}"><b>{escape(num(r.eta))}</b></td>')
+        else:
+            cells.append(f'<td data-v="" class="excluded" title="not counted">{o.status}</td>')
         cells += [_cell((r.kpi_tested or {}).get(k)) for k in kpi_names]
         cells += [_cell(ref.get(k)) for k in ("kp", "ti", "td")]
         cells.append(_cell((r.kpi_reference or {}).get(index_kpi)))
@@ -670,7 +704,7 @@ def report(request, pk: int):
     return render(
         request,
         "assessments/report.html",
-        {"a": a, "summary": summary, "text": report_text(a, rows), "figs": figs},
+        {"a": a, "summary": summary, "text": report_text(a), "figs": figs},
     )
 
 
@@ -690,40 +724,32 @@ def report_download(request, pk: int):
 @login_required
 @require_GET
 def compare(request):
+    """Two assessments side by side; B may still run (the page follows it until it is done)."""
     visible = access.visible(
         Assessment.objects.select_related("site", "system_model"), request.user
     )
     choices = list(visible.filter(status=Status.DONE)[:200])
     a_id, b_id = request.GET.get("a"), request.GET.get("b")
-    context = {"choices": choices, "a": None, "b": None}
+    default_a, default_b = comparison.default_pair(choices)
+    context = {"choices": choices, "a": None, "b": None, "pick_a": default_a, "pick_b": default_b}
     if a_id and b_id and a_id.isdigit() and b_id.isdigit():
         a = get_object_or_404(visible, pk=int(a_id))
         b = get_object_or_404(visible, pk=int(b_id))
-        rows_a = {r.index: r for r in results.light_rows(a)}
-        rows_b = {r.index: r for r in results.light_rows(b)}
-        same_plan = (a.plan or []) == (b.plan or []) and bool(a.plan)
-        pairs = []
-        for i in sorted(set(rows_a) | set(rows_b)):
-            ea = rows_a[i].eta if i in rows_a else None
-            eb = rows_b[i].eta if i in rows_b else None
-            pairs.append((i, ea, eb))
-        kpi = (a.summary or {}).get("kpi") or "itae"
-        table = []
-        for i, ea, eb in pairs:
-            ka = (rows_a[i].kpi_tested or {}).get(kpi) if i in rows_a else None
-            kb = (rows_b[i].kpi_tested or {}).get(kpi) if i in rows_b else None
-            change = None
-            if ka and kb is not None and math.isfinite(ka) and ka != 0:
-                change = 1.0 - kb / ka
-            table.append(
-                {"index": i, "eta_a": ea, "eta_b": eb, "kpi_a": ka, "kpi_b": kb, "change": change}
-            )
+        for extra in (a, b):
+            if extra not in choices:
+                choices.append(extra)
+        found = comparison.compare(a, b)
+        pairs = [(r.index, r.eta_a, r.eta_b) for r in found["rows"]]
         context.update(
             a=a,
             b=b,
-            same_plan=same_plan,
-            table=table,
-            kpi=kpi,
+            pick_a=a.pk,
+            pick_b=b.pk,
+            cmp=found,
+            table=found["rows"],
+            kpi=found["kpi"],
+            same_plan=found["same_plan"],
+            progress_b=b.progress(),
             fig=figures.figure_json(figures.comparison(f"A: {a.name}", f"B: {b.name}", pairs)),
             controllers=[
                 (a, (a.resolved_config or a.config).get("controller", {})),

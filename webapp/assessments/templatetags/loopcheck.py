@@ -35,3 +35,11 @@ def sortval(value):
 @register.filter
 def get(mapping, key):
     return (mapping or {}).get(key)
+
+
+@register.filter
+def status_order(status):
+    """A scenario status's place in the table's sort order (ok, infeasible, failed, missing)."""
+    from assessment.outcome import ORDER
+
+    return ORDER.get(status, len(ORDER))

@@ -128,7 +128,16 @@
     });
   }
 
+  // Forms that destroy something ask first (data-confirm holds the question).
+  function wireConfirms() {
+    document.addEventListener("submit", function (ev) {
+      var form = ev.target.closest("form[data-confirm]");
+      if (form && !window.confirm(form.dataset.confirm)) ev.preventDefault();
+    });
+  }
+
   document.addEventListener("DOMContentLoaded", function () {
+    wireConfirms();
     drawEmbedded();
     wireScenarioLinks();
     wireSorting();

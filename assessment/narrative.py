@@ -1,0 +1,283 @@
+"""The sentences of an assessment for people: the facility manager's report page and the
+engine's report.html say the same thing because both take it from here.
+
+Input is the results.json dict ("config", "scenarios", "summary", "parameter_names"); numbers
+are rounded for reading; nothing here is HTML (callers escape).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from assessment import outcome
+
+KPI_WORDS = {
+    "itae": "the ITAE, the control error over time with late errors weighing more",
+    "iae": "the IAE, the accumulated control error",
+    "ise": "the ISE, the squared control error over time",
+    "itse": "the ITSE, the squared control error with late errors weighing more",
+}
+
+#: A value within this fraction of the search range (log range for Kp and Ti) from a bound
+#: sits on it, as ``reference`` judges the optimum.
+BOUND_TOLERANCE = 0.01
+_LOG = {"kp": True, "ti": True, "td": False}
+_UNITS = {"kp": "%/K", "ti": "s", "td": "s"}
+
+
+def num(value: Any, digits: int = 3) -> str:
+    """A number for people: three significant digits, thousands separated, '—' for none."""
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        return "—"
+    if not math.isfinite(value):
+        return "—"
+    if value == 0:
+        return "0"
+    magnitude = math.floor(math.log10(abs(value)))
+    decimals = max(0, digits - 1 - magnitude)
+    return f"{value:,.{decimals}f}"
+
+
+def percent(fraction: Any) -> str:
+    """A fraction as whole percent ('—' for none); a value that rounds to 0 is '0 %', never
+    '-0 %'."""
+    try:
+        fraction = float(fraction)
+    except (TypeError, ValueError):
+        return "—"
+    if not math.isfinite(fraction):
+        return "—"
+    return f"{round(100.0 * fraction)} %"  # round() gives an int: no "-0"
+
+
+def change_words(fraction: Any) -> str:
+    """An improvement 1 - new/old as words: 'falls by 12 %', 'rises by 5 %', 'stays the same'."""
+    try:
+        fraction = float(fraction)
+    except (TypeError, ValueError):
+        return "is not known"
+    if not math.isfinite(fraction) or round(100.0 * fraction) == 0:
+        return "stays about the same" if math.isfinite(fraction) else "is not known"
+    if fraction > 0:
+        return f"falls by {percent(fraction)}"
+    return f"rises by {percent(-fraction)}"
+
+
+def controller_sentence(controller: Mapping[str, Any]) -> str:
+    """'a PID controller with Kp = 1.2 %/K, Ti = 130 s, Td = 0 s' (or the controller's type)."""
+    if controller.get("type", "pid") == "pid":
+        ti = controller.get("ti")
+        parts = [
+            f"Kp = {num(controller.get('kp'))} %/K",
+            "no integral action" if ti is None else f"Ti = {num(ti)} s",
+            f"Td = {num(controller.get('td', 0.0))} s",
+        ]
+        return "a PID controller with " + ", ".join(parts)
+    return f"a controller of type '{controller.get('type')}'"
+
+
+def suggestion_on_bounds(
+    suggestion: Mapping[str, Any] | None, config: Mapping[str, Any]
+) -> list[tuple[str, str, float]]:
+    """The suggested parameters that sit on a bound of the reference search, as (name, "upper"
+    | "lower", bound value); empty without a suggestion or bounds."""
+    if not suggestion:
+        return []
+    bounds = ((config.get("simulation") or {}).get("reference")) or {}
+    out = []
+    for name in ("kp", "ti", "td"):
+        value, pair = suggestion.get(name), bounds.get(name)
+        if value is None or not pair or len(pair) != 2 or not pair[1] > pair[0]:
+            continue
+        lo, hi, v = float(pair[0]), float(pair[1]), float(value)
+        if _LOG[name] and lo > 0 and v > 0:
+            lo, hi, v = math.log(lo), math.log(hi), math.log(v)
+        position = (v - lo) / (hi - lo)
+        if position >= 1 - BOUND_TOLERANCE:
+            out.append((name, "upper", float(pair[1])))
+        elif position <= BOUND_TOLERANCE and name != "td":  # Td = 0 is no derivative action
+            out.append((name, "lower", float(pair[0])))
+    return out
+
+
+def bound_caveat(suggestion: Mapping[str, Any] | None, config: Mapping[str, Any]) -> str:
+    """The sentence that says which suggested parameters sit on a search bound, or ''."""
+    hits = suggestion_on_bounds(suggestion, config)
+    if not hits:
+        return ""
+    names = ", ".join(
+        f"{n.capitalize()} {num(b)} {_UNITS[n]} is the {side} bound" for n, side, b in hits
+    )
+    return (
+        f"The suggestion sits on the edge of the search ({names}): a better setting may lie "
+        "beyond it. Widen the reference bounds and run again before relying on this value."
+    )
+
+
+def _counts(results: Mapping[str, Any]) -> dict[str, list[dict]]:
+    groups: dict[str, list[dict]] = {outcome.OK: [], outcome.INFEASIBLE: [], outcome.FAILED: []}
+    for s in results.get("scenarios") or []:
+        groups[outcome.of(s).status].append(s)
+    return groups
+
+
+def _reasons(rows: Sequence[Mapping[str, Any]], limit: int = 2) -> str:
+    reasons = list(dict.fromkeys(outcome.of(s).reason for s in rows))
+    text = "; ".join(reasons[:limit])
+    return text + (f" (and {len(reasons) - limit} more)" if len(reasons) > limit else "")
+
+
+def report_text(results: Mapping[str, Any], *, system_label: str | None = None) -> dict:
+    """The report's paragraphs: {"what", "how_well", "change", "improvement", "caveats": [...],
+    "next_steps": [...]}; a part with nothing to say is ''."""
+    config = results.get("config") or {}
+    summary = results.get("summary") or {}
+    scenarios = list(results.get("scenarios") or [])
+    groups = _counts(results)
+    kpi = summary.get("kpi") or (config.get("kpi") or {}).get("index", "itae")
+    n, n_ok = len(scenarios), len(groups[outcome.OK])
+    n_inf, n_failed = len(groups[outcome.INFEASIBLE]), len(groups[outcome.FAILED])
+    system = system_label or _system_label(config.get("system"))
+    ranges = []
+    for name in results.get("parameter_names") or []:
+        values = [
+            (s.get("parameters") or {}).get(name)
+            for s in scenarios
+            if (s.get("parameters") or {}).get(name) is not None
+        ]
+        if values:
+            ranges.append(f"{name} from {num(min(values))} to {num(max(values))}")
+    what = (
+        f"We tested {controller_sentence(config.get('controller') or {})} on a simulation model "
+        f"of {system} in {n} operating situations"
+    )
+    what += " (" + "; ".join(ranges) + ")." if ranges else "."
+    what += (
+        " In every situation the same controller was also compared with the best PID setting "
+        "the simulation could find for that situation."
+    )
+    if n_inf:
+        what += (
+            f" {n_inf} of the {n} situations ask for a setpoint the plant cannot hold with its "
+            "output at the limits: no controller reaches them, so they are left out of what "
+            "follows."
+        )
+    out: dict[str, Any] = {
+        "what": what,
+        "how_well": "",
+        "change": "",
+        "improvement": "",
+        "caveats": [],
+        "next_steps": next_steps(results),
+    }
+    eta = summary.get("eta") or {}
+    if eta.get("mean") is not None:
+        over = f"the {n_ok} situations the plant can reach" if n_inf else f"all {n_ok} situations"
+        out["how_well"] = (
+            f"On average over {over} the controller achieves {percent(eta['mean'])} of what an "
+            f"optimally tuned PID achieves (measured by {KPI_WORDS.get(kpi, kpi.upper())}); "
+            f"100 % would mean it cannot be tuned better. The worst situation reaches "
+            f"{percent(eta.get('min'))}, the best {percent(eta.get('max'))}."
+        )
+    elif summary and n and n_ok == 0 and n_inf:
+        out["how_well"] = (
+            f"Not measurable: in none of the {n} situations can the plant hold the setpoint, so no "
+            "controller, tuned or not, could be judged. The setpoint ranges of the assessment do "
+            f"not fit the model: {_reasons(groups[outcome.INFEASIBLE])}."
+        )
+    elif summary and n and n_ok == 0:
+        out["how_well"] = f"Not measurable: none of the {n} situations could be simulated."
+    suggestion = summary.get("suggestion")
+    if suggestion:
+        vendor = suggestion.get("vendor") or {}
+        ti = suggestion.get("ti")
+        out["change"] = (
+            f"Set the controller to Kp = {num(suggestion.get('kp'))} %/K, "
+            + ("no integral action" if ti is None else f"Ti = {num(ti)} s")
+            + f", Td = {num(suggestion.get('td'))} s. In the terms many controllers use: "
+            f"proportional band Xp = {num(vendor.get('xp'))} K, reset time Tn = "
+            f"{num(vendor.get('tn'))} s, derivative time Tv = {num(vendor.get('tv'))} s."
+        )
+        if suggestion.get("td_dropped"):
+            out["change"] += (
+                " The derivative part is not needed: it would change the result by very little."
+            )
+    verification = summary.get("verification") or {}
+    if verification.get("mean_improvement") is not None:
+        over = f"the {n_ok} situations the plant can reach" if n_inf else "every situation"
+        out["improvement"] = (
+            f"We simulated the suggested setting again in {over}: the control error "
+            f"({kpi.upper()}) {change_words(verification['mean_improvement'])} on average "
+            f"(median: {change_words(verification.get('median_improvement'))})."
+        )
+        worst = verification.get("worst_case_mean_improvement")
+        if worst is not None:
+            out["improvement"] += f" In the worst situations it {change_words(worst)}."
+    caveat = bound_caveat(suggestion, config)
+    if caveat:
+        out["caveats"].append(caveat)
+    if n_inf:
+        out["caveats"].append(
+            f"{n_inf} of {n} situations cannot be reached by any controller: "
+            f"{_reasons(groups[outcome.INFEASIBLE])}."
+        )
+    if n_failed:
+        out["caveats"].append(
+            f"{n_failed} of {n} situations could not be simulated: "
+            f"{_reasons(groups[outcome.FAILED], 3)}."
+        )
+    if not summary:
+        out["caveats"].append("The assessment has not finished yet; the figures are incomplete.")
+    return out
+
+
+def next_steps(results: Mapping[str, Any]) -> list[str]:
+    """What the engineer can do after these results, most useful first."""
+    config = results.get("config") or {}
+    summary = results.get("summary") or {}
+    if not summary:
+        return []
+    groups = _counts(results)
+    steps = []
+    suggestion = summary.get("suggestion")
+    improvement = (summary.get("verification") or {}).get("mean_improvement")
+    if suggestion and improvement is not None and improvement > 0:
+        vendor = suggestion.get("vendor") or {}
+        steps.append(
+            "Apply the suggestion in the controller: "
+            f"Kp {num(suggestion.get('kp'))} %/K, Ti {num(suggestion.get('ti'))} s, "
+            f"Td {num(suggestion.get('td'))} s (in vendor terms Xp {num(vendor.get('xp'))} K, "
+            f"Tn {num(vendor.get('tn'))} s, Tv {num(vendor.get('tv'))} s); re-run with it to "
+            "confirm on the model first."
+        )
+    for name, side, bound in suggestion_on_bounds(suggestion, config):
+        steps.append(
+            f"Widen the {side} bound of {name.capitalize()} (now {num(bound)} {_UNITS[name]}) "
+            "in the reference settings: the optimum sits on it."
+        )
+    if groups[outcome.INFEASIBLE]:
+        steps.append(
+            "Check the operating points marked infeasible: their setpoints lie outside what the "
+            "plant can hold, so narrow the setpoint ranges to what the plant reaches, or check "
+            "the model's limits."
+        )
+    if groups[outcome.FAILED]:
+        steps.append("Look at the failed scenarios' reasons and fix the model or the ranges.")
+    if groups[outcome.OK]:
+        steps.append(
+            "Calibrate the model to measured data of the plant (a step test): the suggestion is "
+            "only as good as the model."
+        )
+    return steps
+
+
+def _system_label(system: Any) -> str:
+    if isinstance(system, str):
+        return system
+    if isinstance(system, dict):
+        return str(system.get("model") or system.get("type") or system.get("fmu") or "the system")
+    return "the system"

@@ -1,0 +1,26 @@
+from django.db import migrations, models
+
+
+class Migration(migrations.Migration):
+    dependencies = [
+        ("assessments", "0003_scenario_feasibility"),
+    ]
+
+    operations = [
+        migrations.AddField(
+            model_name="scenarioresult",
+            name="infeasible_reason",
+            field=models.TextField(
+                blank=True, default="", help_text="Why no controller can reach the setpoints."
+            ),
+        ),
+        migrations.AlterField(
+            model_name="scenarioresult",
+            name="start",
+            field=models.JSONField(
+                blank=True,
+                help_text="The steady point the window starts from: u, y, r.",
+                null=True,
+            ),
+        ),
+    ]
