@@ -9,6 +9,7 @@ import logging
 from dataclasses import dataclass, field
 from functools import lru_cache
 
+from assessment import proposals
 from webapp.assessments.models import SystemModel
 
 log = logging.getLogger("webapp.systems")
@@ -182,8 +183,36 @@ def starter_config(choice: SystemChoice) -> dict:
     base["system"] = {"y": outputs[0] if outputs else "", "u": inputs[0] if inputs else ""}
     if choice.library_model:
         base["system"]["model"] = choice.library_model
+    proposed = proposals.setpoint(variables_of(choice), base["system"]["y"])
     base["doe"] = {
         "n_scenarios": 10,
-        "setpoint": {"function": "step", "initial": 0.0, "final": {"min": 1.0, "max": 2.0}},
+        "setpoint": proposed
+        or {"function": "step", "initial": 0.0, "final": {"min": 1.0, "max": 2.0}},
     }
     return base
+
+
+def variables_of(choice: SystemChoice) -> list[dict]:
+    """The model description's variables behind a choice (dicts: name, causality, unit,
+    start, description); empty when they cannot be read."""
+    if choice.system_model is not None:
+        return list(choice.system_model.model_info.get("variables") or [])
+    if choice.library_model:
+        return list(_library_description(choice.library_model))
+    if choice.type_name:
+        system = preset(choice.type_name).get("system") or {}
+        if system.get("model"):
+            return list(_library_description(system["model"]))
+    return []
+
+
+@lru_cache(maxsize=32)
+def _library_description(name: str) -> tuple[dict, ...]:
+    try:
+        from assessment.fmu import describe_model
+        from models import fmu_path
+
+        return tuple(describe_model(fmu_path(name)).to_dict().get("variables") or ())
+    except Exception:  # noqa: BLE001 - a model that cannot be read proposes nothing
+        log.warning("cannot read bundled model %s", name, exc_info=True)
+        return ()

@@ -17,7 +17,7 @@ from django.utils.html import escape
 from django.utils.safestring import mark_safe
 from django.views.decorators.http import require_GET, require_POST
 
-from assessment import narrative, outcome
+from assessment import narrative, outcome, proposals
 from assessment.errors import ConfigIssue
 from webapp.assessments import (
     comparison,
@@ -344,6 +344,7 @@ def _assessment_form(request, instance: Assessment | None):
         kept=kept_csv,
         signal_parameters=json.dumps(configform.signal_parameters()),
         unplaced=[],
+        far=proposals.far_ranges(full, systems.variables_of(choice)),
     )
     if request.method != "POST":
         return render(request, "assessments/form.html", context)
@@ -362,10 +363,13 @@ def _assessment_form(request, instance: Assessment | None):
         f.set_pointer(f"/doe/disturbances/{i}")
     configform.set_at(config, "/doe/disturbances", [f.spec() for f in rows] + kept_csv)
     config = _user_config(config, choice)
+    context["far"] = proposals.far_ranges(config, systems.variables_of(choice))
     issues = configform.validate(_engine_config(config, choice))
     if issues:
         context["unplaced"] = configform.place_issues(issues, [form, setpoint, *rows])
         return render(request, "assessments/form.html", context)
+    for pointer, message in context["far"]:
+        messages.warning(request, f"{pointer}: {message}")
     a = _save(request, instance, site, choice, config)
     return redirect("assessment", pk=a.pk)
 
