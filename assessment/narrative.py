@@ -176,7 +176,7 @@ def report_text(results: Mapping[str, Any], *, system_label: str | None = None) 
     }
     eta = summary.get("eta") or {}
     if eta.get("mean") is not None:
-        over = f"the {n_ok} situations the plant can reach" if n_inf else f"all {n_ok} situations"
+        over = _reachable(n_ok) if n_inf else f"all {n_ok} situations"
         out["how_well"] = (
             f"On average over {over} the controller achieves {percent(eta['mean'])} of what an "
             f"optimally tuned PID achieves (measured by {KPI_WORDS.get(kpi, kpi.upper())}); "
@@ -208,7 +208,7 @@ def report_text(results: Mapping[str, Any], *, system_label: str | None = None) 
             )
     verification = summary.get("verification") or {}
     if verification.get("mean_improvement") is not None:
-        over = f"the {n_ok} situations the plant can reach" if n_inf else "every situation"
+        over = _reachable(n_ok) if n_inf else "every situation"
         out["improvement"] = (
             f"We simulated the suggested setting again in {over}: the control error "
             f"({kpi.upper()}) {change_words(verification['mean_improvement'])} on average "
@@ -273,6 +273,14 @@ def next_steps(results: Mapping[str, Any]) -> list[str]:
             "only as good as the model."
         )
     return steps
+
+
+def _reachable(n: int) -> str:
+    return (
+        "the one situation the plant can reach"
+        if n == 1
+        else f"the {n} situations the plant can reach"
+    )
 
 
 def _system_label(system: Any) -> str:

@@ -262,15 +262,16 @@ def step_response_spec(
         layout["shapes"] = [_before_step_shade(before, origin)]
         layout["annotations"] = [
             {
-                "text": "before the step: steady state",
-                "x": (before["t0"] - origin) / 60.0,
+                "text": "steady state before the step",
+                "x": (before["t"] - origin) / 60.0,
                 "xanchor": "left",
                 "xref": "x",
-                "y": 1.0,
-                "yanchor": "bottom",
+                # In the gap between the two rows, where no curve runs.
+                "y": _BOTTOM_DOMAIN[1] + _ROW_GAP / 2,
+                "yanchor": "middle",
                 "yref": "paper",
                 "showarrow": False,
-                "font": {"size": 11, "color": SETPOINT_COLOUR},
+                "font": {"size": 10, "color": SETPOINT_COLOUR},
             }
         ]
     if o.status == outcome.INFEASIBLE:

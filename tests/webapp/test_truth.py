@@ -29,6 +29,7 @@ def with_infeasible(site, user, *, name="Infeasible one", indices=(0,)):
     summary = dict(a.summary)
     kept = [r.eta for r in a.results.all() if r.index not in indices]
     summary["n_infeasible"] = len(indices)
+    summary["worst_cases"] = [i for i in summary["worst_cases"] if i not in indices]
     summary["infeasible"] = list(indices)
     summary["eta"] = {
         "mean": sum(kept) / len(kept) if kept else None,
@@ -142,7 +143,7 @@ def test_report_page_and_report_html_say_the_same_about_infeasible_scenarios(peo
     page = c.get(f"/assessments/{a.pk}/report/").content.decode()
     html = c.get(f"/assessments/{a.pk}/report.html").content.decode()
     how_well = re.search(r'<p id="how-well">(.*?)</p>', page, re.S).group(1)
-    assert "the 1 situations the plant can reach" in how_well
+    assert "the one situation the plant can reach" in how_well
     assert how_well in html  # the same sentence, word for word
     assert "1 of 2 situations cannot be reached by any controller" in page
     assert "1 of 2 situations cannot be reached by any controller" in html

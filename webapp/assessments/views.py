@@ -626,9 +626,9 @@ def _default_scenario(rows, summary):
     worst = summary.get("worst_cases") or []
     by_index = {r.index: r for r in rows}
     for i in worst:
-        if i in by_index and by_index[i].status == "ok":
+        if i in by_index and by_index[i].outcome.counted:
             return by_index[i]
-    ok = [r for r in rows if r.status == "ok" and r.eta is not None]
+    ok = [r for r in rows if r.outcome.counted and r.eta is not None]
     if ok:
         return min(ok, key=lambda r: r.eta)
     return rows[0] if rows else None

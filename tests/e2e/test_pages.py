@@ -1,0 +1,122 @@
+"""The result pages in Debian's chromium, on stored results (no worker): what an engineer and a
+facility manager see of infeasible scenarios, the suggestion, compare, the report, and the
+dashboard at phone width. Screenshots go to the test's temporary folder (SCREENSHOTS)."""
+
+from __future__ import annotations
+
+import os
+import shutil
+from pathlib import Path
+
+import pytest
+
+from tests.e2e.test_browser import CHROMIUM, CHROMIUM_ARGS
+from tests.webapp.harness import TMP, make_done_assessment
+from tests.webapp.test_truth import with_infeasible
+
+pytestmark = [pytest.mark.browser, pytest.mark.django_db(transaction=True)]
+os.environ.setdefault("DJANGO_ALLOW_ASYNC_UNSAFE", "true")
+
+SCREENSHOTS = Path(os.environ.get("LOOPCHECK_SCREENSHOTS") or TMP / "screenshots")
+
+
+@pytest.fixture
+def browser():
+    if not shutil.which(CHROMIUM):
+        pytest.fail(f"{CHROMIUM} is missing: apt-get install -y chromium")
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS, headless=True)
+        yield b
+        b.close()
+
+
+def open_as(browser, live_server, username: str, password: str, *, width=1400, height=1000):
+    context = browser.new_context(viewport={"width": width, "height": height})
+    page = context.new_page()
+    page.goto(f"{live_server.url}/login/")
+    page.fill("#id_username", username)
+    page.fill("#id_password", password)
+    page.click("#login-submit")
+    page.wait_for_url(f"{live_server.url}/")
+    return page
+
+
+def shot(page, name: str) -> None:
+    SCREENSHOTS.mkdir(parents=True, exist_ok=True)
+    page.screenshot(path=str(SCREENSHOTS / f"{name}.png"), full_page=True)
+
+
+def drawn(page, selector: str) -> None:
+    page.wait_for_selector(f"{selector}[data-drawn='1']", timeout=20000)
+
+
+@pytest.fixture
+def close_db():
+    yield
+    from django.db import connections
+
+    connections.close_all()
+
+
+def test_results_page_shows_infeasible_scenarios_grey_with_their_reason(
+    django_db_setup, live_server, people_tx, browser, close_db
+):
+    a = with_infeasible(people_tx.site_a, people_tx.engineer)
+    page = open_as(browser, live_server, "eng", "pw-eng-123")
+    page.goto(f"{live_server.url}/assessments/{a.pk}/")
+    for plot in ("#plot-step", "#plot-eta-params", "#plot-eta-scenarios"):
+        drawn(page, plot)
+    row = page.locator("#scenario-table tr[data-index='0']")
+    assert "infeasible" in row.locator(".status").inner_text()
+    assert "no controller can reach it" in row.locator(".reason").inner_text()
+    names = page.evaluate(
+        "() => document.getElementById('plot-eta-params')._fullData.map(t => t.name)"
+    )
+    assert names == ["scenarios", "infeasible (no η)"]
+    # The step response of the infeasible scenario starts before the step.
+    page.select_option("#scenario-select", "0")
+    drawn(page, "#plot-step")
+    first_x = page.evaluate(
+        "() => Math.min(...document.getElementById('plot-step')._fullData[0].x)"
+    )
+    assert first_x < 0
+    shot(page, "results")
+
+
+def test_run_again_waits_for_a_confirmation(
+    django_db_setup, live_server, people_tx, browser, close_db
+):
+    a = make_done_assessment(people_tx.site_a, people_tx.engineer)
+    page = open_as(browser, live_server, "eng", "pw-eng-123")
+    page.goto(f"{live_server.url}/assessments/{a.pk}/")
+    questions = []
+
+    def dismiss(dialog):
+        questions.append(dialog.message)
+        dialog.dismiss()
+
+    page.on("dialog", dismiss)
+    page.click("#run-again")
+    page.wait_for_timeout(300)
+    assert questions and "deletes the 2 stored scenario results" in questions[0]
+    assert page.url.endswith(f"/assessments/{a.pk}/")
+    a.refresh_from_db()
+    assert a.status == "done" and a.results.count() == 2
+
+
+def test_compare_and_report_screens(django_db_setup, live_server, people_tx, browser, close_db):
+    before = with_infeasible(people_tx.site_a, people_tx.engineer, name="before")
+    after = make_done_assessment(people_tx.site_a, people_tx.engineer, name="after")
+    page = open_as(browser, live_server, "eng", "pw-eng-123")
+    page.goto(f"{live_server.url}/assessments/compare/?a={before.pk}&b={after.pk}")
+    drawn(page, "#plot-compare")
+    assert page.inner_text("#n-both") == "1"
+    assert "not compared" in page.inner_text("#compare-table tr[data-index='0']")
+    shot(page, "compare")
+    viewer = open_as(browser, live_server, "view", "pw-view-123")
+    viewer.goto(f"{live_server.url}/assessments/{before.pk}/report/")
+    drawn(viewer, "#report-step")
+    assert "cannot be reached by any controller" in viewer.inner_text("main")
+    shot(viewer, "report")
