@@ -245,7 +245,7 @@ def step_response_spec(
         "yaxis": {
             "anchor": "x",
             "domain": list(_TOP_DOMAIN),
-            "title": {"text": f"y, r ({y_unit})"},
+            "title": {"text": f"y, r ({y_unit})" if y_unit else "y, r"},
         },
         "xaxis2": {
             "anchor": "y2",

@@ -120,3 +120,32 @@ def test_compare_and_report_screens(django_db_setup, live_server, people_tx, bro
     drawn(viewer, "#report-step")
     assert "cannot be reached by any controller" in viewer.inner_text("main")
     shot(viewer, "report")
+
+
+def test_scenario_table_fits_sorts_by_status_and_by_keyboard(
+    django_db_setup, live_server, people_tx, browser, close_db
+):
+    a = with_infeasible(people_tx.site_a, people_tx.engineer)
+    page = open_as(browser, live_server, "eng", "pw-eng-123", width=1280)
+    page.goto(f"{live_server.url}/assessments/{a.pk}/")
+    headers = page.eval_on_selector_all("#scenario-table th", "els => els.map(e => e.innerText)")
+    assert "setpoint, final (K)" in headers and "setpoint.final" not in headers
+    assert "settling time (s)" in headers and "optimal Kp (%/K)" in headers
+    sizes = page.eval_on_selector(".table-wrap", "w => [w.scrollWidth, w.clientWidth]")
+    assert sizes[0] <= sizes[1], sizes  # the table fits its box
+    # Status: ok first when ascending; by keyboard: focus the header's button, press Enter.
+    status = page.locator("#scenario-table th", has_text="status").locator("button")
+    status.focus()
+    page.keyboard.press("Enter")
+    order = page.eval_on_selector_all(
+        "#scenario-table tbody tr", "rows => rows.map(r => r.dataset.index)"
+    )
+    assert order == ["1", "0"]
+    assert page.get_attribute("#scenario-table th:nth-child(2)", "aria-sort") == "ascending"
+    page.keyboard.press("Enter")
+    assert page.get_attribute("#scenario-table th:nth-child(2)", "aria-sort") == "descending"
+    assert page.eval_on_selector_all(
+        "#scenario-table tbody tr", "rows => rows.map(r => r.dataset.index)"
+    ) == ["0", "1"]
+    page.check("#show-more")
+    assert page.locator("#scenario-table th.more").first.is_visible()

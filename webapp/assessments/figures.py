@@ -14,12 +14,13 @@ def figure_json(figure: go.Figure) -> str:
     return figure.to_json(validate=False).translate(_ESCAPES)
 
 
-def step_response(scenario: dict, config: dict | None) -> go.Figure:
-    """Fig. 8 of one scenario (downsampled trajectories), x in minutes since the step."""
+def step_response(scenario: dict, config: dict | None, *, y_unit: str | None = None) -> go.Figure:
+    """Fig. 8 of one scenario (downsampled trajectories), x in minutes since the step; y in
+    ``y_unit`` (None: the model names no unit, the axis shows none)."""
     t_step = None
     if config:
         t_step = (config.get("simulation") or {}).get("initialization_time")
-    return plots.step_response_figure(scenario, t_step=t_step)
+    return plots.step_response_figure(scenario, t_step=t_step, y_unit=y_unit or "")
 
 
 def eta_over_parameters(scenarios: list[dict]) -> go.Figure:

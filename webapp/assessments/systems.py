@@ -203,7 +203,29 @@ def variables_of(choice: SystemChoice) -> list[dict]:
         system = preset(choice.type_name).get("system") or {}
         if system.get("model"):
             return list(_library_description(system["model"]))
+        if system.get("fmu"):
+            return list(_file_description(str(system["fmu"])))
     return []
+
+
+def units_of(assessment) -> dict[str, str]:
+    """Variable name -> unit of the model behind an assessment (what the model says)."""
+    site_models = SystemModel.objects.filter(pk=assessment.system_model_id)
+    choice = resolve(key_of(assessment), site_models)
+    if choice is None:
+        return {}
+    return {v["name"]: v["unit"] for v in variables_of(choice) if v.get("unit")}
+
+
+@lru_cache(maxsize=32)
+def _file_description(path: str) -> tuple[dict, ...]:
+    try:
+        from assessment.fmu import describe_model
+
+        return tuple(describe_model(path).to_dict().get("variables") or ())
+    except Exception:  # noqa: BLE001 - a model that cannot be read tells no units
+        log.warning("cannot read the model %s", path, exc_info=True)
+        return ()
 
 
 @lru_cache(maxsize=32)

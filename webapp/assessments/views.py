@@ -13,11 +13,9 @@ from django.core.files import File
 from django.http import Http404, HttpResponse, JsonResponse
 from django.shortcuts import get_object_or_404, redirect, render
 from django.urls import reverse
-from django.utils.html import escape
-from django.utils.safestring import mark_safe
 from django.views.decorators.http import require_GET, require_POST
 
-from assessment import narrative, outcome, proposals
+from assessment import narrative, proposals
 from assessment.errors import ConfigIssue
 from webapp.assessments import (
     comparison,
@@ -26,6 +24,7 @@ from webapp.assessments import (
     rerun,
     results,
     systems,
+    table,
     workflow,
 )
 from webapp.assessments.forms import JsonConfigForm, SystemModelForm
@@ -37,7 +36,6 @@ from webapp.assessments.models import (
     SystemModel,
 )
 from webapp.assessments.uploads import UploadError, check_fmu, receive
-from webapp.assessments.wording import num, percent
 from webapp.sites import access
 from webapp.sites.models import Role, Site
 
@@ -532,13 +530,23 @@ def assessment_detail(request, pk: int):
             ).get(pk=first.pk)
             figs["step"] = figures.figure_json(
                 figures.step_response(
-                    results.scenario_dict(full, trajectories="preview"), a.resolved_config
+                    results.scenario_dict(full, trajectories="preview"),
+                    a.resolved_config,
+                    y_unit=_y_unit(a),
                 )
             )
             figs["step_index"] = first.index
-    table_html = scenario_rows_html(
-        rows, a.parameter_names, kpi_names, index_kpi, worst, verification
+    units = systems.units_of(a)
+    y_unit = _y_unit(a, units)
+    columns = table.columns(
+        a.parameter_names,
+        kpi_names,
+        index_kpi,
+        verified=bool(verification),
+        y_unit=y_unit,
+        units=units,
     )
+    table_html = table.rows_html(rows, columns, worst, verification)
     ok_rows = [r for r in rows if r.status == "ok"]
     document = {
         "config": a.resolved_config or a.config,
@@ -556,6 +564,8 @@ def assessment_detail(request, pk: int):
             "a": a,
             "progress": a.progress(len(rows)),
             "table_html": table_html,
+            "columns": columns,
+            "n_more": sum(1 for c in columns if c.more),
             "n_rows": len(rows),
             "ok_rows": ok_rows,
             "kpi_names": kpi_names,
@@ -573,52 +583,11 @@ def assessment_detail(request, pk: int):
     )
 
 
-def _cell(value, digits: int = 3) -> str:
-    sort = "" if value is None else repr(float(value))
-    return f'<td data-v="{sort}">{escape(num(value, digits))}</td>'
-
-
-def _status_cell(r) -> str:
-    o = r.outcome
-    reason = f'<div class="reason">{escape(o.reason)}</div>' if o.reason else ""
-    notes = "".join(f'<div class="note">{escape(n)}</div>' for n in o.notes)
-    return (
-        f'<td data-v="{o.order}"><span class="status {o.status}" '
-        f'title="{escape(outcome.MEANING[o.status])}">{o.status}</span>{reason}{notes}</td>'
-    )
-
-
-def scenario_rows_html(rows, parameter_names, kpi_names, index_kpi, worst, verification) -> str:
-    """The scenario table's body, built here: a template loop over ~3000 cells is the slowest
-    part of the results page. Every value is escaped. A scenario that does not count in eta
-    (infeasible, failed) shows its reason and a greyed eta that sorts last."""
-    out = []
-    for r in rows:
-        ref = r.reference or {}
-        o = r.outcome
-        classes = ("worst" if r.index in worst else "") + ("" if o.counted else f" {o.status}")
-        cells = [
-            f'<td data-v="{r.index}"><a href="#" data-show-scenario="{r.index}">{r.index}</a></td>',
-            _status_cell(r),
-        ]
-        cells += [_cell(r.parameters.get(p), 4) for p in parameter_names]
-        if o.counted:
-            eta = "" if r.eta is None else repr(float(r.eta))
-            cells.append(f'<td data-v="{eta}"><b>{escape(num(r.eta))}</b></td>')
-        else:
-            cells.append(f'<td data-v="" class="excluded" title="not counted">{o.status}</td>')
-        cells += [_cell((r.kpi_tested or {}).get(k)) for k in kpi_names]
-        cells += [_cell(ref.get(k)) for k in ("kp", "ti", "td")]
-        cells.append(_cell((r.kpi_reference or {}).get(index_kpi)))
-        if verification:
-            v = verification.get(r.index) or {}
-            cells.append(_cell(v.get("kpi_suggested")))
-            imp = v.get("improvement")
-            cells.append(
-                f'<td data-v="{"" if imp is None else repr(float(imp))}">{escape(percent(imp))}</td>'
-            )
-        out.append(f'<tr class="{classes.strip()}" data-index="{r.index}">{"".join(cells)}</tr>')
-    return mark_safe("\n".join(out))  # noqa: S308 - built from escaped parts above
+def _y_unit(a: Assessment, units: dict | None = None) -> str | None:
+    """The unit of the assessment's y as its model names it (None when it names none)."""
+    system = (a.resolved_config or a.config or {}).get("system")
+    y = system.get("y") if isinstance(system, dict) else None
+    return (units if units is not None else systems.units_of(a)).get(y or "")
 
 
 def _default_scenario(rows, summary):
@@ -640,7 +609,7 @@ def scenario_figure(request, pk: int, index: int):
     a = visible_assessment(request, pk)
     row = get_object_or_404(ScenarioResult.objects.defer("timeseries"), assessment=a, index=index)
     figure = figures.step_response(
-        results.scenario_dict(row, trajectories="preview"), a.resolved_config
+        results.scenario_dict(row, trajectories="preview"), a.resolved_config, y_unit=_y_unit(a)
     )
     return HttpResponse(figures.figure_json(figure), content_type="application/json")
 
@@ -700,7 +669,9 @@ def report(request, pk: int):
             full = ScenarioResult.objects.get(pk=first.pk)
             figs["step"] = figures.figure_json(
                 figures.step_response(
-                    results.scenario_dict(full, trajectories="preview"), a.resolved_config
+                    results.scenario_dict(full, trajectories="preview"),
+                    a.resolved_config,
+                    y_unit=_y_unit(a),
                 )
             )
     from webapp.assessments.wording import report_text

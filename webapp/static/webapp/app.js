@@ -85,30 +85,50 @@
       .catch(function () { window.setTimeout(pollProgress, 3000); });
   }
 
-  // Sortable tables: click a header with data-sort; cells carry data-v.
+  // Sortable tables: each header with data-sort holds a button (reachable by keyboard); the
+  // header's aria-sort says the order, which the stylesheet shows as an arrow. Cells carry
+  // data-v; empty values sort last in both directions.
+  function sortBy(table, th, col) {
+    var asc = th.getAttribute("aria-sort") !== "ascending";
+    table.querySelectorAll("th[aria-sort]").forEach(function (o) { o.removeAttribute("aria-sort"); });
+    th.setAttribute("aria-sort", asc ? "ascending" : "descending");
+    var body = table.tBodies[0];
+    var rows = Array.prototype.slice.call(body.rows);
+    rows.sort(function (a, b) {
+      var va = a.cells[col].dataset.v, vb = b.cells[col].dataset.v;
+      var na = va === "" || va === undefined ? NaN : parseFloat(va);
+      var nb = vb === "" || vb === undefined ? NaN : parseFloat(vb);
+      if (isNaN(na) && isNaN(nb)) return 0;
+      if (isNaN(na)) return 1;
+      if (isNaN(nb)) return -1;
+      return asc ? na - nb : nb - na;
+    });
+    rows.forEach(function (r) { body.appendChild(r); });
+  }
+
   function wireSorting() {
     document.querySelectorAll("table.sortable").forEach(function (table) {
-      table.querySelectorAll("th").forEach(function (th, col) {
+      table.querySelectorAll("thead th").forEach(function (th, col) {
         if (!th.dataset.sort) return;
+        var button = document.createElement("button");
+        button.type = "button";
+        button.className = "sort";
+        while (th.firstChild) button.appendChild(th.firstChild);
+        th.appendChild(button);
         th.classList.add("can-sort");
-        th.addEventListener("click", function () {
-          var asc = th.dataset.dir !== "asc";
-          table.querySelectorAll("th").forEach(function (o) { delete o.dataset.dir; });
-          th.dataset.dir = asc ? "asc" : "desc";
-          var body = table.tBodies[0];
-          var rows = Array.prototype.slice.call(body.rows);
-          rows.sort(function (a, b) {
-            var va = a.cells[col].dataset.v, vb = b.cells[col].dataset.v;
-            var na = va === "" || va === undefined ? NaN : parseFloat(va);
-            var nb = vb === "" || vb === undefined ? NaN : parseFloat(vb);
-            if (isNaN(na) && isNaN(nb)) return 0;
-            if (isNaN(na)) return 1;   // empty cells last in both directions
-            if (isNaN(nb)) return -1;
-            return asc ? na - nb : nb - na;
-          });
-          rows.forEach(function (r) { body.appendChild(r); });
-        });
+        button.addEventListener("click", function () { sortBy(table, th, col); });
       });
+    });
+  }
+
+  // A checkbox with data-toggle-class sets that class on the element named by data-target.
+  function wireToggles() {
+    document.querySelectorAll("input[data-toggle-class]").forEach(function (box) {
+      var target = document.getElementById(box.dataset.target);
+      if (!target) return;
+      function update() { target.classList.toggle(box.dataset.toggleClass, box.checked); }
+      box.addEventListener("change", update);
+      update();
     });
   }
 
@@ -141,6 +161,7 @@
     drawEmbedded();
     wireScenarioLinks();
     wireSorting();
+    wireToggles();
     wireSignals();
     window.setTimeout(pollProgress, 500);
   });
