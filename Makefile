@@ -5,7 +5,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: run test lint models bench install system-packages clean
+.PHONY: run test lint models plotly bench install system-packages clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -25,20 +25,29 @@ system-packages:
 models: $(STAMP)
 	$(PY) -m models build
 
+# The pages' partial plotly.js (the traces they draw), built from the npm registry's plotly.js
+# with tools/plotly-bundle; without npm the pages serve the Python package's full plotly.js.
+PLOTLY_BUNDLE := webapp/static/build/plotly-loopcheck.min.js
+plotly: $(PLOTLY_BUNDLE)
+$(PLOTLY_BUNDLE): tools/plotly-bundle/package-lock.json tools/plotly-bundle/entry.js tools/plotly-bundle/build.js
+	@if command -v npm >/dev/null; then \
+		cd tools/plotly-bundle && npm ci --no-audit --no-fund --silent && node build.js ../../$(PLOTLY_BUNDLE); \
+	else echo "npm is missing: the pages serve the full plotly.js"; fi
+
 lint: $(STAMP)
 	$(VENV)/bin/ruff check assessment models webapp tests bench
 	$(VENV)/bin/ruff format --check assessment models webapp tests bench
 
 # One pass of everything on SQLite, then the web layer again on the real PostgreSQL.
 PG_URL ?= postgres://postgres@127.0.0.1:5432/test
-test: system-packages $(STAMP) models lint
+test: system-packages $(STAMP) models plotly lint
 	$(VENV)/bin/pytest -q
 	DATABASE_URL=$(PG_URL) $(VENV)/bin/pytest -q tests/webapp tests/e2e
 
 # The web app and one Celery worker on the embedded defaults (SQLite, filesystem broker);
 # with REDIS_URL / DATABASE_URL set, the same command uses Redis / PostgreSQL.
 ADDR ?= 127.0.0.1:8000
-run: $(STAMP) models
+run: $(STAMP) models plotly
 	$(PY) manage.py serve $(ADDR)
 
 bench: $(STAMP) models

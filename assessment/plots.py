@@ -31,6 +31,16 @@ INFEASIBLE_COLOUR = "#7f8c8d"
 EXCLUDED_COLOURS = {outcome.INFEASIBLE: INFEASIBLE_COLOUR, outcome.FAILED: FAILED_COLOUR}
 ETA_SCALE = "Viridis"
 
+#: plotly.js's config for every figure (pages, report page, report.html): no logo, no "send to
+#: Chart Studio" button (it offers to upload the chart), and a mode bar of two buttons (save as
+#: PNG, reset the view) instead of a dozen tab stops per figure.
+PLOTLY_CONFIG = {
+    "displaylogo": False,
+    "showSendToCloud": False,
+    "responsive": True,
+    "modeBarButtons": [["toImage", "resetViews"]],
+}
+
 # A view from a little further out than plotly's default, so that the axis titles of a 3-D
 # scatter stay inside a figure of report height.
 _CAMERA = {"eye": {"x": 1.75, "y": 1.75, "z": 1.05}}
@@ -694,7 +704,7 @@ def _figure_html(spec: dict) -> str:
         full_html=False,
         include_plotlyjs=False,
         default_height="520px",
-        config={"displaylogo": False, "responsive": True},
+        config=PLOTLY_CONFIG,
     )
 
 

@@ -1,7 +1,9 @@
-"""Web layer figures: results page render time of a 100-scenario assessment, API list time, and
-a 20-scenario reheater assessment from start to done with a real worker.
+"""Web layer figures: results page render time of a 100-scenario assessment, API list time, the
+results page's load in Debian's chromium (until its three figures are drawn) with the partial
+and with the full plotly.js, and a 20-scenario reheater assessment from start to done with a
+real worker.
 
-    .venv/bin/python bench/bench_web.py [--repeat 20] [--no-run]
+    .venv/bin/python bench/bench_web.py [--repeat 20] [--no-run] [--no-browser]
 
 Uses a temporary SQLite database (or DATABASE_URL) and the broker of REDIS_URL (else the
 embedded filesystem transport). The stored results of the render benchmark are synthetic but
@@ -226,10 +228,107 @@ def reheater_run(site, user) -> dict:
             worker.wait(timeout=30)
 
 
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--no-first-run"]
+
+
+def free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def serve(extra_env: dict) -> tuple[subprocess.Popen, str]:
+    """gunicorn on the bench database (threads, as in production) and its base URL."""
+    port = free_port()
+    env = {**os.environ, **extra_env}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gunicorn", "webapp.wsgi", "-b", f"127.0.0.1:{port}"]
+        + ["-k", "gthread", "--threads", "4", "--log-level", "warning"],
+        cwd=ROOT,
+        env=env,
+        start_new_session=True,
+    )
+    import urllib.request
+
+    base = f"http://127.0.0.1:{port}"
+    for _ in range(200):
+        try:
+            urllib.request.urlopen(f"{base}/login/", timeout=1)
+            return proc, base
+        except OSError:
+            time.sleep(0.1)
+    proc.kill()
+    raise SystemExit("gunicorn did not start")
+
+
+#: Set in the page before it loads: when each figure got drawn (performance.now(), ms).
+MARKS = """
+window.__drawn = {};
+new MutationObserver(function () {
+  document.querySelectorAll('.plot[data-drawn="1"]').forEach(function (e) {
+    if (!window.__drawn[e.id]) window.__drawn[e.id] = performance.now();
+  });
+}).observe(document, { subtree: true, attributes: true, attributeFilter: ["data-drawn"] });
+"""
+
+
+def browser_loads(a: Assessment, repeat: int, *, full_plotly: bool) -> dict:
+    """Milliseconds from navigation start until the results page's figure in view is drawn
+    (the page is then interactive: the others draw in idle moments) and until all three are,
+    cold (a new browser context: nothing cached) and warm (the same context again)."""
+    from playwright.sync_api import sync_playwright
+
+    proc, base = serve({"LOOPCHECK_PLOTLY_FULL": "1"} if full_plotly else {})
+    drawn = "Object.keys(window.__drawn).length >= 3"
+    times: dict[str, list[float]] = {"cold": [], "warm": [], "cold_all": [], "warm_all": []}
+    try:
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+            for i in range(repeat + 1):  # the first round warms the server
+                context = browser.new_context(viewport={"width": 1400, "height": 1000})
+                context.add_init_script(MARKS)
+                page = context.new_page()
+                page.goto(f"{base}/login/")
+                page.fill("#id_username", "bench")
+                page.fill("#id_password", "bench-pw-1")
+                page.click("#login-submit")
+                page.wait_for_url(f"{base}/")
+                for kind in ("cold", "warm"):
+                    page.goto(f"{base}/assessments/{a.pk}/", wait_until="commit")
+                    page.wait_for_function(drawn, timeout=60000, polling=10)
+                    marks = sorted(page.evaluate("Object.values(window.__drawn)"))
+                    if i:
+                        times[kind].append(marks[0])
+                        times[f"{kind}_all"].append(marks[-1])
+                context.close()
+            browser.close()
+    finally:
+        os.killpg(proc.pid, 15)
+        proc.wait(timeout=30)
+    from django.contrib.staticfiles import finders
+
+    from webapp.assessments.templatetags.loopcheck import PLOTLY_BUNDLE, PLOTLY_FULL
+
+    name = PLOTLY_FULL if full_plotly else PLOTLY_BUNDLE
+    path = finders.find(name)
+    out = {k: statistics.median(v) for k, v in times.items()}
+    out.update({f"{k}_max": max(v) for k, v in times.items()})
+    return {"plotly": name, "bytes": Path(path).stat().st_size if path else 0, **out}
+
+
+def load_average() -> str:
+    return " ".join(f"{x:.1f}" for x in os.getloadavg())
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=20)
     parser.add_argument("--no-run", action="store_true", help="skip the reheater run with a worker")
+    parser.add_argument("--no-browser", action="store_true", help="skip the chromium page loads")
+    parser.add_argument("--browser-repeat", type=int, default=5)
     args = parser.parse_args()
     user, site = make_world()
     a = big_assessment(site, user)
@@ -276,6 +375,26 @@ def main() -> None:
         p95 = times[min(len(times) - 1, int(round(0.95 * (len(times) - 1))))]
         print(f"{name:42s} {statistics.median(times):8.1f} {p95:8.1f} {times[-1]:8.1f}")
     print(f"(results page: {size / 1024:.0f} KiB of HTML with three figures)")
+    if not args.no_browser:
+        print(
+            f"\nResults page of 100 scenarios in chromium (gunicorn, loopback): ms from navigation "
+            f"start until the figure in view is drawn (interactive) and until all three are; "
+            f"median (max) of {args.browser_repeat} loads; load average {load_average()}"
+        )
+        print(
+            f"{'plotly.js':30s} {'MB':>5s} {'cold':>12s} {'warm':>12s} {'cold, all':>12s} "
+            f"{'warm, all':>12s}"
+        )
+        for full in (False, True):
+            r = browser_loads(a, args.browser_repeat, full_plotly=full)
+            cells = [
+                f"{r[k]:5.0f} ({r[k + '_max']:4.0f})"
+                for k in ("cold", "warm", "cold_all", "warm_all")
+            ]
+            print(
+                f"{r['plotly']:30s} {r['bytes'] / 1e6:5.2f} " + " ".join(f"{c:>12s}" for c in cells)
+            )
+        print(f"(load average after: {load_average()})")
     if not args.no_run:
         result = reheater_run(site, user)
         print(

@@ -138,6 +138,8 @@ STATICFILES_DIRS = [
     ("plotly", Path(plotly.__file__).parent / "package_data"),
 ]
 WHITENOISE_USE_FINDERS = True
+# Built files are linked with their content hash (?v=...): browsers may keep them for good.
+WHITENOISE_IMMUTABLE_FILE_TEST = r"^/static/build/"
 WHITENOISE_AUTOREFRESH = DEBUG
 
 MEDIA_ROOT = VAR_DIR / "media"

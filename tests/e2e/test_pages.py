@@ -149,3 +149,41 @@ def test_scenario_table_fits_sorts_by_status_and_by_keyboard(
     ) == ["0", "1"]
     page.check("#show-more")
     assert page.locator("#scenario-table th.more").first.is_visible()
+
+
+def test_every_figure_has_a_two_button_mode_bar_without_cloud_buttons(
+    django_db_setup, live_server, people_tx, browser, close_db
+):
+    a = with_infeasible(people_tx.site_a, people_tx.engineer)
+    b = make_done_assessment(people_tx.site_a, people_tx.engineer, name="b")
+    page = open_as(browser, live_server, "eng", "pw-eng-123")
+    for url, plots in (
+        (f"/assessments/{a.pk}/", ["#plot-step", "#plot-eta-params", "#plot-eta-scenarios"]),
+        (f"/assessments/{a.pk}/report/", ["#report-step", "#report-eta"]),
+        (f"/assessments/compare/?a={a.pk}&b={b.pk}", ["#plot-compare"]),
+    ):
+        page.goto(live_server.url + url)
+        for plot in plots:
+            drawn(page, plot)
+            buttons = page.eval_on_selector_all(
+                f"{plot} .modebar-btn", "bs => bs.map(b => b.getAttribute('data-title'))"
+            )
+            assert len(buttons) == 2, (url, plot, buttons)
+            assert not any("Cloud" in (t or "") or "Chart Studio" in (t or "") for t in buttons)
+    report = page.request.get(f"{live_server.url}/assessments/{a.pk}/report.html").text()
+    assert '"showSendToCloud": false' in report and '"modeBarButtons"' in report
+
+
+def test_the_pages_load_the_partial_plotly_bundle(
+    django_db_setup, live_server, people_tx, browser, close_db
+):
+    from webapp.assessments.templatetags.loopcheck import PLOTLY_BUNDLE, plotly_source
+
+    if plotly_source()[0] != PLOTLY_BUNDLE:
+        pytest.fail("the partial plotly.js bundle is not built: make plotly")
+    a = make_done_assessment(people_tx.site_a, people_tx.engineer)
+    page = open_as(browser, live_server, "eng", "pw-eng-123")
+    page.goto(f"{live_server.url}/assessments/{a.pk}/")
+    src = page.get_attribute("script[src*='plotly']", "src")
+    assert src.startswith("/static/build/plotly-loopcheck.min.js?v=")
+    drawn(page, "#plot-eta-params")  # scatter3d is in the bundle

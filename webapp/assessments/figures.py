@@ -11,7 +11,12 @@ _ESCAPES = {ord("<"): "\\u003c", ord(">"): "\\u003e", ord("&"): "\\u0026"}
 
 def figure_json(figure: go.Figure) -> str:
     """The figure as JSON text that is safe inside <script type="application/json">."""
-    return figure.to_json(validate=False).translate(_ESCAPES)
+    return script_safe(figure.to_json(validate=False))
+
+
+def script_safe(text: str) -> str:
+    """JSON text with <, > and & escaped, so it cannot end a <script> element."""
+    return text.translate(_ESCAPES)
 
 
 def step_response(scenario: dict, config: dict | None, *, y_unit: str | None = None) -> go.Figure:

@@ -1,6 +1,14 @@
-"""Template filters: numbers and percentages for people."""
+"""Template filters and tags: numbers and percentages for people, the plotly.js script."""
+
+import hashlib
+import os
+from functools import lru_cache
+from pathlib import Path
 
 from django import template
+from django.templatetags.static import static
+from django.utils.html import format_html
+from django.utils.safestring import mark_safe
 
 from webapp.assessments.wording import num as _num
 from webapp.assessments.wording import percent as _percent
@@ -43,3 +51,50 @@ def status_order(status):
     from assessment.outcome import ORDER
 
     return ORDER.get(status, len(ORDER))
+
+
+#: The partial plotly.js bundle (``make plotly``) and the Python package's full plotly.js.
+PLOTLY_BUNDLE = "build/plotly-loopcheck.min.js"
+PLOTLY_FULL = "plotly/plotly.min.js"
+
+
+@lru_cache(maxsize=1)
+def plotly_source() -> tuple[str, str]:
+    """(static path, content hash) of the plotly.js the pages load: the partial bundle where it
+    is built (unless LOOPCHECK_PLOTLY_FULL is set: the benchmark compares), else the full one.
+    The hash in the URL lets browsers cache it for good."""
+    from django.contrib.staticfiles import finders
+
+    names = (PLOTLY_FULL,) if os.environ.get("LOOPCHECK_PLOTLY_FULL") else (PLOTLY_BUNDLE,)
+    for name in (*names, PLOTLY_FULL):
+        path = finders.find(name)
+        if path:
+            digest = hashlib.sha256(Path(path).read_bytes()).hexdigest()[:12]
+            return name, digest
+    return PLOTLY_FULL, ""
+
+
+@register.simple_tag
+def plotly_script(defer: bool = False) -> str:
+    """The <script> tags of plotly.js and of its config (id "plotly-config"). ``defer``: the
+    page is shown before plotly.js is evaluated (app.js draws the figures once it is)."""
+    name, digest = plotly_source()
+    url = static(name) + (f"?v={digest}" if digest else "")
+    return format_html(
+        '<script src="{}"{}></script>\n<script type="application/json" id="plotly-config">{}'
+        "</script>",
+        url,
+        " defer" if defer else "",
+        plotly_config(),
+    )
+
+
+@register.simple_tag
+def plotly_config() -> str:
+    """plotly.js's config of every figure, as JSON for a <script type="application/json">."""
+    import json
+
+    from assessment.plots import PLOTLY_CONFIG
+    from webapp.assessments.figures import script_safe
+
+    return mark_safe(script_safe(json.dumps(PLOTLY_CONFIG)))  # noqa: S308 - escaped for <script>

@@ -3,13 +3,20 @@
 (function () {
   "use strict";
 
+  // One config for every figure (assessment.plots.PLOTLY_CONFIG, put in the page).
+  function plotlyConfig() {
+    var source = document.getElementById("plotly-config");
+    return source ? JSON.parse(source.textContent) : { displaylogo: false, showSendToCloud: false };
+  }
+  window.loopcheckPlotlyConfig = plotlyConfig;
+
   function drawFigure(el, figure) {
     if (!window.Plotly || !figure) return;
     // The page's boxes set the size: drop a fixed size the figure may carry.
     var layout = Object.assign({}, figure.layout || {}, { autosize: true });
     delete layout.height;
     delete layout.width;
-    window.Plotly.react(el, figure.data || [], layout, { responsive: true, displaylogo: false })
+    window.Plotly.react(el, figure.data || [], layout, plotlyConfig())
       .then(function () {
         // Points actually drawn (plotly decodes the typed arrays of the JSON into _fullData).
         el.dataset.points = String((el._fullData || []).reduce(function (n, trace) {
@@ -19,11 +26,24 @@
       });
   }
 
+  // The figures in view are drawn at once; those below the fold one per idle moment after,
+  // so the page answers (scrolls, sorts) between them.
   function drawEmbedded() {
+    var later = [];
     document.querySelectorAll("[data-figure]").forEach(function (el) {
       var source = document.getElementById(el.dataset.figure);
-      if (source) drawFigure(el, JSON.parse(source.textContent));
+      if (!source) return;
+      var draw = function () { drawFigure(el, JSON.parse(source.textContent)); };
+      if (el.getBoundingClientRect().top < window.innerHeight) draw(); else later.push(draw);
     });
+    var idle = window.requestIdleCallback || function (fn) { return window.setTimeout(fn, 30); };
+    function next() {
+      var draw = later.shift();
+      if (!draw) return;
+      draw();
+      idle(next, { timeout: 300 });
+    }
+    idle(next, { timeout: 300 });
   }
 
   // Step response of another scenario: fetch its figure (downsampled on the server).
@@ -158,11 +178,11 @@
 
   document.addEventListener("DOMContentLoaded", function () {
     wireConfirms();
-    drawEmbedded();
     wireScenarioLinks();
     wireSorting();
     wireToggles();
     wireSignals();
+    drawEmbedded();
     window.setTimeout(pollProgress, 500);
   });
 })();
