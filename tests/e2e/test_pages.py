@@ -187,3 +187,27 @@ def test_the_pages_load_the_partial_plotly_bundle(
     src = page.get_attribute("script[src*='plotly']", "src")
     assert src.startswith("/static/build/plotly-loopcheck.min.js?v=")
     drawn(page, "#plot-eta-params")  # scatter3d is in the bundle
+
+
+def test_form_errors_come_in_one_summary_that_takes_focus(
+    django_db_setup, live_server, people_tx, browser, close_db
+):
+    from tests.webapp.harness import make_system_model
+
+    model = make_system_model(people_tx.site_a, people_tx.engineer)
+    page = open_as(browser, live_server, "eng", "pw-eng-123")
+    page.goto(
+        f"{live_server.url}/assessments/new/?site={people_tx.site_a.pk}&system=model:{model.pk}"
+    )
+    page.fill("#id_kp", "abc")
+    page.fill("#id_ti", "-5")
+    page.fill("#id_n_scenarios", "0")
+    page.fill("#id_ref_kp_0", "60")
+    page.fill("#id_ref_kp_1", "50")
+    page.click("#save")
+    page.wait_for_selector("#form-errors")
+    assert page.evaluate("document.activeElement.id") == "form-errors"
+    assert page.locator("#form-errors li").count() == 4
+    page.click("#form-errors a[href='#id_ti']")
+    assert page.evaluate("location.hash") == "#id_ti"
+    shot(page, "form-errors")

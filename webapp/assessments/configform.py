@@ -10,11 +10,13 @@ inputs, FMU parameters, CSV series, ...) are kept as they are.
 from __future__ import annotations
 
 import copy
+import re
 from collections.abc import Iterable
 from functools import lru_cache
 from typing import Any
 
 from django import forms
+from django.utils import formats
 
 from assessment.config import deep_merge, fill_defaults, load_config, schema
 from assessment.errors import ConfigError, ConfigIssue
@@ -133,13 +135,78 @@ def set_at(data: dict, pointer: str, value: Any) -> None:
     node[parts[-1]] = value
 
 
-def validate(config: dict) -> list[ConfigIssue]:
-    """Every problem ``load_config`` finds in an engine config (empty list: it is valid)."""
+def validate(config: dict, *, passes: int = 6) -> list[ConfigIssue]:
+    """Every problem ``load_config`` finds in an engine config (empty list: it is valid).
+
+    ``load_config`` checks in stages (schema, then the rules between values, then the model)
+    and stops at the first stage with a problem. To report everything in one pass, the values
+    it names are taken out (their defaults, or a stand-in the schema accepts, take their place)
+    and the config is checked again, up to ``passes`` times; a later problem at a place already
+    named is not repeated.
+    """
+    found: list[ConfigIssue] = []
+    current = copy.deepcopy(config)
+    for _ in range(passes):
+        issues = _issues(current)
+        if not issues:
+            break
+        named = [i.pointer for i in found]
+        new = [i for i in issues if not _covered(i.pointer, named)]
+        if new:
+            found += new
+            for issue in new:
+                drop_at(current, issue.pointer)
+        elif not _stand_in(current, [i.pointer for i in issues]):
+            break
+    return found
+
+
+def _issues(config: dict) -> list[ConfigIssue]:
     try:
         load_config(config)
     except ConfigError as exc:
         return list(exc.issues)
     return []
+
+
+def _covered(pointer: str, named: list[str]) -> bool:
+    return any(pointer == p or pointer.startswith(p + "/") for p in named)
+
+
+#: Values tried in place of a required value that was taken out (the first the schema takes).
+_STAND_INS = (1.0, 100.0, 0.0)
+
+
+def _stand_in(config: dict, pointers: list[str]) -> bool:
+    """Put a value the checks accept at each pointer; False when none was found."""
+    changed = False
+    for pointer in dict.fromkeys(pointers):
+        if any(p.isdigit() for p in pointer.split("/")):
+            drop_at(config, pointer)  # inside a list: its item is left as it is
+            continue
+        for value in _STAND_INS:
+            set_at(config, pointer, value)
+            if not any(_covered(i.pointer, [pointer]) for i in _issues(config)):
+                changed = True
+                break
+        else:
+            drop_at(config, pointer)
+    return changed
+
+
+def drop_at(data: Any, pointer: str) -> None:
+    """Remove the value at a JSON pointer of objects (nothing when there is none)."""
+    parts = [p for p in pointer.split("/") if p]
+    node = data
+    for part in parts[:-1]:
+        if isinstance(node, dict) and part in node:
+            node = node[part]
+        elif isinstance(node, list) and part.isdigit() and int(part) < len(node):
+            node = node[int(part)]
+        else:
+            return
+    if parts and isinstance(node, dict):
+        node.pop(parts[-1], None)
 
 
 def full_config(config: dict) -> dict:
@@ -169,17 +236,59 @@ def full_config(config: dict) -> dict:
 # --------------------------------------------------------------------------- fields
 
 
+class DecimalInput(forms.TextInput):
+    """A text box for a number: a browser's number box would turn "1,5" into 15 or nothing
+    without a word; here the server reads what was typed and says what is wrong."""
+
+    input_type = "text"
+
+    def __init__(self, attrs=None):
+        super().__init__({"inputmode": "decimal", "autocomplete": "off", **(attrs or {})})
+
+
+class NumberField(forms.FloatField):
+    """A float typed by a person: "1,5" is 1.5 where the locale's decimal separator is a
+    comma, and refused with a hint elsewhere (never read as 15)."""
+
+    widget = DecimalInput
+
+    def to_python(self, value):
+        if isinstance(value, str):
+            text = value.strip().replace("\u2212", "-")
+            comma = formats.get_format("DECIMAL_SEPARATOR") == ","
+            if re.fullmatch(r"[-+]?\d*,\d+", text):
+                if not comma:
+                    raise forms.ValidationError(
+                        f"write {text.replace(',', '.')} with a point: the decimal separator "
+                        "is a point",
+                        code="decimal_comma",
+                    )
+                text = text.replace(",", ".")
+            value = text
+        return super().to_python(value)
+
+
+def label_ranges(form: forms.Form) -> None:
+    """Name both boxes of each range field for screen readers: "<label>: value or minimum"
+    and "<label>: maximum" (the visible label points at the first box only)."""
+    for field in form.fields.values():
+        if isinstance(field.widget, RangeWidget):
+            low, high = field.widget.widgets
+            low.attrs["aria-label"] = f"{field.label}: value or minimum"
+            high.attrs["aria-label"] = f"{field.label}: maximum"
+
+
 class RangeWidget(forms.MultiWidget):
     """Two number inputs: a fixed value (left only) or a range min..max."""
 
     template_name = "widgets/range.html"
 
     def __init__(self, attrs=None):
-        base = {"step": "any", "class": "num"}
+        base = {"class": "num"}
         super().__init__(
             [
-                forms.NumberInput(attrs={**base, "placeholder": "value / min"}),
-                forms.NumberInput(attrs={**base, "placeholder": "max"}),
+                DecimalInput(attrs={**base, "placeholder": "value / min"}),
+                DecimalInput(attrs={**base, "placeholder": "max"}),
             ],
             attrs,
         )
@@ -200,7 +309,7 @@ class RangeField(forms.MultiValueField):
     def __init__(self, **kwargs):
         kwargs.setdefault("required", False)
         super().__init__(
-            fields=(forms.FloatField(required=False), forms.FloatField(required=False)),
+            fields=(NumberField(required=False), NumberField(required=False)),
             require_all_fields=False,
             **kwargs,
         )
@@ -252,7 +361,8 @@ class PointerForm(forms.Form):
                 best, best_len = name, len(pointer)
         if best is None:
             return False
-        self.add_error(best, issue.message)
+        if best not in self.errors:  # a box that did not read as a value says so already
+            self.add_error(best, issue.message)
         return True
 
 
@@ -282,6 +392,7 @@ class SignalForm(PointerForm):
             functions = [f for f in EDITABLE_FUNCTIONS if name in signal_parameters().get(f, [])]
             self.fields[name].functions = " ".join(functions)
         self.set_pointer(base_pointer)
+        label_ranges(self)
 
     def set_pointer(self, base_pointer: str) -> None:
         self.base_pointer = base_pointer
@@ -292,7 +403,9 @@ class SignalForm(PointerForm):
         return self.with_variable and not self.cleaned_data.get("variable")
 
     def spec(self) -> dict:
-        data = self.cleaned_data
+        """The signal spec of the boxes that read as values (a box with an error is left out:
+        the config keeps no half-typed value)."""
+        data = getattr(self, "cleaned_data", {})
         function = data.get("function") or "constant"
         spec: dict[str, Any] = {"function": function}
         if self.with_variable:
@@ -363,28 +476,28 @@ class ConfigForm(PointerForm):
     y = forms.ChoiceField(label="y (process variable, FMU output)")
     u = forms.ChoiceField(label="u (controller output, FMU input)")
     r = forms.ChoiceField(label="r (setpoint FMU input, if any)", required=False)
-    u_scale = forms.FloatField(required=False, label="u scale")
-    kp = forms.FloatField(label="Kp (%/K)")
-    ti = forms.FloatField(required=False, label="Ti (s, empty: no integral action)")
-    td = forms.FloatField(required=False, label="Td (s)")
-    u_min = forms.FloatField(required=False, label="u min (%)")
-    u_max = forms.FloatField(required=False, label="u max (%)")
+    u_scale = NumberField(required=False, label="u scale")
+    kp = NumberField(label="Kp (%/K)")
+    ti = NumberField(required=False, label="Ti (s, empty: no integral action)")
+    td = NumberField(required=False, label="Td (s)")
+    u_min = NumberField(required=False, label="u min (%)")
+    u_max = NumberField(required=False, label="u max (%)")
     action = forms.ChoiceField()
     anti_windup = forms.ChoiceField(label="anti-windup")
-    sample_time = forms.FloatField(required=False, label="sample time (s, empty: every step)")
+    sample_time = NumberField(required=False, label="sample time (s, empty: every step)")
     n_scenarios = forms.IntegerField(label="scenarios")
     method = forms.ChoiceField(label="DOE method")
     seed = forms.IntegerField(required=False)
-    sim_time = forms.FloatField(label="simulation time (s)")
-    initialization_time = forms.FloatField(label="initialization time (s)")
-    step = forms.FloatField(label="communication step (s)")
+    sim_time = NumberField(label="simulation time (s)")
+    initialization_time = NumberField(label="initialization time (s)")
+    step = NumberField(label="communication step (s)")
     ref_kp = BoundsField(label="reference Kp bounds (%/K)")
     ref_ti = BoundsField(label="reference Ti bounds (s)")
     ref_td = BoundsField(label="reference Td bounds (s)")
     max_evaluations = forms.IntegerField(required=False, label="optimiser evaluations per scenario")
     kpi_index = forms.ChoiceField(label="index KPI")
     worst_count = forms.IntegerField(required=False, label="worst cases")
-    eta_below = forms.FloatField(required=False, label="also worst: η below")
+    eta_below = NumberField(required=False, label="also worst: η below")
 
     def __init__(self, *args, outputs: list[str], inputs: list[str], **kwargs):
         super().__init__(*args, **kwargs)
@@ -402,6 +515,7 @@ class ConfigForm(PointerForm):
         self.fields["anti_windup"].choices = enum_choices("$defs/pid/properties/anti_windup")
         self.fields["method"].choices = enum_choices("$defs/doe/properties/method")
         self.fields["kpi_index"].choices = enum_choices("$defs/kpi/properties/index")
+        label_ranges(self)
 
     def _describe(self) -> None:
         helps = {
@@ -429,6 +543,8 @@ class ConfigForm(PointerForm):
         if isinstance(config.get("system"), str):
             config["system"] = {"type": config["system"]}
         for name, pointer in self.pointers.items():
+            if name in self.errors:
+                continue  # a box that did not read as a value leaves the config as it was
             value = self.cleaned_data.get(name)
             if value in (None, "") and name not in self.nullable:
                 continue

@@ -10,6 +10,7 @@ from django.contrib import messages
 from django.contrib.auth.decorators import login_required
 from django.core.exceptions import PermissionDenied
 from django.core.files import File
+from django.forms import MultiWidget
 from django.http import Http404, HttpResponse, JsonResponse
 from django.shortcuts import get_object_or_404, redirect, render
 from django.urls import reverse
@@ -346,8 +347,9 @@ def _assessment_form(request, instance: Assessment | None):
     )
     if request.method != "POST":
         return render(request, "assessments/form.html", context)
-    if not (form.is_valid() and setpoint.is_valid() and zset.is_valid()):
-        return render(request, "assessments/form.html", context)
+    # Every box is checked in one pass: the forms first, then the engine on the config built
+    # from the boxes that read as values; the page lists every problem at once.
+    forms_ok = [form.is_valid(), setpoint.is_valid(), zset.is_valid()]
     config = copy.deepcopy(base)
     form.apply(config)
     if setpoint_editable:
@@ -355,7 +357,7 @@ def _assessment_form(request, instance: Assessment | None):
     rows = [
         f
         for f in zset.forms
-        if f.cleaned_data and not f.cleaned_data.get("DELETE") and not f.is_blank
+        if getattr(f, "cleaned_data", None) and not f.cleaned_data.get("DELETE") and not f.is_blank
     ]
     for i, f in enumerate(rows):
         f.set_pointer(f"/doe/disturbances/{i}")
@@ -363,13 +365,36 @@ def _assessment_form(request, instance: Assessment | None):
     config = _user_config(config, choice)
     context["far"] = proposals.far_ranges(config, systems.variables_of(choice))
     issues = configform.validate(_engine_config(config, choice))
-    if issues:
+    if issues or not all(forms_ok):
         context["unplaced"] = configform.place_issues(issues, [form, setpoint, *rows])
+        context["error_summary"] = _error_summary([form, setpoint, *zset.forms])
+        context["n_problems"] = len(context["error_summary"]) + len(context["unplaced"])
         return render(request, "assessments/form.html", context)
     for pointer, message in context["far"]:
         messages.warning(request, f"{pointer}: {message}")
     a = _save(request, instance, site, choice, config)
     return redirect("assessment", pk=a.pk)
+
+
+def _error_summary(forms_) -> list[dict]:
+    """Every field error of the forms, in page order: {"label", "message", "anchor"}."""
+    out = []
+    for f in forms_:
+        for name, errors in f.errors.items():
+            if name == "__all__" or name not in f.fields:
+                continue
+            bound = f[name]
+            anchor = bound.id_for_label or bound.auto_id
+            if isinstance(bound.field.widget, MultiWidget):
+                anchor = f"{bound.auto_id}_0"  # the first box of a range
+            label = bound.label
+            prefix = getattr(f, "prefix", None)
+            if prefix and prefix.startswith("z-"):
+                label = f"disturbance {int(prefix[2:]) + 1}: {label}"
+            elif prefix == "sp":
+                label = f"setpoint: {label}"
+            out.extend({"label": label, "message": e, "anchor": anchor} for e in errors)
+    return out
 
 
 @login_required

@@ -177,6 +177,8 @@
   }
 
   document.addEventListener("DOMContentLoaded", function () {
+    var summary = document.querySelector("[data-focus-on-load]");
+    if (summary) summary.focus();
     wireConfirms();
     wireScenarioLinks();
     wireSorting();
