@@ -163,6 +163,7 @@ REST_FRAMEWORK = {
     "DEFAULT_RENDERER_CLASSES": [
         "rest_framework.renderers.JSONRenderer",
         "rest_framework.renderers.BrowsableAPIRenderer",
+        "webapp.api.renderers.CsvRenderer",  # ?format=csv on every list endpoint
     ],
 }
 SPECTACULAR_SETTINGS = {

@@ -1,4 +1,10 @@
 from django.urls import include, path
+from drf_spectacular.renderers import (
+    OpenApiJsonRenderer,
+    OpenApiJsonRenderer2,
+    OpenApiYamlRenderer,
+    OpenApiYamlRenderer2,
+)
 from drf_spectacular.views import SpectacularAPIView, SpectacularRedocView, SpectacularSwaggerView
 from rest_framework.authtoken.views import obtain_auth_token
 from rest_framework.routers import DefaultRouter
@@ -11,9 +17,28 @@ router.register("system-models", views.SystemModelViewSet, basename="system-mode
 router.register("assessments", views.AssessmentViewSet, basename="assessment")
 router.register("live-sessions", live.LiveSessionViewSet, basename="live-session")
 
+
+class SchemaView(SpectacularAPIView):
+    """The OpenAPI schema, shown in a browser rather than downloaded: JSON (application/json)
+    by default, YAML with ?format=yaml (application/yaml), both inline; the OpenAPI media types
+    for clients that ask for them."""
+
+    renderer_classes = [
+        OpenApiJsonRenderer2,
+        OpenApiYamlRenderer2,
+        OpenApiYamlRenderer,
+        OpenApiJsonRenderer,
+    ]
+
+    def get(self, request, *args, **kwargs):
+        response = super().get(request, *args, **kwargs)
+        response["Content-Disposition"] = "inline"
+        return response
+
+
 urlpatterns = [
     path("token/", obtain_auth_token, name="api-token"),
-    path("schema/", SpectacularAPIView.as_view(), name="api-schema"),
+    path("schema/", SchemaView.as_view(), name="api-schema"),
     path("docs/", SpectacularSwaggerView.as_view(url_name="api-schema"), name="api-docs"),
     path("redoc/", SpectacularRedocView.as_view(url_name="api-schema"), name="api-redoc"),
     path("live/<int:sid>/", live.LiveStatusView.as_view(), name="live-status"),

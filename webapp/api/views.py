@@ -22,7 +22,24 @@ from webapp.sites import access
 FORMAT = OpenApiParameter("format", str, enum=["json", "csv"], description="json (default) or csv")
 
 
-class SiteViewSet(viewsets.ReadOnlyModelViewSet):
+def wants_csv(request) -> bool:
+    renderer = getattr(request, "accepted_renderer", None)
+    return renderer is not None and renderer.format == "csv"
+
+
+class CsvLists:
+    """A list answered as CSV holds every row, not one page of them."""
+
+    def paginate_queryset(self, queryset):
+        if wants_csv(self.request):
+            return None
+        return super().paginate_queryset(queryset)
+
+    def page_response(self, page, data):
+        return Response(data) if page is None else self.get_paginated_response(data)
+
+
+class SiteViewSet(CsvLists, viewsets.ReadOnlyModelViewSet):
     """The sites you belong to, with your role."""
 
     serializer_class = s.SiteSerializer
@@ -33,6 +50,7 @@ class SiteViewSet(viewsets.ReadOnlyModelViewSet):
 
 
 class SystemModelViewSet(
+    CsvLists,
     mixins.CreateModelMixin,
     mixins.RetrieveModelMixin,
     mixins.ListModelMixin,
@@ -81,7 +99,7 @@ class SystemModelViewSet(
 @extend_schema_view(
     list=extend_schema(parameters=[OpenApiParameter("site", int), OpenApiParameter("status", str)]),
 )
-class AssessmentViewSet(viewsets.ModelViewSet):
+class AssessmentViewSet(CsvLists, viewsets.ModelViewSet):
     """Assessments: create (optionally start), start, cancel, clone; status, results, KPIs and
     time series as JSON or CSV (?format=csv)."""
 
@@ -111,11 +129,12 @@ class AssessmentViewSet(viewsets.ModelViewSet):
 
     def list(self, request, *args, **kwargs):
         page = self.paginate_queryset(self.get_queryset())
+        items = list(self.get_queryset()) if page is None else page
         from webapp.assessments.views import _result_counts
 
-        context = {**self.get_serializer_context(), "result_counts": _result_counts(page)}
-        data = s.AssessmentListSerializer(page, many=True, context=context).data
-        return self.get_paginated_response(data)
+        context = {**self.get_serializer_context(), "result_counts": _result_counts(items)}
+        data = s.AssessmentListSerializer(items, many=True, context=context).data
+        return self.page_response(page, data)
 
     def perform_create(self, serializer):
         a = serializer.save(created_by=self.request.user)
@@ -182,33 +201,37 @@ class AssessmentViewSet(viewsets.ModelViewSet):
 
     @extend_schema(
         responses=OpenApiTypes.OBJECT,
-        parameters=[OpenApiParameter("timeseries", str, enum=["none", "preview", "full"])],
+        parameters=[FORMAT, OpenApiParameter("timeseries", str, enum=["none", "preview", "full"])],
     )
     @action(detail=True, methods=["get"])
     def results(self, request, pk=None):
         """results.json: config with defaults, every scenario, the summary (and time series on request)."""
         a = self._get()
+        if wants_csv(request):  # as CSV: the table of scenarios, as /kpis/ gives it
+            header, table = results.kpi_table(a)
+            return Response({"columns": header, "rows": table})
         mode = request.query_params.get("timeseries", "none")
         if mode not in ("none", "preview", "full"):
             raise ValidationError({"timeseries": "none, preview or full"})
         return Response(results.results_dict(a, trajectories=mode))
 
     @extend_schema(responses=s.TableSerializer, parameters=[FORMAT])
-    @action(detail=True, methods=["get"], renderer_classes=[JSONRenderer, CsvRenderer])
+    @action(detail=True, methods=["get"])
     def kpis(self, request, pk=None):
         """One row per scenario: parameters, eta, tested KPIs, optimal PID and its KPIs."""
         a = self._get()
         header, table = results.kpi_table(a)
         return Response({"columns": header, "rows": table})
 
-    @extend_schema(responses=s.ScenarioSerializer(many=True))
+    @extend_schema(responses=s.ScenarioSerializer(many=True), parameters=[FORMAT])
     @action(detail=True, methods=["get"])
     def scenarios(self, request, pk=None):
         """The scenario results (paginated), without time series."""
         a = self._get()
         qs = results.light_rows(a)
         page = self.paginate_queryset(qs)
-        return self.get_paginated_response(s.ScenarioSerializer(page, many=True).data)
+        items = list(qs) if page is None else page
+        return self.page_response(page, s.ScenarioSerializer(items, many=True).data)
 
     @extend_schema(responses=s.ScenarioSerializer)
     @action(detail=True, methods=["get"], url_path=r"scenarios/(?P<index>\d+)")
