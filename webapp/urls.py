@@ -1,11 +1,17 @@
-"""URL map: pages at /, the REST API at /api/, its OpenAPI document and offline docs."""
+"""URL map: pages at /, site members at /sites/, the Django admin for staff at /admin/, the
+REST API at /api/, its OpenAPI document and offline docs."""
 
+from django.contrib import admin
 from django.contrib.auth import views as auth_views
 from django.urls import include, path
+from django.views.generic.base import RedirectView
 
 urlpatterns = [
     path("login/", auth_views.LoginView.as_view(), name="login"),
     path("logout/", auth_views.LogoutView.as_view(), name="logout"),
+    path("admin/", admin.site.urls),
+    path("sites/", include("webapp.sites.urls")),
+    path("favicon.ico", RedirectView.as_view(url="/static/webapp/favicon.svg", permanent=True)),
     path("api/", include("webapp.api.urls")),
     path("", include("webapp.assessments.urls")),
 ]

@@ -211,3 +211,25 @@ def test_form_errors_come_in_one_summary_that_takes_focus(
     page.click("#form-errors a[href='#id_ti']")
     assert page.evaluate("location.hash") == "#id_ti"
     shot(page, "form-errors")
+
+
+def test_phone_width_pages_do_not_scroll_sideways_and_start_with_a_skip_link(
+    django_db_setup, live_server, people_tx, browser, close_db
+):
+    a = with_infeasible(people_tx.site_a, people_tx.engineer)
+    page = open_as(browser, live_server, "eng", "pw-eng-123", width=375, height=800)
+    for url in ("/", f"/assessments/{a.pk}/", f"/assessments/{a.pk}/report/", "/sites/"):
+        page.goto(live_server.url + url)
+        width = page.evaluate("document.documentElement.scrollWidth")
+        assert width <= 375, (url, width)
+        if url == "/":
+            shot(page, "mobile-dashboard")
+            page.keyboard.press("Tab")
+            assert page.evaluate("document.activeElement.className") == "skip-link"
+            page.keyboard.press("Enter")
+            assert page.evaluate("document.activeElement.id") == "main"
+    unlabeled = page.evaluate(
+        """() => Array.from(document.querySelectorAll('input:not([type=hidden]), select'))
+              .filter(e => !e.labels.length && !e.getAttribute('aria-label')).length"""
+    )
+    assert unlabeled == 0

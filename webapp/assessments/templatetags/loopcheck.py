@@ -98,3 +98,12 @@ def plotly_config() -> str:
     from webapp.assessments.figures import script_safe
 
     return mark_safe(script_safe(json.dumps(PLOTLY_CONFIG)))  # noqa: S308 - escaped for <script>
+
+
+@register.filter
+def is_engineer(user) -> bool:
+    """True when ``user`` is an engineer of at least one site (may create and run)."""
+    from webapp.sites import access
+    from webapp.sites.models import Role
+
+    return access.sites_of(user, role=Role.ENGINEER).exists()

@@ -1,0 +1,8 @@
+from django.urls import path
+
+from webapp.sites import views
+
+urlpatterns = [
+    path("", views.site_list, name="site-list"),
+    path("<int:pk>/members/", views.site_members, name="site-members"),
+]
