@@ -11,13 +11,13 @@ import html
 import json
 import math
 import pkgutil
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from functools import lru_cache
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from assessment import narrative, outcome
+from assessment import labels, narrative, outcome
 from assessment.analysis import vendor_terms
 
 if TYPE_CHECKING:
@@ -425,19 +425,29 @@ def _log_ticks(values: Sequence[float], *, max_ticks: int = 6) -> dict:
     return {"tickvals": ticks, "ticktext": [_fmt(t) for t in ticks]}
 
 
-def eta_over_scenarios_figure(scenarios: list[dict], parameter_names: list[str]) -> go.Figure:
+def eta_over_scenarios_figure(
+    scenarios: list[dict], parameter_names: list[str], **options: Any
+) -> go.Figure:
     """η over the scenario parameters (the paper's Fig. 9b).
 
     Three parameters: 3-D scatter coloured by η; two: 2-D scatter coloured by η; one: η over
     the parameter; none: η over the scenario number; more than three: a scatter matrix
     coloured by η. Failed scenarios appear as grey crosses where they can be placed.
     """
-    return _figure(eta_over_scenarios_spec(scenarios, parameter_names))
+    return _figure(eta_over_scenarios_spec(scenarios, parameter_names, **options))
 
 
-def eta_over_scenarios_spec(scenarios: list[dict], parameter_names: list[str]) -> dict:
-    """:func:`eta_over_scenarios_figure` as plotly JSON ({"data", "layout"}), not validated."""
+def eta_over_scenarios_spec(
+    scenarios: list[dict],
+    parameter_names: list[str],
+    *,
+    axis_titles: Mapping[str, str] | None = None,
+) -> dict:
+    """:func:`eta_over_scenarios_figure` as plotly JSON ({"data", "layout"}), not validated.
+    ``axis_titles``: parameter name -> axis title (default: the readable name of
+    ``assessment.labels``, without units)."""
     names = list(parameter_names)
+    titles = {n: labels.parameter_label(n) for n in names} | dict(axis_titles or {})
     ok = [s for s in scenarios if _usable(s)]
     etas = [_number(s["eta"]) for s in ok]
     text = [f"scenario {s.get('index')}<br>η = {_fmt(e)}" for s, e in zip(ok, etas, strict=True)]
@@ -475,15 +485,15 @@ def eta_over_scenarios_spec(scenarios: list[dict], parameter_names: list[str]) -
             )
         if scene:
             layout["scene"] = {
-                f"{axis}axis": {"title": {"text": name}}
+                f"{axis}axis": {"title": {"text": titles[name]}}
                 for axis, name in zip(axes, names, strict=True)
             }
             layout["scene"]["camera"] = _camera()
             layout["margin"] = {"l": 0, "r": 0, "t": 50, "b": 0}
             layout["height"] = _HEIGHT_3D
         else:
-            layout["xaxis"] = {"title": {"text": names[0]}}
-            layout["yaxis"] = {"title": {"text": names[1]}}
+            layout["xaxis"] = {"title": {"text": titles[names[0]]}}
+            layout["yaxis"] = {"title": {"text": titles[names[1]]}}
     elif len(names) <= 1:
         data.append(
             {
@@ -497,13 +507,15 @@ def eta_over_scenarios_spec(scenarios: list[dict], parameter_names: list[str]) -
                 "type": "scatter",
             }
         )
-        layout["xaxis"] = {"title": {"text": names[0] if names else "scenario"}}
+        layout["xaxis"] = {"title": {"text": titles[names[0]] if names else "scenario"}}
         layout["yaxis"] = {"title": {"text": "η"}}
     else:
         data.append(
             {
                 "diagonal": {"visible": False},
-                "dimensions": [{"label": name, "values": column(ok, name)} for name in names],
+                "dimensions": [
+                    {"label": titles[name], "values": column(ok, name)} for name in names
+                ],
                 "marker": _eta_colours(etas),
                 "name": "scenarios",
                 "text": text,
@@ -573,6 +585,32 @@ td.l, th.l { text-align: left; }
 td.l:first-child { white-space: nowrap; }
 .warn { color: #9a5b00; }
 .bad { color: #a93226; }
+img.print-image { display: none; }
+@media print {
+  body { margin: 0; max-width: none; font-size: 10.5pt; }
+  .figure { break-inside: avoid; page-break-inside: avoid; }
+  .print-ready { display: none !important; }
+  img.print-image { display: block; width: 100%; height: auto; }
+  details > *:not(summary) { display: block; }
+}
+"""
+
+#: Still pictures of the figures for printing (a WebGL chart prints blank, a live layout is
+#: laid out for the screen), made once the page has drawn them.
+_PRINT_SCRIPT = """
+window.addEventListener("load", function () {
+  document.querySelectorAll(".plotly-graph-div").forEach(function (el) {
+    var width = 1000, height = Math.round(width * el.clientHeight / Math.max(1, el.clientWidth));
+    Plotly.toImage(el, { format: "png", width: width, height: height }).then(function (url) {
+      var img = document.createElement("img");
+      img.className = "print-image";
+      img.alt = "printable picture of the figure above";
+      img.src = url;
+      el.parentNode.insertBefore(img, el.nextSibling);
+      el.classList.add("print-ready");
+    });
+  });
+});
 """
 
 
@@ -1009,6 +1047,7 @@ def report_html(results: dict) -> str:
         '<meta name="viewport" content="width=device-width, initial-scale=1">\n'
         f"<style>{_CSS}</style>\n"
         f'<script type="text/javascript">{_plotlyjs()}</script>\n'
+        f"<script>{_PRINT_SCRIPT}</script>\n"
         f"</head>\n<body>\n{body}\n</body>\n</html>\n"
     )
 

@@ -233,3 +233,48 @@ def test_phone_width_pages_do_not_scroll_sideways_and_start_with_a_skip_link(
               .filter(e => !e.labels.length && !e.getAttribute('aria-label')).length"""
     )
     assert unlabeled == 0
+
+
+def test_the_printed_report_shows_still_pictures_of_its_figures(
+    django_db_setup, live_server, people_tx, browser, close_db
+):
+    a = with_infeasible(people_tx.site_a, people_tx.engineer)
+    page = open_as(browser, live_server, "view", "pw-view-123")
+    page.goto(f"{live_server.url}/assessments/{a.pk}/report/")
+    for plot in ("#report-step", "#report-eta"):
+        page.wait_for_selector(f"{plot}[data-print-ready='1']", state="attached", timeout=30000)
+    page.emulate_media(media="print")
+    pictures = page.eval_on_selector_all(
+        "img.print-image",
+        "imgs => imgs.map(i => [i.naturalWidth, i.getBoundingClientRect().width > 0])",
+    )
+    assert pictures == [[1000, True], [1000, True]]
+    assert page.eval_on_selector_all(
+        ".plot", "els => els.every(e => getComputedStyle(e).display === 'none')"
+    )
+    pdf = page.pdf(format="A4")
+    assert pdf.startswith(b"%PDF") and len(pdf) > 50_000  # the pictures are in it
+    shot(page, "report-print")
+
+
+def test_report_html_prints_still_pictures_of_every_figure_the_3d_one_too(
+    django_db_setup, live_server, people_tx, browser, close_db
+):
+    from assessment.plots import report_html
+    from webapp.assessments import results
+
+    a = with_infeasible(people_tx.site_a, people_tx.engineer)
+    html = report_html(results.results_dict(a, trajectories="preview"))
+    page = browser.new_page(viewport={"width": 1200, "height": 900})
+    page.set_content(html, wait_until="load")
+    page.wait_for_function(
+        "document.querySelectorAll('img.print-image').length === "
+        "document.querySelectorAll('.plotly-graph-div').length",
+        timeout=30000,
+    )
+    page.emulate_media(media="print")
+    sizes = page.eval_on_selector_all(
+        "img.print-image", "imgs => imgs.map(i => i.naturalWidth * i.naturalHeight)"
+    )
+    assert len(sizes) == 3 and all(s > 0 for s in sizes)
+    shot(page, "report-html-print")

@@ -33,9 +33,11 @@ def eta_over_parameters(scenarios: list[dict]) -> go.Figure:
     return plots.eta_over_parameters_figure(scenarios)
 
 
-def eta_over_scenarios(scenarios: list[dict], parameter_names: list[str]) -> go.Figure:
-    """Fig. 9b: eta over the scenario parameters."""
-    return plots.eta_over_scenarios_figure(scenarios, parameter_names)
+def eta_over_scenarios(
+    scenarios: list[dict], parameter_names: list[str], *, axis_titles: dict | None = None
+) -> go.Figure:
+    """Fig. 9b: eta over the scenario parameters (axis titles: name -> readable title)."""
+    return plots.eta_over_scenarios_figure(scenarios, parameter_names, axis_titles=axis_titles)
 
 
 def comparison(

@@ -16,7 +16,7 @@ from django.shortcuts import get_object_or_404, redirect, render
 from django.urls import reverse
 from django.views.decorators.http import require_GET, require_POST
 
-from assessment import narrative, proposals
+from assessment import labels, narrative, proposals
 from assessment.errors import ConfigIssue
 from webapp.assessments import (
     comparison,
@@ -537,7 +537,7 @@ def assessment_detail(request, pk: int):
     if scenarios:
         figs["eta_params"] = figures.figure_json(figures.eta_over_parameters(scenarios))
         figs["eta_scenarios"] = figures.figure_json(
-            figures.eta_over_scenarios(scenarios, a.parameter_names)
+            figures.eta_over_scenarios(scenarios, a.parameter_names, axis_titles=_axis_titles(a))
         )
         first = _default_scenario(rows, summary)
         if first is not None:
@@ -606,6 +606,13 @@ def assessment_detail(request, pk: int):
             )[:50],
         },
     )
+
+
+def _axis_titles(a: Assessment) -> dict[str, str]:
+    """The scenario parameters' readable names with units (as the table heads them)."""
+    units = systems.units_of(a)
+    y_unit = _y_unit(a, units)
+    return {p: labels.parameter_label(p, y_unit=y_unit, units=units) for p in a.parameter_names}
 
 
 def _y_unit(a: Assessment, units: dict | None = None) -> str | None:
@@ -687,7 +694,7 @@ def report(request, pk: int):
     figs = {}
     if scenarios and summary:
         figs["eta_scenarios"] = figures.figure_json(
-            figures.eta_over_scenarios(scenarios, a.parameter_names)
+            figures.eta_over_scenarios(scenarios, a.parameter_names, axis_titles=_axis_titles(a))
         )
         first = _default_scenario(rows, summary)
         if first is not None:

@@ -23,6 +23,26 @@
           return n + ((trace.x && trace.x.length) || 0);
         }, 0));
         el.dataset.drawn = "1";
+        if (el.dataset.printImage) printImage(el);
+      });
+  }
+
+  // A still picture of a figure for printing: a printed page gets neither plotly's live
+  // layout (it is laid out for the screen's box) nor a WebGL canvas (3-D charts print blank).
+  function printImage(el) {
+    var width = 1000, height = Math.round(width * el.clientHeight / Math.max(1, el.clientWidth));
+    window.Plotly.toImage(el, { format: "png", width: width, height: height, scale: 1 })
+      .then(function (url) {
+        var img = el.parentNode.querySelector("img.print-image[data-for='" + el.id + "']");
+        if (!img) {
+          img = document.createElement("img");
+          img.className = "print-image";
+          img.dataset.for = el.id;
+          img.alt = "printable picture of the figure above";
+          el.parentNode.insertBefore(img, el.nextSibling);
+        }
+        img.src = url;
+        el.dataset.printReady = "1";
       });
   }
 
