@@ -135,14 +135,17 @@ def test_engineer_runs_a_reheater_assessment_in_the_browser(
         assert page.locator("#scenario-table tbody tr").count() == N
         page.screenshot(path=str(TMP / "results.png"), full_page=True)
 
-        # Sorting by eta orders the rows.
+        # Sorting by eta orders the rows; scenarios without eta (infeasible) come last.
         eta_header = page.locator("#scenario-table th", has_text="η").first
         eta_header.click()
         column = page.eval_on_selector_all(
             "#scenario-table tbody tr", "rows => rows.map(r => r.dataset.index)"
         )
-        ordered = sorted(a.results.all(), key=lambda r: r.eta)
-        assert [int(i) for i in column] == [r.index for r in ordered]
+        results = list(a.results.all())
+        ordered = sorted(results, key=lambda r: (not r.outcome.counted, r.eta, r.index))
+        counted = [r.index for r in ordered if r.outcome.counted]
+        assert [int(i) for i in column][: len(counted)] == counted
+        assert {int(i) for i in column} == {r.index for r in results}
 
         with page.expect_download() as download_info:
             page.click("#download-csv")
@@ -150,7 +153,8 @@ def test_engineer_runs_a_reheater_assessment_in_the_browser(
         rows = list(csv.DictReader(io.StringIO(open(path).read())))
         assert len(rows) == N
         assert {int(r["index"]) for r in rows} == set(range(N))
-        assert all(float(r["eta"]) > 0 for r in rows)
+        assert all(float(r["eta"]) > 0 for r in rows if r["status"] == "ok")
+        assert all(r["eta"] == "" and r["reason"] for r in rows if r["status"] == "infeasible")
     finally:
         worker.stop()
         # The ORM calls above ran in Playwright's context, which has connections of its own.

@@ -278,3 +278,20 @@ def test_report_html_prints_still_pictures_of_every_figure_the_3d_one_too(
     )
     assert len(sizes) == 3 and all(s > 0 for s in sizes)
     shot(page, "report-html-print")
+
+
+def test_a_click_anywhere_in_a_tall_header_sorts(
+    django_db_setup, live_server, people_tx, browser, close_db
+):
+    a = with_infeasible(people_tx.site_a, people_tx.engineer)
+    page = open_as(browser, live_server, "eng", "pw-eng-123")
+    page.goto(f"{live_server.url}/assessments/{a.pk}/")
+    header = page.locator("#scenario-table th", has_text="η").first
+    header.scroll_into_view_if_needed()
+    box = header.bounding_box()
+    page.mouse.click(box["x"] + box["width"] / 2, box["y"] + 3)  # above the button's text
+    assert header.get_attribute("aria-sort") == "ascending"
+    order = page.eval_on_selector_all(
+        "#scenario-table tbody tr", "rows => rows.map(r => r.dataset.index)"
+    )
+    assert order == ["1", "0"]  # the infeasible scenario has no eta: last

@@ -156,7 +156,9 @@
         while (th.firstChild) button.appendChild(th.firstChild);
         th.appendChild(button);
         th.classList.add("can-sort");
-        button.addEventListener("click", function () { sortBy(table, th, col); });
+        // On the header: a click anywhere in it (a header is taller than its button when its
+        // neighbours wrap), and Enter or Space on the button, which clicks it.
+        th.addEventListener("click", function () { sortBy(table, th, col); });
       });
     });
   }
