@@ -161,7 +161,7 @@ def write_outputs(
 ) -> None:
     """results.json (without the long series), scenarios.csv, report.html and, unless
     ``series`` is false (they were written as the scenarios finished), timeseries/*.csv."""
-    from assessment import plots
+    from assessment import report
 
     out.mkdir(parents=True, exist_ok=True)
     if series:
@@ -182,7 +182,7 @@ def write_outputs(
     }
     (out / "results.json").write_text(json.dumps(document, indent=2) + "\n", encoding="utf-8")
     _write_scenarios_csv(out / "scenarios.csv", planned["parameter_names"], results, summary)
-    html = plots.report_html({**document, "scenarios": results})
+    html = report.report_html({**document, "scenarios": results})
     (out / "report.html").write_text(html, encoding="utf-8")
 
 
@@ -191,9 +191,9 @@ def _warm_up_tail() -> None:
     numpy's median imports (the summary's statistics), and the report's parts of plotly."""
     import numpy.ma  # noqa: F401
 
-    from assessment import plots
+    from assessment import report
 
-    plots.load_report_tools()
+    report.load_report_tools()
 
 
 def write_series(folder: Path, s: dict) -> None:

@@ -15,11 +15,10 @@ from assessment.plots import (
     eta_over_parameters_spec,
     eta_over_scenarios_figure,
     eta_over_scenarios_spec,
-    figure_json,
-    report_html,
     step_response_figure,
     step_response_spec,
 )
+from assessment.report import figure_json, report_html
 
 T_STEP = 1800.0
 NAMES = ["setpoint.initial", "setpoint.final", "T_air_in.value"]

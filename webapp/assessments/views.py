@@ -719,7 +719,7 @@ def report(request, pk: int):
 @require_GET
 def report_download(request, pk: int):
     """The engine's self-contained HTML report (plotly inlined, opens offline)."""
-    from assessment.plots import report_html
+    from assessment.report import report_html
 
     a = visible_assessment(request, pk)
     if a.status != Status.DONE:

@@ -1,0 +1,510 @@
+"""The self-contained HTML report of an assessment (report.html): what was tested, the result
+in brief in the sentences of ``assessment.narrative``, worst cases, the suggestion, its
+verification, the figures of ``assessment.plots`` (plotly.js inlined; opens offline; prints
+still pictures of them) and every scenario."""
+
+from __future__ import annotations
+
+import json
+import pkgutil
+from collections.abc import Sequence
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+
+from assessment import narrative
+from assessment.analysis import vendor_terms
+from assessment.plots import (
+    ETA_SCALE,
+    KPI_LABELS,
+    PLOTLY_CONFIG,
+    _colorscale,
+    _e,
+    _fmt,
+    _number,
+    _trajectory,
+    _usable,
+    eta_over_parameters_spec,
+    eta_over_scenarios_spec,
+    step_response_spec,
+)
+
+_CSS = """
+body { font-family: system-ui, -apple-system, "Segoe UI", Helvetica, Arial, sans-serif;
+       color: #222; max-width: 1100px; margin: 2em auto; padding: 0 1em; line-height: 1.45; }
+h1 { font-size: 1.6em; margin-bottom: 0.1em; }
+h2 { font-size: 1.2em; margin-top: 2em; border-bottom: 1px solid #ccc; padding-bottom: 0.2em; }
+.muted { color: #666; font-size: 0.9em; }
+.lead { font-size: 1.1em; background: #f4f6f8; padding: 0.8em 1em; border-left: 4px solid #2471a3; }
+table { border-collapse: collapse; margin: 0.6em 0; font-size: 0.92em; }
+th, td { border: 1px solid #d5d8dc; padding: 0.25em 0.6em; text-align: right; }
+th { background: #f4f6f8; }
+td.l, th.l { text-align: left; }
+.figure { margin: 1em 0 2em 0; }
+.scroll { overflow-x: auto; }
+td.l:first-child { white-space: nowrap; }
+.warn { color: #9a5b00; }
+.bad { color: #a93226; }
+img.print-image { display: none; }
+@media print {
+  body { margin: 0; max-width: none; font-size: 10.5pt; }
+  .figure { break-inside: avoid; page-break-inside: avoid; }
+  .print-ready { display: none !important; }
+  img.print-image { display: block; width: 100%; height: auto; }
+  details > *:not(summary) { display: block; }
+}
+"""
+
+#: Still pictures of the figures for printing (a WebGL chart prints blank, a live layout is
+#: laid out for the screen), made once the page has drawn them.
+_PRINT_SCRIPT = """
+window.addEventListener("load", function () {
+  document.querySelectorAll(".plotly-graph-div").forEach(function (el) {
+    var width = 1000, height = Math.round(width * el.clientHeight / Math.max(1, el.clientWidth));
+    Plotly.toImage(el, { format: "png", width: width, height: height }).then(function (url) {
+      var img = document.createElement("img");
+      img.className = "print-image";
+      img.alt = "printable picture of the figure above";
+      img.src = url;
+      el.parentNode.insertBefore(img, el.nextSibling);
+      el.classList.add("print-ready");
+    });
+  });
+});
+"""
+
+
+def _percent(value: Any) -> str:
+    return narrative.percent(value)
+
+
+def _table(header: list[str] | None, rows: list[list[str]], *, left: int = 1) -> str:
+    """An HTML table (no header row for None); the first ``left`` columns align left.
+
+    Cells are already HTML. Wide tables scroll sideways instead of widening the page.
+    """
+
+    def cell(tag: str, i: int, content: str) -> str:
+        cls = ' class="l"' if i < left else ""
+        return f"<{tag}{cls}>{content}</{tag}>"
+
+    head = ""
+    if header is not None:
+        head = "<thead><tr>" + "".join(cell("th", i, h) for i, h in enumerate(header))
+        head += "</tr></thead>"
+    body = "".join(
+        "<tr>" + "".join(cell("td", i, c) for i, c in enumerate(row)) + "</tr>" for row in rows
+    )
+    return f'<div class="scroll"><table>{head}<tbody>{body}</tbody></table></div>'
+
+
+def _system_text(system: Any) -> str:
+    if isinstance(system, str):
+        return _e(system)
+    if not isinstance(system, dict):
+        return "—"
+    what = system.get("model") or system.get("fmu") or system.get("type") or "—"
+    parts = [f"<b>{_e(what)}</b>"]
+    if system.get("y"):
+        parts.append(f"process variable y = <code>{_e(system['y'])}</code>")
+    if system.get("u"):
+        parts.append(f"controller output u → <code>{_e(system['u'])}</code>")
+    return ", ".join(parts)
+
+
+def _controller_text(controller: dict) -> str:
+    kind = controller.get("type", "—")
+    if kind != "pid":
+        return f"{_e(kind)} controller"
+    ti = controller.get("ti")
+    return (
+        f"PID, Kp = {_fmt(controller.get('kp'))} %/K, "
+        f"Ti = {_fmt(ti) + ' s' if ti is not None else 'none (no integral action)'}, "
+        f"Td = {_fmt(controller.get('td', 0.0))} s, output {_fmt(controller.get('u_min', 0.0))}"
+        f"–{_fmt(controller.get('u_max', 100.0))} %, {_e(controller.get('action', 'direct'))} "
+        "action"
+    )
+
+
+def _signal_text(spec: dict) -> str:
+    if not isinstance(spec, dict):
+        return "—"
+    items = []
+    for key, value in spec.items():
+        if key in ("function", "variable"):
+            continue
+        if isinstance(value, dict) and "min" in value:
+            items.append(f"{_e(key)} {_fmt(value['min'])}…{_fmt(value['max'])}")
+        else:
+            items.append(f"{_e(key)} {_fmt(value)}")
+    head = _e(spec.get("function", "?"))
+    if spec.get("variable"):
+        head = f"<code>{_e(spec['variable'])}</code>: {head}"
+    return f"{head} ({', '.join(items)})" if items else head
+
+
+@lru_cache(maxsize=1)
+def _template(name: str = "plotly_white") -> dict:
+    """A plotly template as the JSON plotly ships it (what ``go.Figure`` expands a template
+    name into), read without building plotly's Template object."""
+    return json.loads(pkgutil.get_data("plotly", f"package_data/templates/{name}.json"))
+
+
+def figure_json(spec: dict) -> dict:
+    """The JSON of a figure spec as ``go.Figure(spec).to_dict()`` gives it, without validating:
+    the template name expanded, numpy arrays as plotly.js typed arrays (base64)."""
+    from _plotly_utils.utils import convert_to_base64
+
+    figure = _copy(spec)  # the conversion replaces arrays in place: leave ``spec`` alone
+    template = figure["layout"].pop("template", None)
+    if isinstance(template, str):
+        template = _copy(_template(template))  # the cached one stays as plotly ships it
+    if template is not None:  # plotly puts it first
+        figure["layout"] = {"template": template, **figure["layout"]}
+    convert_to_base64(figure)
+    return figure
+
+
+def _copy(value: Any) -> Any:
+    """``value`` with its dicts and lists copied, the arrays and scalars in them shared."""
+    if isinstance(value, dict):
+        return {k: _copy(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_copy(v) for v in value]
+    return value
+
+
+def _figure_html(spec: dict) -> str:
+    """A figure's <div> and script, as ``go.Figure(spec).to_html`` writes it."""
+    from plotly.io import to_html
+
+    return to_html(
+        figure_json(spec),
+        validate=False,
+        full_html=False,
+        include_plotlyjs=False,
+        default_height="520px",
+        config=PLOTLY_CONFIG,
+    )
+
+
+def load_report_tools() -> None:
+    """Load what :func:`report_html` loads at its first call (plotly's HTML and JSON writers,
+    the template, plotly.js: about 0.1 s), so that a caller with an idle core can pay for it
+    while it waits."""
+    _colorscale(ETA_SCALE)
+    _figure_html({"data": [{"x": np.zeros(2)}], "layout": {"template": "plotly_white"}})
+    _plotlyjs()
+
+
+@lru_cache(maxsize=1)
+def _plotlyjs() -> str:
+    from plotly.offline import get_plotlyjs
+
+    return get_plotlyjs()
+
+
+def _scenario_columns(names: Sequence[str], kpi_label: str) -> list[str]:
+    """The report's columns for a scenario: index, parameters, index KPI, eta, optimum."""
+    return [
+        "scenario",
+        *map(_e, names),
+        f"{kpi_label} tested",
+        f"{kpi_label} optimal",
+        "η",
+        "opt. Kp",
+        "opt. Ti",
+        "opt. Td",
+    ]
+
+
+def _scenario_cells(s: dict, names: Sequence[str], index_kpi: str) -> list[str]:
+    """The cells of :func:`_scenario_columns` for scenario ``s``."""
+    tested_kpis = (s.get("tested") or {}).get("kpis") or {}
+    ref = s.get("reference") or {}
+    params = s.get("parameters") or {}
+    return [
+        _e(s.get("index")),
+        *(_fmt(params.get(n)) for n in names),
+        _fmt(tested_kpis.get(index_kpi)),
+        _fmt((ref.get("kpis") or {}).get(index_kpi)),
+        _fmt(s.get("eta"), 3),
+        _fmt(ref.get("kp")),
+        _fmt(ref.get("ti")),
+        _fmt(ref.get("td")),
+    ]
+
+
+def report_html(results: dict) -> str:
+    """A self-contained HTML report of an assessment (plotly.js inlined; opens offline).
+
+    Sections: what was tested, the result in brief (η statistics), the worst cases, the
+    suggested parameters (Kp/Ti/Td and vendor terms), the verification, the figures (the first
+    worst case's step response, η over the optimal parameters, η over the scenario
+    parameters) and every scenario. ``results`` is the dict of results.json; missing parts are
+    reported as missing, not as an error.
+    """
+    config = results.get("config") or {}
+    summary = results.get("summary") or {}
+    scenarios = list(results.get("scenarios") or [])
+    by_index = {s.get("index"): s for s in scenarios}
+    names = list(results.get("parameter_names") or [])
+    index_kpi = summary.get("kpi") or (config.get("kpi") or {}).get("index", "itae")
+    kpi_label = KPI_LABELS.get(index_kpi, str(index_kpi).upper())
+    simulation = config.get("simulation") or {}
+    doe = config.get("doe") or {}
+    controller = config.get("controller") or {}
+    title = config.get("name") or "Assessment"
+    t_step = _number(simulation.get("initialization_time"))
+
+    parts: list[str] = []
+    add = parts.append
+    add(f"<h1>Controller assessment: {_e(title)}</h1>")
+    meta = [f"Loopcheck {_e(results.get('version', ''))}".strip()]
+    if results.get("fmu_sha256"):
+        meta.append(f"system model sha256 {_e(str(results['fmu_sha256'])[:12])}…")
+    if results.get("seed") is not None:
+        meta.append(f"seed {_e(results['seed'])}")
+    add(f'<p class="muted">{" · ".join(meta)}</p>')
+    if config.get("description"):
+        add(f"<p>{_e(config['description'])}</p>")
+
+    # What was tested
+    n_total = summary.get("n_scenarios", len(scenarios))
+    n_ok = summary.get("n_ok", sum(1 for s in scenarios if s.get("status") == "ok"))
+    n_failed = summary.get("n_failed", len(scenarios) - n_ok)
+    add("<h2>What was tested</h2>")
+    disturbances = doe.get("disturbances") or []
+    rows = [
+        ["System", _system_text(config.get("system"))],
+        ["Controller under test", _controller_text(controller)],
+        [
+            "Scenarios",
+            f"{_e(n_total)} ({_e(doe.get('method', 'lhs'))} sampling, seed "
+            f"{_e(doe.get('seed', results.get('seed', '—')))}); {_e(n_ok)} simulated, "
+            f"{_e(n_failed)} failed"
+            + (
+                f", {_e(summary['n_infeasible'])} infeasible (setpoints the plant cannot hold "
+                "with its output at the limits: no controller reaches them; left out of η, the "
+                "worst cases and the suggestion)"
+                if summary.get("n_infeasible")
+                else ""
+            ),
+        ],
+        ["Setpoint", _signal_text(doe.get("setpoint"))],
+        ["Disturbances", "<br>".join(_signal_text(d) for d in disturbances) or "none"],
+        [
+            "Simulation",
+            f"{_fmt(simulation.get('time'))} s in total, step at {_fmt(t_step)} s "
+            f"(after the initialization), communication step {_fmt(simulation.get('step'))} s",
+        ],
+        [
+            "Benchmark",
+            f"an optimal PID per scenario minimising the {kpi_label}; "
+            f"η = {kpi_label}<sub>opt</sub> / {kpi_label}<sub>tested</sub> "
+            "(1 = as good as the optimal PID)",
+        ],
+    ]
+    add(_table(None, rows, left=2))
+
+    # In brief: the same sentences as the web app's report (assessment.narrative)
+    stats = summary.get("eta") or {}
+    text = narrative.report_text(results)
+    add("<h2>Result in brief</h2>")
+    add(f'<p id="what">{_e(text["what"])}</p>')
+    if text["how_well"]:
+        lead = "lead" if _number(stats.get("mean")) is not None else "lead bad"
+        add(f'<p class="{lead}" id="how-well">{_e(text["how_well"])}</p>')
+    else:
+        add('<p class="lead bad">No scenario was assessed successfully.</p>')
+    if text["improvement"]:
+        add(f'<p id="improvement">{_e(text["improvement"])}</p>')
+    for caveat in text["caveats"]:
+        add(f'<p class="warn">{_e(caveat)}</p>')
+    add(
+        _table(
+            ["η", "mean", "median", "min", "max"],
+            [["value", *(_fmt(stats.get(k), 3) for k in ("mean", "median", "min", "max"))]],
+        )
+    )
+
+    # Worst cases
+    worst = [i for i in summary.get("worst_cases") or [] if i in by_index]
+    add("<h2>Worst cases</h2>")
+    if worst:
+        add(
+            f"<p>The scenarios with the lowest η, lowest first ({kpi_label} in units of y·s² "
+            "for ITAE, y·s for IAE; times in s).</p>"
+        )
+        header = [
+            *_scenario_columns(names, kpi_label),
+            "rise time",
+            "settling time",
+            "overshoot %",
+        ]
+        table_rows = []
+        for i in worst:
+            s = by_index[i]
+            tested_kpis = (s.get("tested") or {}).get("kpis") or {}
+            table_rows.append(
+                [
+                    *_scenario_cells(s, names, index_kpi),
+                    _fmt(tested_kpis.get("rise_time")),
+                    _fmt(tested_kpis.get("settling_time")),
+                    _fmt(tested_kpis.get("overshoot"), 3),
+                ]
+            )
+        add(_table(header, table_rows))
+        on_bound = sorted(
+            {b for i in worst for b in (by_index[i].get("reference") or {}).get("on_bound") or []}
+        )
+        if on_bound:
+            add(
+                f'<p class="warn">The optimum sits on a bound of {_e(", ".join(on_bound))} in '
+                "some worst cases: the reference bounds may be too tight.</p>"
+            )
+    else:
+        add("<p>None.</p>")
+
+    # Suggestion
+    suggestion = summary.get("suggestion") or {}
+    add("<h2>Suggested parameters</h2>")
+    if suggestion.get("kp") is not None:
+        vendor = suggestion.get("vendor") or {}
+        ti_now = controller.get("ti")
+        rows = [
+            ["Kp (%/K)", _fmt(controller.get("kp")), _fmt(suggestion.get("kp"))],
+            ["Ti (s)", _fmt(ti_now) if ti_now is not None else "none", _fmt(suggestion.get("ti"))],
+            ["Td (s)", _fmt(controller.get("td", 0.0)), _fmt(suggestion.get("td"))],
+            ["proportional band Xp (K)", _vendor_now(controller, "xp"), _fmt(vendor.get("xp"))],
+            ["reset time Tn (s)", _vendor_now(controller, "tn"), _fmt(vendor.get("tn"))],
+            ["derivative time Tv (s)", _vendor_now(controller, "tv"), _fmt(vendor.get("tv"))],
+        ]
+        head = ["parameter", "now" if controller.get("type") == "pid" else "—", "suggested"]
+        add(_table(head, rows))
+        cluster = summary.get("cluster") or {}
+        if suggestion.get("source") and suggestion["source"] != "cluster centre":
+            note = (
+                f"Taken from the {_e(suggestion['source'])}, which scored best over all scenarios"
+            )
+        else:
+            note = "The centre of the optimal parameters of the worst cases"
+        if cluster.get("members"):
+            note += f" (cluster of scenarios {_e(', '.join(str(m) for m in cluster['members']))})"
+        note += "."
+        if suggestion.get("td_dropped"):
+            note += " Td is set to 0: the derivative action changed the KPI too little to matter."
+        add(f"<p>{note} Xp = output span / Kp; Tn = Ti; Tv = Td.</p>")
+        caveat = narrative.bound_caveat(suggestion, config)
+        if caveat:
+            add(f'<p class="warn" id="bound-caveat">{_e(caveat)}</p>')
+    else:
+        add("<p>No suggestion (no successful worst case).</p>")
+
+    if text["next_steps"]:
+        add("<h2>What to do next</h2>")
+        add("<ol>" + "".join(f"<li>{_e(step)}</li>" for step in text["next_steps"]) + "</ol>")
+
+    # Verification
+    verification = summary.get("verification") or {}
+    add("<h2>Verification</h2>")
+    checks = verification.get("scenarios") or []
+    if checks:
+        add(
+            f"<p>The suggestion was simulated on every scenario. Mean {kpi_label} improvement "
+            f"over the tested controller: <b>{_percent(verification.get('mean_improvement'))}</b>"
+            f" (median {_percent(verification.get('median_improvement'))}).</p>"
+        )
+        rows = [
+            [
+                _e(c.get("index")),
+                _fmt(c.get("kpi_tested")),
+                _fmt(c.get("kpi_suggested")),
+                _percent(c.get("improvement")),
+            ]
+            for c in checks
+        ]
+        add("<details><summary>Per scenario</summary>")
+        add(
+            _table(
+                ["scenario", f"{kpi_label} tested", f"{kpi_label} suggested", "improvement"], rows
+            )
+        )
+        add("</details>")
+    else:
+        add("<p>No verification run.</p>")
+
+    # Figures
+    add("<h2>Figures</h2>")
+    first = by_index.get(worst[0]) if worst else None
+    if first is not None and _trajectory(first.get("tested")) is not None:
+        add('<div class="figure">')
+        add(
+            _figure_html(
+                step_response_spec(
+                    first,
+                    t_step=t_step,
+                    title=f"Worst case: scenario {first.get('index')} (η = {_fmt(first.get('eta'), 3)})",
+                )
+            )
+        )
+        add("</div>")
+    else:
+        add("<p>No step response to show (no worst case with a stored trajectory).</p>")
+    if any(_usable(s) for s in scenarios):
+        add('<div class="figure">' + _figure_html(eta_over_parameters_spec(scenarios)) + "</div>")
+        add(
+            '<div class="figure">'
+            + _figure_html(eta_over_scenarios_spec(scenarios, names))
+            + "</div>"
+        )
+
+    # All scenarios
+    add("<h2>All scenarios</h2>")
+    rows = []
+    for s in scenarios[:500]:
+        status = _e(s.get("status", "—"))
+        if s.get("status") != "ok":
+            message = (s.get("error") or {}).get("message", "")
+            status = f'<span class="bad">{status}</span> {_e(message)}'
+        elif s.get("warnings"):
+            status += f' <span class="warn">{_e("; ".join(s["warnings"]))}</span>'
+        rows.append([*_scenario_cells(s, names, index_kpi), status])
+    add(
+        "<details><summary>Every scenario"
+        + (
+            f" (first 500 of {len(scenarios)}; all are in scenarios.csv)"
+            if len(scenarios) > 500
+            else ""
+        )
+        + "</summary>"
+    )
+    add(_table([*_scenario_columns(names, kpi_label), "status"], rows))
+    add("</details>")
+
+    body = "\n".join(parts)
+    return (
+        '<!DOCTYPE html>\n<html lang="en">\n<head>\n<meta charset="utf-8">\n'
+        f"<title>Controller assessment: {_e(title)}</title>\n"
+        '<meta name="viewport" content="width=device-width, initial-scale=1">\n'
+        f"<style>{_CSS}</style>\n"
+        f'<script type="text/javascript">{_plotlyjs()}</script>\n'
+        f"<script>{_PRINT_SCRIPT}</script>\n"
+        f"</head>\n<body>\n{body}\n</body>\n</html>\n"
+    )
+
+
+def _vendor_now(controller: dict, key: str) -> str:
+    """A vendor term of the controller under test, when it is a PID."""
+    if controller.get("type") != "pid" or not _number(controller.get("kp")):
+        return "—"
+    span = float(controller.get("u_max", 100.0)) - float(controller.get("u_min", 0.0))
+    terms = vendor_terms(
+        float(controller["kp"]),
+        controller.get("ti"),
+        float(controller.get("td", 0.0)),
+        u_range=span,
+    )
+    value = terms[key]
+    return "none" if value is None else _fmt(value)
