@@ -11,7 +11,7 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from assessment import outcome
+from assessment import labels, outcome
 
 KPI_WORDS = {
     "itae": "the ITAE, the control error over time with late errors weighing more",
@@ -150,7 +150,8 @@ def report_text(results: Mapping[str, Any], *, system_label: str | None = None) 
             if (s.get("parameters") or {}).get(name) is not None
         ]
         if values:
-            ranges.append(f"{name} from {num(min(values))} to {num(max(values))}")
+            label = labels.parameter_label(name)
+            ranges.append(f"{label} from {num(min(values))} to {num(max(values))}")
     what = (
         f"We tested {controller_sentence(config.get('controller') or {})} on a simulation model "
         f"of {system} in {n} operating situations"

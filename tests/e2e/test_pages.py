@@ -170,6 +170,11 @@ def test_every_figure_has_a_two_button_mode_bar_without_cloud_buttons(
             )
             assert len(buttons) == 2, (url, plot, buttons)
             assert not any("Cloud" in (t or "") or "Chart Studio" in (t or "") for t in buttons)
+        stops = page.evaluate(
+            "() => Array.from(document.querySelectorAll('.plot *'))"
+            ".filter(e => e.tabIndex >= 0).length"
+        )
+        assert stops == 2 * len(plots), (url, stops)  # two tab stops per figure
     report = page.request.get(f"{live_server.url}/assessments/{a.pk}/report.html").text()
     assert '"showSendToCloud": false' in report and '"modeBarButtons"' in report
 
