@@ -246,7 +246,8 @@ def _write_scenarios_csv(path: Path, names: list[str], results: list[dict], summ
             rk = ref.get("kpis", {})
             row: list[Any] = [s["index"], o.status, o.feasible]
             row += [s["parameters"][n] for n in names]
-            row += [s["eta"], s["index"] in worst, ref.get("kp"), ref.get("ti"), ref.get("td")]
+            eta = s["eta"] if o.counted else None  # as the pages: no eta where none counts
+            row += [eta, s["index"] in worst, ref.get("kp"), ref.get("ti"), ref.get("td")]
             row += [tk.get(k) for k in kpi_names] + [rk.get(k) for k in kpi_names]
             row += [o.reason]
             w.writerow(["" if v is None else v for v in row])

@@ -40,3 +40,31 @@ def test_a_saturated_start_is_a_note_on_a_scenario_that_still_counts():
 
 def test_statuses_sort_usable_first():
     assert sorted(outcome.ORDER, key=outcome.ORDER.get) == ["ok", "infeasible", "failed"]
+
+
+def test_the_command_lines_csv_and_json_give_the_status_reason_and_no_eta(tmp_path):
+    import csv
+    import json
+
+    from assessment.cli import _write_scenarios_csv
+
+    infeasible = {
+        "index": 0,
+        "parameters": {"p": 1.0},
+        "status": "ok",
+        "feasible": False,
+        "infeasible_reason": WHY,
+        "eta": 1.0,
+        "tested": {"kpis": {}},
+        "reference": {"kp": 1.0, "ti": 10.0, "td": 0.0, "kpis": {}},
+        "error": None,
+    }
+    _write_scenarios_csv(tmp_path / "s.csv", ["p"], [infeasible], {})
+    row = next(csv.DictReader(open(tmp_path / "s.csv")))
+    assert (row["status"], row["feasible"], row["eta"], row["reason"]) == (
+        "infeasible",
+        "False",
+        "",
+        WHY,
+    )
+    assert json.loads(json.dumps(outcome.public(infeasible)))["status"] == "infeasible"
