@@ -300,3 +300,54 @@ def test_a_click_anywhere_in_a_tall_header_sorts(
         "#scenario-table tbody tr", "rows => rows.map(r => r.dataset.index)"
     )
     assert order == ["1", "0"]  # the infeasible scenario has no eta: last
+
+
+def test_a_real_infeasible_reheater_scenario_shows_why_before_the_step(
+    django_db_setup, live_server, people_tx, browser, close_db
+):
+    """Scenario 0 of the pump-loop example asks for 290.7 K, below what the reheater holds
+    with the pump off (about 293.2 K): its plot starts with y above the setpoint."""
+    import json as json_
+    from pathlib import Path
+
+    from django.utils import timezone
+
+    from assessment import pipeline
+    from webapp.assessments import workflow
+    from webapp.assessments.models import Assessment, Status
+
+    config = json_.loads(Path("examples/reheater-pump-loop.json").read_text())
+    config["simulation"]["reference"] = {"max_evaluations": 20}
+    plan = pipeline.plan(config)
+    result = pipeline.run_scenario(plan["config"], plan["scenarios"][0])
+    assert result["feasible"] is False and "no controller can reach it" in (
+        result["infeasible_reason"] or ""
+    )
+    a = Assessment.objects.create(
+        site=people_tx.site_a,
+        name="Pump loop, scenario 0",
+        config=config,
+        status=Status.DONE,
+        resolved_config=plan["config"],
+        plan=plan["scenarios"][:1],
+        parameter_names=plan["parameter_names"],
+        n_scenarios=1,
+        summary=pipeline.summarize(plan["config"], [result]),
+        started_at=timezone.now(),
+        finished_at=timezone.now(),
+    )
+    workflow.store_scenario(a.pk, result)
+    page = open_as(browser, live_server, "eng", "pw-eng-123")
+    page.goto(f"{live_server.url}/assessments/{a.pk}/")
+    page.select_option("#scenario-select", "0")
+    drawn(page, "#plot-step")
+    before = page.evaluate(
+        """() => { var d = document.getElementById('plot-step')._fullData;
+                   return [d[0].y[0], d[1].y[0], d[0].x[0]]; }"""
+    )
+    r_before, y_before, x_first = before
+    assert x_first < 0  # the steady part before the step is drawn
+    assert y_before - r_before > 2.0  # y holds about 293.2 K, the setpoint asks 290.7 K
+    assert "no controller can reach it" in page.inner_text("#scenario-table")
+    page.locator("#plot-step").scroll_into_view_if_needed()
+    page.locator(".plots .wide").screenshot(path=str(SCREENSHOTS / "infeasible-step.png"))
