@@ -561,3 +561,24 @@ def place_issues(issues: list[ConfigIssue], forms_: list[PointerForm]) -> list[C
         if not any(form.put_issue(issue) for form in forms_):
             left.append(issue)
     return left
+
+
+def error_summary(forms_) -> list[dict]:
+    """Every field error of the forms, in page order: {"label", "message", "anchor"}."""
+    out = []
+    for f in forms_:
+        for name, errors in f.errors.items():
+            if name == "__all__" or name not in f.fields:
+                continue
+            bound = f[name]
+            anchor = bound.id_for_label or bound.auto_id
+            if isinstance(bound.field.widget, forms.MultiWidget):
+                anchor = f"{bound.auto_id}_0"  # the first box of a range
+            label = bound.label
+            prefix = getattr(f, "prefix", None)
+            if prefix and prefix.startswith("z-"):
+                label = f"disturbance {int(prefix[2:]) + 1}: {label}"
+            elif prefix == "sp":
+                label = f"setpoint: {label}"
+            out.extend({"label": label, "message": e, "anchor": anchor} for e in errors)
+    return out

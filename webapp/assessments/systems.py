@@ -9,7 +9,7 @@ import logging
 from dataclasses import dataclass, field
 from functools import lru_cache
 
-from assessment import proposals
+from assessment import labels, proposals
 from webapp.assessments.models import SystemModel
 
 log = logging.getLogger("webapp.systems")
@@ -238,3 +238,17 @@ def _library_description(name: str) -> tuple[dict, ...]:
     except Exception:  # noqa: BLE001 - a model that cannot be read proposes nothing
         log.warning("cannot read bundled model %s", name, exc_info=True)
         return ()
+
+
+def axis_titles(a) -> dict[str, str]:
+    """The scenario parameters' readable names with units (as the table heads them)."""
+    units = units_of(a)
+    unit = y_unit(a, units)
+    return {p: labels.parameter_label(p, y_unit=unit, units=units) for p in a.parameter_names}
+
+
+def y_unit(a, units: dict | None = None) -> str | None:
+    """The unit of the assessment's y as its model names it (None when it names none)."""
+    system = (a.resolved_config or a.config or {}).get("system")
+    y = system.get("y") if isinstance(system, dict) else None
+    return (units if units is not None else units_of(a)).get(y or "")

@@ -10,13 +10,12 @@ from django.contrib import messages
 from django.contrib.auth.decorators import login_required
 from django.core.exceptions import PermissionDenied
 from django.core.files import File
-from django.forms import MultiWidget
 from django.http import Http404, HttpResponse, JsonResponse
 from django.shortcuts import get_object_or_404, redirect, render
 from django.urls import reverse
 from django.views.decorators.http import require_GET, require_POST
 
-from assessment import labels, narrative, proposals
+from assessment import narrative, proposals
 from assessment.errors import ConfigIssue
 from webapp.assessments import (
     comparison,
@@ -367,34 +366,13 @@ def _assessment_form(request, instance: Assessment | None):
     issues = configform.validate(_engine_config(config, choice))
     if issues or not all(forms_ok):
         context["unplaced"] = configform.place_issues(issues, [form, setpoint, *rows])
-        context["error_summary"] = _error_summary([form, setpoint, *zset.forms])
+        context["error_summary"] = configform.error_summary([form, setpoint, *zset.forms])
         context["n_problems"] = len(context["error_summary"]) + len(context["unplaced"])
         return render(request, "assessments/form.html", context)
     for pointer, message in context["far"]:
         messages.warning(request, f"{pointer}: {message}")
     a = _save(request, instance, site, choice, config)
     return redirect("assessment", pk=a.pk)
-
-
-def _error_summary(forms_) -> list[dict]:
-    """Every field error of the forms, in page order: {"label", "message", "anchor"}."""
-    out = []
-    for f in forms_:
-        for name, errors in f.errors.items():
-            if name == "__all__" or name not in f.fields:
-                continue
-            bound = f[name]
-            anchor = bound.id_for_label or bound.auto_id
-            if isinstance(bound.field.widget, MultiWidget):
-                anchor = f"{bound.auto_id}_0"  # the first box of a range
-            label = bound.label
-            prefix = getattr(f, "prefix", None)
-            if prefix and prefix.startswith("z-"):
-                label = f"disturbance {int(prefix[2:]) + 1}: {label}"
-            elif prefix == "sp":
-                label = f"setpoint: {label}"
-            out.extend({"label": label, "message": e, "anchor": anchor} for e in errors)
-    return out
 
 
 @login_required
@@ -537,7 +515,9 @@ def assessment_detail(request, pk: int):
     if scenarios:
         figs["eta_params"] = figures.figure_json(figures.eta_over_parameters(scenarios))
         figs["eta_scenarios"] = figures.figure_json(
-            figures.eta_over_scenarios(scenarios, a.parameter_names, axis_titles=_axis_titles(a))
+            figures.eta_over_scenarios(
+                scenarios, a.parameter_names, axis_titles=systems.axis_titles(a)
+            )
         )
         first = _default_scenario(rows, summary)
         if first is not None:
@@ -557,12 +537,12 @@ def assessment_detail(request, pk: int):
                 figures.step_response(
                     results.scenario_dict(full, trajectories="preview"),
                     a.resolved_config,
-                    y_unit=_y_unit(a),
+                    y_unit=systems.y_unit(a),
                 )
             )
             figs["step_index"] = first.index
     units = systems.units_of(a)
-    y_unit = _y_unit(a, units)
+    y_unit = systems.y_unit(a, units)
     columns = table.columns(
         a.parameter_names,
         kpi_names,
@@ -608,20 +588,6 @@ def assessment_detail(request, pk: int):
     )
 
 
-def _axis_titles(a: Assessment) -> dict[str, str]:
-    """The scenario parameters' readable names with units (as the table heads them)."""
-    units = systems.units_of(a)
-    y_unit = _y_unit(a, units)
-    return {p: labels.parameter_label(p, y_unit=y_unit, units=units) for p in a.parameter_names}
-
-
-def _y_unit(a: Assessment, units: dict | None = None) -> str | None:
-    """The unit of the assessment's y as its model names it (None when it names none)."""
-    system = (a.resolved_config or a.config or {}).get("system")
-    y = system.get("y") if isinstance(system, dict) else None
-    return (units if units is not None else systems.units_of(a)).get(y or "")
-
-
 def _default_scenario(rows, summary):
     """The scenario whose step response the page opens with: the worst case, else the first."""
     worst = summary.get("worst_cases") or []
@@ -641,7 +607,9 @@ def scenario_figure(request, pk: int, index: int):
     a = visible_assessment(request, pk)
     row = get_object_or_404(ScenarioResult.objects.defer("timeseries"), assessment=a, index=index)
     figure = figures.step_response(
-        results.scenario_dict(row, trajectories="preview"), a.resolved_config, y_unit=_y_unit(a)
+        results.scenario_dict(row, trajectories="preview"),
+        a.resolved_config,
+        y_unit=systems.y_unit(a),
     )
     return HttpResponse(figures.figure_json(figure), content_type="application/json")
 
@@ -694,7 +662,9 @@ def report(request, pk: int):
     figs = {}
     if scenarios and summary:
         figs["eta_scenarios"] = figures.figure_json(
-            figures.eta_over_scenarios(scenarios, a.parameter_names, axis_titles=_axis_titles(a))
+            figures.eta_over_scenarios(
+                scenarios, a.parameter_names, axis_titles=systems.axis_titles(a)
+            )
         )
         first = _default_scenario(rows, summary)
         if first is not None:
@@ -703,7 +673,7 @@ def report(request, pk: int):
                 figures.step_response(
                     results.scenario_dict(full, trajectories="preview"),
                     a.resolved_config,
-                    y_unit=_y_unit(a),
+                    y_unit=systems.y_unit(a),
                 )
             )
     from webapp.assessments.wording import report_text
