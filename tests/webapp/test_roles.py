@@ -46,6 +46,7 @@ def test_staff_get_the_admin_link_and_the_django_admin(people):
     "who, url, code, words",
     [
         ("viewer", "/assessments/new/?site={site}", 403, "Not allowed"),
+        ("viewer", "/assessments/new/", 403, "only engineers of a site create assessments"),
         ("outsider", "/assessments/{pk}/", 404, "Not found"),
         ("viewer", "/no/such/page/", 404, "Not found"),
     ],

@@ -62,6 +62,8 @@ def engineer_site(request, site_id) -> Site:
     site = get_object_or_404(sites, pk=site_id) if site_id else None
     if site is None:
         own = list(access.sites_of(request.user, role=Role.ENGINEER)[:2])
+        if not own:
+            raise PermissionDenied("only engineers of a site create assessments and upload models")
         if len(own) != 1:
             raise Http404("choose a site")
         site = own[0]
