@@ -30,9 +30,9 @@ models: $(STAMP)
 PLOTLY_BUNDLE := webapp/static/build/plotly-loopcheck.min.js
 plotly: $(PLOTLY_BUNDLE)
 $(PLOTLY_BUNDLE): tools/plotly-bundle/package-lock.json tools/plotly-bundle/entry.js tools/plotly-bundle/build.js
-	@if command -v npm >/dev/null; then \
-		cd tools/plotly-bundle && npm ci --no-audit --no-fund --silent && node build.js ../../$(PLOTLY_BUNDLE); \
-	else echo "npm is missing: the pages serve the full plotly.js"; fi
+	@if ! command -v npm >/dev/null; then echo "npm is missing: the pages serve the full plotly.js"; \
+	elif ! (cd tools/plotly-bundle && npm ci --no-audit --no-fund --silent && node build.js ../../$(PLOTLY_BUNDLE)); then \
+		echo "the plotly.js bundle could not be built: the pages serve the full plotly.js"; fi
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check assessment models webapp tests bench
