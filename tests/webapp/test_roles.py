@@ -103,3 +103,13 @@ def test_viewers_and_outsiders_cannot_manage_members(people):
     url = f"/sites/{people.site_a.pk}/members/"
     assert client_of(people.viewer).get(url).status_code == 403
     assert client_of(people.outsider).get(url).status_code == 404
+
+
+def test_the_first_user_of_an_installation_can_open_the_django_admin(db, settings, tmp_path):
+    from django.core.management import call_command
+
+    settings.VAR_DIR = tmp_path
+    call_command("bootstrap", "--username", "first", "--no-examples", stdout=open("/dev/null", "w"))
+    first = get_user_model().objects.get(username="first")
+    response = client_of(first).get("/admin/sites/membership/")
+    assert response.status_code == 200 and "first at Demo building" in response.content.decode()

@@ -45,7 +45,8 @@ class Command(BaseCommand):
         user = User.objects.filter(username=username).first()
         if user is None:
             password = os.environ.get("LOOPCHECK_ADMIN_PASSWORD") or secrets.token_urlsafe(9)
-            user = User.objects.create_user(username=username, password=password, is_staff=True)
+            # The first user administers the installation (/admin/: users, sites, members).
+            user = User.objects.create_superuser(username=username, password=password)
             login_file.write_text(f"{username}\n{password}\n")
             login_file.chmod(0o600)
         elif login_file.is_file() and login_file.read_text().split("\n")[0] == username:
