@@ -207,11 +207,21 @@ def report_text(results: Mapping[str, Any], *, system_label: str | None = None) 
             out["change"] += (
                 " The derivative part is not needed: it would change the result by very little."
             )
+        if suggestion.get("recommended") is False:  # the checks of the suggestion failed
+            out["change"] = (
+                "We do not recommend a change yet: " + str(suggestion.get("statement") or "") + " "
+                "The best setting found was " + out["change"][len("Set the controller to ") :]
+            )
     verification = summary.get("verification") or {}
     if verification.get("mean_improvement") is not None:
         over = _reachable(n_ok) if n_inf else "every situation"
+        which = (
+            "the suggested setting"
+            if (suggestion or {}).get("recommended", True)
+            else "the best setting found (not a recommendation)"
+        )
         out["improvement"] = (
-            f"We simulated the suggested setting again in {over}: the control error "
+            f"We simulated {which} again in {over}: the control error "
             f"({kpi.upper()}) {change_words(verification['mean_improvement'])} on average "
             f"(median: {change_words(verification.get('median_improvement'))})."
         )
@@ -246,7 +256,12 @@ def next_steps(results: Mapping[str, Any]) -> list[str]:
     steps = []
     suggestion = summary.get("suggestion")
     improvement = (summary.get("verification") or {}).get("mean_improvement")
-    if suggestion and improvement is not None and improvement > 0:
+    if suggestion and suggestion.get("recommended") is False:
+        steps.append(
+            "Do not apply the best setting found yet: "
+            + str(suggestion.get("statement") or "it fails the checks")
+        )
+    elif suggestion and improvement is not None and improvement > 0:
         vendor = suggestion.get("vendor") or {}
         steps.append(
             "Apply the suggestion in the controller: "

@@ -44,3 +44,28 @@ def test_log_ticks_of_a_narrow_range_step_1_2_5_and_of_a_wide_one_by_decades():
     assert _log_ticks([1.2, 40.0])["tickvals"] == [1.0, 2.0, 5.0, 10.0, 20.0, 50.0][:6]
     wide = _log_ticks([0.01, 5000.0])["tickvals"]
     assert len(wide) <= 6 and all(b / a >= 10 for a, b in zip(wide, wide[1:], strict=False))
+
+
+def test_a_suggestion_that_fails_its_checks_is_no_recommendation_in_any_sentence():
+    suggestion = {
+        "kp": 5.0,
+        "ti": 100.0,
+        "td": 0.0,
+        "vendor": {"xp": 20.0, "tn": 100.0, "tv": 0.0},
+        "recommended": False,
+        "statement": "it oscillates at two holdout points.",
+    }
+    results = {
+        "config": CONFIG,
+        "scenarios": [{"index": 0, "status": "ok", "feasible": True, "parameters": {}}],
+        "summary": {
+            "eta": {"mean": 0.5, "min": 0.5, "max": 0.5},
+            "suggestion": suggestion,
+            "verification": {"mean_improvement": 0.3, "median_improvement": 0.3},
+        },
+    }
+    text = narrative.report_text(results)
+    assert text["change"].startswith("We do not recommend a change yet: it oscillates")
+    assert "the best setting found (not a recommendation)" in text["improvement"]
+    assert text["next_steps"][0].startswith("Do not apply the best setting found yet")
+    assert not any(s.startswith("Apply the suggestion") for s in text["next_steps"])

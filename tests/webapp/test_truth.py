@@ -231,3 +231,17 @@ def test_run_again_asks_before_it_deletes_results(people):
     page = c.get(f"/assessments/{a.pk}/").content.decode()
     form = re.search(r"<form[^>]*action=\"/assessments/\d+/start/\"[^>]*>", page).group(0)
     assert "data-confirm=" in form and "deletes the 2 stored scenario results" in form
+
+
+def test_a_scenario_that_starts_saturated_counts_and_says_so(people):
+    a = make_done_assessment(people.site_a, people.engineer)
+    row = ScenarioResult.objects.get(assessment=a, index=0)
+    row.start = {**(row.start or {}), "saturated": True}
+    row.save()
+    page = viewer(people).get(f"/assessments/{a.pk}/").content.decode()
+    cells = re.search(r'<tr[^>]*data-index="0">(.*?)</tr>', page, re.S).group(1)
+    assert (
+        '<span class="status ok"' in cells
+        and "starts with the controller output at a limit" in cells
+    )
+    assert "<b>" in cells  # its eta counts

@@ -214,7 +214,10 @@ class ScenarioResult(models.Model):
             reason=self.infeasible_reason,
             error=self.error,
             warnings=self.warnings or (),
-            start_saturated=bool(getattr(self, "start_saturated", False)),
+            # the flag as a field of its own or in the start point ({"u", "y", "saturated"})
+            start_saturated=bool(
+                getattr(self, "start_saturated", False) or (self.start or {}).get("saturated")
+            ),
         )
 
 
