@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from assessment import __version__, kpi, pipeline
+from assessment import __version__, kpi, outcome, pipeline
 from assessment.config import schema
 from assessment.errors import ConfigError, LoopcheckError
 from assessment.sandbox import SandboxError
@@ -277,14 +277,14 @@ def write_outputs(
 ) -> None:
     """results.json (without the long series), scenarios.csv, report.html and, unless
     ``series`` is false (they were written as the scenarios finished), timeseries/*.csv."""
-    from assessment import plots
+    from assessment import report
 
     out.mkdir(parents=True, exist_ok=True)
     if series:
         (out / "timeseries").mkdir(exist_ok=True)
         for s in results:
             write_series(out / "timeseries", s)
-    slim = [_without_trajectories(s) for s in results]
+    slim = [outcome.public(_without_trajectories(s)) for s in results]
     document = {
         "version": planned["version"],
         "fmu_sha256": planned["fmu_sha256"],
@@ -298,7 +298,7 @@ def write_outputs(
     }
     (out / "results.json").write_text(json.dumps(document, indent=2) + "\n", encoding="utf-8")
     _write_scenarios_csv(out / "scenarios.csv", planned["parameter_names"], results, summary)
-    html = plots.report_html({**document, "scenarios": results})
+    html = report.report_html({**document, "scenarios": results})
     (out / "report.html").write_text(html, encoding="utf-8")
 
 
@@ -307,9 +307,9 @@ def _warm_up_tail() -> None:
     numpy's median imports (the summary's statistics), and the report's parts of plotly."""
     import numpy.ma  # noqa: F401
 
-    from assessment import plots
+    from assessment import report
 
-    plots.load_report_tools()
+    report.load_report_tools()
 
 
 def write_series(folder: Path, s: dict) -> None:
@@ -349,20 +349,23 @@ def _run_and_write(config: dict, scenario: dict, series_dir: Path) -> dict:
 def _write_scenarios_csv(path: Path, names: list[str], results: list[dict], summary: dict) -> None:
     kpi_names = list(kpi.ALL_NAMES)
     worst = set(summary.get("worst_cases") or [])
-    header = ["index", "status", *names, "eta", "worst_case", "kp_opt", "ti_opt", "td_opt"]
-    header += [f"tested_{k}" for k in kpi_names] + [f"optimal_{k}" for k in kpi_names] + ["error"]
+    header = ["index", "status", "feasible", *names, "eta", "worst_case"]
+    header += ["kp_opt", "ti_opt", "td_opt"]
+    header += [f"tested_{k}" for k in kpi_names] + [f"optimal_{k}" for k in kpi_names] + ["reason"]
     with path.open("w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
         w.writerow(header)
         for s in results:
-            ok = s["status"] == "ok"
+            o = outcome.of(s)
             ref = s["reference"] or {}
             tk = (s["tested"] or {}).get("kpis", {})
             rk = ref.get("kpis", {})
-            row: list[Any] = [s["index"], s["status"], *(s["parameters"][n] for n in names)]
-            row += [s["eta"], s["index"] in worst, ref.get("kp"), ref.get("ti"), ref.get("td")]
+            row: list[Any] = [s["index"], o.status, o.feasible]
+            row += [s["parameters"][n] for n in names]
+            eta = s["eta"] if o.counted else None  # as the pages: no eta where none counts
+            row += [eta, s["index"] in worst, ref.get("kp"), ref.get("ti"), ref.get("td")]
             row += [tk.get(k) for k in kpi_names] + [rk.get(k) for k in kpi_names]
-            row += ["" if ok else s["error"]["message"]]
+            row += [o.reason]
             w.writerow(["" if v is None else v for v in row])
 
 

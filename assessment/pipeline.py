@@ -181,6 +181,7 @@ def run_tested(
             "drift": p.start.drift,
             "swing": p.start.swing,
             "saturated": p.start_saturated,
+            "r": p.r_before,
         }
         out["warnings"] = p.warnings  # kept should the run fail
         wrong = plant.action_mismatch(cfg, p)
@@ -192,6 +193,7 @@ def run_tested(
         out["warnings"] = p.warnings
         out["feasible"] = p.infeasible is None
         out["start_saturated"] = p.start_saturated
+        out["infeasible_reason"] = p.infeasible
 
     return _guarded(_skeleton(scenario), work)
 
@@ -233,6 +235,7 @@ def combine(
     out = {**_skeleton(tested), "tested": tested.get("tested"), "reference": None, "eta": None}
     out["feasible"] = tested.get("feasible")
     out["start_saturated"] = tested.get("start_saturated")
+    out["infeasible_reason"] = tested.get("infeasible_reason")
     out["start"] = tested.get("start")
     out["warnings"] = list(dict.fromkeys(tested.get("warnings", [])))
     for part in (tested, reference_part):

@@ -119,6 +119,7 @@ ALLOWED_HOSTS = [
 ]
 
 INSTALLED_APPS = [
+    "django.contrib.admin",
     "django.contrib.auth",
     "django.contrib.contenttypes",
     "django.contrib.sessions",
@@ -205,6 +206,8 @@ STATICFILES_DIRS = [
     ("plotly", Path(plotly.__file__).parent / "package_data"),
 ]
 WHITENOISE_USE_FINDERS = True
+# Built files are linked with their content hash (?v=...): browsers may keep them for good.
+WHITENOISE_IMMUTABLE_FILE_TEST = r"^/static/build/"
 WHITENOISE_AUTOREFRESH = DEBUG
 
 MEDIA_ROOT = VAR_DIR / "media"
@@ -254,6 +257,7 @@ REST_FRAMEWORK = {
     "DEFAULT_RENDERER_CLASSES": [
         "rest_framework.renderers.JSONRenderer",
         "rest_framework.renderers.BrowsableAPIRenderer",
+        "webapp.api.renderers.CsvRenderer",  # ?format=csv on every list endpoint
     ],
     "DEFAULT_THROTTLE_RATES": {"login": LOGIN_RATE},
     "NUM_PROXIES": NUM_PROXIES,

@@ -37,6 +37,9 @@ def configure() -> None:
     os.environ.setdefault("LOOPCHECK_VAR_DIR", str(TMP / "var"))
     os.environ["REDIS_URL"] = REDIS_URL
     os.environ["LOOPCHECK_QUEUE"] = QUEUE
+    # The suite logs in far more often than a person: the login throttle's own tests set
+    # their rate (tests/webapp/test_throttle.py).
+    os.environ.setdefault("LOOPCHECK_LOGIN_RATE", "100000/min")
     import django
     from django.apps import apps
 

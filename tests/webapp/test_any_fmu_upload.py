@@ -60,20 +60,18 @@ def test_the_form_accepts_float32_ports(eng):
 
 
 def test_the_plain_report_speaks_the_units_of_the_model():
-    from types import SimpleNamespace
+    # The report page's sentences (webapp.assessments.wording) come from assessment.narrative.
+    from assessment.narrative import report_text
 
-    from webapp.assessments.wording import report_text
-
-    a = SimpleNamespace(
-        resolved_config={"controller": {"type": "pid", "kp": 20.0, "ti": 300.0}},
-        config={},
-        summary={
+    results = {
+        "config": {"controller": {"type": "pid", "kp": 20.0, "ti": 300.0}},
+        "summary": {
             "units": {"y": "m", "u": "%", "kp": "%/m"},
             "suggestion": {"kp": 50.0, "ti": 60.0, "td": 0.0, "vendor": {"xp": 2.0, "tn": 60.0}},
         },
-        parameter_names=[],
-        system_label="a tank",
-    )
-    text = report_text(a, [])
+        "scenarios": [],
+        "parameter_names": [],
+    }
+    text = report_text(results, system_label="a tank")
     assert "Kp = 20.0 %/m" in text["what"]
     assert "Kp = 50.0 %/m" in text["change"] and "Xp = 2.00 m" in text["change"]

@@ -1,4 +1,10 @@
 from django.urls import include, path
+from drf_spectacular.renderers import (
+    OpenApiJsonRenderer,
+    OpenApiJsonRenderer2,
+    OpenApiYamlRenderer,
+    OpenApiYamlRenderer2,
+)
 from drf_spectacular.views import SpectacularAPIView, SpectacularRedocView, SpectacularSwaggerView
 from rest_framework.routers import DefaultRouter
 
@@ -12,9 +18,29 @@ router.register("series", views.SeriesFileViewSet, basename="series")
 router.register("assessments", views.AssessmentViewSet, basename="assessment")
 router.register("live-sessions", live.LiveSessionViewSet, basename="live-session")
 
+
+class SchemaView(SpectacularAPIView):
+    """The OpenAPI schema, shown in a browser rather than downloaded: JSON (application/json)
+    by default, YAML with ?format=yaml (application/yaml), both inline; the OpenAPI media types
+    for clients that ask for them."""
+
+    renderer_classes = [
+        OpenApiJsonRenderer2,
+        OpenApiYamlRenderer2,
+        OpenApiYamlRenderer,
+        OpenApiJsonRenderer,
+    ]
+
+    # Not an override of get(): the parent's get carries the schema of this endpoint.
+    def finalize_response(self, request, response, *args, **kwargs):
+        response = super().finalize_response(request, response, *args, **kwargs)
+        response["Content-Disposition"] = "inline"
+        return response
+
+
 urlpatterns = [
     path("token/", TokenView.as_view(), name="api-token"),
-    path("schema/", SpectacularAPIView.as_view(), name="api-schema"),
+    path("schema/", SchemaView.as_view(), name="api-schema"),
     path("docs/", SpectacularSwaggerView.as_view(url_name="api-schema"), name="api-docs"),
     path("redoc/", SpectacularRedocView.as_view(url_name="api-schema"), name="api-redoc"),
     path("live/<int:sid>/", live.LiveStatusView.as_view(), name="live-status"),

@@ -11,15 +11,21 @@ _ESCAPES = {ord("<"): "\\u003c", ord(">"): "\\u003e", ord("&"): "\\u0026"}
 
 def figure_json(figure: go.Figure) -> str:
     """The figure as JSON text that is safe inside <script type="application/json">."""
-    return figure.to_json(validate=False).translate(_ESCAPES)
+    return script_safe(figure.to_json(validate=False))
 
 
-def step_response(scenario: dict, config: dict | None) -> go.Figure:
-    """Fig. 8 of one scenario (downsampled trajectories), x in minutes since the step."""
+def script_safe(text: str) -> str:
+    """JSON text with <, > and & escaped, so it cannot end a <script> element."""
+    return text.translate(_ESCAPES)
+
+
+def step_response(scenario: dict, config: dict | None, *, y_unit: str | None = None) -> go.Figure:
+    """Fig. 8 of one scenario (downsampled trajectories), x in minutes since the step; y in
+    ``y_unit`` (None: the model names no unit, the axis shows none)."""
     t_step = None
     if config:
         t_step = (config.get("simulation") or {}).get("initialization_time")
-    return plots.step_response_figure(scenario, t_step=t_step)
+    return plots.step_response_figure(scenario, t_step=t_step, y_unit=y_unit or "")
 
 
 def eta_over_parameters(scenarios: list[dict]) -> go.Figure:
@@ -27,9 +33,11 @@ def eta_over_parameters(scenarios: list[dict]) -> go.Figure:
     return plots.eta_over_parameters_figure(scenarios)
 
 
-def eta_over_scenarios(scenarios: list[dict], parameter_names: list[str]) -> go.Figure:
-    """Fig. 9b: eta over the scenario parameters."""
-    return plots.eta_over_scenarios_figure(scenarios, parameter_names)
+def eta_over_scenarios(
+    scenarios: list[dict], parameter_names: list[str], *, axis_titles: dict | None = None
+) -> go.Figure:
+    """Fig. 9b: eta over the scenario parameters (axis titles: name -> readable title)."""
+    return plots.eta_over_scenarios_figure(scenarios, parameter_names, axis_titles=axis_titles)
 
 
 def comparison(

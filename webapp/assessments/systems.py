@@ -9,6 +9,7 @@ import logging
 from dataclasses import dataclass, field
 from functools import lru_cache
 
+from assessment import labels, proposals
 from webapp.assessments.models import SystemModel
 
 log = logging.getLogger("webapp.systems")
@@ -182,8 +183,72 @@ def starter_config(choice: SystemChoice) -> dict:
     base["system"] = {"y": outputs[0] if outputs else "", "u": inputs[0] if inputs else ""}
     if choice.library_model:
         base["system"]["model"] = choice.library_model
+    proposed = proposals.setpoint(variables_of(choice), base["system"]["y"])
     base["doe"] = {
         "n_scenarios": 10,
-        "setpoint": {"function": "step", "initial": 0.0, "final": {"min": 1.0, "max": 2.0}},
+        "setpoint": proposed
+        or {"function": "step", "initial": 0.0, "final": {"min": 1.0, "max": 2.0}},
     }
     return base
+
+
+def variables_of(choice: SystemChoice) -> list[dict]:
+    """The model description's variables behind a choice (dicts: name, causality, unit,
+    start, description); empty when they cannot be read."""
+    if choice.system_model is not None:
+        return list(choice.system_model.model_info.get("variables") or [])
+    if choice.library_model:
+        return list(_library_description(choice.library_model))
+    if choice.type_name:
+        system = preset(choice.type_name).get("system") or {}
+        if system.get("model"):
+            return list(_library_description(system["model"]))
+        if system.get("fmu"):
+            return list(_file_description(str(system["fmu"])))
+    return []
+
+
+def units_of(assessment) -> dict[str, str]:
+    """Variable name -> unit of the model behind an assessment (what the model says)."""
+    site_models = SystemModel.objects.filter(pk=assessment.system_model_id)
+    choice = resolve(key_of(assessment), site_models)
+    if choice is None:
+        return {}
+    return {v["name"]: v["unit"] for v in variables_of(choice) if v.get("unit")}
+
+
+@lru_cache(maxsize=32)
+def _file_description(path: str) -> tuple[dict, ...]:
+    try:
+        from assessment.fmu import describe_model
+
+        return tuple(describe_model(path).to_dict().get("variables") or ())
+    except Exception:  # noqa: BLE001 - a model that cannot be read tells no units
+        log.warning("cannot read the model %s", path, exc_info=True)
+        return ()
+
+
+@lru_cache(maxsize=32)
+def _library_description(name: str) -> tuple[dict, ...]:
+    try:
+        from assessment.fmu import describe_model
+        from models import fmu_path
+
+        return tuple(describe_model(fmu_path(name)).to_dict().get("variables") or ())
+    except Exception:  # noqa: BLE001 - a model that cannot be read proposes nothing
+        log.warning("cannot read bundled model %s", name, exc_info=True)
+        return ()
+
+
+def axis_titles(a) -> dict[str, str]:
+    """The scenario parameters' readable names with units (as the table heads them)."""
+    units = units_of(a)
+    unit = y_unit(a, units)
+    return {p: labels.parameter_label(p, y_unit=unit, units=units) for p in a.parameter_names}
+
+
+def y_unit(a, units: dict | None = None) -> str | None:
+    """The unit of the assessment's y as its model names it (None when it names none)."""
+    system = (a.resolved_config or a.config or {}).get("system")
+    y = system.get("y") if isinstance(system, dict) else None
+    return (units if units is not None else units_of(a)).get(y or "")

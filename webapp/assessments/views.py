@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import copy
 import json
-import math
 
 from django.conf import settings
 from django.contrib import messages
@@ -14,12 +13,22 @@ from django.core.files import File
 from django.http import Http404, HttpResponse, JsonResponse
 from django.shortcuts import get_object_or_404, redirect, render
 from django.urls import reverse
-from django.utils.html import escape
-from django.utils.safestring import mark_safe
 from django.views.decorators.http import require_GET, require_POST
 
+from assessment import narrative, proposals
 from assessment.errors import ConfigIssue
-from webapp.assessments import blobs, configform, figures, results, sources, systems, workflow
+from webapp.assessments import (
+    blobs,
+    comparison,
+    configform,
+    figures,
+    rerun,
+    results,
+    sources,
+    systems,
+    table,
+    workflow,
+)
 from webapp.assessments.forms import JsonConfigForm, SystemModelForm
 from webapp.assessments.models import (
     ACTIVE_STATUSES,
@@ -30,7 +39,6 @@ from webapp.assessments.models import (
     SystemModel,
 )
 from webapp.assessments.uploads import UploadError, check_fmu, received
-from webapp.assessments.wording import num, percent
 from webapp.sites import access
 from webapp.sites.models import Role, Site
 
@@ -57,6 +65,8 @@ def engineer_site(request, site_id) -> Site:
     site = get_object_or_404(sites, pk=site_id) if site_id else None
     if site is None:
         own = list(access.sites_of(request.user, role=Role.ENGINEER)[:2])
+        if not own:
+            raise PermissionDenied("only engineers of a site create assessments and upload models")
         if len(own) != 1:
             raise Http404("choose a site")
         site = own[0]
@@ -330,11 +340,13 @@ def _assessment_form(request, instance: Assessment | None):
         kept=kept_csv,
         signal_parameters=json.dumps(configform.signal_parameters()),
         unplaced=[],
+        far=proposals.far_ranges(full, systems.variables_of(choice)),
     )
     if request.method != "POST":
         return render(request, "assessments/form.html", context)
-    if not (form.is_valid() and setpoint.is_valid() and zset.is_valid()):
-        return render(request, "assessments/form.html", context)
+    # Every box is checked in one pass: the forms first, then the engine on the config built
+    # from the boxes that read as values; the page lists every problem at once.
+    forms_ok = [form.is_valid(), setpoint.is_valid(), zset.is_valid()]
     config = copy.deepcopy(base)
     form.apply(config)
     if setpoint_editable:
@@ -342,16 +354,21 @@ def _assessment_form(request, instance: Assessment | None):
     rows = [
         f
         for f in zset.forms
-        if f.cleaned_data and not f.cleaned_data.get("DELETE") and not f.is_blank
+        if getattr(f, "cleaned_data", None) and not f.cleaned_data.get("DELETE") and not f.is_blank
     ]
     for i, f in enumerate(rows):
         f.set_pointer(f"/doe/disturbances/{i}")
     configform.set_at(config, "/doe/disturbances", [f.spec() for f in rows] + kept_csv)
     config = _user_config(config, choice)
+    context["far"] = proposals.far_ranges(config, systems.variables_of(choice))
     issues = sources.validate(config, site_id=site.pk, system_model=choice.system_model)
-    if issues:
+    if issues or not all(forms_ok):
         context["unplaced"] = configform.place_issues(issues, [form, setpoint, *rows])
+        context["error_summary"] = configform.error_summary([form, setpoint, *zset.forms])
+        context["n_problems"] = len(context["error_summary"]) + len(context["unplaced"])
         return render(request, "assessments/form.html", context)
+    for pointer, message in context["far"]:
+        messages.warning(request, f"{pointer}: {message}")
     a = _save(request, instance, site, choice, config)
     return redirect("assessment", pk=a.pk)
 
@@ -448,6 +465,17 @@ def assessment_action(request, pk: int, action: str):
             request, f"Cloned as draft '{copy_.name}': change what you need and run it."
         )
         return redirect("assessment-edit", pk=copy_.pk)
+    if action == "rerun-suggested":
+        try:
+            copy_ = rerun.start_with_suggestion(a, user=request.user)
+        except workflow.WorkflowError as exc:
+            messages.error(request, str(exc))
+            return redirect("assessment", pk=a.pk)
+        if copy_ is None:
+            messages.error(request, "There is no suggestion this controller can take.")
+            return redirect("assessment", pk=a.pk)
+        messages.success(request, f"'{copy_.name}' runs with the suggested PID.")
+        return redirect(f"{reverse('compare')}?a={a.pk}&b={copy_.pk}")
     if action == "delete":
         if a.is_active:
             messages.error(request, "Cancel the assessment before deleting it.")
@@ -485,7 +513,9 @@ def assessment_detail(request, pk: int):
     if scenarios:
         figs["eta_params"] = figures.figure_json(figures.eta_over_parameters(scenarios))
         figs["eta_scenarios"] = figures.figure_json(
-            figures.eta_over_scenarios(scenarios, a.parameter_names)
+            figures.eta_over_scenarios(
+                scenarios, a.parameter_names, axis_titles=systems.axis_titles(a)
+            )
         )
         first = _default_scenario(rows, summary)
         if first is not None:
@@ -503,21 +533,42 @@ def assessment_detail(request, pk: int):
             ).get(pk=first.pk)
             figs["step"] = figures.figure_json(
                 figures.step_response(
-                    results.scenario_dict(full, trajectories="preview"), a.resolved_config
+                    results.scenario_dict(full, trajectories="preview"),
+                    a.resolved_config,
+                    y_unit=systems.y_unit(a),
                 )
             )
             figs["step_index"] = first.index
-    table_html = scenario_rows_html(
-        rows, a.parameter_names, kpi_names, index_kpi, worst, verification
+    units = systems.units_of(a)
+    y_unit = systems.y_unit(a, units)
+    columns = table.columns(
+        a.parameter_names,
+        kpi_names,
+        index_kpi,
+        verified=bool(verification),
+        y_unit=y_unit,
+        units=units,
     )
+    table_html = table.rows_html(rows, columns, worst, verification)
     ok_rows = [r for r in rows if r.status == "ok"]
+    document = {
+        "config": a.resolved_config or a.config,
+        "scenarios": scenarios,
+        "summary": a.summary,
+        "parameter_names": a.parameter_names,
+    }
     return render(
         request,
         "assessments/detail.html",
         {
+            "bound_caveat": narrative.bound_caveat(summary.get("suggestion"), document["config"]),
+            "next_steps": narrative.next_steps(document),
+            "can_rerun": rerun.suggested_controller(a) is not None,
             "a": a,
             "progress": a.progress(len(rows)),
             "table_html": table_html,
+            "columns": columns,
+            "n_more": sum(1 for c in columns if c.more),
             "n_rows": len(rows),
             "ok_rows": ok_rows,
             "kpi_names": kpi_names,
@@ -535,56 +586,14 @@ def assessment_detail(request, pk: int):
     )
 
 
-def _cell(value, digits: int = 3) -> str:
-    sort = "" if value is None else repr(float(value))
-    return f'<td data-v="{sort}">{escape(num(value, digits))}</td>'
-
-
-def scenario_rows_html(rows, parameter_names, kpi_names, index_kpi, worst, verification) -> str:
-    """The scenario table's body, built here: a template loop over ~3000 cells is the slowest
-    part of the results page. Every value is escaped."""
-    out = []
-    for r in rows:
-        ref = r.reference or {}
-        classes = ("worst" if r.index in worst else "") + (" failed" if r.status != "ok" else "")
-        cells = [
-            f'<td data-v="{r.index}"><a href="#" data-show-scenario="{r.index}">{r.index}</a></td>',
-            (
-                "<td>ok</td>"
-                if r.feasible is not False
-                else '<td><span class="status infeasible" title="No controller can reach this '
-                "scenario's setpoints: left out of eta, worst cases and the suggestion.\">"
-                "infeasible</span></td>"
-            )
-            if r.status == "ok"
-            else f'<td><span class="status failed">failed</span><div class="reason">'
-            f"{escape((r.error or {}).get('message', ''))}</div></td>",
-        ]
-        cells += [_cell(r.parameters.get(p), 4) for p in parameter_names]
-        eta = "" if r.eta is None else repr(float(r.eta))
-        cells.append(f'<td data-v="{eta}"><b>{escape(num(r.eta))}</b></td>')
-        cells += [_cell((r.kpi_tested or {}).get(k)) for k in kpi_names]
-        cells += [_cell(ref.get(k)) for k in ("kp", "ti", "td")]
-        cells.append(_cell((r.kpi_reference or {}).get(index_kpi)))
-        if verification:
-            v = verification.get(r.index) or {}
-            cells.append(_cell(v.get("kpi_suggested")))
-            imp = v.get("improvement")
-            cells.append(
-                f'<td data-v="{"" if imp is None else repr(float(imp))}">{escape(percent(imp))}</td>'
-            )
-        out.append(f'<tr class="{classes.strip()}" data-index="{r.index}">{"".join(cells)}</tr>')
-    return mark_safe("\n".join(out))  # noqa: S308 - built from escaped parts above
-
-
 def _default_scenario(rows, summary):
     """The scenario whose step response the page opens with: the worst case, else the first."""
     worst = summary.get("worst_cases") or []
     by_index = {r.index: r for r in rows}
     for i in worst:
-        if i in by_index and by_index[i].status == "ok":
+        if i in by_index and by_index[i].outcome.counted:
             return by_index[i]
-    ok = [r for r in rows if r.status == "ok" and r.eta is not None]
+    ok = [r for r in rows if r.outcome.counted and r.eta is not None]
     if ok:
         return min(ok, key=lambda r: r.eta)
     return rows[0] if rows else None
@@ -596,7 +605,9 @@ def scenario_figure(request, pk: int, index: int):
     a = visible_assessment(request, pk)
     row = get_object_or_404(ScenarioResult.objects.defer("timeseries"), assessment=a, index=index)
     figure = figures.step_response(
-        results.scenario_dict(row, trajectories="preview"), a.resolved_config
+        results.scenario_dict(row, trajectories="preview"),
+        a.resolved_config,
+        y_unit=systems.y_unit(a),
     )
     return HttpResponse(figures.figure_json(figure), content_type="application/json")
 
@@ -649,14 +660,18 @@ def report(request, pk: int):
     figs = {}
     if scenarios and summary:
         figs["eta_scenarios"] = figures.figure_json(
-            figures.eta_over_scenarios(scenarios, a.parameter_names)
+            figures.eta_over_scenarios(
+                scenarios, a.parameter_names, axis_titles=systems.axis_titles(a)
+            )
         )
         first = _default_scenario(rows, summary)
         if first is not None:
             full = ScenarioResult.objects.get(pk=first.pk)
             figs["step"] = figures.figure_json(
                 figures.step_response(
-                    results.scenario_dict(full, trajectories="preview"), a.resolved_config
+                    results.scenario_dict(full, trajectories="preview"),
+                    a.resolved_config,
+                    y_unit=systems.y_unit(a),
                 )
             )
     from webapp.assessments.wording import report_text
@@ -664,7 +679,7 @@ def report(request, pk: int):
     return render(
         request,
         "assessments/report.html",
-        {"a": a, "summary": summary, "text": report_text(a, rows), "figs": figs},
+        {"a": a, "summary": summary, "text": report_text(a), "figs": figs},
     )
 
 
@@ -672,7 +687,7 @@ def report(request, pk: int):
 @require_GET
 def report_download(request, pk: int):
     """The engine's self-contained HTML report (plotly inlined, opens offline)."""
-    from assessment.plots import report_html
+    from assessment.report import report_html
 
     a = visible_assessment(request, pk)
     if a.status != Status.DONE:
@@ -684,40 +699,32 @@ def report_download(request, pk: int):
 @login_required
 @require_GET
 def compare(request):
+    """Two assessments side by side; B may still run (the page follows it until it is done)."""
     visible = access.visible(
         Assessment.objects.select_related("site", "system_model"), request.user
     )
     choices = list(visible.filter(status=Status.DONE)[:200])
     a_id, b_id = request.GET.get("a"), request.GET.get("b")
-    context = {"choices": choices, "a": None, "b": None}
+    default_a, default_b = comparison.default_pair(choices)
+    context = {"choices": choices, "a": None, "b": None, "pick_a": default_a, "pick_b": default_b}
     if a_id and b_id and a_id.isdigit() and b_id.isdigit():
         a = get_object_or_404(visible, pk=int(a_id))
         b = get_object_or_404(visible, pk=int(b_id))
-        rows_a = {r.index: r for r in results.light_rows(a)}
-        rows_b = {r.index: r for r in results.light_rows(b)}
-        same_plan = (a.plan or []) == (b.plan or []) and bool(a.plan)
-        pairs = []
-        for i in sorted(set(rows_a) | set(rows_b)):
-            ea = rows_a[i].eta if i in rows_a else None
-            eb = rows_b[i].eta if i in rows_b else None
-            pairs.append((i, ea, eb))
-        kpi = (a.summary or {}).get("kpi") or "itae"
-        table = []
-        for i, ea, eb in pairs:
-            ka = (rows_a[i].kpi_tested or {}).get(kpi) if i in rows_a else None
-            kb = (rows_b[i].kpi_tested or {}).get(kpi) if i in rows_b else None
-            change = None
-            if ka and kb is not None and math.isfinite(ka) and ka != 0:
-                change = 1.0 - kb / ka
-            table.append(
-                {"index": i, "eta_a": ea, "eta_b": eb, "kpi_a": ka, "kpi_b": kb, "change": change}
-            )
+        for extra in (a, b):
+            if extra not in choices:
+                choices.append(extra)
+        found = comparison.compare(a, b)
+        pairs = [(r.index, r.eta_a, r.eta_b) for r in found["rows"]]
         context.update(
             a=a,
             b=b,
-            same_plan=same_plan,
-            table=table,
-            kpi=kpi,
+            pick_a=a.pk,
+            pick_b=b.pk,
+            cmp=found,
+            table=found["rows"],
+            kpi=found["kpi"],
+            same_plan=found["same_plan"],
+            progress_b=b.progress(),
             fig=figures.figure_json(figures.comparison(f"A: {a.name}", f"B: {b.name}", pairs)),
             controllers=[
                 (a, (a.resolved_config or a.config).get("controller", {})),
