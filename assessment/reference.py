@@ -4,8 +4,9 @@ This module optimises a callable ``objective(kp, ti, td) -> KPI`` and knows noth
 pipeline hands it a closure that runs one closed-loop simulation per call. Every call is one
 simulation, so the budget (``max_evaluations``) is the cost.
 
-The search runs in a normalised box: log(Kp) and log(Ti) (their effect is multiplicative, and the
-field notes show the log search behaving better), Td linear (its bound is usually 0).
+The search runs in a normalised box: log(Kp) and log(Ti) (their effect is multiplicative: doubling
+Kp from 1 to 2 %/K changes the loop as much as from 10 to 20, so a linear box would spend most
+of its points at the large values), Td linear (its lower bound is usually 0).
 
 Method ``auto``, in this order:
 
