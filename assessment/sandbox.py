@@ -450,5 +450,14 @@ def shared() -> Sandbox:
     return box
 
 
+def close_shared() -> None:
+    """End this process's sandbox, if it has one, and reap it: a worker process that exits
+    leaves no simulation process behind (the child's parent-death signal alone leaves it to
+    whoever reaps orphans)."""
+    box = _SHARED.pop(os.getpid(), None)
+    if box is not None:
+        box.close(timeout=2.0)
+
+
 def _map(fn: Callable, iterables: list[list]) -> list:
     return list(map(fn, *iterables))

@@ -12,6 +12,7 @@ import subprocess
 import sys
 import time
 import urllib.request
+from pathlib import Path
 
 from tests.webapp.harness import ROOT, TMP, fopdt_config, wait_for
 
@@ -102,12 +103,31 @@ def test_serve_runs_the_whole_product_without_servers():
         except subprocess.TimeoutExpired:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait(timeout=10)
-    # Nothing of the group is left running.
-    time.sleep(0.5)
-    try:
-        os.killpg(proc.pid, 0)
-        alive = True
-    except ProcessLookupError:
-        alive = False
-    assert not alive, "serve left a process running"
+
+    # Nothing of the group is left running (its last processes may take a moment to exit).
+    def gone() -> bool:
+        try:
+            os.killpg(proc.pid, 0)
+        except ProcessLookupError:
+            return True
+        return False
+
+    deadline = time.monotonic() + 10
+    while not gone() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert gone(), "serve left a process running: " + _group(proc.pid)
     assert not broker.socket_path(var).exists() or not broker._answers(broker.socket_path(var))
+
+
+def _group(pgid: int) -> str:
+    """The processes of process group ``pgid`` (pid, state, command), for a failure message."""
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+            if int(fields[2]) == pgid:
+                cmd = (stat.parent / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+                out.append(f"{stat.parent.name} {fields[0]} {cmd[:80]}")
+        except (OSError, ValueError, IndexError):
+            continue
+    return "; ".join(out) or "none listed"

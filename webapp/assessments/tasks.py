@@ -15,6 +15,7 @@ import time
 
 from celery import chord, shared_task
 from celery.exceptions import SoftTimeLimitExceeded
+from celery.signals import worker_process_shutdown
 from django.db import InterfaceError, OperationalError
 from django.utils import timezone
 
@@ -196,6 +197,14 @@ def _sandbox():
     from assessment import sandbox
 
     return sandbox.shared()
+
+
+@worker_process_shutdown.connect
+def _close_sandbox(**_) -> None:
+    """A pool process that exits ends its sandbox and reaps it."""
+    from assessment import sandbox
+
+    sandbox.close_shared()
 
 
 def _failed_result(scenario: dict, error: dict) -> dict:
