@@ -14,44 +14,48 @@ def fopdt_fmu():
     return fmu_path("fopdt")
 
 
+def fopdt_loop(fmu) -> dict:
+    """A quick loop on the FMU at ``fmu``: FOPDT K = 0.5 K/%, T = 120 s, L = 20 s around
+    288.15 K; 900 s windows (a new dict at each call)."""
+    return {
+        "name": "FOPDT test loop",
+        "system": {
+            "fmu": str(fmu),
+            "y": "y",
+            "u": "u",
+            "parameters": {"K": 0.5, "T": 120.0, "L": 20.0, "y_offset": 288.15},
+        },
+        "controller": {"type": "pid", "kp": 1.0, "ti": 400.0},
+        "doe": {
+            "n_scenarios": 4,
+            "seed": 7,
+            "setpoint": {
+                "function": "step",
+                "initial": {"min": 292.0, "max": 296.0},
+                "final": {"min": 292.0, "max": 296.0},
+            },
+            "disturbances": [
+                {"variable": "d", "function": "constant", "value": {"min": -2.0, "max": 2.0}}
+            ],
+        },
+        "simulation": {
+            "time": 1500.0,
+            "initialization_time": 600.0,
+            "step": 1.0,
+            "reference": {
+                "kp": [0.1, 50.0],
+                "ti": [10.0, 2000.0],
+                "td": [0.0, 60.0],
+                "max_evaluations": 60,
+            },
+        },
+    }
+
+
 @pytest.fixture
 def fopdt_config(fopdt_fmu):
-    """A quick loop: FOPDT K = 0.5 K/%, T = 120 s, L = 20 s around 288.15 K; 900 s windows."""
-    return copy.deepcopy(
-        {
-            "name": "FOPDT test loop",
-            "system": {
-                "fmu": str(fopdt_fmu),
-                "y": "y",
-                "u": "u",
-                "parameters": {"K": 0.5, "T": 120.0, "L": 20.0, "y_offset": 288.15},
-            },
-            "controller": {"type": "pid", "kp": 1.0, "ti": 400.0},
-            "doe": {
-                "n_scenarios": 4,
-                "seed": 7,
-                "setpoint": {
-                    "function": "step",
-                    "initial": {"min": 292.0, "max": 296.0},
-                    "final": {"min": 292.0, "max": 296.0},
-                },
-                "disturbances": [
-                    {"variable": "d", "function": "constant", "value": {"min": -2.0, "max": 2.0}}
-                ],
-            },
-            "simulation": {
-                "time": 1500.0,
-                "initialization_time": 600.0,
-                "step": 1.0,
-                "reference": {
-                    "kp": [0.1, 50.0],
-                    "ti": [10.0, 2000.0],
-                    "td": [0.0, 60.0],
-                    "max_evaluations": 60,
-                },
-            },
-        }
-    )
+    """:func:`fopdt_loop` on the bundled FOPDT FMU."""
+    return fopdt_loop(fopdt_fmu)
 
 
 @pytest.fixture(scope="session")

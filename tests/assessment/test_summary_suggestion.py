@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import copy
 import json
 
 import pytest
@@ -10,40 +9,21 @@ import pytest
 from assessment import kpi, pipeline
 from assessment.config import load_config
 from assessment.scenario import PreparedScenario
+from tests.assessment.conftest import fopdt_loop
 
-#: The conftest's FOPDT loop (K = 0.5 K/%, T = 120 s, L = 20 s; 900 s windows), once per module.
-CONFIG = {
-    "system": {
-        "y": "y",
-        "u": "u",
-        "parameters": {"K": 0.5, "T": 120.0, "L": 20.0, "y_offset": 288.15},
-    },
-    "controller": {"type": "pid", "kp": 1.0, "ti": 400.0},
-    "doe": {
-        "n_scenarios": 4,
-        "seed": 7,
-        "setpoint": {
-            "function": "step",
-            "initial": {"min": 292.0, "max": 296.0},
-            "final": {"min": 292.0, "max": 296.0},
-        },
-        "disturbances": [
-            {"variable": "d", "function": "constant", "value": {"min": -2.0, "max": 2.0}}
-        ],
-    },
-    "simulation": {
-        "time": 1500.0,
-        "initialization_time": 600.0,
-        "step": 1.0,
-        "reference": {"td": [0.0, 60.0], "max_evaluations": 60},
-    },
-}
+
+def loop(fmu) -> dict:
+    """The conftest's FOPDT loop with the reference's default Kp and Ti bounds (module-scoped
+    fixtures cannot take the function-scoped ``fopdt_config``)."""
+    config = fopdt_loop(fmu)
+    del config["name"]
+    config["simulation"]["reference"] = {"td": [0.0, 60.0], "max_evaluations": 60}
+    return config
 
 
 @pytest.fixture(scope="module")
 def summarized(fopdt_fmu):
-    config = copy.deepcopy(CONFIG)
-    config["system"]["fmu"] = str(fopdt_fmu)
+    config = loop(fopdt_fmu)
     config["suggestion"] = {"holdout": {"n_points": 10, "time_factor": 2.0}}
     planned = pipeline.plan(config)
     results = [pipeline.run_scenario(planned["config"], s) for s in planned["scenarios"]]
@@ -119,8 +99,7 @@ def test_a_constant_setpoint_replaces_the_system_types_step():
 def test_disturbance_steps_at_a_constant_setpoint_run_and_are_checked_without_overshoot(
     fopdt_fmu,
 ):
-    config = copy.deepcopy(CONFIG)
-    config["system"]["fmu"] = str(fopdt_fmu)
+    config = loop(fopdt_fmu)
     config["doe"]["n_scenarios"] = 2
     config["doe"]["setpoint"] = {"function": "constant", "value": {"min": 293.0, "max": 295.0}}
     config["doe"]["disturbances"] = [
