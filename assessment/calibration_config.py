@@ -20,9 +20,10 @@ from typing import Any
 
 import jsonschema
 
-from assessment.config import _fill, _issue_from
 from assessment.errors import ConfigError, ConfigIssue, FmuError
 from assessment.fmu import ModelInfo, describe_model
+from assessment.schema_rules import fill as _fill
+from assessment.schema_rules import issue_from as _issue_from
 from assessment.trends import Series, TrendError, model_units, read_trend, resample
 
 SCHEMA_PATH = Path(__file__).with_name("schema") / "calibration.schema.json"
