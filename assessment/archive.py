@@ -8,11 +8,11 @@ members at most.
 
 from __future__ import annotations
 
-import os
 import zipfile
 import zlib
 from pathlib import Path, PurePosixPath
 
+from assessment import environment
 from assessment.errors import FmuError
 
 MAX_RATIO = 200.0
@@ -23,7 +23,7 @@ _CHUNK = 1 << 20
 
 def max_unpacked_bytes() -> int:
     """$LOOPCHECK_FMU_MAX_UNPACKED_MB in bytes (default 2048 MB)."""
-    return int(float(os.environ.get("LOOPCHECK_FMU_MAX_UNPACKED_MB", "2048")) * 2**20)
+    return environment.fmu_max_unpacked_bytes()
 
 
 def _safe_name(archive: Path, name: str) -> PurePosixPath:

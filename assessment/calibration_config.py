@@ -20,6 +20,7 @@ from typing import Any
 
 import jsonschema
 
+from assessment import bundled
 from assessment.errors import ConfigError, ConfigIssue, FmuError
 from assessment.fmu import ModelInfo, describe_model
 from assessment.schema_rules import fill as _fill
@@ -124,10 +125,8 @@ def _fmu_path(data: dict, base: Path) -> Path:
         raise ConfigError([ConfigIssue("/fmu", "give either 'fmu' (a file) or 'model'")])
     if "fmu" in data:
         return (base / data["fmu"]).resolve()
-    from models import fmu_path  # the model library, imported lazily (it may build)
-
     try:
-        return Path(fmu_path(data["model"]))
+        return bundled.fmu_path(data["model"])
     except (KeyError, ValueError) as exc:
         raise ConfigError([ConfigIssue("/model", f"unknown bundled model: {exc}")]) from None
 

@@ -16,8 +16,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from assessment import cost, jsonguard
-from assessment.errors import ConfigError, ConfigIssue
+from assessment import bundled, cost, jsonguard
+from assessment.controller_fmu import bundled_controllers, controller_model_issues
+from assessment.errors import ConfigError, ConfigIssue, FmuError
+from assessment.fmu import binary_issue, describe_model
+from assessment.requirements import interface_issue, role_issue
 from assessment.schema_rules import (  # noqa: F401 - schema and fill_defaults are the API
     SCHEMA_PATH,
     fill_defaults,
@@ -27,6 +30,8 @@ from assessment.schema_rules import (  # noqa: F401 - schema and fill_defaults a
 from assessment.schema_rules import did_you_mean as _did_you_mean
 from assessment.schema_rules import json_pointer as _pointer
 from assessment.signals import check_spec
+from models import list_models
+from models.registry import list_system_types, system_type
 
 #: KPIs that can serve as the index (eta) and as the reference's objective.
 INDEX_KPIS = ("itae", "iae", "ise", "itse")
@@ -63,9 +68,7 @@ class SystemConfig:
         """The FMU file; a bundled model is built on first use."""
         if self.fmu_path is not None:
             return self.fmu_path
-        from models import fmu_path  # the model library; imported lazily (it may build)
-
-        return Path(fmu_path(self.model))
+        return bundled.fmu_path(self.model)
 
 
 @dataclass(frozen=True)
@@ -245,8 +248,6 @@ def load_config(
     _absolutise_paths(data, base)
     cfg = _build(data)
     if check_model:
-        from assessment.controller_fmu import controller_model_issues
-
         issues = model_issues(cfg) + controller_model_issues(cfg)
         if issues:
             raise ConfigError(issues)
@@ -313,12 +314,6 @@ def _apply_system_type(raw: dict) -> tuple[dict, list[ConfigIssue]]:
     else:
         return raw, []
     try:
-        from models.registry import list_system_types, system_type
-    except ImportError:  # the model library is not installed beside the engine
-        return raw, [
-            ConfigIssue(pointer, f"unknown system type '{name}': no model library installed")
-        ]
-    try:
         preset = system_type(name)
     except KeyError:
         names = [t["name"] for t in list_system_types()]
@@ -361,15 +356,10 @@ def _semantic_issues(data: dict, base: Path) -> list[ConfigIssue]:
         if "fmu" in system and not (base / system["fmu"]).is_file():
             add("/system/fmu", f"FMU file {base / system['fmu']} does not exist")
         if "model" in system:
-            try:
-                from models import list_models
-            except ImportError:
-                list_models = None
-            if list_models is not None:
-                known = [m if isinstance(m, str) else m.get("name") for m in list_models()]
-                if system["model"] not in known:
-                    hint = _did_you_mean(system["model"], known) or f" (known: {', '.join(known)})"
-                    add("/system/model", f"unknown bundled model '{system['model']}'{hint}")
+            known = [m if isinstance(m, str) else m.get("name") for m in list_models()]
+            if system["model"] not in known:
+                hint = _did_you_mean(system["model"], known) or f" (known: {', '.join(known)})"
+                add("/system/model", f"unknown bundled model '{system['model']}'{hint}")
 
     sim = data["simulation"]
     h, total, init = sim["step"], sim["time"], sim["initialization_time"]
@@ -441,8 +431,6 @@ def _semantic_issues(data: dict, base: Path) -> list[ConfigIssue]:
 
 def _controller_fmu_issues(ctrl: Mapping[str, Any], doe: Mapping[str, Any], base: Path) -> list:
     """The controller FMU is a file or a bundled controller; z maps disturbances of the DOE."""
-    from assessment.controller_fmu import bundled_controllers
-
     issues = []
     if not (base / ctrl["fmu"]).is_file():
         known = bundled_controllers()
@@ -558,9 +546,6 @@ def model_issues(cfg: Config) -> list[ConfigIssue]:
     Reads the model description only. An FMU that cannot be read at all is reported at
     /system/fmu; a bundled model that is not built yet is skipped (it is checked when built).
     """
-    from assessment.errors import FmuError
-    from assessment.fmu import describe_model
-
     path = cfg.system.fmu_path
     if path is None:
         try:
@@ -571,9 +556,6 @@ def model_issues(cfg: Config) -> list[ConfigIssue]:
         info = describe_model(path)
     except FmuError as exc:
         return [ConfigIssue("/system/fmu" if cfg.system.fmu_path else "/system/model", exc.message)]
-    from assessment.fmu import binary_issue
-    from assessment.requirements import interface_issue, role_issue
-
     where = "/system/fmu" if cfg.system.fmu_path else "/system/model"
     issues = []
     problem = interface_issue(info, cfg.system.fmi_type)

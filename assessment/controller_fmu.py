@@ -38,16 +38,22 @@ import warnings
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
-from assessment import fmu
+from assessment import bundled, fmu
 from assessment.errors import ConfigIssue, FmuError, SimulationError
 from assessment.requirements import settable
-
-if TYPE_CHECKING:
-    from assessment.config import Config
+from models.spec import model_names
 
 _FMI3_SUFFIX = "-fmi3"
+
+
+class ControllerConfig(Protocol):
+    """What this module reads of a config (``assessment.config.Config``, which imports this
+    module): the controller type and the config's ``controller`` object."""
+
+    controller_type: str
+    controller: Mapping[str, Any]
 
 
 # --------------------------------------------------------------------------- locating the FMU
@@ -56,10 +62,6 @@ _FMI3_SUFFIX = "-fmi3"
 def bundled_controllers() -> list[str]:
     """Names a config may give as ``controller.fmu`` for a bundled controller model: "pid"
     (FMI 2.0) and "pid-fmi3" (FMI 3.0) for each controller of the model library."""
-    try:
-        from models.spec import model_names
-    except ImportError:  # the model library is not installed beside the engine
-        return []
     names = model_names("controller")
     return [n for name in names for n in (name, name + _FMI3_SUFFIX)]
 
@@ -82,11 +84,9 @@ def resolve_controller_fmu(fmu_ref: str | Path) -> Path:
             code="controller_fmu_not_found",
             pointer="/controller/fmu",
         )
-    from models import fmu_path
-
     if name.endswith(_FMI3_SUFFIX):
-        return Path(fmu_path(name.removesuffix(_FMI3_SUFFIX), fmi_version="3.0"))
-    return Path(fmu_path(name))
+        return bundled.fmu_path(name.removesuffix(_FMI3_SUFFIX), fmi_version="3.0")
+    return bundled.fmu_path(name)
 
 
 # --------------------------------------------------------------------------- the mapping
@@ -226,7 +226,7 @@ def _mapping_error(problems: list[MappingProblem]) -> FmuError:
     return err
 
 
-def controller_model_issues(cfg: Config) -> list[ConfigIssue]:
+def controller_model_issues(cfg: ControllerConfig) -> list[ConfigIssue]:
     """The controller mapping checked against the controller FMU's model description (the
     XML only; no binary is loaded), for ``load_config``. Empty for other controller types; an
     FMU that cannot be read is reported at /controller/fmu."""
@@ -329,7 +329,7 @@ class FmuController:
         return u
 
 
-def open_controller_fmu(cfg: Config, *, h: float) -> FmuController:
+def open_controller_fmu(cfg: ControllerConfig, *, h: float) -> FmuController:
     """The controller under test of a config of controller type ``fmu``, for communication
     step ``h`` (s). The FMU is loaded once per process (``fmu.open_system``); each call gives a
     controller that starts with :meth:`FmuController.reset`. Raises FmuError for an FMU that

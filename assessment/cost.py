@@ -11,18 +11,14 @@ of CPU time at about a microsecond per step of a small FMU).
 
 from __future__ import annotations
 
-import os
 from collections.abc import Mapping
 from typing import Any
 
+from assessment import environment
 from assessment.errors import ConfigIssue
 
 #: Simulations of a scenario beside its reference budget: the tested run, the best reference.
 EXTRA_RUNS = 2
-
-
-def _limit(name: str, default: float) -> float:
-    return float(os.environ.get(name, default))
 
 
 def estimate(data: Mapping[str, Any]) -> dict[str, float]:
@@ -35,8 +31,8 @@ def estimate(data: Mapping[str, Any]) -> dict[str, float]:
 
 def cost_issues(data: Mapping[str, Any]) -> list[ConfigIssue]:
     """Issues naming the fields when a run would be too long or too large."""
-    per_run = _limit("LOOPCHECK_MAX_STEPS_PER_RUN", 1e7)
-    total = _limit("LOOPCHECK_MAX_SIMULATED_STEPS", 1e10)
+    per_run = environment.max_steps_per_run()
+    total = environment.max_simulated_steps()
     sim = data["simulation"]
     if not float(sim["step"]) > 0:
         return []  # the schema's own check names it

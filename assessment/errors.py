@@ -70,3 +70,10 @@ class SimulationError(LoopcheckError):
     """A simulation that failed; the message carries the FMU's own words where it gave any."""
 
     code = "simulation_failed"
+
+
+class SettingError(LoopcheckError, ValueError):
+    """An environment variable of the engine whose value is not of its type; the message names
+    the variable and the value."""
+
+    code = "setting_invalid"

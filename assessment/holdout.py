@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from assessment import checks, doe
-from assessment.config import Config
+from assessment.config import Config, load_config
 from assessment.scenario import design_parameters
 
 #: Samples drawn at most to collect ``n_points`` feasible points.
@@ -105,8 +105,6 @@ def _disturbance_variant(data: dict, disturbed: set[str]) -> dict | None:
 def holdout_points(cfg: Config, configs: Mapping[str, dict], n: int, seed: int) -> list[dict]:
     """``n`` points split over the configs (the disturbance kind takes its share, rounded),
     each {"kind", "parameters"}, sampled by LHS over each config's design space."""
-    from assessment.config import load_config
-
     settings = holdout_settings(cfg)
     n_dist = round(settings["disturbance_steps"] * n) if "disturbance" in configs else 0
     counts = {"setpoint": n - n_dist, "disturbance": n_dist}
@@ -183,8 +181,6 @@ def run_holdout(
 
 
 def _loaded(data: dict) -> Config:
-    from assessment.config import load_config
-
     return load_config(data, check_model=False)
 
 

@@ -10,17 +10,17 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from collections.abc import Iterator
 from typing import Any
 
+from assessment import environment
 from assessment.errors import ConfigError, ConfigIssue
 
 MAX_DEPTH = 32
 
 
 def max_bytes() -> int:
-    return int(float(os.environ.get("LOOPCHECK_CONFIG_MAX_KB", "2048")) * 1024)
+    return environment.config_max_bytes()
 
 
 class _NonFinite(str):

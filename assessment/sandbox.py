@@ -37,6 +37,7 @@ from multiprocessing.connection import Connection, Pipe, wait
 from pathlib import Path
 from typing import Any
 
+from assessment import environment
 from assessment.errors import LoopcheckError
 
 GUARD_SOURCE = Path(__file__).with_name("native") / "guard.c"
@@ -70,17 +71,7 @@ class Limits:
     def from_env(cls, env: dict[str, str] | None = None) -> Limits:
         """From LOOPCHECK_SANDBOX_STALL_S, LOOPCHECK_SANDBOX_MEMORY_MB and
         LOOPCHECK_SANDBOX_CPU_S; an unset variable keeps the default."""
-        env = os.environ if env is None else env
-        names = {"stall_s": "STALL_S", "memory_mb": "MEMORY_MB", "cpu_s": "CPU_S"}
-        values = {}
-        for field, suffix in names.items():
-            text = env.get(f"LOOPCHECK_SANDBOX_{suffix}", "").strip()
-            if text:
-                value = float(text)
-                if not (math.isfinite(value) and value > 0):
-                    raise ValueError(f"LOOPCHECK_SANDBOX_{suffix} must be a positive number")
-                values[field] = value
-        return cls(**values)
+        return cls(**environment.sandbox_limits(env))
 
 
 # --------------------------------------------------------------------------- in the child

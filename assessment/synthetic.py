@@ -76,9 +76,9 @@ def reheater_problem(
     changes: parameter -> (factor, bounds), default DEFAULT_CHANGES. gaps: (from, to) in s
     from the start whose rows are left out; default one of 45 min on each day.
     """
+    from assessment.bundled import fmu_path
     from assessment.calibration import Simulator
     from assessment.fmu import describe_model
-    from models import fmu_path
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)

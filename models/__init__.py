@@ -5,7 +5,7 @@
 sources. ``python -m models build`` builds all of them into ``models/build/``.
 """
 
-from .builder import BUILD_DIR, build, fmu_path, list_models
+from .builder import BUILD_DIR, BuildError, build, fmu_path, list_models
 from .spec import MODELS_DIR
 
-__all__ = ["BUILD_DIR", "MODELS_DIR", "build", "fmu_path", "list_models"]
+__all__ = ["BUILD_DIR", "MODELS_DIR", "BuildError", "build", "fmu_path", "list_models"]

@@ -7,7 +7,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from .builder import build, list_models
+from .builder import BuildError, build, list_models
+from .reference import CASES, write_reference
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -24,18 +25,14 @@ def main(argv: list[str] | None = None) -> int:
         for m in list_models(None):
             print(f"{m['name']:<12} {m['kind']:<11} {m['title']}")
         return 0
-    from assessment.errors import LoopcheckError
-
     if args.command == "reference":
-        from .reference import CASES, write_reference
-
         for name in args.names or list(CASES):
             print(write_reference(name))
         return 0
 
     try:
         paths = build(args.names or None, out_dir=args.out_dir)
-    except LoopcheckError as exc:
+    except BuildError as exc:
         print(f"error [{exc.code}]: {exc.message}", file=sys.stderr)
         return 1
     for path in paths.values():

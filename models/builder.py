@@ -36,12 +36,22 @@ CFLAGS = ["-std=gnu11", "-Wall", "-Werror", "-O2", "-fPIC", "-shared", "-fvisibi
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 
 
-def _error(message: str, code: str):
-    # Imported here: assessment may import models (the system-type registry) at its own
-    # import time.
-    from assessment.errors import FmuError
+class BuildError(Exception):
+    """A bundled model that cannot be built (unknown name, no compiler, a failed compile).
 
-    return FmuError(message, code=code)
+    ``code`` is stable (gcc_missing, model_build_failed, model_unknown, ...); ``message`` is a
+    sentence a person understands. The model library imports nothing of the engine: the engine
+    turns this into its FmuError (``assessment.bundled``).
+    """
+
+    def __init__(self, message: str, *, code: str):
+        super().__init__(message)
+        self.message = message
+        self.code = code
+
+
+def _error(message: str, code: str) -> BuildError:
+    return BuildError(message, code=code)
 
 
 def fmu_filename(name: str, fmi_version: str = "2.0") -> str:

@@ -55,16 +55,11 @@ import dj_database_url
 import plotly
 from django.core.exceptions import ImproperlyConfigured
 
+from webapp.env import env_bool, env_float, env_int, env_list, env_str
+
 BASE_DIR = Path(__file__).resolve().parent.parent
-VAR_DIR = Path(os.environ.get("LOOPCHECK_VAR_DIR", BASE_DIR / "var")).resolve()
+VAR_DIR = Path(env_str("LOOPCHECK_VAR_DIR") or BASE_DIR / "var").resolve()
 VAR_DIR.mkdir(parents=True, exist_ok=True)
-
-
-def _flag(name: str, default: bool = False) -> bool:
-    value = os.environ.get(name)
-    if value is None:
-        return default
-    return value.strip().lower() in ("1", "true", "yes", "on")
 
 
 def _kept_secret_key(path: Path) -> str:
@@ -99,8 +94,8 @@ def _kept_secret_key(path: Path) -> str:
     return key
 
 
-HTTPS = _flag("LOOPCHECK_HTTPS")
-SECRET_KEY = os.environ.get("LOOPCHECK_SECRET_KEY", "").strip()
+HTTPS = env_bool("LOOPCHECK_HTTPS")
+SECRET_KEY = env_str("LOOPCHECK_SECRET_KEY")
 if not SECRET_KEY and HTTPS:
     raise ImproperlyConfigured(
         "LOOPCHECK_HTTPS=1 needs LOOPCHECK_SECRET_KEY: set it to at least 50 random characters, "
@@ -109,14 +104,8 @@ if not SECRET_KEY and HTTPS:
     )
 if not SECRET_KEY:
     SECRET_KEY = _kept_secret_key(VAR_DIR / "secret-key")
-DEBUG = _flag("LOOPCHECK_DEBUG")
-ALLOWED_HOSTS = [
-    h.strip()
-    for h in os.environ.get(
-        "LOOPCHECK_ALLOWED_HOSTS", "localhost,127.0.0.1,[::1],testserver"
-    ).split(",")
-    if h.strip()
-]
+DEBUG = env_bool("LOOPCHECK_DEBUG")
+ALLOWED_HOSTS = env_list("LOOPCHECK_ALLOWED_HOSTS", "localhost,127.0.0.1,[::1],testserver")
 
 INSTALLED_APPS = [
     "django.contrib.admin",
@@ -192,7 +181,7 @@ LOGIN_REDIRECT_URL = "dashboard"
 LOGOUT_REDIRECT_URL = "login"
 
 LANGUAGE_CODE = "en"
-TIME_ZONE = os.environ.get("LOOPCHECK_TIME_ZONE", "UTC")
+TIME_ZONE = env_str("LOOPCHECK_TIME_ZONE") or "UTC"
 USE_I18N = False
 USE_TZ = True
 
@@ -211,38 +200,36 @@ WHITENOISE_IMMUTABLE_FILE_TEST = r"^/static/build/"
 WHITENOISE_AUTOREFRESH = DEBUG
 
 MEDIA_ROOT = VAR_DIR / "media"
-MAX_UPLOAD_BYTES = int(float(os.environ.get("LOOPCHECK_MAX_UPLOAD_MB", "200")) * 1024 * 1024)
+MAX_UPLOAD_BYTES = int(env_float("LOOPCHECK_MAX_UPLOAD_MB", 200) * 1024 * 1024)
 # A measured series is read whole by each worker; the engine's bound (50 MB) caps this one.
-MAX_SERIES_BYTES = int(float(os.environ.get("LOOPCHECK_MAX_SERIES_MB", "20")) * 1024 * 1024)
+MAX_SERIES_BYTES = int(env_float("LOOPCHECK_MAX_SERIES_MB", 20) * 1024 * 1024)
 DATA_UPLOAD_MAX_MEMORY_SIZE = 10 * 1024 * 1024
 FILE_UPLOAD_MAX_MEMORY_SIZE = 5 * 1024 * 1024
 
 SESSION_COOKIE_HTTPONLY = True
 X_FRAME_OPTIONS = "DENY"
-CSRF_TRUSTED_ORIGINS = [
-    o.strip() for o in os.environ.get("LOOPCHECK_CSRF_TRUSTED_ORIGINS", "").split(",") if o.strip()
-]
+CSRF_TRUSTED_ORIGINS = env_list("LOOPCHECK_CSRF_TRUSTED_ORIGINS")
 if HTTPS:
     SESSION_COOKIE_SECURE = True
     CSRF_COOKIE_SECURE = True
     SECURE_SSL_REDIRECT = True
-    SECURE_HSTS_SECONDS = int(os.environ.get("LOOPCHECK_HSTS_SECONDS", "31536000"))
-    SECURE_HSTS_INCLUDE_SUBDOMAINS = _flag("LOOPCHECK_HSTS_INCLUDE_SUBDOMAINS", True)
-    SECURE_HSTS_PRELOAD = _flag("LOOPCHECK_HSTS_PRELOAD", True)
-    _proxy_header = os.environ.get("LOOPCHECK_PROXY_SSL_HEADER", "X-Forwarded-Proto").strip()
+    SECURE_HSTS_SECONDS = env_int("LOOPCHECK_HSTS_SECONDS", 31536000)
+    SECURE_HSTS_INCLUDE_SUBDOMAINS = env_bool("LOOPCHECK_HSTS_INCLUDE_SUBDOMAINS", True)
+    SECURE_HSTS_PRELOAD = env_bool("LOOPCHECK_HSTS_PRELOAD", True)
+    _proxy_header = env_str("LOOPCHECK_PROXY_SSL_HEADER", "X-Forwarded-Proto")
     if _proxy_header:
         # Trusted only because the proxy in front sets it on every request it forwards.
         SECURE_PROXY_SSL_HEADER = ("HTTP_" + _proxy_header.upper().replace("-", "_"), "https")
 
 # Login attempts, on the page and at POST /api/token/, per client address (webapp.api.throttle).
-LOGIN_RATE = os.environ.get("LOOPCHECK_LOGIN_RATE", "10/min").strip()
+LOGIN_RATE = env_str("LOOPCHECK_LOGIN_RATE", "10/min")
 if not re.fullmatch(r"\d+/(s|sec|m|min|h|hour|d|day)", LOGIN_RATE):
     raise ImproperlyConfigured(
         f"LOOPCHECK_LOGIN_RATE={LOGIN_RATE!r} is no rate: give attempts/period, e.g. 10/min"
     )
 # The client address is the one the proxy in front appends to X-Forwarded-For (with
 # LOOPCHECK_HTTPS), else the connection's: a client cannot pick its own by sending the header.
-NUM_PROXIES = int(os.environ.get("LOOPCHECK_NUM_PROXIES", "1" if HTTPS else "0"))
+NUM_PROXIES = env_int("LOOPCHECK_NUM_PROXIES", 1 if HTTPS else 0)
 
 # --------------------------------------------------------------------------- REST API
 REST_FRAMEWORK = {
@@ -287,7 +274,7 @@ SPECTACULAR_SETTINGS = {
 # --------------------------------------------------------------------------- Celery
 from webapp import broker as _broker  # noqa: E402 - the embedded Redis's addresses
 
-REDIS_URL = os.environ.get("REDIS_URL", "").strip()
+REDIS_URL = env_str("REDIS_URL")
 # Without REDIS_URL, `manage.py serve` starts a Redis of its own on a unix socket under
 # VAR_DIR (webapp.broker): one broker path for tasks and live channels in every mode.
 EMBEDDED_REDIS = not REDIS_URL
@@ -302,21 +289,30 @@ CELERY_BROKER_TRANSPORT_OPTIONS = {
     # (webapp.assessments.watchdog) once its lease is silent for LOOPCHECK_LEASE_S (45 s,
     # swept every 15 s): the loss is the scenario in flight plus at most a minute. A late
     # redelivery of a task that runs elsewhere finds its lease alive and does nothing.
-    "visibility_timeout": float(os.environ.get("LOOPCHECK_VISIBILITY_TIMEOUT", "3600")),
+    "visibility_timeout": env_float("LOOPCHECK_VISIBILITY_TIMEOUT", 3600),
     # How often a worker looks for such tasks (s); kombu scans every interval * throttle.
-    "unacked_restore_interval": float(os.environ.get("LOOPCHECK_RESTORE_INTERVAL", "10")),
+    "unacked_restore_interval": env_float("LOOPCHECK_RESTORE_INTERVAL", 10),
     "unacked_restore_throttle": 1,
 }
-CELERY_TASK_DEFAULT_QUEUE = os.environ.get("LOOPCHECK_QUEUE", "loopcheck")
+CELERY_TASK_DEFAULT_QUEUE = env_str("LOOPCHECK_QUEUE") or "loopcheck"
 # Live sessions wait on a controller step by step and hold their worker process while they
 # run: their own queue, consumed by their own worker, so a session never waits behind an
 # assessment's scenarios and an assessment never waits behind sessions.
-LIVE_QUEUE = os.environ.get("LOOPCHECK_LIVE_QUEUE", f"{CELERY_TASK_DEFAULT_QUEUE}-live")
+LIVE_QUEUE = env_str("LOOPCHECK_LIVE_QUEUE") or f"{CELERY_TASK_DEFAULT_QUEUE}-live"
 CELERY_TASK_ROUTES = {"webapp.assessments.tasks.run_live_session": {"queue": LIVE_QUEUE}}
+# A task is acknowledged when it has run, not when a worker takes it: the task of a worker that
+# dies mid-batch stays in Redis to be delivered again. Every task may run twice: it checks the
+# run token and skips the scenarios stored already.
 CELERY_TASK_ACKS_LATE = True
+# Late acknowledgement alone still acknowledges the task of a worker process that was killed
+# (SIGKILL, out of memory); rejecting it instead puts it back on the queue for another process.
 CELERY_TASK_REJECT_ON_WORKER_LOST = True
+# A worker process reserves only the task it runs: a batch takes minutes, so a second batch
+# reserved behind it would wait while another process is idle, and be lost with it.
 CELERY_WORKER_PREFETCH_MULTIPLIER = 1
-CELERY_WORKER_MAX_TASKS_PER_CHILD = int(os.environ.get("LOOPCHECK_MAX_TASKS_PER_CHILD", "200"))
+# A worker process is replaced after this many tasks: the FMU binaries it loads stay mapped
+# for the life of the process and whatever they leak is given back when it ends.
+CELERY_WORKER_MAX_TASKS_PER_CHILD = env_int("LOOPCHECK_MAX_TASKS_PER_CHILD", 200, minimum=1)
 CELERY_WORKER_POOL = "prefork"
 CELERY_TASK_SERIALIZER = "json"
 CELERY_RESULT_SERIALIZER = "json"
@@ -336,6 +332,7 @@ if REDIS_URL:
         }
     }
 
+LOG_LEVEL = env_str("LOOPCHECK_LOG_LEVEL") or "INFO"
 LOGGING = {
     "version": 1,
     "disable_existing_loggers": False,
@@ -349,9 +346,27 @@ LOGGING = {
         },
     },
     "loggers": {
-        "webapp": {"handlers": ["console"], "level": os.environ.get("LOOPCHECK_LOG_LEVEL", "INFO")},
+        "webapp": {"handlers": ["console"], "level": LOG_LEVEL},
         # Every 500 (ERROR, with the traceback) and refused hosts or requests (security).
         "django.request": {"handlers": ["errors"], "level": "ERROR", "propagate": False},
         "django.security": {"handlers": ["errors"], "level": "WARNING", "propagate": False},
     },
 }
+
+# --------------------------------------------------------------------------- the app's own
+# Watchdog (webapp.assessments.watchdog): a lease silent this long (s) belongs to a lost task;
+# each worker sweeps this often (s).
+LEASE_S = env_float("LOOPCHECK_LEASE_S", 45)
+SWEEP_S = env_float("LOOPCHECK_SWEEP_S", 15)
+# Backstop soft time limit of a batch task (s; the hard limit is a minute later).
+BATCH_TIME_LIMIT_S = env_float("LOOPCHECK_BATCH_TIME_LIMIT_S", 6 * 3600)
+# Worker processes of `manage.py serve` for live sessions.
+LIVE_CONCURRENCY = env_int("LOOPCHECK_LIVE_CONCURRENCY", 4, minimum=1)
+# `manage.py serve`'s address and `manage.py bootstrap`'s first user, site and URL.
+ADDRPORT = env_str("LOOPCHECK_ADDRPORT") or "127.0.0.1:8000"
+ADMIN_USER = env_str("LOOPCHECK_ADMIN_USER") or "engineer"
+ADMIN_PASSWORD = env_str("LOOPCHECK_ADMIN_PASSWORD")
+BOOTSTRAP_SITE = env_str("LOOPCHECK_SITE") or "Demo building"
+SITE_URL = env_str("LOOPCHECK_URL") or "http://127.0.0.1:8000/"
+# The pages load the full plotly.js instead of the partial bundle (the benchmark compares).
+FULL_PLOTLY = env_bool("LOOPCHECK_PLOTLY_FULL")

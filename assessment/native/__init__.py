@@ -19,6 +19,8 @@ import warnings
 from ctypes import POINTER, Structure, c_double, c_int, c_long, c_size_t, c_void_p
 from pathlib import Path
 
+from assessment import environment
+
 SOURCE = Path(__file__).with_name("loop.c")
 CFLAGS = ("-O2", "-Wall", "-Werror", "-shared", "-fPIC")
 
@@ -109,8 +111,7 @@ _tried = False
 
 def cache_dir() -> Path:
     """The folder of compiled artefacts: $LOOPCHECK_CACHE_DIR or ~/.cache/loopcheck."""
-    env = os.environ.get("LOOPCHECK_CACHE_DIR")
-    return Path(env) if env else Path.home() / ".cache" / "loopcheck"
+    return environment.cache_dir()
 
 
 def library_path(source: Path = SOURCE) -> Path:

@@ -14,7 +14,7 @@ import random
 
 import pytest
 
-from tests.webapp.harness import QUEUE, TMP, Worker, wait_for
+from tests.webapp.harness import QUEUE, TMP, Worker, reconfigure, wait_for
 from webapp import broker
 
 pytestmark = [pytest.mark.redis, pytest.mark.slow, pytest.mark.django_db(transaction=True)]
@@ -25,7 +25,7 @@ KILLS = 4
 
 @pytest.fixture()
 def embedded():
-    from webapp.celery import app, reconfigure
+    from webapp.celery import app
 
     var = TMP / "cycles-var"
     server = broker.start(var)

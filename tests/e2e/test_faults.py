@@ -16,6 +16,7 @@ from tests.webapp.harness import (
     fopdt_config,
     make_system_model,
     purge_queue,
+    reconfigure,
     wait_ended,
     wait_for,
 )
@@ -143,7 +144,7 @@ def hanging(a: Assessment) -> list[int]:
 
 @pytest.fixture()
 def own_redis(tmp_path):
-    from webapp.celery import app, reconfigure
+    from webapp.celery import app
 
     server = RedisServer(tmp_path / "redis").start()
     before = {k: app.conf[k] for k in ("broker_url", "result_backend")}

@@ -12,7 +12,6 @@ from pathlib import Path
 import pytest
 
 import models
-from assessment.errors import LoopcheckError
 from models import builder
 from models.spec import generate_model_description, load_spec
 
@@ -79,7 +78,7 @@ def test_two_processes_building_at_once_leave_a_valid_fmu(tmp_path):
 def test_missing_gcc_gives_a_clear_error(tmp_path, monkeypatch):
     monkeypatch.delenv("CC", raising=False)
     monkeypatch.setattr(builder.shutil, "which", lambda name: None)
-    with pytest.raises(LoopcheckError) as exc:
+    with pytest.raises(models.BuildError) as exc:
         models.fmu_path("fopdt", out_dir=tmp_path)
     assert exc.value.code == "gcc_missing"
     assert "gcc" in exc.value.message
@@ -89,13 +88,13 @@ def test_missing_gcc_gives_a_clear_error(tmp_path, monkeypatch):
 def test_missing_gcc_on_an_empty_path(tmp_path, monkeypatch):
     monkeypatch.delenv("CC", raising=False)
     monkeypatch.setenv("PATH", "")
-    with pytest.raises(LoopcheckError) as exc:
+    with pytest.raises(models.BuildError) as exc:
         models.build(["fopdt"], out_dir=tmp_path)
     assert exc.value.code == "gcc_missing"
 
 
 def test_unknown_model_names_the_bundled_ones():
-    with pytest.raises(LoopcheckError) as exc:
+    with pytest.raises(models.BuildError) as exc:
         models.fmu_path("boiler")
     assert exc.value.code == "model_unknown"
     for name in ("fopdt", "reheater", "room"):
@@ -103,7 +102,7 @@ def test_unknown_model_names_the_bundled_ones():
 
 
 def test_unsupported_fmi_version():
-    with pytest.raises(LoopcheckError) as exc:
+    with pytest.raises(models.BuildError) as exc:
         models.fmu_path("fopdt", fmi_version="1.0")
     assert exc.value.code == "fmi_version_unsupported"
 

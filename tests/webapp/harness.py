@@ -12,11 +12,13 @@ import os
 import signal
 import subprocess
 import tempfile
+import threading
 import time
 import uuid
 from pathlib import Path
 
 import pytest
+from kombu import pools
 
 from tests.assessment.configs import fopdt_config  # noqa: F401 - used by the web tests
 
@@ -45,8 +47,6 @@ def configure() -> None:
 
     if not apps.ready:
         django.setup()
-    from webapp.celery import reconfigure
-
     reconfigure(
         broker_url=REDIS_URL,
         result_backend=REDIS_URL,
@@ -54,6 +54,25 @@ def configure() -> None:
         task_routes={"webapp.assessments.tasks.run_live_session": {"queue": f"{QUEUE}-live"}},
         broker_transport_options={"visibility_timeout": 30.0},
     )
+
+
+def reconfigure(**conf) -> None:
+    """Change the broker or backend settings of this process's Celery app while it runs.
+
+    Celery caches its connection pool and result backend on first use; this drops both so the
+    next task sent uses ``conf`` (keys as in Celery's lower-case settings, e.g. broker_url).
+    It touches private attributes of the app, which the tests alone need.
+    """
+    from webapp.celery import app  # once Django is set up by configure()
+
+    app.conf.update(**conf)
+    if app._pool is not None:
+        app._pool.force_close_all()
+        app._pool = None
+    app.__dict__.pop("amqp", None)  # its queues and producer pool follow the new settings
+    pools.reset()  # kombu's process-wide producer pools hold the connection pools closed above
+    app._backend_cache = None
+    app._local = threading.local()
 
 
 configure()

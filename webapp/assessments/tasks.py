@@ -10,12 +10,12 @@ only redoes the scenario that was in flight.
 from __future__ import annotations
 
 import logging
-import os
 import time
 
 from celery import chord, shared_task
 from celery.exceptions import SoftTimeLimitExceeded
 from celery.signals import worker_process_shutdown
+from django.conf import settings
 from django.db import InterfaceError, OperationalError
 from django.utils import timezone
 
@@ -106,7 +106,7 @@ def plan_assessment(self, assessment_id: int, token: str) -> int:
 #: for LOOPCHECK_SANDBOX_STALL_S, CPU time per scenario), so these catch only what runs outside
 #: it (a database that blocks). The soft limit stores the batch's remaining scenarios as failed
 #: with the reason; the hard limit, a minute later, ends the process.
-BATCH_SOFT_LIMIT_S = float(os.environ.get("LOOPCHECK_BATCH_TIME_LIMIT_S", str(6 * 3600)))
+BATCH_SOFT_LIMIT_S = settings.BATCH_TIME_LIMIT_S
 
 
 @shared_task(

@@ -26,13 +26,13 @@ rather than run a third time: a scenario that kills its worker does not do so fo
 from __future__ import annotations
 
 import logging
-import os
 import threading
 import time
 import uuid
 from dataclasses import dataclass
 from datetime import datetime, timedelta
 
+from django.conf import settings
 from django.db import transaction
 from django.utils import timezone
 
@@ -41,9 +41,9 @@ from webapp.assessments.models import Assessment, ScenarioResult, Status, TaskLe
 log = logging.getLogger("webapp.watchdog")
 
 #: A lease that did not move for this long (s) belongs to a lost task.
-LEASE_S = float(os.environ.get("LOOPCHECK_LEASE_S", "45"))
+LEASE_S = settings.LEASE_S
 #: How often each worker sweeps (s).
-SWEEP_S = float(os.environ.get("LOOPCHECK_SWEEP_S", "15"))
+SWEEP_S = settings.SWEEP_S
 #: A batch lost again after this many resends fails the run.
 MAX_RESENDS = 3
 #: A scenario in flight when its task was lost this many times is failed.

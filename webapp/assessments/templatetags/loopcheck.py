@@ -1,11 +1,11 @@
 """Template filters and tags: numbers and percentages for people, the plotly.js script."""
 
 import hashlib
-import os
 from functools import lru_cache
 from pathlib import Path
 
 from django import template
+from django.conf import settings
 from django.templatetags.static import static
 from django.utils.html import format_html
 from django.utils.safestring import mark_safe
@@ -65,7 +65,7 @@ def plotly_source() -> tuple[str, str]:
     The hash in the URL lets browsers cache it for good."""
     from django.contrib.staticfiles import finders
 
-    names = (PLOTLY_FULL,) if os.environ.get("LOOPCHECK_PLOTLY_FULL") else (PLOTLY_BUNDLE,)
+    names = (PLOTLY_FULL,) if settings.FULL_PLOTLY else (PLOTLY_BUNDLE,)
     for name in (*names, PLOTLY_FULL):
         path = finders.find(name)
         if path:

@@ -8,7 +8,6 @@ var/first-login.txt (readable by the owner only).
 from __future__ import annotations
 
 import json
-import os
 import secrets
 from pathlib import Path
 
@@ -27,13 +26,9 @@ class Command(BaseCommand):
     help = "Create the tables, a first engineer and site, and draft assessments of the bundled examples."
 
     def add_arguments(self, parser):
-        parser.add_argument(
-            "--username", default=os.environ.get("LOOPCHECK_ADMIN_USER", "engineer")
-        )
-        parser.add_argument("--site", default=os.environ.get("LOOPCHECK_SITE", "Demo building"))
-        parser.add_argument(
-            "--url", default=os.environ.get("LOOPCHECK_URL", "http://127.0.0.1:8000/")
-        )
+        parser.add_argument("--username", default=settings.ADMIN_USER)
+        parser.add_argument("--site", default=settings.BOOTSTRAP_SITE)
+        parser.add_argument("--url", default=settings.SITE_URL)
         parser.add_argument(
             "--no-examples", action="store_true", help="do not add the example drafts"
         )
@@ -44,7 +39,7 @@ class Command(BaseCommand):
         login_file = Path(settings.VAR_DIR) / "first-login.txt"
         user = User.objects.filter(username=username).first()
         if user is None:
-            password = os.environ.get("LOOPCHECK_ADMIN_PASSWORD") or secrets.token_urlsafe(9)
+            password = settings.ADMIN_PASSWORD or secrets.token_urlsafe(9)
             # The first user administers the installation (/admin/: users, sites, members).
             user = User.objects.create_superuser(username=username, password=password)
             login_file.write_text(f"{username}\n{password}\n")

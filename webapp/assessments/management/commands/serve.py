@@ -24,9 +24,7 @@ class Command(BaseCommand):
     help = "Run the whole product: bootstrap, the Celery workers (tasks, live sessions), the web server."
 
     def add_arguments(self, parser):
-        parser.add_argument(
-            "addrport", nargs="?", default=os.environ.get("LOOPCHECK_ADDRPORT", "127.0.0.1:8000")
-        )
+        parser.add_argument("addrport", nargs="?", default=settings.ADDRPORT)
         parser.add_argument(
             "--concurrency", type=int, default=None, help="worker processes (default: cores)"
         )
@@ -93,7 +91,7 @@ def worker_command(
 
 
 #: Worker processes for live sessions: each holds one while its controller answers.
-LIVE_CONCURRENCY = int(os.environ.get("LOOPCHECK_LIVE_CONCURRENCY", "4"))
+LIVE_CONCURRENCY = settings.LIVE_CONCURRENCY
 
 
 def start_workers(concurrency: int | None = None) -> list[subprocess.Popen]:
