@@ -131,44 +131,69 @@ def _fmu_path(data: dict, base: Path) -> Path:
         raise ConfigError([ConfigIssue("/model", f"unknown bundled model: {exc}")]) from None
 
 
+_INPUT = (("input",), "an input")
+_PARAMETER = (("parameter", "structuralParameter"), "a parameter")
+_OUTPUT = (("output", "local"), "an output")
+
+
 def _model_issues(data: dict, info: ModelInfo) -> list[ConfigIssue]:
+    """The config's names checked against the FMU's model description, and the tuners'
+    bounds and start values."""
+    wanted = [(f"/inputs/{var}", var, *_INPUT) for var in data["inputs"]]
+    wanted += [(f"/constant_inputs/{var}", var, *_INPUT) for var in data["constant_inputs"]]
+    wanted += [(f"/parameters/{var}", var, *_PARAMETER) for var in data["parameters"]]
+    wanted += [
+        (f"/goals/{i}/simulated", g["simulated"], *_OUTPUT) for i, g in enumerate(data["goals"])
+    ]
+    issues = [issue for w in wanted if (issue := _kind_issue(info, *w)) is not None]
+    for i, t in enumerate(data["tuners"]):
+        issues += _tuner_issues(i, t, data, info)
+    return issues + _class_issues(data)
+
+
+def _kind_issue(
+    info: ModelInfo, pointer: str, variable: str, kinds: tuple[str, ...], what: str
+) -> ConfigIssue | None:
+    v = info.variable(variable)
+    if v is None:
+        return ConfigIssue(pointer, f"'{variable}' is not a variable of {Path(info.path).name}")
+    if v.causality not in kinds:
+        return ConfigIssue(pointer, f"'{variable}' is a {v.causality}, not {what}")
+    return None
+
+
+def _tuner_issues(i: int, tuner: dict, data: dict, info: ModelInfo) -> list[ConfigIssue]:
     issues = []
-    name = Path(info.path).name
+    issue = _kind_issue(info, f"/tuners/{i}/name", tuner["name"], ("parameter",), "a parameter")
+    if issue is not None:
+        issues.append(issue)
+    low, high = tuner["bounds"]
+    if not (math.isfinite(low) and math.isfinite(high) and low < high):
+        issues.append(ConfigIssue(f"/tuners/{i}/bounds", "must be [low, high] with low < high"))
+    start = _start(tuner, data, info)
+    if start is not None and not low <= start <= high:
+        issues.append(
+            ConfigIssue(f"/tuners/{i}/start", f"the start {start:g} lies outside the bounds")
+        )
+    return issues
 
-    def check(pointer: str, variable: str, kinds: tuple[str, ...], what: str) -> None:
-        v = info.variable(variable)
-        if v is None:
-            issues.append(ConfigIssue(pointer, f"'{variable}' is not a variable of {name}"))
-        elif v.causality not in kinds:
-            issues.append(ConfigIssue(pointer, f"'{variable}' is a {v.causality}, not {what}"))
 
-    for var in data["inputs"]:
-        check(f"/inputs/{var}", var, ("input",), "an input")
-    for var in data["constant_inputs"]:
-        check(f"/constant_inputs/{var}", var, ("input",), "an input")
-    for var in data["parameters"]:
-        check(f"/parameters/{var}", var, ("parameter", "structuralParameter"), "a parameter")
-    for i, g in enumerate(data["goals"]):
-        check(f"/goals/{i}/simulated", g["simulated"], ("output", "local"), "an output")
+def _class_issues(data: dict) -> list[ConfigIssue]:
+    """Each class names tuners and goals of the config."""
     goal_names = [g.get("name", g["measured"]) for g in data["goals"]]
     tuner_names = [t["name"] for t in data["tuners"]]
-    for i, t in enumerate(data["tuners"]):
-        check(f"/tuners/{i}/name", t["name"], ("parameter",), "a parameter")
-        low, high = t["bounds"]
-        if not (math.isfinite(low) and math.isfinite(high) and low < high):
-            issues.append(ConfigIssue(f"/tuners/{i}/bounds", "must be [low, high] with low < high"))
-        start = _start(t, data, info)
-        if start is not None and not low <= start <= high:
-            issues.append(
-                ConfigIssue(f"/tuners/{i}/start", f"the start {start:g} lies outside the bounds")
-            )
+    issues = []
     for i, c in enumerate(data.get("classes", [])):
-        for j, t in enumerate(c.get("tuners", [])):
-            if t not in tuner_names:
-                issues.append(ConfigIssue(f"/classes/{i}/tuners/{j}", f"'{t}' is not a tuner"))
-        for j, g in enumerate(c.get("goals", [])):
-            if g not in goal_names:
-                issues.append(ConfigIssue(f"/classes/{i}/goals/{j}", f"'{g}' is not a goal name"))
+        issues += [
+            ConfigIssue(f"/classes/{i}/tuners/{j}", f"'{t}' is not a tuner")
+            for j, t in enumerate(c.get("tuners", []))
+            if t not in tuner_names
+        ]
+        issues += [
+            ConfigIssue(f"/classes/{i}/goals/{j}", f"'{g}' is not a goal name")
+            for j, g in enumerate(c.get("goals", []))
+            if g not in goal_names
+        ]
     return issues
 
 

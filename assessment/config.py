@@ -338,93 +338,134 @@ def _apply_system_type(raw: dict) -> tuple[dict, list[ConfigIssue]]:
 
 
 def _semantic_issues(data: dict, base: Path) -> list[ConfigIssue]:
-    issues: list[ConfigIssue] = []
-    add = lambda p, m: issues.append(ConfigIssue(p, m))  # noqa: E731
-
+    """The checks across fields that the JSON Schema cannot state, in the config's order."""
     system = data["system"]
-    if isinstance(system, dict):
-        if "fmu" not in system and "model" not in system:
-            add("/system", "name the FMU: give 'fmu' (a file) or 'model' (a bundled model)")
-        if "fmu" in system and "model" in system:
-            add("/system/model", "give either 'fmu' or 'model', not both")
-        for key in ("y", "u"):
-            if key not in system:
-                add(
-                    f"/system/{key}",
-                    f"'{key}' is required: the FMU variable that is the loop's {key}",
-                )
-        if "fmu" in system and not (base / system["fmu"]).is_file():
-            add("/system/fmu", f"FMU file {base / system['fmu']} does not exist")
-        if "model" in system:
-            known = [m if isinstance(m, str) else m.get("name") for m in list_models()]
-            if system["model"] not in known:
-                hint = _did_you_mean(system["model"], known) or f" (known: {', '.join(known)})"
-                add("/system/model", f"unknown bundled model '{system['model']}'{hint}")
+    return [
+        *(_system_issues(system, base) if isinstance(system, dict) else []),
+        *_simulation_issues(data["simulation"]),
+        *_controller_issues(data["controller"], data["doe"], data["simulation"]["step"], base),
+        *_holdout_issues(data),
+        *_doe_issues(data["doe"], system if isinstance(system, dict) else {}, base),
+    ]
 
-    sim = data["simulation"]
+
+def _system_issues(system: Mapping[str, Any], base: Path) -> list[ConfigIssue]:
+    issues = []
+    if "fmu" not in system and "model" not in system:
+        issues.append(
+            ConfigIssue("/system", "name the FMU: give 'fmu' (a file) or 'model' (a bundled model)")
+        )
+    if "fmu" in system and "model" in system:
+        issues.append(ConfigIssue("/system/model", "give either 'fmu' or 'model', not both"))
+    issues += [
+        ConfigIssue(
+            f"/system/{key}", f"'{key}' is required: the FMU variable that is the loop's {key}"
+        )
+        for key in ("y", "u")
+        if key not in system
+    ]
+    if "fmu" in system and not (base / system["fmu"]).is_file():
+        issues.append(ConfigIssue("/system/fmu", f"FMU file {base / system['fmu']} does not exist"))
+    if "model" in system:
+        known = [m if isinstance(m, str) else m.get("name") for m in list_models()]
+        if system["model"] not in known:
+            hint = _did_you_mean(system["model"], known) or f" (known: {', '.join(known)})"
+            issues.append(
+                ConfigIssue("/system/model", f"unknown bundled model '{system['model']}'{hint}")
+            )
+    return issues
+
+
+def _simulation_issues(sim: Mapping[str, Any]) -> list[ConfigIssue]:
+    issues = []
     h, total, init = sim["step"], sim["time"], sim["initialization_time"]
     if init >= total:
-        add(
-            "/simulation/initialization_time",
-            f"must be less than the simulation time ({total} s), not {init} s",
+        issues.append(
+            ConfigIssue(
+                "/simulation/initialization_time",
+                f"must be less than the simulation time ({total} s), not {init} s",
+            )
         )
-    for key, val in (("time", total), ("initialization_time", init)):
-        if not _whole_multiple(val, h):
-            add(
-                f"/simulation/{key}",
-                f"{val} s is not a whole number of communication steps of {h} s",
-            )
-    for key in ("kp", "ti", "td"):
-        lo, hi = sim["reference"][key]
-        if lo > hi:
-            add(f"/simulation/reference/{key}", f"lower bound {lo} exceeds upper bound {hi}")
-    if sim["reference"]["kp"][0] <= 0:
-        add("/simulation/reference/kp", "the lower bound of Kp must be greater than 0")
-    if sim["reference"]["ti"][0] <= 0:
-        add("/simulation/reference/ti", "the lower bound of Ti must be greater than 0")
-    if sim["reference"]["td"][0] < 0:
-        add("/simulation/reference/td", "the lower bound of Td must not be negative")
+    issues += [
+        ConfigIssue(
+            f"/simulation/{key}", f"{val} s is not a whole number of communication steps of {h} s"
+        )
+        for key, val in (("time", total), ("initialization_time", init))
+        if not _whole_multiple(val, h)
+    ]
+    bounds = sim["reference"]
+    issues += [
+        ConfigIssue(f"/simulation/reference/{key}", f"lower bound {lo} exceeds upper bound {hi}")
+        for key in ("kp", "ti", "td")
+        for lo, hi in [bounds[key]]
+        if lo > hi
+    ]
+    lowest = (
+        ("kp", bounds["kp"][0] <= 0, "the lower bound of Kp must be greater than 0"),
+        ("ti", bounds["ti"][0] <= 0, "the lower bound of Ti must be greater than 0"),
+        ("td", bounds["td"][0] < 0, "the lower bound of Td must not be negative"),
+    )
+    issues += [ConfigIssue(f"/simulation/reference/{k}", m) for k, bad, m in lowest if bad]
+    return issues
 
-    ctrl = data["controller"]
+
+def _controller_issues(
+    ctrl: Mapping[str, Any], doe: Mapping[str, Any], h: float, base: Path
+) -> list[ConfigIssue]:
+    issues = []
     if ctrl.get("u_min", 0.0) >= ctrl.get("u_max", 100.0):
-        add("/controller/u_max", f"must be greater than u_min ({ctrl.get('u_min')})")
-    if ctrl["type"] == "pid" and ctrl.get("sample_time") is not None:
-        if not _whole_multiple(ctrl["sample_time"], h):
-            add(
+        issues.append(
+            ConfigIssue("/controller/u_max", f"must be greater than u_min ({ctrl.get('u_min')})")
+        )
+    sample = ctrl.get("sample_time") if ctrl["type"] == "pid" else None
+    if sample is not None and not _whole_multiple(sample, h):
+        issues.append(
+            ConfigIssue(
                 "/controller/sample_time",
-                f"{ctrl['sample_time']} s is not a whole multiple of the communication step {h} s",
+                f"{sample} s is not a whole multiple of the communication step {h} s",
             )
+        )
     if ctrl["type"] == "fmu":
-        issues.extend(_controller_fmu_issues(ctrl, data["doe"], base))
+        issues += _controller_fmu_issues(ctrl, doe, base)
+    return issues
 
+
+def _holdout_issues(data: Mapping[str, Any]) -> list[ConfigIssue]:
     held = ((data.get("suggestion") or {}).get("holdout") or {}).get("inputs") or {}
-    for name, rng in held.items():
-        if rng["min"] > rng["max"]:
-            add(
-                _pointer(["suggestion", "holdout", "inputs", name, "min"]),
-                f"min ({rng['min']:g}) is greater than max ({rng['max']:g})",
-            )
+    return [
+        ConfigIssue(
+            _pointer(["suggestion", "holdout", "inputs", name, "min"]),
+            f"min ({rng['min']:g}) is greater than max ({rng['max']:g})",
+        )
+        for name, rng in held.items()
+        if rng["min"] > rng["max"]
+    ]
 
-    doe = data["doe"]
+
+def _doe_issues(doe: Mapping[str, Any], system: Mapping[str, Any], base: Path) -> list[ConfigIssue]:
+    """The input functions, and each disturbance driving a variable of its own."""
     signals = [("/doe/setpoint", doe["setpoint"])] + [
         (f"/doe/disturbances/{i}", d) for i, d in enumerate(doe["disturbances"])
     ]
-    for ptr, spec in signals:
-        issues.extend(check_spec(spec, pointer=ptr, base_dir=base))
+    issues = [i for ptr, spec in signals for i in check_spec(spec, pointer=ptr, base_dir=base)]
     seen: dict[str, int] = {}
-    system_vars = system if isinstance(system, dict) else {}
+    loop = (system.get("u"), system.get("y"), system.get("r"))
     for i, d in enumerate(doe["disturbances"]):
         var = d["variable"]
         if var in seen:
-            add(
-                f"/doe/disturbances/{i}/variable",
-                f"'{var}' is already driven by /doe/disturbances/{seen[var]}",
+            issues.append(
+                ConfigIssue(
+                    f"/doe/disturbances/{i}/variable",
+                    f"'{var}' is already driven by /doe/disturbances/{seen[var]}",
+                )
             )
         seen.setdefault(var, i)
-        if var in (system_vars.get("u"), system_vars.get("y"), system_vars.get("r")):
-            add(
-                f"/doe/disturbances/{i}/variable",
-                f"'{var}' is the loop's own variable, not a disturbance",
+        if var in loop:
+            issues.append(
+                ConfigIssue(
+                    f"/doe/disturbances/{i}/variable",
+                    f"'{var}' is the loop's own variable, not a disturbance",
+                )
             )
     return issues
 

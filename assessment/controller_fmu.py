@@ -145,72 +145,80 @@ def mapping_problems(info: fmu.ModelInfo, mapping: ControllerMapping) -> list[Ma
     """Every mapped name that ``info`` (the controller FMU's model description) does not have,
     or has with the wrong kind: u a float output, r/y/z float inputs (or tunable parameters),
     initial_output a float parameter or input, parameters existing variables."""
-    names = [v.name for v in info.variables]
-    file = Path(info.path).name
-    problems: list[MappingProblem] = []
-
-    def add(code: str, pointer: str, message: str) -> None:
-        problems.append(MappingProblem(code, ConfigIssue(pointer, message)))
-
-    def check(pointer: str, name: str, role: str) -> None:
-        v = info.variable(name)
-        if v is None:
-            add(
-                "fmu_variable_unknown",
-                pointer,
-                f"'{name}' is not a variable of {file}" + _close(name, names),
-            )
-            return
-        what = f"'{name}' is a {v.variability} {v.causality} of type {v.type} in {file}"
-        if role == "output":
-            if not v.is_float:
-                add("fmu_variable_type", pointer, f"{what}, not a float output")
-            elif v.causality not in ("output", "local"):
-                outs = ", ".join(x.name for x in info.outputs if x.is_float) or "none"
-                add(
-                    "fmu_variable_not_output",
-                    pointer,
-                    f"{what}, not an output; its outputs: {outs}",
-                )
-        elif role == "input":
-            if not (v.is_float and settable(v)):
-                ins = ", ".join(x.name for x in info.inputs if x.is_float) or "none"
-                add(
-                    "fmu_variable_not_input",
-                    pointer,
-                    f"{what}, not a float input (or tunable parameter); its float inputs: {ins}",
-                )
-        elif not (v.is_float and v.causality in ("parameter", "input")):
-            add(
-                "fmu_variable_not_input",
-                pointer,
-                f"{what}; the initial output must be a float parameter or input",
-            )
-
-    check("/controller/u", mapping.u, "output")
-    check("/controller/r", mapping.r, "input")
-    check("/controller/y", mapping.y, "input")
-    for disturbance, name in mapping.z.items():
-        check(f"/controller/z/{_escape(disturbance)}", name, "input")
+    wanted = [
+        ("/controller/u", mapping.u, "output"),
+        ("/controller/r", mapping.r, "input"),
+        ("/controller/y", mapping.y, "input"),
+    ]
+    wanted += [(f"/controller/z/{_escape(d)}", name, "input") for d, name in mapping.z.items()]
     if mapping.initial_output is not None:
-        check("/controller/initial_output", mapping.initial_output, "start")
-    for name in mapping.parameters:
-        if info.variable(name) is None:
-            add(
-                "fmu_variable_unknown",
-                f"/controller/parameters/{_escape(name)}",
-                f"'{name}' is not a variable of {file}" + _close(name, names),
-            )
+        wanted.append(("/controller/initial_output", mapping.initial_output, "start"))
+    problems = [_role_problem(info, *w) for w in wanted]
+    problems += [
+        _unknown(info, f"/controller/parameters/{_escape(name)}", name)
+        for name in mapping.parameters
+        if info.variable(name) is None
+    ]
+    return [p for p in problems if p is not None] + _shared_inputs(mapping)
+
+
+def _unknown(info: fmu.ModelInfo, pointer: str, name: str) -> MappingProblem:
+    names = [v.name for v in info.variables]
+    message = f"'{name}' is not a variable of {Path(info.path).name}" + _close(name, names)
+    return MappingProblem("fmu_variable_unknown", ConfigIssue(pointer, message))
+
+
+def _role_problem(info: fmu.ModelInfo, pointer: str, name: str, role: str) -> MappingProblem | None:
+    """The problem of variable ``name`` mapped at ``pointer`` as the controller's "output",
+    an "input" or its "start" (initial output), or None."""
+    v = info.variable(name)
+    if v is None:
+        return _unknown(info, pointer, name)
+    what = f"'{name}' is a {v.variability} {v.causality} of type {v.type} in {Path(info.path).name}"
+    found = {"output": _output_problem, "input": _input_problem, "start": _start_problem}[role](
+        info, v, what
+    )
+    return None if found is None else MappingProblem(found[0], ConfigIssue(pointer, found[1]))
+
+
+def _output_problem(info: fmu.ModelInfo, v: fmu.VariableInfo, what: str) -> tuple[str, str] | None:
+    if not v.is_float:
+        return "fmu_variable_type", f"{what}, not a float output"
+    if v.causality not in ("output", "local"):
+        outs = ", ".join(x.name for x in info.outputs if x.is_float) or "none"
+        return "fmu_variable_not_output", f"{what}, not an output; its outputs: {outs}"
+    return None
+
+
+def _input_problem(info: fmu.ModelInfo, v: fmu.VariableInfo, what: str) -> tuple[str, str] | None:
+    if v.is_float and settable(v):
+        return None
+    ins = ", ".join(x.name for x in info.inputs if x.is_float) or "none"
+    return (
+        "fmu_variable_not_input",
+        f"{what}, not a float input (or tunable parameter); its float inputs: {ins}",
+    )
+
+
+def _start_problem(info: fmu.ModelInfo, v: fmu.VariableInfo, what: str) -> tuple[str, str] | None:
+    if v.is_float and v.causality in ("parameter", "input"):
+        return None
+    return (
+        "fmu_variable_not_input",
+        f"{what}; the initial output must be a float parameter or input",
+    )
+
+
+def _shared_inputs(mapping: ControllerMapping) -> list[MappingProblem]:
+    """A controller input mapped twice (each signal needs its own)."""
     inputs = [("/controller/r", mapping.r), ("/controller/y", mapping.y)]
     inputs += [(f"/controller/z/{_escape(k)}", v) for k, v in mapping.z.items()]
+    problems = []
     seen: dict[str, str] = {}
     for pointer, name in inputs:
         if name in seen:
-            add(
-                "fmu_variable_not_input",
-                pointer,
-                f"'{name}' is mapped at {seen[name]} already; each signal needs its own input",
-            )
+            message = f"'{name}' is mapped at {seen[name]} already; each signal needs its own input"
+            problems.append(MappingProblem("fmu_variable_not_input", ConfigIssue(pointer, message)))
         seen.setdefault(name, pointer)
     return problems
 

@@ -116,29 +116,9 @@ class PidController:
         derivative_filter: float = 10.0,
         sample_time: float | None = None,
     ):
-        if not (kp > 0 and math.isfinite(kp)):
-            raise ValueError(f"kp must be a finite number > 0, got {kp}")
-        if ti is not None and not (ti > 0 and math.isfinite(ti)):
-            raise ValueError(f"ti must be > 0 or None, got {ti}")
-        if not (td >= 0 and math.isfinite(td)):
-            raise ValueError(f"td must be >= 0, got {td}")
-        if not h > 0:
-            raise ValueError(f"h must be > 0, got {h}")
-        if not u_max > u_min:
-            raise ValueError(f"u_max ({u_max}) must be above u_min ({u_min})")
-        if action not in ACTIONS:
-            raise ValueError(f"action must be one of {ACTIONS}, got {action!r}")
-        if anti_windup not in ANTI_WINDUP:
-            raise ValueError(f"anti_windup must be one of {ANTI_WINDUP}, got {anti_windup!r}")
-        if not derivative_filter > 0:
-            raise ValueError(f"derivative_filter must be > 0, got {derivative_filter}")
-        if tracking_time is not None and not tracking_time > 0:
-            raise ValueError(f"tracking_time must be > 0 or None, got {tracking_time}")
-        ratio = 1 if sample_time is None else round(sample_time / h)
-        if ratio < 1 or abs(ratio * h - (h if sample_time is None else sample_time)) > 1e-9 * h:
-            raise ValueError(
-                f"sample_time ({sample_time} s) must be a whole multiple of the step h ({h} s)"
-            )
+        _check_gains(kp, ti, td, h)
+        _check_options(u_min, u_max, action, anti_windup, derivative_filter, tracking_time)
+        ratio = _sample_ratio(sample_time, h)
         self.kp, self.ti, self.td, self.h = float(kp), ti, float(td), float(h)
         self.u_min, self.u_max = float(u_min), float(u_max)
         self.action, self.anti_windup = action, anti_windup
@@ -218,6 +198,47 @@ class PidController:
         s.y_prev = y
         s.u_hold = u
         return u
+
+
+def _check_gains(kp: float, ti: float | None, td: float, h: float) -> None:
+    if not (kp > 0 and math.isfinite(kp)):
+        raise ValueError(f"kp must be a finite number > 0, got {kp}")
+    if ti is not None and not (ti > 0 and math.isfinite(ti)):
+        raise ValueError(f"ti must be > 0 or None, got {ti}")
+    if not (td >= 0 and math.isfinite(td)):
+        raise ValueError(f"td must be >= 0, got {td}")
+    if not h > 0:
+        raise ValueError(f"h must be > 0, got {h}")
+
+
+def _check_options(
+    u_min: float,
+    u_max: float,
+    action: str,
+    anti_windup: str,
+    derivative_filter: float,
+    tracking_time: float | None,
+) -> None:
+    if not u_max > u_min:
+        raise ValueError(f"u_max ({u_max}) must be above u_min ({u_min})")
+    if action not in ACTIONS:
+        raise ValueError(f"action must be one of {ACTIONS}, got {action!r}")
+    if anti_windup not in ANTI_WINDUP:
+        raise ValueError(f"anti_windup must be one of {ANTI_WINDUP}, got {anti_windup!r}")
+    if not derivative_filter > 0:
+        raise ValueError(f"derivative_filter must be > 0, got {derivative_filter}")
+    if tracking_time is not None and not tracking_time > 0:
+        raise ValueError(f"tracking_time must be > 0 or None, got {tracking_time}")
+
+
+def _sample_ratio(sample_time: float | None, h: float) -> int:
+    """Communication steps per sample of the controller (1 without a sample time)."""
+    ratio = 1 if sample_time is None else round(sample_time / h)
+    if ratio < 1 or abs(ratio * h - (h if sample_time is None else sample_time)) > 1e-9 * h:
+        raise ValueError(
+            f"sample_time ({sample_time} s) must be a whole multiple of the step h ({h} s)"
+        )
+    return ratio
 
 
 class ConstantOutput:

@@ -40,6 +40,9 @@ def _scale(unit: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def _engine(name: str, d: int, seed: int):
+    # Imported here: scipy.stats takes twice as long to import as the whole pipeline (-X
+    # importtime on the shared 2-core machine: 6.7-7.5 s against 2.9-3.2 s for
+    # assessment.pipeline), and only these samplers need it (tests/assessment/test_boundary.py).
     from scipy.stats import qmc
 
     cls = getattr(qmc, name)

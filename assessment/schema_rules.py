@@ -7,7 +7,7 @@ from __future__ import annotations
 import copy
 import difflib
 import json
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -71,70 +71,107 @@ def _not_meant(error: ValidationError) -> bool:
 
 
 def issue_from(error: ValidationError) -> ConfigIssue:
-    # An anyOf of required keys (a csv series: 'series' or 'file') names every choice.
-    if error.validator == "anyOf" and all(
-        set(branch) == {"required"} and len(branch["required"]) == 1
-        for branch in error.validator_value
-    ):
-        keys = [branch["required"][0] for branch in error.validator_value]
-        return ConfigIssue(
-            f"{json_pointer(error.absolute_path)}/{keys[0]}",
-            "give " + " or ".join(f"'{k}'" for k in keys),
-        )
+    """The issue of one schema error, in words: at its pointer (a missing or unknown key at
+    the key's own pointer), with close matches of a misspelt key or choice."""
+    choice = _choice_of_keys(error)
+    if choice is not None:
+        return choice
     # oneOf/anyOf say "not valid under any of the given schemas"; the closest branch says why.
     while error.validator in ("oneOf", "anyOf") and error.context:
         error = best_match(error.context)
     pointer = json_pointer(error.absolute_path)
-    v, value = error.validator, error.validator_value
-    if v == "required":
-        missing = error.message.split("'")[1] if "'" in error.message else error.message
-        return ConfigIssue(f"{pointer}/{missing}", f"'{missing}' is required here")
-    if v == "additionalProperties":
-        allowed = list(error.schema.get("properties", {}))
-        extras = (
-            sorted(set(error.instance) - set(allowed)) if isinstance(error.instance, dict) else []
-        )
-        key = extras[0] if extras else "?"
-        hint = did_you_mean(key, allowed) or (
-            f" (allowed: {', '.join(allowed)})" if allowed else ""
-        )
-        return ConfigIssue(f"{pointer}/{key}", f"unknown key '{key}'{hint}")
-    if v == "enum":
-        choices = ", ".join(json.dumps(c) for c in value)
-        hint = did_you_mean(str(error.instance), [str(c) for c in value])
-        return ConfigIssue(pointer, f"{json.dumps(error.instance)} is not one of {choices}{hint}")
-    if v == "const":
-        return ConfigIssue(pointer, f"must be {json.dumps(value)}")
-    if v == "type":
-        kinds = value if isinstance(value, list) else [value]
-        words = {
-            "number": "a number",
-            "integer": "a whole number",
-            "string": "a text",
-            "object": "an object",
-            "array": "a list",
-            "boolean": "true or false",
-            "null": "null",
-        }
-        wanted = " or ".join(words.get(k, k) for k in kinds)
-        return ConfigIssue(pointer, f"must be {wanted}, not {json.dumps(error.instance)}")
-    if v in ("minimum", "exclusiveMinimum", "maximum", "exclusiveMaximum"):
-        rel = {
-            "minimum": "at least",
-            "exclusiveMinimum": "greater than",
-            "maximum": "at most",
-            "exclusiveMaximum": "less than",
-        }[v]
-        return ConfigIssue(pointer, f"must be {rel} {value}, not {json.dumps(error.instance)}")
-    if v == "minLength":
-        return ConfigIssue(pointer, "must not be empty")
-    if v == "minItems" or v == "maxItems":
-        return ConfigIssue(
-            pointer, f"must have {'at least' if v == 'minItems' else 'at most'} {value} items"
-        )
-    if v == "uniqueItems":
-        return ConfigIssue(pointer, "must not repeat an item")
-    return ConfigIssue(pointer, error.message)
+    words = _WORDS.get(error.validator)
+    if words is None:
+        return ConfigIssue(pointer, error.message)
+    return words(error, pointer)
+
+
+def _choice_of_keys(error: ValidationError) -> ConfigIssue | None:
+    """An anyOf of required keys (a csv series: 'series' or 'file') names every choice."""
+    if error.validator != "anyOf" or not all(
+        set(branch) == {"required"} and len(branch["required"]) == 1
+        for branch in error.validator_value
+    ):
+        return None
+    keys = [branch["required"][0] for branch in error.validator_value]
+    return ConfigIssue(
+        f"{json_pointer(error.absolute_path)}/{keys[0]}",
+        "give " + " or ".join(f"'{k}'" for k in keys),
+    )
+
+
+def _required(error: ValidationError, pointer: str) -> ConfigIssue:
+    missing = error.message.split("'")[1] if "'" in error.message else error.message
+    return ConfigIssue(f"{pointer}/{missing}", f"'{missing}' is required here")
+
+
+def _unknown_key(error: ValidationError, pointer: str) -> ConfigIssue:
+    allowed = list(error.schema.get("properties", {}))
+    extras = sorted(set(error.instance) - set(allowed)) if isinstance(error.instance, dict) else []
+    key = extras[0] if extras else "?"
+    hint = did_you_mean(key, allowed) or (f" (allowed: {', '.join(allowed)})" if allowed else "")
+    return ConfigIssue(f"{pointer}/{key}", f"unknown key '{key}'{hint}")
+
+
+def _enum(error: ValidationError, pointer: str) -> ConfigIssue:
+    value = error.validator_value
+    choices = ", ".join(json.dumps(c) for c in value)
+    hint = did_you_mean(str(error.instance), [str(c) for c in value])
+    return ConfigIssue(pointer, f"{json.dumps(error.instance)} is not one of {choices}{hint}")
+
+
+_KINDS = {
+    "number": "a number",
+    "integer": "a whole number",
+    "string": "a text",
+    "object": "an object",
+    "array": "a list",
+    "boolean": "true or false",
+    "null": "null",
+}
+
+
+def _type(error: ValidationError, pointer: str) -> ConfigIssue:
+    value = error.validator_value
+    kinds = value if isinstance(value, list) else [value]
+    wanted = " or ".join(_KINDS.get(k, k) for k in kinds)
+    return ConfigIssue(pointer, f"must be {wanted}, not {json.dumps(error.instance)}")
+
+
+_BOUNDS = {
+    "minimum": "at least",
+    "exclusiveMinimum": "greater than",
+    "maximum": "at most",
+    "exclusiveMaximum": "less than",
+}
+
+
+def _bound(error: ValidationError, pointer: str) -> ConfigIssue:
+    return ConfigIssue(
+        pointer,
+        f"must be {_BOUNDS[error.validator]} {error.validator_value}, "
+        f"not {json.dumps(error.instance)}",
+    )
+
+
+def _items(error: ValidationError, pointer: str) -> ConfigIssue:
+    most = "at least" if error.validator == "minItems" else "at most"
+    return ConfigIssue(pointer, f"must have {most} {error.validator_value} items")
+
+
+#: Schema keyword -> the issue of an error of it.
+_WORDS: dict[str, Callable[[ValidationError, str], ConfigIssue]] = {
+    "required": _required,
+    "additionalProperties": _unknown_key,
+    "enum": _enum,
+    "const": lambda e, p: ConfigIssue(p, f"must be {json.dumps(e.validator_value)}"),
+    "type": _type,
+    **dict.fromkeys(_BOUNDS, _bound),
+    "minLength": lambda e, p: ConfigIssue(p, "must not be empty"),
+    "minItems": _items,
+    "maxItems": _items,
+    "uniqueItems": lambda e, p: ConfigIssue(p, "must not repeat an item"),
+}
 
 
 def did_you_mean(word: str, choices) -> str:
@@ -167,35 +204,38 @@ def _resolve(node: Mapping[str, Any], root: Mapping[str, Any]) -> Mapping[str, A
 
 
 def fill(node: Mapping[str, Any], value: Any, root: Mapping[str, Any]) -> None:
+    """Write the defaults of schema ``node`` (within ``root``) into ``value``, in place."""
     node = _resolve(node, root)
-    validator = _validator()
     for sub in node.get("allOf", []):
         sub = _resolve(sub, root)
-        if "if" in sub:
-            if (
-                validator.evolve(schema=_with_defs(sub["if"], root)).is_valid(value)
-                and "then" in sub
-            ):
-                fill(sub["then"], value, root)
-        else:
+        if "if" not in sub:
             fill(sub, value, root)
+        elif "then" in sub and _is_valid(sub["if"], value, root):
+            fill(sub["then"], value, root)
     for key in ("oneOf", "anyOf"):
-        for sub in node.get(key, []):
-            if validator.evolve(schema=_with_defs(sub, root)).is_valid(value):
-                fill(sub, value, root)
-                break
+        met = next((sub for sub in node.get(key, []) if _is_valid(sub, value, root)), None)
+        if met is not None:
+            fill(met, value, root)
     if isinstance(value, dict):
-        for name, prop in node.get("properties", {}).items():
-            if prop is True:
-                continue
-            prop_r = _resolve(prop, root)
-            if name not in value and "default" in prop_r:
-                value[name] = copy.deepcopy(prop_r["default"])
-            if name in value:
-                fill(prop, value[name], root)
+        _fill_properties(node, value, root)
     if isinstance(value, list) and isinstance(node.get("items"), Mapping):
         for item in value:
             fill(node["items"], item, root)
+
+
+def _fill_properties(node: Mapping[str, Any], value: dict, root: Mapping[str, Any]) -> None:
+    for name, prop in node.get("properties", {}).items():
+        if prop is True:
+            continue
+        prop_r = _resolve(prop, root)
+        if name not in value and "default" in prop_r:
+            value[name] = copy.deepcopy(prop_r["default"])
+        if name in value:
+            fill(prop, value[name], root)
+
+
+def _is_valid(sub: Mapping[str, Any], value: Any, root: Mapping[str, Any]) -> bool:
+    return _validator().evolve(schema=_with_defs(sub, root)).is_valid(value)
 
 
 def _with_defs(sub: Mapping[str, Any], root: Mapping[str, Any]) -> dict:

@@ -116,8 +116,31 @@ def check_spec(spec: dict, *, pointer: str = "", base_dir: Path | None = None) -
     negative; a width longer than the period; for csv: the file and its columns (read once).
     An empty list means the spec can be evaluated for every value the DOE may draw.
     """
-    issues: list[ConfigIssue] = []
     function = _function(spec)
+    issues, lows, highs = _parameter_issues(spec, function, pointer)
+    if function == "pulse" and "width" in highs and "period" in lows:
+        if highs["width"] > lows["period"]:
+            issues.append(
+                ConfigIssue(
+                    f"{pointer}/width",
+                    f"The pulse width (up to {highs['width']:g} s) can exceed the period "
+                    f"(from {lows['period']:g} s).",
+                )
+            )
+    if function == "csv":
+        try:
+            _read_table(spec, base_dir=base_dir, pointer=pointer)
+        except ConfigError as error:
+            issues.extend(error.issues)
+    return issues
+
+
+def _parameter_issues(
+    spec: dict, function: str, pointer: str
+) -> tuple[list[ConfigIssue], dict[str, float], dict[str, float]]:
+    """(issues, lowest, highest values) of the function's parameters that ``spec`` gives: a
+    range with min > max, a period that can be <= 0, a duration that can be negative."""
+    issues: list[ConfigIssue] = []
     lows: dict[str, float] = {}
     highs: dict[str, float] = {}
     for name in PARAMETERS[function]:
@@ -138,21 +161,7 @@ def check_spec(spec: dict, *, pointer: str = "", base_dir: Path | None = None) -
             issues.append(ConfigIssue(f"{pointer}/{name}", f"The {name} must be above 0 s."))
         if name in _NON_NEGATIVE and not lo >= 0:
             issues.append(ConfigIssue(f"{pointer}/{name}", f"The {name} must not be negative."))
-    if function == "pulse" and "width" in highs and "period" in lows:
-        if highs["width"] > lows["period"]:
-            issues.append(
-                ConfigIssue(
-                    f"{pointer}/width",
-                    f"The pulse width (up to {highs['width']:g} s) can exceed the period "
-                    f"(from {lows['period']:g} s).",
-                )
-            )
-    if function == "csv":
-        try:
-            _read_table(spec, base_dir=base_dir, pointer=pointer)
-        except ConfigError as error:
-            issues.extend(error.issues)
-    return issues
+    return issues, lows, highs
 
 
 def evaluate(

@@ -88,6 +88,8 @@ def input_table(case: ReferenceCase) -> np.ndarray:
 
 def run_case(name: str, *, fmi_version: str = "2.0", fmi_type: str = "CoSimulation") -> dict:
     """Simulate the reference case of a model with fmpy; returns name -> array (incl. time)."""
+    # Imported here: fmpy takes over a second to import (-X importtime) and only the
+    # reference cases simulate; building the models does not need it.
     import fmpy
 
     case = CASES[name]

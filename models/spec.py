@@ -163,82 +163,12 @@ def load_spec(name: str | Path, *, directory: Path | None = None) -> ModelSpec:
         raise ValueError(f"{path}: kind must be one of {', '.join(KINDS)}, not {kind!r}")
     sampled = bool(raw.get("sampled", False))
     variables: list[Variable] = [Variable("time", 0, "T", description="Simulation time")]
-    entries = list(raw["variables"])
-    if not sampled and not any(e["name"] == "solver_step" for e in entries):
-        entries.append(
-            {
-                "name": "solver_step",
-                "causality": "parameter",
-                "start": float(raw.get("solver_step", 0.1)),
-                "unit": "s",
-                "description": "Largest internal RK4 step of co-simulation (the communication "
-                "step is split into equal substeps no longer than this)",
-            }
-        )
-    for e in entries:
-        name = e["name"]
-        if not _NAME.match(name) or name in ("time",):
-            raise ValueError(f"{path}: invalid variable name {name!r}")
-        causality = e["causality"]
-        if causality not in _CAUSALITIES:
-            raise ValueError(f"{path}: {name}: unknown causality {causality!r}")
-        if causality == "parameter":
-            vkind = "t" if e.get("variability") == "tunable" else "p"
-        elif causality == "input":
-            vkind = "i"
-        elif causality == "output":
-            vkind = "o"
-        else:
-            vkind = "x" if e.get("state") else "l"
-        if vkind in ("p", "t", "i") and "start" not in e:
-            raise ValueError(f"{path}: {name} needs a start value")
-        if vkind == "x" and sampled:
-            raise ValueError(f"{path}: {name}: a sampled model has no continuous states")
-        discrete = e.get("variability") == "discrete"
-        if discrete and vkind != "l":
-            raise ValueError(f"{path}: {name}: only locals can be declared discrete")
-        if "dependencies" in e and vkind != "o":
-            raise ValueError(f"{path}: {name}: only outputs declare dependencies")
-        start = float(e["start"]) if vkind in ("p", "t", "i", "x") and "start" in e else None
-        var = Variable(
-            name=name,
-            vr=len(variables),
-            kind=vkind,
-            start=start,
-            unit=e.get("unit"),
-            description=e.get("description", ""),
-            nominal=float(e.get("nominal", 1.0)),
-            discrete=discrete,
-            dependencies=tuple(e.get("dependencies", ())),
-            min=float(e["min"]) if "min" in e else None,
-            max=float(e["max"]) if "max" in e else None,
-            type=e.get("type", "Real"),
-        )
-        if var.type not in TYPES:
-            raise ValueError(f"{path}: {name}: type must be one of {', '.join(TYPES)}")
-        if var.type != "Real" and vkind in ("x", "p", "t"):
-            raise ValueError(f"{path}: {name}: states and parameters are Real")
-        if (var.min is not None or var.max is not None) and vkind != "i":
-            raise ValueError(f"{path}: {name}: only inputs declare a validity range")
+    for e in _entries(raw, sampled):
+        var = _variable(path, e, vr=len(variables), vkind=_variable_kind(path, e, sampled))
         variables.append(var)
-        if vkind == "x":
-            variables.append(
-                Variable(
-                    name=f"der({name})",
-                    vr=len(variables),
-                    kind="d",
-                    unit=f"{e['unit']}/s" if e.get("unit") else "1/s",
-                    description=f"Time derivative of {name}",
-                    derivative_of=var.vr,
-                )
-            )
-    names = [v.name for v in variables]
-    if len(set(names)) != len(names):
-        raise ValueError(f"{path}: duplicate variable names")
-    inputs = {v.name for v in variables if v.kind == "i"}
-    for v in variables:
-        if set(v.dependencies) - inputs:
-            raise ValueError(f"{path}: {v.name} depends on names that are no inputs")
+        if var.kind == "x":
+            variables.append(_derivative(var, e, vr=len(variables)))
+    _check_names(path, variables)
     return ModelSpec(
         name=raw["name"],
         title=raw["title"],
@@ -254,6 +184,96 @@ def load_spec(name: str | Path, *, directory: Path | None = None) -> ModelSpec:
         checks_outputs=bool(raw.get("checks_outputs", False)),
         log_categories=tuple(raw.get("log_categories", ())),
     )
+
+
+def _entries(raw: dict, sampled: bool) -> list[dict]:
+    """The table's variables, with the parameter solver_step of a continuous model."""
+    entries = list(raw["variables"])
+    if not sampled and not any(e["name"] == "solver_step" for e in entries):
+        entries.append(
+            {
+                "name": "solver_step",
+                "causality": "parameter",
+                "start": float(raw.get("solver_step", 0.1)),
+                "unit": "s",
+                "description": "Largest internal RK4 step of co-simulation (the communication "
+                "step is split into equal substeps no longer than this)",
+            }
+        )
+    return entries
+
+
+_KIND_OF_CAUSALITY = {"input": "i", "output": "o"}
+
+
+def _variable_kind(path: Path, e: dict, sampled: bool) -> str:
+    """The kind letter of table entry ``e`` (p, t, i, o, x, l), its rules checked."""
+    name = e["name"]
+    if not _NAME.match(name) or name in ("time",):
+        raise ValueError(f"{path}: invalid variable name {name!r}")
+    causality = e["causality"]
+    if causality not in _CAUSALITIES:
+        raise ValueError(f"{path}: {name}: unknown causality {causality!r}")
+    if causality == "parameter":
+        vkind = "t" if e.get("variability") == "tunable" else "p"
+    else:
+        vkind = _KIND_OF_CAUSALITY.get(causality) or ("x" if e.get("state") else "l")
+    if vkind in ("p", "t", "i") and "start" not in e:
+        raise ValueError(f"{path}: {name} needs a start value")
+    if vkind == "x" and sampled:
+        raise ValueError(f"{path}: {name}: a sampled model has no continuous states")
+    if e.get("variability") == "discrete" and vkind != "l":
+        raise ValueError(f"{path}: {name}: only locals can be declared discrete")
+    if "dependencies" in e and vkind != "o":
+        raise ValueError(f"{path}: {name}: only outputs declare dependencies")
+    return vkind
+
+
+def _variable(path: Path, e: dict, *, vr: int, vkind: str) -> Variable:
+    name = e["name"]
+    var = Variable(
+        name=name,
+        vr=vr,
+        kind=vkind,
+        start=float(e["start"]) if vkind in ("p", "t", "i", "x") and "start" in e else None,
+        unit=e.get("unit"),
+        description=e.get("description", ""),
+        nominal=float(e.get("nominal", 1.0)),
+        discrete=e.get("variability") == "discrete",
+        dependencies=tuple(e.get("dependencies", ())),
+        min=float(e["min"]) if "min" in e else None,
+        max=float(e["max"]) if "max" in e else None,
+        type=e.get("type", "Real"),
+    )
+    if var.type not in TYPES:
+        raise ValueError(f"{path}: {name}: type must be one of {', '.join(TYPES)}")
+    if var.type != "Real" and vkind in ("x", "p", "t"):
+        raise ValueError(f"{path}: {name}: states and parameters are Real")
+    if (var.min is not None or var.max is not None) and vkind != "i":
+        raise ValueError(f"{path}: {name}: only inputs declare a validity range")
+    return var
+
+
+def _derivative(state: Variable, e: dict, *, vr: int) -> Variable:
+    return Variable(
+        name=f"der({state.name})",
+        vr=vr,
+        kind="d",
+        unit=f"{e['unit']}/s" if e.get("unit") else "1/s",
+        description=f"Time derivative of {state.name}",
+        derivative_of=state.vr,
+    )
+
+
+def _check_names(path: Path, variables: list[Variable]) -> None:
+    """Names are unique; outputs depend on inputs only."""
+    names = [v.name for v in variables]
+    if len(set(names)) != len(names):
+        raise ValueError(f"{path}: duplicate variable names")
+    inputs = {v.name for v in variables if v.kind == "i"}
+    for v in variables:
+        if set(v.dependencies) - inputs:
+            raise ValueError(f"{path}: {v.name} depends on names that are no inputs")
 
 
 def _c_double(x: float) -> str:

@@ -8,35 +8,55 @@ Production: ``DATABASE_URL`` (PostgreSQL, via dj-database-url), ``REDIS_URL`` (b
 backend and the cache that the login throttle counts in) and ``LOOPCHECK_HTTPS=1`` behind a
 TLS-terminating proxy, which needs ``LOOPCHECK_SECRET_KEY``.
 
-Variables:
-    LOOPCHECK_HTTPS           "1": served over HTTPS only: secure session and CSRF cookies,
-                              HSTS, redirect of http to https, the proxy's protocol header
-                              trusted; refuses to start without LOOPCHECK_SECRET_KEY
-    LOOPCHECK_SECRET_KEY      secret key (at least 50 random characters); when unset and
-                              LOOPCHECK_HTTPS is off, the key kept in var/secret-key
-    LOOPCHECK_PROXY_SSL_HEADER  with LOOPCHECK_HTTPS: the header by which the proxy says a
-                              request came over https (default X-Forwarded-Proto; the proxy
-                              must set it on every request); "" when gunicorn terminates TLS
-    LOOPCHECK_HSTS_SECONDS    with LOOPCHECK_HTTPS: HSTS max-age (default 31536000, a year)
-    LOOPCHECK_HSTS_INCLUDE_SUBDOMAINS, LOOPCHECK_HSTS_PRELOAD  "0" to leave out (default on)
-    LOOPCHECK_CSRF_TRUSTED_ORIGINS  comma-separated origins, e.g. https://loopcheck.example.org
-    LOOPCHECK_LOGIN_RATE      login attempts (page and POST /api/token/) per client address,
-                              e.g. 10/min (default), 100/hour
-    LOOPCHECK_NUM_PROXIES     proxies in front that append to X-Forwarded-For (default 1 with
-                              LOOPCHECK_HTTPS, else 0: the connection's address counts)
-    LOOPCHECK_DEBUG           "1" for Django's debug mode (default off)
-    LOOPCHECK_ALLOWED_HOSTS   comma-separated host names (default localhost names)
-    LOOPCHECK_VAR_DIR         folder for the SQLite file, uploads and the embedded broker
-    DATABASE_URL              e.g. postgres://user@127.0.0.1:5432/loopcheck
-    REDIS_URL                 e.g. redis://127.0.0.1:6379/0
-    LOOPCHECK_QUEUE           Celery queue name (default "loopcheck")
-    LOOPCHECK_LIVE_QUEUE      queue of live sessions (default "<LOOPCHECK_QUEUE>-live")
-    LOOPCHECK_VISIBILITY_TIMEOUT  s after which Redis redelivers an unacknowledged task
-    LOOPCHECK_RESTORE_INTERVAL    s between a worker's scans for such tasks (default 10)
-    LOOPCHECK_MAX_TASKS_PER_CHILD worker process recycling (default 200)
-    LOOPCHECK_MAX_UPLOAD_MB   largest FMU upload (default 200)
-    LOOPCHECK_MAX_SERIES_MB   largest measured series (csv) upload (default 20, at most 50)
-    LOOPCHECK_LOG_LEVEL       level of the app's own log lines (default INFO)
+Variables (read here only, typed by webapp.env: a value not of its type stops the process
+with ImproperlyConfigured naming the variable; switch: 1/true/yes/on or 0/false/no/off;
+number: finite, > 0; unset or blank: the default). The engine's own (LOOPCHECK_CACHE_DIR, its
+limits and the sandbox's) are read by assessment.environment; docs/architecture.md has both.
+
+    variable                           type     default                what it does
+    LOOPCHECK_HTTPS                    switch   off                    HTTPS only: secure cookies,
+                                                                       HSTS, http -> https, the
+                                                                       proxy's header trusted;
+                                                                       needs LOOPCHECK_SECRET_KEY
+    LOOPCHECK_SECRET_KEY               text     var/secret-key         >= 50 random characters,
+                                                                       the same for web, workers
+    LOOPCHECK_PROXY_SSL_HEADER         text     X-Forwarded-Proto      with HTTPS: the proxy's
+                                                                       protocol header ("" when
+                                                                       gunicorn terminates TLS)
+    LOOPCHECK_HSTS_SECONDS             integer  31536000               with HTTPS: HSTS max-age
+    LOOPCHECK_HSTS_INCLUDE_SUBDOMAINS  switch   on                     with HTTPS
+    LOOPCHECK_HSTS_PRELOAD             switch   on                     with HTTPS
+    LOOPCHECK_CSRF_TRUSTED_ORIGINS     list     none                   comma-separated origins
+    LOOPCHECK_LOGIN_RATE               rate     10/min                 login attempts (page and
+                                                                       POST /api/token/) per
+                                                                       client address, e.g. 100/hour
+    LOOPCHECK_NUM_PROXIES              integer  1 with HTTPS, else 0   proxies appending to
+                                                                       X-Forwarded-For
+    LOOPCHECK_DEBUG                    switch   off                    Django's debug mode
+    LOOPCHECK_ALLOWED_HOSTS            list     localhost names        host names served
+    LOOPCHECK_VAR_DIR                  path     var/                   SQLite, uploads, broker
+    LOOPCHECK_TIME_ZONE                text     UTC                    Django's time zone
+    LOOPCHECK_MAX_UPLOAD_MB            number   200                    largest FMU upload
+    LOOPCHECK_MAX_SERIES_MB            number   20 (engine caps: 50)   largest series upload
+    LOOPCHECK_QUEUE                    text     loopcheck              Celery queue
+    LOOPCHECK_LIVE_QUEUE               text     <QUEUE>-live           queue of live sessions
+    LOOPCHECK_VISIBILITY_TIMEOUT       number   3600                   s until Redis redelivers
+                                                                       an unacknowledged task
+    LOOPCHECK_RESTORE_INTERVAL         number   10                     s between scans for them
+    LOOPCHECK_MAX_TASKS_PER_CHILD      integer  200                    worker process recycling
+    LOOPCHECK_LOG_LEVEL                text     INFO                   the app's log lines
+    LOOPCHECK_LEASE_S                  number   45                     s: a silent lease is lost
+    LOOPCHECK_SWEEP_S                  number   15                     s between watchdog sweeps
+    LOOPCHECK_BATCH_TIME_LIMIT_S       number   21600                  batch task's soft limit (s)
+    LOOPCHECK_LIVE_CONCURRENCY         integer  4                      serve's live workers
+    LOOPCHECK_ADDRPORT                 text     127.0.0.1:8000         where serve listens
+    LOOPCHECK_ADMIN_USER               text     engineer               bootstrap's first user
+    LOOPCHECK_ADMIN_PASSWORD           text     generated              its first password
+    LOOPCHECK_SITE                     text     Demo building          bootstrap's first site
+    LOOPCHECK_URL                      text     http://127.0.0.1:8000/ the address it prints
+    LOOPCHECK_PLOTLY_FULL              switch   off                    full plotly.js on pages
+    DATABASE_URL                       url      SQLite in var/         e.g. postgres://user@host/db
+    REDIS_URL                          url      embedded Redis         broker, results, cache
 
 Errors (every 500, with its traceback) and the app's log lines go to stderr, where gunicorn
 and systemd keep them.
