@@ -50,7 +50,8 @@ import numpy as np
 from assessment import __version__
 from assessment.calibration_config import CalibrationClass, CalibrationSetup, Goal, Tuner
 from assessment.errors import SimulationError
-from assessment.fmu import FmuWarning, open_system
+from assessment.fmu import open_system
+from assessment.fmu_description import FmuWarning
 from assessment.measured import nrmse
 from assessment.trends import runs
 

@@ -21,7 +21,7 @@ from typing import Any
 import jsonschema
 
 from assessment.errors import ConfigError, ConfigIssue, FmuError
-from assessment.fmu import ModelInfo, describe_model
+from assessment.fmu_description import ModelInfo, describe_model
 from assessment.schema_rules import fill as _fill
 from assessment.schema_rules import issue_from as _issue_from
 from assessment.trends import Series, TrendError, model_units, read_trend, resample

@@ -559,7 +559,7 @@ def model_issues(cfg: Config) -> list[ConfigIssue]:
     /system/fmu; a bundled model that is not built yet is skipped (it is checked when built).
     """
     from assessment.errors import FmuError
-    from assessment.fmu import describe_model
+    from assessment.fmu_description import describe_model
 
     path = cfg.system.fmu_path
     if path is None:
@@ -571,7 +571,7 @@ def model_issues(cfg: Config) -> list[ConfigIssue]:
         info = describe_model(path)
     except FmuError as exc:
         return [ConfigIssue("/system/fmu" if cfg.system.fmu_path else "/system/model", exc.message)]
-    from assessment.fmu import binary_issue
+    from assessment.fmu_description import binary_issue
     from assessment.requirements import interface_issue, role_issue
 
     where = "/system/fmu" if cfg.system.fmu_path else "/system/model"

@@ -42,6 +42,7 @@ from typing import TYPE_CHECKING, Any
 
 from assessment import fmu
 from assessment.errors import ConfigIssue, FmuError, SimulationError
+from assessment.fmu_description import FmuWarning, ModelInfo, describe_model
 from assessment.requirements import settable
 
 if TYPE_CHECKING:
@@ -141,7 +142,7 @@ def _close(name: str, names: list[str]) -> str:
     return f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
 
 
-def mapping_problems(info: fmu.ModelInfo, mapping: ControllerMapping) -> list[MappingProblem]:
+def mapping_problems(info: ModelInfo, mapping: ControllerMapping) -> list[MappingProblem]:
     """Every mapped name that ``info`` (the controller FMU's model description) does not have,
     or has with the wrong kind: u a float output, r/y/z float inputs (or tunable parameters),
     initial_output a float parameter or input, parameters existing variables."""
@@ -239,7 +240,7 @@ def controller_model_issues(cfg: Config) -> list[ConfigIssue]:
             return [ConfigIssue("/controller/fmu", exc.message)]
         return []  # a bundled model that cannot be built: reported when the scenario runs
     try:
-        info = fmu.describe_model(path)
+        info = describe_model(path)
     except FmuError as exc:
         return [ConfigIssue("/controller/fmu", exc.message)]
     return [p.issue for p in mapping_problems(info, ControllerMapping.from_config(cfg.controller))]
@@ -288,7 +289,7 @@ class FmuController:
         inputs = {m.r: r0, m.y: y0}
         inputs.update({name: float(z[d]) for d, name in m.z.items()})
         with warnings.catch_warnings():
-            warnings.simplefilter("ignore", fmu.FmuWarning)
+            warnings.simplefilter("ignore", FmuWarning)
             self.system.initialize(t0=t0, inputs=inputs)
         # The raw closures hold the instance pointer of the moment: taken anew for each run.
         self._write = self._port_in.fast()[0]
@@ -339,7 +340,7 @@ def open_controller_fmu(cfg: Config, *, h: float) -> FmuController:
     mapping = ControllerMapping.from_config(cfg.controller)
     path = resolve_controller_fmu(cfg.controller["fmu"])
     with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", fmu.FmuWarning)
+        warnings.simplefilter("always", FmuWarning)
         try:
             system = fmu.open_system(path, fmi_type="cs")
         except FmuError as exc:

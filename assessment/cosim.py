@@ -12,8 +12,9 @@ give the same trajectory.
 
 Before the assessment window the system runs open loop for the initialisation time to a
 quasi-steady state (:func:`find_steady_state`): the constant u that makes y(t_end) equal the
-initial setpoint, found by Brent's method (:func:`brentq`) since y(t_end) is monotone in u. That point is saved and every
-run of the scenario (the tested controller and each reference PID) starts from it, bumpless.
+initial setpoint, found by Brent's method (:func:`assessment.brent.brentq`) since y(t_end) is
+monotone in u. That point is saved and every run of the scenario (the tested controller and
+each reference PID) starts from it, bumpless.
 """
 
 from __future__ import annotations
@@ -26,9 +27,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from assessment import native as _native
+from assessment.brent import brentq
 from assessment.controllers import Controller, PidController
 from assessment.errors import SimulationError
 from assessment.fmu import Bus, FmuState, FmuSystem
+from assessment.fmu_log import STATUS
 
 _REASONS = {
     _native.DO_STEP: "doStep returned {status}",
@@ -37,7 +40,6 @@ _REASONS = {
     _native.NOT_FINITE: "the output y is not a finite number (diverged?)",
     _native.TERMINATED: "the FMU requested termination",
 }
-_STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
 
 
 @dataclass
@@ -223,7 +225,7 @@ def _run_native(
     if reason == _native.ABANDONED:
         return io.running, io.done
     if reason != _native.OK:
-        status = _STATUS[res.status] if 0 <= res.status < len(_STATUS) else str(res.status)
+        status = STATUS[res.status] if 0 <= res.status < len(STATUS) else str(res.status)
         raise system.failure(_REASONS[reason].format(status=status), res.time, step=res.step)
     return None
 
@@ -236,6 +238,53 @@ def _integrand(name: str) -> Callable[[float, float], float]:
         "ise": lambda e, tau: e * e,
         "itse": lambda e, tau: tau * e * e,
     }[name]
+
+
+class _RunningKpi:
+    """The running KPI of the early abandonment (as in loop.c): trapezoids of f(e, tau = k h)
+    summed as the samples come in."""
+
+    def __init__(self, stop: tuple[str, float], r: list[float], y0: float, h: float):
+        self.g, self.limit, self.r, self.h = _integrand(stop[0]), stop[1], r, h
+        self.g_prev = self.g(r[0] - y0, 0.0)
+        self.running = 0.0
+
+    def exceeds(self, k: int, yk: float) -> bool:
+        """Add the trapezoid up to sample k (y[k] = yk); whether the sum is above the limit."""
+        g_next = self.g(self.r[k] - yk, k * self.h)
+        self.running += 0.5 * self.h * (self.g_prev + g_next)
+        self.g_prev = g_next
+        return self.running > self.limit
+
+
+def _control(
+    controller: Controller | None, a: _Arrays, u: list[float], r: list[float]
+) -> Callable[..., float]:
+    """control(k, t, yk, last=False) -> u[k]: the controller's output at step k (kept in u),
+    or without a controller the u given. A controller's output that is not finite raises,
+    except the last one (computed after the run, never applied)."""
+    if controller is None:
+        return lambda k, t, yk, last=False: u[k]
+    step, names = controller.step, a.z_names
+    z = [row.tolist() for row in a.z]
+    with_z = bool(names) and not isinstance(controller, PidController)
+
+    def control(k: int, t: float, yk: float, last: bool = False) -> float:
+        zk = {name: z[j][k] for j, name in enumerate(names)} if with_z else {}
+        uk = u[k] = step(t, r[k], yk, zk)
+        if not (last or math.isfinite(uk)):
+            raise SimulationError(f"the controller returned u = {uk} at t = {t:g} s (step {k})")
+        return uk
+
+    return control
+
+
+def _held_inputs(a: _Arrays, bus: Bus) -> list[list[float]]:
+    """Per step, the inputs after u as the input buffer takes them: r (if the FMU has a setpoint
+    input), then the disturbances."""
+    rows = [a.r.tolist()] if bus.r is not None else []
+    rows += [row.tolist() for row in a.z]
+    return [list(col) for col in zip(*rows, strict=True)] if rows else [[]] * (a.n + 1)
 
 
 def _run_python(
@@ -252,16 +301,12 @@ def _run_python(
     write, read = port_in.fast()[0], port_out.fast()[1]
     do_step = system.stepper()
     vin, vout = port_in.values, port_out.values
-    n, scale, n_rec = a.n, bus.u_scale, len(a.record)
-    i0 = 2 if bus.r is not None else 1
+    n, scale, n_in, n_out = a.n, bus.u_scale, len(a.inputs), len(a.outputs)
     r = a.r.tolist()
-    z = [row.tolist() for row in a.z]
-    names = a.z_names
-    with_z = bool(names) and not isinstance(controller, PidController)
-    step = controller.step if controller is not None else None
+    held = _held_inputs(a, bus)
     u = system.u_trace = a.u.tolist()  # the failure message reads u of its step from it
+    control = _control(controller, a, u, r)
     y = [0.0] * (n + 1)
-    extra = [[0.0] * (n + 1) for _ in range(n_rec)]
     isfinite = math.isfinite
 
     def fail_y(k: int) -> SimulationError:
@@ -270,29 +315,14 @@ def _run_python(
     if read() > 1:
         raise system.failure("reading the outputs failed", t0, step=0)
     yk = y[0] = vout[0]
-    for j in range(n_rec):
-        extra[j][0] = vout[j + 1]
-    # The running KPI of the early abandonment (as in loop.c): trapezoids of f(e, tau = k h).
-    g = _integrand(stop[0]) if stop else None
-    limit = stop[1] if stop else math.inf
-    g_prev = g(r[0] - yk, 0.0) if g else 0.0
-    running = 0.0
+    recorded = [vout[1:n_out]]
+    kpi = _RunningKpi(stop, r, yk, h) if stop else None
     for k in range(n):
         t = t0 + k * h
         if not isfinite(yk):
             raise fail_y(k)
-        if step is not None:
-            zk = {name: z[j][k] for j, name in enumerate(names)} if with_z else {}
-            uk = u[k] = step(t, r[k], yk, zk)
-            if not isfinite(uk):
-                raise SimulationError(f"the controller returned u = {uk} at t = {t:g} s (step {k})")
-        else:
-            uk = u[k]
-        vin[0] = uk * scale
-        if i0 == 2:
-            vin[1] = r[k]
-        for j in range(len(names)):
-            vin[i0 + j] = z[j][k]
+        vin[0] = control(k, t, yk) * scale
+        vin[1:n_in] = held[k]
         if write() > 1:
             raise system.failure("setting the inputs failed", t, step=k)
         status = do_step(t, h)
@@ -301,26 +331,24 @@ def _run_python(
         if read() > 1:
             raise system.failure("reading the outputs failed", t + h, step=k + 1)
         yk = y[k + 1] = vout[0]
-        for j in range(n_rec):
-            extra[j][k + 1] = vout[j + 1]
-        if g is not None:
-            g_next = g(r[k + 1] - yk, (k + 1) * h)
-            running += 0.5 * h * (g_prev + g_next)
-            g_prev = g_next
-            if running > limit:
-                a.y[:] = y
-                a.u[:] = u
-                return running, k + 2
+        recorded.append(vout[1:n_out])
+        if kpi is not None and kpi.exceeds(k + 1, yk):
+            _store(a, y, u)
+            return kpi.running, k + 2
     if not isfinite(yk):
         raise fail_y(n)
-    if step is not None:
-        zk = {name: z[j][n] for j, name in enumerate(names)} if with_z else {}
-        u[n] = step(t0 + n * h, r[n], yk, zk)
+    control(n, t0 + n * h, yk, last=True)
+    _store(a, y, u, recorded)
+    return None
+
+
+def _store(a: _Arrays, y: list[float], u: list[float], recorded: list | None = None) -> None:
+    """The series of the Python loop into the run's arrays (the recorded outputs: one row of
+    values per sample; left out of an abandoned run)."""
     a.y[:] = y
     a.u[:] = u
-    for j in range(n_rec):
-        a.extra[j] = extra[j]
-    return None
+    for j in range(len(a.record) if recorded is not None else 0):
+        a.extra[j] = [row[j] for row in recorded]
 
 
 def _run(system, a, controller, t0, h, use_native, stop=None) -> tuple[float, int] | None:
@@ -419,67 +447,19 @@ def find_steady_state(
     if not u_max > u_min:
         raise ValueError(f"u_max ({u_max}) must be above u_min ({u_min})")
     n = _steps(t0, t_end, h)
-    r0 = y_target if r is None else r
-    inputs = dict(inputs or {})
     late = max(0, min(n, round(0.9 * n)))
-    ends: dict[float, float] = {}  # u -> y(t_end): brentq evaluates the bracket ends again
-    last: list = [None, None]  # the u of the run the FMU is at now, and its trajectory
-
-    def run(u: float) -> Trajectory:
-        try:
-            traj = run_open_loop(
-                system, u=u, t0=t0, n_steps=n, h=h, inputs=inputs, r=r0, native=native
-            )
-        except SimulationError as exc:
-            raise SimulationError(
-                f"{exc.message} (in the search for the steady state at the initial setpoint "
-                f"{y_target:g}: u held at {u:g} % from t = {t0:g} s)",
-                code=exc.code,
-            ) from exc
-        last[:] = [u, traj]
-        return traj
-
-    def f(u: float) -> float:
-        if u not in ends:
-            ends[u] = float(run(u).y[-1])
-        return ends[u] - y_target
-
-    notes: list[str] = []
-    f_lo, f_hi = f(u_min), f(u_max)
-    rising = f_hi > f_lo
-    if f_hi == f_lo:
-        notes.append(
-            f"y does not respond to u between {u_min:g} and {u_max:g} % within {t_end - t0:g} s"
-        )
-    elif action != "auto" and rising != (action == "direct"):
-        notes.append(
-            f"the system responds to u in the {'direct' if rising else 'reverse'} sense (y "
-            f"{'rises' if rising else 'falls'} with u) but the controller is {action}-acting; "
-            "check the action (e.g. a reverse-acting actuator) or the mapping"
-        )
-    reachable = True
-    if f_lo == 0.0:
-        u_ss = u_min
-    elif f_hi == 0.0:
-        u_ss = u_max
-    elif (f_lo < 0) == (f_hi < 0):
-        reachable = False
-        u_ss = u_min if abs(f_lo) < abs(f_hi) else u_max
-        y_lo, y_hi = f_lo + y_target, f_hi + y_target
-        notes.append(
-            f"the initial setpoint {y_target:g} is out of reach: y(t_end) spans "
-            f"{min(y_lo, y_hi):g}..{max(y_lo, y_hi):g} for u in {u_min:g}..{u_max:g} %; "
-            f"starting from u = {u_ss:g} %"
-        )
-    else:
-        tol = xtol if xtol is not None else 1e-7 * (u_max - u_min)
-        u_ss = brentq(f, u_min, u_max, xtol=tol, rtol=4 * np.finfo(float).eps)
-    nfev = len(ends)
-    if last[0] == u_ss:
-        traj = last[1]  # the FMU is at the end of that run already
-    else:
-        traj, nfev = run(u_ss), nfev + 1
-    state = system.get_state(replay=lambda: run(u_ss))
+    search = _Search(
+        system, y_target=y_target, t0=t0, n=n, h=h, inputs=dict(inputs or {}), native=native,
+        r0=y_target if r is None else r,
+    )  # fmt: skip
+    f_lo, f_hi = search.f(u_min), search.f(u_max)
+    notes = _sense_notes(f_lo, f_hi, u_min=u_min, u_max=u_max, span=t_end - t0, action=action)
+    u_ss, reachable, note = _bracketed_root(
+        search.f, f_lo, f_hi, u_min=u_min, u_max=u_max, y_target=y_target, xtol=xtol
+    )
+    notes += [note] if note else []
+    traj, nfev = search.end_at(u_ss)
+    state = system.get_state(replay=lambda: search.run(u_ss))
     for note in notes:
         system.warnings.append(note)
     return SteadyState(
@@ -498,68 +478,92 @@ def find_steady_state(
     )
 
 
-def brentq(
-    f: Callable[[float], float],
-    a: float,
-    b: float,
-    *,
-    xtol: float = 2e-12,
-    rtol: float = 4 * np.finfo(float).eps,
-    maxiter: int = 100,
-) -> float:
-    """A root of ``f`` in [a, b], where f(a) and f(b) differ in sign, by Brent's method.
+class _Search:
+    """The open-loop runs of the steady-state search, u held from t0 for n steps of h: each u
+    run once (Brent's method evaluates the bracket ends again), the last run kept (the FMU is
+    at its end)."""
 
-    Each step takes the inverse quadratic (or secant) step from the last three points when it
-    is short enough, else bisects, so the bracket shrinks at least as surely as by bisection.
-    Stops when the bracket is narrower than ``xtol + rtol * |x|`` (the semantics, and the
-    iterates, of ``scipy.optimize.brentq``, which is not imported: it costs a third of a
-    second at start-up). Raises ValueError without a sign change and RuntimeError when
-    ``maxiter`` steps do not converge.
-    """
-    if not xtol > 0:
-        raise ValueError(f"xtol must be positive, got {xtol}")
-    if not rtol >= 4 * np.finfo(float).eps:
-        raise ValueError(f"rtol must be at least 4 * eps, got {rtol}")
-    x_prev, x_cur = float(a), float(b)
-    f_prev, f_cur = float(f(x_prev)), float(f(x_cur))
-    if f_prev * f_cur > 0:
-        raise ValueError("f(a) and f(b) must have different signs")
-    if f_prev == 0:
-        return x_prev
-    if f_cur == 0:
-        return x_cur
-    # x_cur is the best estimate, x_blk the other end of the bracket, x_prev the last estimate.
-    x_blk = f_blk = step_prev = step = 0.0
-    for _ in range(maxiter):
-        if f_prev * f_cur < 0:
-            x_blk, f_blk = x_prev, f_prev
-            step_prev = step = x_cur - x_prev
-        if abs(f_blk) < abs(f_cur):  # keep the smaller residual as the estimate
-            x_prev, x_cur, x_blk = x_cur, x_blk, x_cur
-            f_prev, f_cur, f_blk = f_cur, f_blk, f_cur
-        delta = (xtol + rtol * abs(x_cur)) / 2
-        half = (x_blk - x_cur) / 2
-        if f_cur == 0 or abs(half) < delta:
-            return x_cur
-        if abs(step_prev) > delta and abs(f_cur) < abs(f_prev):
-            if x_prev == x_blk:  # secant
-                trial = -f_cur * (x_cur - x_prev) / (f_cur - f_prev)
-            else:  # inverse quadratic through the three points
-                d_prev = (f_prev - f_cur) / (x_prev - x_cur)
-                d_blk = (f_blk - f_cur) / (x_blk - x_cur)
-                trial = (
-                    -f_cur * (f_blk * d_blk - f_prev * d_prev) / (d_blk * d_prev * (f_blk - f_prev))
-                )
-            if 2 * abs(trial) < min(abs(step_prev), 3 * abs(half) - delta):
-                step_prev, step = step, trial
-            else:
-                step_prev = step = half
-        else:
-            step_prev = step = half
-        x_prev, f_prev = x_cur, f_cur
-        x_cur += step if abs(step) > delta else (delta if half > 0 else -delta)
-        f_cur = float(f(x_cur))
-    raise RuntimeError(f"Brent's method did not converge in {maxiter} steps")
+    def __init__(self, system: FmuSystem, *, y_target, t0, n, h, inputs, r0, native):
+        self.system, self.y_target, self.t0, self.n, self.h = system, y_target, t0, n, h
+        self.inputs, self.r0, self.native = inputs, r0, native
+        self.ends: dict[float, float] = {}  # u -> y(t_end)
+        self.last: tuple[float, Trajectory] | None = None  # the run the FMU is at now
+
+    def run(self, u: float) -> Trajectory:
+        try:
+            traj = run_open_loop(
+                self.system, u=u, t0=self.t0, n_steps=self.n, h=self.h, inputs=self.inputs,
+                r=self.r0, native=self.native,
+            )  # fmt: skip
+        except SimulationError as exc:
+            raise SimulationError(
+                f"{exc.message} (in the search for the steady state at the initial setpoint "
+                f"{self.y_target:g}: u held at {u:g} % from t = {self.t0:g} s)",
+                code=exc.code,
+            ) from exc
+        self.last = (u, traj)
+        return traj
+
+    def f(self, u: float) -> float:
+        """y(t_end) - y_target with u held."""
+        if u not in self.ends:
+            self.ends[u] = float(self.run(u).y[-1])
+        return self.ends[u] - self.y_target
+
+    def end_at(self, u: float) -> tuple[Trajectory, int]:
+        """The run of u, with the FMU at its end, and the runs spent in all."""
+        nfev = len(self.ends)
+        if self.last is not None and self.last[0] == u:
+            return self.last[1], nfev  # the FMU is at the end of that run already
+        return self.run(u), nfev + 1
+
+
+def _sense_notes(
+    f_lo: float, f_hi: float, *, u_min: float, u_max: float, span: float, action: str
+) -> list[str]:
+    """What the runs at u_min and u_max say against the stated action (sentences)."""
+    rising = f_hi > f_lo
+    if f_hi == f_lo:
+        return [f"y does not respond to u between {u_min:g} and {u_max:g} % within {span:g} s"]
+    if action != "auto" and rising != (action == "direct"):
+        return [
+            f"the system responds to u in the {'direct' if rising else 'reverse'} sense (y "
+            f"{'rises' if rising else 'falls'} with u) but the controller is {action}-acting; "
+            "check the action (e.g. a reverse-acting actuator) or the mapping"
+        ]
+    return []
+
+
+def _bracketed_root(
+    f: Callable[[float], float],
+    f_lo: float,
+    f_hi: float,
+    *,
+    u_min: float,
+    u_max: float,
+    y_target: float,
+    xtol: float | None,
+) -> tuple[float, bool, str | None]:
+    """(u, reachable, a note or None): the root of f in [u_min, u_max] given f at both ends,
+    or the nearer end when f does not change sign there."""
+    if f_lo == 0.0:
+        return u_min, True, None
+    if f_hi == 0.0:
+        return u_max, True, None
+    if (f_lo < 0) == (f_hi < 0):
+        u_ss = u_min if abs(f_lo) < abs(f_hi) else u_max
+        y_lo, y_hi = f_lo + y_target, f_hi + y_target
+        return (
+            u_ss,
+            False,
+            (
+                f"the initial setpoint {y_target:g} is out of reach: y(t_end) spans "
+                f"{min(y_lo, y_hi):g}..{max(y_lo, y_hi):g} for u in {u_min:g}..{u_max:g} %; "
+                f"starting from u = {u_ss:g} %"
+            ),
+        )
+    tol = xtol if xtol is not None else 1e-7 * (u_max - u_min)
+    return brentq(f, u_min, u_max, xtol=tol, rtol=4 * np.finfo(float).eps), True, None
 
 
 def hold_output(

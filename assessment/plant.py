@@ -8,13 +8,17 @@ and at u_max for the initialization time), so none costs a simulation.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from assessment import requirements
 from assessment.config import Config
 from assessment.cosim import SteadyState
+from assessment.errors import LoopcheckError
+from assessment.fmu_description import describe_model
 
 if TYPE_CHECKING:
     from assessment.scenario import PreparedScenario
@@ -93,15 +97,10 @@ def units(cfg: Config) -> dict[str, str]:
     """The units of y, u and Kp of the config's loop (see
     :func:`assessment.requirements.loop_units`);
     K, % and %/K when the model description cannot be read."""
-    import warnings
-
-    from assessment import fmu, requirements
-    from assessment.errors import LoopcheckError
-
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            info = fmu.describe_model(cfg.system.resolve_fmu())
+            info = describe_model(cfg.system.resolve_fmu())
     except (LoopcheckError, OSError):
         return {"y": "K", "u": "%", "kp": "%/K"}
     s = cfg.system

@@ -1,7 +1,8 @@
 """The raw FMI calls of the tight loops, with prebuilt arguments (fmpy's checked wrappers cost
 several times a model's own work per call): the ports that read and write the loop's
-variables, and the calls model exchange's CVode makes. Part of :mod:`assessment.fmu`, which
-alone uses them.
+variables, and the calls model exchange's CVode makes. Part of the FMU layer
+(:mod:`assessment.fmu`, :mod:`assessment.fmu_me`), which alone uses them; what differs between
+FMI versions comes from the instance's adapter (``inst.fmi``).
 """
 
 from __future__ import annotations
@@ -9,21 +10,15 @@ from __future__ import annotations
 import ctypes
 import functools
 from collections.abc import Callable
-from ctypes import POINTER, c_bool, c_double, c_int, c_size_t, c_uint, c_void_p
+from ctypes import POINTER, c_double, c_int, c_size_t, c_uint, c_void_p
 from typing import TYPE_CHECKING
 
-from assessment.requirements import FLOAT_TYPES
+from assessment.fmu_fmi import address as _address
+from assessment.fmu_log import STATUS
 
 if TYPE_CHECKING:
-    from assessment.fmu import VariableInfo, _Instance
-
-#: FMI status names by value.
-STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
-
-
-def _address(fn) -> int:
-    """The C address of a ctypes function."""
-    return ctypes.cast(fn, c_void_p).value
+    from assessment.fmu_description import VariableInfo
+    from assessment.fmu_instance import FmuInstance
 
 
 class RealPort:
@@ -33,7 +28,7 @@ class RealPort:
     ``read()`` fills it; both return the FMI status (0 OK, 1 warning, > 1 failed).
     """
 
-    def __init__(self, inst: _Instance, vrs: list[int]):
+    def __init__(self, inst: FmuInstance, vrs: list[int]):
         self._inst = inst
         self.n = len(vrs)
         self.vr = (c_uint * self.n)(*vrs)
@@ -43,15 +38,15 @@ class RealPort:
 
     def write(self) -> int:
         inst = self._inst
-        if inst.fmi3:
-            return inst.set_real_fn(inst.fmu.component, self._vr_p, self.n, self._val_p, self.n)
-        return inst.set_real_fn(inst.fmu.component, self._vr_p, self.n, self._val_p)
+        return inst.fmi.array_call(
+            inst.set_real_fn, inst.fmu.component, self._vr_p, self.n, self._val_p
+        )
 
     def read(self) -> int:
         inst = self._inst
-        if inst.fmi3:
-            return inst.get_real_fn(inst.fmu.component, self._vr_p, self.n, self._val_p, self.n)
-        return inst.get_real_fn(inst.fmu.component, self._vr_p, self.n, self._val_p)
+        return inst.fmi.array_call(
+            inst.get_real_fn, inst.fmu.component, self._vr_p, self.n, self._val_p
+        )
 
     def fast(self) -> tuple[Callable[[], int], Callable[[], int]]:
         """(write, read) as closures over the raw FMI calls with prebuilt arguments, for tight
@@ -61,31 +56,9 @@ class RealPort:
         comp = c_void_p(inst.component_address())
         vr, val = c_void_p(ctypes.addressof(self.vr)), c_void_p(ctypes.addressof(self.values))
         keep = (self.vr, self.values)  # the closures keep the buffers alive
-        if inst.fmi3:
-            proto = ctypes.CFUNCTYPE(c_int, c_void_p, c_void_p, c_size_t, c_void_p, c_size_t)
-            set_fn, get_fn = (
-                proto(_address(inst.set_real_fn)),
-                proto(_address(inst.get_real_fn)),
-            )
-
-            def write(keep=keep) -> int:
-                return set_fn(comp, vr, size, val, size)
-
-            def read(keep=keep) -> int:
-                return get_fn(comp, vr, size, val, size)
-        else:
-            proto = ctypes.CFUNCTYPE(c_int, c_void_p, c_void_p, c_size_t, c_void_p)
-            set_fn, get_fn = (
-                proto(_address(inst.set_real_fn)),
-                proto(_address(inst.get_real_fn)),
-            )
-
-            def write(keep=keep) -> int:
-                return set_fn(comp, vr, size, val)
-
-            def read(keep=keep) -> int:
-                return get_fn(comp, vr, size, val)
-
+        fmi = inst.fmi
+        write = fmi.fast_array_call(_address(inst.set_real_fn), comp, vr, val, size, keep)
+        read = fmi.fast_array_call(_address(inst.get_real_fn), comp, vr, val, size, keep)
         return write, read
 
 
@@ -94,14 +67,14 @@ class MixedPort:
     Integer, Booleans), with RealPort's interface: ``values`` holds them as doubles, each
     ``write()``/``read()`` makes one FMI call per type (integers rounded, Booleans 0/1)."""
 
-    def __init__(self, inst: _Instance, variables: list[VariableInfo]):
+    def __init__(self, inst: FmuInstance, variables: list[VariableInfo]):
         self._inst = inst
         self.n = len(variables)
         self.values = (c_double * self.n)()
-        prefix = "fmi3" if inst.fmi3 else "fmi2"
+        prefix = inst.fmi.prefix
         by_type: dict[str, list[int]] = {}
         for i, v in enumerate(variables):
-            by_type.setdefault(_fmi_type_name(v.type, inst.fmi3), []).append(i)
+            by_type.setdefault(inst.fmi.type_suffix(v.type), []).append(i)
         self._groups = []
         for name, idx in by_type.items():
             get_fn = inst.fmu._functions[f"{prefix}Get{name}"]
@@ -113,8 +86,7 @@ class MixedPort:
             self._groups.append((idx, vr, buf, get_fn, set_fn, kind))
 
     def _call(self, fn, vr, buf) -> int:
-        comp, n = self._inst.fmu.component, len(vr)
-        return fn(comp, vr, n, buf, n) if self._inst.fmi3 else fn(comp, vr, n, buf)
+        return self._inst.fmi.array_call(fn, self._inst.fmu.component, vr, len(vr), buf)
 
     def write(self) -> int:
         status = 0
@@ -138,19 +110,13 @@ class MixedPort:
         return self.write, self.read
 
 
-def _fmi_type_name(t: str, fmi3: bool) -> str:
-    """The FMI function suffix of a variable type ("Real" -> "Float64" in FMI 3)."""
-    if t in FLOAT_TYPES:
-        return "Float64" if fmi3 else "Real"
-    if t == "Enumeration":
-        return "Int64" if fmi3 else "Integer"
-    return t
-
-
 @functools.lru_cache(maxsize=1)
 def cvode_step_calls():
     """CVodeGetLastStep, CVodeSetInitStep and CVodeSetStopTime of the SUNDIALS library fmpy
     ships."""
+    # Here, not at the top: fmpy.sundials loads the SUNDIALS libraries and costs 20-36 ms on
+    # top of fmpy's own import (measured on the development machine); only model exchange
+    # needs it.
     from fmpy.sundials.libraries import sundials_cvode
 
     get_last, set_init = sundials_cvode.CVodeGetLastStep, sundials_cvode.CVodeSetInitStep
@@ -171,8 +137,9 @@ class StateCalls:
     A failing status cannot raise inside the solver's callback: it is kept in ``failed``
     (a phrase) for the step to raise."""
 
-    def __init__(self, inst: _Instance):
-        f, prefix = inst.fmu._functions, "fmi3" if inst.fmi3 else "fmi2"
+    def __init__(self, inst: FmuInstance):
+        f, fmi = inst.fmu._functions, inst.fmi
+        prefix = fmi.prefix
         comp = c_void_p(inst.component_address())
         vec = ctypes.CFUNCTYPE(c_int, c_void_p, POINTER(c_double), c_size_t)
 
@@ -182,12 +149,10 @@ class StateCalls:
         set_time = raw(f"{prefix}SetTime", ctypes.CFUNCTYPE(c_int, c_void_p, c_double))
         set_x = raw(f"{prefix}SetContinuousStates", vec)
         get_x = raw(f"{prefix}GetContinuousStates", vec)
-        get_dx = raw(
-            "fmi3GetContinuousStateDerivatives" if inst.fmi3 else "fmi2GetDerivatives", vec
-        )
+        get_dx = raw(fmi.derivatives, vec)
         get_z = raw(f"{prefix}GetEventIndicators", vec)
         get_nominals = raw(f"{prefix}GetNominalsOfContinuousStates", vec)
-        flag = c_bool if inst.fmi3 else c_int
+        flag = fmi.flag
         completed = raw(
             f"{prefix}CompletedIntegratorStep",
             ctypes.CFUNCTYPE(c_int, c_void_p, flag, POINTER(flag), POINTER(flag)),

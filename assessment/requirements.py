@@ -2,7 +2,7 @@
 in one place, for ``validate`` (:func:`assessment.config.model_issues`), the web form (which
 validates with it) and the run (:meth:`assessment.fmu.FmuSystem.check_variables`).
 
-Reads model descriptions only (:class:`assessment.fmu.ModelInfo`); never loads a binary.
+Reads model descriptions only (:class:`assessment.fmu_description.ModelInfo`); never loads a binary.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 from assessment.errors import ConfigIssue, FmuError
 
 if TYPE_CHECKING:
-    from assessment.fmu import ModelInfo, VariableInfo
+    from assessment.fmu_description import ModelInfo, VariableInfo
 
 FLOAT_TYPES = ("Real", "Float64")
 _INPUT_POINTER = re.compile(r"^/system/(u|r|inputs/.+)$|^/doe/disturbances/\d+/variable$")

@@ -37,6 +37,7 @@ from multiprocessing.connection import Connection, Pipe, wait
 from pathlib import Path
 from typing import Any
 
+from assessment import native
 from assessment.errors import LoopcheckError
 
 GUARD_SOURCE = Path(__file__).with_name("native") / "guard.c"
@@ -93,8 +94,6 @@ def _guard_library() -> ctypes.CDLL | None:
     """guard.c compiled and loaded (None without gcc: then steps are not counted)."""
     global _GUARD
     if _GUARD is None:
-        from assessment import native
-
         try:
             lib = ctypes.CDLL(str(native.build(source=GUARD_SOURCE)))
         except (OSError, Exception):  # noqa: BLE001 - no compiler: the Python beats remain
@@ -184,6 +183,11 @@ def _child(conn: Connection, slots: ctypes.Array, limits: Limits, parent: int) -
     lib = _guard_library()
     if lib is not None:
         lib.lc_guard_attach(ctypes.addressof(slots))
+    _serve(conn, slots, limits)
+
+
+def _serve(conn: Connection, slots: ctypes.Array, limits: Limits) -> None:
+    """Run the jobs that come through the pipe until it closes or None comes."""
     while True:
         try:
             job = conn.recv()
@@ -195,17 +199,21 @@ def _child(conn: Connection, slots: ctypes.Array, limits: Limits, parent: int) -
         slots[0], slots[2] = math.nan, 0.0
         _limit_cpu(limits.cpu_s)
         try:
-            reply: tuple[str, Any] = ("ok", [fn(*call) for call in calls])
-        except MemoryError:
-            reply = ("memory", None)
-        except Exception as exc:  # noqa: BLE001 - the parent raises it
-            reply = ("error", exc)
-        try:
-            conn.send(reply)
+            conn.send(_run_job(fn, calls))
         except OSError:
             return
         except Exception as exc:  # noqa: BLE001 - e.g. an error that does not pickle
             conn.send(("error", RuntimeError(f"{type(exc).__name__}: {exc}")))
+
+
+def _run_job(fn: Callable, calls: Sequence[tuple]) -> tuple[str, Any]:
+    """The reply to one job: ("ok", its results), ("memory", None) or ("error", exception)."""
+    try:
+        return ("ok", [fn(*call) for call in calls])
+    except MemoryError:
+        return ("memory", None)
+    except Exception as exc:  # noqa: BLE001 - the parent raises it
+        return ("error", exc)
 
 
 # --------------------------------------------------------------------------- in the parent
@@ -234,8 +242,6 @@ def _rss(pid: int) -> int:
 
 def _prepare() -> None:
     """Compile and load the loop and the guard before forking, so no child compiles them."""
-    from assessment import native
-
     native.load()
     _guard_library()
 

@@ -21,6 +21,7 @@ import numpy as np
 from assessment import cosim, fmu, kpi, plant, signals
 from assessment.config import Config, PidConfig
 from assessment.controllers import ConstantOutput, Controller, PidController
+from assessment.fmu_description import FmuWarning
 
 
 @dataclass(frozen=True)
@@ -89,7 +90,7 @@ class PreparedScenario:
         # The FMU's quirks are collected in ``warnings`` (reported with the scenario) instead
         # of being printed once per simulation.
         with warnings.catch_warnings():
-            warnings.simplefilter("ignore", fmu.FmuWarning)
+            warnings.simplefilter("ignore", FmuWarning)
             self._prepare(cfg, parameters, u_start)
 
     def _prepare(self, cfg: Config, parameters: dict[str, float], u_start: float | None) -> None:
@@ -236,7 +237,7 @@ class PreparedScenario:
             pid = dataclasses.replace(pid, action=self.action)
         controller = make_controller(pid, self.h) if isinstance(pid, PidConfig) else pid
         with warnings.catch_warnings():
-            warnings.simplefilter("ignore", fmu.FmuWarning)
+            warnings.simplefilter("ignore", FmuWarning)
             return cosim.simulate(
                 self.system,
                 controller,

@@ -55,25 +55,11 @@ def minimize(
     n = sim.shape[1]
     if sim.shape[0] != n + 1:
         raise ValueError(f"the initial simplex needs {n + 1} points of {n} coordinates")
-    if adaptive and n > 0:
-        rho, chi, psi, sigma = 1.0, 1.0 + 2.0 / n, 0.75 - 1.0 / (2.0 * n), 1.0 - 1.0 / n
-    else:
-        rho, chi, psi, sigma = 1.0, 2.0, 0.5, 0.5
-    nfev = 0
-
-    def call(x: np.ndarray, limit: float = np.inf) -> float:
-        nonlocal nfev
-        nfev += 1
-        return float(f(x, limit) if bounded else f(x))
-
-    fsim = np.empty(n + 1)
-    for i in range(n + 1):
-        if nfev >= maxfev:
-            fsim[i:] = np.inf
-            break
-        fsim[i] = call(sim[i])
+    rho, chi, psi, sigma = _coefficients(n, adaptive)
+    call = _Budget(f, maxfev, bounded)
+    fsim = _initial_values(call, sim)
     converged = False
-    while nfev < maxfev:
+    while not call.spent:
         order = np.argsort(fsim, kind="stable")
         sim, fsim = sim[order], fsim[order]
         if (
@@ -87,7 +73,7 @@ def minimize(
         xr = np.clip((1 + rho) * centroid - rho * worst, lo, hi)
         fr = call(xr, fsim[-1])
         if fr < fsim[0]:
-            if nfev >= maxfev:
+            if call.spent:
                 sim[-1], fsim[-1] = xr, fr
                 break
             xe = np.clip((1 + rho * chi) * centroid - rho * chi * worst, lo, hi)
@@ -97,26 +83,83 @@ def minimize(
         if fr < fsim[-2]:
             sim[-1], fsim[-1] = xr, fr
             continue
-        if nfev >= maxfev:
+        if call.spent:
             break
-        if fr < fsim[-1]:  # outside contraction
-            xc = np.clip((1 + psi * rho) * centroid - psi * rho * worst, lo, hi)
-            fc = call(xc, fr)
-            if fc <= fr:
-                sim[-1], fsim[-1] = xc, fc
-                continue
-        else:  # inside contraction
-            xc = np.clip((1 - psi) * centroid + psi * worst, lo, hi)
-            fc = call(xc, fsim[-1])
-            if fc < fsim[-1]:
-                sim[-1], fsim[-1] = xc, fc
-                continue
-        # shrink towards the best vertex
-        for i in range(1, n + 1):
-            if nfev >= maxfev:
-                break
-            p = np.clip(sim[0] + sigma * (sim[i] - sim[0]), lo, hi)
-            fsim[i] = call(p)
-            sim[i] = p
+        if not _contracted(call, sim, fsim, centroid, fr, psi * rho, psi, lo, hi):
+            _shrink(call, sim, fsim, sigma, lo, hi)
     best = int(np.argmin(fsim))
-    return SimplexResult(x=sim[best].copy(), fun=float(fsim[best]), nfev=nfev, converged=converged)
+    return SimplexResult(
+        x=sim[best].copy(), fun=float(fsim[best]), nfev=call.nfev, converged=converged
+    )
+
+
+def _coefficients(n: int, adaptive: bool) -> tuple[float, float, float, float]:
+    """Reflection, expansion, contraction and shrink coefficients."""
+    if adaptive and n > 0:
+        return 1.0, 1.0 + 2.0 / n, 0.75 - 1.0 / (2.0 * n), 1.0 - 1.0 / n
+    return 1.0, 2.0, 0.5, 0.5
+
+
+class _Budget:
+    """``f`` counted against ``maxfev``; called with the limit when it is bounded."""
+
+    def __init__(self, f: Callable, maxfev: int, bounded: bool):
+        self.f, self.maxfev, self.bounded, self.nfev = f, maxfev, bounded, 0
+
+    def __call__(self, x: np.ndarray, limit: float = np.inf) -> float:
+        self.nfev += 1
+        return float(self.f(x, limit) if self.bounded else self.f(x))
+
+    @property
+    def spent(self) -> bool:
+        return self.nfev >= self.maxfev
+
+
+def _initial_values(call: _Budget, sim: np.ndarray) -> np.ndarray:
+    """f at the initial vertices; inf for those beyond the budget."""
+    fsim = np.empty(sim.shape[0])
+    for i in range(sim.shape[0]):
+        if call.spent:
+            fsim[i:] = np.inf
+            break
+        fsim[i] = call(sim[i])
+    return fsim
+
+
+def _contracted(
+    call: _Budget,
+    sim: np.ndarray,
+    fsim: np.ndarray,
+    centroid: np.ndarray,
+    fr: float,
+    psi_rho: float,
+    psi: float,
+    lo: np.ndarray,
+    hi: np.ndarray,
+) -> bool:
+    """Contract the worst vertex outside (the reflected value ``fr`` beat it) or inside;
+    whether the contracted point was kept."""
+    worst = sim[-1]
+    if fr < fsim[-1]:  # outside contraction
+        xc = np.clip((1 + psi_rho) * centroid - psi_rho * worst, lo, hi)
+        fc = call(xc, fr)
+        keep = fc <= fr
+    else:  # inside contraction
+        xc = np.clip((1 - psi) * centroid + psi * worst, lo, hi)
+        fc = call(xc, fsim[-1])
+        keep = fc < fsim[-1]
+    if keep:
+        sim[-1], fsim[-1] = xc, fc
+    return bool(keep)
+
+
+def _shrink(
+    call: _Budget, sim: np.ndarray, fsim: np.ndarray, sigma: float, lo: np.ndarray, hi: np.ndarray
+) -> None:
+    """Shrink towards the best vertex (in place), within the budget."""
+    for i in range(1, sim.shape[0]):
+        if call.spent:
+            break
+        p = np.clip(sim[0] + sigma * (sim[i] - sim[0]), lo, hi)
+        fsim[i] = call(p)
+        sim[i] = p

@@ -77,7 +77,7 @@ def reheater_problem(
     from the start whose rows are left out; default one of 45 min on each day.
     """
     from assessment.calibration import Simulator
-    from assessment.fmu import describe_model
+    from assessment.fmu_description import describe_model
     from models import fmu_path
 
     folder = Path(folder)

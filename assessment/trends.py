@@ -117,7 +117,7 @@ class Series:
 
 def model_units(info, mapping: Mapping[str, str]) -> dict[str, str | None]:
     """point -> the unit of the FMU variable it is mapped to, as the model description
-    (``assessment.fmu.ModelInfo``) declares it; mapping: point -> FMU variable name."""
+    (``assessment.fmu_description.ModelInfo``) declares it; mapping: point -> FMU variable name."""
     out = {}
     for point, variable in mapping.items():
         v = info.variable(variable)

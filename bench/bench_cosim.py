@@ -34,7 +34,7 @@ from fmpy import simulate_fmu  # noqa: E402
 from fmpy.fmi2 import FMU2Slave  # noqa: E402
 
 import models  # noqa: E402
-from assessment import cosim, fmu, native  # noqa: E402
+from assessment import cosim, fmu, fmu_description, native  # noqa: E402
 from assessment.controllers import PidController  # noqa: E402
 
 H, N_INIT, N = 1.0, 1800, 3600
@@ -96,7 +96,7 @@ def timed(fn, repeats: int) -> tuple[float, object]:
 def bench_model(name: str, repeats: int, exe: Path, work: Path) -> list[tuple]:
     case = CASES[name]
     path = models.fmu_path(name)
-    info = fmu.describe_model(path)
+    info = fmu_description.describe_model(path)
     unzip = Path(fmpy.extract(str(path), unzipdir=str(work / name)))
     md = fmpy.read_model_description(str(unzip), validate=False)
     vr = {v.name: v.valueReference for v in md.modelVariables}
@@ -215,7 +215,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=100)
     parser.add_argument("--models", default="fopdt,reheater")
     args = parser.parse_args()
-    warnings.simplefilter("ignore", fmu.FmuWarning)
+    warnings.simplefilter("ignore", fmu_description.FmuWarning)
     if native.load() is None:
         print("the compiled loop is not available: (b) runs the Python loop")
     with tempfile.TemporaryDirectory() as tmp:

@@ -32,7 +32,7 @@ import fmpy  # noqa: E402
 from fmpy import simulate_fmu  # noqa: E402
 
 import models  # noqa: E402
-from assessment import cosim, fmu  # noqa: E402
+from assessment import cosim, fmu, fmu_description  # noqa: E402
 from assessment.controllers import PidController  # noqa: E402
 
 H, N_INIT = 1.0, 600
@@ -77,7 +77,7 @@ def bench_tolerance(
 ) -> list[tuple[str, float]]:
     case = CASES[name]
     md = fmpy.read_model_description(str(unzip), validate=False)
-    info = fmu.describe_model(path)
+    info = fmu_description.describe_model(path)
     system = fmu.open_system(path, fmi_type="me", parameters=case["params"])
     system.me_tolerance = tol
     system.bind(y=case["y"], u=case["u"])

@@ -11,8 +11,11 @@ import subprocess
 import numpy as np
 import pytest
 
+from assessment import cosim, fmu, fmu_description, pipeline, requirements
 from assessment.cli import EXIT_NONE_ASSESSED, main
+from assessment.errors import FmuError
 from tests.assessment.test_fmu import rewrite
+from tests.fmus import build_test_fmu
 
 
 def write(tmp_path, config, name="cfg.json"):
@@ -99,9 +102,6 @@ def test_validate_initialises_the_fmu_with_its_parameters(tmp_path, tank_config,
 
 
 def test_validate_and_run_apply_one_rule_to_u(tmp_path, tank_fmu, tank_config, capsys):
-    from assessment import fmu
-    from assessment.errors import FmuError
-
     tank_config["system"]["u"] = "A"  # a fixed parameter: it cannot change between steps
     code, err = validate(tmp_path, tank_config, capsys)
     expected = (
@@ -135,8 +135,6 @@ def test_a_controller_acting_against_the_plant_gets_a_verdict_not_an_eta(
 
 
 def test_action_auto_takes_the_plants_sense(tmp_path, tank_config, capsys):
-    from assessment import pipeline
-
     planned = pipeline.plan(tank_config)
     stated = pipeline.run_scenario(planned["config"], planned["scenarios"][0])
     tank_config["controller"]["action"] = "auto"
@@ -176,8 +174,6 @@ def test_a_plant_still_moving_at_the_step_is_warned_with_figures_and_remedy(
 
 
 def test_a_start_that_is_not_steady_is_never_judged_infeasible(tmp_path, tank_config):
-    from assessment import pipeline
-
     # 2.2 m lies above every level the still-filling tank reaches by the step (1.8 m at a
     # closed valve), yet the tank holds it at steady state (about 0.2 % opening).
     planned = pipeline.plan(ramping(tank_config, 2.2))
@@ -187,8 +183,6 @@ def test_a_start_that_is_not_steady_is_never_judged_infeasible(tmp_path, tank_co
 
 
 def test_a_steady_start_gets_no_warning(tmp_path, tank_config):
-    from assessment import pipeline
-
     planned = pipeline.plan(tank_config)
     result = pipeline.run_scenario(planned["config"], planned["scenarios"][0])
     assert result["start"]["steady"] is True
@@ -219,7 +213,6 @@ def overflowing(tank_config, fmi_type="auto"):
 def test_a_failure_gives_the_fmus_message_and_the_inputs_of_the_step(
     tmp_path, tank_config, fmi_type
 ):
-    from assessment import pipeline
 
     planned = pipeline.plan(overflowing(tank_config, fmi_type))
     result = pipeline.run_scenario(planned["config"], planned["scenarios"][0])
@@ -230,8 +223,6 @@ def test_a_failure_gives_the_fmus_message_and_the_inputs_of_the_step(
 
 
 def test_a_failure_in_the_steady_state_search_names_the_u_it_held(tmp_path, tank_config):
-    from assessment import pipeline
-
     tank_config["system"]["parameters"] = {"h_max": 1.25}
     planned = pipeline.plan(tank_config)
     result = pipeline.run_scenario(planned["config"], planned["scenarios"][0])
@@ -240,19 +231,15 @@ def test_a_failure_in_the_steady_state_search_names_the_u_it_held(tmp_path, tank
 
 
 def test_logging_is_switched_on_for_the_categories_that_tell_why(tank_fmu):
-    from assessment import fmu
-
-    info = fmu.describe_model(tank_fmu)
+    info = fmu_description.describe_model(tank_fmu)
     assert info.log_categories == ("logAll", "logStatusError")
-    assert fmu.debug_categories(info) == ["logStatusError"]
+    assert fmu_description.debug_categories(info) == ["logStatusError"]
 
 
 # --------------------------------------------------------------------------- port types
 
 
 def first_scenario(config):
-    from assessment import pipeline
-
     planned = pipeline.plan(config)
     return pipeline.run_scenario(planned["config"], planned["scenarios"][0])
 
@@ -419,9 +406,7 @@ def test_the_units_of_y_and_u_come_from_the_model_description(tmp_path, tank_con
 
 
 def test_a_temperature_loop_keeps_kelvin(fopdt_fmu):
-    from assessment import fmu, requirements
-
-    info = fmu.describe_model(fopdt_fmu)
+    info = fmu_description.describe_model(fopdt_fmu)
     assert requirements.loop_units(info, y="y", u="u") == {"y": "K", "u": "%", "kp": "%/K"}
     # a scale other than 1 means the controller speaks percent
     assert requirements.loop_units(info, y="y", u="d", u_scale=0.01)["u"] == "%"
@@ -431,8 +416,6 @@ def test_a_temperature_loop_keeps_kelvin(fopdt_fmu):
 
 
 def test_model_exchange_follows_an_input_that_jumps_at_every_step(fopdt_fmu):
-    from assessment import cosim, fmu
-
     # A first-order lag under a piecewise-constant input: exactly
     # x[k+1] = x[k] a + K u[k] (1 - a), a = exp(-h / T).
     system = fmu.open_system(fopdt_fmu, fmi_type="me", parameters={"K": 2.0, "T": 20.0, "L": 0.0})
@@ -447,9 +430,6 @@ def test_model_exchange_follows_an_input_that_jumps_at_every_step(fopdt_fmu):
 
 
 def test_a_plant_that_still_swings_at_the_step_is_warned_not_judged_infeasible(tmp_path):
-    from assessment import pipeline
-    from tests.fmus import build_test_fmu
-
     # Started 1 m below the level it settles at (x = K u = 0.5 m for y = 1.5 m), at rest,
     # damped over about 2000 s: it still swings by about a metre through the last 60 s of a
     # 600 s initialization.

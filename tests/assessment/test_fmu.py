@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
+import re
 import shutil
 import subprocess
+import sys
 import zipfile
 from collections.abc import Callable
 from pathlib import Path
@@ -13,10 +16,10 @@ import numpy as np
 import pytest
 
 import models
-from assessment import cosim, fmu
+from assessment import cosim, fmu, fmu_description
 from assessment.errors import FmuError, SimulationError
 
-pytestmark = pytest.mark.filterwarnings("ignore::assessment.fmu.FmuWarning")
+pytestmark = pytest.mark.filterwarnings("ignore::assessment.fmu_description.FmuWarning")
 
 
 @pytest.fixture(scope="module")
@@ -65,7 +68,7 @@ def steady_y(system: fmu.FmuSystem, u: float, n: int = 600) -> float:
 
 
 def test_describe_model_reads_the_model_description(fopdt):
-    info = fmu.describe_model(fopdt)
+    info = fmu_description.describe_model(fopdt)
     assert info.fmi_version == "2.0"
     assert info.supports_cs and info.supports_me
     assert [v.name for v in info.inputs] == ["u", "d"]
@@ -81,7 +84,7 @@ def test_describe_model_reads_the_model_description(fopdt):
 
 
 def test_describe_model_fmi3(fopdt3):
-    info = fmu.describe_model(fopdt3)
+    info = fmu_description.describe_model(fopdt3)
     assert info.fmi_version.startswith("3.0")
     assert info.platforms == ("x86_64-linux",)
     assert [v.name for v in info.inputs] == ["u", "d"]
@@ -92,7 +95,7 @@ def test_describe_model_never_loads_the_binary(fopdt, tmp_path):
     broken = rewrite(
         fopdt, tmp_path / "b.fmu", replace={"binaries/linux64/fopdt.so": b"not a library"}
     )
-    assert fmu.describe_model(broken).model_name == "fopdt"
+    assert fmu_description.describe_model(broken).model_name == "fopdt"
 
 
 # --------------------------------------------------------------------------- bad input
@@ -117,7 +120,7 @@ def test_zip_without_model_description(tmp_path):
     with zipfile.ZipFile(path, "w") as z:
         z.writestr("readme.txt", "no model")
     with pytest.raises(FmuError) as e:
-        fmu.describe_model(path)
+        fmu_description.describe_model(path)
     assert e.value.code == "fmu_no_model_description"
     assert "empty.fmu" in e.value.message and "modelDescription.xml" in e.value.message
 
@@ -125,7 +128,7 @@ def test_zip_without_model_description(tmp_path):
 def test_unreadable_model_description(fopdt, tmp_path):
     path = rewrite(fopdt, tmp_path / "bad.fmu", md=lambda s: s[: len(s) // 2])
     with pytest.raises(FmuError) as e:
-        fmu.describe_model(path)
+        fmu_description.describe_model(path)
     assert e.value.code == "fmu_model_description_invalid" and "bad.fmu" in e.value.message
 
 
@@ -185,8 +188,6 @@ def test_binary_that_needs_a_missing_library(fopdt, tmp_path):
 
 
 def test_unsupported_interface(fopdt, tmp_path):
-    import re
-
     path = rewrite(
         fopdt, tmp_path / "me_only.fmu", md=lambda s: re.sub(r"<CoSimulation[^>]*/>", "", s)
     )
@@ -327,7 +328,7 @@ def test_declared_stop_time_warns_and_runs_past_it(fopdt, tmp_path):
     )
     system = fmu.open_system(path, parameters={"K": 1.0, "T": 10.0, "L": 0.0})
     system.bind(y="y", u="u")
-    with pytest.warns(fmu.FmuWarning, match="stop time of 50 s"):
+    with pytest.warns(fmu_description.FmuWarning, match="stop time of 50 s"):
         traj = cosim.run_open_loop(system, u=4.0, t0=0.0, n_steps=200, h=1.0)
     assert traj.y[-1] == pytest.approx(4.0, abs=1e-9)
     assert any("stop time" in w for w in system.warnings)
@@ -339,8 +340,8 @@ def test_model_description_failing_validation_warns(fopdt, tmp_path):
         tmp_path / "loose.fmu",
         md=lambda s: s.replace("<fmiModelDescription ", '<fmiModelDescription vendorFlag="1" ', 1),
     )
-    with pytest.warns(fmu.FmuWarning, match="fails strict validation"):
-        info = fmu.describe_model(path)
+    with pytest.warns(fmu_description.FmuWarning, match="fails strict validation"):
+        info = fmu_description.describe_model(path)
     assert info.warnings and "vendorFlag" in info.warnings[0]
     system = fmu.open_system(path, parameters={"K": 2.0, "T": 5.0, "L": 0.0})
     assert steady_y(system, 1.0, n=200) == pytest.approx(2.0, abs=1e-9)
@@ -352,7 +353,7 @@ def test_binary_named_unlike_the_model_identifier(fopdt, tmp_path):
         tmp_path / "renamed.fmu",
         rename={"binaries/linux64/fopdt.so": "binaries/linux64/fopdt_x86_64_release.so"},
     )
-    with pytest.warns(fmu.FmuWarning, match="fopdt_x86_64_release.so"):
+    with pytest.warns(fmu_description.FmuWarning, match="fopdt_x86_64_release.so"):
         system = fmu.open_system(path, parameters={"K": 2.0, "T": 5.0, "L": 0.0})
     assert steady_y(system, 1.5, n=200) == pytest.approx(3.0, abs=1e-9)
 
@@ -378,12 +379,7 @@ def test_fmu_without_state_support_replays(fopdt, tmp_path):
 
 def test_worker_processes_share_one_unpacked_copy_and_leave_nothing_behind(tmp_path):
     """Pool workers end without exit handlers: unpacking is keyed by content, not by process."""
-    import subprocess
-    import sys
-
-    from models import fmu_path
-
-    fmu = fmu_path("fopdt")
+    fmu = models.fmu_path("fopdt")
     code = (
         "import multiprocessing as mp, sys\n"
         "from assessment import fmu\n"
@@ -401,6 +397,4 @@ def test_worker_processes_share_one_unpacked_copy_and_leave_nothing_behind(tmp_p
 
 
 def fmu_module_sha(path):
-    import hashlib
-
     return hashlib.sha256(path.read_bytes()).hexdigest()

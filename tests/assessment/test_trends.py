@@ -273,7 +273,7 @@ def test_empty_cells_and_nan_are_missing_values(tmp_path):
 
 
 def test_target_units_come_from_the_model_description(tmp_path):
-    from assessment.fmu import describe_model
+    from assessment.fmu_description import describe_model
     from assessment.trends import model_units
     from models import fmu_path
 

@@ -65,7 +65,7 @@ def library_models() -> list[dict]:
 @lru_cache(maxsize=32)
 def _library_variables(name: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
     try:
-        from assessment.fmu import describe_model
+        from assessment.fmu_description import describe_model
         from models import fmu_path
 
         info = describe_model(fmu_path(name))
@@ -80,7 +80,7 @@ def _type_variables(name: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
     """(inputs, outputs) of the FMU behind a system type, from its model description."""
     system = preset(name).get("system") or {}
     try:
-        from assessment.fmu import describe_model
+        from assessment.fmu_description import describe_model
 
         if system.get("fmu"):
             path = system["fmu"]
@@ -220,7 +220,7 @@ def units_of(assessment) -> dict[str, str]:
 @lru_cache(maxsize=32)
 def _file_description(path: str) -> tuple[dict, ...]:
     try:
-        from assessment.fmu import describe_model
+        from assessment.fmu_description import describe_model
 
         return tuple(describe_model(path).to_dict().get("variables") or ())
     except Exception:  # noqa: BLE001 - a model that cannot be read tells no units
@@ -231,7 +231,7 @@ def _file_description(path: str) -> tuple[dict, ...]:
 @lru_cache(maxsize=32)
 def _library_description(name: str) -> tuple[dict, ...]:
     try:
-        from assessment.fmu import describe_model
+        from assessment.fmu_description import describe_model
         from models import fmu_path
 
         return tuple(describe_model(fmu_path(name)).to_dict().get("variables") or ())

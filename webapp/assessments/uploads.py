@@ -207,7 +207,7 @@ def _check_name(info: zipfile.ZipInfo) -> None:
 def check_fmu(path: Path, *, sha256: str, size_bytes: int, **limits) -> CheckedFmu:
     """Every check of an FMU file already on disk; raises UploadError with the first problem."""
     from assessment.errors import FmuError
-    from assessment.fmu import describe_model
+    from assessment.fmu_description import describe_model
 
     names = check_archive(path, **limits)
     try:
