@@ -19,7 +19,7 @@ from assessment import sandbox
 from assessment.errors import SimulationError
 from assessment.rawcalls import NoInput, SolverFailed, StateCalls, cvode_step_calls
 
-if TYPE_CHECKING:
+if TYPE_CHECKING:  # annotations only: assessment.fmu imports this module
     from assessment.fmu import FmuSystem
 
 
@@ -64,7 +64,7 @@ class ModelExchange:
         comp = self._inst.component_address()
         if self._solver is None or self._component != comp:
             # Here, not at the top: fmpy.sundials loads the SUNDIALS libraries and costs
-            # 20-36 ms on top of fmpy's own import (measured on the development machine);
+            # 20-40 ms on top of fmpy's own import (measured on the development machine);
             # only model exchange needs it.
             from fmpy.sundials import CVodeSolver
 

@@ -114,7 +114,7 @@ class MixedPort:
 def cvode_step_calls():
     """CVodeGetLastStep, CVodeSetInitStep and CVodeSetStopTime of the SUNDIALS library fmpy
     ships."""
-    # Here, not at the top: fmpy.sundials loads the SUNDIALS libraries and costs 20-36 ms on
+    # Here, not at the top: fmpy.sundials loads the SUNDIALS libraries and costs 20-40 ms on
     # top of fmpy's own import (measured on the development machine); only model exchange
     # needs it.
     from fmpy.sundials.libraries import sundials_cvode
