@@ -19,7 +19,7 @@ from typing import Any
 from assessment import bundled, cost, jsonguard
 from assessment.controller_fmu import bundled_controllers, controller_model_issues
 from assessment.errors import ConfigError, ConfigIssue, FmuError
-from assessment.fmu import binary_issue, describe_model
+from assessment.fmu_description import binary_issue, describe_model
 from assessment.requirements import interface_issue, role_issue
 from assessment.schema_rules import (  # noqa: F401 - schema and fill_defaults are the API
     SCHEMA_PATH,

@@ -78,7 +78,7 @@ def reheater_problem(
     """
     from assessment.bundled import fmu_path
     from assessment.calibration import Simulator
-    from assessment.fmu import describe_model
+    from assessment.fmu_description import describe_model
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
