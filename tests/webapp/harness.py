@@ -319,7 +319,7 @@ def fmu_bytes(model: str = "fopdt") -> bytes:
 def make_system_model(site, user, *, name: str = "Uploaded FOPDT", data: bytes | None = None):
     from django.core.files.uploadedfile import SimpleUploadedFile
 
-    from webapp.assessments.views import store_upload
+    from webapp.assessments.fmus import store_fmu
 
     upload = SimpleUploadedFile("fopdt.fmu", data if data is not None else fmu_bytes())
-    return store_upload(site, name, upload, user)
+    return store_fmu(site, name, upload, user)

@@ -4,8 +4,10 @@ Infinity or an overflowing number are refused, so a hostile body is a JSON 400, 
 from __future__ import annotations
 
 from django.conf import settings
+from django.core.exceptions import RequestDataTooBig
 from rest_framework.exceptions import ParseError
 from rest_framework.parsers import JSONParser
+from rest_framework.response import Response
 
 from assessment import jsonguard
 from assessment.errors import ConfigError
@@ -30,8 +32,8 @@ class GuardedJSONParser(JSONParser):
 def exception_handler(exc, context):
     """DRF's handler, and a JSON 400 for a body over Django's size limit (a form or upload
     body that Django refuses before the parser sees it)."""
-    from django.core.exceptions import RequestDataTooBig
-    from rest_framework.response import Response
+    # Imported when called: rest_framework.views reads the parser classes (this module) from
+    # the settings while it is being defined, so importing it at the top is a circle.
     from rest_framework.views import exception_handler as drf_handler
 
     if isinstance(exc, RequestDataTooBig):

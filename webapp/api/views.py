@@ -15,6 +15,8 @@ from webapp.api import serializers as s
 from webapp.api.permissions import SiteRole
 from webapp.api.renderers import CsvRenderer
 from webapp.assessments import results, timeseries, workflow
+from webapp.assessments.counts import result_counts
+from webapp.assessments.fmus import store_fmu
 from webapp.assessments.models import Assessment, ScenarioResult, SeriesFile, SystemModel
 from webapp.assessments.series import store_series
 from webapp.assessments.sources import series_in_use
@@ -109,9 +111,7 @@ class SystemModelViewSet(UploadViewSet):
     in_use_message = "assessments use this system model; delete them first"
 
     def store(self, *args, **kwargs):
-        from webapp.assessments.views import store_upload
-
-        return store_upload(*args, **kwargs)
+        return store_fmu(*args, **kwargs)
 
     def in_use(self, instance) -> bool:
         return instance.assessments.exists()
@@ -167,9 +167,7 @@ class AssessmentViewSet(CsvLists, viewsets.ModelViewSet):
     def list(self, request, *args, **kwargs):
         page = self.paginate_queryset(self.get_queryset())
         items = list(self.get_queryset()) if page is None else page
-        from webapp.assessments.views import _result_counts
-
-        context = {**self.get_serializer_context(), "result_counts": _result_counts(items)}
+        context = {**self.get_serializer_context(), "result_counts": result_counts(items)}
         data = s.AssessmentListSerializer(items, many=True, context=context).data
         return self.page_response(page, data)
 

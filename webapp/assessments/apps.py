@@ -1,4 +1,5 @@
 from django.apps import AppConfig
+from django.db.models.signals import pre_delete
 
 
 class AssessmentsConfig(AppConfig):
@@ -7,8 +8,7 @@ class AssessmentsConfig(AppConfig):
     verbose_name = "Assessments"
 
     def ready(self) -> None:
-        from django.db.models.signals import pre_delete
-
+        # Imported here: models can be imported only once Django's app registry is populated.
         from webapp.assessments import liveflow
         from webapp.assessments.models import Assessment
 

@@ -14,7 +14,9 @@ import os
 import tempfile
 from pathlib import Path
 
+from assessment.native import cache_dir
 from webapp.assessments.models import SeriesFile, StoredFile
+from webapp.assessments.signalrefs import series_id, signal_specs
 
 
 def store(sha256: str, path: Path) -> None:
@@ -28,8 +30,6 @@ def store(sha256: str, path: Path) -> None:
 
 
 def _cache_dir() -> Path:
-    from assessment.native import cache_dir
-
     folder = cache_dir() / "uploads"
     folder.mkdir(parents=True, exist_ok=True)
     return folder
@@ -68,8 +68,6 @@ def fmu_path(system_model) -> str:
 
 def localize(config: dict, assessment) -> dict:
     """``config`` (a resolved config) with its uploaded FMU and series at this host's paths."""
-    from webapp.assessments.sources import series_id, signal_specs
-
     out = copy.deepcopy(config)
     if assessment.system_model_id and isinstance(out.get("system"), dict):
         out["system"]["fmu"] = fmu_path(assessment.system_model)

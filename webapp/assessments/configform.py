@@ -20,6 +20,7 @@ from django.utils import formats
 
 from assessment.config import deep_merge, fill_defaults, load_config, schema
 from assessment.errors import ConfigError, ConfigIssue
+from models.registry import system_type
 
 EDITABLE_FUNCTIONS = ("constant", "step", "ramp", "sine", "pulse")
 
@@ -219,10 +220,8 @@ def full_config(config: dict) -> dict:
     name = system if isinstance(system, str) else (system or {}).get("type")
     if isinstance(name, str):
         try:
-            from models.registry import system_type
-
             preset = system_type(name)
-        except (ImportError, KeyError):
+        except KeyError:
             preset = {}
         user = dict(merged)
         user["system"] = {"type": name} if isinstance(system, str) else system

@@ -1,8 +1,12 @@
-"""Small forms: FMU upload and the edit-as-JSON view (validated by the engine, not here)."""
+"""Small forms: FMU and series uploads, and the edit-as-JSON view (validated by the engine,
+not here)."""
 
 from __future__ import annotations
 
 from django import forms
+
+from assessment import jsonguard
+from assessment.errors import ConfigError
 
 
 class SystemModelForm(forms.Form):
@@ -11,6 +15,12 @@ class SystemModelForm(forms.Form):
     )
     description = forms.CharField(required=False, widget=forms.Textarea(attrs={"rows": 2}))
     file = forms.FileField(label="FMU file (.fmu)")
+
+
+class SeriesForm(forms.Form):
+    name = forms.CharField(max_length=200, required=False, help_text="Default: the file's name.")
+    description = forms.CharField(required=False, widget=forms.Textarea(attrs={"rows": 2}))
+    file = forms.FileField(label="csv file with a header row")
 
 
 class JsonConfigForm(forms.Form):
@@ -30,9 +40,6 @@ class JsonConfigForm(forms.Form):
         self.fields["system_model"].queryset = site_models
 
     def clean_config(self) -> dict:
-        from assessment import jsonguard
-        from assessment.errors import ConfigError
-
         text = self.cleaned_data["config"]
         try:
             data = jsonguard.parse(text)  # size and depth limits before parsing

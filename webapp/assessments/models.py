@@ -143,6 +143,9 @@ class Assessment(models.Model):
 
         Raises ConfigError when the config names a path or an upload of another site.
         """
+        # Imported when called: sources imports these models at its top (Django's app registry
+        # loads models.py before anything else of the app), so the module arrow runs
+        # sources -> models and this method only forwards to it.
         from webapp.assessments.sources import engine_config
 
         return engine_config(self.config, site_id=self.site_id, system_model=self.system_model)
@@ -162,7 +165,9 @@ class Assessment(models.Model):
                 left = elapsed / n_done * (total - n_done)
             elif self.is_active and total and n_done >= total:
                 left = 0.0
-        # A run whose tasks showed no progress for a while has no time left to show.
+        # A run whose tasks showed no progress for a while has no time left to show. Imported
+        # when called: the watchdog imports these models at its top (Django's app registry loads
+        # models.py first), so the module arrow runs watchdog -> models.
         from webapp.assessments import watchdog
 
         stalled = watchdog.progress_stalled(self, now)

@@ -13,38 +13,21 @@ in; every web config passes through it, before it is saved and again before it r
 from __future__ import annotations
 
 import copy
-from collections.abc import Iterator
 from pathlib import PurePath
 from typing import Any
 
+from assessment.controller_fmu import bundled_controllers
 from assessment.errors import ConfigError, ConfigIssue
+from webapp.assessments import blobs
+from webapp.assessments.configform import validate as engine_issues
+from webapp.assessments.models import Assessment, SeriesFile
+from webapp.assessments.signalrefs import series_id, signal_specs
 
 NO_PATH = "a config from the web names no file"
 
 
-def signal_specs(config: Any) -> Iterator[tuple[str, dict]]:
-    """(pointer, spec) of each input function of a config, whatever else is wrong with it."""
-    doe = config.get("doe") if isinstance(config, dict) else None
-    if not isinstance(doe, dict):
-        return
-    if isinstance(doe.get("setpoint"), dict):
-        yield "/doe/setpoint", doe["setpoint"]
-    disturbances = doe.get("disturbances")
-    if isinstance(disturbances, list):
-        for i, spec in enumerate(disturbances):
-            if isinstance(spec, dict):
-                yield f"/doe/disturbances/{i}", spec
-
-
-def series_id(spec: dict) -> int | None:
-    value = spec.get("series")
-    return value if type(value) is int else None  # not True/False; the schema says the rest
-
-
 def path_issues(config: Any) -> list[ConfigIssue]:
     """Every place where ``config`` names a file on the server instead of an upload."""
-    from assessment.controller_fmu import bundled_controllers
-
     issues = []
     system = config.get("system") if isinstance(config, dict) else None
     if isinstance(system, dict) and "fmu" in system:
@@ -82,9 +65,6 @@ def engine_config(config: dict, *, site_id: int, system_model=None) -> dict:
     Raises ConfigError at each pointer that names a path (:func:`path_issues`) or a series that
     is no upload of site ``site_id`` (another site's series looks as if it did not exist).
     """
-    from webapp.assessments import blobs
-    from webapp.assessments.models import SeriesFile
-
     issues = path_issues(config)
     engine = copy.deepcopy(config)
     if system_model is not None:
@@ -130,8 +110,6 @@ def public_config(assessment) -> dict:
 
 def series_in_use(series) -> bool:
     """True when an assessment of the series' site names it (a re-run would need it)."""
-    from webapp.assessments.models import Assessment
-
     configs = Assessment.objects.filter(site_id=series.site_id).values_list("config", flat=True)
     return any(
         series_id(spec) == series.pk for config in configs for _, spec in signal_specs(config)
@@ -140,8 +118,6 @@ def series_in_use(series) -> bool:
 
 def validate(config: dict, *, site_id: int, system_model=None) -> list[ConfigIssue]:
     """Every problem of a web config: the files it refers to first, then the engine's issues."""
-    from webapp.assessments.configform import validate as engine_issues
-
     try:
         engine = engine_config(config, site_id=site_id, system_model=system_model)
     except ConfigError as exc:

@@ -5,11 +5,15 @@ Variable lists come from model descriptions (XML only; no binary is loaded here)
 
 from __future__ import annotations
 
+import copy
 import logging
 from dataclasses import dataclass, field
 from functools import lru_cache
 
 from assessment import labels, proposals
+from assessment.fmu import describe_model
+from models import fmu_path, list_models
+from models.registry import list_system_types, system_type
 from webapp.assessments.models import SystemModel
 
 log = logging.getLogger("webapp.systems")
@@ -30,11 +34,7 @@ class SystemChoice:
 
 
 def system_types() -> list[dict]:
-    """The bundled system types ({"name", "description", ...}); empty without a model library."""
-    try:
-        from models.registry import list_system_types
-    except ImportError:
-        return []
+    """The bundled system types ({"name", "description", ...})."""
     out = []
     for item in list_system_types():
         out.append(item if isinstance(item, dict) else {"name": str(item)})
@@ -44,10 +44,6 @@ def system_types() -> list[dict]:
 def preset(name: str) -> dict:
     """The config part a bundled system type fills in ({} when unknown)."""
     try:
-        from models.registry import system_type
-    except ImportError:
-        return {}
-    try:
         return system_type(name)
     except KeyError:
         return {}
@@ -55,19 +51,12 @@ def preset(name: str) -> dict:
 
 def library_models() -> list[dict]:
     """The bundled models of the model library ({"name", "title", ...})."""
-    try:
-        from models import list_models
-    except ImportError:
-        return []
     return [m if isinstance(m, dict) else {"name": str(m)} for m in list_models()]
 
 
 @lru_cache(maxsize=32)
 def _library_variables(name: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
     try:
-        from assessment.fmu import describe_model
-        from models import fmu_path
-
         info = describe_model(fmu_path(name))
     except Exception:  # noqa: BLE001 - a model that cannot be built offers no lists
         log.warning("cannot read bundled model %s", name, exc_info=True)
@@ -80,13 +69,9 @@ def _type_variables(name: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
     """(inputs, outputs) of the FMU behind a system type, from its model description."""
     system = preset(name).get("system") or {}
     try:
-        from assessment.fmu import describe_model
-
         if system.get("fmu"):
             path = system["fmu"]
         elif system.get("model"):
-            from models import fmu_path
-
             path = fmu_path(system["model"])
         else:
             return (), ()
@@ -192,6 +177,32 @@ def starter_config(choice: SystemChoice) -> dict:
     return base
 
 
+def user_config(config: dict, choice: SystemChoice) -> dict:
+    """The config as stored: the system names the type or leaves the uploaded FMU implicit."""
+    config = copy.deepcopy(config)
+    system = config.get("system")
+    if choice.system_model is not None:
+        system = {"type": system} if isinstance(system, str) else dict(system or {})
+        system.pop("fmu", None)
+        system.pop("model", None)
+        if not system.get("type"):
+            system.pop("type", None)
+        config["system"] = system
+    elif choice.library_model:
+        system = {"type": system} if isinstance(system, str) else dict(system or {})
+        system.pop("fmu", None)
+        system["model"] = choice.library_model
+        config["system"] = system
+    elif choice.type_name:
+        if isinstance(system, dict):
+            system = dict(system)
+            system["type"] = choice.type_name
+            config["system"] = system
+        else:
+            config["system"] = choice.type_name
+    return config
+
+
 def variables_of(choice: SystemChoice) -> list[dict]:
     """The model description's variables behind a choice (dicts: name, causality, unit,
     start, description); empty when they cannot be read."""
@@ -220,8 +231,6 @@ def units_of(assessment) -> dict[str, str]:
 @lru_cache(maxsize=32)
 def _file_description(path: str) -> tuple[dict, ...]:
     try:
-        from assessment.fmu import describe_model
-
         return tuple(describe_model(path).to_dict().get("variables") or ())
     except Exception:  # noqa: BLE001 - a model that cannot be read tells no units
         log.warning("cannot read the model %s", path, exc_info=True)
@@ -231,9 +240,6 @@ def _file_description(path: str) -> tuple[dict, ...]:
 @lru_cache(maxsize=32)
 def _library_description(name: str) -> tuple[dict, ...]:
     try:
-        from assessment.fmu import describe_model
-        from models import fmu_path
-
         return tuple(describe_model(fmu_path(name)).to_dict().get("variables") or ())
     except Exception:  # noqa: BLE001 - a model that cannot be read proposes nothing
         log.warning("cannot read bundled model %s", name, exc_info=True)

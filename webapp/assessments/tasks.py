@@ -19,8 +19,12 @@ from celery.signals import worker_process_shutdown
 from django.db import InterfaceError, OperationalError
 from django.utils import timezone
 
-from webapp.assessments import blobs, liveflow, watchdog, workflow
+from assessment import pipeline, sandbox
+from assessment.errors import LoopcheckError
+from assessment.sandbox import Cancelled, SandboxError
+from webapp.assessments import blobs, liveflow, sending, watchdog, workflow
 from webapp.assessments.models import Assessment, ScenarioResult, Status
+from webapp.assessments.results import light_rows, scenario_dict
 
 log = logging.getLogger("webapp.tasks")
 
@@ -57,9 +61,6 @@ def _fail(assessment_id: int, token: str, error: dict) -> None:
 @shared_task(bind=True, acks_late=True, ignore_result=True, **_RETRY)
 def plan_assessment(self, assessment_id: int, token: str) -> int:
     """Draw the scenarios, store the plan and send the chord of scenario batches."""
-    from assessment import pipeline
-    from assessment.errors import LoopcheckError
-
     a = _current(assessment_id, token)
     if a is None:
         return 0
@@ -123,20 +124,13 @@ def run_scenarios(self, assessment_id: int, token: str, indices: list[int]) -> i
     or runaway memory fails that scenario with the reason, and the worker goes on. The batch's
     lease (watchdog) tells which scenario is in flight; one in flight when this task was lost
     twice is failed instead of run again."""
-    from assessment import pipeline
-    from assessment.sandbox import Cancelled, SandboxError
-
     a = _current(assessment_id, token, ("resolved_config", "plan"))
     if a is None:
         return 0
     held = watchdog.take(assessment_id, token, indices)
     if held is None:
         return 0  # another delivery of this batch runs it
-    done = set(
-        ScenarioResult.objects.filter(assessment_id=assessment_id, index__in=indices).values_list(
-            "index", flat=True
-        )
-    )
+    done = _stored(assessment_id, indices)
     ran = 0
     config = blobs.localize(a.resolved_config, a)  # the uploaded FMU as this host has it
 
@@ -145,9 +139,7 @@ def run_scenarios(self, assessment_id: int, token: str, indices: list[int]) -> i
         return _current(assessment_id, token) is None
 
     try:
-        for index in indices:
-            if index in done:
-                continue
+        for index in (i for i in indices if i not in done):
             if ran and _current(assessment_id, token) is None:
                 break  # cancelled while this batch ran
             scenario = a.plan[index]
@@ -157,17 +149,9 @@ def run_scenarios(self, assessment_id: int, token: str, indices: list[int]) -> i
                 continue
             held.running(index)
             t0 = time.perf_counter()
-            try:
-                result = _sandbox().call(pipeline.run_scenario, config, scenario, should_stop=stop)
-            except Cancelled:
-                break
-            except SandboxError as exc:
-                result = _failed_result(scenario, exc.to_dict())
-            except Exception as exc:  # noqa: BLE001 - one broken scenario must not stop the others
-                log.exception("scenario %s of assessment %s raised", index, assessment_id)
-                result = _failed_result(
-                    scenario, {"code": "internal_error", "message": f"{type(exc).__name__}: {exc}"}
-                )
+            result = _run_one(assessment_id, config, scenario, stop)
+            if result is None:
+                break  # cancelled while this scenario ran
             workflow.store_scenario(assessment_id, result, duration_s=time.perf_counter() - t0)
             ran += 1
     except SoftTimeLimitExceeded:
@@ -176,13 +160,34 @@ def run_scenarios(self, assessment_id: int, token: str, indices: list[int]) -> i
     return ran
 
 
-def _fail_rest(assessment_id: int, plan: list[dict], indices: list[int]) -> None:
-    """Store the scenarios of ``indices`` not stored yet as failed: the task's time was up."""
-    stored = set(
+def _run_one(assessment_id: int, config: dict, scenario: dict, stop) -> dict | None:
+    """One scenario in this process's sandbox: its result, a failed result with the reason
+    when it cannot run, None when the run was cancelled meanwhile."""
+    try:
+        return _sandbox().call(pipeline.run_scenario, config, scenario, should_stop=stop)
+    except Cancelled:
+        return None
+    except SandboxError as exc:
+        return _failed_result(scenario, exc.to_dict())
+    except Exception as exc:  # noqa: BLE001 - one broken scenario must not stop the others
+        log.exception("scenario %s of assessment %s raised", scenario["index"], assessment_id)
+        return _failed_result(
+            scenario, {"code": "internal_error", "message": f"{type(exc).__name__}: {exc}"}
+        )
+
+
+def _stored(assessment_id: int, indices: list[int]) -> set[int]:
+    """The scenarios of ``indices`` whose result is stored."""
+    return set(
         ScenarioResult.objects.filter(assessment_id=assessment_id, index__in=indices).values_list(
             "index", flat=True
         )
     )
+
+
+def _fail_rest(assessment_id: int, plan: list[dict], indices: list[int]) -> None:
+    """Store the scenarios of ``indices`` not stored yet as failed: the task's time was up."""
+    stored = _stored(assessment_id, indices)
     error = {
         "code": "time_limit",
         "message": f"the task ran longer than its time limit of {BATCH_SOFT_LIMIT_S:g} s",
@@ -194,16 +199,12 @@ def _fail_rest(assessment_id: int, plan: list[dict], indices: list[int]) -> None
 
 def _sandbox():
     """This worker process's sandbox (one supervised simulation process, kept across tasks)."""
-    from assessment import sandbox
-
     return sandbox.shared()
 
 
 @worker_process_shutdown.connect
 def _close_sandbox(**_) -> None:
     """A pool process that exits ends its sandbox and reaps it."""
-    from assessment import sandbox
-
     sandbox.close_shared()
 
 
@@ -223,10 +224,6 @@ def _failed_result(scenario: dict, error: dict) -> dict:
 @shared_task(bind=True, acks_late=True, ignore_result=True, **_RETRY)
 def summarize_assessment(self, assessment_id: int, token: str) -> bool:
     """Summarize once every scenario is stored (waits for a redelivered one), then clean up."""
-    from assessment import pipeline
-    from assessment.errors import LoopcheckError
-    from webapp.assessments.results import light_rows, scenario_dict
-
     a = _current(assessment_id, token, ("resolved_config", "n_scenarios"))
     if a is None:
         return False
@@ -239,8 +236,6 @@ def summarize_assessment(self, assessment_id: int, token: str) -> bool:
         status=Status.SUMMARIZING
     )
     scenarios = [scenario_dict(r) for r in light_rows(a)]
-    from assessment.sandbox import SandboxError
-
     try:
         # The suggestion's re-simulations run FMU code: in the sandbox too.
         config = blobs.localize(a.resolved_config, a)
@@ -260,17 +255,12 @@ def summarize_assessment(self, assessment_id: int, token: str) -> bool:
 
 def _forget_results(assessment_id: int, token: str, n: int) -> None:
     """Drop the stored task results of this run (they would stay until they expire)."""
-    from webapp.celery import app
-
-    ids = [
-        workflow.batch_task_id(assessment_id, token, j)
-        for j in range(len(workflow.scenario_batches(n)))
-    ]
-    for task_id in ids:
-        try:
-            app.AsyncResult(task_id).forget()
-        except Exception:  # noqa: BLE001 - cleanup only
-            log.debug("could not forget %s", task_id, exc_info=True)
+    sending.forget(
+        [
+            workflow.batch_task_id(assessment_id, token, j)
+            for j in range(len(workflow.scenario_batches(n)))
+        ]
+    )
 
 
 # --------------------------------------------------------------------------- live sessions

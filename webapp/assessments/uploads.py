@@ -16,8 +16,11 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 
-from assessment.errors import LoopcheckError
-from assessment.signals import CsvInfo
+import fmpy
+
+from assessment.errors import ConfigError, FmuError, LoopcheckError
+from assessment.fmu import describe_model
+from assessment.signals import CsvInfo, describe_csv
 
 #: Defaults; the settings may override them (MAX_UPLOAD_BYTES).
 MAX_UNCOMPRESSED_BYTES = 2 * 1024**3
@@ -46,14 +49,10 @@ class CheckedFmu:
 
 def binary_folder(fmi_version: str) -> str:
     """The binaries/ folder name this machine's platform uses for an FMI version."""
-    import fmpy
-
     return fmpy.platform_tuple if fmi_version.startswith("3") else fmpy.platform
 
 
 def library_extension() -> str:
-    import fmpy
-
     return fmpy.sharedLibraryExtension
 
 
@@ -134,17 +133,7 @@ def check_archive(
     max_uncompressed = MAX_UNCOMPRESSED_BYTES if max_uncompressed is None else max_uncompressed
     max_ratio = MAX_RATIO if max_ratio is None else max_ratio
     max_members = MAX_MEMBERS if max_members is None else max_members
-    if not zipfile.is_zipfile(path):
-        raise UploadError(
-            "not an FMU: an FMU is a zip archive and this file is not one", code="upload_not_zip"
-        )
-    try:
-        archive = zipfile.ZipFile(path)
-    except (zipfile.BadZipFile, OSError) as exc:
-        raise UploadError(
-            f"the zip archive cannot be opened ({exc})", code="upload_not_zip"
-        ) from None
-    with archive:
+    with _open_zip(path) as archive:
         members = archive.infolist()
         if len(members) > max_members:
             raise UploadError(
@@ -155,34 +144,60 @@ def check_archive(
             _check_name(info)
         total = 0
         for info in members:
-            if info.is_dir():
-                continue
-            member_bytes = 0
-            try:
-                with archive.open(info) as src:
-                    while chunk := src.read(_CHUNK):
-                        member_bytes += len(chunk)
-                        total += len(chunk)
-                        if total > max_uncompressed:
-                            raise UploadError(
-                                f"the archive unpacks to more than {max_uncompressed / 1024**2:.0f} MB",
-                                code="upload_unsafe",
-                            )
-                        if member_bytes > RATIO_FLOOR and member_bytes > max_ratio * max(
-                            1, info.compress_size
-                        ):
-                            raise UploadError(
-                                f"'{info.filename}' inflates more than {max_ratio:.0f} times: "
-                                "refused as a zip bomb",
-                                code="upload_unsafe",
-                            )
-            except (zipfile.BadZipFile, EOFError, zlib.error) as exc:
-                raise UploadError(
-                    f"'{info.filename}' in the archive is corrupt ({exc})", code="upload_not_zip"
-                ) from None
-            except NotImplementedError as exc:
-                raise UploadError(f"'{info.filename}': {exc}", code="upload_not_zip") from None
+            if not info.is_dir():
+                total = _inflate(archive, info, total, max_uncompressed, max_ratio)
         return [m.filename for m in members]
+
+
+def _open_zip(path: Path) -> zipfile.ZipFile:
+    if not zipfile.is_zipfile(path):
+        raise UploadError(
+            "not an FMU: an FMU is a zip archive and this file is not one", code="upload_not_zip"
+        )
+    try:
+        return zipfile.ZipFile(path)
+    except (zipfile.BadZipFile, OSError) as exc:
+        raise UploadError(
+            f"the zip archive cannot be opened ({exc})", code="upload_not_zip"
+        ) from None
+
+
+def _inflate(
+    archive: zipfile.ZipFile,
+    info: zipfile.ZipInfo,
+    total: int,
+    max_uncompressed: int,
+    max_ratio: float,
+) -> int:
+    """Inflate one member (its CRC checked on the way) without keeping it; returns ``total``
+    (bytes of the members before it) plus its size. UploadError as soon as the archive
+    passes ``max_uncompressed`` or the member inflates more than ``max_ratio`` times."""
+    member_bytes = 0
+    try:
+        with archive.open(info) as src:
+            while chunk := src.read(_CHUNK):
+                member_bytes += len(chunk)
+                total += len(chunk)
+                if total > max_uncompressed:
+                    raise UploadError(
+                        f"the archive unpacks to more than {max_uncompressed / 1024**2:.0f} MB",
+                        code="upload_unsafe",
+                    )
+                if member_bytes > RATIO_FLOOR and member_bytes > max_ratio * max(
+                    1, info.compress_size
+                ):
+                    raise UploadError(
+                        f"'{info.filename}' inflates more than {max_ratio:.0f} times: "
+                        "refused as a zip bomb",
+                        code="upload_unsafe",
+                    )
+    except (zipfile.BadZipFile, EOFError, zlib.error) as exc:
+        raise UploadError(
+            f"'{info.filename}' in the archive is corrupt ({exc})", code="upload_not_zip"
+        ) from None
+    except NotImplementedError as exc:
+        raise UploadError(f"'{info.filename}': {exc}", code="upload_not_zip") from None
+    return total
 
 
 def _check_name(info: zipfile.ZipInfo) -> None:
@@ -206,9 +221,6 @@ def _check_name(info: zipfile.ZipInfo) -> None:
 
 def check_fmu(path: Path, *, sha256: str, size_bytes: int, **limits) -> CheckedFmu:
     """Every check of an FMU file already on disk; raises UploadError with the first problem."""
-    from assessment.errors import FmuError
-    from assessment.fmu import describe_model
-
     names = check_archive(path, **limits)
     try:
         info = describe_model(path)
@@ -240,9 +252,6 @@ def check_fmu(path: Path, *, sha256: str, size_bytes: int, **limits) -> CheckedF
 def check_series(path: Path, *, name: str) -> CsvInfo:
     """The header and row count of an uploaded csv series (``name``: the uploaded file's name,
     for messages); raises UploadError when it cannot be a series."""
-    from assessment.errors import ConfigError
-    from assessment.signals import describe_csv
-
     try:
         return describe_csv(path, name=name)
     except ConfigError as exc:

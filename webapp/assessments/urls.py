@@ -1,6 +1,6 @@
 from django.urls import path
 
-from webapp.assessments import series, views
+from webapp.assessments import views
 
 urlpatterns = [
     path("", views.dashboard, name="dashboard"),
@@ -8,8 +8,8 @@ urlpatterns = [
     path("config-schema.json", views.config_schema, name="config-schema"),
     path("models/upload/", views.system_model_upload, name="system-model-upload"),
     path("models/<int:pk>/", views.system_model_detail, name="system-model"),
-    path("series/upload/", series.series_upload, name="series-upload"),
-    path("series/<int:pk>/", series.series_detail, name="series"),
+    path("series/upload/", views.series_upload, name="series-upload"),
+    path("series/<int:pk>/", views.series_detail, name="series"),
     path("assessments/new/", views.assessment_new, name="assessment-new"),
     path("assessments/new/json/", views.assessment_json, name="assessment-new-json"),
     path("assessments/compare/", views.compare, name="compare"),

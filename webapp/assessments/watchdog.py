@@ -33,9 +33,10 @@ import uuid
 from dataclasses import dataclass
 from datetime import datetime, timedelta
 
-from django.db import transaction
+from django.db import close_old_connections, transaction
 from django.utils import timezone
 
+from webapp.assessments import sending, workflow
 from webapp.assessments.models import Assessment, ScenarioResult, Status, TaskLease
 
 log = logging.getLogger("webapp.watchdog")
@@ -141,7 +142,7 @@ def sweep(now: datetime | None = None) -> list[str]:
     # Tasks not started are lost only when the queue is empty and no task of any run moves:
     # queued behind other work, or waiting for a worker to restart, is no loss.
     busy = TaskLease.objects.filter(done=False, current__isnull=False, beat_at__gte=silent).exists()
-    idle = not busy and _queue_length() == 0
+    idle = not busy and sending.queue_length() == 0
     if idle:
         actions += [_plan_lost(a, now) for a in waiting]
     for a in running:
@@ -162,31 +163,12 @@ def sweep(now: datetime | None = None) -> list[str]:
 def _plan_lost(a: Assessment, now: datetime) -> str:
     """A run queued for LEASE_S while the queue is empty: its plan task was lost; send it
     again (the plan task does nothing for a run that is no longer queued)."""
-    from webapp.assessments import workflow
-    from webapp.assessments.tasks import plan_assessment
-
     if not Assessment.objects.filter(pk=a.pk, queued_at=a.queued_at).update(queued_at=now):
         return ""  # another worker's sweep took it
-    plan_assessment.apply_async(
-        (a.pk, a.run_token),
+    sending.plan(a.pk, a.run_token).apply_async(
         task_id=workflow.plan_task_id(a.pk, a.run_token) + f"-{int(now.timestamp())}",
     )
     return f"assessment {a.pk}: plan sent again"
-
-
-def _queue_length() -> int | None:
-    """Messages waiting in the task queue (None when the broker cannot tell)."""
-    from webapp.celery import app
-
-    try:
-        with app.connection_for_read() as conn:
-            name = app.conf.task_default_queue
-            # kombu's virtual channels (Redis, filesystem) count a queue's messages in _size;
-            # a passive declare fails for a queue whose binding a restarted Redis lost.
-            return int(conn.default_channel._size(name))
-    except Exception:  # noqa: BLE001 - an unknown length: do not resend queued batches
-        log.debug("could not read the queue length", exc_info=True)
-        return None
 
 
 def _summary_lost(a: Assessment, stored: int, silent: datetime, now: datetime) -> list[str]:
@@ -198,11 +180,8 @@ def _summary_lost(a: Assessment, stored: int, silent: datetime, now: datetime) -
     )
     if stored < a.n_scenarios or last is None or last >= silent:
         return []
-    from webapp.assessments import workflow
-    from webapp.assessments.tasks import summarize_assessment
-
     TaskLease.objects.filter(assessment=a, run_token=a.run_token).update(beat_at=now)
-    summarize_assessment.si(a.pk, a.run_token).apply_async(
+    sending.summary(a.pk, a.run_token).apply_async(
         task_id=workflow.summary_task_id(a.pk, a.run_token) + f"-{int(now.timestamp())}"
     )
     return [f"assessment {a.pk}: summary sent again"]
@@ -211,8 +190,6 @@ def _summary_lost(a: Assessment, stored: int, silent: datetime, now: datetime) -
 def _resend(a: Assessment, lease: TaskLease, now: datetime, *, count: bool) -> str:
     """Send a lost batch again; ``count``: a delivery held it (the resends of a batch lost
     from the queue before any worker took it are not counted)."""
-    from webapp.assessments.tasks import run_scenarios
-
     span = f"scenarios {lease.indices[0]}-{lease.indices[-1]}"
     if len(lease.indices) == 1:
         span = f"scenario {lease.indices[0]}"
@@ -232,7 +209,7 @@ def _resend(a: Assessment, lease: TaskLease, now: datetime, *, count: bool) -> s
     )
     if not updated:  # another worker's sweep took it
         return ""
-    run_scenarios.si(a.pk, a.run_token, lease.indices).apply_async()
+    sending.batch(a.pk, a.run_token, lease.indices).apply_async()
     return f"assessment {a.pk}: {span} sent again"
 
 
@@ -251,8 +228,6 @@ def progress_stalled(a: Assessment, now: datetime | None = None) -> bool:
 
 
 def _loop(stop: threading.Event) -> None:
-    from django.db import close_old_connections
-
     while not stop.wait(SWEEP_S):
         try:
             for action in sweep():

@@ -1,4 +1,5 @@
-"""Starting, cancelling and storing an assessment's run; the Celery canvas lives in tasks.py.
+"""Starting, cancelling and storing an assessment's run; the Celery canvas lives in tasks.py,
+and the lifecycle sends its tasks through ``sending`` (it never imports the task bodies).
 
 The run: ``plan`` (DOE) -> a chord of per-scenario tasks (each stores its scenarios as they
 finish) -> ``summarize``. Every start draws a new ``run_token``; tasks carry it and do nothing
@@ -15,7 +16,7 @@ import uuid
 from django.db import transaction
 from django.utils import timezone
 
-from webapp.assessments import timeseries
+from webapp.assessments import sending, timeseries
 from webapp.assessments.models import ACTIVE_STATUSES, Assessment, ScenarioResult, Status
 
 log = logging.getLogger("webapp.workflow")
@@ -54,8 +55,6 @@ def start(assessment: Assessment, *, resume: bool = False) -> Assessment:
     The plan task is sent once the transaction commits (so a worker always finds the row).
     Raises WorkflowError when the assessment is already running.
     """
-    from webapp.assessments.tasks import plan_assessment
-
     with transaction.atomic():
         locked = Assessment.objects.select_for_update().get(pk=assessment.pk)
         if locked.status in ACTIVE_STATUSES:
@@ -74,16 +73,16 @@ def start(assessment: Assessment, *, resume: bool = False) -> Assessment:
         locked.finished_at = None
         locked.save()
         token, pk = locked.run_token, locked.pk
-        transaction.on_commit(lambda: _send_plan(plan_assessment, pk, token))
+        transaction.on_commit(lambda: _send_plan(pk, token))
     locked.refresh_from_db(fields=["status", "error"])
     return locked
 
 
-def _send_plan(task, pk: int, token: str) -> None:
+def _send_plan(pk: int, token: str) -> None:
     """Queue the plan task; when the broker cannot take it, the run fails with that reason
     (and can be resumed) instead of staying queued."""
     try:
-        task.apply_async((pk, token), task_id=plan_task_id(pk, token))
+        sending.plan(pk, token).apply_async(task_id=plan_task_id(pk, token))
     except Exception as exc:  # noqa: BLE001 - kombu's and redis's connection errors differ
         log.warning("could not queue assessment %s", pk, exc_info=True)
         error = {
@@ -117,9 +116,7 @@ def cancel(assessment: Assessment) -> bool:
     ids = [plan_task_id(pk, token), summary_task_id(pk, token)]
     ids += [batch_task_id(pk, token, j) for j in range(len(scenario_batches(n)))]
     try:
-        from webapp.celery import app
-
-        app.control.revoke(ids)
+        sending.revoke(ids)
     except Exception:  # noqa: BLE001 - the status check in each task stops the run anyway
         log.warning("could not broadcast the revocation of assessment %s", pk, exc_info=True)
     return True

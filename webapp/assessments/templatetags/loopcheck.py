@@ -1,17 +1,24 @@
 """Template filters and tags: numbers and percentages for people, the plotly.js script."""
 
 import hashlib
+import json
 import os
 from functools import lru_cache
 from pathlib import Path
 
 from django import template
+from django.contrib.staticfiles import finders
 from django.templatetags.static import static
 from django.utils.html import format_html
 from django.utils.safestring import mark_safe
 
+from assessment.outcome import ORDER
+from assessment.plots import PLOTLY_CONFIG
+from webapp.assessments.figures import script_safe
 from webapp.assessments.wording import num as _num
 from webapp.assessments.wording import percent as _percent
+from webapp.sites import access
+from webapp.sites.models import Role
 
 register = template.Library()
 
@@ -48,8 +55,6 @@ def get(mapping, key):
 @register.filter
 def status_order(status):
     """A scenario status's place in the table's sort order (ok, infeasible, failed, missing)."""
-    from assessment.outcome import ORDER
-
     return ORDER.get(status, len(ORDER))
 
 
@@ -63,8 +68,6 @@ def plotly_source() -> tuple[str, str]:
     """(static path, content hash) of the plotly.js the pages load: the partial bundle where it
     is built (unless LOOPCHECK_PLOTLY_FULL is set: the benchmark compares), else the full one.
     The hash in the URL lets browsers cache it for good."""
-    from django.contrib.staticfiles import finders
-
     names = (PLOTLY_FULL,) if os.environ.get("LOOPCHECK_PLOTLY_FULL") else (PLOTLY_BUNDLE,)
     for name in (*names, PLOTLY_FULL):
         path = finders.find(name)
@@ -92,18 +95,10 @@ def plotly_script(defer: bool = False) -> str:
 @register.simple_tag
 def plotly_config() -> str:
     """plotly.js's config of every figure, as JSON for a <script type="application/json">."""
-    import json
-
-    from assessment.plots import PLOTLY_CONFIG
-    from webapp.assessments.figures import script_safe
-
     return mark_safe(script_safe(json.dumps(PLOTLY_CONFIG)))  # noqa: S308 - escaped for <script>
 
 
 @register.filter
 def is_engineer(user) -> bool:
     """True when ``user`` is an engineer of at least one site (may create and run)."""
-    from webapp.sites import access
-    from webapp.sites.models import Role
-
     return access.sites_of(user, role=Role.ENGINEER).exists()

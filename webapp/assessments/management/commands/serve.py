@@ -16,6 +16,7 @@ import time
 from django.conf import settings
 from django.core.management import call_command
 from django.core.management.base import BaseCommand
+from django.core.servers import basehttp
 
 from webapp import broker
 
@@ -115,8 +116,6 @@ def answer_without_delay() -> None:
     connection Nagle's algorithm then holds the body until the client's delayed ACK (~40 ms),
     which made every live-session step take that long.
     """
-    from django.core.servers import basehttp
-
     server = basehttp.WSGIServer
     if getattr(server, "_loopcheck_nodelay", False):
         return
