@@ -16,7 +16,6 @@ import copy
 from pathlib import PurePath
 from typing import Any
 
-from assessment.controller_fmu import bundled_controllers
 from assessment.errors import ConfigError, ConfigIssue
 from webapp.assessments import blobs
 from webapp.assessments.configform import validate as engine_issues
@@ -28,6 +27,11 @@ NO_PATH = "a config from the web names no file"
 
 def path_issues(config: Any) -> list[ConfigIssue]:
     """Every place where ``config`` names a file on the server instead of an upload."""
+    # Imported when first used: the controller FMUs' module loads the FMU layer (fmpy,
+    # assessment.fmu), about 270 ms more at the web process's start (measured after the URLs
+    # load), which only a config's check needs.
+    from assessment.controller_fmu import bundled_controllers
+
     issues = []
     system = config.get("system") if isinstance(config, dict) else None
     if isinstance(system, dict) and "fmu" in system:

@@ -11,7 +11,6 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 
 from assessment import labels, proposals
-from assessment.fmu import describe_model
 from models import fmu_path, list_models
 from models.registry import list_system_types, system_type
 from webapp.assessments.models import SystemModel
@@ -31,6 +30,15 @@ class SystemChoice:
     library_model: str | None = None
     system_model: SystemModel | None = None
     description: str = ""
+
+
+def describe_model(path):
+    """The model description of the FMU at ``path`` (``assessment.fmu.describe_model``)."""
+    # Imported when first used: the FMU layer (fmpy, assessment.fmu) adds about 270 ms to the
+    # web process's start (measured after the URLs load); a page needs it only to read a model.
+    from assessment.fmu import describe_model as describe
+
+    return describe(path)
 
 
 def system_types() -> list[dict]:

@@ -5,6 +5,10 @@ controller: plan_assessment -> chord(run_live_session per scenario + run_referen
 -> finish_live (see liveflow). Tasks are
 acknowledged late and their writes are idempotent, so a task of a killed worker runs again and
 only redoes the scenario that was in flight.
+
+The arrows run one way: these task bodies call workflow (storing), watchdog (leases) and the
+engine; workflow and the watchdog send the tasks by name through ``sending`` and never import
+this module.
 """
 
 from __future__ import annotations

@@ -16,10 +16,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 
-import fmpy
-
 from assessment.errors import ConfigError, FmuError, LoopcheckError
-from assessment.fmu import describe_model
 from assessment.signals import CsvInfo, describe_csv
 
 #: Defaults; the settings may override them (MAX_UPLOAD_BYTES).
@@ -49,10 +46,16 @@ class CheckedFmu:
 
 def binary_folder(fmi_version: str) -> str:
     """The binaries/ folder name this machine's platform uses for an FMI version."""
+    # Imported when first used: the FMU layer (fmpy, assessment.fmu) adds about 270 ms to the
+    # web process's start (measured after the URLs load); only an upload's check needs it.
+    import fmpy
+
     return fmpy.platform_tuple if fmi_version.startswith("3") else fmpy.platform
 
 
 def library_extension() -> str:
+    import fmpy  # when first used, as in binary_folder
+
     return fmpy.sharedLibraryExtension
 
 
@@ -221,6 +224,8 @@ def _check_name(info: zipfile.ZipInfo) -> None:
 
 def check_fmu(path: Path, *, sha256: str, size_bytes: int, **limits) -> CheckedFmu:
     """Every check of an FMU file already on disk; raises UploadError with the first problem."""
+    from assessment.fmu import describe_model  # when first used, as fmpy in binary_folder
+
     names = check_archive(path, **limits)
     try:
         info = describe_model(path)
