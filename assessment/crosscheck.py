@@ -147,7 +147,45 @@ def cross_check(
     """
     index = cfg.kpi.index
     mapper = map_fn or map
-    checked = [
+    checked = _checked(results, index)
+    if len(checked) < 2:
+        return []
+    by_index = {s["index"]: s for s in checked}
+    targets = sorted(by_index)
+    sources = _sources(cfg, by_index, targets, neighbours)
+    config_json = json.dumps(cfg.to_dict(), sort_keys=True)
+    # A source matters only if it beats the reference: its run stops once it is worse.
+    own = {i: float(by_index[i]["reference"]["kpis"][index]) for i in targets}
+    rows = mapper(
+        evaluate,
+        [config_json] * len(targets),
+        [_key(by_index[i]) for i in targets],
+        [[optimum_of(by_index[j]) for j in sources[i]] for i in targets],
+        [_start_u(by_index[i]) for i in targets],
+        [own[i] for i in targets],
+    )
+    scored, beaten, gain = [], {}, {}
+    for i, values in zip(targets, rows, strict=True):
+        scored += [_scored(j, i, v) for j, v in zip(sources[i], values, strict=True)]
+        best_j, best_v = _best_source(sources[i], values, own[i] * (1 - MARGIN))
+        by_index[i]["reference"].update(
+            cross_checked=True, beaten_by=best_j, cross_nfev=len(values)
+        )
+        if best_j is not None:
+            beaten[i], gain[i] = best_j, 1 - best_v / own[i]
+    if beaten:
+        _repair(cfg, by_index, beaten, gain, polish=polish, mapper=mapper, config_json=config_json)
+    return scored
+
+
+def _checked(results: Sequence[MutableMapping[str, Any]], index: str) -> list:
+    """The scenarios the cross-check covers (ran, feasible, with a finite reference KPI); every
+    reference gets ``cross_checked`` and ``beaten_by`` (false and None until checked)."""
+    for s in results:
+        if s.get("reference"):
+            s["reference"].setdefault("cross_checked", False)
+            s["reference"].setdefault("beaten_by", None)
+    return [
         s
         for s in results
         if s.get("status") == "ok"
@@ -155,59 +193,49 @@ def cross_check(
         and s.get("reference")
         and _finite((s["reference"].get("kpis") or {}).get(index))
     ]
-    for s in results:
-        if s.get("reference"):
-            s["reference"].setdefault("cross_checked", False)
-            s["reference"].setdefault("beaten_by", None)
-    if len(checked) < 2:
-        return []
-    by_index = {s["index"]: s for s in checked}
-    targets = sorted(by_index)
-    etas = [by_index[i].get("eta") for i in targets]
+
+
+def _sources(cfg, by_index: Mapping[int, Any], targets: Sequence[int], neighbours: int) -> dict:
+    """Per target, the scenarios whose optima are scored on it: the shared sources (worst cases
+    first) and its nearest neighbours."""
+    eta_by_index = {i: by_index[i].get("eta") for i in targets}
     wc = cfg.kpi.worst_cases
+    etas = [eta_by_index[i] for i in targets]
     worst = [
         targets[p]
         for p in analysis.select_worst_cases(etas, count=wc.count, eta_below=wc.eta_below)
     ]
-    eta_by_index = {i: by_index[i].get("eta") for i in targets}
     shared = candidate_sources(worst, targets, eta_by_index, MAX_SHARED)
-    sources = sources_by_target(checked, targets, shared, neighbours=neighbours)
-    config_json = json.dumps(cfg.to_dict(), sort_keys=True)
-    params = [_key(by_index[i]) for i in targets]
-    starts = [(by_index[i].get("start") or {}).get("u") for i in targets]
-    xs = [[optimum_of(by_index[j]) for j in sources[i]] for i in targets]
-    # A source matters only if it beats the reference: its run stops once it is worse.
-    own = {i: float(by_index[i]["reference"]["kpis"][index]) for i in targets}
-    limits = [own[i] for i in targets]
-    rows = list(mapper(evaluate, [config_json] * len(targets), params, xs, starts, limits))
-    scored, beaten, gain = [], {}, {}
-    for i, values in zip(targets, rows, strict=True):
-        best_j, best_v = None, own[i] * (1 - MARGIN)
-        for j, v in zip(sources[i], values, strict=True):
-            scored.append(_scored(j, i, v))
-            if _finite(v) and not isinstance(v, Partial) and v < best_v:
-                best_j, best_v = j, v
-        by_index[i]["reference"].update(
-            cross_checked=True, beaten_by=best_j, cross_nfev=len(values)
-        )
-        if best_j is not None:
-            beaten[i], gain[i] = best_j, 1 - best_v / own[i]
-    if beaten:
-        ids = sorted(beaten)
-        polished = mapper(
-            polish,
-            [config_json] * len(ids),
-            [_key(by_index[i]) for i in ids],
-            [optimum_of(by_index[beaten[i]]) for i in ids],
-            [(by_index[i].get("start") or {}).get("u") for i in ids],
-            [
-                POLISH_EVALUATIONS if gain[i] >= LARGE_GAIN else SHORT_POLISH_EVALUATIONS
-                for i in ids
-            ],
-        )
-        for i, new in zip(ids, polished, strict=True):
-            _replace(cfg, by_index[i], new)
-    return scored
+    return sources_by_target([by_index[i] for i in targets], targets, shared, neighbours=neighbours)
+
+
+def _best_source(sources: Sequence[int], values: Sequence[float], below: float):
+    """The source with the lowest exact KPI under ``below``, and that KPI (None, below if none)."""
+    best_j, best_v = None, below
+    for j, v in zip(sources, values, strict=True):
+        if _finite(v) and not isinstance(v, Partial) and v < best_v:
+            best_j, best_v = j, v
+    return best_j, best_v
+
+
+def _repair(cfg, by_index, beaten, gain, *, polish, mapper, config_json) -> None:
+    """Polish each beaten reference from the optimum that beat it (a long polish where it
+    gained ``LARGE_GAIN`` or more) and keep the better of the two."""
+    ids = sorted(beaten)
+    polished = mapper(
+        polish,
+        [config_json] * len(ids),
+        [_key(by_index[i]) for i in ids],
+        [optimum_of(by_index[beaten[i]]) for i in ids],
+        [_start_u(by_index[i]) for i in ids],
+        [POLISH_EVALUATIONS if gain[i] >= LARGE_GAIN else SHORT_POLISH_EVALUATIONS for i in ids],
+    )
+    for i, new in zip(ids, polished, strict=True):
+        _replace(cfg, by_index[i], new)
+
+
+def _start_u(result: Mapping[str, Any]) -> float | None:
+    return (result.get("start") or {}).get("u")
 
 
 def _replace(cfg, result: MutableMapping[str, Any], new: Mapping[str, Any] | None) -> None:

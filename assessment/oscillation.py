@@ -137,23 +137,17 @@ def count_reversals(u: np.ndarray, *, deadband: float) -> int:
     u = np.asarray(u, dtype=float)
     if u.size < 2 or not np.all(np.isfinite(u)):
         return 0
-    direction = 0  # +1 rising, -1 falling, 0 not yet moved by deadband
-    extreme = anchor = float(u[0])
+    moved = np.flatnonzero(np.abs(u - u[0]) >= deadband)
+    if moved.size == 0:
+        return 0
+    first = int(moved[0])
+    direction = 1.0 if u[first] > u[0] else -1.0  # +1 rising, -1 falling
+    extreme = float(u[first])
     reversals = 0
-    for value in u[1:]:
-        value = float(value)
-        if direction == 0:
-            if abs(value - anchor) >= deadband:
-                direction = 1 if value > anchor else -1
-                extreme = value
-        elif direction > 0:
-            if value > extreme:
-                extreme = value
-            elif extreme - value >= deadband:
-                direction, extreme, reversals = -1, value, reversals + 1
-        else:
-            if value < extreme:
-                extreme = value
-            elif value - extreme >= deadband:
-                direction, extreme, reversals = 1, value, reversals + 1
+    for value in u[first + 1 :]:
+        ahead = direction * (float(value) - extreme)  # > 0: further the same way
+        if ahead > 0:
+            extreme = float(value)
+        elif -ahead >= deadband:
+            direction, extreme, reversals = -direction, float(value), reversals + 1
     return reversals

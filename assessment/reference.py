@@ -338,37 +338,57 @@ def optimize_reference(
     if box.dim == 0:
         count(np.zeros(0))
         return _result(count, box, True, "all parameters fixed by their bounds")
+    run = _METHODS.get(method)
+    if run is None:
+        raise ValueError(f"unknown reference method '{method}'")
     try:
-        if method == "differential-evolution":
-            _run_de(count, box, seed)
-            message = "differential evolution converged"
-        elif method == "nelder-mead":
-            starts = [box.to_unit(h) for h in hints] or [np.full(box.dim, 0.5)]
-            for s in starts:
-                count.fill(s)
-            _run_nm(count, count.best_s, max_evaluations)
-            message = "Nelder-Mead converged" if count.converged else _spent(count)
-        elif method == "auto":
-            try:
-                _run_auto(count, box, seed, hints, kp_edge)
-                message = "converged" if count.converged else _spent(count)
-            except _Budget:
-                message = _spent(count)
-            if abandon and budget_in_windows:
-                _spend_savings(count)
-        elif method == "polish":
-            for h in hints:
-                count.fill(box.to_unit(h))
-            _descend(count, max_evaluations, size=0.05)
-            message = "polished"
-        else:
-            raise ValueError(f"unknown reference method '{method}'")
-        success = True
+        message = run(count, seed, hints, kp_edge, abandon and budget_in_windows)
     except _Budget:
-        message, success = _spent(count), True
+        message = _spent(count)
     if not math.isfinite(count.best_f):
         return _result(count, box, False, "every simulation of the reference failed")
-    return _result(count, box, success, message)
+    return _result(count, box, True, message)
+
+
+def _method_de(count: _Counter, seed: int, hints, kp_edge, savings: bool) -> str:
+    _run_de(count, count.box, seed)
+    return "differential evolution converged"
+
+
+def _method_nm(count: _Counter, seed: int, hints, kp_edge, savings: bool) -> str:
+    box = count.box
+    for s in [box.to_unit(h) for h in hints] or [np.full(box.dim, 0.5)]:
+        count.fill(s)
+    _run_nm(count, count.best_s, count.budget)
+    return "Nelder-Mead converged" if count.converged else _spent(count)
+
+
+def _method_auto(count: _Counter, seed: int, hints, kp_edge, savings: bool) -> str:
+    try:
+        _run_auto(count, count.box, seed, hints, kp_edge)
+        message = "converged" if count.converged else _spent(count)
+    except _Budget:
+        message = _spent(count)
+    if savings:
+        _spend_savings(count)
+    return message
+
+
+def _method_polish(count: _Counter, seed: int, hints, kp_edge, savings: bool) -> str:
+    for h in hints:
+        count.fill(count.box.to_unit(h))
+    _descend(count, count.budget, size=0.05)
+    return "polished"
+
+
+#: The searches of ``optimize_reference`` by method name: each runs on the counter and gives
+#: its message (the budget's ``_Budget`` may end any of them).
+_METHODS: dict[str, Callable[..., str]] = {
+    "differential-evolution": _method_de,
+    "nelder-mead": _method_nm,
+    "auto": _method_auto,
+    "polish": _method_polish,
+}
 
 
 def _spent(count: _Counter) -> str:

@@ -22,11 +22,14 @@ objective
 so any set that meets the constraints beats any that does not, and among those the larger
 worst-case eta wins. On the DOE's scenarios the search holds the set to ``design_share`` of the
 overshoot and reversal limits, leaving the rest of each limit for operating points it has not
-seen. With ``holdout.refine_rounds`` (default 1) the holdout points it fails join the search as
-constraints (with the full limits) and a fresh holdout sample judges the new set; a refined set
-that no longer improves on the tested controller on average is dropped for the one before it,
-which is reported with the points it fails. Td is then set to 0 where the worst-case eta falls by less than
-``kpi.td_tolerance`` and the constraints still hold.
+seen. With ``holdout.refine_rounds`` the holdout points it fails join the search as
+constraints (with the full limits), the search runs again from the starting sets and from
+detuned copies of the set that failed (``detuned``: the points failed by a small excess are
+held by a slightly slower set, which keeps most of its performance, where a restart from the
+starting sets alone may land far from it), and a fresh holdout sample judges the new set; a
+refined set that no longer improves on the tested controller on average is dropped for the one
+before it, which is reported with the points it fails. Td is then set to 0 where the worst-case
+eta falls by less than ``kpi.td_tolerance`` and the constraints still hold.
 
 The paper's choice, the cluster centre, is kept beside the suggestion with its own figures, and
 so is the tested controller. ``holdout`` re-simulates all three on an independent sample over
@@ -411,6 +414,163 @@ def _region_set(table, ids, kpi_opt, cons) -> dict[str, Any] | None:
 # --------------------------------------------------------------------------- the whole choice
 
 
+#: Factors by which a refinement detunes the set before it (its gains times the factor, its
+#: integral and derivative times slower by the same factor): starts near the last set that the
+#: points it failed can hold.
+DETUNE = (0.9, 0.8, 0.7, 0.6, 0.5, 0.4)
+
+
+def detuned(x: Gains, bounds: Mapping[str, Sequence[float]]) -> list[Gains]:
+    """Slower copies of the set ``x`` inside the bounds, mildest first: Kp times each factor f of
+    ``DETUNE``, with Ti kept and with Ti divided by f (a slower integral). On a loop whose
+    overshoot comes from its gain and integral both, each of these lowers it while keeping the
+    shape of ``x``, so the search after a refinement starts close to what it had."""
+    out = []
+    for f in DETUNE:
+        out.append(clip((x[0] * f, x[1], x[2]), bounds))
+        out.append(clip((x[0] * f, x[1] / f, x[2]), bounds))
+    return list(dict.fromkeys(out))
+
+
+class _Runs:
+    """The check rows of parameter sets on the DOE's scenarios and on added operating points,
+    simulated once each (cached by set and key) through ``map_fn``."""
+
+    def __init__(self, cfg: Config, by_index: Mapping[int, Mapping[str, Any]], mapper: Callable):
+        config_json = json.dumps(cfg.to_dict(), sort_keys=True)
+        self.calls: dict[Any, tuple[str, str]] = {
+            i: (config_json, json.dumps(s["parameters"], sort_keys=True))
+            for i, s in by_index.items()
+        }
+        self.starts = {i: (s.get("start") or {}).get("u") for i, s in by_index.items()}
+        self.cache: dict[tuple[Gains, Any], dict] = {}
+        self.mapper = mapper
+
+    def add(self, key: Any, config_text: str, parameters: Mapping[str, float]) -> Any:
+        """An operating point that only constrains (a holdout config's text and its point)."""
+        self.calls[key] = (config_text, json.dumps(dict(parameters), sort_keys=True))
+        return key
+
+    def __call__(self, xs: Sequence[Gains], keys: Sequence[Any]) -> list[dict[Any, dict]]:
+        """Check rows of each set on each key, simulating what is new."""
+        todo = {k: [x for x in dict.fromkeys(xs) if (x, k) not in self.cache] for k in keys}
+        ks = [k for k, v in todo.items() if v]
+        table = self.mapper(
+            evaluate_checks,
+            [self.calls[k][0] for k in ks],
+            [self.calls[k][1] for k in ks],
+            [[list(x) for x in todo[k]] for k in ks],
+            [self.starts.get(k) for k in ks],
+        )
+        for k, rows_k in zip(ks, table, strict=True):
+            for x, row in zip(todo[k], rows_k, strict=True):
+                self.cache[(x, k)] = row
+        return [{k: self.cache[(x, k)] for k in keys} for x in xs]
+
+
+class _Problem:
+    """What every round of the robust search shares: the runs, the scenarios it maximises eta
+    over (``scored``, with their optima and the tested KPIs), the constraints and the bounds."""
+
+    def __init__(self, cfg: Config, ok: Sequence[Mapping[str, Any]], usable_ids: set[int], mapper):
+        index = cfg.kpi.index
+        self.cfg = cfg
+        self.by_index = {s["index"]: s for s in ok}
+        self.kpi_opt = {i: s["reference"]["kpis"][index] for i, s in self.by_index.items()}
+        self.kpi_tested = {i: s["tested"]["kpis"][index] for i, s in self.by_index.items()}
+        # A scenario whose optimum has a zero KPI has no finite eta to maximise; it constrains.
+        kpi_opt = self.kpi_opt
+        self.scored = [i for i in kpi_opt if i in usable_ids and kpi_opt[i]] or sorted(usable_ids)
+        self.models = {i: self.by_index[i]["reference"].get("plant_model") for i in self.scored}
+        self.runs = _Runs(cfg, self.by_index, mapper)
+        self.cons = Constraints.of(cfg)
+        ref = cfg.simulation.reference
+        self.bounds = {"kp": ref.kp, "ti": ref.ti, "td": ref.td}
+        self.pid = cfg.reference_pid(1.0, None, 0.0)
+        self.share = float((cfg.data.get("suggestion") or {}).get("design_share", 0.5))
+
+    def margins_for(self, x: Gains) -> dict[str, Any]:
+        rows = margin_rows(
+            x,
+            self.models,
+            derivative_filter=self.pid.derivative_filter,
+            h=self.cfg.simulation.step,
+        )
+        return margin_summary(rows)
+
+    def choose(self, starts: Sequence[Gains], added: Sequence[Any]) -> dict[str, Any]:
+        """The max-min choice from ``starts``, the ``added`` points constraining too."""
+        keys = self.scored + list(added)
+        return robust_choice(
+            lambda xs: self.runs(xs, keys),
+            starts,
+            {i: self.kpi_opt[i] for i in self.scored},
+            self.cons.tightened(self.share),
+            bounds=self.bounds,
+            margin_of=self.margins_for,
+            td_tolerance=self.cfg.kpi.td_tolerance,
+            seed=self.cfg.simulation.reference.seed,
+            holdout_cons=self.cons,
+        )
+
+    def gain(self, x: Gains) -> float | None:
+        """Mean improvement of ``x`` on the tested controller over the scored scenarios."""
+        rows = self.runs([x], self.scored)[0]
+        return _mean(
+            [
+                analysis.improvement(self.kpi_tested[i], r.get("kpi", math.inf))
+                for i, r in rows.items()
+            ]
+        )
+
+
+def _refined(
+    problem: _Problem, starts: Sequence[Gains], *, map_fn: Callable | None
+) -> tuple[dict, dict, list[dict]]:
+    """The max-min choice, refined for up to ``holdout.refine_rounds`` rounds: the holdout
+    points it fails join the constraints and the search runs again, from the starting sets and
+    detuned copies of the last set; each round's holdout is a fresh sample that only the
+    suggestion runs on. Returns (choice, its holdout figures, the refinements). A refined set
+    that no longer improves on the tested controller on average gives way to the one before."""
+    cfg = problem.cfg
+    texts = holdout.config_texts(cfg)
+    rounds = holdout.holdout_settings(cfg)["refine_rounds"]
+    added: list[Any] = []
+    refinements: list[dict] = []
+    previous = None
+    choice = problem.choose(starts, added)
+    for round_ in range(rounds + 1):
+        if previous is not None and not ((problem.gain(choice["x"]) or 0.0) > 0):
+            # Safe on the failed points only by giving up on performance: report the set
+            # before this refinement, with the holdout points it fails.
+            refinements[-1]["kept"] = False
+            return (*previous, refinements)
+        held = holdout.run_holdout(cfg, {"suggestion": choice["x"]}, map_fn=map_fn, round_=round_)
+        held["round"] = round_
+        if refinements:
+            refinements[-1]["kept"] = True
+        failures = (held.get("suggestion") or {}).get("failures") or []
+        if not failures or not choice["feasible"] or round_ == rounds:
+            break
+        # The points it fails join the search as constraints; the next holdout is a new sample.
+        added += [
+            problem.runs.add(("holdout", round_, k), texts[f["kind"]], f["parameters"])
+            for k, f in enumerate(failures)
+        ]
+        refinements.append(
+            {
+                "kp": choice["x"][0],
+                "ti": choice["x"][1],
+                "td": choice["x"][2],
+                "holdout_failures": len(failures),
+                "n": held["suggestion"]["n"],
+            }
+        )
+        previous = (choice, held)
+        choice = problem.choose([*detuned(choice["x"], problem.bounds), *starts], added)
+    return choice, held, refinements
+
+
 def suggest(
     cfg: Config,
     ok: Sequence[Mapping[str, Any]],
@@ -430,115 +590,18 @@ def suggest(
     summary's "suggestion", "verification", "cluster_choice", "tested_checks", "holdout",
     "scheduling" and "comparison".
     """
-    index = cfg.kpi.index
-    by_index = {s["index"]: s for s in ok}
-    kpi_opt = {i: s["reference"]["kpis"][index] for i, s in by_index.items()}
-    kpi_tested = {i: s["tested"]["kpis"][index] for i, s in by_index.items()}
-    # A scenario whose optimum has a zero KPI has no finite eta to maximise; it still constrains.
-    scored = [i for i in kpi_opt if i in usable_ids and kpi_opt[i]] or sorted(usable_ids)
-    models = {i: by_index[i]["reference"].get("plant_model") for i in scored}
-    config_json = json.dumps(cfg.to_dict(), sort_keys=True)
-    mapper = map_fn or map
-    cons = Constraints.of(cfg)
-    ref = cfg.simulation.reference
-    bounds = {"kp": ref.kp, "ti": ref.ti, "td": ref.td}
-    pid = cfg.reference_pid(1.0, None, 0.0)
-    u_range = pid.u_max - pid.u_min
-
-    cache: dict[tuple[Gains, Any], dict] = {}
-    calls = {
-        i: (config_json, json.dumps(s["parameters"], sort_keys=True)) for i, s in by_index.items()
-    }
-    starts = {i: (by_index[i].get("start") or {}).get("u") for i in calls}
-
-    def evaluate(xs: Sequence[Gains], keys: Sequence[Any]) -> list[dict[Any, dict]]:
-        """Check rows of each set on each scenario or added point, simulating what is new."""
-        todo = {k: [x for x in dict.fromkeys(xs) if (x, k) not in cache] for k in keys}
-        todo = {k: v for k, v in todo.items() if v}
-        ks = list(todo)
-        table = mapper(
-            evaluate_checks,
-            [calls[k][0] for k in ks],
-            [calls[k][1] for k in ks],
-            [[list(x) for x in todo[k]] for k in ks],
-            [starts.get(k) for k in ks],
-        )
-        for k, rows_k in zip(ks, table, strict=True):
-            for x, row in zip(todo[k], rows_k, strict=True):
-                cache[(x, k)] = row
-        return [{k: cache[(x, k)] for k in keys} for x in xs]
-
-    def margins_for(x: Gains) -> dict[str, Any]:
-        rows = margin_rows(
-            x, models, derivative_filter=pid.derivative_filter, h=cfg.simulation.step
-        )
-        return margin_summary(rows)
-
-    share = float((cfg.data.get("suggestion") or {}).get("design_share", 0.5))
-    starts_sets = candidate_sets(center, optima, list(models.values()), bounds, tested=tested)
-    texts = holdout.config_texts(cfg)
-    added: list[Any] = []
-    refinements = []
-    rounds = holdout.holdout_settings(cfg)["refine_rounds"]
-    previous = None
-    for round_ in range(rounds + 1):
-        keys = scored + added
-        choice = robust_choice(
-            lambda xs, keys=keys: evaluate(xs, keys),
-            starts_sets,
-            {i: kpi_opt[i] for i in scored},
-            cons.tightened(share),
-            bounds=bounds,
-            margin_of=margins_for,
-            td_tolerance=cfg.kpi.td_tolerance,
-            seed=ref.seed,
-            holdout_cons=cons,
-        )
-        gain = _mean(
-            [
-                analysis.improvement(kpi_tested[i], r.get("kpi", math.inf))
-                for i, r in evaluate([choice["x"]], scored)[0].items()
-            ]
-        )
-        if previous is not None and not (gain is not None and gain > 0):
-            # Safe on the failed points only by giving up on performance: report the set
-            # before this refinement, with the holdout points it fails.
-            choice, sets, held = previous
-            refinements[-1]["kept"] = False
-            break
-        sets: dict[str, Gains] = {"suggestion": choice["x"], "cluster": tuple(center)}
-        if tested is not None:
-            sets["tested"] = tested
-        held = holdout.run_holdout(cfg, sets, map_fn=map_fn, round_=round_)
-        if refinements:
-            refinements[-1]["kept"] = True
-        failures = (held.get("suggestion") or {}).get("failures") or []
-        if not failures or not choice["feasible"] or round_ == rounds:
-            break
-        # The points it fails join the search as constraints; the next holdout is a new sample.
-        for f in failures:
-            key = ("holdout", round_, len(added))
-            calls[key] = (texts[f["kind"]], json.dumps(f["parameters"], sort_keys=True))
-            added.append(key)
-        refinements.append(
-            {
-                "kp": choice["x"][0],
-                "ti": choice["x"][1],
-                "td": choice["x"][2],
-                "holdout_failures": len(failures),
-                "n": held["suggestion"]["n"],
-            }
-        )
-        previous = (choice, sets, held)
-    rows = dict(zip(sets, evaluate(list(sets.values()), list(kpi_opt)), strict=True))
-    reports = {
-        name: set_report(
-            x, rows[name], kpi_opt, kpi_tested, set(scored), cons, margins_for(x), u_range=u_range
-        )
-        for name, x in sets.items()
-    }
-    for name, report in reports.items():
-        report["holdout"] = held.get(name)
+    problem = _Problem(cfg, ok, usable_ids, map_fn or map)
+    starts = candidate_sets(
+        center, optima, list(problem.models.values()), problem.bounds, tested=tested
+    )
+    choice, held, refinements = _refined(problem, starts, map_fn=map_fn)
+    sets: dict[str, Gains] = {"suggestion": choice["x"], "cluster": tuple(center)}
+    if tested is not None:
+        sets["tested"] = tested
+    # The sets beside it run on the same sample as the suggestion's last holdout.
+    others = {k: v for k, v in sets.items() if k != "suggestion"}
+    held = held | holdout.run_holdout(cfg, others, map_fn=map_fn, round_=held.pop("round", 0))
+    reports = _reports(problem, sets, held)
     sug = reports["suggestion"]
     sug.update(
         source=choice["source"],
@@ -553,25 +616,20 @@ def suggest(
         refinements=refinements,
     )
     sug.update(_verdict(sug, choice["feasible"]))
-    scheduling = scheduling_hint(
-        choice["evaluated"],
-        choice["x"],
-        {i: by_index[i]["parameters"] for i in scored},
-        {i: kpi_opt[i] for i in scored},
-        cons,
-        min_gain=float(
-            ((cfg.data.get("suggestion") or {}).get("scheduling") or {}).get("min_gain", 0.1)
-        ),
-    )
     return {
         "suggestion": sug,
         "verification": _verification(
-            index, rows["suggestion"], kpi_opt, kpi_tested, usable_ids, cons
+            cfg.kpi.index,
+            problem.runs([choice["x"]], list(problem.kpi_opt))[0],
+            problem.kpi_opt,
+            problem.kpi_tested,
+            usable_ids,
+            problem.cons,
         ),
         "cluster_choice": reports["cluster"],
         "tested_checks": reports.get("tested"),
         "holdout": held.get("suggestion"),
-        "scheduling": scheduling,
+        "scheduling": _scheduling(problem, choice),
         "comparison": [
             _comparison_row(label, reports[name])
             for name, label in (
@@ -582,6 +640,39 @@ def suggest(
             if name in reports
         ],
     }
+
+
+def _reports(problem: _Problem, sets: Mapping[str, Gains], held: Mapping[str, Any]) -> dict:
+    """``set_report`` of each named set on every scenario that ran, with its holdout."""
+    rows = dict(zip(sets, problem.runs(list(sets.values()), list(problem.kpi_opt)), strict=True))
+    u_range = problem.pid.u_max - problem.pid.u_min
+    out = {}
+    for name, x in sets.items():
+        out[name] = set_report(
+            x,
+            rows[name],
+            problem.kpi_opt,
+            problem.kpi_tested,
+            set(problem.scored),
+            problem.cons,
+            problem.margins_for(x),
+            u_range=u_range,
+        )
+        out[name]["holdout"] = held.get(name)
+    return out
+
+
+def _scheduling(problem: _Problem, choice: Mapping[str, Any]) -> dict[str, Any]:
+    scored = problem.scored
+    settings = (problem.cfg.data.get("suggestion") or {}).get("scheduling") or {}
+    return scheduling_hint(
+        choice["evaluated"],
+        choice["x"],
+        {i: problem.by_index[i]["parameters"] for i in scored},
+        {i: problem.kpi_opt[i] for i in scored},
+        problem.cons,
+        min_gain=float(settings.get("min_gain", 0.1)),
+    )
 
 
 def _verdict(report: Mapping[str, Any], feasible: bool) -> dict[str, Any]:
