@@ -417,7 +417,7 @@ def _region_set(table, ids, kpi_opt, cons) -> dict[str, Any] | None:
 #: Factors by which a refinement detunes the set before it (its gains times the factor, its
 #: integral and derivative times slower by the same factor): starts near the last set that the
 #: points it failed can hold.
-DETUNE = (0.9, 0.8, 0.7, 0.6, 0.5, 0.4)
+DETUNE = (0.95, 0.9, 0.85, 0.8, 0.7, 0.6, 0.5, 0.4)
 
 
 def detuned(x: Gains, bounds: Mapping[str, Sequence[float]]) -> list[Gains]:

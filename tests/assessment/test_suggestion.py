@@ -13,6 +13,7 @@ from assessment.suggestion import (
     _verdict,
     candidate_sets,
     clip,
+    detuned,
     penalised,
     robust_choice,
     scheduling_hint,
@@ -207,3 +208,57 @@ def test_only_a_set_that_passes_everything_is_recommended():
 def test_a_dropped_refinement_says_the_plant_cannot_give_both():
     dropped = _verdict(report_of(n_pass=47, refinements=[{"kept": False}]), True)
     assert "cannot give both" in dropped["statement"]
+
+
+def with_held_point(x):
+    """``constructed`` and one operating point "h" that only constrains: it overshoots 4 % per
+    unit of Kp above 1, so the 10 % limit there caps Kp at 3.5 (by hand)."""
+    kp = x[0]
+    return {**constructed(x), "h": row(50.0, overshoot=max(0.0, 4 * (kp - 1)))}
+
+
+def refined_from(starts, evaluations):
+    loose = Constraints(**{**CONS.__dict__, "max_overshoot": None})
+    return robust_choice(
+        lambda xs: [with_held_point(x) for x in xs],
+        starts,
+        {0: 1.0, 1: 1.0},
+        loose,
+        bounds=BOUNDS,
+        evaluations=evaluations,
+        holdout_cons=CONS,
+    )
+
+
+def test_a_refinement_holds_the_failed_point_and_keeps_the_performance_next_to_it():
+    loose = Constraints(**{**CONS.__dict__, "max_overshoot": None})
+    first = robust_choice(
+        lambda xs: [constructed(x) for x in xs],
+        [(8.0, 500.0, 0.0)],
+        {0: 1.0, 1: 1.0},
+        loose,
+        bounds=BOUNDS,
+        evaluations=200,
+    )
+    assert first["x"][0] == pytest.approx(4.0, abs=0.02)  # the max-min between the optima
+    assert violations(with_held_point(first["x"])["h"], CONS)  # 12 % at the held point
+    far = [(8.0, 500.0, 0.0), (1.0, 20.0, 0.0)]
+    refined = refined_from([*detuned(first["x"], BOUNDS), *far], EVALS)
+    # by hand: worst eta 1 / (1 + (kp - 6)^2) rises with Kp up to the held point's cap 3.5
+    assert refined["feasible"] and not violations(with_held_point(refined["x"])["h"], CONS)
+    assert refined["x"][0] == pytest.approx(3.5, abs=0.05)
+    assert refined["worst_eta"] == pytest.approx(1 / (1 + 2.5**2), rel=0.02)
+    # the same search from the far sets alone ends short of it within that budget
+    assert refined_from(far, EVALS)["worst_eta"] < 0.98 * refined["worst_eta"]
+
+
+EVALS = 30
+
+
+def test_detuned_copies_are_slower_inside_the_bounds():
+    x = (4.0, 100.0, 10.0)
+    bounds = {"kp": (0.5, 10.0), "ti": (10.0, 200.0), "td": (0.0, 20.0)}
+    sets = detuned(x, bounds)
+    assert sets[0] == (3.8, 100.0, 10.0) and sets[1] == (3.8, pytest.approx(100 / 0.95), 10.0)
+    assert all(s[0] < x[0] and s[1] >= x[1] and s[2] == x[2] for s in sets)
+    assert all(10.0 <= s[1] <= 200.0 for s in sets) and max(s[1] for s in sets) == 200.0
