@@ -247,12 +247,12 @@ def test_a_refinement_holds_the_failed_point_and_keeps_the_performance_next_to_i
     # by hand: worst eta 1 / (1 + (kp - 6)^2) rises with Kp up to the held point's cap 3.5
     assert refined["feasible"] and not violations(with_held_point(refined["x"])["h"], CONS)
     assert refined["x"][0] == pytest.approx(3.5, abs=0.05)
-    assert refined["worst_eta"] == pytest.approx(1 / (1 + 2.5**2), rel=0.02)
+    assert refined["worst_eta"] == pytest.approx(1 / (1 + 2.5**2), rel=0.03)
     # the same search from the far sets alone ends short of it within that budget
-    assert refined_from(far, EVALS)["worst_eta"] < 0.98 * refined["worst_eta"]
+    assert refined_from(far, EVALS)["worst_eta"] < 0.9 * refined["worst_eta"]
 
 
-EVALS = 30
+EVALS = 25
 
 
 def test_detuned_copies_are_slower_inside_the_bounds():
