@@ -49,7 +49,7 @@ def holdout_settings(cfg: Config) -> dict[str, Any]:
             k: (float(v["min"]), float(v["max"])) for k, v in (h.get("inputs") or {}).items()
         },
         "disturbance_steps": float(h.get("disturbance_steps", 0.3)),
-        "refine_rounds": int(h.get("refine_rounds", 1)),
+        "refine_rounds": int(h.get("refine_rounds", 2)),
     }
 
 
@@ -139,13 +139,16 @@ def run_holdout(
     *,
     map_fn: Callable | None = None,
     round_: int = 0,
+    near: checks.Constraints | None = None,
 ) -> dict[str, dict[str, Any]]:
     """Each named parameter set on the holdout: name -> {"n" (feasible points run), "n_pass",
     "n_infeasible", "failures": [{"parameters", "kind", "reason"}], "max_overshoot",
     "max_reversals_per_hour", "n_oscillating", "time" (s of the window), "inputs"}.
 
     ``round_`` > 0 draws another independent sample (a holdout after the search has learnt
-    from an earlier one). An empty dict when ``n_points`` is 0.
+    from an earlier one). With ``near`` (tighter constraints), each set's figures also list
+    under "near" the points it passes but not within ``near`` (close calls). An empty dict
+    when ``n_points`` is 0.
     """
     settings = holdout_settings(cfg)
     if settings["n_points"] <= 0 or not sets:
@@ -176,7 +179,7 @@ def run_holdout(
     cons = checks.Constraints.of(cfg)
     window = settings["time_factor"] * cfg.simulation.time
     return {
-        name: _tally(ran, k, cons)
+        name: _tally(ran, k, cons, near)
         | {"time": window, "inputs": {a: list(b) for a, b in settings["inputs"].items()}}
         for k, name in enumerate(names)
     }
@@ -188,10 +191,15 @@ def _loaded(data: dict) -> Config:
     return load_config(data, check_model=False)
 
 
-def _tally(ran: Sequence[tuple[dict, list[dict]]], k: int, cons: checks.Constraints) -> dict:
+def _tally(
+    ran: Sequence[tuple[dict, list[dict]]],
+    k: int,
+    cons: checks.Constraints,
+    near: checks.Constraints | None = None,
+) -> dict:
     """The holdout figures of the k-th set over the points run."""
     n = n_pass = n_infeasible = n_osc = 0
-    failures = []
+    failures, close = [], []
     overshoots, reversals = [], []
     for point, rows in ran:
         row = rows[k]
@@ -215,6 +223,14 @@ def _tally(ran: Sequence[tuple[dict, list[dict]]], k: int, cons: checks.Constrai
             )
         else:
             n_pass += 1
+            if near is not None and checks.violations(row, near):
+                close.append(
+                    {
+                        "parameters": point["parameters"],
+                        "kind": point["kind"],
+                        "overshoot": row.get("overshoot") or 0.0,
+                    }
+                )
     return {
         "n": n,
         "n_pass": n_pass,
@@ -223,4 +239,4 @@ def _tally(ran: Sequence[tuple[dict, list[dict]]], k: int, cons: checks.Constrai
         "max_overshoot": max(overshoots) if overshoots else None,
         "max_reversals_per_hour": max(reversals) if reversals else None,
         "n_oscillating": n_osc,
-    }
+    } | ({"near": sorted(close, key=lambda c: -c["overshoot"])} if near is not None else {})

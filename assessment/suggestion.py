@@ -420,6 +420,10 @@ def _region_set(table, ids, kpi_opt, cons) -> dict[str, Any] | None:
 DETUNE = (0.95, 0.9, 0.85, 0.8, 0.7, 0.6, 0.5, 0.4)
 
 
+#: Close calls of a holdout (largest overshoot first) that join a refinement's constraints.
+MAX_CLOSE_CALLS = 3
+
+
 def detuned(x: Gains, bounds: Mapping[str, Sequence[float]]) -> list[Gains]:
     """Slower copies of the set ``x`` inside the bounds, mildest first: Kp times each factor f of
     ``DETUNE``, with Ti kept and with Ti divided by f (a slower integral). On a loop whose
@@ -545,17 +549,26 @@ def _refined(
             # before this refinement, with the holdout points it fails.
             refinements[-1]["kept"] = False
             return (*previous, refinements)
-        held = holdout.run_holdout(cfg, {"suggestion": choice["x"]}, map_fn=map_fn, round_=round_)
+        held = holdout.run_holdout(
+            cfg,
+            {"suggestion": choice["x"]},
+            map_fn=map_fn,
+            round_=round_,
+            near=problem.cons.tightened(problem.share),
+        )
+        close = (held.get("suggestion") or {}).pop("near", [])[:MAX_CLOSE_CALLS]
         held["round"] = round_
         if refinements:
             refinements[-1]["kept"] = True
         failures = (held.get("suggestion") or {}).get("failures") or []
         if not failures or not choice["feasible"] or round_ == rounds:
             break
-        # The points it fails join the search as constraints; the next holdout is a new sample.
+        # The points it fails join the search as constraints, and so do its close calls (the
+        # points it passes with less than the margin the DOE's scenarios are held to: the
+        # frontier of what it fails); the next holdout is a new sample.
         added += [
             problem.runs.add(("holdout", round_, k), texts[f["kind"]], f["parameters"])
-            for k, f in enumerate(failures)
+            for k, f in enumerate([*failures, *close])
         ]
         refinements.append(
             {
@@ -563,6 +576,7 @@ def _refined(
                 "ti": choice["x"][1],
                 "td": choice["x"][2],
                 "holdout_failures": len(failures),
+                "close_calls": len(close),
                 "n": held["suggestion"]["n"],
             }
         )
