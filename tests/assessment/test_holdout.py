@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 
 import pytest
@@ -82,6 +83,25 @@ def test_a_stable_set_passes_and_an_oscillating_one_fails_with_its_points(fopdt_
     failure = wild["failures"][0]
     assert "oscillation" in failure["reason"] and failure["parameters"]
     assert calm["time"] == 2.0 * 1500.0
+
+
+def test_close_calls_are_the_passed_points_that_break_tighter_limits(fopdt_config):
+    config = copy.deepcopy(fopdt_config)
+    config["suggestion"] = {"holdout": {"n_points": 6, "time_factor": 2.0}}
+    cfg = load_config(config)
+    cons = checks.Constraints.of(cfg)
+    x = {"brisk": (8.0, 60.0, 0.0)}
+    same = holdout.run_holdout(cfg, x, near=cons)["brisk"]
+    assert same["near"] == []  # a point that passes the limits passes them again
+    # limits at a millionth: a passed point that overshoots or reverses at all is a close call
+    tight = dataclasses.replace(cons.tightened(1e-6), overshoot_floor=0.0)
+    held = holdout.run_holdout(cfg, x, near=tight)["brisk"]
+    failed = [f["parameters"] for f in held["failures"]]
+    assert 0 < len(held["near"]) <= held["n_pass"]
+    assert all(c["parameters"] not in failed for c in held["near"])
+    overshoots = [c["overshoot"] for c in held["near"]]
+    assert overshoots == sorted(overshoots, reverse=True)
+    assert "near" not in holdout.run_holdout(cfg, x)["brisk"]
 
 
 def test_no_holdout_when_it_has_no_points(fopdt_config):
