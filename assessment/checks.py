@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from assessment import kpi, oscillation
+from assessment import kpi, oscillation, prepared
 from assessment.config import Config
 from assessment.errors import LoopcheckError, SimulationError
 
@@ -131,10 +131,8 @@ def evaluate_checks(
     ``pipeline.evaluate_candidates`` (same arguments, same per-process prepared scenarios, so a
     pool's ``map_fn`` sends it where the scenario is prepared). A run that fails gives
     {"failed": reason, "kpi": inf}."""
-    from assessment import pipeline  # the pipeline imports this module
-
     try:
-        prep = pipeline._prepared(config_json, parameters_json, u_start)
+        prep = prepared.prepared(config_json, parameters_json, u_start)
     except LoopcheckError as exc:
         return [_failed(exc.message)] * len(candidates)
     cons = Constraints.of(prep.cfg)
@@ -157,10 +155,8 @@ def evaluate_point(
 ) -> list[dict[str, Any]]:
     """``evaluate_checks`` for an operating point that only checks: a point whose setpoints the
     plant cannot hold is not simulated ({"feasible": False} for each set)."""
-    from assessment import pipeline  # the pipeline imports this module
-
     try:
-        prep = pipeline._prepared(config_json, parameters_json, u_start)
+        prep = prepared.prepared(config_json, parameters_json, u_start)
     except LoopcheckError as exc:
         return [_failed(exc.message)] * len(candidates)
     if prep.infeasible is not None:

@@ -10,7 +10,6 @@ Exit codes (also in ``--help`` and the README): see :data:`EXIT_CODES`.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import os
 import re
@@ -19,11 +18,10 @@ import threading
 import warnings
 from collections.abc import Iterator, Sequence
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
-from assessment import __version__, kpi, outcome, pipeline
+from assessment import __version__, columns, outcome, pipeline
 from assessment.config import schema
 from assessment.errors import ConfigError, LoopcheckError
 from assessment.sandbox import SandboxError
@@ -347,26 +345,10 @@ def _run_and_write(config: dict, scenario: dict, series_dir: Path) -> dict:
 
 
 def _write_scenarios_csv(path: Path, names: list[str], results: list[dict], summary: dict) -> None:
-    kpi_names = list(kpi.ALL_NAMES)
-    worst = set(summary.get("worst_cases") or [])
-    header = ["index", "status", "feasible", *names, "eta", "worst_case"]
-    header += ["kp_opt", "ti_opt", "td_opt"]
-    header += [f"tested_{k}" for k in kpi_names] + [f"optimal_{k}" for k in kpi_names] + ["reason"]
-    with path.open("w", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh)
-        w.writerow(header)
-        for s in results:
-            o = outcome.of(s)
-            ref = s["reference"] or {}
-            tk = (s["tested"] or {}).get("kpis", {})
-            rk = ref.get("kpis", {})
-            row: list[Any] = [s["index"], o.status, o.feasible]
-            row += [s["parameters"][n] for n in names]
-            eta = s["eta"] if o.counted else None  # as the pages: no eta where none counts
-            row += [eta, s["index"] in worst, ref.get("kp"), ref.get("ti"), ref.get("td")]
-            row += [tk.get(k) for k in kpi_names] + [rk.get(k) for k in kpi_names]
-            row += [o.reason]
-            w.writerow(["" if v is None else v for v in row])
+    """scenarios.csv: the scenario table of ``assessment.columns``, as the web app and the API
+    give it."""
+    header, rows = columns.scenario_table(names, results, summary.get("worst_cases"))
+    path.write_text(columns.csv_text(header, rows), encoding="utf-8")
 
 
 def _print_summary(out: Path, summary: dict, results: Sequence[dict]) -> None:

@@ -15,17 +15,27 @@ import dataclasses
 import hashlib
 import json
 import math
-from collections import OrderedDict
 from collections.abc import Callable, Mapping, Sequence
-from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from assessment import __version__, analysis, crosscheck, doe, fmu, plant, reference, tuning
+from assessment import (
+    __version__,
+    analysis,
+    contract,
+    crosscheck,
+    doe,
+    fmu,
+    plant,
+    prepared,
+    reference,
+    tuning,
+)
 from assessment import suggestion as suggestion_module
 from assessment.config import Config, PidConfig, load_config
+from assessment.controller_fmu import open_controller_fmu
 from assessment.controllers import ConstantOutput, Controller
 from assessment.errors import ConfigError, ConfigIssue, LoopcheckError, SimulationError
 from assessment.scenario import PreparedScenario, design_parameters
@@ -95,23 +105,19 @@ def file_sha256(path: str | Path) -> str:
     return h.hexdigest()
 
 
-@lru_cache(maxsize=8)
-def _config_from_json(text: str) -> Config:
-    return load_config(json.loads(text), check_model=False)
-
-
 def _config(config: Mapping[str, Any] | Config) -> Config:
     if isinstance(config, Config):
         return config
     # A worker runs many scenarios of one config: validate it once per process.
-    return _config_from_json(json.dumps(config, sort_keys=True))
+    return prepared.config_from_json(json.dumps(config, sort_keys=True))
 
 
 def _skeleton(scenario: Mapping[str, Any]) -> dict[str, Any]:
+    """The head of a part (a tested run, a reference) before its work: ok, no warnings yet."""
     return {
         "index": scenario["index"],
         "parameters": dict(scenario["parameters"]),
-        "status": "ok",
+        "status": contract.OK,
         "error": None,
         "warnings": [],
     }
@@ -121,13 +127,8 @@ def _guarded(out: dict[str, Any], work) -> dict:
     """Run ``work(out)``; a failure marks ``out`` failed with its reason instead of raising."""
     try:
         work(out)
-    except LoopcheckError as exc:
-        out.update(status="failed", error={"code": exc.code, "message": exc.message})
     except Exception as exc:  # noqa: BLE001 - one broken scenario must not stop the others
-        out.update(
-            status="failed",
-            error={"code": "internal_error", "message": f"{type(exc).__name__}: {exc}"},
-        )
+        out.update(status=contract.FAILED, error=contract.ScenarioError.of(exc).to_dict())
     return jsonable(out)
 
 
@@ -230,27 +231,36 @@ def combine(
     tested: Mapping[str, Any],
     reference_part: Mapping[str, Any] | None,
 ) -> dict:
-    """One scenario result from its tested run and its reference, with eta."""
+    """One scenario result from its tested run and its reference, with eta: the first part
+    that failed makes it failed with that part's error."""
     cfg = _config(config)
-    out = {**_skeleton(tested), "tested": tested.get("tested"), "reference": None, "eta": None}
-    out["feasible"] = tested.get("feasible")
-    out["start_saturated"] = tested.get("start_saturated")
-    out["infeasible_reason"] = tested.get("infeasible_reason")
-    out["start"] = tested.get("start")
-    out["warnings"] = list(dict.fromkeys(tested.get("warnings", [])))
-    for part in (tested, reference_part):
-        if part is not None and part["status"] != "ok":
-            out.update(status="failed", error=part["error"])
-            break
-    if reference_part is not None:
-        out["reference"] = reference_part.get("reference")
-        for w in reference_part.get("warnings", []):
-            if w not in out["warnings"]:
-                out["warnings"].append(w)
-    if out["status"] == "ok" and out["tested"] and out["reference"]:
+    failed_part = next(
+        (p for p in (tested, reference_part) if p is not None and p["status"] != contract.OK), None
+    )
+    warnings = list(dict.fromkeys(tested.get("warnings", [])))
+    for w in (reference_part or {}).get("warnings", []):
+        if w not in warnings:
+            warnings.append(w)
+    out = contract.ScenarioResult(
+        index=tested["index"],
+        parameters=dict(tested["parameters"]),
+        status=contract.OK if failed_part is None else contract.FAILED,
+        error=None
+        if failed_part is None
+        else contract.ScenarioError.from_dict(failed_part["error"]),
+        warnings=warnings,
+        tested=contract.TestedRun.from_dict(tested.get("tested")),
+        reference=None if reference_part is None else reference_part.get("reference"),
+        feasible=tested.get("feasible"),
+        start_saturated=tested.get("start_saturated"),
+        infeasible_reason=tested.get("infeasible_reason"),
+        start=contract.Start.from_dict(tested.get("start")),
+    )
+    if out.ok and out.tested and out.reference:
         index = cfg.kpi.index
-        out["eta"] = analysis.eta(out["reference"]["kpis"][index], out["tested"]["kpis"][index])
-    return jsonable(out)
+        eta = analysis.eta(out.reference["kpis"][index], out.tested.kpis[index])
+        out = dataclasses.replace(out, eta=eta)
+    return jsonable(out.to_dict())
 
 
 def tested_controller(cfg: Config, h: float) -> PidConfig | Controller:
@@ -259,8 +269,6 @@ def tested_controller(cfg: Config, h: float) -> PidConfig | Controller:
     if cfg.controller_type == "pid":
         return cfg.pid()
     if cfg.controller_type == "fmu":
-        from assessment.controller_fmu import open_controller_fmu
-
         return open_controller_fmu(cfg, h=h)
     raise SimulationError(
         "an external controller is tested in a live session: start the assessment from the web "
@@ -369,79 +377,97 @@ def summarize(
     prepared.
     """
     cfg = _config(config)
-    index = cfg.kpi.index
     results = sorted(results, key=lambda s: s["index"])
     # Other scenarios' optima may beat a reference: those references (and etas) are replaced
     # in ``results`` before anything is derived from them.
     cross_kpi = crosscheck.cross_check(
         cfg, results, evaluate=evaluate_candidates, polish=polish_candidate, map_fn=map_fn
     )
-    ok = [s for s in results if s["status"] == "ok"]
-    usable = [s for s in ok if s.get("feasible") is not False]
-    usable_ids = {s["index"] for s in usable}
-    etas = [s["eta"] if s["index"] in usable_ids else None for s in results]
-    summary: dict[str, Any] = {
-        "n_scenarios": len(results),
-        "n_ok": len(ok),
-        "n_failed": len(results) - len(ok),
-        "n_infeasible": len(ok) - len(usable),
-        "failed": [
-            {"index": s["index"], "error": s["error"]} for s in results if s["status"] != "ok"
+    summary = _counted(cfg, results, cross_kpi)
+    usable_ids = {s["index"] for s in results if _usable(s)}
+    if usable_ids:
+        _suggest_into(summary, cfg, results, usable_ids, map_fn)
+    return jsonable(summary.to_dict())
+
+
+def _usable(s: Mapping[str, Any]) -> bool:
+    """A scenario that ran and whose setpoints the plant can hold: it counts in eta."""
+    return s["status"] == contract.OK and s.get("feasible") is not False
+
+
+def _counted(cfg: Config, results: Sequence[Mapping[str, Any]], cross_kpi: Any) -> contract.Summary:
+    """The summary's counts, eta statistics, warnings and units, before any suggestion."""
+    ok = [s for s in results if s["status"] == contract.OK]
+    usable = [s for s in ok if _usable(s)]
+    saturated = [s["index"] for s in usable if s.get("start_saturated")]
+    return contract.Summary(
+        n_scenarios=len(results),
+        n_ok=len(ok),
+        n_failed=len(results) - len(ok),
+        n_infeasible=len(ok) - len(usable),
+        failed=[
+            {"index": s["index"], "error": s["error"]}
+            for s in results
+            if s["status"] != contract.OK
         ],
-        "infeasible": [s["index"] for s in ok if s["index"] not in usable_ids],
-        "n_start_saturated": sum(1 for s in usable if s.get("start_saturated")),
-        "start_saturated": [s["index"] for s in usable if s.get("start_saturated")],
-        "kpi": index,
-        "eta": _stats([e for e in etas if e is not None]),
-        "worst_cases": [],
-        "cluster": None,
-        "suggestion": None,
-        "verification": None,
-        "cross_kpi": cross_kpi,
-    }
-    summary["warnings"] = plant.run_warnings(cfg, results)
-    summary["units"] = plant.units(cfg)
-    if not usable:
-        return jsonable(summary)
+        infeasible=[s["index"] for s in ok if not _usable(s)],
+        n_start_saturated=len(saturated),
+        start_saturated=saturated,
+        kpi=cfg.kpi.index,
+        eta=_stats([s["eta"] for s in usable if s["eta"] is not None]),
+        cross_kpi=cross_kpi,
+        warnings=plant.run_warnings(cfg, results),
+        units=plant.units(cfg),
+    )
+
+
+def _suggest_into(
+    summary: contract.Summary,
+    cfg: Config,
+    results: Sequence[Mapping[str, Any]],
+    usable_ids: set[int],
+    map_fn: Callable | None,
+) -> None:
+    """The worst cases, the cluster of their optima, the suggestion and its checks and
+    verification, into ``summary``."""
+    index = cfg.kpi.index
     wc = cfg.kpi.worst_cases
+    etas = [s["eta"] if s["index"] in usable_ids else None for s in results]
     worst_pos = analysis.select_worst_cases(etas, count=wc.count, eta_below=wc.eta_below)
-    summary["worst_cases"] = [results[i]["index"] for i in worst_pos]
+    summary.worst_cases = [results[i]["index"] for i in worst_pos]
     optima = np.array(
         [[results[i]["reference"][k] for k in ("kp", "ti", "td")] for i in worst_pos], dtype=float
     )
-    cluster = analysis.cluster_parameters(optima, indices=summary["worst_cases"])
-    summary["cluster"] = cluster.to_dict()
+    cluster = analysis.cluster_parameters(optima, indices=summary.worst_cases)
+    summary.cluster = cluster.to_dict()
 
-    by_index = results_by_index(ok)
+    ok = [s for s in results if s["status"] == contract.OK]
+    usable = [s for s in ok if s["index"] in usable_ids]
     center = (cluster.kp, cluster.ti, cluster.td)
     eta_by_index = {s["index"]: s["eta"] for s in usable}
     scored_ids = [s["index"] for s in usable if s["reference"]["kpis"][index]]
-    optima = _candidates(center, summary["worst_cases"], scored_ids, by_index, eta_by_index)
-    summary.update(
-        suggestion_module.suggest(
-            cfg, ok, usable_ids, center, optima[1:], tested=tested_gains(cfg), map_fn=map_fn
-        )
+    starts = _candidates(
+        center, summary.worst_cases, scored_ids, results_by_index(ok), eta_by_index
     )
-    summary["verification"]["worst_case_mean_improvement"] = _mean(
+    parts = suggestion_module.suggest(
+        cfg, ok, usable_ids, center, starts[1:], tested=tested_gains(cfg), map_fn=map_fn
+    )
+    summary.suggestion = parts.pop("suggestion")
+    summary.verification = parts.pop("verification")
+    summary.parts.update(parts)
+    summary.verification["worst_case_mean_improvement"] = _mean(
         [
             r["improvement"]
-            for r in summary["verification"]["scenarios"]
-            if r["index"] in summary["worst_cases"]
+            for r in summary.verification["scenarios"]
+            if r["index"] in summary.worst_cases
         ]
     )
-    return jsonable(summary)
 
 
 def failed_result(scenario: Mapping[str, Any], error: LoopcheckError) -> dict:
-    """The result of a scenario that could not run: status "failed" and ``error``'s reason."""
-    return {
-        **_skeleton(scenario),
-        "status": "failed",
-        "error": {"code": error.code, "message": error.message},
-        "tested": None,
-        "reference": None,
-        "eta": None,
-    }
+    """The result of a scenario that could not run: status "failed" and ``error``'s reason
+    (:func:`assessment.contract.failed_result`)."""
+    return contract.failed_result(scenario, error)
 
 
 def summary_without_suggestion(
@@ -450,15 +476,14 @@ def summary_without_suggestion(
     """The summary when the suggestion's re-simulations could not run (their process crashed,
     hung or exceeded a limit): counts and eta statistics, no suggestion, and why."""
     unusable = [{**s, "feasible": False} for s in results]  # no re-simulation without one
-    summary = summarize(config, unusable)
-    ok = [s for s in results if s["status"] == "ok"]
-    usable = {s["index"] for s in ok if s.get("feasible") is not False}
-    etas = [s["eta"] for s in ok if s["index"] in usable and s["eta"] is not None]
-    summary["n_infeasible"] = len(ok) - len(usable)
-    summary["infeasible"] = [s["index"] for s in ok if s["index"] not in usable]
-    summary["eta"] = jsonable(_stats(etas))
-    summary["suggestion_error"] = {"code": error.code, "message": error.message}
-    return summary
+    summary = contract.Summary.from_dict(summarize(config, unusable))
+    ok = [s for s in results if s["status"] == contract.OK]
+    usable = [s for s in ok if _usable(s)]
+    summary.n_infeasible = len(ok) - len(usable)
+    summary.infeasible = [s["index"] for s in ok if not _usable(s)]
+    summary.eta = _stats([s["eta"] for s in usable if s["eta"] is not None])
+    summary.suggestion_error = contract.ScenarioError.of(error)
+    return jsonable(summary.to_dict())
 
 
 #: At most this many parameter sets compete for the suggestion (each costs one run per scenario).
@@ -480,32 +505,10 @@ def _candidates(
     return list(dict.fromkeys(out))[:MAX_CANDIDATES]
 
 
-#: Prepared scenarios kept per process, most recently used last (see ``prepare``).
-_PREPARED: OrderedDict[tuple[str, str], PreparedScenario] = OrderedDict()
-_PREPARED_MAX = 256
-
-
-def _prepared(
-    config_json: str, parameters_json: str, u_start: float | None = None
-) -> PreparedScenario:
-    key = (config_json, parameters_json)
-    prep = _PREPARED.get(key)
-    if prep is None:
-        cfg = _config_from_json(config_json)
-        prep = PreparedScenario(cfg, json.loads(parameters_json), u_start=u_start)
-        _PREPARED[key] = prep
-        if len(_PREPARED) > _PREPARED_MAX:
-            _PREPARED.popitem(last=False)
-    _PREPARED.move_to_end(key)
-    return prep
-
-
 def prepare(cfg: Config, parameters: Mapping[str, float]) -> PreparedScenario:
-    """The prepared scenario, kept per process: a worker that ran a scenario verifies the
-    suggestion on it without running its initialization again."""
-    return _prepared(
-        json.dumps(cfg.to_dict(), sort_keys=True), json.dumps(dict(parameters), sort_keys=True)
-    )
+    """The prepared scenario, kept per process (``assessment.prepared``): a worker that ran a
+    scenario verifies the suggestion on it without running its initialization again."""
+    return prepared.prepare(cfg, parameters)
 
 
 def evaluate_candidates(
@@ -523,7 +526,7 @@ def evaluate_candidates(
     KPI exceeds it stops early and gives a ``kpi.Partial`` (a lower bound above the limit).
     """
     try:
-        prep = _prepared(config_json, parameters_json, u_start)
+        prep = prepared.prepared(config_json, parameters_json, u_start)
     except LoopcheckError:
         return [math.inf] * len(candidates)
     cfg = prep.cfg
@@ -547,7 +550,7 @@ def polish_candidate(
     simulations, prepared once per process as in ``evaluate_candidates``: a reference dict (see
     ``crosscheck.polish_on``), or None if the scenario cannot be prepared."""
     try:
-        prep = _prepared(config_json, parameters_json, u_start)
+        prep = prepared.prepared(config_json, parameters_json, u_start)
         return jsonable(crosscheck.polish_on(prep, start, budget=budget))
     except LoopcheckError:
         return None
@@ -567,16 +570,13 @@ def _median(values: Sequence[float | None]) -> float | None:
     return float(np.median(vals)) if vals else None
 
 
-def _stats(values: Sequence[float]) -> dict[str, float | None]:
+def _stats(values: Sequence[float]) -> contract.EtaStats:
     if not values:
-        return {"mean": None, "median": None, "min": None, "max": None}
+        return contract.EtaStats()
     a = np.asarray(values, dtype=float)
-    return {
-        "mean": float(a.mean()),
-        "median": float(np.median(a)),
-        "min": float(a.min()),
-        "max": float(a.max()),
-    }
+    return contract.EtaStats(
+        mean=float(a.mean()), median=float(np.median(a)), min=float(a.min()), max=float(a.max())
+    )
 
 
 def jsonable(value: Any) -> Any:

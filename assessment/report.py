@@ -5,20 +5,18 @@ still pictures of them) and every scenario."""
 
 from __future__ import annotations
 
-import json
-import pkgutil
 from collections.abc import Sequence
-from functools import lru_cache
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from assessment import narrative
 from assessment.analysis import vendor_terms
+from assessment.figure_html import figure_html, plotlyjs
 from assessment.plots import (
     ETA_SCALE,
     KPI_LABELS,
-    PLOTLY_CONFIG,
     _colorscale,
     _e,
     _fmt,
@@ -229,65 +227,13 @@ def _signal_text(spec: dict) -> str:
     return f"{head} ({', '.join(items)})" if items else head
 
 
-@lru_cache(maxsize=1)
-def _template(name: str = "plotly_white") -> dict:
-    """A plotly template as the JSON plotly ships it (what ``go.Figure`` expands a template
-    name into), read without building plotly's Template object."""
-    return json.loads(pkgutil.get_data("plotly", f"package_data/templates/{name}.json"))
-
-
-def figure_json(spec: dict) -> dict:
-    """The JSON of a figure spec as ``go.Figure(spec).to_dict()`` gives it, without validating:
-    the template name expanded, numpy arrays as plotly.js typed arrays (base64)."""
-    from _plotly_utils.utils import convert_to_base64
-
-    figure = _copy(spec)  # the conversion replaces arrays in place: leave ``spec`` alone
-    template = figure["layout"].pop("template", None)
-    if isinstance(template, str):
-        template = _copy(_template(template))  # the cached one stays as plotly ships it
-    if template is not None:  # plotly puts it first
-        figure["layout"] = {"template": template, **figure["layout"]}
-    convert_to_base64(figure)
-    return figure
-
-
-def _copy(value: Any) -> Any:
-    """``value`` with its dicts and lists copied, the arrays and scalars in them shared."""
-    if isinstance(value, dict):
-        return {k: _copy(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_copy(v) for v in value]
-    return value
-
-
-def _figure_html(spec: dict) -> str:
-    """A figure's <div> and script, as ``go.Figure(spec).to_html`` writes it."""
-    from plotly.io import to_html
-
-    return to_html(
-        figure_json(spec),
-        validate=False,
-        full_html=False,
-        include_plotlyjs=False,
-        default_height="520px",
-        config=PLOTLY_CONFIG,
-    )
-
-
 def load_report_tools() -> None:
     """Load what :func:`report_html` loads at its first call (plotly's HTML and JSON writers,
     the template, plotly.js: about 0.1 s), so that a caller with an idle core can pay for it
     while it waits."""
     _colorscale(ETA_SCALE)
-    _figure_html({"data": [{"x": np.zeros(2)}], "layout": {"template": "plotly_white"}})
-    _plotlyjs()
-
-
-@lru_cache(maxsize=1)
-def _plotlyjs() -> str:
-    from plotly.offline import get_plotlyjs
-
-    return get_plotlyjs()
+    figure_html({"data": [{"x": np.zeros(2)}], "layout": {"template": "plotly_white"}})
+    plotlyjs()
 
 
 def _scenario_columns(names: Sequence[str], kpi_label: str) -> list[str]:
@@ -321,6 +267,50 @@ def _scenario_cells(s: dict, names: Sequence[str], index_kpi: str) -> list[str]:
     ]
 
 
+@dataclass(frozen=True)
+class _Report:
+    """What every section of the report reads, taken from results.json once."""
+
+    results: dict
+    config: dict
+    summary: dict
+    scenarios: list[dict]
+    by_index: dict
+    names: list[str]
+    index_kpi: str
+    kpi_label: str
+    controller: dict
+    units: dict
+    t_step: float | None
+    text: dict
+
+    @classmethod
+    def of(cls, results: dict) -> _Report:
+        config = results.get("config") or {}
+        summary = results.get("summary") or {}
+        scenarios = list(results.get("scenarios") or [])
+        index_kpi = summary.get("kpi") or (config.get("kpi") or {}).get("index", "itae")
+        return cls(
+            results=results,
+            config=config,
+            summary=summary,
+            scenarios=scenarios,
+            by_index={s.get("index"): s for s in scenarios},
+            names=list(results.get("parameter_names") or []),
+            index_kpi=index_kpi,
+            kpi_label=KPI_LABELS.get(index_kpi, str(index_kpi).upper()),
+            controller=config.get("controller") or {},
+            units={"y": "K", "u": "%", "kp": "%/K", **(summary.get("units") or {})},
+            t_step=_number((config.get("simulation") or {}).get("initialization_time")),
+            text=narrative.report_text(results),
+        )
+
+    @property
+    def worst(self) -> list:
+        """The worst cases that are among the scenarios, lowest eta first."""
+        return [i for i in self.summary.get("worst_cases") or [] if i in self.by_index]
+
+
 def report_html(results: dict) -> str:
     """A self-contained HTML report of an assessment (plotly.js inlined; opens offline).
 
@@ -330,59 +320,70 @@ def report_html(results: dict) -> str:
     parameters) and every scenario. ``results`` is the dict of results.json; missing parts are
     reported as missing, not as an error.
     """
-    config = results.get("config") or {}
-    summary = results.get("summary") or {}
-    scenarios = list(results.get("scenarios") or [])
-    by_index = {s.get("index"): s for s in scenarios}
-    names = list(results.get("parameter_names") or [])
-    index_kpi = summary.get("kpi") or (config.get("kpi") or {}).get("index", "itae")
-    kpi_label = KPI_LABELS.get(index_kpi, str(index_kpi).upper())
-    simulation = config.get("simulation") or {}
-    doe = config.get("doe") or {}
-    controller = config.get("controller") or {}
-    units = {"y": "K", "u": "%", "kp": "%/K", **(summary.get("units") or {})}
-    title = config.get("name") or "Assessment"
-    t_step = _number(simulation.get("initialization_time"))
-
+    r = _Report.of(results)
     parts: list[str] = []
-    add = parts.append
-    add(f"<h1>Controller assessment: {_e(title)}</h1>")
+    for section in _SECTIONS:
+        parts += section(r)
+    title = r.config.get("name") or "Assessment"
+    return (
+        '<!DOCTYPE html>\n<html lang="en">\n<head>\n<meta charset="utf-8">\n'
+        f"<title>Controller assessment: {_e(title)}</title>\n"
+        '<meta name="viewport" content="width=device-width, initial-scale=1">\n'
+        f"<style>{_CSS}</style>\n"
+        f'<script type="text/javascript">{plotlyjs()}</script>\n'
+        f"<script>{_PRINT_SCRIPT}</script>\n"
+        f"</head>\n<body>\n" + "\n".join(parts) + "\n</body>\n</html>\n"
+    )
+
+
+def _heading(r: _Report) -> list[str]:
+    results, config = r.results, r.config
+    out = [f"<h1>Controller assessment: {_e(config.get('name') or 'Assessment')}</h1>"]
     meta = [f"Loopcheck {_e(results.get('version', ''))}".strip()]
     if results.get("fmu_sha256"):
         meta.append(f"system model sha256 {_e(str(results['fmu_sha256'])[:12])}…")
     if results.get("seed") is not None:
         meta.append(f"seed {_e(results['seed'])}")
-    add(f'<p class="muted">{" · ".join(meta)}</p>')
+    out.append(f'<p class="muted">{" · ".join(meta)}</p>')
     if config.get("description"):
-        add(f"<p>{_e(config['description'])}</p>")
+        out.append(f"<p>{_e(config['description'])}</p>")
+    return out
 
-    # What was tested
+
+def _scenarios_text(r: _Report) -> str:
+    """How many scenarios, how drawn, how many ran, failed and are infeasible."""
+    summary, scenarios, doe = r.summary, r.scenarios, r.config.get("doe") or {}
     n_total = summary.get("n_scenarios", len(scenarios))
     n_ok = summary.get("n_ok", sum(1 for s in scenarios if s.get("status") == "ok"))
     n_failed = summary.get("n_failed", len(scenarios) - n_ok)
-    add("<h2>What was tested</h2>")
-    disturbances = doe.get("disturbances") or []
+    text = (
+        f"{_e(n_total)} ({_e(doe.get('method', 'lhs'))} sampling, seed "
+        f"{_e(doe.get('seed', r.results.get('seed', '—')))}); {_e(n_ok)} simulated, "
+        f"{_e(n_failed)} failed"
+    )
+    if summary.get("n_infeasible"):
+        text += (
+            f", {_e(summary['n_infeasible'])} infeasible (setpoints the plant cannot hold "
+            "with its output at the limits: no controller reaches them; left out of η, the "
+            "worst cases and the suggestion)"
+        )
+    return text
+
+
+def _tested_section(r: _Report) -> list[str]:
+    doe = r.config.get("doe") or {}
+    simulation = r.config.get("simulation") or {}
+    kpi_label = r.kpi_label
+    disturbances = "<br>".join(_signal_text(d) for d in doe.get("disturbances") or [])
     rows = [
-        ["System", _system_text(config.get("system"))],
-        ["Controller under test", _controller_text(controller, units)],
-        [
-            "Scenarios",
-            f"{_e(n_total)} ({_e(doe.get('method', 'lhs'))} sampling, seed "
-            f"{_e(doe.get('seed', results.get('seed', '—')))}); {_e(n_ok)} simulated, "
-            f"{_e(n_failed)} failed"
-            + (
-                f", {_e(summary['n_infeasible'])} infeasible (setpoints the plant cannot hold "
-                "with its output at the limits: no controller reaches them; left out of η, the "
-                "worst cases and the suggestion)"
-                if summary.get("n_infeasible")
-                else ""
-            ),
-        ],
+        ["System", _system_text(r.config.get("system"))],
+        ["Controller under test", _controller_text(r.controller, r.units)],
+        ["Scenarios", _scenarios_text(r)],
         ["Setpoint", _signal_text(doe.get("setpoint"))],
-        ["Disturbances", "<br>".join(_signal_text(d) for d in disturbances) or "none"],
+        ["Disturbances", disturbances or "none"],
         [
             "Simulation",
-            f"{_fmt(simulation.get('time'))} s in total, step at {_fmt(t_step)} s "
+            f"{_fmt(simulation.get('time'))} s in total, step at {_fmt(r.t_step)} s "
             f"(after the initialization), communication step {_fmt(simulation.get('step'))} s",
         ],
         [
@@ -392,200 +393,206 @@ def report_html(results: dict) -> str:
             "(1 = as good as the optimal PID)",
         ],
     ]
-    add(_table(None, rows, left=2))
+    return ["<h2>What was tested</h2>", _table(None, rows, left=2)]
 
-    # In brief: the same sentences as the web app's report (assessment.narrative)
-    stats = summary.get("eta") or {}
-    text = narrative.report_text(results)
-    add("<h2>Result in brief</h2>")
-    add(f'<p id="what">{_e(text["what"])}</p>')
+
+def _brief_section(r: _Report) -> list[str]:
+    """The result in brief: the same sentences as the web app's report (assessment.narrative)."""
+    stats, text = r.summary.get("eta") or {}, r.text
+    out = ["<h2>Result in brief</h2>", f'<p id="what">{_e(text["what"])}</p>']
     if text["how_well"]:
         lead = "lead" if _number(stats.get("mean")) is not None else "lead bad"
-        add(f'<p class="{lead}" id="how-well">{_e(text["how_well"])}</p>')
+        out.append(f'<p class="{lead}" id="how-well">{_e(text["how_well"])}</p>')
     else:
-        add('<p class="lead bad">No scenario was assessed successfully.</p>')
+        out.append('<p class="lead bad">No scenario was assessed successfully.</p>')
     if text["improvement"]:
-        add(f'<p id="improvement">{_e(text["improvement"])}</p>')
-    for caveat in text["caveats"]:
-        add(f'<p class="warn">{_e(caveat)}</p>')
-    add(
+        out.append(f'<p id="improvement">{_e(text["improvement"])}</p>')
+    out += [f'<p class="warn">{_e(caveat)}</p>' for caveat in text["caveats"]]
+    out.append(
         _table(
             ["η", "mean", "median", "min", "max"],
             [["value", *(_fmt(stats.get(k), 3) for k in ("mean", "median", "min", "max"))]],
         )
     )
+    return out
 
-    # Worst cases
-    worst = [i for i in summary.get("worst_cases") or [] if i in by_index]
-    add("<h2>Worst cases</h2>")
-    if worst:
-        add(
-            f"<p>The scenarios with the lowest η, lowest first ({kpi_label} in units of y·s² "
-            "for ITAE, y·s for IAE; times in s).</p>"
-        )
-        header = [
-            *_scenario_columns(names, kpi_label),
-            "rise time",
-            "settling time",
-            "overshoot %",
-        ]
-        table_rows = []
-        for i in worst:
-            s = by_index[i]
-            tested_kpis = (s.get("tested") or {}).get("kpis") or {}
-            table_rows.append(
-                [
-                    *_scenario_cells(s, names, index_kpi),
-                    _fmt(tested_kpis.get("rise_time")),
-                    _fmt(tested_kpis.get("settling_time")),
-                    _fmt(tested_kpis.get("overshoot"), 3),
-                ]
-            )
-        add(_table(header, table_rows))
-        on_bound = sorted(
-            {b for i in worst for b in (by_index[i].get("reference") or {}).get("on_bound") or []}
-        )
-        if on_bound:
-            add(
-                f'<p class="warn">The optimum sits on a bound of {_e(", ".join(on_bound))} in '
-                "some worst cases: the reference bounds may be too tight.</p>"
-            )
-    else:
-        add("<p>None.</p>")
 
-    # Suggestion
-    suggestion = summary.get("suggestion") or {}
+def _worst_section(r: _Report) -> list[str]:
+    worst = r.worst
+    if not worst:
+        return ["<h2>Worst cases</h2>", "<p>None.</p>"]
+    out = [
+        "<h2>Worst cases</h2>",
+        f"<p>The scenarios with the lowest η, lowest first ({r.kpi_label} in units of y·s² "
+        "for ITAE, y·s for IAE; times in s).</p>",
+    ]
+    header = [*_scenario_columns(r.names, r.kpi_label), "rise time", "settling time", "overshoot %"]
+    rows = []
+    for i in worst:
+        s = r.by_index[i]
+        tested_kpis = (s.get("tested") or {}).get("kpis") or {}
+        rows.append(
+            [
+                *_scenario_cells(s, r.names, r.index_kpi),
+                _fmt(tested_kpis.get("rise_time")),
+                _fmt(tested_kpis.get("settling_time")),
+                _fmt(tested_kpis.get("overshoot"), 3),
+            ]
+        )
+    out.append(_table(header, rows))
+    on_bound = sorted(
+        {b for i in worst for b in (r.by_index[i].get("reference") or {}).get("on_bound") or []}
+    )
+    if on_bound:
+        out.append(
+            f'<p class="warn">The optimum sits on a bound of {_e(", ".join(on_bound))} in '
+            "some worst cases: the reference bounds may be too tight.</p>"
+        )
+    return out
+
+
+def _suggestion_section(r: _Report) -> list[str]:
+    suggestion = r.summary.get("suggestion") or {}
     recommended = suggestion.get("recommended", True)
-    add(
+    out = [
         "<h2>Suggested parameters</h2>"
         if recommended
         else "<h2>Best parameters found: not a recommendation</h2>"
-    )
+    ]
     if suggestion.get("statement"):
-        add(f'<p class="{"lead" if recommended else "bad"}">{_e(suggestion["statement"])}</p>')
-    if suggestion.get("kp") is not None:
-        vendor = suggestion.get("vendor") or {}
-        ti_now = controller.get("ti")
-        rows = [
-            [f"Kp ({_e(units['kp'])})", _fmt(controller.get("kp")), _fmt(suggestion.get("kp"))],
-            ["Ti (s)", _fmt(ti_now) if ti_now is not None else "none", _fmt(suggestion.get("ti"))],
-            ["Td (s)", _fmt(controller.get("td", 0.0)), _fmt(suggestion.get("td"))],
-            [
-                f"proportional band Xp ({_e(units['y'])})",
-                _vendor_now(controller, "xp"),
-                _fmt(vendor.get("xp")),
-            ],
-            ["reset time Tn (s)", _vendor_now(controller, "tn"), _fmt(vendor.get("tn"))],
-            ["derivative time Tv (s)", _vendor_now(controller, "tv"), _fmt(vendor.get("tv"))],
-        ]
-        head = ["parameter", "now" if controller.get("type") == "pid" else "—", "suggested"]
-        add(_table(head, rows))
-        note = _e(suggestion.get("search") or "")
-        if note:
-            note = note[0].upper() + note[1:] + "."
-        if suggestion.get("td_dropped"):
-            note += " Td is set to 0: the derivative action changed the KPI too little to matter."
-        add(f"<p>{note} Xp = output span / Kp; Tn = Ti; Tv = Td.</p>")
-        caveat = narrative.bound_caveat(suggestion, config, kp_unit=units["kp"])
-        if caveat:
-            add(f'<p class="warn" id="bound-caveat">{_e(caveat)}</p>')
-        add(_checks_section(summary))
-    else:
-        add("<p>No suggestion (no successful worst case).</p>")
+        out.append(
+            f'<p class="{"lead" if recommended else "bad"}">{_e(suggestion["statement"])}</p>'
+        )
+    if suggestion.get("kp") is None:
+        return [*out, "<p>No suggestion (no successful worst case).</p>"]
+    head = ["parameter", "now" if r.controller.get("type") == "pid" else "—", "suggested"]
+    out.append(_table(head, _suggestion_rows(r.controller, suggestion, r.units)))
+    out.append(f"<p>{_search_note(suggestion)} Xp = output span / Kp; Tn = Ti; Tv = Td.</p>")
+    caveat = narrative.bound_caveat(suggestion, r.config, kp_unit=r.units["kp"])
+    if caveat:
+        out.append(f'<p class="warn" id="bound-caveat">{_e(caveat)}</p>')
+    out.append(_checks_section(r.summary))
+    return out
 
-    if text["next_steps"]:
-        add("<h2>What to do next</h2>")
-        add("<ol>" + "".join(f"<li>{_e(step)}</li>" for step in text["next_steps"]) + "</ol>")
 
-    # Verification
-    verification = summary.get("verification") or {}
-    add("<h2>Verification</h2>")
+def _suggestion_rows(controller: dict, suggestion: dict, units: dict) -> list[list[str]]:
+    """Kp, Ti, Td and the vendor terms Xp, Tn, Tv: now (a PID under test) and suggested."""
+    vendor = suggestion.get("vendor") or {}
+    ti_now = controller.get("ti")
+    return [
+        [f"Kp ({_e(units['kp'])})", _fmt(controller.get("kp")), _fmt(suggestion.get("kp"))],
+        ["Ti (s)", _fmt(ti_now) if ti_now is not None else "none", _fmt(suggestion.get("ti"))],
+        ["Td (s)", _fmt(controller.get("td", 0.0)), _fmt(suggestion.get("td"))],
+        [
+            f"proportional band Xp ({_e(units['y'])})",
+            _vendor_now(controller, "xp"),
+            _fmt(vendor.get("xp")),
+        ],
+        ["reset time Tn (s)", _vendor_now(controller, "tn"), _fmt(vendor.get("tn"))],
+        ["derivative time Tv (s)", _vendor_now(controller, "tv"), _fmt(vendor.get("tv"))],
+    ]
+
+
+def _search_note(suggestion: dict) -> str:
+    """How the suggestion was found, as a sentence, and whether Td was dropped."""
+    note = _e(suggestion.get("search") or "")
+    if note:
+        note = note[0].upper() + note[1:] + "."
+    if suggestion.get("td_dropped"):
+        note += " Td is set to 0: the derivative action changed the KPI too little to matter."
+    return note
+
+
+def _next_steps_section(r: _Report) -> list[str]:
+    steps = r.text["next_steps"]
+    if not steps:
+        return []
+    return [
+        "<h2>What to do next</h2>",
+        "<ol>" + "".join(f"<li>{_e(step)}</li>" for step in steps) + "</ol>",
+    ]
+
+
+def _verification_section(r: _Report) -> list[str]:
+    verification = r.summary.get("verification") or {}
     checks = verification.get("scenarios") or []
-    if checks:
-        add(
-            f"<p>The suggestion was simulated on every scenario. Mean {kpi_label} improvement "
-            f"over the tested controller: <b>{_percent(verification.get('mean_improvement'))}</b>"
-            f" (median {_percent(verification.get('median_improvement'))}).</p>"
-        )
-        rows = [
-            [
-                _e(c.get("index")),
-                _fmt(c.get("kpi_tested")),
-                _fmt(c.get("kpi_suggested")),
-                _percent(c.get("improvement")),
-            ]
-            for c in checks
+    if not checks:
+        return ["<h2>Verification</h2>", "<p>No verification run.</p>"]
+    kpi_label = r.kpi_label
+    rows = [
+        [
+            _e(c.get("index")),
+            _fmt(c.get("kpi_tested")),
+            _fmt(c.get("kpi_suggested")),
+            _percent(c.get("improvement")),
         ]
-        add("<details><summary>Per scenario</summary>")
-        add(
-            _table(
-                ["scenario", f"{kpi_label} tested", f"{kpi_label} suggested", "improvement"], rows
-            )
-        )
-        add("</details>")
-    else:
-        add("<p>No verification run.</p>")
+        for c in checks
+    ]
+    return [
+        "<h2>Verification</h2>",
+        f"<p>The suggestion was simulated on every scenario. Mean {kpi_label} improvement "
+        f"over the tested controller: <b>{_percent(verification.get('mean_improvement'))}</b>"
+        f" (median {_percent(verification.get('median_improvement'))}).</p>",
+        "<details><summary>Per scenario</summary>",
+        _table(["scenario", f"{kpi_label} tested", f"{kpi_label} suggested", "improvement"], rows),
+        "</details>",
+    ]
 
-    # Figures
-    add("<h2>Figures</h2>")
-    first = by_index.get(worst[0]) if worst else None
+
+def _figures_section(r: _Report) -> list[str]:
+    out = ["<h2>Figures</h2>"]
+    first = r.by_index.get(r.worst[0]) if r.worst else None
     if first is not None and _trajectory(first.get("tested")) is not None:
-        add('<div class="figure">')
-        add(
-            _figure_html(
-                step_response_spec(
-                    first,
-                    t_step=t_step,
-                    y_unit=units["y"],
-                    title=f"Worst case: scenario {first.get('index')} (η = {_fmt(first.get('eta'), 3)})",
-                )
-            )
-        )
-        add("</div>")
+        title = f"Worst case: scenario {first.get('index')} (η = {_fmt(first.get('eta'), 3)})"
+        spec = step_response_spec(first, t_step=r.t_step, y_unit=r.units["y"], title=title)
+        out += ['<div class="figure">', figure_html(spec), "</div>"]
     else:
-        add("<p>No step response to show (no worst case with a stored trajectory).</p>")
-    if any(_usable(s) for s in scenarios):
-        spec = eta_over_parameters_spec(scenarios, kp_unit=units["kp"])
-        add('<div class="figure">' + _figure_html(spec) + "</div>")
-        add(
-            '<div class="figure">'
-            + _figure_html(eta_over_scenarios_spec(scenarios, names))
-            + "</div>"
-        )
+        out.append("<p>No step response to show (no worst case with a stored trajectory).</p>")
+    if any(_usable(s) for s in r.scenarios):
+        spec = eta_over_parameters_spec(r.scenarios, kp_unit=r.units["kp"])
+        out.append('<div class="figure">' + figure_html(spec) + "</div>")
+        spec = eta_over_scenarios_spec(r.scenarios, r.names)
+        out.append('<div class="figure">' + figure_html(spec) + "</div>")
+    return out
 
-    # All scenarios
-    add("<h2>All scenarios</h2>")
+
+#: The report lists this many scenarios at most (scenarios.csv has them all).
+MAX_LISTED = 500
+
+
+def _all_section(r: _Report) -> list[str]:
     rows = []
-    for s in scenarios[:500]:
+    for s in r.scenarios[:MAX_LISTED]:
         status = _e(s.get("status", "—"))
         if s.get("status") != "ok":
             message = (s.get("error") or {}).get("message", "")
             status = f'<span class="bad">{status}</span> {_e(message)}'
         elif s.get("warnings"):
             status += f' <span class="warn">{_e("; ".join(s["warnings"]))}</span>'
-        rows.append([*_scenario_cells(s, names, index_kpi), status])
-    add(
-        "<details><summary>Every scenario"
-        + (
-            f" (first 500 of {len(scenarios)}; all are in scenarios.csv)"
-            if len(scenarios) > 500
-            else ""
-        )
-        + "</summary>"
-    )
-    add(_table([*_scenario_columns(names, kpi_label), "status"], rows))
-    add("</details>")
+        rows.append([*_scenario_cells(s, r.names, r.index_kpi), status])
+    more = ""
+    if len(r.scenarios) > MAX_LISTED:
+        more = f" (first {MAX_LISTED} of {len(r.scenarios)}; all are in scenarios.csv)"
+    return [
+        "<h2>All scenarios</h2>",
+        f"<details><summary>Every scenario{more}</summary>",
+        _table([*_scenario_columns(r.names, r.kpi_label), "status"], rows),
+        "</details>",
+    ]
 
-    body = "\n".join(parts)
-    return (
-        '<!DOCTYPE html>\n<html lang="en">\n<head>\n<meta charset="utf-8">\n'
-        f"<title>Controller assessment: {_e(title)}</title>\n"
-        '<meta name="viewport" content="width=device-width, initial-scale=1">\n'
-        f"<style>{_CSS}</style>\n"
-        f'<script type="text/javascript">{_plotlyjs()}</script>\n'
-        f"<script>{_PRINT_SCRIPT}</script>\n"
-        f"</head>\n<body>\n{body}\n</body>\n</html>\n"
-    )
+
+#: The report's sections in order, each (report) -> its HTML parts.
+_SECTIONS = (
+    _heading,
+    _tested_section,
+    _brief_section,
+    _worst_section,
+    _suggestion_section,
+    _next_steps_section,
+    _verification_section,
+    _figures_section,
+    _all_section,
+)
 
 
 def _vendor_now(controller: dict, key: str) -> str:

@@ -23,7 +23,7 @@ from collections.abc import Iterable
 from django.db import transaction
 from django.utils import timezone
 
-from assessment import live
+from assessment import contract, live
 from webapp.assessments import blobs, livestore
 from webapp.assessments.models import (
     ACTIVE_STATUSES,
@@ -265,13 +265,7 @@ def finish(assessment: Assessment) -> bool:
             continue
         scenario = assessment.plan[s.index]
         error = s.error or {"code": "live_incomplete", "message": f"the session is {s.state}"}
-        tested = {
-            "index": s.index,
-            "parameters": scenario["parameters"],
-            "status": "failed",
-            "error": {"code": error.get("code"), "message": error.get("message")},
-            "warnings": [],
-        }
+        tested = contract.failed_result(scenario, error)
         reference = parts_of(assessment.pk, s.index).get(REFERENCE)
         workflow.store_scenario(
             assessment.pk, pipeline.combine(assessment.resolved_config, tested, reference)

@@ -6,18 +6,14 @@ trajectories in full, downsampled, or left out); ``results_dict`` the whole resu
 
 from __future__ import annotations
 
-import csv
-import io
-import math
 from collections.abc import Iterable
 
-from assessment import kpi, outcome
+from assessment import columns, outcome
 from webapp.assessments import timeseries
 from webapp.assessments.models import Assessment, ScenarioResult
 from webapp.assessments.sources import public_config
 
 HEAVY_FIELDS = ("timeseries", "preview")
-KPI_ORDER = kpi.ALL_NAMES
 
 
 def light_rows(assessment: Assessment):
@@ -75,75 +71,24 @@ def results_dict(assessment: Assessment, *, trajectories: str = "none") -> dict:
 
 
 def kpi_names(rows: Iterable[ScenarioResult]) -> list[str]:
-    """The KPI keys present in the rows, in a fixed, readable order."""
-    seen: set[str] = set()
-    for row in rows:
-        seen.update(row.kpi_tested or {})
-        seen.update(row.kpi_reference or {})
-    ordered = [k for k in KPI_ORDER if k in seen]
-    return ordered + sorted(seen - set(ordered))
+    """The KPI keys present in the rows, in the scenario table's order (``assessment.columns``)."""
+    return columns.kpi_names(
+        {"tested": {"kpis": r.kpi_tested}, "reference": {"kpis": r.kpi_reference}} for r in rows
+    )
 
 
 def kpi_table(assessment: Assessment) -> tuple[list[str], list[list]]:
-    """One row per scenario: index, status (ok, infeasible, failed), feasible, parameters, eta
-    (empty where it does not count), tested KPIs, optimum, the reason it does not count."""
-    rows = list(light_rows(assessment))
-    names = kpi_names(rows)
-    params = list(assessment.parameter_names)
-    header = (
-        ["index", "status", "feasible"]
-        + params
-        + ["eta"]
-        + [f"tested_{k}" for k in names]
-        + ["optimal_kp", "optimal_ti", "optimal_td"]
-        + [f"optimal_{k}" for k in names]
-        + ["reason"]
-    )
-    table = []
-    for row in rows:
-        ref = row.reference or {}
-        o = row.outcome
-        table.append(
-            [row.index, o.status, o.feasible]
-            + [row.parameters.get(p) for p in params]
-            + [row.eta if o.counted else None]
-            + [(row.kpi_tested or {}).get(k) for k in names]
-            + [ref.get("kp"), ref.get("ti"), ref.get("td")]
-            + [(row.kpi_reference or {}).get(k) for k in names]
-            + [o.reason]
-        )
-    return header, table
+    """The scenario table of ``assessment.columns``, as the command line's scenarios.csv has it:
+    one row per scenario with its status, parameters, eta where it counts, worst case, tested
+    KPIs, optimum and the reason it does not count."""
+    scenarios = [scenario_dict(r) for r in light_rows(assessment)]
+    worst = (assessment.summary or {}).get("worst_cases")
+    return columns.scenario_table(assessment.parameter_names, scenarios, worst)
 
 
 def to_csv(header: list[str], rows: Iterable[Iterable]) -> str:
-    """CSV text; None and NaN become empty cells, floats keep full precision. A text that a
-    spreadsheet would run as a formula (=, +, -, @ first; names and messages come from
-    configs) is written with a leading apostrophe."""
-    buffer = io.StringIO()
-    writer = csv.writer(buffer, lineterminator="\n")
-    writer.writerow([_cell(v) for v in header])
-    for row in rows:
-        writer.writerow([_cell(v) for v in row])
-    return buffer.getvalue()
-
-
-def _cell(value) -> str:
-    if value is None:
-        return ""
-    if isinstance(value, float):
-        return "" if not math.isfinite(value) else repr(value)
-    text = str(value)
-    if text[:1] in ("=", "+", "-", "@", "\t", "\r") and not _is_number(text):
-        return "'" + text
-    return text
-
-
-def _is_number(text: str) -> bool:
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True
+    """CSV text as ``assessment.columns.csv_text`` writes it (the command line's too)."""
+    return columns.csv_text(header, rows)
 
 
 def timeseries_table(row: ScenarioResult) -> tuple[list[str], list[list]]:

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from django.utils.html import escape
 from django.utils.safestring import mark_safe
 
+from assessment import columns as spec
 from assessment import labels, outcome
 from webapp.assessments.wording import num, percent
 
@@ -22,7 +23,8 @@ MAIN_KPIS = ("settling_time", "overshoot", "steady_state_error")
 
 @dataclass(frozen=True)
 class Column:
-    """label: the header (readable, with unit); key: the name in CSV/JSON (the tooltip);
+    """label: the header (readable, with unit); key: the name in CSV/JSON (the tooltip), as
+    ``assessment.columns`` names it;
     cell: row, verification entry -> <td> HTML; more: hidden by default."""
 
     label: str
@@ -85,23 +87,23 @@ def columns(
         out.append(
             Column(
                 labels.kpi_label(k, y_unit),
-                f"tested_{k}",
+                spec.tested_key(k),
                 lambda r, v, k=k, more=more: _cell((r.kpi_tested or {}).get(k), more=more),
                 more=more,
             )
         )
-    for k, unit in (("kp", "%/K"), ("ti", "s"), ("td", "s")):
+    for k, unit in zip(spec.GAINS, ("%/K", "s", "s"), strict=True):
         out.append(
             Column(
                 f"optimal {k.capitalize()} ({unit})",
-                f"optimal_{k}",
+                spec.optimal_key(k),
                 lambda r, v, k=k: _cell((r.reference or {}).get(k)),
             )
         )
     out.append(
         Column(
             f"optimal {index_label}",
-            f"optimal_{index_kpi}",
+            spec.optimal_key(index_kpi),
             lambda r, v: _cell((r.kpi_reference or {}).get(index_kpi)),
         )
     )

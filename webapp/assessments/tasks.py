@@ -19,6 +19,7 @@ from celery.signals import worker_process_shutdown
 from django.db import InterfaceError, OperationalError
 from django.utils import timezone
 
+from assessment import contract
 from webapp.assessments import blobs, liveflow, watchdog, workflow
 from webapp.assessments.models import Assessment, ScenarioResult, Status
 
@@ -208,16 +209,7 @@ def _close_sandbox(**_) -> None:
 
 
 def _failed_result(scenario: dict, error: dict) -> dict:
-    return {
-        "index": scenario["index"],
-        "parameters": scenario.get("parameters", {}),
-        "status": "failed",
-        "error": {"code": error.get("code"), "message": error.get("message")},
-        "warnings": [],
-        "tested": None,
-        "reference": None,
-        "eta": None,
-    }
+    return contract.failed_result(scenario, error)
 
 
 @shared_task(bind=True, acks_late=True, ignore_result=True, **_RETRY)
