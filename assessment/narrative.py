@@ -145,14 +145,32 @@ def report_text(results: Mapping[str, Any], *, system_label: str | None = None) 
     "next_steps": [...]}; a part with nothing to say is ''."""
     config = results.get("config") or {}
     summary = results.get("summary") or {}
-    scenarios = list(results.get("scenarios") or [])
     groups = _counts(results)
-    kpi = summary.get("kpi") or (config.get("kpi") or {}).get("index", "itae")
-    n, n_ok = len(scenarios), len(groups[outcome.OK])
-    n_inf, n_failed = len(groups[outcome.INFEASIBLE]), len(groups[outcome.FAILED])
-    system = system_label or _system_label(config.get("system"))
     units = loop_units(summary)
-    ranges = []
+    suggestion = summary.get("suggestion")
+    caveat = bound_caveat(suggestion, config, kp_unit=units["kp"])
+    return {
+        "what": _what(results, groups, system_label or _system_label(config.get("system"))),
+        "how_well": _how_well(summary, groups, _index_kpi(results)),
+        "change": _change(suggestion, units) if suggestion else "",
+        "improvement": _improvement(summary, groups, _index_kpi(results)),
+        "caveats": ([caveat] if caveat else []) + _caveats(summary, groups),
+        "next_steps": next_steps(results),
+    }
+
+
+def _index_kpi(results: Mapping[str, Any]) -> str:
+    """The KPI eta is measured by: the summary's, else the config's (ITAE by default)."""
+    summary = results.get("summary") or {}
+    return summary.get("kpi") or ((results.get("config") or {}).get("kpi") or {}).get(
+        "index", "itae"
+    )
+
+
+def _ranges(results: Mapping[str, Any]) -> list[str]:
+    """Each scenario parameter's range over the scenarios, in words."""
+    scenarios = results.get("scenarios") or []
+    out = []
     for name in results.get("parameter_names") or []:
         values = [
             (s.get("parameters") or {}).get(name)
@@ -161,7 +179,17 @@ def report_text(results: Mapping[str, Any], *, system_label: str | None = None) 
         ]
         if values:
             label = labels.parameter_label(name)
-            ranges.append(f"{label} from {num(min(values))} to {num(max(values))}")
+            out.append(f"{label} from {num(min(values))} to {num(max(values))}")
+    return out
+
+
+def _what(results: Mapping[str, Any], groups: dict[str, list[dict]], system: str) -> str:
+    """What was tested: the controller, the model, the situations and their ranges."""
+    config = results.get("config") or {}
+    units = loop_units(results.get("summary") or {})
+    n = len(results.get("scenarios") or [])
+    n_inf = len(groups[outcome.INFEASIBLE])
+    ranges = _ranges(results)
     what = (
         f"We tested {controller_sentence(config.get('controller') or {}, units['kp'])} on a "
         "simulation model "
@@ -178,82 +206,97 @@ def report_text(results: Mapping[str, Any], *, system_label: str | None = None) 
             "output at the limits: no controller reaches them, so they are left out of what "
             "follows."
         )
-    out: dict[str, Any] = {
-        "what": what,
-        "how_well": "",
-        "change": "",
-        "improvement": "",
-        "caveats": [],
-        "next_steps": next_steps(results),
-    }
+    return what
+
+
+def _how_well(summary: Mapping[str, Any], groups: dict[str, list[dict]], kpi: str) -> str:
+    """How close to the optimal PID the controller comes by ``kpi``, or why that is not
+    measurable."""
+    n_ok, n_inf = len(groups[outcome.OK]), len(groups[outcome.INFEASIBLE])
+    n = n_ok + n_inf + len(groups[outcome.FAILED])
     eta = summary.get("eta") or {}
     if eta.get("mean") is not None:
         over = _reachable(n_ok) if n_inf else f"all {n_ok} situations"
-        out["how_well"] = (
+        return (
             f"On average over {over} the controller achieves {percent(eta['mean'])} of what an "
             f"optimally tuned PID achieves (measured by {KPI_WORDS.get(kpi, kpi.upper())}); "
             f"100 % would mean it cannot be tuned better. The worst situation reaches "
             f"{percent(eta.get('min'))}, the best {percent(eta.get('max'))}."
         )
-    elif summary and n and n_ok == 0 and n_inf:
-        out["how_well"] = (
+    if not (summary and n and n_ok == 0):
+        return ""
+    if n_inf:
+        return (
             f"Not measurable: in none of the {n} situations can the plant hold the setpoint, so no "
             "controller, tuned or not, could be judged. The setpoint ranges of the assessment do "
             f"not fit the model: {_reasons(groups[outcome.INFEASIBLE])}."
         )
-    elif summary and n and n_ok == 0:
-        out["how_well"] = f"Not measurable: none of the {n} situations could be simulated."
-    suggestion = summary.get("suggestion")
-    if suggestion:
-        vendor = suggestion.get("vendor") or {}
-        ti = suggestion.get("ti")
-        out["change"] = (
-            f"Set the controller to Kp = {num(suggestion.get('kp'))} {units['kp']}, "
-            + ("no integral action" if ti is None else f"Ti = {num(ti)} s")
-            + f", Td = {num(suggestion.get('td'))} s. In the terms many controllers use: "
-            f"proportional band Xp = {num(vendor.get('xp'))} {units['y']}, reset time Tn = "
-            f"{num(vendor.get('tn'))} s, derivative time Tv = {num(vendor.get('tv'))} s."
+    return f"Not measurable: none of the {n} situations could be simulated."
+
+
+def _change(suggestion: Mapping[str, Any], units: Mapping[str, str]) -> str:
+    """The setting to change to, in PID and in vendor terms; or why not yet."""
+    vendor = suggestion.get("vendor") or {}
+    ti = suggestion.get("ti")
+    setting = (
+        f"Kp = {num(suggestion.get('kp'))} {units['kp']}, "
+        + ("no integral action" if ti is None else f"Ti = {num(ti)} s")
+        + f", Td = {num(suggestion.get('td'))} s. In the terms many controllers use: "
+        f"proportional band Xp = {num(vendor.get('xp'))} {units['y']}, reset time Tn = "
+        f"{num(vendor.get('tn'))} s, derivative time Tv = {num(vendor.get('tv'))} s."
+    )
+    if suggestion.get("td_dropped"):
+        setting += " The derivative part is not needed: it would change the result by very little."
+    if suggestion.get("recommended") is False:  # the checks of the suggestion failed
+        return (
+            "We do not recommend a change yet: " + str(suggestion.get("statement") or "") + " "
+            "The best setting found was " + setting
         )
-        if suggestion.get("td_dropped"):
-            out["change"] += (
-                " The derivative part is not needed: it would change the result by very little."
-            )
-        if suggestion.get("recommended") is False:  # the checks of the suggestion failed
-            out["change"] = (
-                "We do not recommend a change yet: " + str(suggestion.get("statement") or "") + " "
-                "The best setting found was " + out["change"][len("Set the controller to ") :]
-            )
+    return "Set the controller to " + setting
+
+
+def _improvement(summary: Mapping[str, Any], groups: dict[str, list[dict]], kpi: str) -> str:
+    """What the verification found the suggestion changes in ``kpi``, on average and in the
+    worst cases."""
     verification = summary.get("verification") or {}
-    if verification.get("mean_improvement") is not None:
-        over = _reachable(n_ok) if n_inf else "every situation"
-        which = (
-            "the suggested setting"
-            if (suggestion or {}).get("recommended", True)
-            else "the best setting found (not a recommendation)"
-        )
-        out["improvement"] = (
-            f"We simulated {which} again in {over}: the control error "
-            f"({kpi.upper()}) {change_words(verification['mean_improvement'])} on average "
-            f"(median: {change_words(verification.get('median_improvement'))})."
-        )
-        worst = verification.get("worst_case_mean_improvement")
-        if worst is not None:
-            out["improvement"] += f" In the worst situations it {change_words(worst)}."
-    caveat = bound_caveat(suggestion, config, kp_unit=units["kp"])
-    if caveat:
-        out["caveats"].append(caveat)
+    if verification.get("mean_improvement") is None:
+        return ""
+    n_ok = len(groups[outcome.OK])
+    over = _reachable(n_ok) if groups[outcome.INFEASIBLE] else "every situation"
+    which = (
+        "the suggested setting"
+        if (summary.get("suggestion") or {}).get("recommended", True)
+        else "the best setting found (not a recommendation)"
+    )
+    text = (
+        f"We simulated {which} again in {over}: the control error "
+        f"({kpi.upper()}) "
+        f"{change_words(verification['mean_improvement'])} on average "
+        f"(median: {change_words(verification.get('median_improvement'))})."
+    )
+    worst = verification.get("worst_case_mean_improvement")
+    if worst is not None:
+        text += f" In the worst situations it {change_words(worst)}."
+    return text
+
+
+def _caveats(summary: Mapping[str, Any], groups: dict[str, list[dict]]) -> list[str]:
+    """The situations no controller reaches, those that failed, an unfinished run."""
+    n = sum(len(rows) for rows in groups.values())
+    n_inf, n_failed = len(groups[outcome.INFEASIBLE]), len(groups[outcome.FAILED])
+    out = []
     if n_inf:
-        out["caveats"].append(
+        out.append(
             f"{n_inf} of {n} situations cannot be reached by any controller: "
             f"{_reasons(groups[outcome.INFEASIBLE])}."
         )
     if n_failed:
-        out["caveats"].append(
+        out.append(
             f"{n_failed} of {n} situations could not be simulated: "
             f"{_reasons(groups[outcome.FAILED], 3)}."
         )
     if not summary:
-        out["caveats"].append("The assessment has not finished yet; the figures are incomplete.")
+        out.append("The assessment has not finished yet; the figures are incomplete.")
     return out
 
 

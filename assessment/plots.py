@@ -176,20 +176,9 @@ def step_response_spec(
     if origin is None:
         source = tested or reference
         origin = float(source["t"][0]) if source else 0.0
-    runs = [(tested, "tested controller", TESTED_COLOUR)]
     before = _steady_state(scenario, tested or reference)
-    ref = scenario.get("reference") or {}
-    if reference is not None:
-        label = "optimal reference PID"
-        if ref.get("kp") is not None:
-            label += (
-                f" (Kp {_fmt(ref.get('kp'))}, Ti {_fmt(ref.get('ti'))}, Td {_fmt(ref.get('td'))})"
-            )
-        runs.append((reference, label, OPTIMAL_COLOUR))
     data: list[dict] = []
-    for trajectory, label, colour in runs:
-        if trajectory is None:
-            continue
+    for trajectory, label, colour in _runs(scenario, tested, reference):
         t, y, r, u = downsample(
             trajectory["t"],
             trajectory["y"],
@@ -201,52 +190,87 @@ def step_response_spec(
             t, y, r, u = _with_steady_state(before, t, y, r, u)
         minutes = (t - origin) / 60.0
         if not data:
-            data.append(
-                {
-                    "legendgroup": "r",
-                    "line": {"color": SETPOINT_COLOUR, "dash": "dash", "shape": "hv"},
-                    "name": "setpoint r",
-                    "x": minutes,
-                    "y": r,
-                    "type": "scatter",
-                    "xaxis": "x",
-                    "yaxis": "y",
-                }
-            )
-        data.append(
-            {
-                "legendgroup": label,
-                "line": {"color": colour},
-                "name": f"y, {label}",
-                "x": minutes,
-                "y": y,
-                "type": "scatter",
-                "xaxis": "x",
-                "yaxis": "y",
-            }
-        )
-        data.append(
-            {
-                "legendgroup": label,
-                "line": {"color": colour, "shape": "hv"},
-                "name": f"u, {label}",
-                "showlegend": False,
-                "x": minutes,
-                "y": u,
-                "type": "scatter",
-                "xaxis": "x2",
-                "yaxis": "y2",
-            }
-        )
+            data.append(_setpoint_trace(minutes, r))
+        data += _run_traces(minutes, y, u, label, colour)
     o = outcome.of(scenario)
-    if title is None:
-        title = f"Step response, scenario {scenario.get('index', '')}"
-        eta = _number(scenario.get("eta"))
-        if o.status == outcome.INFEASIBLE:
-            title += " (infeasible: no η)"
-        elif eta is not None:
-            title += f" (η = {_fmt(eta)})"
-    layout = {
+    layout = _step_layout(_step_title(scenario, o) if title is None else title, y_unit)
+    if before is not None and data:
+        layout["shapes"] = [_before_step_shade(before, origin)]
+        layout["annotations"] = [_before_step_note(before, origin)]
+    if o.status == outcome.INFEASIBLE:
+        layout["title"]["text"] += f"<br><sub>{_wrap(o.reason, 110)}</sub>"
+        layout["margin"]["t"] = 90
+    return {"data": data, "layout": layout}
+
+
+def _runs(scenario: dict, tested: dict | None, reference: dict | None) -> list[tuple]:
+    """(trajectory, label, colour) of the tested run and the optimal reference, where each
+    has a trajectory."""
+    runs = [(tested, "tested controller", TESTED_COLOUR)]
+    ref = scenario.get("reference") or {}
+    if reference is not None:
+        label = "optimal reference PID"
+        if ref.get("kp") is not None:
+            label += (
+                f" (Kp {_fmt(ref.get('kp'))}, Ti {_fmt(ref.get('ti'))}, Td {_fmt(ref.get('td'))})"
+            )
+        runs.append((reference, label, OPTIMAL_COLOUR))
+    return [run for run in runs if run[0] is not None]
+
+
+def _setpoint_trace(minutes: np.ndarray, r: np.ndarray) -> dict:
+    return {
+        "legendgroup": "r",
+        "line": {"color": SETPOINT_COLOUR, "dash": "dash", "shape": "hv"},
+        "name": "setpoint r",
+        "x": minutes,
+        "y": r,
+        "type": "scatter",
+        "xaxis": "x",
+        "yaxis": "y",
+    }
+
+
+def _run_traces(minutes: np.ndarray, y: np.ndarray, u: np.ndarray, label: str, colour: str):
+    """y of a run in the top row, its u (one legend entry for both) in the bottom row."""
+    return [
+        {
+            "legendgroup": label,
+            "line": {"color": colour},
+            "name": f"y, {label}",
+            "x": minutes,
+            "y": y,
+            "type": "scatter",
+            "xaxis": "x",
+            "yaxis": "y",
+        },
+        {
+            "legendgroup": label,
+            "line": {"color": colour, "shape": "hv"},
+            "name": f"u, {label}",
+            "showlegend": False,
+            "x": minutes,
+            "y": u,
+            "type": "scatter",
+            "xaxis": "x2",
+            "yaxis": "y2",
+        },
+    ]
+
+
+def _step_title(scenario: dict, o: outcome.Outcome) -> str:
+    title = f"Step response, scenario {scenario.get('index', '')}"
+    eta = _number(scenario.get("eta"))
+    if o.status == outcome.INFEASIBLE:
+        title += " (infeasible: no η)"
+    elif eta is not None:
+        title += f" (η = {_fmt(eta)})"
+    return title
+
+
+def _step_layout(title: str, y_unit: str) -> dict:
+    """Two rows sharing the time axis: y and r on top, u below."""
+    return {
         "xaxis": {"anchor": "y", "domain": [0.0, 1.0], "matches": "x2", "showticklabels": False},
         "yaxis": {
             "anchor": "x",
@@ -264,26 +288,21 @@ def step_response_spec(
         "legend": {"orientation": "h", "y": -0.15},
         "margin": {"l": 60, "r": 20, "t": 60, "b": 40},
     }
-    if before is not None and data:
-        layout["shapes"] = [_before_step_shade(before, origin)]
-        layout["annotations"] = [
-            {
-                "text": "steady state before the step",
-                "x": (before["t"] - origin) / 60.0,
-                "xanchor": "left",
-                "xref": "x",
-                # In the gap between the two rows, where no curve runs.
-                "y": _BOTTOM_DOMAIN[1] + _ROW_GAP / 2,
-                "yanchor": "middle",
-                "yref": "paper",
-                "showarrow": False,
-                "font": {"size": 10, "color": SETPOINT_COLOUR},
-            }
-        ]
-    if o.status == outcome.INFEASIBLE:
-        layout["title"]["text"] += f"<br><sub>{_wrap(o.reason, 110)}</sub>"
-        layout["margin"]["t"] = 90
-    return {"data": data, "layout": layout}
+
+
+def _before_step_note(before: dict, origin: float) -> dict:
+    return {
+        "text": "steady state before the step",
+        "x": (before["t"] - origin) / 60.0,
+        "xanchor": "left",
+        "xref": "x",
+        # In the gap between the two rows, where no curve runs.
+        "y": _BOTTOM_DOMAIN[1] + _ROW_GAP / 2,
+        "yanchor": "middle",
+        "yref": "paper",
+        "showarrow": False,
+        "font": {"size": 10, "color": SETPOINT_COLOUR},
+    }
 
 
 #: The part before the step that the step response shows, as a fraction of the window.
@@ -448,79 +467,111 @@ def eta_over_scenarios_spec(
     ok = [s for s in scenarios if _usable(s)]
     etas = [_number(s["eta"]) for s in ok]
     text = [f"scenario {s.get('index')}<br>η = {_fmt(e)}" for s, e in zip(ok, etas, strict=True)]
-
-    def column(rows: list[dict], name: str) -> list[float | None]:
-        return [_number((s.get("parameters") or {}).get(name)) for s in rows]
-
-    data: list[dict] = []
     layout: dict[str, Any] = {
         "template": "plotly_white",
         "title": {"text": "η over the scenario parameters"},
         # Top left, clear of the colour bar on the right.
         "legend": {"x": 0.0, "y": 1.0, "xanchor": "left", "bgcolor": "rgba(255,255,255,0.7)"},
     }
-    scene = len(names) == 3
     if 2 <= len(names) <= 3:
-        axes = ("x", "y", "z")[: len(names)]
-        data.append(
-            {
-                "hovertemplate": "%{text}<extra></extra>",
-                "marker": _eta_colours(etas) if scene else {**_eta_colours(etas), "size": 9},
-                "mode": "markers",
-                "name": "scenarios",
-                "text": text,
-                **{axis: column(ok, name) for axis, name in zip(axes, names, strict=True)},
-                "type": "scatter3d" if scene else "scatter",
-            }
-        )
-        for status, rows in _excluded(scenarios):
-            data.append(
-                {
-                    **_excluded_trace(status, rows, scene=scene),
-                    **{axis: column(rows, name) for axis, name in zip(axes, names, strict=True)},
-                }
-            )
-        if scene:
-            layout["scene"] = {
-                f"{axis}axis": {"title": {"text": titles[name]}}
-                for axis, name in zip(axes, names, strict=True)
-            }
-            layout["scene"]["camera"] = _camera()
-            layout["margin"] = {"l": 0, "r": 0, "t": 50, "b": 0}
-            layout["height"] = _HEIGHT_3D
-        else:
-            layout["xaxis"] = {"title": {"text": titles[names[0]]}}
-            layout["yaxis"] = {"title": {"text": titles[names[1]]}}
+        data, axes = _eta_scatter(scenarios, ok, names, titles, etas, text)
     elif len(names) <= 1:
-        data.append(
-            {
-                "hovertemplate": "%{text}<extra></extra>",
-                "marker": {**_eta_colours(etas), "size": 9},
-                "mode": "markers",
-                "name": "scenarios",
-                "text": text,
-                "x": column(ok, names[0]) if names else [s.get("index") for s in ok],
-                "y": etas,
-                "type": "scatter",
-            }
-        )
-        layout["xaxis"] = {"title": {"text": titles[names[0]] if names else "scenario"}}
-        layout["yaxis"] = {"title": {"text": "η"}}
+        data, axes = _eta_line(ok, names, titles, etas, text)
     else:
+        data, axes = _eta_matrix(ok, names, titles, etas, text)
+    layout.update(axes)
+    return {"data": data, "layout": layout}
+
+
+def _column(rows: list[dict], name: str) -> list[float | None]:
+    """A scenario parameter's values over ``rows``."""
+    return [_number((s.get("parameters") or {}).get(name)) for s in rows]
+
+
+def _eta_scatter(
+    scenarios: list[dict],
+    ok: list[dict],
+    names: list[str],
+    titles: Mapping[str, str],
+    etas: list,
+    text: list[str],
+) -> tuple[list[dict], dict]:
+    """Two or three parameters: a 2-D or 3-D scatter coloured by η, the scenarios left out of
+    η beside it; the traces and the layout's axes."""
+    scene = len(names) == 3
+    axes = ("x", "y", "z")[: len(names)]
+    data = [
+        {
+            "hovertemplate": "%{text}<extra></extra>",
+            "marker": _eta_colours(etas) if scene else {**_eta_colours(etas), "size": 9},
+            "mode": "markers",
+            "name": "scenarios",
+            "text": text,
+            **{axis: _column(ok, name) for axis, name in zip(axes, names, strict=True)},
+            "type": "scatter3d" if scene else "scatter",
+        }
+    ]
+    for status, rows in _excluded(scenarios):
         data.append(
             {
-                "diagonal": {"visible": False},
-                "dimensions": [
-                    {"label": titles[name], "values": column(ok, name)} for name in names
-                ],
-                "marker": _eta_colours(etas),
-                "name": "scenarios",
-                "text": text,
-                "type": "splom",
+                **_excluded_trace(status, rows, scene=scene),
+                **{axis: _column(rows, name) for axis, name in zip(axes, names, strict=True)},
             }
         )
-        layout["height"] = 250 * min(len(names), 4)
-    return {"data": data, "layout": layout}
+    if not scene:
+        return data, {
+            "xaxis": {"title": {"text": titles[names[0]]}},
+            "yaxis": {"title": {"text": titles[names[1]]}},
+        }
+    layout = {
+        "scene": {
+            f"{axis}axis": {"title": {"text": titles[name]}}
+            for axis, name in zip(axes, names, strict=True)
+        }
+    }
+    layout["scene"]["camera"] = _camera()
+    layout["margin"] = {"l": 0, "r": 0, "t": 50, "b": 0}
+    layout["height"] = _HEIGHT_3D
+    return data, layout
+
+
+def _eta_line(
+    ok: list[dict], names: list[str], titles: Mapping[str, str], etas: list, text: list[str]
+) -> tuple[list[dict], dict]:
+    """One parameter: η over it; none: η over the scenario number."""
+    data = [
+        {
+            "hovertemplate": "%{text}<extra></extra>",
+            "marker": {**_eta_colours(etas), "size": 9},
+            "mode": "markers",
+            "name": "scenarios",
+            "text": text,
+            "x": _column(ok, names[0]) if names else [s.get("index") for s in ok],
+            "y": etas,
+            "type": "scatter",
+        }
+    ]
+    return data, {
+        "xaxis": {"title": {"text": titles[names[0]] if names else "scenario"}},
+        "yaxis": {"title": {"text": "η"}},
+    }
+
+
+def _eta_matrix(
+    ok: list[dict], names: list[str], titles: Mapping[str, str], etas: list, text: list[str]
+) -> tuple[list[dict], dict]:
+    """More than three parameters: a scatter matrix coloured by η."""
+    data = [
+        {
+            "diagonal": {"visible": False},
+            "dimensions": [{"label": titles[name], "values": _column(ok, name)} for name in names],
+            "marker": _eta_colours(etas),
+            "name": "scenarios",
+            "text": text,
+            "type": "splom",
+        }
+    ]
+    return data, {"height": 250 * min(len(names), 4)}
 
 
 def _excluded(scenarios: list[dict]) -> list[tuple[str, list[dict]]]:
