@@ -9,6 +9,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import plotly.graph_objects as go
+from plotly.subplots import make_subplots
 
 from assessment.calibration import simulated_series
 from assessment.calibration_config import CalibrationSetup
@@ -58,9 +60,6 @@ def _write_fit_csv(path: Path, setup: CalibrationSetup, simulated: dict) -> None
 def fit_figure(setup: CalibrationSetup, simulated: dict, result: dict):
     """One panel per goal: measured and simulated over the whole trend (gaps and warm-ups
     left blank), the calibration classes and the validation interval shaded."""
-    import plotly.graph_objects as go
-    from plotly.subplots import make_subplots
-
     s = setup.series
     times = [iso(float(t)) for t in s.t]
     goals = setup.goals

@@ -20,8 +20,10 @@ from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
-from assessment import __version__, columns, outcome, pipeline
+from assessment import __version__, calibration, columns, outcome, pipeline
+from assessment.calibration_config import load_calibration
 from assessment.config import schema
 from assessment.errors import ConfigError, LoopcheckError
 from assessment.sandbox import SandboxError
@@ -166,8 +168,10 @@ def run(config_path: Path, out: Path, *, workers: int = 1, progress: bool = True
 
 def calibrate(config_path: Path, out: Path, *, progress: bool = True) -> int:
     """Load a calibration config with its trend, calibrate, write the outputs."""
-    from assessment import calibration, calibration_report
-    from assessment.calibration_config import load_calibration
+    # Loaded here, not at the top: with its plotly figures it adds 0.1 to 0.2 s of CPU time to
+    # every start of the command line (importing assessment.cli with and without it, best of
+    # 15), and only calibrate uses it.
+    from assessment import calibration_report
 
     setup = _load(load_calibration, config_path)
     if setup is None:
@@ -260,8 +264,6 @@ class _NoBar:
 def _progress(total: int, *, enabled: bool):
     if not enabled:
         return _NoBar()
-    from tqdm import tqdm
-
     return tqdm(total=total, unit="scenario", desc="scenarios", file=sys.stderr)
 
 
@@ -275,6 +277,10 @@ def write_outputs(
 ) -> None:
     """results.json (without the long series), scenarios.csv, report.html and, unless
     ``series`` is false (they were written as the scenarios finished), timeseries/*.csv."""
+    # Loaded here, not at the top: with plotly's writers it adds 0.1 to 0.2 s of CPU time to
+    # every start of the command line (importing assessment.cli with and without it, best of
+    # 15), which schema, validate and calibrate do not need; a run loads it in a spare thread
+    # (_warm_up_tail) while its last scenarios run.
     from assessment import report
 
     out.mkdir(parents=True, exist_ok=True)
@@ -303,6 +309,7 @@ def write_outputs(
 def _warm_up_tail() -> None:
     """Import what the serial end of a run loads at first use (about 0.1 s): numpy.ma, which
     numpy's median imports (the summary's statistics), and the report's parts of plotly."""
+    # Importing them is this function's work: it runs in a thread while the last scenarios run.
     import numpy.ma  # noqa: F401
 
     from assessment import report
@@ -325,14 +332,9 @@ def _without_trajectories(s: dict) -> dict:
 
 
 def _write_series(path: Path, s: dict) -> None:
-    tested, optimal = s["tested"]["trajectory"], s["reference"]["trajectory"]
-    z_names = sorted(tested.get("z", {}))
-    out_names = sorted(tested.get("outputs", {}))
-    header = ["time", "r", "y_tested", "u_tested", "y_optimal", "u_optimal"]
-    header += [f"z.{n}" for n in z_names] + [f"tested.{n}" for n in out_names]
-    columns = [tested["t"], tested["r"], tested["y"], tested["u"], optimal["y"], optimal["u"]]
-    columns += [tested["z"][n] for n in z_names] + [tested["outputs"][n] for n in out_names]
-    table = np.array(columns, dtype=float).T  # None (a non-finite value) becomes nan
+    runs = {"tested": s["tested"]["trajectory"], "reference": s["reference"]["trajectory"]}
+    header, series = columns.series_columns(runs)
+    table = np.array(series, dtype=float).T  # None (a non-finite value) becomes nan
     with path.open("w", encoding="utf-8") as fh:
         np.savetxt(fh, table, delimiter=",", fmt="%.12g", header=",".join(header), comments="")
 

@@ -129,3 +129,36 @@ def _is_number(text: str) -> bool:
     except ValueError:
         return False
     return True
+
+
+#: The runs of a scenario's time series as results.json names them, and their column prefixes.
+SERIES_RUNS = (("tested", "tested"), ("reference", "optimal"))
+
+
+def series_columns(runs: Mapping[str, Mapping[str, Any] | None]) -> tuple[list[str], list]:
+    """The columns of a scenario's time series, for timeseries/scenario_NNN.csv and the web
+    and API downloads: (header, one sequence per column).
+
+    ``runs``: "tested" and "reference" trajectories ({t, y, r, u, z: {name: values}, outputs:
+    {name: values}}), either may be None. Columns: ``time`` and ``r`` and the disturbances
+    ``z.<name>`` of the tested run (the optimal one where there is no tested run; the same in
+    both), ``tested_y``, ``tested_u``, ``optimal_y``, ``optimal_u`` of the runs there are, then
+    each run's further outputs as ``tested.<name>``, ``optimal.<name>``. No run: no columns.
+    """
+    present = [(prefix, runs[run]) for run, prefix in SERIES_RUNS if runs.get(run)]
+    if not present:
+        return [], []
+    base = present[0][1]
+    z_names = sorted(base.get("z") or {})
+    header = ["time", "r"]
+    cols = [base["t"], base["r"]]
+    for prefix, traj in present:
+        header += [f"{prefix}_y", f"{prefix}_u"]
+        cols += [traj["y"], traj["u"]]
+    header += [f"z.{n}" for n in z_names]
+    cols += [base["z"][n] for n in z_names]
+    for prefix, traj in present:
+        names = sorted(traj.get("outputs") or {})
+        header += [f"{prefix}.{n}" for n in names]
+        cols += [traj["outputs"][n] for n in names]
+    return header, cols

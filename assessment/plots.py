@@ -10,14 +10,13 @@ from __future__ import annotations
 import html
 import math
 from collections.abc import Mapping, Sequence
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
+import plotly.graph_objects as go
+from plotly.colors import sequential
 
 from assessment import labels, outcome
-
-if TYPE_CHECKING:
-    import plotly.graph_objects as go
 
 TESTED_COLOUR = "#c0392b"
 OPTIMAL_COLOUR = "#2471a3"
@@ -136,15 +135,11 @@ _BOTTOM_DOMAIN = [0.0, _ROW_HEIGHTS[1]]
 
 
 def _figure(spec: dict) -> go.Figure:
-    import plotly.graph_objects as go
-
     return go.Figure(spec)
 
 
 def _colorscale(name: str) -> list[list]:
     """A named plotly colorscale as the [position, colour] pairs its validator makes of it."""
-    from plotly.colors import sequential
-
     colours = getattr(sequential, name)
     last = len(colours) - 1
     return [[i / last, c] for i, c in enumerate(colours)]

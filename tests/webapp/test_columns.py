@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import io
 
+import pytest
 from rest_framework.authtoken.models import Token
 
 from assessment import cli, kpi
@@ -54,3 +55,30 @@ def test_the_command_line_csv_and_the_web_and_api_downloads_are_one_table(people
         assert float(row["optimal_kp"]) == s["reference"]["kp"]
         assert float(row["tested_itae"]) == s["tested"]["kpis"]["itae"]
         assert float(row["eta"]) == s["eta"]
+
+
+def test_the_command_line_and_the_web_time_series_have_the_same_columns_and_values(
+    people, tmp_path
+):
+    a = make_done_assessment(people.site_a, people.engineer)
+    s = computed_fopdt(2)["scenarios"][0]
+    cli.write_series(tmp_path, s)
+    by_cli = list(csv.reader((tmp_path / "scenario_000.csv").open(encoding="utf-8")))
+    web = viewer(people).get(f"/assessments/{a.pk}/scenarios/0/timeseries.csv").content.decode()
+    by_web = list(csv.reader(io.StringIO(web)))
+    tested, optimal = s["tested"]["trajectory"], s["reference"]["trajectory"]
+    z = sorted(tested["z"])
+    assert by_cli[0] == by_web[0]
+    assert by_cli[0][:6] == ["time", "r", "tested_y", "tested_u", "optimal_y", "optimal_u"]
+    assert by_cli[0][6:] == [f"z.{n}" for n in z] + [
+        f"{run}.{n}"
+        for run, traj in (("tested", tested), ("optimal", optimal))
+        for n in sorted(traj.get("outputs") or {})
+    ]
+    assert len(by_cli) == len(by_web) == 1 + len(tested["t"])
+    for i in (1, len(tested["t"]) // 2, len(tested["t"])):
+        expected = [tested["t"][i - 1], tested["r"][i - 1], tested["y"][i - 1]]
+        expected += [tested["u"][i - 1], optimal["y"][i - 1], optimal["u"][i - 1]]
+        # the command line writes 12 significant digits, the web app every digit
+        assert [float(v) for v in by_cli[i][:6]] == pytest.approx(expected, rel=1e-11)
+        assert [float(v) for v in by_web[i][:6]] == expected

@@ -150,7 +150,7 @@ def test_csv_and_json_downloads_hold_the_stored_numbers(people):
     assert body["summary"] == computed_fopdt(2)["summary"]
     assert [s["eta"] for s in body["scenarios"]] == [s["eta"] for s in expected]
     series = c.get(f"/assessments/{a.pk}/scenarios/0/timeseries.csv").content.decode().splitlines()
-    assert series[0].startswith("t,tested_y,tested_r,tested_u")
+    assert series[0].startswith("time,r,tested_y,tested_u,optimal_y,optimal_u")
     assert len(series) == 1 + len(expected[0]["tested"]["trajectory"]["t"])
 
 

@@ -92,21 +92,10 @@ def to_csv(header: list[str], rows: Iterable[Iterable]) -> str:
 
 
 def timeseries_table(row: ScenarioResult) -> tuple[list[str], list[list]]:
-    """The full time series of one scenario as columns t, then run_series for each run."""
-    runs = timeseries.unpack(row.timeseries)
-    if not runs:
-        return ["t"], []
-    base = runs.get("tested") or next(iter(runs.values()))
-    header = ["t"]
-    columns = [base["t"]]
-    for run, traj in runs.items():
-        for key in ("y", "r", "u"):
-            if key in traj:
-                header.append(f"{run}_{key}")
-                columns.append(traj[key])
-        for group in ("z", "outputs"):
-            for name, values in traj.get(group, {}).items():
-                header.append(f"{run}_{name}")
-                columns.append(values)
-    n = min(len(c) for c in columns)
-    return header, [[float(c[i]) for c in columns] for i in range(n)]
+    """The full time series of one scenario, in the columns of ``assessment.columns`` (the
+    command line's timeseries/scenario_NNN.csv has the same)."""
+    header, series = columns.series_columns(timeseries.unpack(row.timeseries))
+    if not series:
+        return ["time"], []
+    n = min(len(c) for c in series)
+    return header, [[float(c[i]) for c in series] for i in range(n)]

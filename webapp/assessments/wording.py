@@ -5,12 +5,11 @@ from __future__ import annotations
 
 from assessment.narrative import num, percent
 from assessment.narrative import report_text as _report_text
+from webapp.assessments import results
 
 __all__ = ["num", "percent", "report_text"]
 
 
 def report_text(assessment) -> dict:
     """The report's paragraphs of an assessment (see ``assessment.narrative.report_text``)."""
-    from webapp.assessments import results
-
     return _report_text(results.results_dict(assessment), system_label=assessment.system_label)
