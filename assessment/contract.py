@@ -188,8 +188,8 @@ class EtaStats:
         return cls(data.get("mean"), data.get("median"), data.get("min"), data.get("max"))
 
 
-#: The summary's parts that ``assessment.suggestion.suggest`` gives besides the suggestion and
-#: its verification, in the order results.json has them (their shapes are suggest's).
+#: The summary's fields in the order results.json has them; the suggestion's further parts
+#: (``Summary.parts``) and ``suggestion_error`` follow them.
 _SUMMARY_FIELDS = (
     "n_scenarios",
     "n_ok",
