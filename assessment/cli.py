@@ -10,7 +10,6 @@ Exit codes (also in ``--help`` and the README): see :data:`EXIT_CODES`.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import os
 import re
@@ -19,11 +18,12 @@ import threading
 import warnings
 from collections.abc import Iterator, Sequence
 from pathlib import Path
-from typing import Any
 
 import numpy as np
+from tqdm import tqdm
 
-from assessment import __version__, kpi, outcome, pipeline
+from assessment import __version__, calibration, columns, outcome, pipeline
+from assessment.calibration_config import load_calibration
 from assessment.config import schema
 from assessment.errors import ConfigError, LoopcheckError
 from assessment.sandbox import SandboxError
@@ -168,8 +168,10 @@ def run(config_path: Path, out: Path, *, workers: int = 1, progress: bool = True
 
 def calibrate(config_path: Path, out: Path, *, progress: bool = True) -> int:
     """Load a calibration config with its trend, calibrate, write the outputs."""
-    from assessment import calibration, calibration_report
-    from assessment.calibration_config import load_calibration
+    # Loaded here, not at the top: with its plotly figures it adds 0.1 to 0.2 s of CPU time to
+    # every start of the command line (importing assessment.cli with and without it, best of
+    # 15), and only calibrate uses it.
+    from assessment import calibration_report
 
     setup = _load(load_calibration, config_path)
     if setup is None:
@@ -262,8 +264,6 @@ class _NoBar:
 def _progress(total: int, *, enabled: bool):
     if not enabled:
         return _NoBar()
-    from tqdm import tqdm
-
     return tqdm(total=total, unit="scenario", desc="scenarios", file=sys.stderr)
 
 
@@ -277,6 +277,10 @@ def write_outputs(
 ) -> None:
     """results.json (without the long series), scenarios.csv, report.html and, unless
     ``series`` is false (they were written as the scenarios finished), timeseries/*.csv."""
+    # Loaded here, not at the top: with plotly's writers it adds 0.1 to 0.2 s of CPU time to
+    # every start of the command line (importing assessment.cli with and without it, best of
+    # 15), which schema, validate and calibrate do not need; a run loads it in a spare thread
+    # (_warm_up_tail) while its last scenarios run.
     from assessment import report
 
     out.mkdir(parents=True, exist_ok=True)
@@ -305,6 +309,7 @@ def write_outputs(
 def _warm_up_tail() -> None:
     """Import what the serial end of a run loads at first use (about 0.1 s): numpy.ma, which
     numpy's median imports (the summary's statistics), and the report's parts of plotly."""
+    # Importing them is this function's work: it runs in a thread while the last scenarios run.
     import numpy.ma  # noqa: F401
 
     from assessment import report
@@ -327,14 +332,9 @@ def _without_trajectories(s: dict) -> dict:
 
 
 def _write_series(path: Path, s: dict) -> None:
-    tested, optimal = s["tested"]["trajectory"], s["reference"]["trajectory"]
-    z_names = sorted(tested.get("z", {}))
-    out_names = sorted(tested.get("outputs", {}))
-    header = ["time", "r", "y_tested", "u_tested", "y_optimal", "u_optimal"]
-    header += [f"z.{n}" for n in z_names] + [f"tested.{n}" for n in out_names]
-    columns = [tested["t"], tested["r"], tested["y"], tested["u"], optimal["y"], optimal["u"]]
-    columns += [tested["z"][n] for n in z_names] + [tested["outputs"][n] for n in out_names]
-    table = np.array(columns, dtype=float).T  # None (a non-finite value) becomes nan
+    runs = {"tested": s["tested"]["trajectory"], "reference": s["reference"]["trajectory"]}
+    header, series = columns.series_columns(runs)
+    table = np.array(series, dtype=float).T  # None (a non-finite value) becomes nan
     with path.open("w", encoding="utf-8") as fh:
         np.savetxt(fh, table, delimiter=",", fmt="%.12g", header=",".join(header), comments="")
 
@@ -347,26 +347,10 @@ def _run_and_write(config: dict, scenario: dict, series_dir: Path) -> dict:
 
 
 def _write_scenarios_csv(path: Path, names: list[str], results: list[dict], summary: dict) -> None:
-    kpi_names = list(kpi.ALL_NAMES)
-    worst = set(summary.get("worst_cases") or [])
-    header = ["index", "status", "feasible", *names, "eta", "worst_case"]
-    header += ["kp_opt", "ti_opt", "td_opt"]
-    header += [f"tested_{k}" for k in kpi_names] + [f"optimal_{k}" for k in kpi_names] + ["reason"]
-    with path.open("w", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh)
-        w.writerow(header)
-        for s in results:
-            o = outcome.of(s)
-            ref = s["reference"] or {}
-            tk = (s["tested"] or {}).get("kpis", {})
-            rk = ref.get("kpis", {})
-            row: list[Any] = [s["index"], o.status, o.feasible]
-            row += [s["parameters"][n] for n in names]
-            eta = s["eta"] if o.counted else None  # as the pages: no eta where none counts
-            row += [eta, s["index"] in worst, ref.get("kp"), ref.get("ti"), ref.get("td")]
-            row += [tk.get(k) for k in kpi_names] + [rk.get(k) for k in kpi_names]
-            row += [o.reason]
-            w.writerow(["" if v is None else v for v in row])
+    """scenarios.csv: the scenario table of ``assessment.columns``, as the web app and the API
+    give it."""
+    header, rows = columns.scenario_table(names, results, summary.get("worst_cases"))
+    path.write_text(columns.csv_text(header, rows), encoding="utf-8")
 
 
 def _print_summary(out: Path, summary: dict, results: Sequence[dict]) -> None:

@@ -23,7 +23,7 @@ from django.conf import settings
 from django.db import InterfaceError, OperationalError
 from django.utils import timezone
 
-from assessment import pipeline, sandbox
+from assessment import contract, pipeline, sandbox
 from assessment.errors import LoopcheckError
 from assessment.sandbox import Cancelled, SandboxError
 from webapp.assessments import blobs, liveflow, sending, watchdog, workflow
@@ -213,16 +213,7 @@ def _close_sandbox(**_) -> None:
 
 
 def _failed_result(scenario: dict, error: dict) -> dict:
-    return {
-        "index": scenario["index"],
-        "parameters": scenario.get("parameters", {}),
-        "status": "failed",
-        "error": {"code": error.get("code"), "message": error.get("message")},
-        "warnings": [],
-        "tested": None,
-        "reference": None,
-        "eta": None,
-    }
+    return contract.failed_result(scenario, error)
 
 
 @shared_task(bind=True, acks_late=True, ignore_result=True, **_RETRY)
