@@ -353,7 +353,7 @@ def wait_sessions(url: str, assessment: int, api_token: str, timeout: float = 60
         time.sleep(0.2)
 
 
-def main(argv: list[str] | None = None) -> int:
+def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="python -m assessment.client",
         description="Run a PID or a Python callable as the external controller of live sessions.",
@@ -376,39 +376,44 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--controller", help="module:function or module:Class instead of the PID")
     p.add_argument("--max-steps", type=int, help="stop answering after this many steps")
     p.add_argument("--quiet", action="store_true")
-    args = p.parse_args(argv)
+    return p
 
+
+def _factory(p: argparse.ArgumentParser, args: argparse.Namespace) -> Callable:
+    """What makes the controller of a session: --controller, else the PID of --kp etc."""
     if args.controller:
-        factory = load_callable(args.controller)
-    elif args.kp is not None:
-        options = PidOptions(
-            kp=args.kp,
-            ti=args.ti,
-            td=args.td,
-            anti_windup=args.anti_windup,
-            tracking_time=args.tracking_time,
-            derivative_filter=args.derivative_filter,
-            sample_time=args.sample_time,
-        )
-        factory = options.build
-    else:
+        return load_callable(args.controller)
+    if args.kp is None:
         p.error("give --kp (and --ti, --td) for the PID, or --controller module:function")
+    options = PidOptions(
+        kp=args.kp,
+        ti=args.ti,
+        td=args.td,
+        anti_windup=args.anti_windup,
+        tracking_time=args.tracking_time,
+        derivative_filter=args.derivative_filter,
+        sample_time=args.sample_time,
+    )
+    return options.build
+
+
+def _targets(p: argparse.ArgumentParser, args: argparse.Namespace) -> list[tuple[int, str]]:
+    """The (session id, token) pairs to drive, in scenario order."""
     if args.session is not None:
         if not args.token:
             p.error("--session needs --token")
-        targets = [(args.session, args.token)]
-    elif args.assessment is not None:
-        if not args.api_token:
-            p.error("--assessment needs --api-token")
-        found = wait_sessions(args.url, args.assessment, args.api_token)
-        targets = [(s["id"], s["token"]) for s in sorted(found, key=lambda s: s["index"])]
-    else:
+        return [(args.session, args.token)]
+    if args.assessment is None:
         p.error("give --session and --token, or --assessment and --api-token")
+    if not args.api_token:
+        p.error("--assessment needs --api-token")
+    found = wait_sessions(args.url, args.assessment, args.api_token)
+    return [(s["id"], s["token"]) for s in sorted(found, key=lambda s: s["index"])]
 
-    def say(text: str) -> None:
-        if not args.quiet:
-            print(text, flush=True)
 
+def _drive_all(args: argparse.Namespace, factory: Callable, targets, say) -> int:
+    """Drive every target (at once with --parallel); the exit code: 0 all done, 3 stopped at
+    --max-steps, 1 otherwise."""
     runs: list[SessionRun] = []
     errors: list[str] = []
 
@@ -436,6 +441,19 @@ def main(argv: list[str] | None = None) -> int:
     if any(r.stopped_early for r in runs):
         return 3
     return 0 if not errors and all(r.state == "done" for r in runs) else 1
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = _parser()
+    args = p.parse_args(argv)
+    factory = _factory(p, args)
+    targets = _targets(p, args)
+
+    def say(text: str) -> None:
+        if not args.quiet:
+            print(text, flush=True)
+
+    return _drive_all(args, factory, targets, say)
 
 
 if __name__ == "__main__":

@@ -32,11 +32,14 @@ at the step where it stopped.
 from __future__ import annotations
 
 import math
+import queue
+import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
+from assessment import pipeline
 from assessment.config import Config, load_config
 from assessment.errors import LoopcheckError
 
@@ -436,8 +439,6 @@ def run_live(
     earlier attempt to apply before asking again. Never raises for what the controller does:
     the outcome says how the attempt ended, and ``channel.end`` has been told.
     """
-    from assessment import pipeline
-
     cfg = config if isinstance(config, Config) else load_config(config, check_model=False)
     controller = controller_for(cfg, scenario, channel, replay=replay, clock=clock, sleep=sleep)
     tested = pipeline.run_tested(cfg, scenario, controller=controller)
@@ -462,9 +463,6 @@ class QueueChannel:
     :meth:`observe` and :meth:`answer` on the other. For tests and embedding in Python."""
 
     def __init__(self):
-        import queue
-        import threading
-
         self._answers: queue.Queue[Answer] = queue.Queue()
         self._changed = threading.Condition()
         self.info: SessionInfo | None = None
@@ -487,8 +485,6 @@ class QueueChannel:
             self._changed.notify_all()
 
     def receive(self, step: int, timeout: float) -> Answer:
-        import queue
-
         try:
             return self._answers.get(timeout=timeout)
         except queue.Empty:

@@ -60,11 +60,13 @@ class Cancelled(Exception):
 @dataclass(frozen=True)
 class Limits:
     """stall_s: no doStep for this long (s) is a hang; memory_mb: memory the child may add
-    to what it inherits (MB); cpu_s: CPU time of one call (s)."""
+    to what it inherits (MB); cpu_s: CPU time of one call (s); network: the child keeps the
+    network (a live session's loop talks to its channel's server itself)."""
 
     stall_s: float = 60.0
     memory_mb: float = 2048.0
     cpu_s: float = 3600.0
+    network: bool = False
 
     @classmethod
     def from_env(cls, env: dict[str, str] | None = None) -> Limits:
@@ -179,7 +181,8 @@ def _child(conn: Connection, slots: ctypes.Array, limits: Limits, parent: int) -
     if os.getppid() != parent:
         return
     _set_limits(limits)
-    _no_network()
+    if not limits.network:
+        _no_network()
     _SLOTS = slots
     lib = _guard_library()
     if lib is not None:

@@ -17,7 +17,7 @@ os.environ.setdefault("DJANGO_SETTINGS_MODULE", "webapp.settings")
 
 app = Celery("webapp")
 app.config_from_object("django.conf:settings", namespace="CELERY")
-app.autodiscover_tasks(["webapp.assessments"])
+app.autodiscover_tasks(["webapp.assessments", "webapp.live"])
 
 
 @worker_ready.connect

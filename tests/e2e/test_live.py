@@ -23,13 +23,8 @@ from rest_framework.authtoken.models import Token
 from assessment import pipeline
 from tests.webapp.harness import ROOT, TMP, Worker, fopdt_config, purge_queue, wait_for
 from webapp.assessments import workflow
-from webapp.assessments.models import (
-    Assessment,
-    LiveSession,
-    ScenarioPart,
-    ScenarioResult,
-    Status,
-)
+from webapp.assessments.models import Assessment, ScenarioResult, Status
+from webapp.live.models import LiveSession, ScenarioPart
 
 pytestmark = [pytest.mark.redis, pytest.mark.django_db(transaction=True)]
 

@@ -51,7 +51,7 @@ def configure() -> None:
         broker_url=REDIS_URL,
         result_backend=REDIS_URL,
         task_default_queue=QUEUE,
-        task_routes={"webapp.assessments.tasks.run_live_session": {"queue": f"{QUEUE}-live"}},
+        task_routes={"webapp.live.tasks.run_live_session": {"queue": f"{QUEUE}-live"}},
         broker_transport_options={"visibility_timeout": 30.0},
     )
 

@@ -9,8 +9,10 @@ from rest_framework.test import APIClient
 
 from assessment import live
 from tests.webapp.harness import fopdt_config
-from webapp.assessments import liveflow, livestore
-from webapp.assessments.models import Assessment, LiveSession, Status
+from webapp.assessments.models import Assessment, Status
+from webapp.live import flow as liveflow
+from webapp.live import store as livestore
+from webapp.live.models import LiveSession
 
 
 @pytest.fixture

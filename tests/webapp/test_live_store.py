@@ -11,7 +11,7 @@ import pytest
 
 from assessment import live
 from tests.webapp.harness import REDIS_URL
-from webapp.assessments import livestore
+from webapp.live import store as livestore
 
 TOKEN = "secret-token"
 

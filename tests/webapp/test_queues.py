@@ -14,11 +14,13 @@ def queue_of(task: str) -> str:
 
 def test_live_sessions_go_to_their_own_queue_and_everything_else_to_the_task_queue():
     assert (
-        queue_of("webapp.assessments.tasks.run_live_session")
+        queue_of("webapp.live.tasks.run_live_session")
         == f"{settings.CELERY_TASK_DEFAULT_QUEUE}-live"
     )
-    for task in ("run_scenarios", "run_references", "plan_assessment", "summarize_assessment"):
+    for task in ("run_scenarios", "plan_assessment", "summarize_assessment"):
         assert queue_of(f"webapp.assessments.tasks.{task}") == settings.CELERY_TASK_DEFAULT_QUEUE
+    for task in ("run_references", "finish_live"):
+        assert queue_of(f"webapp.live.tasks.{task}") == settings.CELERY_TASK_DEFAULT_QUEUE
 
 
 def test_serve_starts_one_worker_per_queue(monkeypatch):

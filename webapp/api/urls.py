@@ -8,8 +8,9 @@ from drf_spectacular.renderers import (
 from drf_spectacular.views import SpectacularAPIView, SpectacularRedocView, SpectacularSwaggerView
 from rest_framework.routers import DefaultRouter
 
-from webapp.api import live, views
+from webapp.api import views
 from webapp.api.throttle import TokenView
+from webapp.live import api as live
 
 router = DefaultRouter()
 router.register("sites", views.SiteViewSet, basename="site")
@@ -43,12 +44,6 @@ urlpatterns = [
     path("schema/", SchemaView.as_view(), name="api-schema"),
     path("docs/", SpectacularSwaggerView.as_view(url_name="api-schema"), name="api-docs"),
     path("redoc/", SpectacularRedocView.as_view(url_name="api-schema"), name="api-redoc"),
-    path("live/<int:sid>/", live.LiveStatusView.as_view(), name="live-status"),
-    path(
-        "live/<int:sid>/observation/", live.LiveObservationView.as_view(), name="live-observation"
-    ),
-    path("live/<int:sid>/step/", live.LiveStepView.as_view(), name="live-step"),
-    path("live/<int:sid>/trajectory/", live.LiveTrajectoryView.as_view(), name="live-trajectory"),
-    path("live/<int:sid>/stop/", live.LiveStopView.as_view(), name="live-stop"),
+    path("live/", include("webapp.live.api_urls")),
     path("", include(router.urls)),
 ]

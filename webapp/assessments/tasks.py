@@ -1,8 +1,8 @@
 """Celery tasks: thin wrappers that load ids, call one pipeline function and store its output.
 
-plan_assessment -> chord(run_scenarios per batch) -> summarize_assessment. With an external
-controller: plan_assessment -> chord(run_live_session per scenario + run_references per batch)
--> finish_live (see liveflow). Tasks are
+plan_assessment -> chord(run_scenarios per batch) -> summarize_assessment. A run that another
+app takes over when it is planned (signals.run_planned: the live sessions of an external
+controller, webapp.live) sends its own tasks instead. Tasks are
 acknowledged late and their writes are idempotent, so a task of a killed worker runs again and
 only redoes the scenario that was in flight.
 """
@@ -19,7 +19,7 @@ from celery.signals import worker_process_shutdown
 from django.db import InterfaceError, OperationalError
 from django.utils import timezone
 
-from webapp.assessments import blobs, liveflow, watchdog, workflow
+from webapp.assessments import blobs, signals, watchdog, workflow
 from webapp.assessments.models import Assessment, ScenarioResult, Status
 
 log = logging.getLogger("webapp.tasks")
@@ -84,9 +84,9 @@ def plan_assessment(self, assessment_id: int, token: str) -> int:
     )
     if not updated:  # cancelled meanwhile, or this plan message was delivered twice
         return 0
-    if liveflow.is_external(plan["config"]):
-        # Live sessions for the tested runs, reference tasks beside them (liveflow).
-        return liveflow.launch(Assessment.objects.get(pk=assessment_id), token)
+    taken = signals.taken_over(assessment_id, token, plan["config"])
+    if taken is not None:  # e.g. live sessions for the tested runs (webapp.live)
+        return taken
     batches = workflow.scenario_batches(n)
     watchdog.plant(assessment_id, token, batches)
     header = [
@@ -271,50 +271,3 @@ def _forget_results(assessment_id: int, token: str, n: int) -> None:
             app.AsyncResult(task_id).forget()
         except Exception:  # noqa: BLE001 - cleanup only
             log.debug("could not forget %s", task_id, exc_info=True)
-
-
-# --------------------------------------------------------------------------- live sessions
-
-
-@shared_task(bind=True, acks_late=False, **_RETRY)
-def run_live_session(self, assessment_id: int, token: str, session_id: int, attempt: int) -> int:
-    """Drive one attempt of a live session (the master loop waits for the controller).
-
-    Acknowledged on receipt, not late: a live session cannot be redone behind the
-    controller's back; if its worker is lost the session shows it and can be resumed.
-    """
-    a = _current(assessment_id, token, ("resolved_config", "plan"))
-    if a is None:
-        return 0
-    try:
-        outcome = liveflow.run_session(a, session_id, attempt)
-    except Exception:
-        log.exception("live session %s of assessment %s raised", session_id, assessment_id)
-        from webapp.assessments.models import LiveSession, LiveState
-
-        LiveSession.objects.filter(pk=session_id, attempt=attempt).update(
-            state=LiveState.FAILED,
-            error={"code": "internal_error", "message": "the session's simulation crashed"},
-            finished_at=timezone.now(),
-        )
-        return 0
-    return 0 if outcome is None else 1
-
-
-@shared_task(bind=True, acks_late=True, **_RETRY)
-def run_references(self, assessment_id: int, token: str, indices: list[int]) -> int:
-    """Optimise the reference PIDs of scenarios ``indices`` of a live assessment."""
-    a = _current(assessment_id, token, ("resolved_config", "plan"))
-    if a is None:
-        return 0
-    return liveflow.run_references(a, indices)
-
-
-@shared_task(bind=True, acks_late=True, ignore_result=True, **_RETRY)
-def finish_live(self, assessment_id: int, token: str) -> bool:
-    """After the tasks of a live run: results for the sessions that ended badly, then the
-    summary, unless a session still runs (its own finish_live comes after it)."""
-    a = _current(assessment_id, token, ("resolved_config", "plan", "n_scenarios"))
-    if a is None or not liveflow.finish(a):
-        return False
-    return summarize_assessment(assessment_id, token)

@@ -32,17 +32,6 @@ urlpatterns = [
         views.scenario_timeseries_csv,
         name="scenario-timeseries-csv",
     ),
-    path("assessments/<int:pk>/live/<int:index>/", views.live_session, name="live-session"),
-    path(
-        "assessments/<int:pk>/live/<int:index>.json",
-        views.live_session_json,
-        name="live-session-json",
-    ),
-    path(
-        "assessments/<int:pk>/live/<int:index>/<str:action>/",
-        views.live_session_action,
-        name="live-session-action",
-    ),
     path(
         "assessments/<int:pk>/<str:action>/",
         views.assessment_action,

@@ -577,7 +577,6 @@ def assessment_detail(request, pk: int):
             "figs": figs,
             "can_edit": access.can_edit(request.user, a.site_id),
             "config_text": json.dumps(a.config, indent=2),
-            "live_sessions": _live_rows(a),
             "failed": [r for r in rows if r.status != "ok"],
             "others": access.visible(
                 Assessment.objects.exclude(pk=a.pk).filter(status=Status.DONE), request.user
@@ -732,80 +731,3 @@ def compare(request):
             ],
         )
     return render(request, "assessments/compare.html", context)
-
-
-# --------------------------------------------------------------------------- live sessions
-
-
-def _live_rows(a: Assessment) -> list[dict]:
-    """The live sessions of an external-controller assessment with their state now."""
-    from webapp.assessments import liveflow
-
-    return [liveflow.status_of(s) for s in a.live_sessions.all()]
-
-
-def _live_session(request, pk: int, index: int):
-    from webapp.assessments.models import LiveSession
-
-    a = visible_assessment(request, pk)
-    return a, get_object_or_404(LiveSession, assessment=a, index=index)
-
-
-@login_required
-@require_GET
-def live_session(request, pk: int, index: int):
-    """One live session: state, current step and the trajectory so far, updating."""
-    from webapp.assessments import liveflow
-
-    a, s = _live_session(request, pk, index)
-    can_edit = access.can_edit(request.user, a.site_id)
-    api = request.build_absolute_uri(f"/api/live/{s.pk}/")
-    return render(
-        request,
-        "assessments/live.html",
-        {
-            "a": a,
-            "s": s,
-            "status": liveflow.status_of(s),
-            "can_edit": can_edit,
-            "token": s.token if can_edit else None,
-            "api": api,
-            "y_name": ((a.resolved_config or a.config).get("system") or {}).get("y", "y")
-            if isinstance((a.resolved_config or a.config).get("system"), dict)
-            else "y",
-        },
-    )
-
-
-@login_required
-@require_GET
-def live_session_json(request, pk: int, index: int):
-    """State and the rows after ?since= of a live session, for the page's polling."""
-    from webapp.api.live import trajectory_body
-    from webapp.assessments import liveflow
-
-    _, s = _live_session(request, pk, index)
-    since = request.GET.get("since", "0")
-    body = trajectory_body(s, int(since) if since.isdigit() else 0)
-    body["status"] = liveflow.status_of(s)
-    return JsonResponse(body)
-
-
-@login_required
-@require_POST
-def live_session_action(request, pk: int, index: int, action: str):
-    """Resume (continue where it stopped) or restart (from step 0) an ended session."""
-    from webapp.assessments import liveflow
-    from webapp.assessments.models import LiveSession
-
-    a = editable_assessment(request, pk)
-    s = get_object_or_404(LiveSession, assessment=a, index=index)
-    if action not in ("resume", "restart"):
-        raise Http404("unknown action")
-    try:
-        liveflow.restart(s, resume=action == "resume")
-    except liveflow.LiveFlowError as exc:
-        messages.error(request, str(exc))
-    else:
-        messages.success(request, f"Session of scenario {index} queued again ({action}).")
-    return redirect("live-session", pk=a.pk, index=index)

@@ -15,7 +15,7 @@ import uuid
 from django.db import transaction
 from django.utils import timezone
 
-from webapp.assessments import timeseries
+from webapp.assessments import signals, timeseries
 from webapp.assessments.models import ACTIVE_STATUSES, Assessment, ScenarioResult, Status
 
 log = logging.getLogger("webapp.workflow")
@@ -63,9 +63,7 @@ def start(assessment: Assessment, *, resume: bool = False) -> Assessment:
         if not resume:
             ScenarioResult.objects.filter(assessment=locked).delete()
             locked.summary = None
-            from webapp.assessments import liveflow
-
-            liveflow.discard_all(locked)
+            signals.run_reset.send(Assessment, assessment=locked)
         locked.run_token = uuid.uuid4().hex
         locked.status = Status.QUEUED
         locked.error = None
@@ -111,9 +109,7 @@ def cancel(assessment: Assessment) -> bool:
         locked.finished_at = timezone.now()
         locked.save(update_fields=["status", "finished_at"])
         token, pk, n = locked.run_token, locked.pk, locked.n_scenarios
-        from webapp.assessments import liveflow
-
-        liveflow.cancel_sessions(locked)
+        signals.run_cancelled.send(Assessment, assessment=locked)
     ids = [plan_task_id(pk, token), summary_task_id(pk, token)]
     ids += [batch_task_id(pk, token, j) for j in range(len(scenario_batches(n)))]
     try:

@@ -1,7 +1,7 @@
 """The run of an assessment whose controller is external: live sessions beside the references.
 
 After ``plan``, each scenario gets a :class:`LiveSession` (its own token) whose tested run a
-worker task drives through the channel store (``livestore``), while the reference
+worker task drives through the channel store (``store``), while the reference
 optimisations of the same scenarios run as separate tasks. Each half is kept as a
 :class:`ScenarioPart`; whichever finishes second combines them (``pipeline.combine``) into the
 scenario result. When every task of the run is over, ``finish`` writes a failed result (with the
@@ -10,33 +10,36 @@ session's reason) for each scenario whose session did not end well and summarize
 A session that timed out, failed or was cancelled can be resumed (a new attempt replays the
 outputs received so far and continues where it stopped) or restarted (from step 0); its
 reference is kept, and the assessment is summarized again when the session ends.
+
+The tested run of a session drives FMU code, so it runs in a supervised child process
+(``assessment.sandbox``) like the scenarios of other runs: a crash, a hang or runaway memory
+ends that session failed with the reason, and the worker goes on. Sending the tasks is
+``launch``'s part; this module keeps the database and the store in step.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import secrets
+import time
+import uuid
 import zlib
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
+from typing import NamedTuple
 
+from django.conf import settings
 from django.db import transaction
 from django.utils import timezone
 
-from assessment import live
-from webapp.assessments import blobs, livestore
-from webapp.assessments.models import (
-    ACTIVE_STATUSES,
-    LIVE_ACTIVE,
-    Assessment,
-    LiveSession,
-    LiveState,
-    ScenarioPart,
-    ScenarioResult,
-    Status,
-)
+from assessment import live, pipeline, sandbox
+from webapp.assessments import blobs, workflow
+from webapp.assessments.models import ACTIVE_STATUSES, Assessment, ScenarioResult, Status
+from webapp.live import store as livestore
+from webapp.live.models import LIVE_ACTIVE, LiveSession, LiveState, ScenarioPart
 
-log = logging.getLogger("webapp.liveflow")
+log = logging.getLogger("webapp.live")
 
 TESTED, REFERENCE = "tested", "reference"
 
@@ -84,9 +87,6 @@ def parts_of(assessment_id: int, index: int) -> dict[str, dict]:
 
 def try_combine(assessment: Assessment, index: int) -> bool:
     """Store the scenario result once both halves are there; True when stored."""
-    from assessment import pipeline
-    from webapp.assessments import workflow
-
     parts = parts_of(assessment.pk, index)
     if TESTED not in parts or REFERENCE not in parts:
         return False
@@ -106,10 +106,11 @@ def trajectory_rows(session: LiveSession) -> list[list]:
 # --------------------------------------------------------------------------- the run
 
 
-def launch(assessment: Assessment, token: str) -> int:
-    """Create the sessions of a planned external assessment and send its tasks; the number
-    of tasks sent. Scenarios already stored (a resume) are skipped; the session of every other
-    scenario is run again, resumed where it stopped unless it was done."""
+def plan_sessions(assessment: Assessment) -> tuple[list[LiveSession], list[int]]:
+    """Create the sessions of a planned external assessment: the sessions to run and the
+    scenarios whose reference is to be optimised. Scenarios already stored (a resume) are
+    skipped; the session of every other scenario is run again, resumed where it stopped
+    unless it was done."""
     n = assessment.n_scenarios
     results = ScenarioResult.objects.filter(assessment=assessment)
     stored = set(results.filter(status="ok").values_list("index", flat=True))
@@ -137,7 +138,7 @@ def launch(assessment: Assessment, token: str) -> int:
             to_run.append(_queue_session(assessment, index, s))
     for s in to_run:
         livestore.store().prepare(s.pk, s.attempt, s.token, clear=s.step == 0)
-    return _send(assessment.pk, token, to_run, references)
+    return to_run, references
 
 
 def _queue_session(assessment: Assessment, index: int, s: LiveSession | None) -> LiveSession:
@@ -156,44 +157,10 @@ def _queue_session(assessment: Assessment, index: int, s: LiveSession | None) ->
     return s
 
 
-def _send(assessment_id: int, token: str, sessions: Iterable[LiveSession], references) -> int:
-    from celery import chord
-
-    from webapp.assessments import tasks, workflow
-
-    header = [
-        tasks.run_live_session.si(assessment_id, token, s.pk, s.attempt).set(
-            task_id=live_task_id(assessment_id, token, s.pk, s.attempt)
-        )
-        for s in sessions
-    ]
-    header += [
-        tasks.run_references.si(assessment_id, token, batch)
-        for batch in _batches(sorted(references))
-    ]
-    callback = tasks.finish_live.si(assessment_id, token).set(
-        task_id=f"{workflow.summary_task_id(assessment_id, token)}-{secrets.token_hex(4)}"
-    )
-    if header:
-        chord(header)(callback)
-    else:
-        callback.apply_async()
-    return len(header)
-
-
-def _batches(indices: list[int]) -> list[list[int]]:
-    from webapp.assessments import workflow
-
-    return [[indices[i] for i in b] for b in workflow.scenario_batches(len(indices))]
-
-
-def live_task_id(assessment_id: int, token: str, session_id: int, attempt: int) -> str:
-    return f"loopcheck-{assessment_id}-{token}-live{session_id}-{attempt}"
-
-
 def run_session(assessment: Assessment, session_id: int, attempt: int) -> live.LiveOutcome | None:
-    """Drive one attempt of a session in this process (the worker task's body); None when the
-    attempt is no longer the session's current one or was cancelled before it started."""
+    """Drive one attempt of a session (the worker task's body) in a sandbox of its own; None
+    when the attempt is no longer the session's current one or was cancelled before it
+    started. An FMU that crashes, hangs or exceeds a limit fails the attempt with the reason."""
     started = LiveSession.objects.filter(
         pk=session_id, attempt=attempt, state=LiveState.QUEUED
     ).update(state=LiveState.RUNNING, started_at=timezone.now())
@@ -204,10 +171,17 @@ def run_session(assessment: Assessment, session_id: int, attempt: int) -> live.L
     if session.trajectory or session.step:
         replay = [float(row[4]) for row in trajectory_rows(session)]
     scenario = assessment.plan[session.index]
-    channel = livestore.StoreChannel(livestore.store(), session.pk, attempt)
     config = blobs.localize(assessment.resolved_config, assessment)  # this host's FMU copy
-    outcome = live.run_live(config, scenario, channel, replay=replay)
-    info = channel.info.to_dict() if channel.info is not None else session.info
+    # The loop in the child talks to the store itself, so this sandbox keeps the network.
+    box = sandbox.Sandbox(dataclasses.replace(sandbox.Limits.from_env(), network=True))
+    try:
+        args = (config, scenario, session.pk, attempt, replay, settings.REDIS_URL)
+        outcome, info = box.call(drive, *args)
+    except sandbox.SandboxError as exc:
+        outcome, info = _abandoned(session, attempt, exc.to_dict()), None
+    finally:
+        box.close()
+    info = info or session.info
     LiveSession.objects.filter(pk=session_id, attempt=attempt).update(
         state=outcome.state,
         step=outcome.step,
@@ -223,10 +197,36 @@ def run_session(assessment: Assessment, session_id: int, attempt: int) -> live.L
     return outcome
 
 
+def drive(
+    config: dict, scenario: dict, sid: int, attempt: int, replay: Sequence[float], where: str
+) -> tuple[live.LiveOutcome, dict | None]:
+    """The tested run of attempt ``attempt`` of session ``sid`` over the store at ``where``
+    (runs in the sandbox's child); the outcome and the session's facts."""
+    channel = livestore.StoreChannel(livestore.store_for(where), sid, attempt)
+    outcome = live.run_live(config, scenario, channel, replay=replay, sleep=_pace)
+    return outcome, channel.info.to_dict() if channel.info is not None else None
+
+
+def _pace(seconds: float) -> None:
+    """Sleep for wall-clock pacing in parts, telling the sandbox that the loop is alive."""
+    end = time.monotonic() + seconds
+    while (left := end - time.monotonic()) > 0:
+        time.sleep(min(left, livestore.CHUNK_S))
+        sandbox.beat()
+
+
+def _abandoned(session: LiveSession, attempt: int, error: dict) -> live.LiveOutcome:
+    """The outcome of an attempt whose sandbox died: failed with ``error``, the rows the
+    store holds, and the store told (a controller waiting on its step gets the reason)."""
+    store = livestore.store()
+    store.abandon(session.pk, attempt, error)
+    rows = [live.Row.from_list(r) for r in store.rows(session.pk)]
+    tested = {"status": "failed", "error": error}
+    return live.LiveOutcome(live.FAILED, len(rows), error, tested, rows)
+
+
 def run_references(assessment: Assessment, indices: Iterable[int]) -> int:
     """Optimise and keep the reference of each scenario of ``indices`` not kept yet."""
-    from assessment import pipeline, sandbox
-
     done = set(
         ScenarioPart.objects.filter(
             assessment=assessment, kind=REFERENCE, index__in=list(indices)
@@ -251,9 +251,6 @@ def run_references(assessment: Assessment, indices: Iterable[int]) -> int:
 def finish(assessment: Assessment) -> bool:
     """Once no session of the assessment is active: a failed result for each scenario whose
     session did not end well, and True (summarize now). False while a session still runs."""
-    from assessment import pipeline
-    from webapp.assessments import workflow
-
     sessions = list(LiveSession.objects.filter(assessment=assessment))
     if any(s.state in LIVE_ACTIVE for s in sessions):
         return False
@@ -282,7 +279,16 @@ def finish(assessment: Assessment) -> bool:
 # --------------------------------------------------------------------------- user actions
 
 
-def restart(session: LiveSession, *, resume: bool) -> LiveSession:
+class Relaunch(NamedTuple):
+    """What a restarted session needs sent: its attempt, under run ``token``, and its
+    scenario's reference when none is kept."""
+
+    session: LiveSession
+    token: str
+    references: list[int]
+
+
+def restart(session: LiveSession, *, resume: bool) -> Relaunch:
     """A new attempt of an ended session: ``resume`` continues at the step where it stopped
     (the outputs so far are replayed), else it starts again from step 0. The scenario's result
     is withdrawn until the session ends again; the reference is kept. Raises LiveFlowError
@@ -309,8 +315,6 @@ def restart(session: LiveSession, *, resume: bool) -> LiveSession:
         ScenarioResult.objects.filter(assessment=a, index=s.index).delete()
         ScenarioPart.objects.filter(assessment=a, index=s.index, kind=TESTED).delete()
         if a.status not in ACTIVE_STATUSES:
-            import uuid
-
             a.run_token = uuid.uuid4().hex
             a.status = Status.RUNNING
             a.summary, a.error, a.finished_at = None, None, None
@@ -320,9 +324,7 @@ def restart(session: LiveSession, *, resume: bool) -> LiveSession:
             assessment=a, index=s.index, kind=REFERENCE
         ).exists()
         livestore.store().prepare(s.pk, s.attempt, s.token, clear=not resume)
-        a_id, index = a.pk, s.index
-        transaction.on_commit(lambda: _send(a_id, token, [s], [index] if need_reference else []))
-    return s
+    return Relaunch(s, token, [s.index] if need_reference else [])
 
 
 def cancel_sessions(assessment: Assessment) -> None:
@@ -338,6 +340,16 @@ def cancel_sessions(assessment: Assessment) -> None:
         error={"code": live.CANCELLED_CODE, "message": "the assessment was cancelled"},
         finished_at=timezone.now(),
     )
+
+
+def on_cancelled(sender, assessment: Assessment, **kwargs) -> None:
+    """``run_cancelled``: the sessions of the cancelled run stop."""
+    cancel_sessions(assessment)
+
+
+def on_reset(sender, assessment: Assessment, **kwargs) -> None:
+    """``run_reset``: a fresh start forgets the sessions of the runs before."""
+    discard_all(assessment)
 
 
 def discard_all(assessment: Assessment) -> None:

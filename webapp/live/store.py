@@ -24,7 +24,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 
-from assessment import live
+import redis
+from django.conf import settings
+
+from assessment import live, sandbox
 
 #: Seconds the lease of a running loop lasts; it is renewed at every step and while waiting.
 LEASE_S = 15
@@ -123,6 +126,28 @@ class LiveStore:
         rows: Sequence[str],
     ) -> bool:
         raise NotImplementedError
+
+    def abandon(self, sid: int, attempt: int, error: dict) -> bool:
+        """End ``attempt`` as failed with ``error`` for a loop that cannot (its process died):
+        a controller waiting for the reply to its step gets this end. False when ``attempt``
+        is no longer the session's current one."""
+        fields = self.snapshot(sid) or {}
+        obs = json.loads(fields.get("obs") or "null") or {}
+        info = json.loads(fields.get("info") or "null") or {}
+        body = {
+            "session": sid,
+            "attempt": attempt,
+            "scenario": info.get("scenario"),
+            "n_steps": info.get("n_steps"),
+            "state": live.FAILED,
+            "step": int(fields.get("n_rows") or 0),
+            "error": error,
+            "kpis": None,
+        }
+        reply_to = obs.get("step") if isinstance(obs.get("step"), int) else None
+        return self.end(
+            sid, attempt, live.FAILED, json.dumps(body), json.dumps(error), reply_to, []
+        )
 
 
 def _answer(message: str | bytes) -> live.Answer:
@@ -330,6 +355,7 @@ class RedisStore(LiveStore):
             got = self.r.blpop([key], timeout=min(left, CHUNK_S))
             if got is not None:
                 return _answer(got[1])
+            sandbox.beat()  # waiting for the controller is progress, not a hung FMU
             # A long wait: renew the lease and make sure this attempt is still the current one.
             pipe = self.r.pipeline(transaction=False)
             pipe.hget(f"loopcheck:live:{sid}", "attempt")
@@ -355,9 +381,6 @@ def _verdict(res: list) -> Verdict:
     if code == "range":
         return Verdict("range", state=res[1], limits=(float(res[2]), float(res[3])))
     return Verdict(code)
-
-
-# --------------------------------------------------------------------------- files
 
 
 # --------------------------------------------------------------------------- the loop's channel
@@ -442,14 +465,11 @@ class StoreChannel:
 
 
 @lru_cache(maxsize=4)
-def _store_for(where: str) -> LiveStore:
-    import redis
-
+def store_for(where: str) -> LiveStore:
+    """The store on the Redis at URL ``where`` (one per process and URL)."""
     return RedisStore(redis.Redis.from_url(where, health_check_interval=30))
 
 
 def store() -> LiveStore:
     """The store of these settings: the Redis of REDIS_URL (the embedded one without it)."""
-    from django.conf import settings
-
-    return _store_for(settings.REDIS_URL)
+    return store_for(settings.REDIS_URL)

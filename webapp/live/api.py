@@ -35,8 +35,10 @@ from rest_framework.views import APIView
 
 from assessment import live
 from webapp.api.permissions import SiteRole
-from webapp.assessments import liveflow, livestore
-from webapp.assessments.models import LiveSession
+from webapp.live import flow as liveflow
+from webapp.live import launch
+from webapp.live import store as livestore
+from webapp.live.models import LIVE_ACTIVE, LiveSession
 from webapp.sites import access
 
 #: Seconds a step call waits for the next observation beyond the pacing's own delay.
@@ -69,7 +71,7 @@ class SessionTokenAuthentication(BaseAuthentication):
 
 
 class SessionTokenScheme(OpenApiAuthenticationExtension):
-    target_class = "webapp.api.live.SessionTokenAuthentication"
+    target_class = "webapp.live.api.SessionTokenAuthentication"
     name = "sessionToken"
 
     def get_security_definition(self, auto_schema):
@@ -304,34 +306,18 @@ class LiveStepView(LiveView):
         token = self.token(request)
         if token is None:
             return _error(401, "token_missing", "send 'Authorization: Bearer <token>'")
-        try:
-            body = json.loads(request.body or b"null", parse_constant=lambda c: float(c))
-        except (ValueError, UnicodeDecodeError) as exc:
-            return _error(400, "bad_json", f"the body is not JSON: {exc}")
-        if not isinstance(body, dict):
-            return _error(400, "bad_body", 'send a JSON object {"step": k, "u": value}')
-        step, u = body.get("step"), body.get("u")
-        unknown = sorted(set(body) - {"step", "u"})
-        if unknown:
-            return _error(400, "bad_body", f"unknown key(s) {', '.join(unknown)}: send step and u")
-        if isinstance(step, bool) or not isinstance(step, int):
-            return _error(400, "bad_step", f"step must be a whole number, not {step!r}")
-        if u is None or _not_number(u):
-            return _error(400, "bad_u", f"u must be a number (percent), not {u!r}")
-        u = float(u)
-        if not math.isfinite(u):
-            return _error(422, "u_not_finite", f"u must be a finite number, not {u!r}")
+        answer = _step_answer(request.body)
+        if isinstance(answer, HttpResponse):
+            return answer
+        step, u = answer
         store = livestore.store()
         verdict = store.submit(sid, token, step, u)
         if verdict.code != "ok":
             return self._refused(request, sid, step, u, verdict, store)
-        snapshot_info = None
-        wait = REPLY_MARGIN_S
-        reply = store.wait_reply(sid, verdict.attempt, step, wait)
+        reply = store.wait_reply(sid, verdict.attempt, step, REPLY_MARGIN_S)
         if reply is None:
             # Wall-clock pacing or a slow model: keep waiting would block a server thread.
-            snapshot_info = store.snapshot(sid)
-            pacing_wait = _pacing_wait(snapshot_info)
+            pacing_wait = _pacing_wait(store.snapshot(sid))
             if pacing_wait > 0:
                 reply = store.wait_reply(sid, verdict.attempt, step, pacing_wait)
         if reply is None:
@@ -378,6 +364,28 @@ class LiveStepView(LiveView):
         return _error(409, code, detail, state=verdict.state, expected_step=expected)
 
 
+def _step_answer(raw: bytes) -> tuple[int, float] | HttpResponse:
+    """The step and u of a step call's body, or the error response that names what is wrong."""
+    try:
+        body = json.loads(raw or b"null", parse_constant=lambda c: float(c))
+    except (ValueError, UnicodeDecodeError) as exc:
+        return _error(400, "bad_json", f"the body is not JSON: {exc}")
+    if not isinstance(body, dict):
+        return _error(400, "bad_body", 'send a JSON object {"step": k, "u": value}')
+    step, u = body.get("step"), body.get("u")
+    unknown = sorted(set(body) - {"step", "u"})
+    if unknown:
+        return _error(400, "bad_body", f"unknown key(s) {', '.join(unknown)}: send step and u")
+    if isinstance(step, bool) or not isinstance(step, int):
+        return _error(400, "bad_step", f"step must be a whole number, not {step!r}")
+    if u is None or _not_number(u):
+        return _error(400, "bad_u", f"u must be a number (percent), not {u!r}")
+    u = float(u)
+    if not math.isfinite(u):
+        return _error(422, "u_not_finite", f"u must be a finite number, not {u!r}")
+    return step, u
+
+
 def _pacing_wait(snapshot: dict | None) -> float:
     """Seconds the loop may hold the next observation back for wall-clock pacing."""
     try:
@@ -416,7 +424,7 @@ ROW_COLUMNS = ["step", "t", "y", "r", "u", "z"]
 def trajectory_body(session: LiveSession, since: int) -> dict:
     """Finished exchanges from row ``since``: the store's while an attempt runs, else the
     database copy."""
-    if session.state in liveflow.LIVE_ACTIVE:
+    if session.state in LIVE_ACTIVE:
         rows = livestore.store().rows(session.pk, since)
     else:
         rows = liveflow.trajectory_rows(session)[since:]
@@ -511,7 +519,7 @@ class LiveSessionViewSet(viewsets.ReadOnlyModelViewSet):
     def _again(self, request, *, resume: bool):
         s = self.get_object()
         try:
-            s = liveflow.restart(s, resume=resume)
+            s = launch.restart(s, resume=resume)
         except liveflow.LiveFlowError as exc:
             return Response({"detail": str(exc)}, status=status.HTTP_409_CONFLICT)
         return Response(
