@@ -313,7 +313,7 @@ CELERY_TASK_DEFAULT_QUEUE = os.environ.get("LOOPCHECK_QUEUE", "loopcheck")
 # run: their own queue, consumed by their own worker, so a session never waits behind an
 # assessment's scenarios and an assessment never waits behind sessions.
 LIVE_QUEUE = os.environ.get("LOOPCHECK_LIVE_QUEUE", f"{CELERY_TASK_DEFAULT_QUEUE}-live")
-CELERY_TASK_ROUTES = {"webapp.live.tasks.run_live_session": {"queue": LIVE_QUEUE}}
+CELERY_TASK_ROUTES = ["webapp.live.routes.route"]  # live sessions and their plans
 CELERY_TASK_ACKS_LATE = True
 CELERY_TASK_REJECT_ON_WORKER_LOST = True
 CELERY_WORKER_PREFETCH_MULTIPLIER = 1

@@ -51,7 +51,7 @@ def configure() -> None:
         broker_url=REDIS_URL,
         result_backend=REDIS_URL,
         task_default_queue=QUEUE,
-        task_routes={"webapp.live.tasks.run_live_session": {"queue": f"{QUEUE}-live"}},
+        task_routes=["webapp.live.routes.route"],
         broker_transport_options={"visibility_timeout": 30.0},
     )
 
@@ -167,8 +167,10 @@ class Worker:
         visibility_timeout: float = 30.0,
         extra_env: dict | None = None,
         cwd: Path | None = None,
+        queues: tuple[str, ...] = (QUEUE, f"{QUEUE}-live"),
     ):
         self.cwd = cwd or ROOT
+        self.queues = queues
         self.tag = uuid.uuid4().hex[:4]
         self.concurrency = concurrency
         self.visibility_timeout = visibility_timeout
@@ -196,10 +198,10 @@ class Worker:
         self.starts += 1
         from webapp.assessments.management.commands.serve import worker_command
 
-        # One worker on both queues: the tests that need a live session's own worker say so.
+        # One worker on both queues unless a test gives each queue a worker of its own.
         cmd = worker_command(
             self.concurrency,
-            queue=f"{QUEUE},{QUEUE}-live",
+            queue=",".join(self.queues),
             name=f"test-{RUN_ID}-{self.tag}-{self.starts}@%h",
             lean=True,
         )

@@ -466,8 +466,19 @@ class StoreChannel:
 
 @lru_cache(maxsize=4)
 def store_for(where: str) -> LiveStore:
-    """The store on the Redis at URL ``where`` (one per process and URL)."""
-    return RedisStore(redis.Redis.from_url(where, health_check_interval=30))
+    """The store on the Redis at URL ``where`` (one per process and URL).
+
+    No socket timeout on reads: a step call waits for its reply in a blocking pop of up to
+    ``REPLY_MARGIN_S`` plus the pacing's delay, longer than redis-py's default of 5 s (which
+    turned a slow step into an HTTP 500); Redis ends every pop at its own timeout."""
+    client = redis.Redis.from_url(
+        where,
+        health_check_interval=30,
+        socket_timeout=None,
+        socket_connect_timeout=5,
+        socket_keepalive=True,
+    )
+    return RedisStore(client)
 
 
 def store() -> LiveStore:
