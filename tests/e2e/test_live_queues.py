@@ -72,8 +72,13 @@ def test_a_live_session_starts_and_ends_while_the_task_worker_is_busy(workers, p
     )  # fmt: skip
     assert done.returncode == 0, done.stdout + done.stderr + live.log()[-3000:]
     assert "done, 601 steps answered" in done.stdout
-    session.refresh_from_db()
-    assert (session.state, session.step) == ("done", 601)
+    # The worker stores the session once its loop has answered the last call.
+    session = wait_for(
+        lambda: LiveSession.objects.filter(pk=session.pk, state="done").first(),
+        timeout=30,
+        what="the session stored as done",
+    )
+    assert session.step == 601
     # All along the long assessment's batch held the task worker.
     long.refresh_from_db()
     assert long.status == Status.RUNNING and in_flight(long)

@@ -476,7 +476,6 @@ def store_for(where: str) -> LiveStore:
         health_check_interval=30,
         socket_timeout=None,
         socket_connect_timeout=5,
-        socket_keepalive=True,
     )
     return RedisStore(client)
 
