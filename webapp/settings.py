@@ -142,6 +142,7 @@ INSTALLED_APPS = [
     "drf_spectacular_sidecar",
     "webapp.sites",
     "webapp.assessments",
+    "webapp.live",
     "webapp.api",
 ]
 
@@ -319,7 +320,7 @@ CELERY_TASK_DEFAULT_QUEUE = env_str("LOOPCHECK_QUEUE") or "loopcheck"
 # run: their own queue, consumed by their own worker, so a session never waits behind an
 # assessment's scenarios and an assessment never waits behind sessions.
 LIVE_QUEUE = env_str("LOOPCHECK_LIVE_QUEUE") or f"{CELERY_TASK_DEFAULT_QUEUE}-live"
-CELERY_TASK_ROUTES = {"webapp.assessments.tasks.run_live_session": {"queue": LIVE_QUEUE}}
+CELERY_TASK_ROUTES = ["webapp.live.routes.route"]  # live sessions and their plans
 # A task is acknowledged when it has run, not when a worker takes it: the task of a worker that
 # dies mid-batch stays in Redis to be delivered again. Every task may run twice: it checks the
 # run token and skips the scenarios stored already.

@@ -7,7 +7,6 @@ module that holds the rule and renders. ``urls.py`` names them from here.
 - ``actions``: start, resume, cancel, clone, re-run with the suggestion, delete
 - ``downloads``: CSV, JSON and the HTML report
 - ``uploads``: upload and show system models and measured series
-- ``live``: the live sessions of an external-controller assessment
 """
 
 from webapp.assessments.views.actions import assessment_action
@@ -23,7 +22,6 @@ from webapp.assessments.views.editing import (
     assessment_new,
     config_schema,
 )
-from webapp.assessments.views.live import live_session, live_session_action, live_session_json
 from webapp.assessments.views.pages import (
     assessment_detail,
     compare,
@@ -48,9 +46,6 @@ __all__ = [
     "compare",
     "config_schema",
     "dashboard",
-    "live_session",
-    "live_session_action",
-    "live_session_json",
     "progress",
     "report",
     "report_download",

@@ -21,7 +21,6 @@ from webapp.assessments.models import (
     Status,
     SystemModel,
 )
-from webapp.assessments.views.live import live_rows
 from webapp.assessments.views.lookups import visible_assessment
 from webapp.assessments.wording import report_text
 from webapp.sites import access
@@ -191,7 +190,6 @@ def assessment_detail(request, pk: int):
             "figs": _detail_figures(a, rows, scenarios, summary),
             "can_edit": access.can_edit(request.user, a.site_id),
             "config_text": json.dumps(a.config, indent=2),
-            "live_sessions": live_rows(a),
             "failed": [r for r in rows if r.status != "ok"],
             "others": access.visible(
                 Assessment.objects.exclude(pk=a.pk).filter(status=Status.DONE), request.user
