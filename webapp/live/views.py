@@ -9,7 +9,7 @@ from django.http import Http404, JsonResponse
 from django.shortcuts import get_object_or_404, redirect, render
 from django.views.decorators.http import require_GET, require_POST
 
-from webapp.assessments.views import editable_assessment, visible_assessment
+from webapp.assessments.views.lookups import editable_assessment, visible_assessment
 from webapp.live import flow, launch
 from webapp.live.api import trajectory_body
 from webapp.live.models import LiveSession
