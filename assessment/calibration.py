@@ -28,9 +28,15 @@ Both are deterministic for a seed. After the fit the Jacobian at the optimum (fo
 differences) gives the standard errors s^2 (J^T J)^-1 with s^2 = sum r^2 / (m - p), the
 correlation of the tuners and the condition number of J with unit-norm columns; a tuner is
 identifiable when ``standard_errors`` (default 3) standard errors stay within ``tolerance``
-(default 5 %) of its value, else reported as weakly identifiable. Before the fit a one-at-a-time screening simulates each tuner at its two
-bounds (the others at their current values) and ranks the tuners by the weighted normalised
-RMS change of the goals.
+(default 5 %) of its value, else reported as weakly identifiable.
+
+Before each fit a screening (:mod:`assessment.screening`; Morris elementary effects by default,
+one-at-a-time as the cheap option) ranks the class's tuners by mu*, the change of the goals
+per range of the tuner in NRMSE. With ``drop_below`` a tuner whose mu* is below that fraction
+of the largest is not fitted (it keeps its start value and is reported as screened out). That
+is off by default: a tuner with a small effect over its bounds may still be needed to fit, the
+screening ranks tuners at points away from the optimum, and the uncertainty after the fit
+already reports the tuners the data cannot fix, with their standard errors.
 """
 
 from __future__ import annotations
@@ -46,12 +52,20 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from scipy.optimize import differential_evolution, least_squares
 
-from assessment import __version__
-from assessment.calibration_config import CalibrationClass, CalibrationSetup, Goal, Tuner
+from assessment import __version__, screening
+from assessment.calibration_config import (
+    CalibrationClass,
+    CalibrationSetup,
+    Goal,
+    Tuner,
+    calibration_schema,
+)
 from assessment.errors import SimulationError
 from assessment.fmu import FmuWarning, open_system
 from assessment.measured import nrmse
+from assessment.schema_rules import fill
 from assessment.trends import runs
 
 PENALTY = 10.0  # NRMSE charged to every goal of a simulation that failed
@@ -226,33 +240,34 @@ class Objective:
 # --------------------------------------------------------------------------- screening
 
 
-def screen(obj: Objective, values: dict[str, float], *, progress: Progress | None = None) -> list:
-    """One-at-a-time screening: each tuner at its low and its high bound, the others at
-    ``values``. Returns [{"name", "effect", "relative", "rank"}] sorted by effect, where
-    effect = sum_g w_g RMS(y(high) - y(low)) / span_g (the change of the goals between the two
-    bounds, normalised as the NRMSE) and relative = effect / the largest effect."""
-    rows = []
-    for t in obj.tuners:
-        low = obj.simulate({**values, t.name: t.low})
-        high = obj.simulate({**values, t.name: t.high})
-        if low is None or high is None:
-            effect = math.inf
-        else:
-            effect = sum(
-                obj.weights[g.name]
-                * float(np.sqrt(np.mean((high[g.simulated] - low[g.simulated]) ** 2)))
-                / obj.spans[g.name]
-                for g in obj.goals
-            )
-        rows.append({"name": t.name, "effect": effect})
-        if progress:
-            progress({"phase": "screening", "tuner": t.name, "evaluations": obj.evaluations})
-    rows.sort(key=lambda r: -r["effect"])
-    top = rows[0]["effect"] if rows and math.isfinite(rows[0]["effect"]) else 0.0
-    for rank, r in enumerate(rows, start=1):
-        r["rank"] = rank
-        r["relative"] = r["effect"] / top if top > 0 and math.isfinite(r["effect"]) else None
-    return rows
+def screening_options(setup: CalibrationSetup) -> dict[str, Any] | None:
+    """The config's ``screening`` with its defaults (true: all defaults), None when false;
+    a seed of null takes the calibration's."""
+    value = setup.data["screening"]
+    if value is False:
+        return None
+    schema = calibration_schema()
+    options = {} if value is True else dict(value)
+    fill(schema["properties"]["screening"], options, schema)
+    if options["seed"] is None:
+        options["seed"] = setup.data["seed"]
+    return options
+
+
+def screen(
+    obj: Objective, values: dict[str, float], options: dict, *, progress: Progress | None = None
+) -> dict[str, Any]:
+    """Screening of the objective's tuners (:mod:`assessment.screening`) around ``values``:
+    f is the goals' residuals, whose changes are the scaled changes of the simulated outputs
+    (the measured values cancel), so the effects are in NRMSE per range of a tuner."""
+
+    def f(x: np.ndarray) -> np.ndarray | None:
+        simulated = obj.simulate(obj.values(x))
+        return None if simulated is None else obj.residuals_of(simulated)
+
+    names = [t.name for t in obj.tuners]
+    ranked = screening.screen(f, names, obj.normalise(values), options, progress=progress)
+    return {**ranked, "drop_below": options["drop_below"]}
 
 
 # --------------------------------------------------------------------------- fitting
@@ -290,8 +305,6 @@ class _Tracker:
 
 def fit_least_squares(obj: Objective, x0: np.ndarray, tracker: _Tracker) -> dict:
     """Bounded trust-region reflective least squares from x0 (normalised)."""
-    from scipy.optimize import least_squares
-
     try:
         res = least_squares(
             lambda x: tracker.evaluate(x)[0],
@@ -313,8 +326,6 @@ def fit_least_squares(obj: Objective, x0: np.ndarray, tracker: _Tracker) -> dict
 
 def fit_differential_evolution(obj: Objective, seed: int, tracker: _Tracker) -> dict:
     """scipy's differential evolution with its default settings, capped by the budget."""
-    from scipy.optimize import differential_evolution
-
     try:
         res = differential_evolution(
             lambda x: tracker.evaluate(x)[1], [(0.0, 1.0)] * len(obj.tuners), seed=seed
@@ -410,31 +421,37 @@ def calibrate(
     each improvement and screening run. Returns the results document (see :func:`write`).
     """
     d = setup.data
-    method = method or d["method"]
-    seed = d["seed"] if seed is None else seed
-    budget = max_evaluations or d["max_evaluations"]
+    run = {
+        "method": method or d["method"],
+        "seed": d["seed"] if seed is None else seed,
+        "budget": max_evaluations or d["max_evaluations"],
+        "screening": screening_options(setup),
+        "progress": progress,
+    }
     sim = Simulator.from_setup(setup)
     values = {t.name: t.start for t in setup.tuners}
     stages, started = [], time.perf_counter()
     for cls in setup.classes:
-        stage = _stage(setup, sim, cls, values, method, seed, budget, progress)
+        stage = _stage(setup, sim, cls, values, run)
         values.update(stage["values"])
         stages.append(stage)
     intervals = sorted({(c.start, c.stop) for c in setup.classes})
-    result = {
+    starts = {t.name: t.start for t in setup.tuners}
+    return {
         "version": __version__,
         "name": d["name"],
         "fmu": str(setup.fmu_path),
         "fmu_sha256": sim.system.sha256,
-        "method": method,
-        "seed": seed,
+        "method": run["method"],
+        "seed": run["seed"],
         "normalisation": "range (max - min) of the measured values over the scored samples",
         "objective": "weighted sum of the goals' NRMSE (eq. 5), weights normalised to sum 1",
         "config": d,
+        "screening": screening_rows(stages),
         "stages": stages,
         "parameters": _parameters(setup, stages, values),
         "nrmse": {
-            "start": _nrmse_over(sim, setup, intervals, {t.name: t.start for t in setup.tuners}),
+            "start": _nrmse_over(sim, setup, intervals, starts),
             "calibration": _nrmse_over(sim, setup, intervals, values),
             "validation": _nrmse_over(sim, setup, [setup.validation], values)
             if setup.validation
@@ -445,55 +462,81 @@ def calibrate(
         "wall_time": time.perf_counter() - started,
         "trend": {"notes": setup.notes, "gaps": [list(g) for g in setup.series.gaps]},
     }
-    return result
 
 
-def _stage(setup, sim, cls: CalibrationClass, values, method, seed, budget, progress) -> dict:
+def screening_rows(stages: Sequence[dict]) -> list[dict] | None:
+    """Every stage's screening as one list: per tuner {"name", "mu_star", "sigma", "rank"
+    (within its stage), "relative", "stage", "method", "simulations" (of that stage's
+    screening)}; None when no stage screened."""
+    rows = [
+        {
+            **row,
+            "stage": s["name"],
+            "method": s["screening"]["method"],
+            "simulations": s["screening"]["simulations"],
+        }
+        for s in stages
+        if s["screening"]
+        for row in s["screening"]["tuners"]
+    ]
+    return rows or None
+
+
+def _stage(setup, sim, cls: CalibrationClass, values, run: dict) -> dict:
     goals = [g for g in setup.goals if g.name in cls.goals]
     tuners = [setup.tuner(n) for n in cls.tuners]
     obj = Objective(sim, setup, [(cls.start, cls.stop)], goals, tuners, dict(values))
+    progress = run["progress"]
     report = (lambda info: progress({**info, "stage": cls.name})) if progress else None
-    screening = screen(obj, values, progress=report) if setup.data["screening"] else None
+    options = run["screening"]
+    ranked = screen(obj, values, options, progress=report) if options else None
+    dropped = screening.below(ranked["tuners"], options["drop_below"]) if ranked else []
+    if dropped:
+        kept = [t for t in tuners if t.name not in dropped]
+        spent = obj.evaluations
+        obj = Objective(sim, setup, obj.intervals, goals, kept, dict(values))
+        obj.evaluations = spent
     start_eval = obj.evaluations
-    tracker = _Tracker(obj, start_eval + budget, report, cls.name)
-    started = time.perf_counter()
+    tracker = _Tracker(obj, start_eval + run["budget"], report, cls.name)
     x0 = obj.normalise(values)
-    if method == "least_squares":
+    if run["method"] == "least_squares":
         outcome = fit_least_squares(obj, x0, tracker)
     else:
-        outcome = fit_differential_evolution(obj, seed, tracker)
-    fit_time = time.perf_counter() - started
+        outcome = fit_differential_evolution(obj, run["seed"], tracker)
+    fit_time = time.perf_counter() - tracker.t0
     x = tracker.best_x if tracker.best_x is not None else x0
-    r0 = obj.residuals_of(obj.simulate(obj.values(x)))
-    jac = jacobian(obj, x, r0)
-    ident = setup.data["identifiability"]
-    unc = uncertainty(
-        obj,
-        x,
-        r0,
-        jac,
-        tolerance=ident["tolerance"],
-        n_se=ident["standard_errors"],
-        max_corr=ident["correlation"],
-    )
-    fitted = {t.name: obj.values(x)[t.name] for t in tuners}
+    fitted = obj.values(x)
     return {
         "name": cls.name,
         "interval": [cls.start, cls.stop],
-        "tuners": [t.name for t in tuners],
+        "tuners": [t.name for t in obj.tuners],
+        "screened_out": dropped,
         "goals": [g.name for g in goals],
-        "screening": screening,
-        "start": {t.name: values[t.name] for t in tuners},
-        "values": fitted,
+        "screening": ranked,
+        "start": {t.name: values[t.name] for t in obj.tuners},
+        "values": {t.name: fitted[t.name] for t in obj.tuners},
         "objective": tracker.best,
-        "nrmse": obj.nrmse(obj.simulate(obj.values(x))),
+        "nrmse": obj.nrmse(obj.simulate(fitted)),
         "fit_evaluations": tracker.trace[-1][0] - start_eval if tracker.trace else 0,
         "fit_time": fit_time,
         "evaluations": obj.evaluations,
         "trace": [[n - start_eval, round(t, 4), b] for n, t, b in tracker.trace],
-        "uncertainty": unc,
+        "uncertainty": _uncertainty_at(obj, x, setup.data["identifiability"]),
         **outcome,
     }
+
+
+def _uncertainty_at(obj: Objective, x: np.ndarray, ident: dict) -> dict:
+    r0 = obj.residuals_of(obj.simulate(obj.values(x)))
+    return uncertainty(
+        obj,
+        x,
+        r0,
+        jacobian(obj, x, r0),
+        tolerance=ident["tolerance"],
+        n_se=ident["standard_errors"],
+        max_corr=ident["correlation"],
+    )
 
 
 def _nrmse_over(sim, setup, intervals, values) -> dict[str, float]:
@@ -505,7 +548,7 @@ def _parameters(setup: CalibrationSetup, stages: list[dict], values: dict) -> di
     out = {}
     for t in setup.tuners:
         last = next((s for s in reversed(stages) if t.name in s["tuners"]), None)
-        unc = last["uncertainty"]["tuners"][t.name] if last else {}
+        unc = last["uncertainty"]["tuners"][t.name] if last else _screened_out(t.name, stages)
         out[t.name] = {
             "value": values[t.name],
             "start": t.start,
@@ -517,6 +560,20 @@ def _parameters(setup: CalibrationSetup, stages: list[dict], values: dict) -> di
             "reason": unc.get("reason"),
         }
     return out
+
+
+def _screened_out(name: str, stages: list[dict]) -> dict:
+    """A tuner that no stage fitted: the screening dropped it (it keeps its start value)."""
+    stage = next((s for s in stages if name in s["screened_out"]), None)
+    if stage is None:
+        return {}
+    row = next(r for r in stage["screening"]["tuners"] if r["name"] == name)
+    limit = stage["screening"]["drop_below"]
+    return {
+        "identifiable": False,
+        "reason": f"screened out in {stage['name']}: its mu* is {100 * row['relative']:.2g} % "
+        f"of the largest (drop_below {100 * limit:g} %); kept at its start value",
+    }
 
 
 def model_version(fmu_sha256: str, parameters: dict[str, Any]) -> dict:

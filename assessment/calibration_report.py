@@ -1,14 +1,18 @@
-"""Outputs of a calibration: results.json, fit.csv and an offline plot of measured against
-simulated (calibration.html, plotly with its script inlined)."""
+"""Outputs of a calibration: results.json, fit.csv and an offline page (calibration.html,
+plotly with its script inlined): measured against simulated, and the screening's ranking of
+the tuners as a table and a bar chart."""
 
 from __future__ import annotations
 
+import html
 import json
 import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import plotly.graph_objects as go
+from plotly.subplots import make_subplots
 
 from assessment.calibration import simulated_series
 from assessment.calibration_config import CalibrationSetup
@@ -37,8 +41,80 @@ def write(out: Path, result: dict, setup: CalibrationSetup) -> None:
     values = {name: p["value"] for name, p in result["parameters"].items()}
     simulated = simulated_series(setup, values)
     _write_fit_csv(out / "fit.csv", setup, simulated)
-    figure = fit_figure(setup, simulated, result)
-    figure.write_html(out / "calibration.html", include_plotlyjs=True, full_html=True)
+    page = calibration_html(setup, simulated, result)
+    (out / "calibration.html").write_text(page, encoding="utf-8")
+
+
+def calibration_html(setup: CalibrationSetup, simulated: dict, result: dict) -> str:
+    """The page: the fit's figure, then the screening's table and bar chart (if screened)."""
+    parts = [fit_figure(setup, simulated, result).to_html(include_plotlyjs=True, full_html=False)]
+    rows = result.get("screening")
+    if rows:
+        parts.append(screening_table(rows))
+        figure = screening_figure(rows)
+        parts.append(figure.to_html(include_plotlyjs=False, full_html=False))
+    title = html.escape(f"{result['name']}: calibration")
+    return (
+        f'<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8"><title>{title}</title>'
+        "<style>body{font-family:sans-serif;margin:1em}table{border-collapse:collapse}"
+        "td,th{border:1px solid #ccc;padding:2px 8px;text-align:right}"
+        "td:first-child,td:nth-child(2){text-align:left}</style></head><body>\n"
+        + "\n".join(parts)
+        + "\n</body></html>\n"
+    )
+
+
+def _number(value: float | None) -> str:
+    return "-" if value is None else f"{value:.4g}"
+
+
+def screening_table(rows: list[dict]) -> str:
+    """The ranking per stage: rank, tuner, mu*, sigma, mu* relative to the stage's largest."""
+    first = rows[0]
+    cost = ", ".join(
+        f"{html.escape(stage)}: {n} simulations"
+        for stage, n in dict((r["stage"], r["simulations"]) for r in rows).items()
+    )
+    body = "".join(
+        f"<tr><td>{html.escape(r['stage'])}</td><td>{r['rank']}. {html.escape(r['name'])}</td>"
+        f"<td>{_number(r['mu_star'])}</td><td>{_number(r['sigma'])}</td>"
+        f"<td>{_share(r['relative'])}</td></tr>"
+        for r in rows
+    )
+    return (
+        f"<h2>Screening of the tuners ({html.escape(_method(first['method']))})</h2>"
+        "<p>mu*: the mean size of a tuner's elementary effect, the change of the goals in NRMSE "
+        "(normalised by the range of the measured values) per range of its bounds; sigma: the "
+        f"spread of the effect (interactions, nonlinearity). {cost}.</p>"
+        "<table><thead><tr><th>stage</th><th>tuner</th><th>mu*</th><th>sigma</th>"
+        f"<th>of the largest</th></tr></thead><tbody>{body}</tbody></table>"
+    )
+
+
+def _share(value: float | None) -> str:
+    return "-" if value is None else f"{100 * value:.3g} %"
+
+
+def _method(method: str) -> str:
+    return {"morris": "Morris elementary effects", "one_at_a_time": "one at a time"}.get(
+        method, method
+    )
+
+
+def screening_figure(rows: list[dict]) -> go.Figure:
+    """mu* (and sigma, if the method gives one) per tuner as bars, by stage."""
+    labels = [f"{r['stage']}: {r['name']}" for r in rows]
+    fig = go.Figure(go.Bar(x=labels, y=[r["mu_star"] for r in rows], name="mu*"))
+    if any(r["sigma"] is not None for r in rows):
+        fig.add_trace(go.Bar(x=labels, y=[r["sigma"] for r in rows], name="sigma"))
+    fig.update_layout(
+        title=f"Screening ({_method(rows[0]['method'])}): the tuners ranked by mu*",
+        yaxis_title="NRMSE per range of the tuner",
+        barmode="group",
+        height=380,
+        template="plotly_white",
+    )
+    return fig
 
 
 def _write_fit_csv(path: Path, setup: CalibrationSetup, simulated: dict) -> None:
@@ -58,9 +134,6 @@ def _write_fit_csv(path: Path, setup: CalibrationSetup, simulated: dict) -> None
 def fit_figure(setup: CalibrationSetup, simulated: dict, result: dict):
     """One panel per goal: measured and simulated over the whole trend (gaps and warm-ups
     left blank), the calibration classes and the validation interval shaded."""
-    import plotly.graph_objects as go
-    from plotly.subplots import make_subplots
-
     s = setup.series
     times = [iso(float(t)) for t in s.t]
     goals = setup.goals

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from assessment import __version__, kpi, outcome, pipeline
+from assessment import __version__, kpi, outcome, pipeline, screening
 from assessment.config import schema
 from assessment.errors import ConfigError, LoopcheckError
 from assessment.sandbox import SandboxError
@@ -179,7 +179,7 @@ def calibrate(config_path: Path, out: Path, *, progress: bool = True) -> int:
 
     def report(info: dict) -> None:
         if info["phase"] == "screening":
-            print(f"[{info['stage']}] screening {info['tuner']}", file=sys.stderr)
+            print(f"[{info['stage']}] screening {info['done']}/{info['total']}", file=sys.stderr)
         else:
             print(
                 f"[{info['stage']}] simulation {info['evaluations']}: "
@@ -195,6 +195,7 @@ def calibrate(config_path: Path, out: Path, *, progress: bool = True) -> int:
 
 def _print_calibration(out: Path, result: dict) -> None:
     print(f"{result['simulations']} simulations, {result['wall_time']:.1f} s")
+    print("\n".join(screening.lines(result["screening"])) or "screening: off")
     for name, p in result["parameters"].items():
         se = p["standard_error"]
         spread = "" if se is None else f" +- {se:.2g}"

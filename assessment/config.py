@@ -14,7 +14,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from assessment import cost, jsonguard
 from assessment.errors import ConfigError, ConfigIssue
@@ -27,6 +27,9 @@ from assessment.schema_rules import (  # noqa: F401 - schema and fill_defaults a
 from assessment.schema_rules import did_you_mean as _did_you_mean
 from assessment.schema_rules import json_pointer as _pointer
 from assessment.signals import check_spec
+
+if TYPE_CHECKING:  # annotations only: fmu is read lazily by model_issues
+    from assessment.fmu import ModelInfo
 
 #: KPIs that can serve as the index (eta) and as the reference's objective.
 INDEX_KPIS = ("itae", "iae", "ise", "itse")
@@ -58,6 +61,7 @@ class SystemConfig:
     outputs: tuple[str, ...]
     u_scale: float = 1.0
     type: str | None = None
+    model_version: str | None = None  # label of the model that ``parameters`` make
 
     def resolve_fmu(self) -> Path:
         """The FMU file; a bundled model is built on first use."""
@@ -507,6 +511,7 @@ def _build(data: dict) -> Config:
         outputs=tuple(s["outputs"]),
         u_scale=float(s["u_scale"]),
         type=s.get("type"),
+        model_version=s.get("model_version"),
     )
     d = data["doe"]
     doe = DoeConfig(
@@ -598,4 +603,25 @@ def model_issues(cfg: Config) -> list[ConfigIssue]:
         issue = role_issue(info, pointer, name)
         if issue is not None:
             issues.append(issue)
+    return issues + parameter_range_issues(info, cfg.system.parameters)
+
+
+def parameter_range_issues(info: ModelInfo, parameters: Mapping[str, Any]) -> list[ConfigIssue]:
+    """System parameter values outside the min/max that the model description declares."""
+    issues = []
+    for name, value in parameters.items():
+        v = info.variable(name)
+        if v is None or isinstance(value, bool) or not isinstance(value, int | float):
+            continue
+        low = -math.inf if v.min is None else float(v.min)
+        high = math.inf if v.max is None else float(v.max)
+        if not low <= value <= high:
+            pointer = _pointer(["system", "parameters", name])
+            issues.append(
+                ConfigIssue(
+                    pointer,
+                    f"'{name}' = {value:g} lies outside [{v.min or '-inf'}, {v.max or 'inf'}], "
+                    "the range its model description declares",
+                )
+            )
     return issues

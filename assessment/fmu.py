@@ -91,6 +91,8 @@ class VariableInfo:
     unit: str | None = None
     start: str | None = None
     description: str | None = None
+    min: str | None = None  # the declared range, as written (the variable's, else its type's)
+    max: str | None = None
 
     @property
     def is_float(self) -> bool:
@@ -267,6 +269,8 @@ def describe_model(path: str | os.PathLike) -> ModelInfo:
             unit=v.unit or getattr(v.declaredType, "unit", None),
             start=None if v.start is None else str(v.start),
             description=v.description,
+            min=v.min if v.min is not None else getattr(v.declaredType, "min", None),
+            max=v.max if v.max is not None else getattr(v.declaredType, "max", None),
         )
         for v in md.modelVariables
     )

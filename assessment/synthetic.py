@@ -24,6 +24,11 @@ from zoneinfo import ZoneInfo
 
 import numpy as np
 
+from assessment import pipeline
+from assessment.calibration import Simulator
+from assessment.fmu import describe_model
+from models import fmu_path
+
 #: parameter -> (true / model description value, bounds)
 DEFAULT_CHANGES = {
     "V_flow_max": (0.9, (3e-4, 1e-3)),
@@ -76,22 +81,15 @@ def reheater_problem(
     changes: parameter -> (factor, bounds), default DEFAULT_CHANGES. gaps: (from, to) in s
     from the start whose rows are left out; default one of 45 min on each day.
     """
-    from assessment.calibration import Simulator
-    from assessment.fmu import describe_model
-    from models import fmu_path
-
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     changes = DEFAULT_CHANGES if changes is None else changes
-    fmu = fmu_path("reheater")
-    info = describe_model(fmu)
-    nominal = {name: float(info.variable(name).start) for name in changes}
-    true = {name: nominal[name] * f for name, (f, _) in changes.items()}
+    nominal, true = true_parameters(changes)
     n = int(round(hours * 3600.0 / step)) + 1
     u = inputs(n, step, seed)
     t = start + step * np.arange(n)
     outputs = ["T_air_out", "T_f_out", "V_flow_primary"]
-    sim = Simulator(fmu, t=t, inputs=u, outputs=outputs, fixed=FIXED)
+    sim = Simulator(fmu_path("reheater"), t=t, inputs=u, outputs=outputs, fixed=FIXED)
     clean = sim.run(true, 0, n)
     rng = np.random.default_rng(seed + 1)
     measured = {
@@ -104,15 +102,47 @@ def reheater_problem(
         gaps = [(0.3 * half, 0.3 * half + 2700.0), (1.5 * half, 1.5 * half + 2700.0)]
     path = folder / "reheater_trend.csv"
     _write_csv(path, t - start, start, u, measured, gaps)
-    config = {
+    return {
+        "config": _calibration_config(path, step, half, changes),
+        "true": true,
+        "nominal": nominal,
+        "trend": path,
+        "inputs": u,
+        "outputs": clean,
+    }
+
+
+def true_parameters(changes: dict) -> tuple[dict[str, float], dict[str, float]]:
+    """The model description's values of the changed parameters and the true plant's."""
+    info = describe_model(fmu_path("reheater"))
+    nominal = {name: float(info.variable(name).start) for name in changes}
+    return nominal, {name: nominal[name] * f for name, (f, _) in changes.items()}
+
+
+def _calibration_config(path: Path, step: float, half: float, changes: dict) -> dict:
+    """The flow by the pump characteristic, then the temperatures by the thermal parameters,
+    on day 1; day 2 validates."""
+    classes = [
+        {
+            "name": "hydraulics",
+            "start": 0.0,
+            "stop": half,
+            "tuners": [x for x in changes if x == "V_flow_max"],
+            "goals": ["flow"],
+        },
+        {
+            "name": "thermal",
+            "start": 0.0,
+            "stop": half,
+            "tuners": [x for x in changes if x != "V_flow_max"],
+            "goals": ["air out", "forward"],
+        },
+    ]
+    return {
         "name": "synthetic reheater",
         "model": "reheater",
         "parameters": dict(FIXED),
-        "trend": {
-            "file": str(path),
-            "timezone": ZONE,
-            "change_of_value": ["valve"],
-        },
+        "trend": {"file": str(path), "timezone": ZONE, "change_of_value": ["valve"]},
         "step": step,
         "max_gap": 900.0,
         "warmup": 1800.0,
@@ -129,34 +159,101 @@ def reheater_problem(
             {"name": "forward", "measured": "forward", "simulated": "T_f_out"},
         ],
         "tuners": [{"name": name, "bounds": list(bounds)} for name, (_, bounds) in changes.items()],
-        "classes": [
-            {
-                "name": "hydraulics",
-                "start": 0.0,
-                "stop": half,
-                "tuners": [x for x in changes if x == "V_flow_max"],
-                "goals": ["flow"],
-            },
-            {
-                "name": "thermal",
-                "start": 0.0,
-                "stop": half,
-                "tuners": [x for x in changes if x != "V_flow_max"],
-                "goals": ["air out", "forward"],
-            },
-        ],
+        "classes": classes if "V_flow_max" in changes else classes[1:],
         "validation": {"start": half, "stop": 2 * half},
     }
-    if "V_flow_max" not in changes:
-        config["classes"] = config["classes"][1:]
+
+
+# --------------------------------------------------------------------------- a measured step
+
+#: The step test's trend points: setpoint, air outlet temperature, pump speed, air inlet
+STEP_POINTS = {"r": "Sollwert", "y": "Zuluft", "u": "Pumpe", "T_air_in": "Aussenluft"}
+
+
+def step_test(
+    folder: str | Path,
+    *,
+    seed: int = 0,
+    noise: float = 0.1,
+    disturbance_noise: float = 0.1,
+    t_air_in: tuple[float, float] = (289.15, 283.15),
+    ramp: float = 1200.0,
+    start: float = DEFAULT_START,
+) -> dict:
+    """A measured setpoint step of the true plant's pump loop while the air inlet temperature
+    falls: the bundled pump loop with DEFAULT_CHANGES applied (system.parameters), its PI
+    (Kp 6 %/K, Ti 200 s), the setpoint 292.15 -> 297.55 K at the step, T_air_in ramping from
+    t_air_in[0] to t_air_in[1] over ``ramp`` s from the step on. Written as a BMS logs it at
+    1 s (local Berlin time, semicolons, decimal commas, degC), with 300 s of the steady state
+    before the step and noise of ``noise`` K on the air outlet and ``disturbance_noise`` K on
+    the air inlet temperature (the setpoint and the pump speed exact).
+
+    Returns {"config" (the loopcheck config of the run), "trend" (path), "true" (parameters),
+    "t_step" (s since the epoch), "clean" (noise-free y at the trend's samples), "points"
+    (STEP_POINTS), "noise"}.
+    """
+    _, true = true_parameters(DEFAULT_CHANGES)
+    low, high = t_air_in
+    config = {
+        "name": "synthetic pump loop step",
+        "system": {"type": "reheater-pump-loop", "parameters": dict(true)},
+        "controller": {"type": "pid", "kp": 6.0, "ti": 200.0, "td": 0.0},
+        "doe": {
+            "n_scenarios": 1,
+            "setpoint": {"function": "step", "initial": 292.15, "final": 297.55},
+            "disturbances": [
+                {
+                    "variable": "T_air_in",
+                    "function": "ramp",
+                    "initial": low,
+                    "final": high,
+                    "duration": ramp,
+                }
+            ],
+        },
+        "simulation": {"time": 3600.0, "initialization_time": 1800.0, "step": 1.0},
+    }
+    planned = pipeline.plan(config)
+    run = pipeline.run_tested(planned["config"], planned["scenarios"][0])
+    if run["status"] != "ok":
+        raise RuntimeError(f"the synthetic step test failed: {run['error']['message']}")
+    traj, pre = run["tested"]["trajectory"], 300
+    clean = {
+        "r": np.concatenate([np.full(pre, 292.15), traj["r"]]),
+        "y": np.concatenate([np.full(pre, run["start"]["y"]), traj["y"]]),
+        "u": np.concatenate([np.full(pre, run["start"]["u"]), traj["u"]]),
+        "T_air_in": np.concatenate([np.full(pre, low), traj["z"]["T_air_in"]]),
+    }
+    rng = np.random.default_rng(seed)
+    logged = dict(clean)
+    for name, sd in (("y", noise), ("T_air_in", disturbance_noise)):
+        logged[name] = clean[name] + rng.normal(0.0, sd, clean[name].size)
+    rel = np.arange(-pre, len(traj["t"]), dtype=float)
+    path = Path(folder) / "pump_step.csv"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    header = [f"{STEP_POINTS[k]} [{'%' if k == 'u' else 'degC'}]" for k in logged]
+    cells = [v if k == "u" else v - 273.15 for k, v in logged.items()]
+    _write_rows(path, start + rel, header, cells, digits=5)
     return {
         "config": config,
-        "true": true,
-        "nominal": nominal,
         "trend": path,
-        "inputs": u,
-        "outputs": clean,
+        "true": true,
+        "t_step": start,
+        "clean": clean["y"],
+        "points": dict(STEP_POINTS),
+        "noise": noise,
     }
+
+
+def _write_rows(path: Path, times, header: list[str], columns: list, *, digits: int) -> None:
+    """A wide trend: Berlin local time, then the columns, semicolons and decimal commas."""
+    zone = ZoneInfo(ZONE)
+    lines = [";".join(["Zeit", *header])]
+    for k, t in enumerate(times):
+        local = datetime.fromtimestamp(float(t), UTC).astimezone(zone).replace(tzinfo=None)
+        row = [f"{c[k]:.{digits}f}".replace(".", ",") for c in columns]
+        lines.append(";".join([local.isoformat(sep=" "), *row]))
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
 
 
 def _write_csv(path: Path, rel: np.ndarray, start: float, u: dict, y: dict, gaps) -> None:

@@ -87,9 +87,10 @@ def test_calibration_improves_on_the_start(calibrated):
 @pytest.mark.slow
 def test_screening_ranks_the_coil_above_the_pipe_loss(calibrated):
     _, result = calibrated
-    thermal = next(s for s in result["stages"] if s["name"] == "thermal")
-    ranking = [row["name"] for row in thermal["screening"]]
+    thermal = [row for row in result["screening"] if row["stage"] == "thermal"]
+    ranking = [row["name"] for row in sorted(thermal, key=lambda row: row["rank"])]
     assert ranking.index("Q_nom") < ranking.index("UA_pipe")
+    assert ranking[-1] == "UA_pipe"
 
 
 @pytest.mark.slow
@@ -179,7 +180,11 @@ def test_calibrate_command_writes_results_and_plot(problem, tmp_path, capsys):
     assert "V_flow_max" in result["model_version"]["parameters"]
     assert (tmp_path / "out" / "calibration.html").stat().st_size > 100_000
     assert (tmp_path / "out" / "fit.csv").read_text().startswith("time,measured.flow")
-    assert "V_flow_max =" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "V_flow_max =" in out
+    assert "screening [hydraulics] 1. V_flow_max: mu* " in out
+    assert result["screening"][0]["method"] == "morris"
+    assert result["screening"][0]["simulations"] == 2 * 10  # 10 paths of 1 tuner + 1
 
 
 def test_calibrate_command_rejects_a_bad_config(tmp_path, capsys):

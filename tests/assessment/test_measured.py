@@ -11,6 +11,7 @@ import pytest
 
 from assessment import kpi, pipeline
 from assessment.measured import assess_steps, compare, find_steps, nrmse, replay_step
+from assessment.synthetic import step_test
 from assessment.trends import Series, read_trend, resample
 
 # 25 Oct 2026 01:50 UTC = 02:50 CEST; the window crosses the end of DST (03:00 CEST -> 02:00 CET)
@@ -170,3 +171,63 @@ def test_nrmse_is_eq_5():
     y = np.array([0.0, 2.0, 4.0])
     s = np.array([1.0, 2.0, 3.0])
     assert nrmse(y, s) == pytest.approx(np.sqrt(2.0 / 3.0) / 4.0)
+
+
+# -- replay with measured disturbances on the synthetic plant -----------------------------------
+
+
+def disturbed_step(folder, **kwargs):
+    """The true plant's pump loop stepped while T_air_in falls 6 K over 20 min, logged with
+    noise (``assessment.synthetic.step_test``): the trend resampled, its step, the noise floor
+    (eq. 5 of the measured y against the noise-free y over the window)."""
+    made = step_test(folder, **kwargs)
+    p = made["points"]
+    trend = read_trend(
+        made["trend"],
+        timezone="Europe/Berlin",
+        target_units={p["r"]: "K", p["y"]: "K", p["u"]: "%", p["T_air_in"]: "K"},
+    )
+    series = resample(trend, step=1.0, max_gap=60.0)
+    (step,) = assess_steps(series, r=p["r"], y=p["y"], u=p["u"], window=1800.0)
+    k = int(np.searchsorted(series.t, step["t_step"]))
+    floor = nrmse(series.values[p["y"]][k : k + 1801], made["clean"][-1801:])
+    return made, series, step, floor
+
+
+@pytest.fixture(scope="module")
+def disturbed(tmp_path_factory):
+    """0.1 K noise on the air outlet and the air inlet temperature."""
+    return disturbed_step(tmp_path_factory.mktemp("disturbed"))
+
+
+def replay_of(made, series, step, **kwargs):
+    p = made["points"]
+    return replay_step(made["config"], series, step, r=p["r"], y=p["y"], u=p["u"], **kwargs)
+
+
+def with_disturbance(made) -> dict:
+    return {"disturbances": {"T_air_in": made["points"]["T_air_in"]}}
+
+
+@pytest.mark.slow
+def test_replay_with_an_exact_disturbance_log_is_at_the_noise_floor(tmp_path):
+    # only y is noisy: the replay of the true plant leaves the measurement noise alone
+    made, series, step, floor = disturbed_step(tmp_path, disturbance_noise=0.0)
+    assert 0.01 < floor < 0.03
+    assert replay_of(made, series, step, **with_disturbance(made))["nrmse_y"] <= 1.01 * floor
+
+
+@pytest.mark.slow
+def test_replay_with_the_measured_disturbance_matches_within_the_noise(disturbed):
+    # the logged air inlet temperature carries 0.1 K noise too, which the replay feeds to the
+    # plant: its response to that noise (about 0.06 K RMS) adds to the floor of y's own noise
+    made, series, step, floor = disturbed
+    replay = replay_of(made, series, step, **with_disturbance(made))
+    assert replay["disturbances"] == {"T_air_in": "Aussenluft"}
+    assert replay["nrmse_y"] <= 1.2 * floor
+
+
+@pytest.mark.slow
+def test_replay_that_ignores_the_disturbance_does_not_match(disturbed):
+    made, series, step, floor = disturbed
+    assert replay_of(made, series, step)["nrmse_y"] > 5.0 * floor
