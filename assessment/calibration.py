@@ -267,7 +267,7 @@ def screen(
 
     names = [t.name for t in obj.tuners]
     ranked = screening.screen(f, names, obj.normalise(values), options, progress=progress)
-    return {**ranked, "drop_below": options["drop_below"]}
+    return {**ranked, "drop_below": options.get("drop_below")}
 
 
 # --------------------------------------------------------------------------- fitting

@@ -12,9 +12,11 @@ parameters, the noise floor. The differential evolution arm has scipy's defaults
 thousand on a machine that others share.
 
 Also: the time of one simulation of a day through the engine's loop against a plain Python
-loop over fmpy's FMU2Slave (setReal, doStep, getReal) on the same FMU and inputs.
+loop over fmpy's FMU2Slave (setReal, doStep, getReal) on the same FMU and inputs; and the
+screening of the four tuners on day 1 from their start values (Morris with --trajectories paths
+and one-at-a-time): simulations, wall time and the ranking by mu* with sigma.
 
-    python bench/bench_calibration.py [--hours 48] [--de-cap 2000] [--skip-de]
+    python bench/bench_calibration.py [--hours 48] [--de-cap 2000] [--skip-de] [--skip-fit]
 
 Prints a table; asserts nothing.
 """
@@ -30,11 +32,13 @@ import time
 from pathlib import Path
 
 import numpy as np
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from assessment.calibration import Objective, Simulator, calibrate  # noqa: E402
+from assessment.calibration import Objective, Simulator, calibrate, screen  # noqa: E402
 from assessment.calibration_config import load_calibration  # noqa: E402
 from assessment.synthetic import FIXED, reheater_problem  # noqa: E402
 
@@ -56,9 +60,6 @@ def reached(trace: list, target: float) -> tuple[int | None, float | None]:
 
 def plain_fmpy_day(setup, inputs: dict, values: dict, n: int) -> float:
     """Seconds of one run of n steps through fmpy's FMU2Slave."""
-    from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Slave
-
     md = read_model_description(str(setup.fmu_path))
     unzip = extract(str(setup.fmu_path))
     vr = {v.name: v.valueReference for v in md.modelVariables}
@@ -106,6 +107,8 @@ def main() -> None:
     ap.add_argument("--de-cap", type=int, default=2000, help="simulations of the DE arm at most")
     ap.add_argument("--within", type=float, default=0.01)
     ap.add_argument("--skip-de", action="store_true")
+    ap.add_argument("--skip-fit", action="store_true", help="only the one-run time and screening")
+    ap.add_argument("--trajectories", type=int, default=10, help="Morris paths of the screening")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     folder = Path(tempfile.mkdtemp(prefix="bench_calibration_"))
@@ -126,6 +129,40 @@ def main() -> None:
     ours = statistics.median(engine_day(setup, u, problem["true"], n_day) for _ in range(3))
     print(f"one simulation of {n_day} steps: engine {ours:.3f} s, plain fmpy loop {plain:.3f} s")
 
+    screening_table(setup, args)
+    if args.skip_fit:
+        return
+    fit_table(setup, problem, target, args)
+
+
+def screening_table(setup, args) -> None:
+    cls = setup.classes[0]
+    print()
+    print("| screening | simulations | wall s | ranking: tuner mu* (sigma), NRMSE per range |")
+    print("|---|---|---|---|")
+    methods = [
+        {"method": "morris", "trajectories": args.trajectories, "levels": 4, "seed": args.seed},
+        {"method": "one_at_a_time"},
+    ]
+    for options in methods:
+        sim = Simulator.from_setup(setup)
+        obj = Objective(sim, setup, [(cls.start, cls.stop)], setup.goals, setup.tuners)
+        starts = {t.name: t.start for t in setup.tuners}
+        started = time.perf_counter()
+        out = screen(obj, starts, options)
+        seconds = time.perf_counter() - started
+        ranking = ", ".join(
+            f"{r['rank']}. {r['name']} {r['mu_star']:.3g}"
+            + ("" if r["sigma"] is None else f" ({r['sigma']:.2g})")
+            for r in out["tuners"]
+        )
+        label = options["method"] + (
+            f" (r = {args.trajectories})" if options["method"] == "morris" else ""
+        )
+        print(f"| {label} | {out['simulations']} | {seconds:.1f} | {ranking} |")
+
+
+def fit_table(setup, problem, target, args) -> None:
     rows = []
     arms = [("least squares (trf)", "least_squares", 500)]
     if not args.skip_de:
