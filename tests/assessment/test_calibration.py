@@ -178,7 +178,11 @@ def test_calibrate_command_writes_results_and_plot(problem, tmp_path, capsys):
     result = json.loads((tmp_path / "out" / "results.json").read_text())
     assert result["model_version"]["fmu_sha256"] == result["fmu_sha256"]
     assert "V_flow_max" in result["model_version"]["parameters"]
-    assert (tmp_path / "out" / "calibration.html").stat().st_size > 100_000
+    page = (tmp_path / "out" / "calibration.html").read_text(encoding="utf-8")
+    assert len(page) > 100_000
+    assert "Screening of the tuners (Morris elementary effects)" in page
+    assert "<td>hydraulics</td><td>1. V_flow_max</td>" in page
+    assert '"name":"mu*"' in page and '"name":"sigma"' in page  # the bar chart's two series
     assert (tmp_path / "out" / "fit.csv").read_text().startswith("time,measured.flow")
     out = capsys.readouterr().out
     assert "V_flow_max =" in out
