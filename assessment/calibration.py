@@ -240,9 +240,9 @@ class Objective:
 # --------------------------------------------------------------------------- screening
 
 
-def screening_options(setup: CalibrationSetup) -> dict[str, Any] | None:
+def screening_options(setup: CalibrationSetup, seed: int | None = None) -> dict[str, Any] | None:
     """The config's ``screening`` with its defaults (true: all defaults), None when false;
-    a seed of null takes the calibration's."""
+    a seed of null takes the calibration's (``seed``, else the config's)."""
     value = setup.data["screening"]
     if value is False:
         return None
@@ -250,7 +250,7 @@ def screening_options(setup: CalibrationSetup) -> dict[str, Any] | None:
     options = {} if value is True else dict(value)
     fill(schema["properties"]["screening"], options, schema)
     if options["seed"] is None:
-        options["seed"] = setup.data["seed"]
+        options["seed"] = setup.data["seed"] if seed is None else seed
     return options
 
 
@@ -418,14 +418,16 @@ def calibrate(
     """Screen and fit every calibration class in order; NRMSE on calibration and validation.
 
     method, seed, max_evaluations: None takes the config's. progress: called with a dict at
-    each improvement and screening run. Returns the results document (see :func:`write`).
+    each screening simulation ({"phase": "screening", "stage", "done", "total"}) and at each
+    improvement of the fit ({"phase": "fit", "stage", "evaluations", "objective"}). Returns
+    the results document (written by :func:`assessment.calibration_report.write`).
     """
     d = setup.data
     run = {
         "method": method or d["method"],
         "seed": d["seed"] if seed is None else seed,
         "budget": max_evaluations or d["max_evaluations"],
-        "screening": screening_options(setup),
+        "screening": screening_options(setup, seed),
         "progress": progress,
     }
     sim = Simulator.from_setup(setup)
