@@ -87,9 +87,10 @@ def test_calibration_improves_on_the_start(calibrated):
 @pytest.mark.slow
 def test_screening_ranks_the_coil_above_the_pipe_loss(calibrated):
     _, result = calibrated
-    thermal = next(s for s in result["stages"] if s["name"] == "thermal")
-    ranking = [row["name"] for row in thermal["screening"]]
+    thermal = [row for row in result["screening"] if row["stage"] == "thermal"]
+    ranking = [row["name"] for row in sorted(thermal, key=lambda row: row["rank"])]
     assert ranking.index("Q_nom") < ranking.index("UA_pipe")
+    assert ranking[-1] == "UA_pipe"
 
 
 @pytest.mark.slow
@@ -177,9 +178,17 @@ def test_calibrate_command_writes_results_and_plot(problem, tmp_path, capsys):
     result = json.loads((tmp_path / "out" / "results.json").read_text())
     assert result["model_version"]["fmu_sha256"] == result["fmu_sha256"]
     assert "V_flow_max" in result["model_version"]["parameters"]
-    assert (tmp_path / "out" / "calibration.html").stat().st_size > 100_000
+    page = (tmp_path / "out" / "calibration.html").read_text(encoding="utf-8")
+    assert len(page) > 100_000
+    assert "Screening of the tuners (Morris elementary effects)" in page
+    assert "<td>hydraulics</td><td>1. V_flow_max</td>" in page
+    assert '"name":"mu*"' in page and '"name":"sigma"' in page  # the bar chart's two series
     assert (tmp_path / "out" / "fit.csv").read_text().startswith("time,measured.flow")
-    assert "V_flow_max =" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "V_flow_max =" in out
+    assert "screening [hydraulics] 1. V_flow_max: mu* " in out
+    assert result["screening"][0]["method"] == "morris"
+    assert result["screening"][0]["simulations"] == 2 * 10  # 10 paths of 1 tuner + 1
 
 
 def test_calibrate_command_rejects_a_bad_config(tmp_path, capsys):
