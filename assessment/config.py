@@ -34,7 +34,7 @@ from models import list_models
 from models.registry import list_system_types, system_type
 
 if TYPE_CHECKING:  # annotations only: fmu is read lazily by model_issues
-    from assessment.fmu import ModelInfo
+    from assessment.fmu_description import ModelInfo
 
 #: KPIs that can serve as the index (eta) and as the reference's objective.
 INDEX_KPIS = ("itae", "iae", "ise", "itse")

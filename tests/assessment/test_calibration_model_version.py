@@ -12,7 +12,7 @@ import pytest
 from assessment import cli, pipeline
 from assessment.config import load_config
 from assessment.errors import ConfigError
-from assessment.fmu import describe_model
+from assessment.fmu_description import describe_model
 from tests.assessment.conftest import fopdt_loop
 
 
