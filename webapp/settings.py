@@ -134,6 +134,7 @@ INSTALLED_APPS = [
     "webapp.sites",
     "webapp.assessments",
     "webapp.api",
+    "webapp.measured",
 ]
 
 MIDDLEWARE = [

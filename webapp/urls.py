@@ -15,5 +15,6 @@ urlpatterns = [
     path("sites/", include("webapp.sites.urls")),
     path("favicon.ico", RedirectView.as_view(url="/static/webapp/favicon.svg", permanent=True)),
     path("api/", include("webapp.api.urls")),
+    path("", include("webapp.measured.urls")),
     path("", include("webapp.assessments.urls")),
 ]

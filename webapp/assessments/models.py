@@ -49,6 +49,12 @@ class SystemModel(Upload):
     model_name = models.CharField(max_length=200, blank=True, default="")
     model_info = models.JSONField(default=dict)
     warnings = models.JSONField(default=list)
+    # A model version: the parent's FMU with calibrated parameter values (webapp.measured).
+    parent = models.ForeignKey(
+        "self", null=True, blank=True, on_delete=models.SET_NULL, related_name="versions"
+    )
+    version = models.PositiveIntegerField(default=1)
+    parameters = models.JSONField(default=dict, help_text="Start values the engine applies.")
 
     def variables(self, causality: str) -> list[dict]:
         """The model description's variables of one causality (input, output, parameter)."""

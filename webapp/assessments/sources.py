@@ -92,6 +92,9 @@ def engine_config(config: dict, *, site_id: int, system_model=None) -> dict:
         system = {"type": system} if isinstance(system, str) else dict(system or {})
         system.pop("model", None)
         system["fmu"] = blobs.fmu_path(system_model)  # this host's copy
+        own = system.get("parameters", {})
+        if system_model.parameters and isinstance(own, dict):  # a model version's values
+            system["parameters"] = {**system_model.parameters, **own}  # the config's win
         engine["system"] = system
     specs = [(p, s) for p, s in signal_specs(engine) if series_id(s) is not None]
     ids = {series_id(s) for _, s in specs}

@@ -119,7 +119,11 @@ def choices(site_models) -> list[SystemChoice]:
         for m in library_models()
     ]
     out += [
-        SystemChoice(key=f"model:{m.pk}", label=f"{m.name} (uploaded FMU)", system_model=m)
+        SystemChoice(
+            key=f"model:{m.pk}",
+            label=f"{m.name} ({f'model version {m.version}' if m.parent_id else 'uploaded FMU'})",
+            system_model=m,
+        )
         for m in site_models
     ]
     return out

@@ -1,0 +1,276 @@
+"""Calibrations of a trend's system model: the engine's calibration config built from a request
+(no server paths in it), the run with its progress stored, and the calibrated model stored as a
+new version of the system model.
+
+A request is the part of a calibration config (``assessment/schema/calibration.schema.json``)
+that is the engineer's: goals, tuners with bounds, classes, validation, parameters held fixed,
+warmup, method, seed and max_evaluations. The FMU, the trend file with its reading options and
+units, and the FMU inputs come from the trend and its mapping.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+
+from django.db import transaction
+from django.utils import timezone
+
+from assessment.calibration import calibrate, simulated_series
+from assessment.calibration_config import load_calibration
+from assessment.calibration_report import _clean, fit_figure
+from assessment.errors import ConfigError, ConfigIssue, LoopcheckError
+from webapp.assessments import blobs
+from webapp.assessments.figures import figure_json
+from webapp.assessments.models import SystemModel
+from webapp.measured.models import Calibration, CalibrationStatus, Trend
+from webapp.measured.trendfile import local_file, options_of, variables
+
+log = logging.getLogger("webapp.measured")
+
+REQUEST_KEYS = (
+    "parameters",
+    "goals",
+    "tuners",
+    "classes",
+    "validation",
+    "warmup",
+    "method",
+    "seed",
+    "max_evaluations",
+    "screening",
+    "identifiability",
+)
+#: Seconds between two progress writes of a running calibration.
+PROGRESS_EVERY = 0.3
+
+
+def engine_config(trend: Trend, request: dict) -> dict:
+    """The calibration config the engine runs: ``request`` with this host's paths of the FMU
+    and the trend, the trend's options and units, and its mapped inputs."""
+    model = trend.system_model
+    options = options_of(trend.options)
+    known = variables(model)
+    inputs = {
+        m["variable"]: point
+        for point, m in trend.mapping.items()
+        if known.get(m["variable"], {}).get("causality") == "input"
+    }
+    units = {p: m["unit"] for p, m in trend.mapping.items() if m.get("unit")}
+    config = {k: request[k] for k in REQUEST_KEYS if k in request}
+    # A model version's values are the model: held unless tuned or given.
+    held = {k: v for k, v in model.parameters.items() if k not in _tuned(request)}
+    config["parameters"] = {**held, **(request.get("parameters") or {})}
+    config.update(
+        name=request.get("name") or f"calibration of {model.name}",
+        fmu=str(blobs.fmu_path(model)),
+        trend={
+            "file": str(local_file(trend)),
+            "timezone": options["timezone"],
+            "time_column": options["time_column"],
+            "units": units,
+            "change_of_value": options["change_of_value"],
+        },
+        step=options["step"],
+        max_gap=options["max_gap"],
+        inputs=inputs,
+    )
+    return config
+
+
+def _tuned(request: dict) -> set:
+    tuners = request.get("tuners")
+    if not isinstance(tuners, list):
+        return set()
+    return {t.get("name") for t in tuners if isinstance(t, dict)}
+
+
+def check(trend: Trend, request: dict) -> list[ConfigIssue]:
+    """Every problem of ``request`` on this trend (schema, model description, trend), with
+    the JSON pointers of the config (none when it can run)."""
+    if not trend.mapping:
+        return [ConfigIssue("/inputs", "map the trend's points to the FMU's variables first")]
+    try:
+        load_calibration(engine_config(trend, request))
+    except ConfigError as exc:
+        return list(exc.issues)
+    except LoopcheckError as exc:
+        return [ConfigIssue("", exc.message)]
+    return []
+
+
+def start(trend: Trend, request: dict, user, *, name: str = "") -> Calibration:
+    """Store a calibration of ``trend`` and queue its task once the transaction commits."""
+    from webapp.measured.tasks import run_calibration  # tasks imports this module
+
+    calibration = Calibration.objects.create(
+        site=trend.site,
+        trend=trend,
+        name=name or request.get("name") or f"calibration of {trend.name}",
+        request=request,
+        progress={"percent": 0.0, "phase": "queued"},
+        created_by=user,
+    )
+    pk = calibration.pk
+    transaction.on_commit(lambda: _send(run_calibration, pk))
+    return calibration
+
+
+def _send(task, pk: int) -> None:
+    try:
+        task.apply_async((pk,), task_id=f"loopcheck-calibration-{pk}")
+    except Exception as exc:  # noqa: BLE001 - kombu's and redis's connection errors differ
+        log.warning("could not queue calibration %s", pk, exc_info=True)
+        Calibration.objects.filter(pk=pk).update(
+            status=CalibrationStatus.FAILED,
+            error={
+                "code": "broker_unavailable",
+                "message": f"the task queue cannot be reached ({exc})",
+            },
+            finished_at=timezone.now(),
+        )
+
+
+class _Progress:
+    """The engine's progress reports as a percentage stored on the row (at most every
+    PROGRESS_EVERY s). Each stage is an equal share; within one, the evaluations against the
+    screening (2 per tuner) plus about eight Jacobian rounds (p + 1 each)."""
+
+    def __init__(self, pk: int, setup):
+        self.pk = pk
+        self.stages = [c.name for c in setup.classes]
+        self.expected = {c.name: 2 * len(c.tuners) + 8 * (len(c.tuners) + 1) for c in setup.classes}
+        self.last = 0.0
+
+    def percent(self, info: dict) -> float:
+        stage = info.get("stage")
+        i = self.stages.index(stage) if stage in self.stages else 0
+        within = min(0.95, info.get("evaluations", 0) / max(1, self.expected.get(stage, 1)))
+        return round(min(99.0, 100.0 * (i + within) / max(1, len(self.stages))), 1)
+
+    def __call__(self, info: dict) -> None:
+        now = time.monotonic()
+        if now - self.last < PROGRESS_EVERY:
+            return
+        self.last = now
+        objective = info.get("objective")
+        progress = {
+            "percent": self.percent(info),
+            "phase": info.get("phase"),
+            "stage": info.get("stage"),
+            "evaluations": info.get("evaluations"),
+            "objective": objective if objective is None or math.isfinite(objective) else None,
+        }
+        Calibration.objects.filter(pk=self.pk).update(progress=progress)
+
+
+def run(pk: int) -> None:
+    """Run calibration ``pk`` in this process: load, calibrate, store the result and the fit
+    figure; a config or simulation problem fails it with its message."""
+    calibration = Calibration.objects.select_related("trend__system_model").get(pk=pk)
+    if calibration.status in (CalibrationStatus.DONE, CalibrationStatus.FAILED):
+        return
+    Calibration.objects.filter(pk=pk).update(
+        status=CalibrationStatus.RUNNING, started_at=timezone.now()
+    )
+    try:
+        setup = load_calibration(engine_config(calibration.trend, calibration.request))
+        result = calibrate(setup, progress=_Progress(pk, setup))
+        values = {name: p["value"] for name, p in result["parameters"].items()}
+        figure = fit_figure(setup, simulated_series(setup, values), result)
+    except ConfigError as exc:
+        _fail(
+            pk,
+            {"code": exc.code, "message": exc.message, "issues": [i.to_dict() for i in exc.issues]},
+        )
+        return
+    except (LoopcheckError, ValueError) as exc:
+        message = getattr(exc, "message", None) or str(exc)
+        _fail(pk, {"code": getattr(exc, "code", "calibration_failed"), "message": message})
+        return
+    result = _clean(result)
+    result.pop("fmu", None)  # a path of the worker host
+    result["config"]["fmu"] = calibration.trend.system_model.original_filename
+    result["config"]["trend"]["file"] = calibration.trend.original_filename
+    Calibration.objects.filter(pk=pk).update(
+        status=CalibrationStatus.DONE,
+        result=result,
+        figure=figure_json(figure),
+        progress={"percent": 100.0, "phase": "done", "evaluations": result["simulations"]},
+        finished_at=timezone.now(),
+    )
+
+
+def _fail(pk: int, error: dict) -> None:
+    Calibration.objects.filter(pk=pk).update(
+        status=CalibrationStatus.FAILED, error=error, finished_at=timezone.now()
+    )
+
+
+def recovery(result: dict) -> list[dict]:
+    """One row per tuner: value, start, bounds, unit, standard error, relative standard
+    error, the tuners it correlates with, identifiable and why not."""
+    rows = []
+    last = {}
+    for stage in result.get("stages") or []:
+        for name, u in ((stage.get("uncertainty") or {}).get("tuners") or {}).items():
+            last[name] = u
+    for name, p in (result.get("parameters") or {}).items():
+        rows.append(
+            {"name": name, **p, "correlated_with": last.get(name, {}).get("correlated_with", [])}
+        )
+    return rows
+
+
+def screening(result: dict) -> list[dict]:
+    """The screening ranking: the result's own (``result["screening"]``) when it has one,
+    else each stage's one-at-a-time ranking, named by stage."""
+    if result.get("screening"):
+        return [{"stage": None, **row} for row in result["screening"]]
+    return [
+        {"stage": stage["name"], **row}
+        for stage in result.get("stages") or []
+        for row in stage.get("screening") or []
+    ]
+
+
+def store_version(calibration: Calibration, user) -> SystemModel:
+    """The calibrated model as a new version of the trend's system model: the same FMU, the
+    parent's parameter values with the calibrated ones over them, the next version number of
+    the site's models of that FMU. Returns the version already stored if there is one."""
+    if calibration.model_version_id:
+        return calibration.model_version
+    if calibration.status != CalibrationStatus.DONE or not calibration.result:
+        raise ValueError("only a finished calibration can be stored as a model version")
+    parent = calibration.trend.system_model
+    calibrated = {n: p["value"] for n, p in calibration.result["parameters"].items()}
+    with transaction.atomic():
+        family = SystemModel.objects.select_for_update().filter(
+            site_id=parent.site_id, sha256=parent.sha256
+        )
+        number = 1 + max([m.version for m in family] or [0])
+        root = parent
+        while root.parent_id:
+            root = root.parent
+        version = SystemModel(
+            site_id=parent.site_id,
+            name=f"{root.name} v{number}",
+            description=f"{parent.name} calibrated by '{calibration.name}'",
+            original_filename=parent.original_filename,
+            sha256=parent.sha256,
+            size_bytes=parent.size_bytes,
+            fmi_version=parent.fmi_version,
+            model_name=parent.model_name,
+            model_info=parent.model_info,
+            warnings=parent.warnings,
+            uploaded_by=user,
+            parent=parent,
+            version=number,
+            parameters={**parent.parameters, **calibrated},
+        )
+        version.file.name = parent.file.name  # the same stored FMU
+        version.save()
+        calibration.model_version = version
+        calibration.save(update_fields=["model_version"])
+    return version

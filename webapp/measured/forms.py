@@ -1,0 +1,150 @@
+"""The measured data's page forms: a trend upload, and the mapping and calibration request read
+from the posted rows (one row per point, tuner or class)."""
+
+from __future__ import annotations
+
+from django import forms
+
+from webapp.measured.trendfile import variables
+
+N_TUNERS = 6
+N_CLASSES = 3
+
+
+class TrendUploadForm(forms.Form):
+    name = forms.CharField(max_length=200, required=False, help_text="Default: the file's name.")
+    system_model = forms.ModelChoiceField(queryset=None, help_text="The FMU the trend is of.")
+    file = forms.FileField(label="trend csv")
+    timezone = forms.CharField(
+        required=False,
+        initial="Europe/Berlin",
+        help_text="IANA name, for local times without an offset.",
+    )
+    time_column = forms.CharField(required=False, help_text="Default: detected.")
+    step = forms.FloatField(initial=60.0, min_value=1e-3, help_text="Resampling step (s).")
+    max_gap = forms.FloatField(
+        initial=900.0, min_value=1e-3, help_text="A longer silence (s) is a gap, cut out."
+    )
+    change_of_value = forms.CharField(
+        required=False, help_text="Points logged on change only, comma separated."
+    )
+
+    def __init__(self, *args, models=None, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.fields["system_model"].queryset = models
+
+    def options(self) -> dict:
+        d = self.cleaned_data
+        return {k: d[k] for k in ("timezone", "time_column", "step", "max_gap", "change_of_value")}
+
+
+def mapping_rows(trend) -> list[dict]:
+    """The mapping form's rows: point, detected unit, mapped variable and unit."""
+    rows = []
+    for i, p in enumerate(trend.detected.get("points", [])):
+        entry = trend.mapping.get(p["name"], {})
+        rows.append(
+            {
+                "index": i,
+                "name": p["name"],
+                "detected": p.get("unit"),
+                "variable": entry.get("variable", ""),
+                "unit": entry.get("unit", p.get("unit") or ""),
+            }
+        )
+    return rows
+
+
+def mapping_from_post(trend, post) -> dict:
+    """point -> {"variable", "unit"} of the rows given a variable."""
+    out = {}
+    for row in mapping_rows(trend):
+        variable = post.get(f"var-{row['index']}", "").strip()
+        if variable:
+            out[row["name"]] = {"variable": variable, "unit": post.get(f"unit-{row['index']}", "")}
+    return out
+
+
+def goal_rows(trend) -> list[dict]:
+    """The mapped points whose variable is an FMU output: the candidate goals."""
+    known = variables(trend.system_model)
+    return [
+        {"index": i, "point": p, "variable": m["variable"]}
+        for i, (p, m) in enumerate(sorted(trend.mapping.items()))
+        if known.get(m["variable"], {}).get("causality") in ("output", "local")
+    ]
+
+
+def _float(post, key: str, errors: list, *, scale: float = 1.0) -> float | None:
+    text = post.get(key, "").strip().replace(",", ".")
+    if not text:
+        return None
+    try:
+        return float(text) * scale
+    except ValueError:
+        errors.append(f"{key}: '{text[:20]}' is not a number")
+        return None
+
+
+def _names(text: str) -> list[str]:
+    return [n.strip() for n in text.split(",") if n.strip()]
+
+
+def request_from_post(trend, post) -> tuple[dict, list[str]]:
+    """The calibration request of the page's rows (times in hours from the trend's first
+    sample, as seconds in the request) and what could not be read."""
+    errors: list[str] = []
+    goals = [
+        {
+            "name": g["point"],
+            "measured": g["point"],
+            "simulated": g["variable"],
+            "weight": _float(post, f"weight-{g['index']}", errors) or 1.0,
+        }
+        for g in goal_rows(trend)
+        if post.get(f"goal-{g['index']}")
+    ]
+    tuners = []
+    for j in range(N_TUNERS):
+        name = post.get(f"tuner-{j}", "").strip()
+        if name:
+            low, high = _float(post, f"low-{j}", errors), _float(post, f"high-{j}", errors)
+            tuners.append({"name": name, "bounds": [low, high]})
+    classes = []
+    for k in range(N_CLASSES):
+        name = post.get(f"class-{k}", "").strip()
+        if not name:
+            continue
+        c = {"name": name}
+        for part in ("start", "stop"):
+            value = _float(post, f"class-{part}-{k}", errors, scale=3600.0)
+            if value is not None:
+                c[part] = value
+        for part in ("tuners", "goals"):
+            if names := _names(post.get(f"class-{part}-{k}", "")):
+                c[part] = names
+        classes.append(c)
+    request = {"name": post.get("name", "").strip(), "goals": goals, "tuners": tuners}
+    if classes:
+        request["classes"] = classes
+    start = _float(post, "validation-start", errors, scale=3600.0)
+    stop = _float(post, "validation-stop", errors, scale=3600.0)
+    if start is not None and stop is not None:
+        request["validation"] = {"start": start, "stop": stop}
+    held = {}
+    for item in _names(post.get("held", "")):
+        name, _, value = item.partition("=")
+        try:
+            held[name.strip()] = float(value)
+        except ValueError:
+            errors.append(f"held parameters: '{item[:40]}' is not name=number")
+    request["parameters"] = held
+    for key in ("warmup", "max_evaluations"):
+        value = _float(post, key, errors)
+        if value is not None:
+            request[key] = int(value) if key == "max_evaluations" else value
+    if post.get("method"):
+        request["method"] = post["method"]
+    if any(None in t["bounds"] for t in tuners):
+        errors.append("every tuner needs both bounds")
+    return request, errors

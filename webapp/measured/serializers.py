@@ -1,0 +1,160 @@
+"""API representations of trends, calibrations and model versions."""
+
+from __future__ import annotations
+
+from rest_framework import serializers
+
+from webapp.api.serializers import SiteField
+from webapp.assessments.models import SystemModel
+from webapp.measured.models import Calibration, Trend
+from webapp.sites import access
+
+
+class SiteModelField(serializers.PrimaryKeyRelatedField):
+    """A system model of the requesting user's sites; others look as if they did not exist."""
+
+    def get_queryset(self):
+        return access.visible(SystemModel.objects.all(), self.context["request"].user)
+
+
+class TrendSerializer(serializers.ModelSerializer):
+    class Meta:
+        model = Trend
+        fields = [
+            "id",
+            "site",
+            "system_model",
+            "name",
+            "original_filename",
+            "sha256",
+            "size_bytes",
+            "options",
+            "detected",
+            "mapping",
+            "created_at",
+        ]
+        read_only_fields = fields
+
+
+class TrendUploadSerializer(serializers.Serializer):
+    site = SiteField()
+    system_model = SiteModelField()
+    file = serializers.FileField()
+    name = serializers.CharField(max_length=200, required=False, allow_blank=True)
+    timezone = serializers.CharField(required=False, allow_blank=True, allow_null=True)
+    time_column = serializers.CharField(required=False, allow_blank=True, allow_null=True)
+    step = serializers.FloatField(required=False, default=60.0)
+    max_gap = serializers.FloatField(required=False, default=900.0)
+    change_of_value = serializers.ListField(child=serializers.CharField(), required=False)
+
+
+class MappingEntrySerializer(serializers.Serializer):
+    variable = serializers.CharField()
+    unit = serializers.CharField(required=False, allow_blank=True, default="")
+
+
+class MappingSerializer(serializers.Serializer):
+    mapping = serializers.DictField(child=MappingEntrySerializer())
+
+
+class LoopSerializer(serializers.Serializer):
+    r = serializers.CharField(help_text="setpoint point")
+    y = serializers.CharField(help_text="process variable point")
+    u = serializers.CharField(help_text="controller output point (%)")
+    window = serializers.FloatField(required=False, default=1800.0)
+    min_size = serializers.FloatField(required=False, default=0.5)
+    compare = serializers.IntegerField(
+        required=False, help_text="another trend of the same FMU: its steps as 'after'"
+    )
+
+
+class StepSerializer(serializers.Serializer):
+    t_step = serializers.FloatField()
+    time = serializers.CharField()
+    r_before = serializers.FloatField()
+    r_after = serializers.FloatField()
+    window = serializers.FloatField()
+    status = serializers.CharField()
+    reason = serializers.CharField(allow_null=True)
+    kpis = serializers.DictField(child=serializers.FloatField(allow_null=True))
+
+
+class ComparisonRowSerializer(serializers.Serializer):
+    name = serializers.CharField()
+    before = serializers.FloatField(allow_null=True)
+    after = serializers.FloatField(allow_null=True)
+    improvement = serializers.FloatField(allow_null=True)
+
+
+class StepsSerializer(serializers.Serializer):
+    loop = serializers.DictField()
+    steps = StepSerializer(many=True)
+    comparison = ComparisonRowSerializer(many=True, allow_null=True)
+
+
+class CalibrationSerializer(serializers.ModelSerializer):
+    trend = serializers.PrimaryKeyRelatedField(queryset=Trend.objects.none())
+    request = serializers.JSONField(
+        help_text="goals, tuners, classes, validation, parameters, warmup, method, seed, "
+        "max_evaluations as in assessment/schema/calibration.schema.json"
+    )
+
+    class Meta:
+        model = Calibration
+        fields = [
+            "id",
+            "site",
+            "trend",
+            "name",
+            "request",
+            "status",
+            "progress",
+            "error",
+            "model_version",
+            "created_at",
+            "started_at",
+            "finished_at",
+        ]
+        read_only_fields = [f for f in fields if f not in ("id", "trend", "name", "request")]
+        extra_kwargs = {"name": {"required": False}}
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        request = self.context.get("request")
+        if request is not None:
+            self.fields["trend"].queryset = access.visible(Trend.objects.all(), request.user)
+
+
+class ProgressSerializer(serializers.Serializer):
+    id = serializers.IntegerField()
+    status = serializers.CharField()
+    percent = serializers.FloatField()
+    phase = serializers.CharField(allow_null=True)
+    stage = serializers.CharField(allow_null=True, required=False)
+    evaluations = serializers.IntegerField(allow_null=True, required=False)
+    objective = serializers.FloatField(allow_null=True, required=False)
+    error = serializers.DictField(allow_null=True)
+
+
+class ModelVersionSerializer(serializers.ModelSerializer):
+    calibration = serializers.SerializerMethodField()
+
+    class Meta:
+        model = SystemModel
+        fields = [
+            "id",
+            "site",
+            "name",
+            "description",
+            "version",
+            "parent",
+            "parameters",
+            "sha256",
+            "calibration",
+            "created_at",
+        ]
+        read_only_fields = fields
+
+    def get_calibration(self, model) -> int | None:
+        made = getattr(model, "made_by_calibration", None)
+        return made.pk if made is not None else None

@@ -1,0 +1,34 @@
+from django.urls import include, path
+from rest_framework.routers import SimpleRouter
+
+from webapp.measured import api, views
+
+router = SimpleRouter()
+router.register("trends", api.TrendViewSet, basename="trend")
+router.register("calibrations", api.CalibrationViewSet, basename="calibration")
+router.register("model-versions", api.ModelVersionViewSet, basename="model-version")
+
+urlpatterns = [
+    path("measured/", views.index, name="measured"),
+    path("measured/trends/upload/", views.trend_upload, name="measured-trend-upload"),
+    path("measured/trends/<int:pk>/", views.trend_detail, name="measured-trend"),
+    path("measured/trends/<int:pk>/mapping/", views.trend_mapping, name="measured-trend-mapping"),
+    path("measured/trends/<int:pk>/steps/", views.trend_steps, name="measured-trend-steps"),
+    path(
+        "measured/trends/<int:pk>/calibrate/",
+        views.calibration_new,
+        name="measured-calibration-new",
+    ),
+    path("measured/calibrations/<int:pk>/", views.calibration_detail, name="measured-calibration"),
+    path(
+        "measured/calibrations/<int:pk>/progress.json",
+        views.calibration_progress,
+        name="measured-calibration-progress",
+    ),
+    path(
+        "measured/calibrations/<int:pk>/version/",
+        views.calibration_version,
+        name="measured-calibration-version",
+    ),
+    path("api/", include(router.urls)),
+]

@@ -1,0 +1,216 @@
+"""The measured data's pages: trends (upload, what was detected, mapping), their measured step
+responses with KPIs and before/after, calibrations (start, progress, fit) and model versions.
+The rules live in trendfile, steps and calibrations; these views only call them."""
+
+from __future__ import annotations
+
+import json
+
+from django.contrib import messages
+from django.contrib.auth.decorators import login_required
+from django.http import JsonResponse
+from django.shortcuts import redirect, render
+from django.urls import reverse
+from django.views.decorators.http import require_GET, require_POST
+
+from assessment import kpi, labels
+from webapp.assessments.figures import figure_json
+from webapp.assessments.models import SystemModel
+from webapp.assessments.uploads import UploadError
+from webapp.measured import calibrations, forms, steps, trendfile
+from webapp.measured.access import calibration_for, engineer_site, trend_for
+from webapp.measured.models import Calibration, CalibrationStatus, Trend
+from webapp.sites import access
+from webapp.sites.models import Role
+
+
+@login_required
+@require_GET
+def index(request):
+    return render(
+        request,
+        "measured/index.html",
+        {
+            "trends": access.visible(
+                Trend.objects.select_related("site", "system_model"), request.user
+            )[:200],
+            "calibrations": access.visible(
+                Calibration.objects.select_related("trend"), request.user
+            )[:200],
+            "versions": access.visible(
+                SystemModel.objects.filter(parent__isnull=False).select_related("parent"),
+                request.user,
+            )[:200],
+            "engineer_sites": access.sites_of(request.user, role=Role.ENGINEER),
+        },
+    )
+
+
+@login_required
+def trend_upload(request):
+    site = engineer_site(request.user, request.POST.get("site") or request.GET.get("site"))
+    models = SystemModel.objects.filter(site=site)
+    form = forms.TrendUploadForm(request.POST or None, request.FILES or None, models=models)
+    if request.method == "POST" and form.is_valid():
+        try:
+            options = trendfile.options_of(form.options())
+            trend = trendfile.store_trend(
+                site,
+                form.cleaned_data["system_model"],
+                form.cleaned_data["name"],
+                form.cleaned_data["file"],
+                request.user,
+                options=options,
+            )
+        except (UploadError, ValueError) as exc:
+            form.add_error("file", getattr(exc, "message", None) or str(exc))
+        else:
+            messages.success(request, f"{trend.name} was read and stored.")
+            return redirect("measured-trend", pk=trend.pk)
+    return render(request, "measured/upload.html", {"form": form, "site": site})
+
+
+def _variable_choices(trend: Trend) -> list[dict]:
+    return [
+        v
+        for v in trend.system_model.model_info.get("variables", [])
+        if v.get("causality") in ("input", "output", "local")
+    ]
+
+
+@login_required
+@require_GET
+def trend_detail(request, pk: int):
+    trend = trend_for(request.user, pk)
+    return render(
+        request,
+        "measured/trend.html",
+        {
+            "trend": trend,
+            "rows": forms.mapping_rows(trend),
+            "variables": _variable_choices(trend),
+            "can_edit": access.can_edit(request.user, trend.site_id),
+            "calibrations": trend.calibrations.all()[:50],
+        },
+    )
+
+
+@login_required
+@require_POST
+def trend_mapping(request, pk: int):
+    trend = trend_for(request.user, pk, edit=True)
+    mapping = forms.mapping_from_post(trend, request.POST)
+    issues = trendfile.set_mapping(trend, mapping)
+    for message in issues.values():
+        messages.error(request, message)
+    if issues:
+        return redirect("measured-trend", pk=trend.pk)
+    messages.success(request, f"The mapping of {len(mapping)} point(s) was stored.")
+    return redirect("measured-trend", pk=trend.pk)
+
+
+@login_required
+@require_GET
+def trend_steps(request, pk: int):
+    trend = trend_for(request.user, pk)
+    context = {"trend": trend, "points": trend.points(), "loop": None, "error": None}
+    others = access.visible(Trend.objects.exclude(pk=trend.pk), request.user).filter(
+        system_model__sha256=trend.system_model.sha256
+    )
+    context["others"] = others
+    if request.GET.get("r"):
+        try:
+            loop = steps.loop_of(trend, request.GET)
+            series, found = steps.measured_steps(trend, loop)
+        except (ValueError, trendfile.TrendError) as exc:
+            context["error"] = getattr(exc, "message", None) or str(exc)
+        else:
+            context.update(loop=loop, steps=found, kpi_names=kpi.ALL_NAMES)
+            context["figures"] = [
+                figure_json(steps.step_figure(series, s, loop)) for s in found[:20]
+            ]
+            other = others.filter(pk=request.GET.get("compare") or 0).first()
+            if other is not None:
+                context["other"] = other
+                context["comparison"] = _compare(trend, other, loop, context)
+    context["kpi_labels"] = {n: labels.kpi_label(n) for n in kpi.ALL_NAMES}
+    return render(request, "measured/steps.html", context)
+
+
+def _compare(trend, other, loop, context) -> list[dict] | None:
+    try:
+        before = steps.measured_steps(trend, loop)[1]
+        after = steps.measured_steps(other, loop)[1]
+    except (ValueError, trendfile.TrendError) as exc:
+        context["error"] = f"{other.name}: {getattr(exc, 'message', None) or exc}"
+        return None
+    return steps.before_after(before, after)
+
+
+@login_required
+def calibration_new(request, pk: int):
+    trend = trend_for(request.user, pk, edit=True)
+    known = trendfile.variables(trend.system_model)
+    parameters = [
+        v for v in known.values() if v.get("causality") == "parameter" and v.get("type") == "Real"
+    ]
+    context = {
+        "trend": trend,
+        "goals": forms.goal_rows(trend),
+        "parameters": parameters,
+        "tuner_rows": range(forms.N_TUNERS),
+        "class_rows": range(forms.N_CLASSES),
+        "post": request.POST,
+        "issues": [],
+    }
+    if request.method == "POST":
+        request_, errors = forms.request_from_post(trend, request.POST)
+        issues = errors or [
+            f"{i.pointer or '/'}: {i.message}" for i in calibrations.check(trend, request_)
+        ]
+        if not issues:
+            calibration = calibrations.start(trend, request_, request.user)
+            messages.success(request, f"{calibration.name} was queued.")
+            return redirect("measured-calibration", pk=calibration.pk)
+        context["issues"] = issues
+    return render(request, "measured/calibrate.html", context)
+
+
+@login_required
+@require_GET
+def calibration_detail(request, pk: int):
+    calibration = calibration_for(request.user, pk)
+    result = calibration.result or {}
+    return render(
+        request,
+        "measured/calibration.html",
+        {
+            "c": calibration,
+            "result": result,
+            "recovery": calibrations.recovery(result) if result else [],
+            "screening": calibrations.screening(result) if result else [],
+            "active": calibration.status in (CalibrationStatus.QUEUED, CalibrationStatus.RUNNING),
+            "can_edit": access.can_edit(request.user, calibration.site_id),
+            "request_json": json.dumps(calibration.request, indent=2),
+        },
+    )
+
+
+@login_required
+@require_GET
+def calibration_progress(request, pk: int):
+    c = calibration_for(request.user, pk)
+    return JsonResponse({"id": c.pk, "status": c.status, "error": c.error, **c.progress})
+
+
+@login_required
+@require_POST
+def calibration_version(request, pk: int):
+    calibration = calibration_for(request.user, pk, edit=True)
+    try:
+        version = calibrations.store_version(calibration, request.user)
+    except ValueError as exc:
+        messages.error(request, str(exc))
+        return redirect("measured-calibration", pk=calibration.pk)
+    messages.success(request, f"{version.name} was stored as model version {version.version}.")
+    return redirect(reverse("measured-calibration", args=[calibration.pk]))
