@@ -56,6 +56,18 @@ class SystemModel(Upload):
     version = models.PositiveIntegerField(default=1)
     parameters = models.JSONField(default=dict, help_text="Start values the engine applies.")
 
+    def version_info(self) -> dict | None:
+        """Which model version this is (None for an upload that is no version)."""
+        if self.parent_id is None:
+            return None
+        return {
+            "id": self.pk,
+            "name": self.name,
+            "version": self.version,
+            "parent": self.parent_id,
+            "parameters": self.parameters,
+        }
+
     def variables(self, causality: str) -> list[dict]:
         """The model description's variables of one causality (input, output, parameter)."""
         key = {"input": "inputs", "output": "outputs", "parameter": "parameters"}[causality]
@@ -136,7 +148,8 @@ class Assessment(models.Model):
     def system_label(self) -> str:
         """What is assessed, for lists: the uploaded model or the bundled system type/model."""
         if self.system_model_id:
-            return self.system_model.name
+            m = self.system_model
+            return f"{m.name} (model version {m.version})" if m.parent_id else m.name
         system = self.config.get("system")
         if isinstance(system, str):
             return system

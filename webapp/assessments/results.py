@@ -67,6 +67,9 @@ def results_dict(assessment: Assessment, *, trajectories: str = "none") -> dict:
         "config": public_config(assessment),
         "version": assessment.version,
         "fmu_sha256": assessment.fmu_sha256,
+        "model_version": assessment.system_model.version_info()
+        if assessment.system_model_id
+        else None,
         "seed": assessment.seed,
         "parameter_names": assessment.parameter_names,
         "scenarios": [outcome.public(scenario_dict(r, trajectories=trajectories)) for r in rows],

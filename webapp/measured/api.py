@@ -148,7 +148,7 @@ class CalibrationViewSet(
             trend, request, self.request.user, name=serializer.validated_data.get("name", "")
         )
 
-    @extend_schema(responses=s.ProgressSerializer)
+    @extend_schema(responses=s.CalibrationProgressSerializer)
     @action(detail=True, methods=["get"])
     def progress(self, request, pk=None):
         c = self.get_object()

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from drf_spectacular.types import OpenApiTypes
+from drf_spectacular.utils import extend_schema_field
 from rest_framework import serializers
 
 from webapp.api.serializers import SiteField
@@ -10,6 +12,12 @@ from webapp.measured.models import Calibration, Trend
 from webapp.sites import access
 
 
+@extend_schema_field(OpenApiTypes.INT)
+class UploadSiteField(SiteField):
+    """A site of the requesting user, by id."""
+
+
+@extend_schema_field(OpenApiTypes.INT)
 class SiteModelField(serializers.PrimaryKeyRelatedField):
     """A system model of the requesting user's sites; others look as if they did not exist."""
 
@@ -37,7 +45,7 @@ class TrendSerializer(serializers.ModelSerializer):
 
 
 class TrendUploadSerializer(serializers.Serializer):
-    site = SiteField()
+    site = UploadSiteField()
     system_model = SiteModelField()
     file = serializers.FileField()
     name = serializers.CharField(max_length=200, required=False, allow_blank=True)
@@ -93,6 +101,7 @@ class StepsSerializer(serializers.Serializer):
 
 
 class CalibrationSerializer(serializers.ModelSerializer):
+    status = serializers.CharField(read_only=True, help_text="queued, running, done or failed")
     trend = serializers.PrimaryKeyRelatedField(queryset=Trend.objects.none())
     request = serializers.JSONField(
         help_text="goals, tuners, classes, validation, parameters, warmup, method, seed, "
@@ -125,7 +134,7 @@ class CalibrationSerializer(serializers.ModelSerializer):
             self.fields["trend"].queryset = access.visible(Trend.objects.all(), request.user)
 
 
-class ProgressSerializer(serializers.Serializer):
+class CalibrationProgressSerializer(serializers.Serializer):
     id = serializers.IntegerField()
     status = serializers.CharField()
     percent = serializers.FloatField()
