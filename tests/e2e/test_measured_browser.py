@@ -52,8 +52,8 @@ def test_engineer_calibrates_a_model_and_assesses_the_version_in_the_browser(
     django_db_setup,
     live_server,
     people_tx,
-    browser_page,
-    tmp_path,  # noqa: F811
+    browser_page,  # noqa: F811 - the fixture imported above
+    tmp_path,
 ):
     page = browser_page
     problem = synthetic.reheater_problem(tmp_path, hours=4.0, step=60.0)

@@ -113,7 +113,14 @@ def trend_mapping(request, pk: int):
 @require_GET
 def trend_steps(request, pk: int):
     trend = trend_for(request.user, pk)
-    context = {"trend": trend, "points": trend.points(), "loop": None, "error": None}
+    shown = {**steps.DEFAULT_LOOP, **{k: v for k, v in request.GET.items() if v}}
+    context = {
+        "trend": trend,
+        "points": trend.points(),
+        "loop": None,
+        "error": None,
+        "shown": shown,
+    }
     others = access.visible(Trend.objects.exclude(pk=trend.pk), request.user).filter(
         system_model__sha256=trend.system_model.sha256
     )
