@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import copy
 
+import numpy as np
 import pytest
 from django.core.files.uploadedfile import SimpleUploadedFile
 from django.test import Client
@@ -310,6 +311,10 @@ def test_calibration_request_problems_come_at_their_pointers(people, reheater, f
         "/api/calibrations/", {"trend": trend.pk, "request": request}, format="json"
     )
     assert r.status_code == 400 and r.json()["request"][0]["pointer"] == "/tuners/0/name"
+    good = {"trend": trend.pk, "request": calibration_request(files["problem"])}
+    assert api_for(people.viewer).post("/api/calibrations/", good, format="json").status_code == 403
+    r = api_for(people.outsider).post("/api/calibrations/", good, format="json")
+    assert r.status_code == 400 and "trend" in r.json()  # another site's trend does not exist
     assert not Calibration.objects.exists()
 
 
@@ -351,6 +356,14 @@ def test_calibration_runs_recovers_and_becomes_a_model_version(
     assert api_for(people.viewer).post(f"/api/calibrations/{pk}/version/").status_code == 403
     assert api_for(people.outsider).post(f"/api/calibrations/{pk}/version/").status_code == 404
     assert api_for(people.outsider).get(f"/api/calibrations/{pk}/").status_code == 404
+    assert api_for(people.outsider).get(f"/api/calibrations/{pk}/result/").status_code == 404
+    outsider = client_for(people.outsider)
+    for url in ("", "progress.json"):
+        assert outsider.get(f"/measured/calibrations/{pk}/{url}").status_code == 404
+    assert outsider.post(f"/measured/calibrations/{pk}/version/").status_code == 404
+    assert (
+        client_for(people.viewer).post(f"/measured/calibrations/{pk}/version/").status_code == 403
+    )
     r = api.post(f"/api/calibrations/{pk}/version/")
     assert r.status_code == 201, r.json()
     v = r.json()
@@ -448,3 +461,8 @@ def test_the_openapi_document_has_every_measured_endpoint(people):
         "/api/model-versions/",
     ):
         assert path in paths, path
+
+
+def test_results_are_stored_as_plain_json():
+    value = {"a": np.float64("nan"), "b": [np.int64(3), float("inf")], "c": np.float32(0.5)}
+    assert calibrations.json_ready(value) == {"a": None, "b": [3, None], "c": 0.5}

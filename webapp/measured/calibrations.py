@@ -10,6 +10,7 @@ units, and the FMU inputs come from the trend and its mapping.
 
 from __future__ import annotations
 
+import json
 import logging
 import math
 import time
@@ -19,7 +20,7 @@ from django.utils import timezone
 
 from assessment.calibration import calibrate, simulated_series
 from assessment.calibration_config import load_calibration
-from assessment.calibration_report import _clean, fit_figure
+from assessment.calibration_report import fit_figure
 from assessment.errors import ConfigError, ConfigIssue, LoopcheckError
 from webapp.assessments import blobs
 from webapp.assessments.figures import figure_json
@@ -189,7 +190,7 @@ def run(pk: int) -> None:
         message = getattr(exc, "message", None) or str(exc)
         _fail(pk, {"code": getattr(exc, "code", "calibration_failed"), "message": message})
         return
-    result = _clean(result)
+    result = json_ready(result)
     result.pop("fmu", None)  # a path of the worker host
     result["config"]["fmu"] = calibration.trend.system_model.original_filename
     result["config"]["trend"]["file"] = calibration.trend.original_filename
@@ -200,6 +201,13 @@ def run(pk: int) -> None:
         progress={"percent": 100.0, "phase": "done", "evaluations": result["simulations"]},
         finished_at=timezone.now(),
     )
+
+
+def json_ready(value):
+    """``value`` as the database's JSON holds it: numpy numbers as Python's, NaN and the
+    infinities as None."""
+    text = json.dumps(value, default=lambda o: o.item())
+    return json.loads(text, parse_constant=lambda _: None)
 
 
 def _fail(pk: int, error: dict) -> None:
