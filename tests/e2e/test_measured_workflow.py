@@ -9,12 +9,11 @@ import time
 
 import pytest
 from django.core.files.uploadedfile import SimpleUploadedFile
-from rest_framework.authtoken.models import Token
-from rest_framework.test import APIClient
 
 from assessment import synthetic
 from models.registry import system_type
-from tests.webapp.harness import Worker, fmu_bytes, make_system_model, purge_queue, wait_for
+from tests.e2e.test_workflow import api_for, worker  # noqa: F401 - worker: the fixture
+from tests.webapp.harness import fmu_bytes, make_system_model, wait_for
 from tests.webapp.test_measured import CAL_MAPPING, calibration_request
 from webapp.assessments import workflow
 from webapp.assessments.models import Assessment
@@ -22,22 +21,11 @@ from webapp.assessments.models import Assessment
 pytestmark = [pytest.mark.redis, pytest.mark.django_db(transaction=True)]
 
 
-@pytest.fixture(scope="module")
-def worker(django_db_setup, django_db_blocker):
-    purge_queue()
-    w = Worker(concurrency=2).start()
-    yield w
-    w.stop()
-
-
-def api_for(user) -> APIClient:
-    token, _ = Token.objects.get_or_create(user=user)
-    api = APIClient()
-    api.credentials(HTTP_AUTHORIZATION=f"Token {token.key}")
-    return api
-
-
-def test_calibration_task_reports_progress_and_its_version_is_assessed(people_tx, worker, tmp_path):
+def test_calibration_task_reports_progress_and_its_version_is_assessed(
+    people_tx,
+    worker,  # noqa: F811 - the fixture imported above
+    tmp_path,
+):
     problem = synthetic.reheater_problem(tmp_path, hours=4.0, step=60.0)
     site = people_tx.site_a
     model = make_system_model(site, people_tx.engineer, name="Reheater", data=fmu_bytes("reheater"))
