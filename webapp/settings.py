@@ -144,6 +144,7 @@ INSTALLED_APPS = [
     "webapp.assessments",
     "webapp.live",
     "webapp.api",
+    "webapp.measured",
 ]
 
 MIDDLEWARE = [
