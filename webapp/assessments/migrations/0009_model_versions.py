@@ -6,7 +6,7 @@ from django.db import migrations, models
 
 class Migration(migrations.Migration):
     dependencies = [
-        ("assessments", "0007_scenario_infeasible_reason"),
+        ("assessments", "0008_move_live_out"),
     ]
 
     operations = [
