@@ -37,7 +37,7 @@ limits and the sandbox's) are read by assessment.environment; docs/architecture.
     LOOPCHECK_VAR_DIR                  path     var/                   SQLite, uploads, broker
     LOOPCHECK_TIME_ZONE                text     UTC                    Django's time zone
     LOOPCHECK_MAX_UPLOAD_MB            number   200                    largest FMU upload
-    LOOPCHECK_MAX_SERIES_MB            number   20 (engine caps: 50)   largest series upload
+    LOOPCHECK_MAX_SERIES_MB            number   20 (engine caps: 50)   largest series or trend upload
     LOOPCHECK_QUEUE                    text     loopcheck              Celery queue
     LOOPCHECK_LIVE_QUEUE               text     <QUEUE>-live           queue of live sessions
     LOOPCHECK_VISIBILITY_TIMEOUT       number   3600                   s until Redis redelivers
