@@ -73,6 +73,17 @@ def _imported(name: str, path: Path, modules: dict[str, Path]) -> set[str]:
     return {m for m in out if m in modules and m not in own}
 
 
+def _pop_group(stack: list[str], on_stack: set[str], root: str) -> list[str]:
+    """The strongly connected group whose root is ``root``: the stack down to it."""
+    group = []
+    while True:
+        w = stack.pop()
+        on_stack.discard(w)
+        group.append(w)
+        if w == root:
+            return group
+
+
 def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
     """One cycle through each strongly connected group of more than one module (Tarjan)."""
     index: dict[str, int] = {}
@@ -92,13 +103,7 @@ def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
             elif w in on_stack:
                 low[v] = min(low[v], index[w])
         if low[v] == index[v]:
-            group = []
-            while True:
-                w = stack.pop()
-                on_stack.discard(w)
-                group.append(w)
-                if w == v:
-                    break
+            group = _pop_group(stack, on_stack, v)
             if len(group) > 1:
                 groups.append(sorted(group))
 

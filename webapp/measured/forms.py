@@ -90,11 +90,8 @@ def _names(text: str) -> list[str]:
     return [n.strip() for n in text.split(",") if n.strip()]
 
 
-def request_from_post(trend, post) -> tuple[dict, list[str]]:
-    """The calibration request of the page's rows (times in hours from the trend's first
-    sample, as seconds in the request) and what could not be read."""
-    errors: list[str] = []
-    goals = [
+def _goals(trend, post, errors: list[str]) -> list[dict]:
+    return [
         {
             "name": g["point"],
             "measured": g["point"],
@@ -104,33 +101,36 @@ def request_from_post(trend, post) -> tuple[dict, list[str]]:
         for g in goal_rows(trend)
         if post.get(f"goal-{g['index']}")
     ]
+
+
+def _tuners(post, errors: list[str]) -> list[dict]:
     tuners = []
     for j in range(N_TUNERS):
         name = post.get(f"tuner-{j}", "").strip()
         if name:
             low, high = _float(post, f"low-{j}", errors), _float(post, f"high-{j}", errors)
             tuners.append({"name": name, "bounds": [low, high]})
-    classes = []
-    for k in range(N_CLASSES):
-        name = post.get(f"class-{k}", "").strip()
-        if not name:
-            continue
-        c = {"name": name}
-        for part in ("start", "stop"):
-            value = _float(post, f"class-{part}-{k}", errors, scale=3600.0)
-            if value is not None:
-                c[part] = value
-        for part in ("tuners", "goals"):
-            if names := _names(post.get(f"class-{part}-{k}", "")):
-                c[part] = names
-        classes.append(c)
-    request = {"name": post.get("name", "").strip(), "goals": goals, "tuners": tuners}
-    if classes:
-        request["classes"] = classes
-    start = _float(post, "validation-start", errors, scale=3600.0)
-    stop = _float(post, "validation-stop", errors, scale=3600.0)
-    if start is not None and stop is not None:
-        request["validation"] = {"start": start, "stop": stop}
+    return tuners
+
+
+def _class(post, k: int, name: str, errors: list[str]) -> dict:
+    c = {"name": name}
+    for part in ("start", "stop"):
+        value = _float(post, f"class-{part}-{k}", errors, scale=3600.0)
+        if value is not None:
+            c[part] = value
+    for part in ("tuners", "goals"):
+        if names := _names(post.get(f"class-{part}-{k}", "")):
+            c[part] = names
+    return c
+
+
+def _classes(post, errors: list[str]) -> list[dict]:
+    names = ((k, post.get(f"class-{k}", "").strip()) for k in range(N_CLASSES))
+    return [_class(post, k, name, errors) for k, name in names if name]
+
+
+def _held(post, errors: list[str]) -> dict[str, float]:
     held = {}
     for item in _names(post.get("held", "")):
         name, _, value = item.partition("=")
@@ -138,13 +138,39 @@ def request_from_post(trend, post) -> tuple[dict, list[str]]:
             held[name.strip()] = float(value)
         except ValueError:
             errors.append(f"held parameters: '{item[:40]}' is not name=number")
-    request["parameters"] = held
+    return held
+
+
+def _validation(post, errors: list[str]) -> dict | None:
+    start = _float(post, "validation-start", errors, scale=3600.0)
+    stop = _float(post, "validation-stop", errors, scale=3600.0)
+    return None if start is None or stop is None else {"start": start, "stop": stop}
+
+
+def _budget(post, errors: list[str]) -> dict:
+    """The warm-up, evaluation budget and method, where given."""
+    options: dict = {}
     for key in ("warmup", "max_evaluations"):
         value = _float(post, key, errors)
         if value is not None:
-            request[key] = int(value) if key == "max_evaluations" else value
+            options[key] = int(value) if key == "max_evaluations" else value
     if post.get("method"):
-        request["method"] = post["method"]
+        options["method"] = post["method"]
+    return options
+
+
+def request_from_post(trend, post) -> tuple[dict, list[str]]:
+    """The calibration request of the page's rows (times in hours from the trend's first
+    sample, as seconds in the request) and what could not be read."""
+    errors: list[str] = []
+    request = {"name": post.get("name", "").strip(), "goals": _goals(trend, post, errors)}
+    request["tuners"] = tuners = _tuners(post, errors)
+    if classes := _classes(post, errors):
+        request["classes"] = classes
+    if validation := _validation(post, errors):
+        request["validation"] = validation
+    request["parameters"] = _held(post, errors)
+    request.update(_budget(post, errors))
     if any(None in t["bounds"] for t in tuners):
         errors.append("every tuner needs both bounds")
     return request, errors
