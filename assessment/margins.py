@@ -145,6 +145,8 @@ def _grid(time_constant: float, delay: float, ti: float | None, td: float, n: fl
 def _roots(w: np.ndarray, values: np.ndarray, f) -> list[float]:
     """Every root of ``f`` bracketed by a sign change of ``values`` on the grid ``w``, refined
     by Brent's method, ascending."""
+    # Imported when margins are computed: scipy.optimize adds 0.45-0.56 s to the 0.54-0.60 s
+    # that importing assessment.pipeline takes (measured twice with time.perf_counter).
     from scipy.optimize import brentq
 
     change = np.flatnonzero(np.sign(values[:-1]) * np.sign(values[1:]) < 0)
@@ -154,7 +156,7 @@ def _roots(w: np.ndarray, values: np.ndarray, f) -> list[float]:
 def _ms(w: np.ndarray, mag: np.ndarray, phase: np.ndarray, args: dict) -> float:
     """max_w 1/|1 + L(jw)|: the grid's peak, refined by a bounded search between its
     neighbours."""
-    from scipy.optimize import minimize_scalar
+    from scipy.optimize import minimize_scalar  # when needed, as in _roots
 
     def distance(x: float) -> float:
         m, p = loop_response(np.array([x]), **args)
