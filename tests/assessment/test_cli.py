@@ -182,7 +182,7 @@ def test_a_reference_the_cross_check_replaced_is_in_results_and_its_series(tmp_p
         prep = PreparedScenario(conf, s["parameters"])
         again = prep.simulate(conf.reference_pid(ref["kp"], ref["ti"], ref["td"]))
         with (out / "timeseries" / f"scenario_{s['index']:03d}.csv").open() as fh:
-            y_optimal = [float(r["y_optimal"]) for r in csv.DictReader(fh)]
+            y_optimal = [float(r["optimal_y"]) for r in csv.DictReader(fh)]
         assert y_optimal == pytest.approx(again.y.tolist(), abs=1e-9)
     on_replaced = [
         r for r in results["summary"]["cross_kpi"] if r["target"] == replaced[0]["index"]
