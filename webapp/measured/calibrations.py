@@ -135,20 +135,28 @@ def _send(task, pk: int) -> None:
 
 class _Progress:
     """The engine's progress reports as a percentage stored on the row (at most every
-    PROGRESS_EVERY s). Each stage is an equal share; within one, the evaluations against the
-    screening (2 per tuner) plus about eight Jacobian rounds (p + 1 each)."""
+    PROGRESS_EVERY s). Each stage is an equal share; within one, its screening simulations
+    (their total comes with the first report) and then about eight Jacobian rounds of the fit
+    (p + 1 evaluations each), so the bar moves during both and never goes back."""
 
     def __init__(self, pk: int, setup):
         self.pk = pk
         self.stages = [c.name for c in setup.classes]
-        self.expected = {c.name: 2 * len(c.tuners) + 8 * (len(c.tuners) + 1) for c in setup.classes}
+        self.fit = {c.name: 8 * (len(c.tuners) + 1) for c in setup.classes}
+        self.screening: dict[str, int] = {}
         self.last = 0.0
 
     def percent(self, info: dict) -> float:
         stage = info.get("stage")
         i = self.stages.index(stage) if stage in self.stages else 0
-        within = min(0.95, info.get("evaluations", 0) / max(1, self.expected.get(stage, 1)))
-        return round(min(99.0, 100.0 * (i + within) / max(1, len(self.stages))), 1)
+        fit = self.fit.get(stage, 1)
+        if info.get("phase") == "screening":
+            total = self.screening.setdefault(stage, max(1, int(info.get("total") or 1)))
+            within = info.get("done", 0) / (total + fit)
+        else:
+            screened = self.screening.get(stage, 0)
+            within = (screened + info.get("evaluations", 0)) / (screened + fit)
+        return round(min(99.0, 100.0 * (i + min(0.95, within)) / max(1, len(self.stages))), 1)
 
     def __call__(self, info: dict) -> None:
         now = time.monotonic()
