@@ -52,7 +52,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy.optimize import differential_evolution, least_squares
 
 from assessment import __version__, screening
 from assessment.calibration_config import (
@@ -306,6 +305,10 @@ class _Tracker:
 
 def fit_least_squares(obj: Objective, x0: np.ndarray, tracker: _Tracker) -> dict:
     """Bounded trust-region reflective least squares from x0 (normalised)."""
+    # scipy.optimize is imported when a fit runs: the command line and the assessment start
+    # without scipy (tests/assessment/test_boundary.py), and only calibrations need it here.
+    from scipy.optimize import least_squares
+
     try:
         res = least_squares(
             lambda x: tracker.evaluate(x)[0],
@@ -327,6 +330,8 @@ def fit_least_squares(obj: Objective, x0: np.ndarray, tracker: _Tracker) -> dict
 
 def fit_differential_evolution(obj: Objective, seed: int, tracker: _Tracker) -> dict:
     """scipy's differential evolution with its default settings, capped by the budget."""
+    from scipy.optimize import differential_evolution  # when used, as in fit_least_squares
+
     try:
         res = differential_evolution(
             lambda x: tracker.evaluate(x)[1], [(0.0, 1.0)] * len(obj.tuners), seed=seed
