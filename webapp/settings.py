@@ -295,6 +295,7 @@ SPECTACULAR_SETTINGS = {
 
 # --------------------------------------------------------------------------- Celery
 from webapp import broker as _broker  # noqa: E402 - the embedded Redis's addresses
+from webapp import transport as _transport  # noqa: E402 - registers the broker transport
 
 REDIS_URL = env_str("REDIS_URL")
 # Without REDIS_URL, `manage.py serve` starts a Redis of its own on a unix socket under
@@ -302,9 +303,16 @@ REDIS_URL = env_str("REDIS_URL")
 EMBEDDED_REDIS = not REDIS_URL
 if EMBEDDED_REDIS:
     REDIS_URL = _broker.url(VAR_DIR)
-CELERY_BROKER_URL = _broker.for_celery(REDIS_URL)
-CELERY_RESULT_BACKEND = CELERY_BROKER_URL
+CELERY_RESULT_BACKEND = _broker.for_celery(REDIS_URL)
+# Workers take a task and record it as unacknowledged in one step (webapp.transport), so a
+# killed worker loses none: the transport by name for redis:// URLs, by the URL's scheme for
+# the embedded server's socket.
+CELERY_BROKER_URL = _transport.url(REDIS_URL)
+CELERY_BROKER_TRANSPORT = "webapp.transport:Transport"
 CELERY_BROKER_TRANSPORT_OPTIONS = {
+    # A queue is one Redis list (no priority lists beside it), which the transport needs to
+    # take a task atomically; no task here is sent with a priority.
+    "priority_steps": [0],
     # Redis hands an unacknowledged task out again after this many seconds. It must exceed
     # the longest batch task, or a task still running is delivered twice; so it is long,
     # and it is only the backstop. A killed worker's task is sent again by the watchdog
