@@ -306,9 +306,9 @@ if EMBEDDED_REDIS:
 CELERY_RESULT_BACKEND = _broker.for_celery(REDIS_URL)
 # Workers take a task and record it as unacknowledged in one step (webapp.transport), so a
 # killed worker loses none: the transport by name for redis:// URLs, by the URL's scheme for
-# the embedded server's socket.
+# the embedded server's socket (a rediss:// URL keeps kombu's transport).
 CELERY_BROKER_URL = _transport.url(REDIS_URL)
-CELERY_BROKER_TRANSPORT = "webapp.transport:Transport"
+CELERY_BROKER_TRANSPORT = _transport.selected_for(REDIS_URL)
 CELERY_BROKER_TRANSPORT_OPTIONS = {
     # A queue is one Redis list (no priority lists beside it), which the transport needs to
     # take a task atomically; no task here is sent with a priority.

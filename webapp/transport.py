@@ -30,7 +30,9 @@ keys, ``queue``, ``queue\\x06\\x163`` and so on) and a worker consumes one queue
 
 Selected by Celery's ``broker_transport`` setting for ``redis://`` URLs, and by the URL scheme
 ``loopcheck+socket://`` for the embedded server's unix socket (a ``+`` scheme names the transport
-in kombu's ``Connection`` and overrides the setting); this module registers that alias.
+in kombu's ``Connection`` and overrides the setting); this module registers that alias. A
+``rediss://`` URL keeps kombu's transport: kombu's ``Connection`` enables TLS by that transport
+name.
 """
 
 from __future__ import annotations
@@ -62,6 +64,13 @@ def url(redis_url: str) -> str:
     setting names the transport for them)."""
     celery_url = broker.for_celery(redis_url)
     return celery_url.replace("redis+socket://", f"{ALIAS}+socket://", 1)
+
+
+def selected_for(redis_url: str) -> str | None:
+    """Celery's broker_transport setting for ``redis_url``: this transport for ``redis://``;
+    None otherwise (the URL's scheme names the transport: ``loopcheck+socket://`` this one,
+    ``rediss://`` kombu's, which turns TLS on by that scheme name alone)."""
+    return f"{__name__}:Transport" if redis_url.startswith("redis://") else None
 
 
 def heartbeat_key(consumer: str) -> str:

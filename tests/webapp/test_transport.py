@@ -12,6 +12,7 @@ import uuid
 import pytest
 import redis
 from kombu import Connection, Exchange, Queue
+from kombu.transport import redis as kombu_redis
 
 from tests.webapp.harness import REDIS_URL, ROOT
 from webapp import transport
@@ -91,6 +92,7 @@ def test_a_message_taken_and_recorded_leaves_the_inflight_list_in_the_same_step(
 KILLED_BEFORE_RECORDING = """
 import os, signal
 from kombu import Connection, Exchange, Queue
+from kombu.transport import redis as kombu_redis
 from webapp import transport
 
 def killed(self, message, delivery_tag):  # SIGKILL where kombu would record the message
@@ -140,3 +142,18 @@ def test_a_consumer_killed_between_taking_and_recording_a_message_loses_nothing(
     assert got == [{"n": 7}]
     assert not client.exists(transport.inflight_key(dead))
     client.delete(name)
+
+
+def test_workers_use_this_transport_for_the_embedded_socket_and_redis_urls_not_for_tls():
+    def chosen(redis_url: str) -> type:
+        conn = Connection(transport.url(redis_url), transport=transport.selected_for(redis_url))
+        return conn.get_transport_cls()
+
+    socket_url = "unix:///var/loopcheck/redis/redis.sock?db=3"
+    assert (
+        transport.url(socket_url)
+        == "loopcheck+socket:///var/loopcheck/redis/redis.sock?virtual_host=3"
+    )
+    assert chosen(socket_url) is transport.Transport
+    assert chosen("redis://10.0.0.5:6379/2") is transport.Transport
+    assert chosen("rediss://10.0.0.5:6380/2") is kombu_redis.Transport
