@@ -11,11 +11,12 @@ from rest_framework.decorators import action
 from rest_framework.exceptions import ValidationError
 from rest_framework.response import Response
 
+from assessment.errors import LoopcheckError
 from webapp.api.permissions import SiteRole
 from webapp.api.serializers import require_engineer
 from webapp.assessments.models import SystemModel
 from webapp.assessments.uploads import UploadError
-from webapp.measured import calibrations, steps, trendfile
+from webapp.measured import calibrations, replay, steps, trendfile
 from webapp.measured import serializers as s
 from webapp.measured.models import Calibration, CalibrationStatus, Trend
 from webapp.sites import access
@@ -114,6 +115,30 @@ class TrendViewSet(
         except (ValueError, trendfile.TrendError) as exc:
             raise ValidationError({"detail": _message(exc)}) from None
         return Response({"loop": loop, "steps": found, "comparison": comparison})
+
+    @extend_schema(
+        parameters=[s.ReplayQuerySerializer],
+        responses=s.ReplaySerializer,
+        description="One measured step replayed on the trend's model.",
+    )
+    @action(detail=True, methods=["get"])
+    def replay(self, request, pk=None):
+        """Step number ``step`` of the loop (as in steps/) replayed on the trend's FMU and model
+        version with the controller the plant ran with (kp, ti, td) in the loop of a bundled
+        system type; the trend's mapped FMU inputs are fed as measured. The simulated response
+        beside the measured one, the NRMSE of y and the KPIs of both; nothing is stored."""
+        trend = self.get_object()
+        q = s.ReplayQuerySerializer(data=request.query_params)
+        q.is_valid(raise_exception=True)
+        try:
+            loop = steps.loop_of(trend, q.validated_data)
+            controller = replay.controller_of(q.validated_data)
+            series, found = steps.measured_steps(trend, loop)
+            step = steps.step_at(found, q.validated_data["step"])
+            result = replay.replay(trend, series, step, loop, controller)
+        except (ValueError, trendfile.TrendError, LoopcheckError) as exc:
+            raise ValidationError({"detail": _message(exc)}) from None
+        return Response(result)
 
 
 class CalibrationViewSet(

@@ -71,9 +71,27 @@ class LoopSerializer(serializers.Serializer):
     u = serializers.CharField(help_text="controller output point (%)")
     window = serializers.FloatField(required=False, default=1800.0)
     min_size = serializers.FloatField(required=False, default=0.5)
+    steps = serializers.CharField(
+        required=False,
+        allow_blank=True,
+        help_text="step times marked by the user: h from the trend's first sample, comma "
+        "separated (e.g. 0.5,2.25); left out, the steps are found by min_size",
+    )
     compare = serializers.IntegerField(
         required=False, help_text="another trend of the same FMU: its steps as 'after'"
     )
+
+
+class ReplayQuerySerializer(LoopSerializer):
+    step = serializers.IntegerField(help_text="the step to replay: its number in steps/ (0 first)")
+    system_type = serializers.CharField(
+        required=False,
+        default="reheater-pump-loop",
+        help_text="the bundled system type whose loop the trend's FMU runs in",
+    )
+    kp = serializers.FloatField(help_text="the plant's controller gain (% per unit of y)")
+    ti = serializers.FloatField(help_text="the plant's integral time (s)")
+    td = serializers.FloatField(required=False, default=0.0, help_text="derivative time (s)")
 
 
 class StepSerializer(serializers.Serializer):
@@ -167,3 +185,15 @@ class ModelVersionSerializer(serializers.ModelSerializer):
     def get_calibration(self, model) -> int | None:
         made = getattr(model, "made_by_calibration", None)
         return made.pk if made is not None else None
+
+
+class ReplaySerializer(serializers.Serializer):
+    t = serializers.ListField(child=serializers.FloatField(), help_text="s from the step")
+    measured = serializers.DictField(child=serializers.ListField(child=serializers.FloatField()))
+    simulated = serializers.DictField(child=serializers.ListField(child=serializers.FloatField()))
+    nrmse_y = serializers.FloatField(help_text="eq. 5: RMS of simulated - measured y / range")
+    kpis_measured = serializers.DictField(child=serializers.FloatField(allow_null=True))
+    kpis_simulated = serializers.DictField(child=serializers.FloatField(allow_null=True))
+    disturbances = serializers.DictField(
+        child=serializers.CharField(), help_text="FMU input -> trend point fed as measured"
+    )

@@ -15,8 +15,9 @@ from assessment.trends import Series
 from webapp.measured.models import Trend
 from webapp.measured.trendfile import mapped_series, positive
 
-#: The loop's points and the step rule, with their defaults.
-DEFAULT_LOOP = {"r": None, "y": None, "u": None, "window": 1800.0, "min_size": 0.5}
+#: The loop's points and the step rule, with their defaults; steps: the times marked by the
+#: user (h from the trend's first sample, comma separated), empty to find them.
+DEFAULT_LOOP = {"r": None, "y": None, "u": None, "window": 1800.0, "min_size": 0.5, "steps": ""}
 
 
 def loop_of(trend: Trend, raw: dict) -> dict:
@@ -29,12 +30,47 @@ def loop_of(trend: Trend, raw: dict) -> dict:
             raise ValueError(f"{key}: '{loop[key]}' is not a point of the trend")
     for key in ("window", "min_size"):
         loop[key] = positive(loop, key)
+    loop["steps"] = marked_hours(loop["steps"])
     return loop
+
+
+def marked_hours(raw) -> list[float] | None:
+    """The step times marked by the user: hours from the trend's first sample, increasing, as
+    text (comma separated) or a list; None when none are marked. ValueError naming the field."""
+    if raw is None or (isinstance(raw, str) and not raw.strip()):
+        return None
+    cells = raw.split(",") if isinstance(raw, str) else list(raw)
+    hours = []
+    for cell in cells:
+        try:
+            value = float(str(cell).strip())
+        except ValueError:
+            value = math.nan
+        if not math.isfinite(value) or value < 0:
+            raise ValueError(
+                f"steps: '{str(cell).strip()}' is not a time in h from the trend's first sample"
+            )
+        hours.append(value)
+    if any(b <= a for a, b in zip(hours, hours[1:], strict=False)):
+        raise ValueError("steps: the marked times must increase")
+    return hours
+
+
+def marked_times(series: Series, hours: list[float]) -> list[float]:
+    """The marked hours as s since the epoch; ValueError naming the field for a time after the
+    trend's last sample."""
+    times = [float(series.t[0]) + 3600.0 * h for h in hours]
+    for h, t in zip(hours, times, strict=True):
+        if t > series.t[-1]:
+            span = (series.t[-1] - series.t[0]) / 3600.0
+            raise ValueError(f"steps: {h:g} h is after the trend's last sample ({span:.3g} h)")
+    return times
 
 
 def measured_steps(trend: Trend, loop: dict) -> tuple[Series, list[dict]]:
     """The resampled trend and every step of ``loop`` in it with its KPIs."""
     series = mapped_series(trend)
+    marked = loop.get("steps")
     steps = assess_steps(
         series,
         r=loop["r"],
@@ -42,8 +78,22 @@ def measured_steps(trend: Trend, loop: dict) -> tuple[Series, list[dict]]:
         u=loop["u"],
         window=loop["window"],
         min_size=loop["min_size"],
+        steps=None if marked is None else marked_times(series, marked),
     )
     return series, steps
+
+
+def step_at(found: list[dict], raw) -> dict:
+    """The step numbered ``raw`` (0 is the first) of ``found``; ValueError naming the field."""
+    try:
+        n = int(str(raw))
+    except ValueError:
+        raise ValueError(f"step: '{raw}' is not a step number") from None
+    if not 0 <= n < len(found):
+        raise ValueError(f"step: there is no step {n} (the trend has {len(found)} step(s))")
+    if found[n]["status"] != "ok":
+        raise ValueError(f"step: step {n} cannot be replayed: {found[n]['reason']}")
+    return found[n]
 
 
 def before_after(before: list[dict], after: list[dict]) -> list[dict]:
@@ -70,9 +120,15 @@ def step_figure(series: Series, step: dict, loop: dict) -> go.Figure:
             row=row,
             col=1,
         )
+    title = f"step at {step['time']}: {step['r_before']:g} -> {step['r_after']:g}"
+    return step_layout(figure, title)
+
+
+def step_layout(figure: go.Figure, title: str) -> go.Figure:
+    """The layout of a step's two rows (y above, u below) over minutes since the step."""
     figure.update_layout(
         template="plotly_white",
-        title={"text": f"step at {step['time']}: {step['r_before']:g} -> {step['r_after']:g}"},
+        title={"text": title},
         legend={"orientation": "h", "y": -0.15},
         margin={"l": 60, "r": 20, "t": 50, "b": 40},
     )

@@ -15,6 +15,11 @@ urlpatterns = [
     path("measured/trends/<int:pk>/mapping/", views.trend_mapping, name="measured-trend-mapping"),
     path("measured/trends/<int:pk>/steps/", views.trend_steps, name="measured-trend-steps"),
     path(
+        "measured/trends/<int:pk>/steps/replay/",
+        views.trend_replay,
+        name="measured-trend-replay",
+    ),
+    path(
         "measured/trends/<int:pk>/calibrate/",
         views.calibration_new,
         name="measured-calibration-new",

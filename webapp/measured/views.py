@@ -14,10 +14,12 @@ from django.urls import reverse
 from django.views.decorators.http import require_GET, require_POST
 
 from assessment import kpi, labels
+from assessment.errors import LoopcheckError
+from models.registry import list_system_types
 from webapp.assessments.figures import figure_json
 from webapp.assessments.models import SystemModel
 from webapp.assessments.uploads import UploadError
-from webapp.measured import calibrations, forms, steps, trendfile
+from webapp.measured import calibrations, forms, replay, steps, trendfile
 from webapp.measured.access import calibration_for, engineer_site, trend_for
 from webapp.measured.models import Calibration, CalibrationStatus, Trend
 from webapp.sites import access
@@ -113,7 +115,11 @@ def trend_mapping(request, pk: int):
 @require_GET
 def trend_steps(request, pk: int):
     trend = trend_for(request.user, pk)
-    shown = {**steps.DEFAULT_LOOP, **{k: v for k, v in request.GET.items() if v}}
+    shown = {
+        **steps.DEFAULT_LOOP,
+        **replay.DEFAULT_CONTROLLER,
+        **{k: v for k, v in request.GET.items() if v},
+    }
     context = {
         "trend": trend,
         "points": trend.points(),
@@ -141,7 +147,38 @@ def trend_steps(request, pk: int):
                 context["other"] = other
                 context["comparison"] = _compare(trend, other, loop, context)
     context["kpi_labels"] = {n: labels.kpi_label(n) for n in kpi.ALL_NAMES}
+    context["system_types"] = list_system_types()
+    context["replay_fields"] = {
+        k: shown[k] for k in (*steps.DEFAULT_LOOP, *replay.DEFAULT_CONTROLLER) if shown[k] != ""
+    }
     return render(request, "measured/steps.html", context)
+
+
+@login_required
+@require_GET
+def trend_replay(request, pk: int):
+    """One measured step (?step=N of the steps page's loop) replayed on the trend's model."""
+    trend = trend_for(request.user, pk)
+    context = {"trend": trend, "error": None, "kpi_names": kpi.ALL_NAMES}
+    context["kpi_labels"] = {n: labels.kpi_label(n) for n in kpi.ALL_NAMES}
+    context["back"] = request.GET.urlencode()
+    try:
+        loop = steps.loop_of(trend, request.GET)
+        controller = replay.controller_of(request.GET)
+        series, found = steps.measured_steps(trend, loop)
+        step = steps.step_at(found, request.GET.get("step"))
+        result = replay.replay(trend, series, step, loop, controller)
+    except (ValueError, trendfile.TrendError, LoopcheckError) as exc:
+        context["error"] = getattr(exc, "message", None) or str(exc)
+        return render(request, "measured/replay.html", context, status=400)
+    context.update(
+        loop=loop,
+        step=step,
+        controller=controller,
+        result=result,
+        figure=figure_json(replay.replay_figure(result, loop, step)),
+    )
+    return render(request, "measured/replay.html", context)
 
 
 def _compare(trend, other, loop, context) -> list[dict] | None:
