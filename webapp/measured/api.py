@@ -16,7 +16,7 @@ from webapp.api.permissions import SiteRole
 from webapp.api.serializers import require_engineer
 from webapp.assessments.models import SystemModel
 from webapp.assessments.uploads import UploadError
-from webapp.measured import calibrations, replay, steps, trendfile
+from webapp.measured import calibrations, steps, trendfile
 from webapp.measured import serializers as s
 from webapp.measured.models import Calibration, CalibrationStatus, Trend
 from webapp.sites import access
@@ -132,10 +132,10 @@ class TrendViewSet(
         q.is_valid(raise_exception=True)
         try:
             loop = steps.loop_of(trend, q.validated_data)
-            controller = replay.controller_of(q.validated_data)
+            controller = steps.controller_of(q.validated_data)
             series, found = steps.measured_steps(trend, loop)
             step = steps.step_at(found, q.validated_data["step"])
-            result = replay.replay(trend, series, step, loop, controller)
+            result = steps.replay(trend, series, step, loop, controller)
         except (ValueError, trendfile.TrendError, LoopcheckError) as exc:
             raise ValidationError({"detail": _message(exc)}) from None
         return Response(result)

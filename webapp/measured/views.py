@@ -19,7 +19,7 @@ from models.registry import list_system_types
 from webapp.assessments.figures import figure_json
 from webapp.assessments.models import SystemModel
 from webapp.assessments.uploads import UploadError
-from webapp.measured import calibrations, forms, replay, steps, trendfile
+from webapp.measured import calibrations, forms, steps, trendfile
 from webapp.measured.access import calibration_for, engineer_site, trend_for
 from webapp.measured.models import Calibration, CalibrationStatus, Trend
 from webapp.sites import access
@@ -117,7 +117,7 @@ def trend_steps(request, pk: int):
     trend = trend_for(request.user, pk)
     shown = {
         **steps.DEFAULT_LOOP,
-        **replay.DEFAULT_CONTROLLER,
+        **steps.DEFAULT_CONTROLLER,
         **{k: v for k, v in request.GET.items() if v},
     }
     context = {
@@ -149,7 +149,7 @@ def trend_steps(request, pk: int):
     context["kpi_labels"] = {n: labels.kpi_label(n) for n in kpi.ALL_NAMES}
     context["system_types"] = list_system_types()
     context["replay_fields"] = {
-        k: shown[k] for k in (*steps.DEFAULT_LOOP, *replay.DEFAULT_CONTROLLER) if shown[k] != ""
+        k: shown[k] for k in (*steps.DEFAULT_LOOP, *steps.DEFAULT_CONTROLLER) if shown[k] != ""
     }
     return render(request, "measured/steps.html", context)
 
@@ -164,10 +164,10 @@ def trend_replay(request, pk: int):
     context["back"] = request.GET.urlencode()
     try:
         loop = steps.loop_of(trend, request.GET)
-        controller = replay.controller_of(request.GET)
+        controller = steps.controller_of(request.GET)
         series, found = steps.measured_steps(trend, loop)
         step = steps.step_at(found, request.GET.get("step"))
-        result = replay.replay(trend, series, step, loop, controller)
+        result = steps.replay(trend, series, step, loop, controller)
     except (ValueError, trendfile.TrendError, LoopcheckError) as exc:
         context["error"] = getattr(exc, "message", None) or str(exc)
         return render(request, "measured/replay.html", context, status=400)
@@ -176,7 +176,7 @@ def trend_replay(request, pk: int):
         step=step,
         controller=controller,
         result=result,
-        figure=figure_json(replay.replay_figure(result, loop, step)),
+        figure=figure_json(steps.replay_figure(result, loop, step)),
     )
     return render(request, "measured/replay.html", context)
 
