@@ -23,6 +23,10 @@ pytestmark = [pytest.mark.browser, pytest.mark.redis, pytest.mark.django_db(tran
 # synchronous calls of the test itself, not of a coroutine.
 os.environ.setdefault("DJANGO_ALLOW_ASYNC_UNSAFE", "true")
 
+#: What Playwright says when a read meets the page while it reloads itself with the fit: the
+#: old document's context is gone, or a handle found there cannot be used in the new one.
+RELOAD_MESSAGES = ("navigation", "context was destroyed", "different document")
+
 
 def upload_trend(page, url: str, path, *, model: int, step: str, max_gap: str, cov: str = ""):
     page.goto(url)
@@ -122,7 +126,7 @@ def test_engineer_calibrates_a_model_and_assesses_the_version_in_the_browser(
                     break
                 widths.add(page.eval_on_selector("#calibration-bar", "e => e.style.width"))
             except Exception as exc:  # noqa: BLE001 - a read during the reload finds no page
-                if "navigation" not in str(exc) and "context was destroyed" not in str(exc):
+                if not any(m in str(exc) for m in RELOAD_MESSAGES):
                     raise
             page.wait_for_timeout(100)
         c = Calibration.objects.get(name="two stages in the browser")
