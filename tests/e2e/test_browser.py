@@ -107,11 +107,11 @@ def test_engineer_runs_a_reheater_assessment_in_the_browser(
                 text = page.text_content(".status-card [data-field='text']") or ""
                 seen.add(text.strip())
                 return page.query_selector("#eta-mean") is not None
-            except PlaywrightError as exc:
+            except PlaywrightError:
                 # The page reloads itself when the run ends: a read during that navigation
-                # finds no page; the next poll reads the new one.
-                if "navigation" not in str(exc) and "context was destroyed" not in str(exc):
-                    raise
+                # meets no page, or a context or handle of the old one (Playwright words it in
+                # several ways); the next poll reads the new page, and the run's outcome is
+                # checked after the loop.
                 return False
 
         deadline_ok = False

@@ -8,6 +8,7 @@ from __future__ import annotations
 import os
 
 import pytest
+from playwright.sync_api import Error as PlaywrightError
 
 from assessment import synthetic
 from tests.assessment.test_measured import pump_loop_config, simulated_step, write_trend_csv
@@ -22,10 +23,6 @@ pytestmark = [pytest.mark.browser, pytest.mark.redis, pytest.mark.django_db(tran
 # Playwright's sync API runs an event loop in this thread; the ORM calls below are plain
 # synchronous calls of the test itself, not of a coroutine.
 os.environ.setdefault("DJANGO_ALLOW_ASYNC_UNSAFE", "true")
-
-#: What Playwright says when a read meets the page while it reloads itself with the fit: the
-#: old document's context is gone, or a handle found there cannot be used in the new one.
-RELOAD_MESSAGES = ("navigation", "context was destroyed", "different document")
 
 
 def upload_trend(page, url: str, path, *, model: int, step: str, max_gap: str, cov: str = ""):
@@ -125,9 +122,8 @@ def test_engineer_calibrates_a_model_and_assesses_the_version_in_the_browser(
                 if page.query_selector("#recovery-table") is not None:
                     break
                 widths.add(page.eval_on_selector("#calibration-bar", "e => e.style.width"))
-            except Exception as exc:  # noqa: BLE001 - a read during the reload finds no page
-                if not any(m in str(exc) for m in RELOAD_MESSAGES):
-                    raise
+            except PlaywrightError:
+                pass  # a read during the reload; the page's outcome is checked below
             page.wait_for_timeout(100)
         c = Calibration.objects.get(name="two stages in the browser")
         assert c.status == "done", (c.status, c.error, worker.log()[-3000:])
