@@ -7,8 +7,9 @@ Pure functions; nothing here simulates. Units: Kp in %/K, Ti and Td in s, KPIs i
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
+from typing import Any
 
 import numpy as np
 
@@ -176,3 +177,11 @@ def vendor_terms(kp: float, ti: float | None, td: float, *, u_range: float = 100
         "ki": None if ti is None else kp / ti,
         "kd": kp * td,
     }
+
+
+def eta_of(row: Mapping[str, Any] | None, kpi_opt: float) -> float:
+    """eta of one run against the scenario's optimum: 0 for a failed or diverged run."""
+    value = None if row is None else row.get("kpi")
+    if value is None or not math.isfinite(value):
+        return 0.0
+    return eta(kpi_opt, value)

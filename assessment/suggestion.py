@@ -46,9 +46,11 @@ from typing import Any
 
 import numpy as np
 
-from assessment import analysis, holdout, margins, reference, tuning
+from assessment import analysis, holdout, reference, scheduling, tuning
+from assessment.analysis import eta_of
 from assessment.checks import Constraints, Gains, evaluate_checks, excess, violations
 from assessment.config import Config
+from assessment.margin_checks import margin_excess, margin_rows, margin_summary, margin_violations
 
 #: Nelder-Mead evaluations of the robust search; each simulates every feasible scenario.
 ROBUST_EVALUATIONS = 40
@@ -56,78 +58,7 @@ ROBUST_EVALUATIONS = 40
 #: Points per axis of the PI grid among the robust search's starting sets (inside the bounds).
 GRID_POINTS = 6
 
-# --------------------------------------------------------------------------- margins
-
-
-def margin_rows(
-    x: Gains, models: Mapping[int, dict | None], *, derivative_filter: float, h: float
-) -> dict[int, margins.Margins]:
-    """The margins of (kp, ti, td) on each scenario's identified model (scenarios without a
-    model are left out); the sampled loop's hold adds h/2 of delay."""
-    out = {}
-    for i, model in models.items():
-        try:
-            m = margins.margins_of(
-                model,
-                kp=x[0],
-                ti=x[1],
-                td=x[2],
-                derivative_filter=derivative_filter,
-                extra_delay=h / 2,
-            )
-        except (ValueError, ArithmeticError):
-            m = None
-        if m is not None:
-            out[i] = m
-    return out
-
-
-def margin_summary(rows: Mapping[int, margins.Margins]) -> dict[str, Any]:
-    """The worst margins over the scenarios: min_gain_margin, min_phase_margin (deg), max_ms,
-    and how many models they come from."""
-    if not rows:
-        return {"min_gain_margin": None, "min_phase_margin": None, "max_ms": None, "n_models": 0}
-    return {
-        "min_gain_margin": min(m.gain_margin for m in rows.values()),
-        "min_phase_margin": min(m.phase_margin for m in rows.values()),
-        "max_ms": max(m.ms for m in rows.values()),
-        "n_models": len(rows),
-    }
-
-
-def margin_violations(summary: Mapping[str, Any], cons: Constraints) -> list[str]:
-    out = []
-    gm, pm, ms = summary["min_gain_margin"], summary["min_phase_margin"], summary["max_ms"]
-    if cons.min_gain_margin is not None and gm is not None and gm < cons.min_gain_margin:
-        out.append(f"gain margin {gm:.2f} below {cons.min_gain_margin:g}")
-    if cons.min_phase_margin is not None and pm is not None and pm < cons.min_phase_margin:
-        out.append(f"phase margin {pm:.0f} deg below {cons.min_phase_margin:g} deg")
-    if cons.max_ms is not None and ms is not None and ms > cons.max_ms:
-        out.append(f"Ms {ms:.2f} above {cons.max_ms:g}")
-    return out
-
-
-def margin_excess(summary: Mapping[str, Any], cons: Constraints) -> float:
-    total = 0.0
-    gm, pm, ms = summary["min_gain_margin"], summary["min_phase_margin"], summary["max_ms"]
-    if cons.min_gain_margin is not None and gm is not None:
-        total += max(0.0, cons.min_gain_margin - gm) / cons.min_gain_margin
-    if cons.min_phase_margin is not None and pm is not None:
-        total += max(0.0, cons.min_phase_margin - pm) / max(cons.min_phase_margin, 1.0)
-    if cons.max_ms is not None and ms is not None:
-        total += max(0.0, ms - cons.max_ms) / cons.max_ms
-    return total
-
-
 # --------------------------------------------------------------------------- the max-min choice
-
-
-def eta_of(row: Mapping[str, Any] | None, kpi_opt: float) -> float:
-    """eta of one run against the scenario's optimum: 0 for a failed or diverged run."""
-    value = None if row is None else row.get("kpi")
-    if value is None or not math.isfinite(value):
-        return 0.0
-    return analysis.eta(kpi_opt, value)
 
 
 def penalised(
@@ -322,93 +253,6 @@ def set_report(
 def _mean(values: Sequence[float | None]) -> float | None:
     vals = [v for v in values if v is not None and math.isfinite(v)]
     return float(np.mean(vals)) if vals else None
-
-
-# --------------------------------------------------------------------------- gain scheduling
-
-
-def scheduling_hint(
-    evaluated: Sequence[tuple[Gains, Mapping[int, Mapping[str, Any]]]],
-    chosen: Gains,
-    parameters: Mapping[int, Mapping[str, float]],
-    kpi_opt: Mapping[int, float],
-    cons: Constraints,
-    *,
-    min_gain: float,
-    min_region: int = 3,
-) -> dict[str, Any]:
-    """Whether per-region sets beat the one set by more than ``min_gain`` of its mean eta.
-
-    Regions: the feasible scenarios split at the median of one design parameter (each
-    parameter tried; at least ``min_region`` scenarios a side). Each region takes, among the
-    sets the search has scored (no new simulation), the one with the largest worst-case eta in
-    the region that meets the constraints there. The gain is mean eta with the regions' sets
-    over mean eta with ``chosen``, minus 1; the best split is reported. Returns {"worthwhile",
-    "gain", "min_gain", "mean_eta_single", "mean_eta_scheduled", "parameter", "regions":
-    [{"range": [lo, hi], "scenarios", "kp", "ti", "td", "worst_eta", "mean_eta"}]}.
-    """
-    table = dict(evaluated)
-    ids = [i for i in kpi_opt if i in parameters]
-    base = table.get(chosen)
-    out: dict[str, Any] = {"worthwhile": False, "gain": None, "min_gain": min_gain}
-    if base is None or len(ids) < 2 * min_region:
-        return out
-    single = float(np.mean([eta_of(base.get(i), kpi_opt[i]) for i in ids]))
-    out["mean_eta_single"] = single
-    best = None
-    for name in parameters[ids[0]]:
-        values = np.array([parameters[i][name] for i in ids], dtype=float)
-        cut = float(np.median(values))
-        sides = [
-            [i for i, v in zip(ids, values, strict=True) if v <= cut],
-            [i for i, v in zip(ids, values, strict=True) if v > cut],
-        ]
-        if min(len(s) for s in sides) < min_region:
-            continue
-        regions = [_region_set(table, side, kpi_opt, cons) for side in sides]
-        if any(r is None for r in regions):
-            continue
-        scheduled = float(np.mean([e for r in regions for e in r["etas"]]))
-        if best is None or scheduled > best[0]:
-            lo, hi = float(values.min()), float(values.max())
-            ranges = [[lo, cut], [cut, hi]]
-            best = (scheduled, name, regions, ranges)
-    if best is None:
-        return out
-    scheduled, name, regions, ranges = best
-    gain = scheduled / single - 1.0 if single > 0 else math.inf
-    out.update(
-        worthwhile=gain > min_gain,
-        gain=gain,
-        mean_eta_scheduled=scheduled,
-        parameter=name,
-        regions=[
-            {
-                "range": rng,
-                "scenarios": r["ids"],
-                "kp": r["x"][0],
-                "ti": r["x"][1],
-                "td": r["x"][2],
-                "worst_eta": min(r["etas"]),
-                "mean_eta": float(np.mean(r["etas"])),
-            }
-            for r, rng in zip(regions, ranges, strict=True)
-        ],
-    )
-    return out
-
-
-def _region_set(table, ids, kpi_opt, cons) -> dict[str, Any] | None:
-    """The scored set with the largest worst-case eta over ``ids`` that meets the constraints
-    there, with its etas; None if no set does."""
-    best = None
-    for x, rows in table.items():
-        if any(excess(rows.get(i), cons) > 0 for i in ids):
-            continue
-        etas = [eta_of(rows.get(i), kpi_opt[i]) for i in ids]
-        if best is None or min(etas) > min(best["etas"]):
-            best = {"x": x, "etas": etas, "ids": list(ids)}
-    return best
 
 
 # --------------------------------------------------------------------------- the whole choice
@@ -679,7 +523,7 @@ def _reports(problem: _Problem, sets: Mapping[str, Gains], held: Mapping[str, An
 def _scheduling(problem: _Problem, choice: Mapping[str, Any]) -> dict[str, Any]:
     scored = problem.scored
     settings = (problem.cfg.data.get("suggestion") or {}).get("scheduling") or {}
-    return scheduling_hint(
+    return scheduling.scheduling_hint(
         choice["evaluated"],
         choice["x"],
         {i: problem.by_index[i]["parameters"] for i in scored},

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from assessment.checks import Constraints, excess, violations
+from assessment.scheduling import scheduling_hint
 from assessment.suggestion import (
     _verdict,
     candidate_sets,
@@ -16,7 +17,6 @@ from assessment.suggestion import (
     detuned,
     penalised,
     robust_choice,
-    scheduling_hint,
 )
 
 CONS = Constraints(
