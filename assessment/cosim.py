@@ -153,7 +153,9 @@ class _Arrays:
         self.inputs = (bus.u,) + ((bus.r,) if bus.r else ()) + tuple(self.z_names)
         self.outputs = (bus.y,) + tuple(self.record)
         m, nz, nr = n + 1, len(self.z_names), len(self.record)
-        self.buf = np.empty((3 + nz + nr) * m + len(self.inputs) + len(self.outputs))
+        # NaN until written: a run stopped early (abandoned) leaves its later samples unknown,
+        # not whatever the memory held.
+        self.buf = np.full((3 + nz + nr) * m + len(self.inputs) + len(self.outputs), np.nan)
         self.r = self.buf[:m]
         self.y = self.buf[m : 2 * m]
         self.u = self.buf[2 * m : 3 * m]
@@ -168,8 +170,6 @@ class _Arrays:
             if zj.shape != (m,):
                 raise ValueError(f"z['{name}'] must have shape ({m},), got {zj.shape}")
             self.z[j] = zj
-        self.y[:] = 0.0
-        self.u[:] = 0.0
 
     def addresses(self) -> dict[str, int]:
         """C addresses of the segments, for the compiled loop."""
@@ -306,7 +306,7 @@ def _run_python(
     held = _held_inputs(a, bus)
     u = system.u_trace = a.u.tolist()  # the failure message reads u of its step from it
     control = _control(controller, a, u, r)
-    y = [0.0] * (n + 1)
+    y = [math.nan] * (n + 1)  # an abandoned run leaves its later samples unknown
     isfinite = math.isfinite
 
     def fail_y(k: int) -> SimulationError:

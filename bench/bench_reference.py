@@ -257,7 +257,9 @@ def run_seed(cfg, preps: dict, k: int) -> list[dict]:
             # windows simulated by the search with abandonment, and without (its step test
             # apart: one run per distinct point)
             "windows": runs[r["index"]].windows,
-            "windows_full": runs[r["index"]].nfev - 1,
+            # the plant's step test: one run, two from an unsteady start (pipeline.identify_plant)
+            "tests": 2 if preps[r["index"]][1].unsteady else 1,
+            "windows_full": runs[r["index"]].nfev - (2 if preps[r["index"]][1].unsteady else 1),
             "scoring": scoring,
         }
         for r in results
@@ -307,7 +309,8 @@ def report_runs(args, cfg, preps: dict, best: dict) -> None:
             f"{100 * float(np.median(gs)):.2f} %"
         )
     print(
-        f"simulations per scenario run, mean: search {search:.1f}, cross-check {cross:.1f}, "
+        f"points simulated per scenario run (whole or abandoned), mean: search {search:.1f}, "
+        f"cross-check {cross:.1f}, "
         f"together {search + cross:.1f}"
     )
     window = cfg.simulation.time - cfg.simulation.initialization_time
@@ -316,6 +319,15 @@ def report_runs(args, cfg, preps: dict, best: dict) -> None:
     scoring = {id(r["scoring"]): r["scoring"] for r in flat}.values()
     s_runs = sum(v["runs"] for v in scoring)
     s_done = sum(v["windows"] for v in scoring)
+    repairs = sum(v["polish"] for v in scoring)
+    n_runs = len(flat)
+    search_w = (done + sum(r["tests"] for r in flat)) / n_runs
+    print(
+        f"simulated windows per scenario run (an abandoned run counts its share), mean: search "
+        f"{search_w:.1f} (the budget: {args.budget}, step test included), cross-check scoring "
+        f"{s_done / n_runs:.1f}, together {search_w + s_done / n_runs:.1f}; repairs "
+        f"{repairs / n_runs:.1f} runs more"
+    )
     print(
         f"early abandonment, search: {done * window:.4g} simulated s instead of "
         f"{full * window:.4g} (saved {(full - done) * window:.4g} s, {100 * (1 - done / full):.1f} "

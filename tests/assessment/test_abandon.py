@@ -37,6 +37,8 @@ def test_a_run_stops_at_the_first_sample_whose_running_kpi_passes_the_limit(
     assert done == first + 1
     assert value == pytest.approx(running[first], rel=1e-12) and value > limit
     np.testing.assert_array_equal(stopped.y[:done], full.y[:done])
+    # the samples never simulated are unknown, not stale memory
+    assert np.isnan(stopped.y[done:]).all() and np.isnan(stopped.u[done:]).all()
 
 
 @pytest.mark.parametrize("native", [None, False])
