@@ -128,6 +128,7 @@ class ReferenceConfig:
     method: str
     max_evaluations: int
     seed: int
+    stall_windows: float | None = None
 
 
 @dataclass(frozen=True)
@@ -565,6 +566,7 @@ def _build(data: dict) -> Config:
             method=ref["method"],
             max_evaluations=ref["max_evaluations"],
             seed=d["seed"] if ref["seed"] is None else ref["seed"],
+            stall_windows=ref["stall_windows"],
         ),
     )
     k = data["kpi"]

@@ -3,7 +3,9 @@ simulated steps in all.
 
 A run of one scenario is about ``max_evaluations`` reference simulations plus the tested run
 and the re-simulation of the best reference (the initialisation's steady-state search and the
-summary's verification add a few more). Each simulation holds arrays of its steps in memory,
+summary's verification add a few more; a reference search still gaining at its budget may
+polish on up to ``reference.EXTEND`` times it, which the estimate leaves out: it is the
+typical cost, not a bound). Each simulation holds arrays of its steps in memory,
 so its length is limited too. Limits: ``$LOOPCHECK_MAX_STEPS_PER_RUN`` (default 10 million
 steps: about 1 GB of arrays) and ``$LOOPCHECK_MAX_SIMULATED_STEPS`` (default 1e10 steps: hours
 of CPU time at about a microsecond per step of a small FMU).

@@ -319,6 +319,7 @@ def optimize_scenario(
         kp_edge=prep.kick_edge(),
         abandon=True,
         budget_in_windows=BUDGET_IN_WINDOWS,
+        stall=ref.stall_windows,
     )
     return dataclasses.replace(
         found, nfev=found.nfev + tests, plant_model=fit.to_dict() if fit else None

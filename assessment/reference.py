@@ -16,7 +16,8 @@ Method ``auto``, in this order:
 3. a rough run from the best point seen at a clearly different Ti: the KPI of these loops often
    has a second valley there (a slow integral with strong P and D against a fast integral);
 4. the kick edge (below), with a fifth of the budget kept for it;
-5. polishing from the best point with fresh, halving simplices for as long as they gain.
+5. polishing from the best point with fresh, halving simplices for as long as they gain;
+6. with ``stall``: past the budget, that polish goes on while it gains (``_extend``).
 
 ``nelder-mead`` skips the space filling and starts from the hints or the box centre;
 ``polish`` evaluates the hints and polishes the best of them as step 5 does;
@@ -171,6 +172,11 @@ class _Budget(Exception):
     """Raised inside the objective when the evaluation budget is spent."""
 
 
+# The extension of ``auto`` past its budget (``optimize_reference``'s ``stall``): a gain is a
+# best value lower by STALL_GAIN than at the last gain; the polish may go on up to EXTEND times
+# the budget.
+STALL_GAIN = 1e-3
+EXTEND = 3.0
 # An abandoned run stops once its running KPI exceeds the limit by this share: the running sum
 # and the KPI of the whole run are summed in different orders (a relative difference of about
 # 1e-13 for these windows), so a run stopped past it is surely worse than the limit.
@@ -210,6 +216,13 @@ class _Counter:
         self.best_s: np.ndarray | None = None
         self.best_f = math.inf
         self.converged = True  # whether the last simplex met its tolerances (not its budget)
+        # The extension past the budget: (stall, windows at most) if asked for; the stall rule
+        # is on while it runs (``_extend``).
+        self.extension: tuple[float, float] | None = None
+        self.stall: float | None = None
+        self.stalled = False
+        self._gain_f = math.inf
+        self._gain_at = 0.0
 
     def best_elsewhere(self, distance: float, axis: int | None = None) -> np.ndarray | None:
         """The best point evaluated at least ``distance`` (max norm, or along ``axis``) from
@@ -252,7 +265,7 @@ class _Counter:
         key = tuple(np.round(s, 9))
         f = self.cache.get(key)
         if f is None:
-            if self.spent >= self.budget:
+            if self.spent >= self.budget or self._has_stalled():
                 raise _Budget
             self.nfev += 1
             self.points[key] = s
@@ -263,7 +276,17 @@ class _Counter:
             return math.inf
         if f < self.best_f:
             self.best_f, self.best_s = f, s.copy()
+        if f < self._gain_f * (1 - STALL_GAIN):
+            self._gain_f, self._gain_at = f, self.windows
         return f
+
+    def _has_stalled(self) -> bool:
+        """Whether the stall rule is on and ``stall`` simulated windows have passed without a
+        gain of ``STALL_GAIN``."""
+        if self.stall is None:
+            return False
+        self.stalled = self.windows - self._gain_at > self.stall
+        return self.stalled
 
     def runners_up(self, n: int, distance: float) -> list[np.ndarray]:
         """The ``n`` best points (exact values only) each at least ``distance`` (max norm)
@@ -315,6 +338,7 @@ def optimize_reference(
     kp_edge: float | None = None,
     abandon: bool = False,
     budget_in_windows: bool = False,
+    stall: float | None = None,
 ) -> OptimizationResult:
     """Minimise ``objective(kp, ti, td)`` within ``bounds`` {"kp": (lo, hi), "ti": .., "td": ..}.
 
@@ -331,10 +355,18 @@ def optimize_reference(
     ``auto``): the search as without it, then what abandonment saved (the budget less the
     windows simulated) goes to further descents (``nfev`` may then exceed
     ``max_evaluations``; ``windows`` does not, but for the run that crosses it).
+    ``stall`` (method ``auto``): past the budget, the polish from the best point goes on while
+    it gains, in simulated windows: it ends once ``stall`` windows pass without lowering the
+    best value by ``STALL_GAIN``, when a restart gains nothing, or at ``EXTEND`` times the
+    budget. A search that has settled spends a few windows more, one still finding better
+    steps of the KPI's staircase goes on (``nfev`` and ``windows`` then exceed
+    ``max_evaluations``). Up to the budget the search is the one without it.
     """
     box = _Box(bounds)
     abandon = abandon and method != "differential-evolution"
     count = _Counter(objective, box, max_evaluations, abandon)
+    if stall is not None and method == "auto":
+        count.extension = (float(stall), EXTEND * max_evaluations)
     if box.dim == 0:
         count(np.zeros(0))
         return _result(count, box, True, "all parameters fixed by their bounds")
@@ -371,7 +403,33 @@ def _method_auto(count: _Counter, seed: int, hints, kp_edge, savings: bool) -> s
         message = _spent(count)
     if savings:
         _spend_savings(count)
+    if count.extension is not None and math.isfinite(count.best_f):
+        message = _extend(count, message)
     return message
+
+
+def _extend(count: _Counter, message: str) -> str:
+    """Past the budget, the polish from the best point goes on while it gains (the KPI's
+    best steps are narrow: a long polish from a good point finds the better ones), in simulated
+    windows, until the stall rule, a restart that gains nothing, or the extension's end; the
+    search's message with what it added."""
+    count.stall, end = count.extension
+    count.in_windows = True
+    count.budget = end
+    start = count.windows
+    count._gain_f, count._gain_at = count.best_f, start
+    try:
+        _descend(count, end, size=0.05)
+        why = "a restart gained nothing" if count.converged else f"at its end, {end:g} windows"
+    except _Budget:
+        why = (
+            f"{count.stall:g} windows without a gain of {100 * STALL_GAIN:g} %"
+            if count.stalled
+            else f"at its end, {end:g} windows"
+        )
+    return (
+        f"{message}; polished on while it gained: {count.windows - start:.1f} windows more ({why})"
+    )
 
 
 def _method_polish(count: _Counter, seed: int, hints, kp_edge, savings: bool) -> str:

@@ -6,7 +6,7 @@ run to convergence, and the default method. Against it: the default
 method (auto, as the pipeline runs it: one step test of the plant, tuning-rule starts, the search)
 at its budget, over ``--seeds`` seeds, and scipy's differential evolution with default settings.
 Prints a table; run
-`python bench/bench_reference.py [CONFIG.json] [--scenarios N] [--budget 150] [--seeds K]`.
+`python bench/bench_reference.py [CONFIG.json] [--scenarios N] [--budget B] [--seeds K]`.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from scipy import optimize
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from assessment import analysis, crosscheck, pipeline  # noqa: E402
+from assessment import analysis, crosscheck, pipeline, schema_rules  # noqa: E402
 from assessment.config import load_config  # noqa: E402
 from assessment.reference import optimize_reference  # noqa: E402
 from assessment.scenario import PreparedScenario  # noqa: E402
@@ -122,7 +122,12 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("config", nargs="?", type=Path, default=DEFAULT_CONFIG)
     ap.add_argument("--scenarios", type=int, default=5)
-    ap.add_argument("--budget", type=int, default=150, help="simulations per scenario")
+    ap.add_argument(
+        "--budget",
+        type=int,
+        default=None,
+        help="the search's budget per scenario in simulated windows (default: the schema's)",
+    )
     ap.add_argument("--seeds", type=int, default=1, help="runs of the default method each")
     ap.add_argument(
         "--doe-seed",
@@ -160,6 +165,9 @@ def main() -> None:
         source.setdefault("doe", {}).update(n_scenarios=args.scenarios, seed=args.doe_seed)
     planned = pipeline.plan(source)
     raw = planned["config"]
+    if args.budget is None:  # the schema's default, not the example's own (a quick one)
+        reference = schema_rules.schema()["$defs"]["simulation"]["properties"]["reference"]
+        args.budget = reference["properties"]["max_evaluations"]["default"]
     raw["simulation"]["reference"]["max_evaluations"] = args.budget
     cfg = load_config(raw, check_model=False)
     ref = cfg.simulation.reference

@@ -59,7 +59,8 @@ def test_defaults_come_from_the_schema_and_are_written_back(base):
             "ti": [10.0, 2000.0],
             "td": [0.0, 100.0],
             "method": "auto",
-            "max_evaluations": 150,
+            "max_evaluations": 130,
+            "stall_windows": 15,
             "seed": None,
         },
     }

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy import optimize
 
-from assessment import kpi, pipeline
+from assessment import kpi, pipeline, reference
 from assessment.config import load_config
 from assessment.scenario import PreparedScenario
 
@@ -65,8 +65,9 @@ def test_eta_compares_the_index_kpi_and_cannot_exceed_one(one_scenario):
     assert result["eta"] == pytest.approx(ref["kpis"]["itae"] / tested["kpis"]["itae"])
     # the tested gains are one of the reference's starting points
     assert 0 < result["eta"] <= 1.0
-    # the budget counts simulated windows (the step test is one more)
-    assert ref["windows"] + 1 <= 60 + 1 and ref["success"]
+    # the budget counts simulated windows (the step test is one more); past it the search
+    # polishes on while it gains, up to EXTEND times the budget
+    assert ref["windows"] + 1 <= reference.EXTEND * 60 + 1 and ref["success"]
     # the KPI stored is the KPI of the stored trajectory
     t = np.array(ref["trajectory"]["t"])
     e = np.array(ref["trajectory"]["r"]) - np.array(ref["trajectory"]["y"])
@@ -111,7 +112,8 @@ def test_the_reference_comes_within_one_percent_of_brute_force(fopdt_config):
 
     best = best_by_brute_force(objective, {"kp": ref.kp, "ti": ref.ti, "td": ref.td})
     found = pipeline.optimize_scenario(cfg, prep, seed_offset=1)
-    assert found.windows + 1 <= 150 + 1  # the budget in windows; the step test is one
+    # the budget in windows (the step test is one), and the polish past it while it gains
+    assert found.windows + 1 <= reference.EXTEND * 150 + 1
     assert found.fun <= best * 1.01
 
 

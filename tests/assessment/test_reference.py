@@ -4,6 +4,7 @@ import math
 
 import pytest
 
+from assessment import reference
 from assessment.reference import optimize_reference
 
 BOUNDS = {"kp": (0.1, 50.0), "ti": (10.0, 2000.0), "td": (0.0, 100.0)}
@@ -144,3 +145,58 @@ def test_the_message_says_whether_the_search_converged_or_ran_out(method):
     ample = optimize_reference(bowl, bounds=bounds, method=method, max_evaluations=3000)
     assert ample.nfev < 3000 and ample.message.endswith("converged")
     assert not ample.message.startswith("stopped")
+
+
+def curved_valley(kp, ti, td):
+    """A narrow curved valley (Rosenbrock's, in log Kp and log Ti) with its minimum 1.0 at
+    Kp = 8 e^0.5, Ti = 250 e^0.25, Td = 5: a simplex creeps along it, gaining at each restart."""
+    x, y = math.log(kp / 8.0), math.log(ti / 250.0)
+    return 1.0 + (0.5 - x) ** 2 + 50.0 * (y - x * x) ** 2 + ((td - 5.0) / 40.0) ** 2
+
+
+def _calls(f, **options):
+    calls = []
+
+    def g(kp, ti, td):
+        calls.append((kp, ti, td))
+        return f(kp, ti, td)
+
+    return optimize_reference(g, bounds=BOUNDS, seed=2, **options), calls
+
+
+def test_past_its_budget_the_search_polishes_on_while_it_gains():
+    plain, plain_calls = _calls(curved_valley, max_evaluations=40)
+    ext, ext_calls = _calls(curved_valley, max_evaluations=40, stall=20)
+    # up to the budget the same points in the same order, then more
+    assert ext_calls[: len(plain_calls)] == plain_calls
+    assert 40 < len(ext_calls) <= reference.EXTEND * 40
+    assert plain.fun > 1.05 and ext.fun == pytest.approx(1.0, abs=1e-3)
+    assert "polished on while it gained" in ext.message
+    assert (
+        optimize_reference(curved_valley, bounds=BOUNDS, seed=2, max_evaluations=40, stall=20)
+        == ext
+    )
+
+
+def test_the_polish_past_the_budget_stops_once_it_stalls():
+    # A floor at 1.2 the search reaches within its budget: past it nothing can gain, so the
+    # polish stops after ``stall`` windows (each call here is one whole window) and one more.
+    floor = 1.2
+
+    def f(kp, ti, td):
+        return max(bowl(kp, ti, td), floor)
+
+    plain, plain_calls = _calls(f, max_evaluations=150)
+    assert plain.fun == floor
+    ext, ext_calls = _calls(f, max_evaluations=150, stall=7)
+    assert ext.fun == floor
+    assert len(plain_calls) < len(ext_calls) <= len(plain_calls) + 7 + 1
+    assert "7 windows without a gain" in ext.message
+
+
+def test_other_methods_have_no_polish_past_the_budget():
+    for method in ("nelder-mead", "polish"):
+        res, calls = _calls(
+            curved_valley, max_evaluations=30, stall=10, method=method, hints=[(2.0, 100.0, 0.0)]
+        )
+        assert len(calls) <= 30
