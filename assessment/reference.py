@@ -280,6 +280,11 @@ class _Counter:
             self._gain_f, self._gain_at = f, self.windows
         return f
 
+    def start_stall_clock(self, stall: float) -> None:
+        """The stall rule on from here: ``stall`` windows without a gain end the search."""
+        self.stall = stall
+        self._gain_f, self._gain_at = self.best_f, self.windows
+
     def _has_stalled(self) -> bool:
         """Whether the stall rule is on and ``stall`` simulated windows have passed without a
         gain of ``STALL_GAIN``."""
@@ -413,11 +418,11 @@ def _extend(count: _Counter, message: str) -> str:
     best steps are narrow: a long polish from a good point finds the better ones), in simulated
     windows, until the stall rule, a restart that gains nothing, or the extension's end; the
     search's message with what it added."""
-    count.stall, end = count.extension
+    stall, end = count.extension
     count.in_windows = True
     count.budget = end
     start = count.windows
-    count._gain_f, count._gain_at = count.best_f, start
+    count.start_stall_clock(stall)
     try:
         _descend(count, end, size=0.05)
         why = "a restart gained nothing" if count.converged else f"at its end, {end:g} windows"
