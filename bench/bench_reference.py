@@ -262,12 +262,11 @@ def run_seed(cfg, preps: dict, k: int) -> list[dict]:
             "cross_nfev": r["reference"].get("cross_nfev", 0),
             "beaten_by": r["reference"].get("beaten_by"),
             "seen": seen.get(r["index"], []),
-            # windows simulated by the search with abandonment, and without (its step test
-            # apart: one run per distinct point)
+            # windows simulated by the search with abandonment (without it: one run per
+            # distinct point, nfev less the step test)
             "windows": runs[r["index"]].windows,
             # the plant's step test: one run, two from an unsteady start (pipeline.identify_plant)
             "tests": 2 if preps[r["index"]][1].unsteady else 1,
-            "windows_full": runs[r["index"]].nfev - (2 if preps[r["index"]][1].unsteady else 1),
             "scoring": scoring,
         }
         for r in results
@@ -323,7 +322,7 @@ def report_runs(args, cfg, preps: dict, best: dict) -> None:
     )
     window = cfg.simulation.time - cfg.simulation.initialization_time
     done = sum(r["windows"] for r in flat)
-    full = sum(r["windows_full"] for r in flat)
+    full = sum(r["nfev"] - r["tests"] for r in flat)
     scoring = {id(r["scoring"]): r["scoring"] for r in flat}.values()
     s_runs = sum(v["runs"] for v in scoring)
     s_done = sum(v["windows"] for v in scoring)

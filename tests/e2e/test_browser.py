@@ -53,6 +53,25 @@ def browser_page():
         browser.close()
 
 
+def submit_pump_loop(page, name: str, n_scenarios: int) -> None:
+    """Fill the config form on the reheater as the paper's pump loop (Table 4a's tested PI, a
+    setpoint step from 292.15 K to 294-298 K) and run it."""
+    page.select_option("#id_y", "T_air_out")
+    page.select_option("#id_u", "pump_speed")
+    page.fill("#id_name", name)
+    page.fill("#id_kp", "1.2")
+    page.fill("#id_ti", "130")
+    page.fill("#id_n_scenarios", str(n_scenarios))
+    page.fill("#id_sim_time", "3600")
+    page.fill("#id_initialization_time", "1800")
+    page.select_option("#id_sp-function", "step")
+    page.fill("#id_sp-initial_0", "292.15")
+    page.fill("#id_sp-initial_1", "")
+    page.fill("#id_sp-final_0", "294")
+    page.fill("#id_sp-final_1", "298")
+    page.click("#run")
+
+
 def reheater_type() -> str | None:
     names = [t["name"] for t in systems.system_types()]
     pump = [n for n in names if "reheater" in n and "pump" in n]
@@ -83,20 +102,7 @@ def test_engineer_runs_a_reheater_assessment_in_the_browser(
         # Variables come from lists read from the model description.
         options = page.eval_on_selector_all("#id_y option", "els => els.map(e => e.value)")
         assert "T_air_out" in options and "T_f_out" in options
-        page.select_option("#id_y", "T_air_out")
-        page.select_option("#id_u", "pump_speed")
-        page.fill("#id_name", "Reheater pump loop in the browser")
-        page.fill("#id_kp", "1.2")
-        page.fill("#id_ti", "130")
-        page.fill("#id_n_scenarios", str(N))
-        page.fill("#id_sim_time", "3600")
-        page.fill("#id_initialization_time", "1800")
-        page.select_option("#id_sp-function", "step")
-        page.fill("#id_sp-initial_0", "292.15")
-        page.fill("#id_sp-initial_1", "")
-        page.fill("#id_sp-final_0", "294")
-        page.fill("#id_sp-final_1", "298")
-        page.click("#run")
+        submit_pump_loop(page, "Reheater pump loop in the browser", N)
 
         page.wait_for_selector(".status-card")
         a = Assessment.objects.get(name="Reheater pump loop in the browser")

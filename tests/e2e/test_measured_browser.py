@@ -12,7 +12,10 @@ from playwright.sync_api import Error as PlaywrightError
 
 from assessment import synthetic
 from tests.assessment.test_measured import pump_loop_config, simulated_step, write_trend_csv
-from tests.e2e.test_browser import browser_page  # noqa: F401 - the fixture, found by name
+from tests.e2e.test_browser import (  # noqa: F401 - the fixture, found by name
+    browser_page,
+    submit_pump_loop,
+)
 from tests.webapp.harness import TMP, Worker, fmu_bytes, make_system_model, purge_queue
 from tests.webapp.test_measured import CAL_MAPPING, STEP_MAPPING
 from webapp.assessments.models import Assessment, SystemModel
@@ -143,20 +146,7 @@ def test_engineer_calibrates_a_model_and_assesses_the_version_in_the_browser(
         assert version.version == 2 and "version 2" in page.text_content("#model-version")
         page.click("#assess-version")
         page.wait_for_selector("#config-form")
-        page.select_option("#id_y", "T_air_out")
-        page.select_option("#id_u", "pump_speed")
-        page.fill("#id_name", "Pump loop on the calibrated reheater")
-        page.fill("#id_kp", "1.2")
-        page.fill("#id_ti", "130")
-        page.fill("#id_n_scenarios", "1")
-        page.fill("#id_sim_time", "3600")
-        page.fill("#id_initialization_time", "1800")
-        page.select_option("#id_sp-function", "step")
-        page.fill("#id_sp-initial_0", "292.15")
-        page.fill("#id_sp-initial_1", "")
-        page.fill("#id_sp-final_0", "294")
-        page.fill("#id_sp-final_1", "298")
-        page.click("#run")
+        submit_pump_loop(page, "Pump loop on the calibrated reheater", 1)
         page.wait_for_selector(".status-card")
         a = Assessment.objects.get(name="Pump loop on the calibrated reheater")
         assert a.system_model_id == version.pk

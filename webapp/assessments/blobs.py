@@ -14,6 +14,8 @@ import os
 import tempfile
 from pathlib import Path
 
+from django.core.files import File
+
 from assessment.native import cache_dir
 from webapp.assessments.models import SeriesFile, StoredFile
 from webapp.assessments.signalrefs import series_id, signal_specs
@@ -27,6 +29,17 @@ def store(sha256: str, path: Path) -> None:
     StoredFile.objects.get_or_create(
         sha256=sha256, defaults={"size_bytes": len(data), "data": data}
     )
+
+
+def keep(record, path: Path, sha256: str, *, suffix: str):
+    """Save ``record`` (a model with a ``file`` field) with the file at ``path`` as
+    ``<sha256><suffix>`` in media storage, and the bytes in the database too (other hosts read
+    them there); the record."""
+    with open(path, "rb") as fh:
+        record.file.save(f"{sha256}{suffix}", File(fh), save=False)
+    record.save()
+    store(sha256, path)
+    return record
 
 
 def _cache_dir() -> Path:

@@ -4,7 +4,6 @@ config (``sources.engine_config`` fills in where the file is stored)."""
 from __future__ import annotations
 
 from django.conf import settings
-from django.core.files import File
 
 from webapp.assessments import blobs
 from webapp.assessments.models import SystemModel
@@ -35,8 +34,4 @@ def store_fmu(site: Site, name: str, uploaded, user, *, description: str = "") -
             warnings=checked.warnings,
             uploaded_by=user,
         )
-        with open(got.path, "rb") as fh:
-            model.file.save(f"{got.sha256}.fmu", File(fh), save=False)
-        model.save()
-        blobs.store(got.sha256, got.path)  # in the database too: other hosts read it there
-        return model
+        return blobs.keep(model, got.path, got.sha256, suffix=".fmu")

@@ -7,7 +7,6 @@ fills in where the file is stored. Its pages are in ``views.uploads``.
 from __future__ import annotations
 
 from django.conf import settings
-from django.core.files import File
 
 from assessment.signals import MAX_CSV_BYTES
 from webapp.assessments import blobs
@@ -39,8 +38,4 @@ def store_series(site: Site, name: str, uploaded, user, *, description: str = ""
             n_rows=info.n_rows,
             uploaded_by=user,
         )
-        with open(got.path, "rb") as fh:
-            series.file.save(f"{got.sha256}.csv", File(fh), save=False)
-        series.save()
-        blobs.store(got.sha256, got.path)  # in the database too: other hosts read it there
-        return series
+        return blobs.keep(series, got.path, got.sha256, suffix=".csv")
