@@ -11,7 +11,6 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
-import tempfile
 import threading
 import time
 import uuid
@@ -21,27 +20,13 @@ import pytest
 from kombu import pools
 
 from tests.assessment.configs import fopdt_config  # noqa: F401 - used by the web tests
+from tests.testenv import QUEUE, REDIS_URL, RUN_ID, TMP  # noqa: F401 - the run's own names
 
 ROOT = Path(__file__).resolve().parents[2]
-RUN_ID = uuid.uuid4().hex[:10]
-TMP = Path(tempfile.mkdtemp(prefix=f"loopcheck-test-{RUN_ID}-"))
-QUEUE = f"loopcheck-test-{RUN_ID}"
-REDIS_URL = (
-    os.environ.get("LOOPCHECK_TEST_REDIS_URL")
-    or os.environ.get("REDIS_URL")
-    or "redis://127.0.0.1:6379/15"
-)
 
 
 def configure() -> None:
-    """Point settings and Celery at the test services, before or after Django is set up."""
-    os.environ.setdefault("DJANGO_SETTINGS_MODULE", "webapp.settings")
-    os.environ.setdefault("LOOPCHECK_VAR_DIR", str(TMP / "var"))
-    os.environ["REDIS_URL"] = REDIS_URL
-    os.environ["LOOPCHECK_QUEUE"] = QUEUE
-    # The suite logs in far more often than a person: the login throttle's own tests set
-    # their rate (tests/webapp/test_throttle.py).
-    os.environ.setdefault("LOOPCHECK_LOGIN_RATE", "100000/min")
+    """Point Django and Celery at the test services (the environment is set by tests.testenv)."""
     import django
     from django.apps import apps
 
