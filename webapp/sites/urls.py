@@ -3,6 +3,6 @@ from django.urls import path
 from webapp.sites import views
 
 urlpatterns = [
-    path("", views.site_list, name="site-list"),
+    path("", views.site_list, name="sites"),
     path("<int:pk>/members/", views.site_members, name="site-members"),
 ]
