@@ -245,3 +245,27 @@ def test_a_scenario_that_starts_saturated_counts_and_says_so(people):
         and "starts with the controller output at a limit" in cells
     )
     assert "<b>" in cells  # its eta counts
+
+
+def test_compare_with_b_still_queued_says_so_and_claims_no_counts(people):
+    a = make_done_assessment(people.site_a, people.engineer, name="before")
+    b = Assessment.objects.create(
+        site=people.site_a,
+        created_by=people.engineer,
+        name="after",
+        config=a.config,
+        status="queued",
+    )
+    page = viewer(people).get(f"/assessments/compare/?a={a.pk}&b={b.pk}").content.decode()
+    assert 'id="waiting-b"' in page and "Queued" in page
+    assert "do not share the same scenarios" not in page
+    assert 'id="n-both"' not in page and "plotly" not in page  # no figure drawn, none loaded
+    b.status = "done"
+    b.summary, b.plan = a.summary, a.plan
+    b.save()
+    for r in a.results.all():
+        r.pk, r.assessment = None, b
+        r.save()
+    page = viewer(people).get(f"/assessments/compare/?a={a.pk}&b={b.pk}").content.decode()
+    assert 'id="waiting-b"' not in page and 'id="n-both"' in page
+    assert "do not share the same scenarios" not in page

@@ -258,7 +258,13 @@ def compare(request):
             table=found["rows"],
             kpi=found["kpi"],
             same_plan=found["same_plan"],
-            progress_b=b.progress(),
+            # A run not done yet has no counts to compare: it is shown with its progress
+            # instead of a comparison that would say "0 counted" and "not the same scenarios".
+            waiting=[
+                (x, label, x.progress())
+                for x, label in ((a, "A"), (b, "B"))
+                if x.status != Status.DONE
+            ],
             fig=figures.figure_json(figures.comparison(f"A: {a.name}", f"B: {b.name}", pairs)),
             controllers=[
                 (a, (a.resolved_config or a.config).get("controller", {})),
