@@ -38,13 +38,17 @@ import warnings
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
-from assessment import bundled, fmu
+from assessment import bundled
 from assessment.errors import ConfigIssue, FmuError, SimulationError
-from assessment.fmu_description import FmuWarning, ModelInfo, describe_model
+from assessment.fmu_description import FmuWarning, ModelInfo, VariableInfo, describe_model
 from assessment.requirements import settable
 from models.spec import model_names
+
+if TYPE_CHECKING:  # the FMU layer loads only to run a controller FMU (a config's checks read
+    # its description alone), so a web process that checks configs never loads it
+    from assessment.fmu import FmuSystem
 
 _FMI3_SUFFIX = "-fmi3"
 
@@ -163,13 +167,13 @@ def mapping_problems(info: ModelInfo, mapping: ControllerMapping) -> list[Mappin
     return [p for p in problems if p is not None] + _shared_inputs(mapping)
 
 
-def _unknown(info: fmu.ModelInfo, pointer: str, name: str) -> MappingProblem:
+def _unknown(info: ModelInfo, pointer: str, name: str) -> MappingProblem:
     names = [v.name for v in info.variables]
     message = f"'{name}' is not a variable of {Path(info.path).name}" + _close(name, names)
     return MappingProblem("fmu_variable_unknown", ConfigIssue(pointer, message))
 
 
-def _role_problem(info: fmu.ModelInfo, pointer: str, name: str, role: str) -> MappingProblem | None:
+def _role_problem(info: ModelInfo, pointer: str, name: str, role: str) -> MappingProblem | None:
     """The problem of variable ``name`` mapped at ``pointer`` as the controller's "output",
     an "input" or its "start" (initial output), or None."""
     v = info.variable(name)
@@ -182,7 +186,7 @@ def _role_problem(info: fmu.ModelInfo, pointer: str, name: str, role: str) -> Ma
     return None if found is None else MappingProblem(found[0], ConfigIssue(pointer, found[1]))
 
 
-def _output_problem(info: fmu.ModelInfo, v: fmu.VariableInfo, what: str) -> tuple[str, str] | None:
+def _output_problem(info: ModelInfo, v: VariableInfo, what: str) -> tuple[str, str] | None:
     if not v.is_float:
         return "fmu_variable_type", f"{what}, not a float output"
     if v.causality not in ("output", "local"):
@@ -191,7 +195,7 @@ def _output_problem(info: fmu.ModelInfo, v: fmu.VariableInfo, what: str) -> tupl
     return None
 
 
-def _input_problem(info: fmu.ModelInfo, v: fmu.VariableInfo, what: str) -> tuple[str, str] | None:
+def _input_problem(info: ModelInfo, v: VariableInfo, what: str) -> tuple[str, str] | None:
     if v.is_float and settable(v):
         return None
     ins = ", ".join(x.name for x in info.inputs if x.is_float) or "none"
@@ -201,7 +205,7 @@ def _input_problem(info: fmu.ModelInfo, v: fmu.VariableInfo, what: str) -> tuple
     )
 
 
-def _start_problem(info: fmu.ModelInfo, v: fmu.VariableInfo, what: str) -> tuple[str, str] | None:
+def _start_problem(info: ModelInfo, v: VariableInfo, what: str) -> tuple[str, str] | None:
     if v.is_float and v.causality in ("parameter", "input"):
         return None
     return (
@@ -264,7 +268,7 @@ class FmuController:
     communication step (s). ``warnings`` holds the FMU's quirks as sentences.
     """
 
-    def __init__(self, system: fmu.FmuSystem, mapping: ControllerMapping, *, h: float):
+    def __init__(self, system: FmuSystem, mapping: ControllerMapping, *, h: float):
         if not (h > 0 and math.isfinite(h)):
             raise ValueError(f"h must be > 0, got {h}")
         problems = mapping_problems(system.info, mapping)
@@ -345,12 +349,14 @@ def open_controller_fmu(cfg: ControllerConfig, *, h: float) -> FmuController:
     cannot be opened or a mapping it does not fit."""
     if cfg.controller_type != "fmu":
         raise ValueError("the controller under test is not an FMU")
+    from assessment.fmu import open_system  # the FMU layer, where a loop runs (see above)
+
     mapping = ControllerMapping.from_config(cfg.controller)
     path = resolve_controller_fmu(cfg.controller["fmu"])
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", FmuWarning)
         try:
-            system = fmu.open_system(path, fmi_type="cs")
+            system = open_system(path, fmi_type="cs")
         except FmuError as exc:
             if exc.code == "fmu_unsupported" and "co-simulation" in exc.message:
                 raise FmuError(

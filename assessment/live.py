@@ -39,7 +39,6 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
-from assessment import pipeline
 from assessment.config import Config, load_config
 from assessment.errors import LoopcheckError
 
@@ -439,6 +438,8 @@ def run_live(
     earlier attempt to apply before asking again. Never raises for what the controller does:
     the outcome says how the attempt ended, and ``channel.end`` has been told.
     """
+    from assessment import pipeline  # the loop's modules load where a session runs
+
     cfg = config if isinstance(config, Config) else load_config(config, check_model=False)
     controller = controller_for(cfg, scenario, channel, replay=replay, clock=clock, sleep=sleep)
     tested = pipeline.run_tested(cfg, scenario, controller=controller)

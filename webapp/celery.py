@@ -16,7 +16,9 @@ os.environ.setdefault("DJANGO_SETTINGS_MODULE", "webapp.settings")
 
 app = Celery("webapp")
 app.config_from_object("django.conf:settings", namespace="CELERY")
-app.autodiscover_tasks(["webapp.assessments", "webapp.live"])
+# Workers import the task modules; the web process sends tasks by name and never imports them
+# (they load the engine's FMU layer).
+app.autodiscover_tasks(["webapp.assessments", "webapp.live", "webapp.measured"])
 
 
 @worker_ready.connect

@@ -390,6 +390,8 @@ LEASE_S = env_float("LOOPCHECK_LEASE_S", 45)
 SWEEP_S = env_float("LOOPCHECK_SWEEP_S", 15)
 # Backstop soft time limit of a batch task (s; the hard limit is a minute later).
 BATCH_TIME_LIMIT_S = env_float("LOOPCHECK_BATCH_TIME_LIMIT_S", 6 * 3600)
+# Time limit of the replay of a measured step in a worker (s); its sandbox ends a hang sooner.
+REPLAY_TIME_LIMIT_S = env_float("LOOPCHECK_REPLAY_TIME_LIMIT_S", 300)
 # Worker processes of `manage.py serve` for live sessions.
 LIVE_CONCURRENCY = env_int("LOOPCHECK_LIVE_CONCURRENCY", 4, minimum=1)
 # `manage.py serve`'s address and `manage.py bootstrap`'s first user, site and URL.

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from assessment import kpi, pipeline
-from assessment.measured import assess_steps, compare, find_steps, nrmse, replay_step
+from assessment.measured import assess_steps, compare, find_steps, nrmse
+from assessment.replay import replay_step
 from assessment.synthetic import step_test
 from assessment.trends import Series, read_trend, resample
 

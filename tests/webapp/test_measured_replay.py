@@ -2,16 +2,17 @@
 API: the synthetic plant's step test (``assessment.synthetic.step_test``) as an uploaded trend,
 against the engine's ``assess_steps`` and ``replay_step`` called on the same file read by the
 engine itself; bad input names its field; another site's user gets 404, a viewer may replay
-(nothing is stored)."""
+(nothing is stored). A replay runs in a real worker (the web process answers 202 until it has)."""
 
 from __future__ import annotations
 
 import pytest
 
 from assessment import synthetic
-from assessment.measured import assess_steps, replay_step
+from assessment.measured import assess_steps
+from assessment.replay import replay_step
 from assessment.trends import read_trend, resample
-from tests.webapp.harness import fmu_bytes, make_system_model
+from tests.webapp.harness import Worker, fmu_bytes, make_system_model, purge_queue, wait_for
 from tests.webapp.test_measured import api_for, client_for, mapped, upload
 from webapp.measured.models import Calibration, Trend
 
@@ -48,6 +49,35 @@ def trend(people, made) -> Trend:
     model.parameters = dict(made["true"])
     model.save()
     return mapped(upload(people.site_a, model, people.engineer, made["trend"], OPTIONS), MAPPING)
+
+
+@pytest.fixture
+def trend_tx(people_tx, made) -> Trend:
+    """The same trend, committed, for a worker to read."""
+    model = make_system_model(people_tx.site_a, people_tx.engineer, data=fmu_bytes("reheater"))
+    model.parameters = dict(made["true"])
+    model.save()
+    return mapped(
+        upload(people_tx.site_a, model, people_tx.engineer, made["trend"], OPTIONS), MAPPING
+    )
+
+
+@pytest.fixture(scope="module")
+def worker(django_db_setup, django_db_blocker):
+    purge_queue()
+    w = Worker(concurrency=1).start()
+    yield w
+    w.stop()
+
+
+def replayed(get, url: str, query: dict, *, timeout: float = 120.0):
+    """The answer to ``url`` once the worker has replayed (202 until then)."""
+
+    def answer():
+        r = get(url, query)
+        return None if r.status_code == 202 else r
+
+    return wait_for(answer, timeout=timeout, interval=0.3, what=f"the replay of {url}")
 
 
 def engine_steps(made, hours):
@@ -143,15 +173,17 @@ def engine_replay(made):
 
 
 def test_replay_gives_the_engines_nrmse_on_the_page_and_in_the_api(
-    people, trend, made, engine_replay
+    people_tx, trend_tx, made, engine_replay, worker
 ):
-    steps_page = client_for(people.viewer).get(
-        f"/measured/trends/{trend.pk}/steps/", {**LOOP, **CONTROLLER}
+    steps_page = client_for(people_tx.viewer).get(
+        f"/measured/trends/{trend_tx.pk}/steps/", {**LOOP, **CONTROLLER}
     )
     assert 'id="replay-0"' in steps_page.content.decode()
-    r = client_for(people.viewer).get(
-        f"/measured/trends/{trend.pk}/steps/replay/", {**LOOP, **CONTROLLER, "step": 0}
-    )
+    url = f"/measured/trends/{trend_tx.pk}/steps/replay/"
+    query = {**LOOP, **CONTROLLER, "step": 0}
+    first = client_for(people_tx.viewer).get(url, query)
+    assert first.status_code == 202 and 'id="replay-running"' in first.content.decode()
+    r = replayed(client_for(people_tx.viewer).get, url, query)
     assert r.status_code == 200, r.context["error"]
     result = r.context["result"]
     assert result["disturbances"] == {"T_air_in": P["T_air_in"]}
@@ -160,9 +192,7 @@ def test_replay_gives_the_engines_nrmse_on_the_page_and_in_the_api(
     assert result["nrmse_y"] < 0.05
     page = r.content.decode()
     assert 'id="plot-replay"' in page and 'id="fig-replay"' in page and 'id="replay-nrmse"' in page
-    r = api_for(people.viewer).get(
-        f"/api/trends/{trend.pk}/replay/", {**LOOP, **CONTROLLER, "step": 0}
-    )
+    r = replayed(api_for(people_tx.viewer).get, f"/api/trends/{trend_tx.pk}/replay/", query)
     assert r.status_code == 200, r.json()
     body = r.json()
     assert body["nrmse_y"] == pytest.approx(engine_replay["nrmse_y"], rel=1e-6)
@@ -170,9 +200,11 @@ def test_replay_gives_the_engines_nrmse_on_the_page_and_in_the_api(
     assert len(body["t"]) == len(body["measured"]["y"]) == 1801
 
 
-def test_a_different_controller_does_not_fit(people, trend, engine_replay):
-    r = api_for(people.viewer).get(
-        f"/api/trends/{trend.pk}/replay/", {**LOOP, "kp": 1.2, "ti": 130, "step": 0}
+def test_a_different_controller_does_not_fit(people_tx, trend_tx, engine_replay, worker):
+    r = replayed(
+        api_for(people_tx.viewer).get,
+        f"/api/trends/{trend_tx.pk}/replay/",
+        {**LOOP, "kp": 1.2, "ti": 130, "step": 0},
     )
     assert r.status_code == 200, r.json()
     assert r.json()["nrmse_y"] > 3 * engine_replay["nrmse_y"]
@@ -200,15 +232,18 @@ def test_bad_replay_input_names_the_field(people, trend, field):
     assert r.status_code == 400 and expected in str(r.json())
 
 
-def test_another_sites_user_gets_404_and_a_viewers_replay_stores_nothing(people, trend):
+def test_another_sites_user_gets_404_and_a_viewers_replay_stores_nothing(
+    people_tx, trend_tx, worker
+):
     query = {**LOOP, **CONTROLLER, "step": 0}
-    outsider = client_for(people.outsider)
-    assert outsider.get(f"/measured/trends/{trend.pk}/steps/replay/", query).status_code == 404
-    assert outsider.get(f"/measured/trends/{trend.pk}/steps/", query).status_code == 404
-    api_o = api_for(people.outsider)
-    assert api_o.get(f"/api/trends/{trend.pk}/replay/", query).status_code == 404
-    assert api_o.get(f"/api/trends/{trend.pk}/steps/", query).status_code == 404
-    before = (Trend.objects.count(), Calibration.objects.count(), trend.mapping)
-    assert api_for(people.viewer).get(f"/api/trends/{trend.pk}/replay/", query).status_code == 200
-    trend.refresh_from_db()
-    assert (Trend.objects.count(), Calibration.objects.count(), trend.mapping) == before
+    outsider = client_for(people_tx.outsider)
+    assert outsider.get(f"/measured/trends/{trend_tx.pk}/steps/replay/", query).status_code == 404
+    assert outsider.get(f"/measured/trends/{trend_tx.pk}/steps/", query).status_code == 404
+    api_o = api_for(people_tx.outsider)
+    assert api_o.get(f"/api/trends/{trend_tx.pk}/replay/", query).status_code == 404
+    assert api_o.get(f"/api/trends/{trend_tx.pk}/steps/", query).status_code == 404
+    before = (Trend.objects.count(), Calibration.objects.count(), trend_tx.mapping)
+    url = f"/api/trends/{trend_tx.pk}/replay/"
+    assert replayed(api_for(people_tx.viewer).get, url, query).status_code == 200
+    trend_tx.refresh_from_db()
+    assert (Trend.objects.count(), Calibration.objects.count(), trend_tx.mapping) == before

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from django.core.files import File
 
-from assessment.native import cache_dir
+from assessment.environment import cache_dir
 from webapp.assessments.models import SeriesFile, StoredFile
 from webapp.assessments.signalrefs import series_id, signal_specs
 

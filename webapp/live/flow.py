@@ -33,7 +33,7 @@ from django.conf import settings
 from django.db import transaction
 from django.utils import timezone
 
-from assessment import contract, live, pipeline, sandbox
+from assessment import contract, live
 from webapp.assessments import blobs, workflow
 from webapp.assessments.models import ACTIVE_STATUSES, Assessment, ScenarioResult, Status
 from webapp.live import store as livestore
@@ -87,6 +87,8 @@ def parts_of(assessment_id: int, index: int) -> dict[str, dict]:
 
 def try_combine(assessment: Assessment, index: int) -> bool:
     """Store the scenario result once both halves are there; True when stored."""
+    from assessment import pipeline  # FMU code: in workers only
+
     parts = parts_of(assessment.pk, index)
     if TESTED not in parts or REFERENCE not in parts:
         return False
@@ -161,6 +163,8 @@ def run_session(assessment: Assessment, session_id: int, attempt: int) -> live.L
     """Drive one attempt of a session (the worker task's body) in a sandbox of its own; None
     when the attempt is no longer the session's current one or was cancelled before it
     started. An FMU that crashes, hangs or exceeds a limit fails the attempt with the reason."""
+    from assessment import sandbox  # FMU code: in workers only
+
     started = LiveSession.objects.filter(
         pk=session_id, attempt=attempt, state=LiveState.QUEUED
     ).update(state=LiveState.RUNNING, started_at=timezone.now())
@@ -209,6 +213,8 @@ def drive(
 
 def _pace(seconds: float) -> None:
     """Sleep for wall-clock pacing in parts, telling the sandbox that the loop is alive."""
+    from assessment import sandbox  # FMU code: in workers only
+
     end = time.monotonic() + seconds
     while (left := end - time.monotonic()) > 0:
         time.sleep(min(left, livestore.CHUNK_S))
@@ -227,6 +233,8 @@ def _abandoned(session: LiveSession, attempt: int, error: dict) -> live.LiveOutc
 
 def run_references(assessment: Assessment, indices: Iterable[int]) -> int:
     """Optimise and keep the reference of each scenario of ``indices`` not kept yet."""
+    from assessment import pipeline, sandbox  # FMU code: in workers only
+
     done = set(
         ScenarioPart.objects.filter(
             assessment=assessment, kind=REFERENCE, index__in=list(indices)
@@ -251,6 +259,8 @@ def run_references(assessment: Assessment, indices: Iterable[int]) -> int:
 def finish(assessment: Assessment) -> bool:
     """Once no session of the assessment is active: a failed result for each scenario whose
     session did not end well, and True (summarize now). False while a session still runs."""
+    from assessment import pipeline  # FMU code: in workers only
+
     sessions = list(LiveSession.objects.filter(assessment=assessment))
     if any(s.state in LIVE_ACTIVE for s in sessions):
         return False

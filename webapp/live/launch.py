@@ -11,7 +11,8 @@ from django.db import transaction
 
 from webapp.assessments import workflow
 from webapp.assessments.models import Assessment
-from webapp.live import flow, tasks
+from webapp.celery import app
+from webapp.live import flow
 from webapp.live.models import LiveSession
 
 
@@ -39,20 +40,26 @@ def restart(session: LiveSession, *, resume: bool) -> LiveSession:
     return again.session
 
 
+def _signature(name: str, *args):
+    """Task ``name`` of ``live/tasks.py`` by name: the pages that send it never import the
+    task bodies, which load the engine's FMU layer."""
+    return app.signature(f"webapp.live.tasks.{name}", args=args, immutable=True)
+
+
 def send(assessment_id: int, token: str, sessions: Iterable[LiveSession], references) -> int:
     """The chord of the sessions' attempts and the references' batches, then finish_live;
     the number of tasks in it."""
     header = [
-        tasks.run_live_session.si(assessment_id, token, s.pk, s.attempt).set(
+        _signature("run_live_session", assessment_id, token, s.pk, s.attempt).set(
             task_id=live_task_id(assessment_id, token, s.pk, s.attempt)
         )
         for s in sessions
     ]
     header += [
-        tasks.run_references.si(assessment_id, token, batch)
+        _signature("run_references", assessment_id, token, batch)
         for batch in _batches(sorted(references))
     ]
-    callback = tasks.finish_live.si(assessment_id, token).set(
+    callback = _signature("finish_live", assessment_id, token).set(
         task_id=f"{workflow.summary_task_id(assessment_id, token)}-{secrets.token_hex(4)}"
     )
     if header:

@@ -27,7 +27,7 @@ from functools import lru_cache
 import redis
 from django.conf import settings
 
-from assessment import live, sandbox
+from assessment import live
 
 #: Seconds the lease of a running loop lasts; it is renewed at every step and while waiting.
 LEASE_S = 15
@@ -355,6 +355,8 @@ class RedisStore(LiveStore):
             got = self.r.blpop([key], timeout=min(left, CHUNK_S))
             if got is not None:
                 return _answer(got[1])
+            from assessment import sandbox  # in the sandbox's child, which has it loaded
+
             sandbox.beat()  # waiting for the controller is progress, not a hung FMU
             # A long wait: renew the lease and make sure this attempt is still the current one.
             pipe = self.r.pipeline(transaction=False)

@@ -16,7 +16,7 @@ from webapp.api.permissions import SiteRole
 from webapp.api.serializers import require_engineer
 from webapp.assessments.models import SystemModel
 from webapp.assessments.uploads import UploadError
-from webapp.measured import calibrations, steps, trendfile
+from webapp.measured import calibrations, replays, steps, trendfile
 from webapp.measured import serializers as s
 from webapp.measured.models import Calibration, CalibrationStatus, Trend
 from webapp.sites import access
@@ -118,8 +118,10 @@ class TrendViewSet(
 
     @extend_schema(
         parameters=[s.ReplayQuerySerializer],
-        responses=s.ReplaySerializer,
-        description="One measured step replayed on the trend's model.",
+        responses={200: s.ReplaySerializer, 202: s.ReplayRunningSerializer},
+        description="One measured step replayed on the trend's model by a worker: 202 (with "
+        "Retry-After) while it runs, then the same request gives the replay (200), or 400 with "
+        "the reason it failed (e.g. the FMU crashed or hung).",
     )
     @action(detail=True, methods=["get"])
     def replay(self, request, pk=None):
@@ -133,12 +135,21 @@ class TrendViewSet(
         try:
             loop = steps.loop_of(trend, q.validated_data)
             controller = steps.controller_of(q.validated_data)
-            series, found = steps.measured_steps(trend, loop)
+            found = steps.measured_steps(trend, loop)[1]
             step = steps.step_at(found, q.validated_data["step"])
-            result = steps.replay(trend, series, step, loop, controller)
         except (ValueError, trendfile.TrendError, LoopcheckError) as exc:
             raise ValidationError({"detail": _message(exc)}) from None
-        return Response(result)
+        # A worker simulates, never this process: 202 until it has, then the same GET gives it.
+        outcome = replays.ask(trend, loop, controller, found.index(step))
+        if outcome["state"] == replays.RUNNING:
+            return Response(
+                {"status": "running", "detail": "a worker replays the step; ask again"},
+                status=status.HTTP_202_ACCEPTED,
+                headers={"Retry-After": "2"},
+            )
+        if outcome["state"] == replays.FAILED:
+            raise ValidationError({"detail": outcome["error"]})
+        return Response(outcome["result"])
 
 
 class CalibrationViewSet(

@@ -18,17 +18,20 @@ import time
 from django.db import transaction
 from django.utils import timezone
 
-from assessment.calibration import calibrate, simulated_series
 from assessment.calibration_config import load_calibration
-from assessment.calibration_report import fit_figure
 from assessment.errors import ConfigError, ConfigIssue, LoopcheckError
 from webapp.assessments import blobs
 from webapp.assessments.figures import figure_json
 from webapp.assessments.models import SystemModel
+from webapp.celery import app
 from webapp.measured.models import Calibration, CalibrationStatus, Trend
 from webapp.measured.trendfile import local_file, options_of, variables
 
 log = logging.getLogger("webapp.measured")
+
+#: The calibration task, sent by name: this module is the web process's too (tasks.py loads
+#: the engine's FMU layer).
+CALIBRATE = "webapp.measured.tasks.run_calibration"
 
 REQUEST_KEYS = (
     "parameters",
@@ -103,8 +106,6 @@ def check(trend: Trend, request: dict) -> list[ConfigIssue]:
 
 def start(trend: Trend, request: dict, user, *, name: str = "") -> Calibration:
     """Store a calibration of ``trend`` and queue its task once the transaction commits."""
-    from webapp.measured.tasks import run_calibration  # tasks imports this module
-
     calibration = Calibration.objects.create(
         site=trend.site,
         trend=trend,
@@ -114,7 +115,7 @@ def start(trend: Trend, request: dict, user, *, name: str = "") -> Calibration:
         created_by=user,
     )
     pk = calibration.pk
-    transaction.on_commit(lambda: _send(run_calibration, pk))
+    transaction.on_commit(lambda: _send(app.signature(CALIBRATE), pk))
     return calibration
 
 
@@ -176,7 +177,11 @@ class _Progress:
 
 def run(pk: int) -> None:
     """Run calibration ``pk`` in this process: load, calibrate, store the result and the fit
-    figure; a config or simulation problem fails it with its message."""
+    figure; a config or simulation problem fails it with its message. Runs FMU code: in a
+    worker (``measured/tasks.py``), so the engine's calibration loads there only."""
+    from assessment.calibration import calibrate, simulated_series
+    from assessment.calibration_report import fit_figure
+
     calibration = Calibration.objects.select_related("trend__system_model").get(pk=pk)
     if calibration.status in (CalibrationStatus.DONE, CalibrationStatus.FAILED):
         return

@@ -197,3 +197,10 @@ class ReplaySerializer(serializers.Serializer):
     disturbances = serializers.DictField(
         child=serializers.CharField(), help_text="FMU input -> trend point fed as measured"
     )
+
+
+class ReplayRunningSerializer(serializers.Serializer):
+    """A replay a worker still runs: ask again (Retry-After s)."""
+
+    status = serializers.CharField(help_text='"running"')
+    detail = serializers.CharField()

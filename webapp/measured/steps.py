@@ -1,9 +1,10 @@
 """Measured step responses of a trend: found with the engine (``assessment.measured``) or at
 times the user marks, with the same KPIs as a simulation, one figure per step, the before/after
-comparison of two trends, and one step replayed on the trend's model (``replay_step``: the
-trend's FMU and model version in a bundled system type's loop, the controller the plant ran
-with, the trend's mapped FMU inputs as measured disturbances). A replay is one window of
-simulation (the steady start and the step's window), short enough to run in the request."""
+comparison of two trends, and what a replay of one step on the trend's model needs
+(``replay_job``: the trend's FMU and model version in a bundled system type's loop, the
+controller the plant ran with, the trend's mapped FMU inputs as measured disturbances). The
+replay itself runs FMU code: a worker runs it in its sandbox (``replays``), never the web
+process, so nothing here loads the FMU layer."""
 
 from __future__ import annotations
 
@@ -15,7 +16,7 @@ from plotly.subplots import make_subplots
 
 from assessment import kpi, plots
 from assessment.config import load_config
-from assessment.measured import assess_steps, compare, replay_step
+from assessment.measured import assess_steps, compare
 from assessment.trends import Series
 from models.registry import list_system_types, system_type
 from webapp.assessments import blobs
@@ -208,18 +209,21 @@ def disturbances(trend: Trend, config, loop: dict) -> dict[str, str]:
     }
 
 
-def replay(trend: Trend, series: Series, step: dict, loop: dict, controller: dict) -> dict:
-    """The engine's replay of ``step`` (one entry of the trend's measured steps)."""
-    config = load_config(replay_config(trend, controller, series))
-    return replay_step(
-        config,
-        series,
-        step,
-        r=loop["r"],
-        y=loop["y"],
-        u=loop["u"],
-        disturbances=disturbances(trend, config, loop),
-    )
+def replay_job(trend: Trend, loop: dict, controller: dict, n) -> tuple:
+    """The arguments of ``assessment.replay.replay_step`` for step ``n`` of ``loop`` (as
+    ``loop_of`` gives it) with ``controller`` (as ``controller_of`` gives it): the config (with
+    this host's copy of the FMU), the series, the step and the keywords. ValueError naming a
+    bad field."""
+    series, found = measured_steps(trend, loop)
+    step = step_at(found, n)
+    config = replay_config(trend, controller, series)
+    keywords = {
+        "r": loop["r"],
+        "y": loop["y"],
+        "u": loop["u"],
+        "disturbances": disturbances(trend, load_config(config, check_model=False), loop),
+    }
+    return config, series, step, keywords
 
 
 def replay_figure(result: dict, loop: dict, step: dict) -> go.Figure:

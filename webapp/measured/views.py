@@ -19,7 +19,7 @@ from models.registry import list_system_types
 from webapp.assessments.figures import figure_json
 from webapp.assessments.models import SystemModel
 from webapp.assessments.uploads import UploadError
-from webapp.measured import calibrations, forms, steps, trendfile
+from webapp.measured import calibrations, forms, replays, steps, trendfile
 from webapp.measured.access import calibration_for, engineer_site, trend_for
 from webapp.measured.models import Calibration, CalibrationStatus, Trend
 from webapp.sites import access
@@ -165,19 +165,22 @@ def trend_replay(request, pk: int):
     try:
         loop = steps.loop_of(trend, request.GET)
         controller = steps.controller_of(request.GET)
-        series, found = steps.measured_steps(trend, loop)
+        found = steps.measured_steps(trend, loop)[1]
         step = steps.step_at(found, request.GET.get("step"))
-        result = steps.replay(trend, series, step, loop, controller)
     except (ValueError, trendfile.TrendError, LoopcheckError) as exc:
         context["error"] = getattr(exc, "message", None) or str(exc)
         return render(request, "measured/replay.html", context, status=400)
-    context.update(
-        loop=loop,
-        step=step,
-        controller=controller,
-        result=result,
-        figure=figure_json(steps.replay_figure(result, loop, step)),
-    )
+    context.update(loop=loop, step=step, controller=controller)
+    # A worker simulates, never this process: the page waits for it (replay.html reloads).
+    outcome = replays.ask(trend, loop, controller, found.index(step))
+    if outcome["state"] == replays.RUNNING:
+        context["running"] = True
+        return render(request, "measured/replay.html", context, status=202)
+    if outcome["state"] == replays.FAILED:
+        context["error"] = outcome["error"]
+        return render(request, "measured/replay.html", context, status=400)
+    result = outcome["result"]
+    context.update(result=result, figure=figure_json(steps.replay_figure(result, loop, step)))
     return render(request, "measured/replay.html", context)
 
 
