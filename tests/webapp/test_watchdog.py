@@ -107,3 +107,66 @@ def test_a_run_queued_while_the_queue_is_empty_gets_its_plan_sent_again(people):
     assert watchdog.sweep() == [f"assessment {a.pk}: plan sent again"]
     assert queued() == 1
     assert watchdog.sweep() == []  # the queue holds it now
+
+
+def store_all(a: Assessment) -> None:
+    """A result (failed, which is quick to make) for every scenario of ``a``."""
+    from assessment.contract import failed_result
+    from webapp.assessments import workflow
+
+    for i in range(a.n_scenarios):
+        scenario = {"index": i, "parameters": {}}
+        workflow.store_scenario(a.pk, failed_result(scenario, {"code": "x", "message": "y"}))
+
+
+def summarizing(a: Assessment) -> Assessment:
+    """Every scenario stored and the summary started: the run is summarizing."""
+    store_all(a)
+    TaskLease.objects.filter(assessment=a).update(done=True)
+    Assessment.objects.filter(pk=a.pk).update(status=Status.SUMMARIZING)
+    a.refresh_from_db()
+    return a
+
+
+class _Task:
+    name = "webapp.assessments.tasks.summarize_assessment"
+
+
+def test_a_summary_holds_a_lease_while_it_runs_and_releases_it(running):
+    a = summarizing(running)
+    watchdog._hold(task_id="s1", task=_Task(), args=(a.pk, a.run_token))
+    lease = TaskLease.objects.get(assessment=a, batch=a.n_scenarios)
+    assert lease.holder and not lease.done and lease.indices == []
+    watchdog._release(task_id="s1", state="RETRY")  # retried: still due
+    lease.refresh_from_db()
+    assert not lease.holder and not lease.done
+    watchdog._hold(task_id="s2", task=_Task(), args=(a.pk, a.run_token))
+    watchdog._release(task_id="s2", state="SUCCESS")
+    lease.refresh_from_db()
+    assert lease.done and not lease.holder
+
+
+def test_a_summary_whose_worker_was_killed_is_sent_again_and_fails_the_run_at_last(running):
+    a = summarizing(running)
+    watchdog._hold(task_id="s", task=_Task(), args=(a.pk, a.run_token))
+    watchdog._renewals.pop("s")[0].set()  # its process was killed: no more beats
+    assert watchdog.sweep() == []  # alive until the lease goes silent
+    for _ in range(watchdog.MAX_RESENDS):
+        silence(a, watchdog.LEASE_S + 1)
+        assert watchdog.sweep() == [f"assessment {a.pk}: summary sent again"]
+    assert queued() == watchdog.MAX_RESENDS
+    silence(a, watchdog.LEASE_S + 1)
+    assert watchdog.sweep() == [f"assessment {a.pk}: failed, the summary lost"]
+    a.refresh_from_db()
+    assert a.status == Status.FAILED and a.error["code"] == "tasks_lost"
+    assert "the summary was lost 4 times" in a.error["message"]
+
+
+def test_a_summary_that_never_started_is_sent_once_its_batches_are_silent(running):
+    store_all(running)
+    TaskLease.objects.filter(assessment=running).update(done=True)
+    assert watchdog.sweep() == []
+    silence(running, watchdog.LEASE_S + 1)
+    assert watchdog.sweep() == [f"assessment {running.pk}: summary sent again"]
+    assert watchdog.sweep() == []  # the summary's lease waits LEASE_S from now
+    assert TaskLease.objects.get(assessment=running, batch=4).resent == 1

@@ -13,8 +13,12 @@ supervises the simulation process). Every worker's main process sweeps the lease
   seconds: the queued tasks were lost (a broker restarted without its data). Each is sent
   again.
 - every scenario stored but no summary LEASE_S seconds later: the summary task was lost; it is
-  sent again. A run still queued LEASE_S seconds after its start while the queue is empty: its
-  plan task was lost; it is sent again.
+  sent again. The summary holds a lease of its own (the row at batch ``n_scenarios``, where no
+  batch starts), renewed every BEAT_S by a thread of the process that runs it, whatever the
+  run's state ("summarizing" too): a summary whose lease went silent (its worker killed) is
+  sent again, and one lost ``MAX_RESENDS`` times fails the run with the reason. A run still
+  queued LEASE_S seconds after its start while the queue is empty: its plan task was lost; it
+  is sent again.
 - a batch sent again ``MAX_RESENDS`` times and still lost: the run fails with that reason;
   Resume on its page runs what is missing.
 
@@ -32,8 +36,9 @@ import uuid
 from dataclasses import dataclass
 from datetime import datetime, timedelta
 
+from celery.signals import task_postrun, task_prerun
 from django.conf import settings
-from django.db import close_old_connections, transaction
+from django.db import IntegrityError, close_old_connections, connection, transaction
 from django.utils import timezone
 
 from webapp.assessments import sending, workflow
@@ -129,15 +134,16 @@ def lost_twice_error(losses: int = MAX_LOSSES) -> dict:
 
 
 def sweep(now: datetime | None = None) -> list[str]:
-    """One pass over the running runs; returns what it did, one line per action."""
+    """One pass over the runs in flight (running or summarizing); returns what it did, one
+    line per action."""
     now = now or timezone.now()
     silent = _silent_since(now)
     actions: list[str] = []
-    running = Assessment.objects.filter(status=Status.RUNNING).only(
-        "pk", "run_token", "n_scenarios"
+    active = Assessment.objects.filter(status__in=(Status.RUNNING, Status.SUMMARIZING)).only(
+        "pk", "run_token", "n_scenarios", "status"
     )
     waiting = Assessment.objects.filter(status=Status.QUEUED, queued_at__lt=silent)
-    if not running.exists() and not waiting.exists():
+    if not active.exists() and not waiting.exists():
         return actions
     # Tasks not started are lost only when the queue is empty and no task of any run moves:
     # queued behind other work, or waiting for a worker to restart, is no loss.
@@ -145,11 +151,12 @@ def sweep(now: datetime | None = None) -> list[str]:
     idle = not busy and sending.queue_length() == 0
     if idle:
         actions += [_plan_lost(a, now) for a in waiting]
-    for a in running:
-        leases = list(TaskLease.objects.filter(assessment=a, run_token=a.run_token, done=False))
-        stored = ScenarioResult.objects.filter(assessment=a).count()
+    for a in active:
+        mine = TaskLease.objects.filter(assessment=a, run_token=a.run_token)
+        leases = list(mine.filter(done=False, batch__lt=a.n_scenarios))
         if not leases:
-            actions += _summary_lost(a, stored, silent, now)
+            summary = mine.filter(batch=a.n_scenarios).first()
+            actions += _summary_lost(a, summary, silent, now)
             continue
         for lease in leases:
             if lease.beat_at >= silent:
@@ -171,20 +178,56 @@ def _plan_lost(a: Assessment, now: datetime) -> str:
     return f"assessment {a.pk}: plan sent again"
 
 
-def _summary_lost(a: Assessment, stored: int, silent: datetime, now: datetime) -> list[str]:
-    last = (
-        TaskLease.objects.filter(assessment=a, run_token=a.run_token)
-        .order_by("-beat_at")
-        .values_list("beat_at", flat=True)
-        .first()
-    )
-    if stored < a.n_scenarios or last is None or last >= silent:
+def _summary_lost(
+    a: Assessment, summary: TaskLease | None, silent: datetime, now: datetime
+) -> list[str]:
+    """Every batch is over: send the summary again when its lease went silent (its worker
+    lost), or when it never started LEASE_S after the last batch moved (its message lost)."""
+    if ScenarioResult.objects.filter(assessment=a).count() < a.n_scenarios:
         return []
-    TaskLease.objects.filter(assessment=a, run_token=a.run_token).update(beat_at=now)
+    if summary is None:
+        last = (
+            TaskLease.objects.filter(assessment=a, run_token=a.run_token)
+            .order_by("-beat_at")
+            .values_list("beat_at", flat=True)
+            .first()
+        )
+        if last is None or last >= silent:
+            return []
+        try:
+            with transaction.atomic():
+                TaskLease.objects.create(
+                    assessment=a, run_token=a.run_token, batch=a.n_scenarios, resent=1, beat_at=now
+                )
+        except IntegrityError:
+            return []  # another worker's sweep took it
+    else:
+        if summary.done or summary.beat_at >= silent:
+            return []
+        if summary.resent >= MAX_RESENDS:
+            return [_fail_lost(a, "the summary", summary.resent + 1, now)]
+        updated = TaskLease.objects.filter(pk=summary.pk, beat_at=summary.beat_at).update(
+            resent=summary.resent + 1, beat_at=now, holder=""
+        )
+        if not updated:  # another worker's sweep took it
+            return []
     sending.summary(a.pk, a.run_token).apply_async(
         task_id=workflow.summary_task_id(a.pk, a.run_token) + f"-{int(now.timestamp())}"
     )
     return [f"assessment {a.pk}: summary sent again"]
+
+
+def _fail_lost(a: Assessment, what: str, times: int, now: datetime) -> str:
+    """Fail a run whose task of ``what`` was lost ``times`` times, with that reason."""
+    error = {
+        "code": "tasks_lost",
+        "message": f"the task of {what} was lost {times} times (no worker finished it: workers "
+        "stopped or killed?); Resume runs what is missing",
+    }
+    Assessment.objects.filter(pk=a.pk, run_token=a.run_token, status=a.status).update(
+        status=Status.FAILED, error=error, finished_at=now
+    )
+    return f"assessment {a.pk}: failed, {what} lost"
 
 
 def _resend(a: Assessment, lease: TaskLease, now: datetime, *, count: bool) -> str:
@@ -194,15 +237,7 @@ def _resend(a: Assessment, lease: TaskLease, now: datetime, *, count: bool) -> s
     if len(lease.indices) == 1:
         span = f"scenario {lease.indices[0]}"
     if count and lease.resent >= MAX_RESENDS:
-        error = {
-            "code": "tasks_lost",
-            "message": f"the task of {span} was lost {lease.resent + 1} times (no worker "
-            "finished it: workers stopped or killed?); Resume runs what is missing",
-        }
-        Assessment.objects.filter(pk=a.pk, run_token=a.run_token, status=Status.RUNNING).update(
-            status=Status.FAILED, error=error, finished_at=now
-        )
-        return f"assessment {a.pk}: failed, {span} lost"
+        return _fail_lost(a, span, lease.resent + 1, now)
     # The lost delivery no longer holds it; the next sweep waits LEASE_S from now.
     updated = TaskLease.objects.filter(pk=lease.pk, beat_at=lease.beat_at).update(
         resent=lease.resent + int(count), beat_at=now, holder=""
@@ -225,6 +260,63 @@ def progress_stalled(a: Assessment, now: datetime | None = None) -> bool:
         .first()
     )
     return last is not None and last < _silent_since(now)
+
+
+# --------------------------------------------------------------------------- renewed leases
+
+#: The tasks whose lease a thread of the process that runs them renews every BEAT_S: their
+#: lease goes silent when that process dies, not while it works without a progress hook.
+RENEWED = (sending.SUMMARY,)
+_renewals: dict[str, tuple[threading.Event, int, str]] = {}
+
+
+@task_prerun.connect
+def _hold(task_id: str | None = None, task=None, args=None, **_) -> None:
+    """A summary starts: hold its lease and renew it until the task returns."""
+    if task is None or task.name not in RENEWED or not args:
+        return
+    assessment_id, token = args[0], args[1]
+    n = Assessment.objects.filter(pk=assessment_id).values_list("n_scenarios", flat=True).first()
+    if n is None:
+        return
+    holder = uuid.uuid4().hex
+    lease, _ = TaskLease.objects.update_or_create(
+        assessment_id=assessment_id,
+        run_token=token,
+        batch=n,
+        defaults={"holder": holder, "beat_at": timezone.now(), "done": False},
+        create_defaults={"holder": holder, "indices": []},
+    )
+    stop = threading.Event()
+    _renewals[task_id] = (stop, lease.pk, holder)
+    threading.Thread(
+        target=_renew, args=(lease.pk, holder, stop), name="loopcheck-lease", daemon=True
+    ).start()
+
+
+def _renew(pk: int, holder: str, stop: threading.Event) -> None:
+    try:
+        while not stop.wait(BEAT_S):
+            try:
+                TaskLease.objects.filter(pk=pk, holder=holder).update(beat_at=timezone.now())
+            except Exception:  # noqa: BLE001 - a busy database: the next beat tries again
+                log.debug("could not renew lease %s", pk, exc_info=True)
+    finally:
+        connection.close()
+
+
+@task_postrun.connect
+def _release(task_id: str | None = None, state: str | None = None, **_) -> None:
+    """The task returned: stop renewing; its lease is done unless the task is retried."""
+    held = _renewals.pop(task_id, None)
+    if held is None:
+        return
+    stop, pk, holder = held
+    stop.set()
+    done = state != "RETRY"
+    TaskLease.objects.filter(pk=pk, holder=holder).update(
+        done=done, holder="", beat_at=timezone.now()
+    )
 
 
 def _loop(stop: threading.Event) -> None:

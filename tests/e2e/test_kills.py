@@ -1,0 +1,157 @@
+"""Any single kill, survived: the worker is killed (SIGKILL of its whole process group) during
+each phase of a run (plan, batches, summary) and after a Redis restart that lost the queue;
+started again, it finishes the run without anyone's action. Each test prints the time from
+the restart to the run's end.
+
+Redis's own redelivery is out of the way (a visibility timeout of an hour, the default):
+what brings each run back is the watchdog's leases, here with a lease of LEASE_S seconds
+(45 s in production: a recovery then takes up to about LEASE_S + SWEEP_S + a worker's start
+longer)."""
+
+from __future__ import annotations
+
+import sqlite3
+import time
+
+import pytest
+import redis
+from django.db import connection
+
+from tests.e2e.redis_server import RedisServer
+from tests.webapp.harness import (
+    QUEUE,
+    REDIS_URL,
+    Worker,
+    fopdt_config,
+    purge_queue,
+    reconfigure,
+    wait_ended,
+    wait_for,
+)
+from webapp.assessments import workflow
+from webapp.assessments.models import Assessment, ScenarioResult, Status
+
+pytestmark = [pytest.mark.redis, pytest.mark.slow, pytest.mark.django_db(transaction=True)]
+
+LEASE_S = 6
+WATCHDOG = {"LOOPCHECK_LEASE_S": str(LEASE_S), "LOOPCHECK_SWEEP_S": "1"}
+RECOVERY_S = 120  # every run ends within 2 minutes of the worker's restart
+
+
+def new_run(people, n: int, name: str) -> Assessment:
+    return Assessment.objects.create(
+        site=people.site_a, name=name, config=fopdt_config(n, evaluations=120)
+    )
+
+
+def stored(a: Assessment) -> int:
+    return ScenarioResult.objects.filter(assessment=a).count()
+
+
+def status(a: Assessment) -> str:
+    return Assessment.objects.values_list("status", flat=True).get(pk=a.pk)
+
+
+def restart_and_finish(worker: Worker, a: Assessment, phase: str) -> float:
+    """Start the killed worker again; the seconds until the run ended, which must be done
+    with every scenario stored."""
+    worker.start()
+    t0 = time.monotonic()
+    a = wait_ended(a, timeout=RECOVERY_S)
+    took = time.monotonic() - t0
+    assert a.status == Status.DONE, (phase, a.error, worker.log()[-3000:])
+    assert stored(a) == a.n_scenarios and a.summary["n_scenarios"] == a.n_scenarios
+    print(f"killed during {phase}: done {took:.1f} s after the worker's restart")
+    return took
+
+
+@pytest.fixture()
+def worker():
+    purge_queue()
+    w = Worker(concurrency=1, visibility_timeout=3600.0, extra_env=WATCHDOG)
+    yield w
+    w.stop()
+
+
+def queue_length(url: str = REDIS_URL) -> int:
+    return redis.Redis.from_url(url).llen(QUEUE)
+
+
+def test_killed_during_the_plan(people_tx, worker):
+    if connection.vendor != "sqlite":
+        pytest.skip("the plan is held in flight by a write lock on the SQLite file")
+    a = new_run(people_tx, 4, "killed in plan")
+    workflow.start(a)  # queued; no worker runs yet
+    # A write lock on the database holds the plan task in flight: it has taken its message
+    # and waits to store the plan when the worker is killed.
+    lock = sqlite3.connect(connection.settings_dict["NAME"], timeout=30)
+    lock.execute("BEGIN IMMEDIATE")
+    try:
+        worker.start()
+        wait_for(lambda: queue_length() == 0, timeout=30, interval=0.05, what="the plan taken")
+        time.sleep(1.0)
+        worker.kill()
+    finally:
+        lock.rollback()
+        lock.close()
+    assert status(a) == Status.QUEUED
+    restart_and_finish(worker, a, "the plan")
+
+
+def test_killed_during_the_batches(people_tx, worker):
+    n = 12
+    a = new_run(people_tx, n, "killed in batches")
+    worker.start()
+    workflow.start(a)
+    wait_for(lambda: stored(a) >= 2, timeout=90, interval=0.05, what="the first scenarios")
+    worker.kill()
+    assert status(a) == Status.RUNNING and stored(a) < n
+    restart_and_finish(worker, a, "the batches")
+
+
+def test_killed_during_the_summary(people_tx, worker):
+    a = new_run(people_tx, 4, "killed in summary")
+    worker.start()
+    workflow.start(a)
+    wait_for(
+        lambda: status(a) in (Status.SUMMARIZING, Status.DONE),
+        timeout=120,
+        interval=0.02,
+        what="the summary",
+    )
+    worker.kill()
+    assert status(a) == Status.SUMMARIZING, "the summary ended before the kill"
+    restart_and_finish(worker, a, "the summary")
+
+
+@pytest.fixture()
+def own_redis(tmp_path):
+    from webapp.celery import app
+
+    server = RedisServer(tmp_path / "redis").start()
+    before = {k: app.conf[k] for k in ("broker_url", "result_backend")}
+    reconfigure(broker_url=server.url, result_backend=server.url)
+    try:
+        yield server
+    finally:
+        reconfigure(**before)
+        server.stop()
+
+
+def test_killed_after_a_redis_restart(people_tx, own_redis):
+    n = 12
+    a = new_run(people_tx, n, "killed after redis restart")
+    env = {"REDIS_URL": own_redis.url, **WATCHDOG}
+    worker = Worker(concurrency=1, visibility_timeout=3600.0, extra_env=env)
+    try:
+        worker.start()
+        workflow.start(a)
+        wait_for(lambda: stored(a) >= 2, timeout=90, interval=0.05, what="the first scenarios")
+        own_redis.restart()  # the queue is gone
+        at_restart = stored(a)
+        wait_for(lambda: stored(a) > at_restart, timeout=90, interval=0.05, what="more scenarios")
+        worker.kill()
+        assert status(a) == Status.RUNNING and stored(a) < n
+        restart_and_finish(worker, a, "the batches after a Redis restart")
+    finally:
+        worker.stop()
