@@ -103,7 +103,8 @@ def load_calibration(source: dict | str | Path) -> CalibrationSetup:
             raise ConfigError([ConfigIssue("", f"cannot read {path.name}: {exc}")]) from None
         base = path.parent
     schema = calibration_schema()
-    issues = [_issue_from(e) for e in jsonschema.Draft202012Validator(schema).iter_errors(raw)]
+    issues = _not_finite(raw, "")
+    issues += [_issue_from(e) for e in jsonschema.Draft202012Validator(schema).iter_errors(raw)]
     if issues:
         raise ConfigError(sorted(set(issues), key=lambda i: i.pointer))
     data = copy.deepcopy(raw)
@@ -118,6 +119,23 @@ def load_calibration(source: dict | str | Path) -> CalibrationSetup:
         raise ConfigError(issues)
     series = _series(data, base, info)
     return _setup(data, fmu_path, info, series)
+
+
+def _not_finite(value: Any, pointer: str) -> list[ConfigIssue]:
+    """A number that is not finite (NaN, Infinity: Python's JSON reads them) anywhere in the
+    config, at its pointer."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return [ConfigIssue(pointer, f"{value} is not a finite number")]
+    if isinstance(value, dict):
+        items = value.items()
+    elif isinstance(value, list):
+        items = enumerate(value)
+    else:
+        return []
+    out = []
+    for key, item in items:
+        out += _not_finite(item, f"{pointer}/{str(key).replace('~', '~0').replace('/', '~1')}")
+    return out
 
 
 def _fmu_path(data: dict, base: Path) -> Path:
@@ -167,14 +185,56 @@ def _tuner_issues(i: int, tuner: dict, data: dict, info: ModelInfo) -> list[Conf
     issue = _kind_issue(info, f"/tuners/{i}/name", tuner["name"], ("parameter",), "a parameter")
     if issue is not None:
         issues.append(issue)
+    first = next(j for j, t in enumerate(data["tuners"]) if t["name"] == tuner["name"])
+    if first != i:
+        issues.append(
+            ConfigIssue(
+                f"/tuners/{i}/name", f"'{tuner['name']}' is a tuner already (/tuners/{first})"
+            )
+        )
     low, high = tuner["bounds"]
     if not (math.isfinite(low) and math.isfinite(high) and low < high):
         issues.append(ConfigIssue(f"/tuners/{i}/bounds", "must be [low, high] with low < high"))
-    start = _start(tuner, data, info)
+        return issues
+    if not math.isfinite(high - low):
+        issues.append(ConfigIssue(f"/tuners/{i}/bounds", "the range high - low is not finite"))
+        return issues
+    issues += _declared_range_issues(i, tuner, low, high, info)
+    try:
+        start = _start(tuner, data, info)
+    except ValueError:
+        value = data["parameters"][tuner["name"]]
+        pointer = f"/parameters/{tuner['name']}"
+        return [*issues, ConfigIssue(pointer, f"{value!r} is not a number (the tuner's start)")]
     if start is not None and not low <= start <= high:
         issues.append(
             ConfigIssue(f"/tuners/{i}/start", f"the start {start:g} lies outside the bounds")
         )
+    return issues
+
+
+def _declared_range_issues(
+    i: int, tuner: dict, low: float, high: float, info: ModelInfo
+) -> list[ConfigIssue]:
+    """The bounds inside the min/max the model description declares for the parameter."""
+    v = info.variable(tuner["name"])
+    issues = []
+    for text, inside, what in (
+        (v and v.min, lambda m: low >= m, "min"),
+        (v and v.max, lambda m: high <= m, "max"),
+    ):
+        try:
+            declared = float(text) if text is not None else None
+        except ValueError:
+            declared = None
+        if declared is not None and not inside(declared):
+            issues.append(
+                ConfigIssue(
+                    f"/tuners/{i}/bounds",
+                    f"[{low:g}, {high:g}] is outside the {what} {declared:g} that "
+                    f"{Path(info.path).name} declares for '{tuner['name']}'",
+                )
+            )
     return issues
 
 
@@ -198,10 +258,14 @@ def _class_issues(data: dict) -> list[ConfigIssue]:
 
 
 def _start(tuner: dict, data: dict, info: ModelInfo) -> float | None:
+    """The tuner's start value; ValueError for a held parameter value that is no number."""
     if tuner.get("start") is not None:
         return float(tuner["start"])
     if tuner["name"] in data["parameters"]:
-        return float(data["parameters"][tuner["name"]])
+        value = data["parameters"][tuner["name"]]
+        if isinstance(value, bool | str):
+            raise ValueError(value)
+        return float(value)
     v = info.variable(tuner["name"])
     try:
         return None if v is None or v.start is None else float(v.start)
@@ -250,6 +314,33 @@ def _time(value: str | float, series: Series, pointer: str) -> float:
     return dt.timestamp()
 
 
+def _check_period(
+    period: tuple[float, float], trend: tuple[float, float], warmup: float, pointer: str
+) -> None:
+    """A class or the validation interval: start before stop, overlapping the trend (the part
+    outside it is left out), and longer there than the warm-up (which is simulated, not
+    scored). ConfigError at the pointer."""
+    (start, stop), (first, last) = period, trend
+    if not start < stop:
+        raise ConfigError([ConfigIssue(f"{pointer}/stop", "must be after the start")])
+    hours = (last - first) / 3600.0
+    for key, t, outside in (("start", start, start >= last), ("stop", stop, stop <= first)):
+        if outside:
+            offset = (t - first) / 3600.0
+            message = (
+                f"{offset:.4g} h from the trend's first sample: the interval lies outside the "
+                f"trend (0 to {hours:.4g} h)"
+            )
+            raise ConfigError([ConfigIssue(f"{pointer}/{key}", message)])
+    inside = min(stop, last) - max(start, first)
+    if warmup >= inside:
+        message = (
+            f"the warm-up of {warmup:g} s is not shorter than the {inside:g} s of {pointer} "
+            "inside the trend: nothing would be scored"
+        )
+        raise ConfigError([ConfigIssue("/warmup", message)])
+
+
 def _setup(data: dict, fmu_path: Path, info: ModelInfo, series: Series) -> CalibrationSetup:
     tuners = [
         Tuner(
@@ -273,13 +364,13 @@ def _setup(data: dict, fmu_path: Path, info: ModelInfo, series: Series) -> Calib
             _time(v["start"], series, "/validation/start"),
             _time(v["stop"], series, "/validation/stop"),
         )
+        _check_period(validation, (t_first, t_last), data["warmup"], "/validation")
     default_stop = validation[0] if validation and validation[0] > t_first else t_last
     classes = []
     for i, c in enumerate(data.get("classes") or [{"name": "all"}]):
         start = _time(c["start"], series, f"/classes/{i}/start") if "start" in c else t_first
         stop = _time(c["stop"], series, f"/classes/{i}/stop") if "stop" in c else default_stop
-        if not start < stop:
-            raise ConfigError([ConfigIssue(f"/classes/{i}/stop", "must be after the start")])
+        _check_period((start, stop), (t_first, t_last), data["warmup"], f"/classes/{i}")
         classes.append(
             CalibrationClass(
                 c["name"],

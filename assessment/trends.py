@@ -345,7 +345,14 @@ def _wide(path, names, data, time_index, decimal, wanted, named) -> dict:
 
 
 def _long(path, names, lower, data, time_index, decimal, wanted) -> tuple[dict, dict]:
-    p_i = next(lower.index(p) for p in _POINT_NAMES if p in lower)
+    p_i = next((lower.index(p) for p in _POINT_NAMES if p in lower), None)
+    if p_i is None or "value" not in lower:
+        raise TrendError(
+            f"{path.name}: a long trend needs a column of point names ({', '.join(_POINT_NAMES)})"
+            " and one named value",
+            code="trend_unknown_column",
+            line=1,
+        )
     v_i = lower.index("value")
     u_i = lower.index("unit") if "unit" in lower else None
     keep = None if wanted is None else set(wanted)
@@ -389,7 +396,8 @@ def _finish(path, raw, sources, reader, target_units) -> Trend:
         v = np.asarray(values, dtype=float)[keep]
         order = np.argsort(t, kind="stable")
         t, v = t[order], v[order]
-        last = np.append(t[1:] != t[:-1], True)  # a repeated time stamp: the last value wins
+        last = np.ones(t.size, dtype=bool)  # a repeated time stamp: the last value wins
+        last[:-1] = t[1:] != t[:-1]
         t, v = t[last], v[last]
         target = target_units.get(name)
         try:
