@@ -87,18 +87,22 @@ class TrendViewSet(
         return Response(s.TrendSerializer(trend).data)
 
     @extend_schema(
-        parameters=[s.LoopSerializer], responses=s.StepsSerializer, description="Steps and KPIs."
+        parameters=[s.StepsQuerySerializer],
+        responses=s.StepsSerializer,
+        description=f"Steps and KPIs, a page of at most {steps.MAX_STEPS} (limit, offset; "
+        "count is how many the trend has, next_offset the next page's offset or null).",
     )
     @action(detail=True, methods=["get"])
     def steps(self, request, pk=None):
         """The measured setpoint steps of the loop (r, y, u) with their KPIs; with
         ?compare=ID (another trend of the same FMU) the improvement of every KPI."""
         trend = self.get_object()
-        q = s.LoopSerializer(data=request.query_params)
+        q = s.StepsQuerySerializer(data=request.query_params)
         q.is_valid(raise_exception=True)
+        limit, offset = q.validated_data["limit"], q.validated_data["offset"]
         try:
             loop = steps.loop_of(trend, q.validated_data)
-            found = steps.measured_steps(trend, loop)[1]
+            page = steps.steps_page(trend, loop, offset=offset, limit=limit)
             comparison = None
             if "compare" in q.validated_data:
                 other = (
@@ -111,10 +115,25 @@ class TrendViewSet(
                 )
                 if other is None:
                     raise ValidationError({"compare": ["no trend of the same FMU with this id"]})
-                comparison = steps.before_after(found, steps.measured_steps(other, loop)[1])
+                most = steps.MAX_COMPARED
+                comparison = steps.before_after(
+                    steps.measured_steps(trend, loop, limit=most)[1],
+                    steps.measured_steps(other, loop, limit=most)[1],
+                )
         except (ValueError, trendfile.TrendError) as exc:
             raise ValidationError({"detail": _message(exc)}) from None
-        return Response({"loop": loop, "steps": found, "comparison": comparison})
+        following = offset + limit if offset + limit < page.total else None
+        return Response(
+            {
+                "loop": loop,
+                "count": page.total,
+                "offset": offset,
+                "limit": limit,
+                "next_offset": following,
+                "steps": page.steps,
+                "comparison": comparison,
+            }
+        )
 
     @extend_schema(
         parameters=[s.ReplayQuerySerializer],
@@ -135,12 +154,14 @@ class TrendViewSet(
         try:
             loop = steps.loop_of(trend, q.validated_data)
             controller = steps.controller_of(q.validated_data)
-            found = steps.measured_steps(trend, loop)[1]
-            step = steps.step_at(found, q.validated_data["step"])
+            n = q.validated_data["step"]
+            steps.step_at(  # the step exists and can be replayed
+                steps.steps_page(trend, loop, offset=max(n, 0), limit=1), n
+            )
         except (ValueError, trendfile.TrendError, LoopcheckError) as exc:
             raise ValidationError({"detail": _message(exc)}) from None
         # A worker simulates, never this process: 202 until it has, then the same GET gives it.
-        outcome = replays.ask(trend, loop, controller, found.index(step))
+        outcome = replays.ask(trend, loop, controller, n)
         if outcome["state"] == replays.RUNNING:
             return Response(
                 {"status": "running", "detail": "a worker replays the step; ask again"},

@@ -9,6 +9,7 @@ from rest_framework import serializers
 from webapp.api.serializers import SiteField
 from webapp.assessments.models import SystemModel
 from webapp.measured.models import Calibration, Trend
+from webapp.measured.steps import MAX_STEPS, MAX_WINDOW_S
 from webapp.sites import access
 
 
@@ -69,8 +70,19 @@ class LoopSerializer(serializers.Serializer):
     r = serializers.CharField(help_text="setpoint point")
     y = serializers.CharField(help_text="process variable point")
     u = serializers.CharField(help_text="controller output point (%)")
-    window = serializers.FloatField(required=False, default=1800.0)
-    min_size = serializers.FloatField(required=False, default=0.5)
+    window = serializers.FloatField(
+        required=False,
+        default=1800.0,
+        min_value=1e-9,
+        max_value=MAX_WINDOW_S,
+        help_text=f"the assessment window of a step (s), at most {MAX_WINDOW_S:g} (one week)",
+    )
+    min_size = serializers.FloatField(
+        required=False,
+        default=0.5,
+        min_value=1e-12,
+        help_text="the least change of r that is a step (r's unit)",
+    )
     steps = serializers.CharField(
         required=False,
         allow_blank=True,
@@ -82,8 +94,23 @@ class LoopSerializer(serializers.Serializer):
     )
 
 
+class StepsQuerySerializer(LoopSerializer):
+    limit = serializers.IntegerField(
+        required=False,
+        default=MAX_STEPS,
+        min_value=1,
+        max_value=MAX_STEPS,
+        help_text=f"steps in this page, at most {MAX_STEPS}",
+    )
+    offset = serializers.IntegerField(
+        required=False, default=0, min_value=0, help_text="the page's first step (0 first)"
+    )
+
+
 class ReplayQuerySerializer(LoopSerializer):
-    step = serializers.IntegerField(help_text="the step to replay: its number in steps/ (0 first)")
+    step = serializers.IntegerField(
+        min_value=0, help_text="the step to replay: its number in steps/ (0 first)"
+    )
     system_type = serializers.CharField(
         required=False,
         default="reheater-pump-loop",
@@ -114,6 +141,10 @@ class ComparisonRowSerializer(serializers.Serializer):
 
 class StepsSerializer(serializers.Serializer):
     loop = serializers.DictField()
+    count = serializers.IntegerField(help_text="the steps the trend has")
+    offset = serializers.IntegerField()
+    limit = serializers.IntegerField()
+    next_offset = serializers.IntegerField(allow_null=True, help_text="the next page's offset")
     steps = StepSerializer(many=True)
     comparison = ComparisonRowSerializer(many=True, allow_null=True)
 

@@ -9,6 +9,7 @@ process, so nothing here loads the FMU layer."""
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 import plotly.graph_objects as go
@@ -16,7 +17,7 @@ from plotly.subplots import make_subplots
 
 from assessment import kpi, plots
 from assessment.config import load_config
-from assessment.measured import assess_steps, compare
+from assessment.measured import assess_steps, compare, find_steps
 from assessment.trends import Series
 from models.registry import list_system_types, system_type
 from webapp.assessments import blobs
@@ -26,6 +27,22 @@ from webapp.measured.trendfile import mapped_series, positive, variables
 #: The loop's points and the step rule, with their defaults; steps: the times marked by the
 #: user (h from the trend's first sample, comma separated), empty to find them.
 DEFAULT_LOOP = {"r": None, "y": None, "u": None, "window": 1800.0, "min_size": 0.5, "steps": ""}
+#: The longest assessment window of a step (s): one week.
+MAX_WINDOW_S = 7 * 86400.0
+#: Steps assessed per request at most (a page; ``offset`` gives the next ones), and marked
+#: times at most.
+MAX_STEPS = 200
+#: Steps per trend that a before/after comparison takes at most (its first ones).
+MAX_COMPARED = 1000
+
+
+class StepsPage(NamedTuple):
+    """Steps ``offset`` to ``offset + len(steps) - 1`` of the ``total`` a trend has, assessed."""
+
+    series: Series
+    steps: list[dict]
+    total: int
+    offset: int
 
 
 def loop_of(trend: Trend, raw: dict) -> dict:
@@ -38,6 +55,8 @@ def loop_of(trend: Trend, raw: dict) -> dict:
             raise ValueError(f"{key}: '{loop[key]}' is not a point of the trend")
     for key in ("window", "min_size"):
         loop[key] = positive(loop, key)
+    if loop["window"] > MAX_WINDOW_S:
+        raise ValueError(f"window: at most {MAX_WINDOW_S:g} s (one week)")
     loop["steps"] = marked_hours(loop["steps"])
     return loop
 
@@ -48,6 +67,8 @@ def marked_hours(raw) -> list[float] | None:
     if raw is None or (isinstance(raw, str) and not raw.strip()):
         return None
     cells = raw.split(",") if isinstance(raw, str) else list(raw)
+    if len(cells) > MAX_STEPS:
+        raise ValueError(f"steps: at most {MAX_STEPS} marked times")
     hours = []
     for cell in cells:
         try:
@@ -75,10 +96,26 @@ def marked_times(series: Series, hours: list[float]) -> list[float]:
     return times
 
 
-def measured_steps(trend: Trend, loop: dict) -> tuple[Series, list[dict]]:
-    """The resampled trend and every step of ``loop`` in it with its KPIs."""
+def measured_steps(trend: Trend, loop: dict, *, limit: int = MAX_STEPS) -> tuple[Series, list]:
+    """The resampled trend and its first ``limit`` steps of ``loop`` with their KPIs."""
+    page = steps_page(trend, loop, limit=limit)
+    return page.series, page.steps
+
+
+def steps_page(trend: Trend, loop: dict, *, offset: int = 0, limit: int = MAX_STEPS) -> StepsPage:
+    """Steps ``offset`` to ``offset + limit - 1`` of ``loop`` with their KPIs, and how many the
+    trend has: the steps are found on the whole trend (cheap), the KPIs computed for the page
+    only (each window still cut at the next step)."""
     series = mapped_series(trend)
     marked = loop.get("steps")
+    if marked is None:
+        found = find_steps(series.values[loop["r"]], min_size=loop["min_size"])
+    else:
+        times = marked_times(series, marked)
+        found = [k for k in np.searchsorted(series.t, np.asarray(times) - 1e-6) if 0 < k]
+    total = len(found)
+    # One step past the page, so that the page's last window is cut at it too.
+    page = [float(series.t[k]) for k in found[offset : offset + limit + 1]]
     steps = assess_steps(
         series,
         r=loop["r"],
@@ -86,22 +123,27 @@ def measured_steps(trend: Trend, loop: dict) -> tuple[Series, list[dict]]:
         u=loop["u"],
         window=loop["window"],
         min_size=loop["min_size"],
-        steps=None if marked is None else marked_times(series, marked),
+        steps=page,
     )
-    return series, steps
+    return StepsPage(series, steps[:limit], total, offset)
 
 
-def step_at(found: list[dict], raw) -> dict:
-    """The step numbered ``raw`` (0 is the first) of ``found``; ValueError naming the field."""
+def step_number(raw) -> int:
+    """The step number ``raw`` (0 is the first); ValueError naming the field."""
     try:
-        n = int(str(raw))
+        return int(str(raw))
     except ValueError:
         raise ValueError(f"step: '{raw}' is not a step number") from None
-    if not 0 <= n < len(found):
-        raise ValueError(f"step: there is no step {n} (the trend has {len(found)} step(s))")
-    if found[n]["status"] != "ok":
-        raise ValueError(f"step: step {n} cannot be replayed: {found[n]['reason']}")
-    return found[n]
+
+
+def step_at(page: StepsPage, n: int) -> dict:
+    """Step number ``n`` of the trend, from a page that holds it; ValueError naming the field."""
+    if not 0 <= n < page.total:
+        raise ValueError(f"step: there is no step {n} (the trend has {page.total} step(s))")
+    step = page.steps[n - page.offset]
+    if step["status"] != "ok":
+        raise ValueError(f"step: step {n} cannot be replayed: {step['reason']}")
+    return step
 
 
 def before_after(before: list[dict], after: list[dict]) -> list[dict]:
@@ -214,8 +256,9 @@ def replay_job(trend: Trend, loop: dict, controller: dict, n) -> tuple:
     ``loop_of`` gives it) with ``controller`` (as ``controller_of`` gives it): the config (with
     this host's copy of the FMU), the series, the step and the keywords. ValueError naming a
     bad field."""
-    series, found = measured_steps(trend, loop)
-    step = step_at(found, n)
+    page = steps_page(trend, loop, offset=n, limit=1)
+    step = step_at(page, n)
+    series = page.series
     config = replay_config(trend, controller, series)
     keywords = {
         "r": loop["r"],

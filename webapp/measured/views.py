@@ -134,11 +134,12 @@ def trend_steps(request, pk: int):
     if request.GET.get("r"):
         try:
             loop = steps.loop_of(trend, request.GET)
-            series, found = steps.measured_steps(trend, loop)
+            page = steps.steps_page(trend, loop)
+            series, found = page.series, page.steps
         except (ValueError, trendfile.TrendError) as exc:
             context["error"] = getattr(exc, "message", None) or str(exc)
         else:
-            context.update(loop=loop, steps=found, kpi_names=kpi.ALL_NAMES)
+            context.update(loop=loop, steps=found, kpi_names=kpi.ALL_NAMES, total=page.total)
             context["figures"] = [
                 figure_json(steps.step_figure(series, s, loop)) for s in found[:20]
             ]
@@ -165,14 +166,14 @@ def trend_replay(request, pk: int):
     try:
         loop = steps.loop_of(trend, request.GET)
         controller = steps.controller_of(request.GET)
-        found = steps.measured_steps(trend, loop)[1]
-        step = steps.step_at(found, request.GET.get("step"))
+        n = steps.step_number(request.GET.get("step"))
+        step = steps.step_at(steps.steps_page(trend, loop, offset=max(n, 0), limit=1), n)
     except (ValueError, trendfile.TrendError, LoopcheckError) as exc:
         context["error"] = getattr(exc, "message", None) or str(exc)
         return render(request, "measured/replay.html", context, status=400)
     context.update(loop=loop, step=step, controller=controller)
     # A worker simulates, never this process: the page waits for it (replay.html reloads).
-    outcome = replays.ask(trend, loop, controller, found.index(step))
+    outcome = replays.ask(trend, loop, controller, n)
     if outcome["state"] == replays.RUNNING:
         context["running"] = True
         return render(request, "measured/replay.html", context, status=202)
@@ -186,8 +187,8 @@ def trend_replay(request, pk: int):
 
 def _compare(trend, other, loop, context) -> list[dict] | None:
     try:
-        before = steps.measured_steps(trend, loop)[1]
-        after = steps.measured_steps(other, loop)[1]
+        before = steps.measured_steps(trend, loop, limit=steps.MAX_COMPARED)[1]
+        after = steps.measured_steps(other, loop, limit=steps.MAX_COMPARED)[1]
     except (ValueError, trendfile.TrendError) as exc:
         context["error"] = f"{other.name}: {getattr(exc, 'message', None) or exc}"
         return None
