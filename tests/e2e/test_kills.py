@@ -155,3 +155,95 @@ def test_killed_after_a_redis_restart(people_tx, own_redis):
         restart_and_finish(worker, a, "the batches after a Redis restart")
     finally:
         worker.stop()
+
+
+# --------------------------------------------------------------------------- calibration
+
+
+def calibration_on(people, tmp_path) -> int:
+    """A calibration of the synthetic reheater's trend, queued through the API."""
+    from django.core.files.uploadedfile import SimpleUploadedFile
+
+    from assessment import synthetic
+    from tests.e2e.test_workflow import api_for
+    from tests.webapp.harness import fmu_bytes, make_system_model
+    from tests.webapp.test_measured import CAL_MAPPING, calibration_request
+
+    problem = synthetic.reheater_problem(tmp_path, hours=4.0, step=60.0)
+    site = people.site_a
+    model = make_system_model(site, people.engineer, name="Reheater", data=fmu_bytes("reheater"))
+    api = api_for(people.engineer)
+    upload = SimpleUploadedFile("trend.csv", problem["trend"].read_bytes())
+    r = api.post(
+        "/api/trends/",
+        {
+            "site": site.pk,
+            "system_model": model.pk,
+            "file": upload,
+            "timezone": "Europe/Berlin",
+            "change_of_value": ["valve"],
+        },
+        format="multipart",
+    )
+    trend = r.json()["id"]
+    api.put(f"/api/trends/{trend}/mapping/", {"mapping": CAL_MAPPING}, format="json")
+    r = api.post(
+        "/api/calibrations/",
+        {"trend": trend, "request": calibration_request(problem)},
+        format="json",
+    )
+    assert r.status_code == 201, r.json()
+    return r.json()["id"]
+
+
+def calibration_state(pk: int) -> tuple[str, float]:
+    from webapp.measured.models import Calibration
+
+    c = Calibration.objects.get(pk=pk)
+    return c.status, float(c.progress.get("percent") or 0.0)
+
+
+def test_killed_during_a_calibration(people_tx, worker, tmp_path):
+    worker.start()
+    pk = calibration_on(people_tx, tmp_path)
+    wait_for(
+        lambda: calibration_state(pk)[0] == "running" and calibration_state(pk)[1] > 5,
+        timeout=120,
+        interval=0.1,
+        what="the calibration under way",
+    )
+    worker.kill()
+    assert calibration_state(pk)[0] == "running"
+    worker.start()
+    t0 = time.monotonic()
+    state = wait_for(
+        lambda: calibration_state(pk)[0] if calibration_state(pk)[0] != "running" else None,
+        timeout=RECOVERY_S + 180,  # the calibration starts over: its own run time on top
+        interval=0.5,
+        what="the calibration to end",
+    )
+    took = time.monotonic() - t0
+    assert state == "done", worker.log()[-3000:]
+    print(f"killed during the calibration: done {took:.1f} s after the worker's restart")
+
+
+def test_a_running_calibration_is_cancelled_and_the_worker_goes_on(people_tx, worker, tmp_path):
+    from tests.e2e.test_workflow import api_for
+
+    worker.start()
+    pk = calibration_on(people_tx, tmp_path)
+    wait_for(
+        lambda: calibration_state(pk)[0] == "running" and calibration_state(pk)[1] > 0,
+        timeout=120,
+        interval=0.1,
+        what="the calibration under way",
+    )
+    api = api_for(people_tx.engineer)
+    r = api.post(f"/api/calibrations/{pk}/cancel/")
+    assert r.status_code == 200 and r.json()["status"] == "cancelled"
+    assert api.post(f"/api/calibrations/{pk}/cancel/").status_code == 409
+    # The worker is free again: a run started now ends.
+    a = new_run(people_tx, 2, "after the cancel")
+    workflow.start(a)
+    a = wait_ended(a, timeout=RECOVERY_S)
+    assert a.status == Status.DONE and calibration_state(pk)[0] == "cancelled"

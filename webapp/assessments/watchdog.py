@@ -33,6 +33,7 @@ import logging
 import threading
 import time
 import uuid
+from collections.abc import Callable
 from dataclasses import dataclass
 from datetime import datetime, timedelta
 
@@ -56,6 +57,11 @@ MAX_RESENDS = 3
 MAX_LOSSES = 2
 #: Beats are written at most this often (s): several times per LEASE_S.
 BEAT_S = min(5.0, LEASE_S / 4)
+
+
+#: Sweeps of other apps' tasks, called on every pass with (now, idle=...) (e.g. the
+#: calibrations' leases, registered by webapp.measured); each returns what it did.
+ALSO: list[Callable[..., list[str]]] = []
 
 
 def _silent_since(now: datetime | None = None) -> datetime:
@@ -143,12 +149,14 @@ def sweep(now: datetime | None = None) -> list[str]:
         "pk", "run_token", "n_scenarios", "status"
     )
     waiting = Assessment.objects.filter(status=Status.QUEUED, queued_at__lt=silent)
-    if not active.exists() and not waiting.exists():
-        return actions
     # Tasks not started are lost only when the queue is empty and no task of any run moves:
     # queued behind other work, or waiting for a worker to restart, is no loss.
     busy = TaskLease.objects.filter(done=False, current__isnull=False, beat_at__gte=silent).exists()
     idle = not busy and sending.queue_length() == 0
+    for other in ALSO:
+        actions += other(now, idle=idle)
+    if not active.exists() and not waiting.exists():
+        return actions
     if idle:
         actions += [_plan_lost(a, now) for a in waiting]
     for a in active:

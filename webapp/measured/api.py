@@ -181,11 +181,12 @@ class CalibrationViewSet(
 ):
     """Calibrations. POST {trend, name, request} checks the request against the trend and
     its FMU (every issue at its JSON pointer) and queues it; progress/ polls it, result/ is the
-    calibration's results document, version/ stores the calibrated model as a model version."""
+    calibration's results document, version/ stores the calibrated model as a model version,
+    cancel/ stops a queued or running one."""
 
     permission_classes = [SiteRole]
     serializer_class = s.CalibrationSerializer
-    write_actions = ("create", "version")
+    write_actions = ("create", "version", "cancel")
 
     def get_queryset(self):
         return access.visible(
@@ -240,6 +241,20 @@ class CalibrationViewSet(
                 "screening_ranking": calibrations.screening(c.result),
             }
         )
+
+    @extend_schema(request=None, responses={200: s.CalibrationSerializer})
+    @action(detail=True, methods=["post"])
+    def cancel(self, request, pk=None):
+        """Cancel a queued or running calibration (409 when it is not)."""
+        c = self.get_object()
+        require_engineer(request.user, c.site_id)
+        if not calibrations.cancel(c):
+            return Response(
+                {"detail": f"calibration {c.pk} is {c.status}: nothing to cancel"},
+                status=status.HTTP_409_CONFLICT,
+            )
+        c.refresh_from_db()
+        return Response(s.CalibrationSerializer(c, context={"request": request}).data)
 
     @extend_schema(request=None, responses={201: s.ModelVersionSerializer})
     @action(detail=True, methods=["post"])

@@ -23,15 +23,12 @@ from assessment.errors import ConfigError, ConfigIssue, LoopcheckError
 from webapp.assessments import blobs
 from webapp.assessments.figures import figure_json
 from webapp.assessments.models import SystemModel
-from webapp.celery import app
+from webapp.measured import leases
 from webapp.measured.models import Calibration, CalibrationStatus, Trend
 from webapp.measured.trendfile import local_file, options_of, variables
 
 log = logging.getLogger("webapp.measured")
 
-#: The calibration task, sent by name: this module is the web process's too (tasks.py loads
-#: the engine's FMU layer).
-CALIBRATE = "webapp.measured.tasks.run_calibration"
 
 REQUEST_KEYS = (
     "parameters",
@@ -115,13 +112,13 @@ def start(trend: Trend, request: dict, user, *, name: str = "") -> Calibration:
         created_by=user,
     )
     pk = calibration.pk
-    transaction.on_commit(lambda: _send(app.signature(CALIBRATE), pk))
+    transaction.on_commit(lambda: _send(pk))
     return calibration
 
 
-def _send(task, pk: int) -> None:
+def _send(pk: int) -> None:
     try:
-        task.apply_async((pk,), task_id=f"loopcheck-calibration-{pk}")
+        leases.send(pk)  # by name: tasks.py loads the engine's FMU layer
     except Exception as exc:  # noqa: BLE001 - kombu's and redis's connection errors differ
         log.warning("could not queue calibration %s", pk, exc_info=True)
         Calibration.objects.filter(pk=pk).update(
@@ -132,6 +129,22 @@ def _send(task, pk: int) -> None:
             },
             finished_at=timezone.now(),
         )
+
+
+ACTIVE = (CalibrationStatus.QUEUED, CalibrationStatus.RUNNING)
+
+
+class Cancelled(Exception):
+    """The calibration was cancelled while it ran."""
+
+
+def cancel(calibration: Calibration) -> bool:
+    """Stop a queued or running calibration: it is marked cancelled, a queued task does
+    nothing, a running one stops at its next progress report. False when it was not active."""
+    updated = Calibration.objects.filter(pk=calibration.pk, status__in=ACTIVE).update(
+        status=CalibrationStatus.CANCELLED, finished_at=timezone.now()
+    )
+    return bool(updated)
 
 
 class _Progress:
@@ -172,7 +185,9 @@ class _Progress:
             "evaluations": info.get("evaluations"),
             "objective": objective if objective is None or math.isfinite(objective) else None,
         }
-        Calibration.objects.filter(pk=self.pk).update(progress=progress)
+        running = Calibration.objects.filter(pk=self.pk, status=CalibrationStatus.RUNNING)
+        if not running.update(progress=progress):
+            raise Cancelled  # cancelled meanwhile: the calibration stops here
 
 
 def run(pk: int) -> None:
@@ -183,9 +198,9 @@ def run(pk: int) -> None:
     from assessment.calibration_report import fit_figure
 
     calibration = Calibration.objects.select_related("trend__system_model").get(pk=pk)
-    if calibration.status in (CalibrationStatus.DONE, CalibrationStatus.FAILED):
-        return
-    Calibration.objects.filter(pk=pk).update(
+    if calibration.status not in (CalibrationStatus.QUEUED, CalibrationStatus.RUNNING):
+        return  # done, failed or cancelled
+    Calibration.objects.filter(pk=pk, status__in=ACTIVE).update(
         status=CalibrationStatus.RUNNING, started_at=timezone.now()
     )
     try:
@@ -193,6 +208,8 @@ def run(pk: int) -> None:
         result = calibrate(setup, progress=_Progress(pk, setup))
         values = {name: p["value"] for name, p in result["parameters"].items()}
         figure = fit_figure(setup, simulated_series(setup, values), result)
+    except Cancelled:
+        return
     except ConfigError as exc:
         _fail(
             pk,
@@ -207,7 +224,7 @@ def run(pk: int) -> None:
     result.pop("fmu", None)  # a path of the worker host
     result["config"]["fmu"] = calibration.trend.system_model.original_filename
     result["config"]["trend"]["file"] = calibration.trend.original_filename
-    Calibration.objects.filter(pk=pk).update(
+    Calibration.objects.filter(pk=pk, status=CalibrationStatus.RUNNING).update(
         status=CalibrationStatus.DONE,
         result=result,
         figure=figure_json(figure),
@@ -224,7 +241,7 @@ def json_ready(value):
 
 
 def _fail(pk: int, error: dict) -> None:
-    Calibration.objects.filter(pk=pk).update(
+    Calibration.objects.filter(pk=pk, status__in=ACTIVE).update(
         status=CalibrationStatus.FAILED, error=error, finished_at=timezone.now()
     )
 

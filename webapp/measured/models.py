@@ -41,6 +41,7 @@ class CalibrationStatus(models.TextChoices):
     RUNNING = "running", "Running"
     DONE = "done", "Done"
     FAILED = "failed", "Failed"
+    CANCELLED = "cancelled", "Cancelled"
 
 
 class Calibration(models.Model):
@@ -71,6 +72,10 @@ class Calibration(models.Model):
     created_at = models.DateTimeField(auto_now_add=True)
     started_at = models.DateTimeField(null=True, blank=True)
     finished_at = models.DateTimeField(null=True, blank=True)
+    # The task's lease (webapp.measured.leases): who runs it, its last beat, times sent again.
+    holder = models.CharField(max_length=32, blank=True, default="")
+    beat_at = models.DateTimeField(null=True, blank=True)
+    resent = models.PositiveIntegerField(default=0)
 
     class Meta:
         ordering = ["-created_at"]

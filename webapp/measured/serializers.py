@@ -150,7 +150,9 @@ class StepsSerializer(serializers.Serializer):
 
 
 class CalibrationSerializer(serializers.ModelSerializer):
-    status = serializers.CharField(read_only=True, help_text="queued, running, done or failed")
+    status = serializers.CharField(
+        read_only=True, help_text="queued, running, done, failed or cancelled"
+    )
     trend = serializers.PrimaryKeyRelatedField(queryset=Trend.objects.none())
     request = serializers.JSONField(
         help_text="goals, tuners, classes, validation, parameters, warmup, method, seed, "

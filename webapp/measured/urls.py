@@ -31,6 +31,11 @@ urlpatterns = [
         name="measured-calibration-progress",
     ),
     path(
+        "measured/calibrations/<int:pk>/cancel/",
+        views.calibration_cancel,
+        name="measured-calibration-cancel",
+    ),
+    path(
         "measured/calibrations/<int:pk>/version/",
         views.calibration_version,
         name="measured-calibration-version",

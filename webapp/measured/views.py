@@ -262,3 +262,14 @@ def calibration_version(request, pk: int):
         return redirect("measured-calibration", pk=calibration.pk)
     messages.success(request, f"{version.name} was stored as model version {version.version}.")
     return redirect(reverse("measured-calibration", args=[calibration.pk]))
+
+
+@login_required
+@require_POST
+def calibration_cancel(request, pk: int):
+    calibration = calibration_for(request.user, pk, edit=True)
+    if calibrations.cancel(calibration):
+        messages.success(request, f"{calibration.name} was cancelled.")
+    else:
+        messages.error(request, f"{calibration.name} is {calibration.status}: nothing to cancel.")
+    return redirect("measured-calibration", pk=calibration.pk)
