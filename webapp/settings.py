@@ -122,6 +122,12 @@ if not SECRET_KEY and HTTPS:
         "the same for the web server and every worker, e.g. the output of "
         "python -c 'import secrets; print(secrets.token_urlsafe(50))'"
     )
+if SECRET_KEY and HTTPS and len(SECRET_KEY) < 50:
+    raise ImproperlyConfigured(
+        f"LOOPCHECK_SECRET_KEY has {len(SECRET_KEY)} characters; LOOPCHECK_HTTPS=1 needs at least "
+        "50 random characters, e.g. the output of "
+        "python -c 'import secrets; print(secrets.token_urlsafe(50))'"
+    )
 if not SECRET_KEY:
     SECRET_KEY = _kept_secret_key(VAR_DIR / "secret-key")
 DEBUG = env_bool("LOOPCHECK_DEBUG")
@@ -156,6 +162,7 @@ MIDDLEWARE = [
     "django.contrib.auth.middleware.AuthenticationMiddleware",
     "django.contrib.messages.middleware.MessageMiddleware",
     "django.middleware.clickjacking.XFrameOptionsMiddleware",
+    "webapp.sites.passwords.first_password",
 ]
 
 ROOT_URLCONF = "webapp.urls"

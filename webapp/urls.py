@@ -7,10 +7,12 @@ from django.urls import include, path
 from django.views.generic.base import RedirectView
 
 from webapp.api.throttle import LoginView
+from webapp.sites.passwords import ChangePassword
 
 urlpatterns = [
     path("login/", LoginView.as_view(), name="login"),
     path("logout/", auth_views.LogoutView.as_view(), name="logout"),
+    path("password/", ChangePassword.as_view(), name="password-change"),
     path("admin/", admin.site.urls),
     path("sites/", include("webapp.sites.urls")),
     path("favicon.ico", RedirectView.as_view(url="/static/webapp/favicon.svg", permanent=True)),

@@ -9,7 +9,7 @@ from django.contrib.auth import get_user_model
 from django.test import Client
 
 from tests.webapp.harness import make_done_assessment
-from webapp.sites.models import Membership, Role
+from webapp.sites.models import Invitation, Membership, Role
 
 
 def client_of(user) -> Client:
@@ -22,14 +22,16 @@ def nav(page: str) -> str:
     return re.search(r'<nav aria-label="main">(.*?)</nav>', page, re.S).group(1)
 
 
-def test_a_viewer_gets_no_new_assessment_or_sites_link(people):
+def test_a_viewer_gets_no_new_assessment_link_but_their_sites(people):
+    # Sites lists one's sites and the invitations that wait there for everyone.
     menu = nav(client_of(people.viewer).get("/").content.decode())
-    assert "New assessment" not in menu and "Sites" not in menu and "Compare" in menu
+    assert "New assessment" not in menu and "Compare" in menu
+    assert 'href="/sites/">Sites' in menu
 
 
 def test_an_engineer_gets_them(people):
     menu = nav(client_of(people.engineer).get("/").content.decode())
-    assert "New assessment" in menu and "Sites" in menu and "Admin" not in menu
+    assert "New assessment" in menu and 'href="/sites/">Sites' in menu and "Admin" not in menu
 
 
 def test_staff_get_the_admin_link_and_the_django_admin(people):
@@ -78,9 +80,10 @@ def test_an_engineer_invites_changes_a_role_and_removes(people):
     c = client_of(people.engineer)
     url = f"/sites/{people.site_a.pk}/members/"
     page = c.post(url, {"action": "invite", "username": "newbie", "role": "viewer"}, follow=True)
-    text = page.content.decode()
-    assert "Account newbie created" in text and "newbie joined Site A as viewer" in text
-    newbie = get_user_model().objects.get(username="newbie")
+    assert "newbie is invited to Site A as viewer" in page.content.decode()
+    newbie = get_user_model().objects.create_user("newbie", password="x-long-pass-991")
+    invitation = Invitation.objects.get(username="newbie")
+    client_of(newbie).post(f"/sites/invitations/{invitation.token}/", {"action": "accept"})
     member = Membership.objects.get(user=newbie, site=people.site_a)
     c.post(url, {"action": "role", "membership": member.pk, "role": "engineer"})
     member.refresh_from_db()
@@ -109,6 +112,7 @@ def test_the_first_user_of_an_installation_can_open_the_django_admin(db, setting
     from django.core.management import call_command
 
     settings.VAR_DIR = tmp_path
+    settings.ADMIN_PASSWORD = "chosen-by-the-operator-123"  # a generated one is changed first
     call_command("bootstrap", "--username", "first", "--no-examples", stdout=open("/dev/null", "w"))
     first = get_user_model().objects.get(username="first")
     response = client_of(first).get("/admin/sites/membership/")

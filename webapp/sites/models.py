@@ -41,3 +41,38 @@ class Membership(models.Model):
 
     def __str__(self) -> str:
         return f"{self.user} at {self.site} ({self.role})"
+
+
+class Invitation(models.Model):
+    """An engineer's invitation of a user name to a site, as a role: the person accepts it
+    (their Sites page, or the link with ``token``, where a new user chooses a password), so
+    nobody is added to a site without consent. Valid for ``VALID_DAYS``."""
+
+    VALID_DAYS = 7
+
+    site = models.ForeignKey(Site, on_delete=models.CASCADE, related_name="invitations")
+    username = models.CharField(max_length=150)
+    role = models.CharField(max_length=16, choices=Role.choices, default=Role.VIEWER)
+    token = models.CharField(max_length=64, unique=True)
+    invited_by = models.ForeignKey(
+        settings.AUTH_USER_MODEL, null=True, on_delete=models.SET_NULL, related_name="+"
+    )
+    created_at = models.DateTimeField(auto_now_add=True)
+
+    class Meta:
+        constraints = [
+            models.UniqueConstraint(fields=["site", "username"], name="one_invitation_per_name")
+        ]
+
+    def __str__(self) -> str:
+        return f"{self.username} invited to {self.site} ({self.role})"
+
+
+class FirstPassword(models.Model):
+    """A user whose password someone else set (the first user's generated one): they choose
+    their own at their next page before anything else (``webapp.sites.middleware``)."""
+
+    user = models.OneToOneField(
+        settings.AUTH_USER_MODEL, on_delete=models.CASCADE, related_name="first_password"
+    )
+    created_at = models.DateTimeField(auto_now_add=True)

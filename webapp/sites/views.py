@@ -2,27 +2,36 @@
 
 Staff manage everything in the Django admin (/admin/); an engineer manages the people of the
 sites where they are an engineer. A site keeps at least one engineer.
+
+An invitation is accepted by the person invited: nobody joins a site without consent. The
+members page answers an invitation the same way whatever the name (an account of that name
+or not): a link to give the person, where an existing user accepts (after logging in) and a
+new one chooses a password; an existing user also finds it on their Sites page.
 """
 
 from __future__ import annotations
 
 import secrets
+from datetime import timedelta
 
 from django import forms
 from django.contrib import messages
-from django.contrib.auth import get_user_model
+from django.contrib.auth import get_user_model, login
 from django.contrib.auth.decorators import login_required
+from django.contrib.auth.forms import SetPasswordForm
+from django.contrib.auth.views import redirect_to_login
 from django.core.exceptions import PermissionDenied
-from django.db import transaction
+from django.db import IntegrityError, transaction
 from django.shortcuts import get_object_or_404, redirect, render
+from django.urls import reverse
+from django.utils import timezone
 
 from webapp.sites import access
-from webapp.sites.models import Membership, Role, Site
+from webapp.sites.models import Invitation, Membership, Role, Site
 
 
 class InviteForm(forms.Form):
     username = forms.CharField(max_length=150, label="user name")
-    email = forms.EmailField(required=False, label="e-mail (for a new account)")
     role = forms.ChoiceField(choices=Role.choices, initial=Role.VIEWER)
 
 
@@ -39,7 +48,8 @@ def site_list(request):
     sites = list(access.sites_of(request.user))
     roles = dict(Membership.objects.filter(user=request.user).values_list("site_id", "role"))
     rows = [(s, roles.get(s.pk)) for s in sites]
-    return render(request, "sites/list.html", {"rows": rows})
+    invitations = _valid().filter(username=request.user.username).select_related("site")
+    return render(request, "sites/list.html", {"rows": rows, "invitations": invitations})
 
 
 @login_required
@@ -59,26 +69,89 @@ def site_members(request, pk: int):
     return render(
         request,
         "sites/members.html",
-        {"site": site, "members": members, "form": form, "roles": Role.choices},
+        {
+            "site": site,
+            "members": members,
+            "form": form,
+            "roles": Role.choices,
+            "invitations": _valid().filter(site=site).order_by("username"),
+        },
     )
 
 
+def _valid():
+    """The invitations not expired yet."""
+    since = timezone.now() - timedelta(days=Invitation.VALID_DAYS)
+    return Invitation.objects.filter(created_at__gte=since)
+
+
 def _invite(request, site: Site, data: dict) -> None:
+    """One reply whatever the name: whether an account of that name exists stays unsaid."""
+    username = data["username"].strip()
+    Invitation.objects.filter(site=site, username=username).delete()  # a new link
+    invitation = Invitation.objects.create(
+        site=site,
+        username=username,
+        role=data["role"],
+        token=secrets.token_urlsafe(32),
+        invited_by=request.user,
+    )
+    link = request.build_absolute_uri(reverse("site-invitation", args=[invitation.token]))
+    messages.success(
+        request,
+        f"{username} is invited to {site.name} as {data['role']}. Give them this link, valid "
+        f"for {Invitation.VALID_DAYS} days: {link} (with an account of that name, they also "
+        "find the invitation on their Sites page).",
+    )
+
+
+def invitation(request, token: str):
+    """The invited person's page: accept or decline (logged in as the invited name), log in
+    first (an account of that name exists), or choose a password (a new account)."""
+    inv = get_object_or_404(_valid().select_related("site"), token=token)
     User = get_user_model()
-    user = User.objects.filter(username=data["username"]).first()
-    if user is None:
-        password = secrets.token_urlsafe(12)
-        user = User.objects.create_user(data["username"], email=data["email"], password=password)
-        messages.success(
-            request,
-            f"Account {user.username} created. Give them this first password, which is shown "
-            f"once: {password}",
-        )
-    if Membership.objects.filter(site=site, user=user).exists():
-        messages.error(request, f"{user.username} is a member of {site.name} already.")
-        return
-    Membership.objects.create(site=site, user=user, role=data["role"])
-    messages.success(request, f"{user.username} joined {site.name} as {data['role']}.")
+    if not request.user.is_authenticated:
+        if User.objects.filter(username=inv.username).exists():
+            return redirect_to_login(request.get_full_path())
+        return _new_account(request, inv)
+    if request.user.username != inv.username:
+        messages.error(request, "This invitation is for another account.")
+        return redirect("sites")
+    if request.method == "POST":
+        return _answer(request, inv, accept=request.POST.get("action") == "accept")
+    return render(request, "sites/invitation.html", {"inv": inv})
+
+
+def _answer(request, inv: Invitation, *, accept: bool):
+    with transaction.atomic():
+        if accept:
+            _, made = Membership.objects.get_or_create(
+                site=inv.site, user=request.user, defaults={"role": inv.role}
+            )
+            if made:
+                messages.success(request, f"You joined {inv.site.name} as {inv.role}.")
+        else:
+            messages.success(request, f"You declined the invitation to {inv.site.name}.")
+        inv.delete()
+    return redirect("sites")
+
+
+def _new_account(request, inv: Invitation):
+    User = get_user_model()
+    user = User(username=inv.username)
+    form = SetPasswordForm(user, request.POST or None)
+    if request.method == "POST" and form.is_valid():
+        try:
+            with transaction.atomic():
+                form.save()
+                Membership.objects.create(site=inv.site, user=user, role=inv.role)
+                inv.delete()
+        except IntegrityError:  # the name was taken meanwhile: log in and accept
+            return redirect_to_login(request.get_full_path())
+        login(request, user, backend="django.contrib.auth.backends.ModelBackend")
+        messages.success(request, f"Welcome: you joined {inv.site.name} as {inv.role}.")
+        return redirect("sites")
+    return render(request, "sites/invitation.html", {"inv": inv, "form": form})
 
 
 def _change(request, site: Site, member: Membership, action: str, role: str | None) -> None:

@@ -19,7 +19,7 @@ from rest_framework.authtoken.models import Token
 
 from webapp.assessments import configform, systems
 from webapp.assessments.models import Assessment
-from webapp.sites.models import Membership, Role, Site
+from webapp.sites.models import FirstPassword, Membership, Role, Site
 
 
 class Command(BaseCommand):
@@ -42,6 +42,8 @@ class Command(BaseCommand):
             password = settings.ADMIN_PASSWORD or secrets.token_urlsafe(9)
             # The first user administers the installation (/admin/: users, sites, members).
             user = User.objects.create_superuser(username=username, password=password)
+            if not settings.ADMIN_PASSWORD:  # generated and shown: changed at the first login
+                FirstPassword.objects.get_or_create(user=user)
             login_file.write_text(f"{username}\n{password}\n")
             login_file.chmod(0o600)
         elif login_file.is_file() and login_file.read_text().split("\n")[0] == username:
