@@ -176,8 +176,13 @@ def _kind_issue(
     if v is None:
         return ConfigIssue(pointer, f"'{variable}' is not a variable of {Path(info.path).name}")
     if v.causality not in kinds:
-        return ConfigIssue(pointer, f"'{variable}' is a {v.causality}, not {what}")
+        return ConfigIssue(pointer, f"'{variable}' is {_a(v.causality)}, not {what}")
     return None
+
+
+def _a(word: str) -> str:
+    """``word`` with its indefinite article: "an output", "a parameter"."""
+    return f"{'an' if word[:1].lower() in 'aeiou' else 'a'} {word}"
 
 
 def _tuner_issues(i: int, tuner: dict, data: dict, info: ModelInfo) -> list[ConfigIssue]:

@@ -547,12 +547,13 @@ def _verdict(report: Mapping[str, Any], feasible: bool) -> dict[str, Any]:
             (f"scenario {v['index']}: " if v["index"] is not None else "") + v["reason"]
             for v in report["violations"][:5]
         )
+        detail = f" ({reasons})" if reasons else ""  # no violation named: no empty "()"
         return {
             "recommended": False,
             "status": "fails_constraints",
             "statement": (
                 "No parameter set within the reference bounds meets the constraints on every "
-                f"scenario; the best found is shown, not recommended ({reasons})." + gain
+                f"scenario; the best found is shown, not recommended{detail}." + gain
             ),
         }
     if held and held["n_pass"] < held["n"]:

@@ -101,3 +101,11 @@ def test_a_number_that_is_not_finite_is_named_at_its_pointer(config):
     got = issues(config)
     assert {"/step", "/goals/0/weight"} <= set(got)
     assert got["/step"] == "nan is not a finite number"
+
+
+def test_a_variable_of_the_wrong_kind_is_named_with_its_article(config):
+    config["inputs"]["T_air_out"] = "pump"
+    assert issues(config) == {"/inputs/T_air_out": "'T_air_out' is an output, not an input"}
+    config["inputs"].pop("T_air_out")
+    config["tuners"][0]["name"] = "T_air_in"
+    assert issues(config)["/tuners/0/name"] == "'T_air_in' is an input, not a parameter"

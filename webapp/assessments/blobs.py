@@ -3,7 +3,9 @@
 A worker needs nothing from the web host's disk: the bytes of an uploaded FMU are stored in the
 database (StoredFile) when it is uploaded, and a worker that needs them writes them once into
 its own cache (``$LOOPCHECK_CACHE_DIR/uploads/<sha256>.fmu``, checked against the hash, renamed
-into place atomically), so any number of worker hosts share only the database and Redis.
+into place atomically), so any number of worker hosts share only the database and Redis. An
+FMU is run under the name it was uploaded with (``uploads/<sha256>/<file name>``, a link to that
+copy), so that the engine's messages name the user's file, never the cache's.
 """
 
 from __future__ import annotations
@@ -11,6 +13,8 @@ from __future__ import annotations
 import copy
 import hashlib
 import os
+import re
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -75,8 +79,35 @@ def file_path(upload, *, suffix: str) -> str:
 
 
 def fmu_path(system_model) -> str:
-    """Where this host reads an uploaded model's FMU."""
-    return file_path(system_model, suffix=".fmu")
+    """Where this host reads an uploaded model's FMU, under the name it was uploaded with."""
+    return named_path(system_model, suffix=".fmu")
+
+
+def upload_name(original: str, *, suffix: str) -> str:
+    """The uploaded file's own name as a safe file name ending with ``suffix``."""
+    name = re.sub(r"[^\w.() -]", "_", Path(original.replace("\\", "/")).name).strip(" .")
+    if not name:
+        name = "model"
+    return name if name.lower().endswith(suffix) else f"{name}{suffix}"
+
+
+def named_path(upload, *, suffix: str) -> str:
+    """This host's copy of an upload under the name the user gave it (a hard link to the copy
+    by hash, or a copy where links cannot be made)."""
+    source = Path(file_path(upload, suffix=suffix))
+    target = _cache_dir() / upload.sha256 / upload_name(upload.original_filename, suffix=suffix)
+    if target.is_file():
+        return str(target)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=".name-")
+    os.close(fd)
+    os.unlink(tmp)
+    try:
+        os.link(source, tmp)
+    except OSError:
+        shutil.copyfile(source, tmp)
+    os.replace(tmp, target)  # a reader sees the whole file or none
+    return str(target)
 
 
 def localize(config: dict, assessment) -> dict:
