@@ -10,6 +10,7 @@ longer)."""
 
 from __future__ import annotations
 
+import os
 import sqlite3
 import time
 
@@ -33,8 +34,11 @@ from webapp.assessments.models import Assessment, ScenarioResult, Status
 
 pytestmark = [pytest.mark.redis, pytest.mark.slow, pytest.mark.django_db(transaction=True)]
 
-LEASE_S = 6
-WATCHDOG = {"LOOPCHECK_LEASE_S": str(LEASE_S), "LOOPCHECK_SWEEP_S": "1"}
+#: The lease and sweep of these tests (s); LOOPCHECK_TEST_LEASE_S=45 LOOPCHECK_TEST_SWEEP_S=15
+#: runs them with the production defaults.
+LEASE_S = float(os.environ.get("LOOPCHECK_TEST_LEASE_S") or 6)
+SWEEP_S = float(os.environ.get("LOOPCHECK_TEST_SWEEP_S") or 1)
+WATCHDOG = {"LOOPCHECK_LEASE_S": f"{LEASE_S:g}", "LOOPCHECK_SWEEP_S": f"{SWEEP_S:g}"}
 RECOVERY_S = 120  # every run ends within 2 minutes of the worker's restart
 
 

@@ -9,12 +9,15 @@ class LiveConfig(AppConfig):
 
     def ready(self) -> None:
         # Models and the modules that use them load once the app registry is ready.
-        from webapp.assessments import signals
+        from webapp.assessments import signals, watchdog
         from webapp.assessments.models import Assessment
-        from webapp.live import flow, launch
+        from webapp.live import flow, launch, watch
 
         signals.run_planned.connect(launch.on_planned, sender=Assessment, dispatch_uid="live")
         signals.run_reset.connect(flow.on_reset, sender=Assessment, dispatch_uid="live")
         signals.run_cancelled.connect(flow.on_cancelled, sender=Assessment, dispatch_uid="live")
         # A deleted assessment leaves no live-session keys behind.
         pre_delete.connect(flow.forget_store, sender=Assessment, dispatch_uid="live-store")
+        # The workers' watchdog finds sessions whose worker was lost.
+        if watch.sweep not in watchdog.ALSO:
+            watchdog.ALSO.append(watch.sweep)
