@@ -122,6 +122,12 @@ if not SECRET_KEY and HTTPS:
         "the same for the web server and every worker, e.g. the output of "
         "python -c 'import secrets; print(secrets.token_urlsafe(50))'"
     )
+if SECRET_KEY and HTTPS and len(SECRET_KEY) < 50:
+    raise ImproperlyConfigured(
+        f"LOOPCHECK_SECRET_KEY has {len(SECRET_KEY)} characters; LOOPCHECK_HTTPS=1 needs at least "
+        "50 random characters, e.g. the output of "
+        "python -c 'import secrets; print(secrets.token_urlsafe(50))'"
+    )
 if not SECRET_KEY:
     SECRET_KEY = _kept_secret_key(VAR_DIR / "secret-key")
 DEBUG = env_bool("LOOPCHECK_DEBUG")
@@ -156,6 +162,7 @@ MIDDLEWARE = [
     "django.contrib.auth.middleware.AuthenticationMiddleware",
     "django.contrib.messages.middleware.MessageMiddleware",
     "django.middleware.clickjacking.XFrameOptionsMiddleware",
+    "webapp.sites.passwords.first_password",
 ]
 
 ROOT_URLCONF = "webapp.urls"
@@ -390,6 +397,8 @@ LEASE_S = env_float("LOOPCHECK_LEASE_S", 45)
 SWEEP_S = env_float("LOOPCHECK_SWEEP_S", 15)
 # Backstop soft time limit of a batch task (s; the hard limit is a minute later).
 BATCH_TIME_LIMIT_S = env_float("LOOPCHECK_BATCH_TIME_LIMIT_S", 6 * 3600)
+# Time limit of the replay of a measured step in a worker (s); its sandbox ends a hang sooner.
+REPLAY_TIME_LIMIT_S = env_float("LOOPCHECK_REPLAY_TIME_LIMIT_S", 300)
 # Worker processes of `manage.py serve` for live sessions.
 LIVE_CONCURRENCY = env_int("LOOPCHECK_LIVE_CONCURRENCY", 4, minimum=1)
 # `manage.py serve`'s address and `manage.py bootstrap`'s first user, site and URL.

@@ -16,7 +16,7 @@ from webapp.api.permissions import SiteRole
 from webapp.api.serializers import require_engineer
 from webapp.assessments.models import SystemModel
 from webapp.assessments.uploads import UploadError
-from webapp.measured import calibrations, steps, trendfile
+from webapp.measured import calibrations, replays, steps, trendfile
 from webapp.measured import serializers as s
 from webapp.measured.models import Calibration, CalibrationStatus, Trend
 from webapp.sites import access
@@ -87,18 +87,22 @@ class TrendViewSet(
         return Response(s.TrendSerializer(trend).data)
 
     @extend_schema(
-        parameters=[s.LoopSerializer], responses=s.StepsSerializer, description="Steps and KPIs."
+        parameters=[s.StepsQuerySerializer],
+        responses=s.StepsSerializer,
+        description=f"Steps and KPIs, a page of at most {steps.MAX_STEPS} (limit, offset; "
+        "count is how many the trend has, next_offset the next page's offset or null).",
     )
     @action(detail=True, methods=["get"])
     def steps(self, request, pk=None):
         """The measured setpoint steps of the loop (r, y, u) with their KPIs; with
         ?compare=ID (another trend of the same FMU) the improvement of every KPI."""
         trend = self.get_object()
-        q = s.LoopSerializer(data=request.query_params)
+        q = s.StepsQuerySerializer(data=request.query_params)
         q.is_valid(raise_exception=True)
+        limit, offset = q.validated_data["limit"], q.validated_data["offset"]
         try:
             loop = steps.loop_of(trend, q.validated_data)
-            found = steps.measured_steps(trend, loop)[1]
+            page = steps.steps_page(trend, loop, offset=offset, limit=limit)
             comparison = None
             if "compare" in q.validated_data:
                 other = (
@@ -111,15 +115,32 @@ class TrendViewSet(
                 )
                 if other is None:
                     raise ValidationError({"compare": ["no trend of the same FMU with this id"]})
-                comparison = steps.before_after(found, steps.measured_steps(other, loop)[1])
+                most = steps.MAX_COMPARED
+                comparison = steps.before_after(
+                    steps.measured_steps(trend, loop, limit=most)[1],
+                    steps.measured_steps(other, loop, limit=most)[1],
+                )
         except (ValueError, trendfile.TrendError) as exc:
             raise ValidationError({"detail": _message(exc)}) from None
-        return Response({"loop": loop, "steps": found, "comparison": comparison})
+        following = offset + limit if offset + limit < page.total else None
+        return Response(
+            {
+                "loop": loop,
+                "count": page.total,
+                "offset": offset,
+                "limit": limit,
+                "next_offset": following,
+                "steps": page.steps,
+                "comparison": comparison,
+            }
+        )
 
     @extend_schema(
         parameters=[s.ReplayQuerySerializer],
-        responses=s.ReplaySerializer,
-        description="One measured step replayed on the trend's model.",
+        responses={200: s.ReplaySerializer, 202: s.ReplayRunningSerializer},
+        description="One measured step replayed on the trend's model by a worker: 202 (with "
+        "Retry-After) while it runs, then the same request gives the replay (200), or 400 with "
+        "the reason it failed (e.g. the FMU crashed or hung).",
     )
     @action(detail=True, methods=["get"])
     def replay(self, request, pk=None):
@@ -133,12 +154,23 @@ class TrendViewSet(
         try:
             loop = steps.loop_of(trend, q.validated_data)
             controller = steps.controller_of(q.validated_data)
-            series, found = steps.measured_steps(trend, loop)
-            step = steps.step_at(found, q.validated_data["step"])
-            result = steps.replay(trend, series, step, loop, controller)
+            n = q.validated_data["step"]
+            steps.step_at(  # the step exists and can be replayed
+                steps.steps_page(trend, loop, offset=max(n, 0), limit=1), n
+            )
         except (ValueError, trendfile.TrendError, LoopcheckError) as exc:
             raise ValidationError({"detail": _message(exc)}) from None
-        return Response(result)
+        # A worker simulates, never this process: 202 until it has, then the same GET gives it.
+        outcome = replays.ask(trend, loop, controller, n)
+        if outcome["state"] == replays.RUNNING:
+            return Response(
+                {"status": "running", "detail": "a worker replays the step; ask again"},
+                status=status.HTTP_202_ACCEPTED,
+                headers={"Retry-After": "2"},
+            )
+        if outcome["state"] == replays.FAILED:
+            raise ValidationError({"detail": outcome["error"]})
+        return Response(outcome["result"])
 
 
 class CalibrationViewSet(
@@ -149,11 +181,12 @@ class CalibrationViewSet(
 ):
     """Calibrations. POST {trend, name, request} checks the request against the trend and
     its FMU (every issue at its JSON pointer) and queues it; progress/ polls it, result/ is the
-    calibration's results document, version/ stores the calibrated model as a model version."""
+    calibration's results document, version/ stores the calibrated model as a model version,
+    cancel/ stops a queued or running one."""
 
     permission_classes = [SiteRole]
     serializer_class = s.CalibrationSerializer
-    write_actions = ("create", "version")
+    write_actions = ("create", "version", "cancel")
 
     def get_queryset(self):
         return access.visible(
@@ -208,6 +241,20 @@ class CalibrationViewSet(
                 "screening_ranking": calibrations.screening(c.result),
             }
         )
+
+    @extend_schema(request=None, responses={200: s.CalibrationSerializer})
+    @action(detail=True, methods=["post"])
+    def cancel(self, request, pk=None):
+        """Cancel a queued or running calibration (409 when it is not)."""
+        c = self.get_object()
+        require_engineer(request.user, c.site_id)
+        if not calibrations.cancel(c):
+            return Response(
+                {"detail": f"calibration {c.pk} is {c.status}: nothing to cancel"},
+                status=status.HTTP_409_CONFLICT,
+            )
+        c.refresh_from_db()
+        return Response(s.CalibrationSerializer(c, context={"request": request}).data)
 
     @extend_schema(request=None, responses={201: s.ModelVersionSerializer})
     @action(detail=True, methods=["post"])

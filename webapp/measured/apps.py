@@ -7,6 +7,9 @@ class MeasuredConfig(AppConfig):
     verbose_name = "Measured data"
 
     def ready(self) -> None:
-        # Registers the calibration task in every process that loads the app: the Celery app
-        # discovers the tasks of webapp.assessments only.
-        from webapp.measured import tasks  # noqa: F401
+        # The workers' watchdog sweeps the calibrations' leases too.
+        from webapp.assessments import watchdog
+        from webapp.measured import leases
+
+        if leases.sweep not in watchdog.ALSO:
+            watchdog.ALSO.append(leases.sweep)

@@ -19,7 +19,7 @@ from models.registry import list_system_types
 from webapp.assessments.figures import figure_json
 from webapp.assessments.models import SystemModel
 from webapp.assessments.uploads import UploadError
-from webapp.measured import calibrations, forms, steps, trendfile
+from webapp.measured import calibrations, forms, replays, steps, trendfile
 from webapp.measured.access import calibration_for, engineer_site, trend_for
 from webapp.measured.models import Calibration, CalibrationStatus, Trend
 from webapp.sites import access
@@ -134,11 +134,12 @@ def trend_steps(request, pk: int):
     if request.GET.get("r"):
         try:
             loop = steps.loop_of(trend, request.GET)
-            series, found = steps.measured_steps(trend, loop)
+            page = steps.steps_page(trend, loop)
+            series, found = page.series, page.steps
         except (ValueError, trendfile.TrendError) as exc:
             context["error"] = getattr(exc, "message", None) or str(exc)
         else:
-            context.update(loop=loop, steps=found, kpi_names=kpi.ALL_NAMES)
+            context.update(loop=loop, steps=found, kpi_names=kpi.ALL_NAMES, total=page.total)
             context["figures"] = [
                 figure_json(steps.step_figure(series, s, loop)) for s in found[:20]
             ]
@@ -165,26 +166,29 @@ def trend_replay(request, pk: int):
     try:
         loop = steps.loop_of(trend, request.GET)
         controller = steps.controller_of(request.GET)
-        series, found = steps.measured_steps(trend, loop)
-        step = steps.step_at(found, request.GET.get("step"))
-        result = steps.replay(trend, series, step, loop, controller)
+        n = steps.step_number(request.GET.get("step"))
+        step = steps.step_at(steps.steps_page(trend, loop, offset=max(n, 0), limit=1), n)
     except (ValueError, trendfile.TrendError, LoopcheckError) as exc:
         context["error"] = getattr(exc, "message", None) or str(exc)
         return render(request, "measured/replay.html", context, status=400)
-    context.update(
-        loop=loop,
-        step=step,
-        controller=controller,
-        result=result,
-        figure=figure_json(steps.replay_figure(result, loop, step)),
-    )
+    context.update(loop=loop, step=step, controller=controller)
+    # A worker simulates, never this process: the page waits for it (replay.html reloads).
+    outcome = replays.ask(trend, loop, controller, n)
+    if outcome["state"] == replays.RUNNING:
+        context["running"] = True
+        return render(request, "measured/replay.html", context, status=202)
+    if outcome["state"] == replays.FAILED:
+        context["error"] = outcome["error"]
+        return render(request, "measured/replay.html", context, status=400)
+    result = outcome["result"]
+    context.update(result=result, figure=figure_json(steps.replay_figure(result, loop, step)))
     return render(request, "measured/replay.html", context)
 
 
 def _compare(trend, other, loop, context) -> list[dict] | None:
     try:
-        before = steps.measured_steps(trend, loop)[1]
-        after = steps.measured_steps(other, loop)[1]
+        before = steps.measured_steps(trend, loop, limit=steps.MAX_COMPARED)[1]
+        after = steps.measured_steps(other, loop, limit=steps.MAX_COMPARED)[1]
     except (ValueError, trendfile.TrendError) as exc:
         context["error"] = f"{other.name}: {getattr(exc, 'message', None) or exc}"
         return None
@@ -258,3 +262,14 @@ def calibration_version(request, pk: int):
         return redirect("measured-calibration", pk=calibration.pk)
     messages.success(request, f"{version.name} was stored as model version {version.version}.")
     return redirect(reverse("measured-calibration", args=[calibration.pk]))
+
+
+@login_required
+@require_POST
+def calibration_cancel(request, pk: int):
+    calibration = calibration_for(request.user, pk, edit=True)
+    if calibrations.cancel(calibration):
+        messages.success(request, f"{calibration.name} was cancelled.")
+    else:
+        messages.error(request, f"{calibration.name} is {calibration.status}: nothing to cancel.")
+    return redirect("measured-calibration", pk=calibration.pk)
