@@ -4,16 +4,20 @@ Two layouts are read:
 
 - wide: one time column and one column per data point, one row per time stamp; an empty cell
   means "no new value" (change-of-value logging);
-- long: the columns ``point`` (or ``name``), ``time`` and ``value`` (and optionally ``unit``),
-  one row per logged value.
+- long: a point, a time and a value column (and optionally a unit column), one row per logged
+  value; the headers read in English or German (``point``/``name``/``tag``/``datenpunkt``,
+  ``time``/``zeit``, ``value``/``wert``, ``unit``/``einheit``, ...). The rows of a unit other
+  than a point's first are converted to it.
 
-The separator (``,``, ``;`` or tab) and the decimal mark (``.`` or ``,``) are detected from the
-header and the first rows unless given. A header may carry a column's unit in brackets,
+The text is UTF-8 or cp1252 (with or without a byte order mark) or UTF-16. The separator
+(``,``, ``;`` or tab) and the decimal mark (``.`` or ``,``) are detected over the whole file
+unless given; numbers with thousands grouping are read as such and reported
+(:mod:`assessment.trend_numbers`). A header may carry a column's unit in brackets,
 ``T_air_out [degC]`` or ``T_air_out (degC)``; ``units`` overrides it. Values are converted to
 ``target_units`` (the FMU's units) with :mod:`assessment.units`.
 
 The time column is the one named ``time_column``, else the first whose header reads time,
-timestamp, date, datetime, zeit, zeitstempel or datum, else the first column. Its cells are
+timestamp, date, datetime, zeit, zeitstempel, datum (and a few more), else the first column. Its cells are
 epoch seconds (numbers), ISO 8601 date-times with an offset (``2026-10-25T02:30:00+02:00``,
 ``...Z``), or local date-times without one (ISO ``2026-10-25 02:30:00`` or ``25.10.2026
 02:30[:00]``, or ``time_format`` for ``datetime.strptime``), which need ``timezone`` (an IANA
@@ -22,7 +26,13 @@ name such as ``Europe/Berlin``). Local times are placed with :mod:`zoneinfo`:
 - a local time that does not exist (the hour skipped when DST starts) is left out and reported;
 - a local time that occurs twice (the hour repeated when DST ends) is taken as the first
   occurrence until the log's local time runs backwards inside the repeated hour, and as the
-  second from there on; the number of such rows is reported.
+  second from there on; the number of such rows is reported. The order is that of all rows
+  in a wide file (so a point logged on change of value is placed right), of each point's rows
+  in a long one.
+
+Time must run forward: a row whose time is before the one before it, and two rows with one
+time stamp, are refused with their lines unless ``order="sort"`` or ``duplicates="mean"``.
+Each row's time stamp is parsed once (:mod:`assessment.trend_clock`).
 
 Times are seconds since 1970-01-01 UTC (float). Reading is bounded (file size, rows, line
 length); a bad file raises one :class:`TrendError` naming the line and column, never quoting
@@ -36,47 +46,24 @@ NaN: gaps are cut out and reported, never interpolated across.
 
 from __future__ import annotations
 
-import csv
 import math
 import os
-import re
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
-from zoneinfo import ZoneInfo, ZoneInfoNotFoundError
 
 import numpy as np
 
-from assessment.errors import LoopcheckError
+from assessment.trend_reader import Options, Read, header, long_columns, read_long, read_wide
+from assessment.trend_text import TrendError, scan
 from assessment.units import UnitError, canonical, converter
+
+__all__ = ["Series", "Trend", "TrendError", "iso", "read_trend", "resample", "runs"]
 
 MAX_BYTES = 64 * 1024 * 1024  # file size
 MAX_ROWS = 2_000_000  # data rows
 MAX_LINE = 16_384  # characters per line
-
-_TIME_NAMES = ("time", "timestamp", "date", "datetime", "zeit", "zeitstempel", "datum")
-_POINT_NAMES = ("point", "name", "datapoint", "datenpunkt")
-_MISSING = {"", "nan", "null", "na", "n/a", "none"}
-_BOOLEAN = {"on": 1.0, "off": 0.0, "true": 1.0, "false": 0.0, "ein": 1.0, "aus": 0.0}
-_LOCAL_FORMATS = ("%d.%m.%Y %H:%M:%S", "%d.%m.%Y %H:%M", "%Y/%m/%d %H:%M:%S", "%Y/%m/%d %H:%M")
-_HEADER_UNIT = re.compile(r"^(.*?)\s*[\[(]\s*([^\[\]()]+?)\s*[\])]\s*$")
-_DECIMAL_COMMA = re.compile(r"^[+-]?\d+,\d+$")
-
-
-class TrendError(LoopcheckError):
-    """A trend file that cannot be used; ``line`` (1-based, the header is line 1) and
-    ``column`` say where, when known."""
-
-    code = "trend_invalid"
-
-    def __init__(self, message: str, *, code: str, line: int | None = None, column=None):
-        super().__init__(message, code=code)
-        self.line = line
-        self.column = column
-
-    def to_dict(self) -> dict:
-        return {**super().to_dict(), "line": self.line, "column": self.column}
 
 
 @dataclass
@@ -143,6 +130,7 @@ def runs(mask: np.ndarray) -> list[tuple[int, int]]:
 def read_trend(
     path: str | os.PathLike,
     *,
+    name: str | None = None,
     time_column: str | None = None,
     timezone: str | None = None,
     time_format: str | None = None,
@@ -152,257 +140,83 @@ def read_trend(
     target_units: Mapping[str, str | None] | None = None,
     separator: str | None = None,
     decimal: str | None = None,
+    order: str = "refuse",
+    duplicates: str = "refuse",
     max_bytes: int = MAX_BYTES,
     max_rows: int = MAX_ROWS,
     max_line: int = MAX_LINE,
 ) -> Trend:
     """Read a trend CSV (see the module docstring).
 
-    points: the data points to keep (None: all; a named point missing from the file is an
-    error). units: point -> unit in the file (overrides the header). target_units: point ->
-    unit wanted (e.g. the FMU's); None entries and unnamed points stay as read. layout:
-    "wide", "long" or "auto". separator, decimal: None detects them. Raises TrendError.
+    name: how messages name the file (default: the path's file name; give the uploaded
+    file's name when ``path`` is a temporary copy). points: the data points to keep (None:
+    all; a named point missing from the file is an error). units: point -> unit in the file
+    (overrides the header). target_units: point -> unit wanted (e.g. the FMU's); None entries
+    and unnamed points stay as read. layout: "wide", "long" or "auto". separator, decimal:
+    None detects them over the whole file. order: "refuse" a row whose time runs back, or
+    "sort" the rows by time; duplicates: "refuse" two rows with one time stamp, or "mean"
+    (the values at a stamp averaged). Raises TrendError.
     """
     path = Path(path)
-    rows, sep = _rows(path, separator=separator, max_bytes=max_bytes, max_line=max_line)
-    header = next(rows, None)
-    if header is None or not any(c.strip() for c in header):
-        raise TrendError(f"{path.name}: the file is empty", code="trend_empty", line=1)
-    names, header_units = _header(header)
+    label = name or path.name
+    raw = _bytes(path, label, max_bytes)
+    table = scan(raw, name=label, separator=separator, max_line=max_line)
+    del raw
+    if table.rows.size > max_rows:
+        raise TrendError(f"{label}: more than {max_rows} data rows", code="trend_too_many_rows")
+    names, header_units = header(table.header)
+    if table.rows.size == 0:
+        raise TrendError(f"{label}: no data rows after the header", code="trend_empty", line=2)
     wanted = None if points is None else list(points)
     named = set(wanted or ()) | set(units or ()) | set(target_units or ()) | {time_column}
-    lower = [n.lower() for n in names]
-    if layout == "auto":
-        layout = "long" if "value" in lower and any(p in lower for p in _POINT_NAMES) else "wide"
-    if layout not in ("wide", "long"):
+    columns = long_columns(names)
+    if layout not in ("wide", "long", "auto"):
         raise ValueError(f"layout must be 'wide', 'long' or 'auto', got {layout!r}")
-    time_index = _time_index(path, names, lower, time_column)
-    data = list(_bounded(rows, max_rows=max_rows, path=path))
-    if not data:
-        raise TrendError(f"{path.name}: no data rows after the header", code="trend_empty", line=2)
-    if decimal is None:
-        decimal = _detect_decimal(data, sep, time_index)
-    reader = _TimeReader(path, timezone=timezone, time_format=time_format)
-    if time_column is None and lower[time_index] not in _TIME_NAMES:
-        _check_time_column(path, reader, data[0], time_index)
-    if layout == "wide":
-        raw = _wide(path, names, data, time_index, decimal, wanted, named)
-        sources = {n: header_units.get(n) for n in raw}
+    if decimal not in (None, ".", ","):
+        raise ValueError(f"decimal must be '.' or ',', got {decimal!r}")
+    options = Options(label, timezone, time_column, time_format, decimal, order, duplicates)
+    if layout == "long" or (layout == "auto" and columns is not None):
+        if columns is None:
+            raise TrendError(
+                f"{label}: no point and value columns in the header of a long layout",
+                code="trend_unknown_column",
+                line=1,
+            )
+        found = read_long(table, names, columns, wanted, named, options)
     else:
-        raw, sources = _long(path, names, lower, data, time_index, decimal, wanted)
-    for name, unit in (units or {}).items():
-        if name in raw:
-            sources[name] = unit
-    return _finish(path, raw, sources, reader, target_units or {})
+        found = read_wide(table, names, header_units, wanted, named, options)
+    for point, unit in (units or {}).items():
+        if point in found.points:
+            found.sources[point] = unit
+    return _finish(label, found, timezone, target_units or {})
 
 
-def _rows(path: Path, *, separator: str | None, max_bytes: int, max_line: int):
+def _bytes(path: Path, label: str, max_bytes: int) -> bytes:
     try:
         size = path.stat().st_size
     except FileNotFoundError:
-        raise TrendError(f"{path.name}: trend file not found", code="trend_not_found") from None
+        raise TrendError(f"{label}: trend file not found", code="trend_not_found") from None
     if size > max_bytes:
         raise TrendError(
-            f"{path.name}: the file has {size} bytes, more than the limit of {max_bytes}",
+            f"{label}: the file has {size} bytes, more than the limit of {max_bytes}",
             code="trend_too_large",
         )
-    raw = path.read_bytes()
-    try:
-        text = raw.decode("utf-8-sig")
-    except UnicodeDecodeError:
-        text = raw.decode("cp1252", errors="replace")
-    lines = text.splitlines()
-    for number, line in enumerate(lines, start=1):
-        if len(line) > max_line:
-            raise TrendError(
-                f"{path.name}: line {number} has {len(line)} characters, more than the limit "
-                f"of {max_line}",
-                code="trend_line_too_long",
-                line=number,
-            )
-    first = lines[0] if lines else ""
-    sep = separator or _detect_separator(first)
-    return csv.reader(lines, delimiter=sep), sep
+    return path.read_bytes()
 
 
-def _detect_separator(header: str) -> str:
-    counts = {s: header.count(s) for s in (";", "\t", ",")}
-    best = max(counts, key=lambda s: counts[s])
-    return best if counts[best] else ","
-
-
-def _header(cells: list[str]) -> tuple[list[str], dict[str, str]]:
-    names, found = [], {}
-    for cell in cells:
-        text = cell.strip()
-        m = _HEADER_UNIT.match(text)
-        if m and m.group(1):
-            text = m.group(1).strip()
-            found[text] = m.group(2)
-        names.append(text)
-    return names, found
-
-
-def _time_index(path: Path, names: list[str], lower: list[str], time_column: str | None) -> int:
-    if time_column is not None:
-        if time_column not in names:
-            raise TrendError(
-                f"{path.name}: no time column '{time_column}' in the header",
-                code="trend_no_time_column",
-                line=1,
-                column=time_column,
-            )
-        return names.index(time_column)
-    for candidate in _TIME_NAMES:
-        if candidate in lower:
-            return lower.index(candidate)
-    return 0
-
-
-def _check_time_column(path: Path, reader: _TimeReader, first: tuple, index: int) -> None:
-    line, row = first
-    try:
-        reader.parse(line, row[index] if index < len(row) else "")
-    except TrendError:
-        raise TrendError(
-            f"{path.name}: no time column: no header reads {', '.join(_TIME_NAMES)}, and "
-            f"column {index + 1} holds no time at line {line}; name the time column",
-            code="trend_no_time_column",
-            line=line,
-        ) from None
-
-
-def _bounded(rows, *, max_rows: int, path: Path):
-    for count, row in enumerate(rows, start=1):
-        if count > max_rows:
-            raise TrendError(
-                f"{path.name}: more than {max_rows} data rows", code="trend_too_many_rows"
-            )
-        if any(c.strip() for c in row):
-            yield rows.line_num, row
-
-
-def _detect_decimal(data: list, sep: str, time_index: int) -> str:
-    if sep == ",":
-        return "."
-    for _, row in data[:200]:
-        for i, cell in enumerate(row):
-            if i != time_index and _DECIMAL_COMMA.match(cell.strip()):
-                return ","
-    return "."
-
-
-def _number(cell: str, decimal: str) -> float | None:
-    """The value of a cell; None for an empty or missing one; ValueError if not a number."""
-    text = cell.strip()
-    low = text.lower()
-    if low in _MISSING:
-        return None
-    if low in _BOOLEAN:
-        return _BOOLEAN[low]
-    if decimal == ",":
-        text = text.replace(",", ".")
-    value = float(text)
-    return value if math.isfinite(value) else None
-
-
-def _label(name: str, index: int, named: set) -> str:
-    """How an error names a column: its header only when the caller supplied that name."""
-    return f"column '{name}'" if name in named else f"column {index + 1}"
-
-
-def _wide(path, names, data, time_index, decimal, wanted, named) -> dict:
-    if wanted is not None:
-        missing = [p for p in wanted if p not in names]
-        if missing:
-            raise TrendError(
-                f"{path.name}: no column '{missing[0]}' in the header",
-                code="trend_unknown_column",
-                line=1,
-                column=missing[0],
-            )
-        keep = [names.index(p) for p in wanted]
-    else:
-        keep = [i for i in range(len(names)) if i != time_index]
-    columns = {i: ([], []) for i in keep}
-    for line, row in data:
-        stamp = row[time_index] if time_index < len(row) else ""
-        for i in keep:
-            cell = row[i] if i < len(row) else ""
-            try:
-                value = _number(cell, decimal)
-            except ValueError:
-                raise TrendError(
-                    f"{path.name}: line {line}, {_label(names[i], i, named)}: not a number",
-                    code="trend_not_numeric",
-                    line=line,
-                    column=names[i] if names[i] in named else i + 1,
-                ) from None
-            if value is not None:
-                columns[i][0].append((line, stamp))
-                columns[i][1].append(value)
-    return {names[i]: columns[i] for i in keep}
-
-
-def _long(path, names, lower, data, time_index, decimal, wanted) -> tuple[dict, dict]:
-    p_i = next(lower.index(p) for p in _POINT_NAMES if p in lower)
-    v_i = lower.index("value")
-    u_i = lower.index("unit") if "unit" in lower else None
-    keep = None if wanted is None else set(wanted)
-    raw: dict[str, tuple[list, list]] = {}
-    sources: dict[str, str | None] = {}
-    for line, row in data:
-        point = row[p_i].strip() if p_i < len(row) else ""
-        if keep is not None and point not in keep:
-            continue
-        cell = row[v_i] if v_i < len(row) else ""
-        try:
-            value = _number(cell, decimal)
-        except ValueError:
-            what = f"point '{point}'" if keep is not None else "the value column"
-            raise TrendError(
-                f"{path.name}: line {line}, {what}: not a number",
-                code="trend_not_numeric",
-                line=line,
-                column=point if keep is not None else v_i + 1,
-            ) from None
-        stamps, values = raw.setdefault(point, ([], []))
-        if value is not None:
-            stamps.append((line, row[time_index] if time_index < len(row) else ""))
-            values.append(value)
-        if u_i is not None and u_i < len(row) and row[u_i].strip():
-            sources.setdefault(point, row[u_i].strip())
-    for p in wanted or ():
-        if p not in raw:
-            raise TrendError(
-                f"{path.name}: no rows of point '{p}'", code="trend_unknown_column", column=p
-            )
-    for p in raw:
-        sources.setdefault(p, None)
-    return raw, sources
-
-
-def _finish(path, raw, sources, reader, target_units) -> Trend:
-    points, units, all_times = {}, {}, []
-    for name, (stamps, values) in raw.items():
-        t, keep = reader.times(stamps, name)
-        v = np.asarray(values, dtype=float)[keep]
-        order = np.argsort(t, kind="stable")
-        t, v = t[order], v[order]
-        last = np.append(t[1:] != t[:-1], True)  # a repeated time stamp: the last value wins
-        t, v = t[last], v[last]
+def _finish(label: str, found: Read, timezone, target_units) -> Trend:
+    points, units = {}, {}
+    for name, (t, v) in found.points.items():
         target = target_units.get(name)
         try:
-            v = converter(sources.get(name), target)(v)
+            v = converter(found.sources.get(name), target)(v)
         except UnitError as exc:
             raise TrendError(
-                f"{path.name}: point '{name}': {exc.message}", code=exc.code, column=name
+                f"{label}: point '{name}': {exc.message}", code=exc.code, column=name
             ) from None
         points[name] = (t, v)
-        units[name] = canonical(target) if target else _canonical_or_none(sources.get(name))
-        all_times.append(t)
-    row_times = np.unique(np.concatenate(all_times)) if all_times else np.empty(0)
-    return Trend(points, units, row_times, timezone=reader.zone_name, notes=reader.notes())
+        units[name] = canonical(target) if target else _canonical_or_none(found.sources.get(name))
+    return Trend(points, units, found.row_times, timezone=timezone, notes=found.notes)
 
 
 def _canonical_or_none(unit: str | None) -> str | None:
@@ -410,113 +224,6 @@ def _canonical_or_none(unit: str | None) -> str | None:
         return canonical(unit)
     except UnitError:
         return unit
-
-
-# --------------------------------------------------------------------------- time stamps
-
-
-class _TimeReader:
-    """Turns the time cells of one point into seconds since the epoch (see the module doc)."""
-
-    def __init__(self, path: Path, *, timezone: str | None, time_format: str | None):
-        self.path = path
-        self.time_format = time_format
-        self.zone_name = timezone
-        try:
-            self.zone = ZoneInfo(timezone) if timezone else None
-        except (ZoneInfoNotFoundError, ValueError):
-            raise TrendError(
-                f"unknown time zone '{timezone}' (give an IANA name such as Europe/Berlin)",
-                code="trend_timezone",
-            ) from None
-        self.skipped: dict[int, None] = {}  # lines of local times that do not exist
-        self.repeated: dict[int, None] = {}  # lines in the hour repeated
-
-    def notes(self) -> list[str]:
-        out = []
-        if self.skipped:
-            lines = list(self.skipped)
-            out.append(
-                f"{len(lines)} row(s) at local times that do not exist in {self.zone_name} "
-                f"(the hour skipped when daylight saving time starts) were left out: lines "
-                f"{lines[0]}-{lines[-1]}"
-            )
-        if self.repeated:
-            out.append(
-                f"{len(self.repeated)} row(s) fall in the hour {self.zone_name} repeats when daylight "
-                "saving time ends; they were placed by the order of the log"
-            )
-        return out
-
-    def _bad(self, line: int, what: str) -> TrendError:
-        return TrendError(
-            f"{self.path.name}: line {line}, time column: {what}",
-            code="trend_bad_time",
-            line=line,
-            column="time",
-        )
-
-    def parse(self, line: int, cell: str) -> float | datetime:
-        text = cell.strip()
-        try:
-            return float(text)
-        except ValueError:
-            pass
-        if self.time_format:
-            try:
-                return datetime.strptime(text, self.time_format)
-            except ValueError:
-                raise self._bad(line, "not a date-time in the given time_format") from None
-        try:
-            return datetime.fromisoformat(text)
-        except ValueError:
-            pass
-        for fmt in _LOCAL_FORMATS:
-            try:
-                return datetime.strptime(text, fmt)
-            except ValueError:
-                continue
-        raise self._bad(line, "not a date-time (ISO 8601, dd.mm.yyyy HH:MM[:SS]) or epoch seconds")
-
-    def times(self, stamps: list[tuple[int, str]], name: str) -> tuple[np.ndarray, np.ndarray]:
-        """(t, keep): seconds since the epoch of the kept stamps and the mask of kept ones."""
-        out = np.empty(len(stamps))
-        keep = np.ones(len(stamps), dtype=bool)
-        previous: datetime | None = None
-        second = False  # inside the repeated hour, past the point where local time ran back
-        for k, (line, cell) in enumerate(stamps):
-            value = self.parse(line, cell)
-            if isinstance(value, float):
-                out[k] = value
-                continue
-            if value.tzinfo is not None:
-                out[k] = value.timestamp()
-                continue
-            if self.zone is None:
-                raise self._bad(line, "a local time without an offset; give the trend's time zone")
-            t, kind = self._local(value, previous, second)
-            if kind == "skipped":
-                keep[k] = False
-                self.skipped[line] = None
-                continue
-            second = kind == "second"
-            if kind != "plain":
-                self.repeated[line] = None
-            previous = value
-            out[k] = t
-        return out[keep], keep
-
-    def _local(self, naive: datetime, previous: datetime | None, second: bool):
-        first = naive.replace(tzinfo=self.zone, fold=0)
-        later = naive.replace(tzinfo=self.zone, fold=1)
-        back = first.astimezone(UTC).astimezone(self.zone).replace(tzinfo=None)
-        if back != naive:
-            return math.nan, "skipped"
-        if first.utcoffset() == later.utcoffset():
-            return first.timestamp(), "plain"
-        if second or (previous is not None and naive < previous):
-            return later.timestamp(), "second"
-        return first.timestamp(), "first"
 
 
 # --------------------------------------------------------------------------- resampling
@@ -556,15 +263,21 @@ def resample(
         raise TrendError("the trend spans less than two communication steps", code="trend_empty")
     grid = start + step * np.arange(n)
     values, valid = {}, np.ones(n, dtype=bool)
+    notes = list(trend.notes)
     for name in names:
         t, v = trend.points[name]
         col = _hold(grid, t, v)
-        stamps = trend.row_times if name in cov else t
+        once = t.size == 1 and name not in cov
+        if once:
+            notes.append(
+                f"point '{name}' is logged once ({iso(float(t[0]))}): held constant at "
+                f"{float(v[0]):g} from there on, as a point logged on change of value"
+            )
+        stamps = trend.row_times if name in cov or once else t
         col[_in_gaps(grid, stamps, max_gap)] = math.nan
         values[name] = col
         valid &= np.isfinite(col)
     gaps = [(float(grid[a]), float(grid[b - 1])) for a, b in runs(~valid)]
-    notes = list(trend.notes)
     for a, b in gaps:
         notes.append(f"gap from {iso(a)} to {iso(b)} cut out")
     units = {k: trend.units.get(k) for k in names}
@@ -580,12 +293,10 @@ def _hold(grid: np.ndarray, t: np.ndarray, v: np.ndarray) -> np.ndarray:
 def _in_gaps(grid: np.ndarray, stamps: np.ndarray, max_gap: float) -> np.ndarray:
     """Grid times strictly inside an interval of ``stamps`` longer than max_gap, or after
     the last stamp by more than max_gap."""
-    inside = np.zeros(grid.size, dtype=bool)
     if stamps.size == 0:
-        return ~inside
-    wide = np.flatnonzero(np.diff(stamps) > max_gap)
-    for i in wide:
-        a, b = stamps[i], stamps[i + 1]
-        inside |= (grid > a + 1e-6) & (grid < b - 1e-6)
-    inside |= grid > stamps[-1] + max_gap
-    return inside
+        return np.ones(grid.size, dtype=bool)
+    i = np.searchsorted(stamps, grid, side="right") - 1  # the stamp at or before each time
+    nxt = np.minimum(i + 1, stamps.size - 1)
+    a, b = stamps[np.maximum(i, 0)], stamps[nxt]
+    inside = (i >= 0) & (nxt > i) & (b - a > max_gap) & (grid > a + 1e-6) & (grid < b - 1e-6)
+    return inside | (grid > stamps[-1] + max_gap)
