@@ -67,10 +67,19 @@ class Stamps:
         self.start, self.end = table.bounds(column)
         self.seconds = np.full(self.start.size, math.nan)
         self.utc = np.zeros(self.start.size, dtype=bool)
+        self.numeric = False
         if time_format:
             self._strptime(time_format)
         else:
             self._by_shape()
+
+    def kind(self) -> str:
+        """'epoch seconds', 'ISO 8601 with an offset', 'local time' or a mix of them."""
+        if self.utc.size and not self.utc.any():
+            return "local time"
+        if self.utc.all():
+            return "epoch seconds" if self.numeric else "ISO 8601 with an offset"
+        return "local time and times with an offset"
 
     def bad(self, k: int, what: str) -> TrendError:
         line = int(self.table.lines[k])
@@ -123,6 +132,7 @@ class Stamps:
             if "e" in pattern.groupindex:
                 self.seconds[rows] = _field(mat, m.span("e"), signed=True, decimal=True)
                 self.utc[rows] = True
+                self.numeric = True
                 return
             self._calendar(mat, rows, m)
             return

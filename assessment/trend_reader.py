@@ -51,6 +51,20 @@ class Read:
     sources: dict[str, str | None]
     row_times: np.ndarray
     notes: list[str] = field(default_factory=list)
+    found: dict = field(default_factory=dict)
+
+
+def found_of(table: Table, layout: str, decimal: str, time_column: str, stamps: Stamps) -> dict:
+    """How the file was read: layout, separator, decimal mark, encoding, time column and
+    the kind of its time stamps."""
+    return {
+        "layout": layout,
+        "separator": table.separator if table.separator != "\x1f" else table.quoted_separator,
+        "decimal": decimal,
+        "encoding": table.encoding,
+        "time_column": time_column,
+        "time_format": stamps.kind(),
+    }
 
 
 def header(cells: list[str]) -> tuple[list[str], dict[str, str]]:
@@ -257,7 +271,8 @@ def read_wide(table: Table, names, header_units, wanted, named, o: Options) -> R
         notes.append(grouping_note(grouped[0], grouped[1], decimal))
     row_times = t_rows if np.all(np.diff(group) != 0) else np.unique(t_rows)
     sources = {names[c]: header_units.get(names[c]) for c in keep}
-    return Read(points, sources, row_times, clock.notes() + order.notes() + notes)
+    found = found_of(table, "wide", decimal, names[t_index], stamps)
+    return Read(points, sources, row_times, clock.notes() + order.notes() + notes, found)
 
 
 def _more(grouped: tuple, parsed) -> tuple:
@@ -335,7 +350,8 @@ def read_long(table: Table, names, columns, wanted, named, o: Options) -> Read:
     if parsed.grouped:
         notes.append(grouping_note(parsed.grouped, parsed.grouped_line, decimal))
     row_times = np.unique(np.concatenate([pt for pt, _ in points.values()] or [np.empty(0)]))
-    return Read(points, sources, row_times, notes)
+    found = found_of(table, "long", decimal, names[t_index], stamps)
+    return Read(points, sources, row_times, notes, found)
 
 
 def _previous_of_same(pid: np.ndarray) -> np.ndarray:

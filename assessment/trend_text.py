@@ -59,6 +59,7 @@ class Table:
     line_first: np.ndarray
     n_fields: np.ndarray
     delims: np.ndarray
+    quoted_separator: str | None = None  # the file's separator when its cells were quoted
 
     def __post_init__(self) -> None:
         #: the 1-based line number of each data row (the header is line 1)
@@ -185,9 +186,10 @@ def scan(raw: bytes, *, name: str, separator: str | None, max_line: int) -> Tabl
     _check_lengths(nl, name=name, max_line=max_line)
     counts = _counts(buf, '";\t,')
     sep = separator or detect_separator(buf, nl, counts)
+    quoted = None
     if counts['"']:
         buf, nl = _unquoted(buf.tobytes(), encoding, sep)
-        sep = _UNIT_SEPARATOR
+        sep, quoted = _UNIT_SEPARATOR, sep
     delims = positions(buf, 10, ord(sep))
     is_nl = buf[delims] == 10
     ends = np.flatnonzero(is_nl).astype(np.int32)
@@ -199,7 +201,7 @@ def scan(raw: bytes, *, name: str, separator: str | None, max_line: int) -> Tabl
     if filled.size == 0:
         raise TrendError(f"{name}: the file is empty", code="trend_empty", line=1)
     head = int(filled[0])
-    table = Table(name, buf, encoding, sep, [], filled[1:], line_first, n_fields, delims)
+    table = Table(name, buf, encoding, sep, [], filled[1:], line_first, n_fields, delims, quoted)
     table.header = _header_cells(table, head)
     return table
 

@@ -73,7 +73,9 @@ class Trend:
     points: name -> (t, v), t in s since the epoch (UTC, increasing, shape (n,)), v the values
     in ``units[name]`` (shape (n,)); row_times: every time stamp of the file (s, sorted), which
     tells when the logger was alive; timezone: the zone local times were read in (or None);
-    notes: what the reader did that the user should know (DST, dropped rows), as sentences.
+    notes: what the reader did that the user should know (DST, dropped rows), as sentences;
+    found: how the file was read ({"layout", "separator", "decimal", "encoding",
+    "time_column", "time_format"}).
     """
 
     points: dict[str, tuple[np.ndarray, np.ndarray]]
@@ -81,6 +83,7 @@ class Trend:
     row_times: np.ndarray
     timezone: str | None = None
     notes: list[str] = field(default_factory=list)
+    found: dict = field(default_factory=dict)
 
 
 @dataclass
@@ -216,7 +219,9 @@ def _finish(label: str, found: Read, timezone, target_units) -> Trend:
             ) from None
         points[name] = (t, v)
         units[name] = canonical(target) if target else _canonical_or_none(found.sources.get(name))
-    return Trend(points, units, found.row_times, timezone=timezone, notes=found.notes)
+    return Trend(
+        points, units, found.row_times, timezone=timezone, notes=found.notes, found=found.found
+    )
 
 
 def _canonical_or_none(unit: str | None) -> str | None:
@@ -282,6 +287,28 @@ def resample(
         notes.append(f"gap from {iso(a)} to {iso(b)} cut out")
     units = {k: trend.units.get(k) for k in names}
     return Series(grid, values, valid, float(step), units, gaps, notes)
+
+
+def change_of_value_candidates(
+    trend: Trend, *, max_gap: float, declared: Iterable[str] = ()
+) -> dict[str, int]:
+    """Points that look logged on change of value: silent longer than ``max_gap`` (s) while
+    other points log, and a new value at nearly every sample (90 % of them differ from the
+    one before). point -> the number of such silences (the gaps declaring it would close)."""
+    out = {}
+    for name, (t, v) in trend.points.items():
+        if name in set(declared) or t.size < 2:
+            continue
+        long = np.flatnonzero(np.diff(t) > max_gap)
+        if long.size == 0 or np.mean(np.diff(v) != 0) < 0.9:
+            continue
+        inside = np.searchsorted(trend.row_times, t[long + 1]) - np.searchsorted(
+            trend.row_times, t[long], side="right"
+        )
+        silences = int(np.count_nonzero(inside > 0))
+        if silences:
+            out[name] = silences
+    return out
 
 
 def _hold(grid: np.ndarray, t: np.ndarray, v: np.ndarray) -> np.ndarray:

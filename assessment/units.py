@@ -123,6 +123,19 @@ def converter(source: str | None, target: str | None) -> Callable[[np.ndarray], 
     return convert
 
 
+def dimension(unit: str | None) -> str | None:
+    """The dimension of a unit ('temperature', 'ratio', ...); None for no unit."""
+    name = canonical(unit)
+    return None if name is None else _UNITS[name][0]
+
+
+def difference_unit(unit: str | None) -> str | None:
+    """The unit of a difference of two values in ``unit``: K for degC (a step of 20 -> 25 degC
+    is 5 K), the unit itself otherwise (degF differences stay in degF)."""
+    name = canonical(unit)
+    return "K" if name == "degC" else name
+
+
 def convert(values, source: str | None, target: str | None) -> np.ndarray:
     """``values`` (array-like) in unit ``source`` expressed in unit ``target``."""
     return converter(source, target)(values)

@@ -130,9 +130,10 @@ def test_the_steps_parameter_is_in_the_openapi_document(people):
 @pytest.fixture(scope="module")
 def engine_replay(made):
     """The engine's replay of the measured step: the step test's own config (the bundled
-    reheater with the true parameters, its PI) and the measured air inlet temperature."""
+    reheater with the true parameters, its PI) and the measured air inlet temperature; y in
+    degC, the unit of the log, as the page shows it."""
     series = made["series"]
-    (step,) = assess_steps(series, window=1800.0, **{k: LOOP[k] for k in "ryu"})
+    (step,) = assess_steps(series, window=1800.0, unit="degC", **{k: LOOP[k] for k in "ryu"})
     return replay_step(
         made["config"],
         series,

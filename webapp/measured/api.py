@@ -111,8 +111,10 @@ class TrendViewSet(
                 )
                 if other is None:
                     raise ValidationError({"compare": ["no trend of the same FMU with this id"]})
-                comparison = steps.before_after(found, steps.measured_steps(other, loop)[1])
-        except (ValueError, trendfile.TrendError) as exc:
+                unit = found[0]["unit"] if found else None
+                after = steps.measured_steps(other, loop, unit=unit)[1]
+                comparison = steps.before_after(found, after)
+        except (ValueError, LoopcheckError) as exc:
             raise ValidationError({"detail": _message(exc)}) from None
         return Response({"loop": loop, "steps": found, "comparison": comparison})
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from django import forms
 
-from webapp.measured.trendfile import variables
+from webapp.measured.trendfile import DECIMALS, DUPLICATES, ORDERS, SEPARATORS, variables
 
 N_TUNERS = 6
 N_CLASSES = 3
@@ -28,6 +28,28 @@ class TrendUploadForm(forms.Form):
     change_of_value = forms.CharField(
         required=False, help_text="Points logged on change only, comma separated."
     )
+    separator = forms.ChoiceField(
+        required=False,
+        choices=[("", "detected")] + [(k, v) for k, v in SEPARATORS.items()],
+        help_text="Default: detected over the whole file.",
+    )
+    decimal = forms.ChoiceField(
+        label="decimal mark",
+        required=False,
+        choices=[("", "detected")] + [(k, v) for k, v in DECIMALS.items()],
+        help_text="Default: detected over the whole file (7.500 reads 7500 where the mark is a comma).",
+    )
+    order = forms.ChoiceField(
+        label="time running back",
+        required=False,
+        choices=list(ORDERS.items()),
+        help_text="A row whose time is before the one above it (a clock set back).",
+    )
+    duplicates = forms.ChoiceField(
+        label="repeated time stamps",
+        required=False,
+        choices=list(DUPLICATES.items()),
+    )
 
     def __init__(self, *args, models=None, **kwargs):
         super().__init__(*args, **kwargs)
@@ -35,7 +57,8 @@ class TrendUploadForm(forms.Form):
 
     def options(self) -> dict:
         d = self.cleaned_data
-        return {k: d[k] for k in ("timezone", "time_column", "step", "max_gap", "change_of_value")}
+        keys = ("timezone", "time_column", "step", "max_gap", "change_of_value", "separator")
+        return {k: d[k] for k in (*keys, "decimal", "order", "duplicates")}
 
 
 def mapping_rows(trend) -> list[dict]:
@@ -56,12 +79,14 @@ def mapping_rows(trend) -> list[dict]:
 
 
 def mapping_from_post(trend, post) -> dict:
-    """point -> {"variable", "unit"} of the rows given a variable."""
+    """point -> {"variable", "unit"} of the rows given a variable or a unit (a point without
+    an FMU variable, e.g. a setpoint, keeps the unit it is confirmed in)."""
     out = {}
     for row in mapping_rows(trend):
         variable = post.get(f"var-{row['index']}", "").strip()
-        if variable:
-            out[row["name"]] = {"variable": variable, "unit": post.get(f"unit-{row['index']}", "")}
+        unit = post.get(f"unit-{row['index']}", "").strip()
+        if variable or unit:
+            out[row["name"]] = {"variable": variable, "unit": unit}
     return out
 
 

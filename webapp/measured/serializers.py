@@ -57,7 +57,9 @@ class TrendUploadSerializer(serializers.Serializer):
 
 
 class MappingEntrySerializer(serializers.Serializer):
-    variable = serializers.CharField()
+    variable = serializers.CharField(
+        allow_blank=True, help_text="FMU variable; empty for a point given only its unit"
+    )
     unit = serializers.CharField(required=False, allow_blank=True, default="")
 
 
@@ -103,6 +105,10 @@ class StepSerializer(serializers.Serializer):
     status = serializers.CharField()
     reason = serializers.CharField(allow_null=True)
     kpis = serializers.DictField(child=serializers.FloatField(allow_null=True))
+    unit = serializers.CharField(allow_null=True, help_text="of r_before, r_after and y")
+    difference_unit = serializers.CharField(
+        allow_null=True, help_text="of the KPIs of y (K for a trend in degC)"
+    )
 
 
 class ComparisonRowSerializer(serializers.Serializer):

@@ -20,7 +20,7 @@ from assessment.trends import Series
 from models.registry import list_system_types, system_type
 from webapp.assessments import blobs
 from webapp.measured.models import Trend
-from webapp.measured.trendfile import mapped_series, positive, variables
+from webapp.measured.trendfile import mapped_series, positive, user_unit, variables
 
 #: The loop's points and the step rule, with their defaults; steps: the times marked by the
 #: user (h from the trend's first sample, comma separated), empty to find them.
@@ -74,9 +74,12 @@ def marked_times(series: Series, hours: list[float]) -> list[float]:
     return times
 
 
-def measured_steps(trend: Trend, loop: dict) -> tuple[Series, list[dict]]:
-    """The resampled trend and every step of ``loop`` in it with its KPIs."""
+def measured_steps(trend: Trend, loop: dict, *, unit=None) -> tuple[Series, list[dict]]:
+    """The resampled trend and every step of ``loop`` in it with its KPIs, the setpoint and
+    the process variable compared in ``unit`` (None: the unit the user sees y in, e.g. degC
+    for a trend logged in degC, its KPIs of differences in K)."""
     series = mapped_series(trend)
+    unit = unit or user_unit(trend, loop["y"])
     marked = loop.get("steps")
     steps = assess_steps(
         series,
@@ -86,6 +89,7 @@ def measured_steps(trend: Trend, loop: dict) -> tuple[Series, list[dict]]:
         window=loop["window"],
         min_size=loop["min_size"],
         steps=None if marked is None else marked_times(series, marked),
+        unit=unit,
     )
     return series, steps
 

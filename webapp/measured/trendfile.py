@@ -3,20 +3,28 @@ they are stored, what the reading found, and their columns mapped to an FMU's va
 
 A trend is read against the site's system model it belongs to: each mapped point's values are
 converted from the unit in the file to the unit the model description gives its variable, so
-a mapping whose units do not convert is refused with the point named.
+a mapping whose units do not convert is refused with the point named. A point without an FMU
+variable (a setpoint) may still be given its unit in the mapping (``{"variable": "", "unit":
+"degC"}``). Messages name the uploaded file by its own name, never a temporary copy.
 """
 
 from __future__ import annotations
 
-import csv
-import re
-from datetime import datetime
 from pathlib import Path
 
 from django.conf import settings
 
-from assessment.trends import MAX_BYTES, Series, Trend, TrendError, iso, read_trend, resample
-from assessment.units import UnitError, converter
+from assessment.trends import (
+    MAX_BYTES,
+    Series,
+    Trend,
+    TrendError,
+    change_of_value_candidates,
+    iso,
+    read_trend,
+    resample,
+)
+from assessment.units import UnitError, canonical, converter
 from webapp.assessments import blobs
 from webapp.assessments.uploads import UploadError, received
 from webapp.measured.models import Trend as TrendRow
@@ -28,10 +36,16 @@ DEFAULT_OPTIONS = {
     "step": 60.0,
     "max_gap": 900.0,
     "change_of_value": [],
+    "separator": None,
+    "decimal": None,
+    "order": "refuse",
+    "duplicates": "refuse",
 }
-_TIME_NAMES = ("time", "timestamp", "date", "datetime", "zeit", "zeitstempel", "datum")
-_DECIMAL_COMMA = re.compile(r"^[+-]?\d+,\d+$")
-_SEPARATORS = {";": "semicolon", "\t": "tab", ",": "comma"}
+#: The choices of the reading options (None: detected over the whole file).
+SEPARATORS = {";": "semicolon", "\t": "tab", ",": "comma"}
+DECIMALS = {",": "comma", ".": "point"}
+ORDERS = {"refuse": "refuse rows that run back in time", "sort": "sort the rows by time"}
+DUPLICATES = {"refuse": "refuse repeated time stamps", "mean": "average the values at one stamp"}
 
 
 def positive(values: dict, key: str) -> float:
@@ -52,6 +66,14 @@ def options_of(raw: dict) -> dict:
         out[key] = positive(out, key)
     out["timezone"] = out["timezone"] or None
     out["time_column"] = out["time_column"] or None
+    for key, choices in (("separator", SEPARATORS), ("decimal", DECIMALS)):
+        out[key] = out[key] or None
+        if out[key] is not None and out[key] not in choices:
+            raise ValueError(f"{key} must be one of {', '.join(map(repr, choices))} or empty")
+    for key, choices in (("order", ORDERS), ("duplicates", DUPLICATES)):
+        out[key] = out[key] or DEFAULT_OPTIONS[key]
+        if out[key] not in choices:
+            raise ValueError(f"{key} must be one of {', '.join(choices)}")
     cov = out["change_of_value"] or []
     if isinstance(cov, str):
         cov = [p.strip() for p in cov.split(",") if p.strip()]
@@ -68,13 +90,24 @@ def local_file(trend: TrendRow) -> Path:
 
 
 def read(
-    path: Path, options: dict, *, units: dict | None = None, target: dict | None = None
+    path: Path,
+    options: dict,
+    *,
+    name: str | None = None,
+    units: dict | None = None,
+    target: dict | None = None,
 ) -> tuple[Trend, Series]:
-    """The trend at ``path`` read and resampled with ``options`` (TrendError if it cannot be)."""
+    """The trend at ``path`` read and resampled with ``options`` (TrendError if it cannot be);
+    name: how messages name the file (the uploaded file's own name)."""
     trend = read_trend(
         path,
+        name=name,
         time_column=options["time_column"],
         timezone=options["timezone"],
+        separator=options["separator"],
+        decimal=options["decimal"],
+        order=options["order"],
+        duplicates=options["duplicates"],
         units=units,
         target_units=target,
     )
@@ -95,29 +128,28 @@ def read(
 
 
 def detect(path: Path, options: dict, *, name: str) -> dict:
-    """What reading the file found: layout, separators, time column and format, the points
-    with their units, rows, span, gaps and the notes on daylight saving time."""
-    trend, series = read(path, options)
-    lines = path.read_text(encoding="utf-8-sig", errors="replace").splitlines()
-    header = lines[0]
-    sep = max(_SEPARATORS, key=header.count) if any(s in header for s in _SEPARATORS) else ","
-    rows = list(csv.reader(lines[:201], delimiter=sep))
-    names = [re.sub(r"\s*[\[(].*$", "", c.strip()) for c in rows[0]]
-    lower = [n.lower() for n in names]
-    column = options["time_column"] or next((n for n in names if n.lower() in _TIME_NAMES), None)
-    index = names.index(column) if column in names else 0
-    long = "value" in lower and any(p in lower for p in ("point", "name", "datapoint"))
-    cells = [c for r in rows[1:] for i, c in enumerate(r) if i != index]
-    decimal = "," if sep != "," and any(_DECIMAL_COMMA.match(c.strip()) for c in cells) else "."
-    first = rows[1][index] if len(rows) > 1 and index < len(rows[1]) else ""
+    """What reading the file found: layout, separator, decimal mark, time column and format,
+    the points with their units, rows, span, gaps, the notes (daylight saving time, sorted or
+    averaged rows, thousands grouping) and the points that look logged on change of value."""
+    trend, series = read(path, options, name=name)
+    found = trend.found
+    proposed = change_of_value_candidates(
+        trend, max_gap=options["max_gap"], declared=options["change_of_value"]
+    )
+    zone = trend.timezone
+    time_format = found["time_format"]
+    if time_format == "local time" and zone:
+        time_format = f"local time in {zone}"
+    long = found["layout"] == "long"
     return {
         "file": name,
         "layout": "long (point, time, value)" if long else "wide (one column per point)",
-        "separator": _SEPARATORS.get(sep, sep),
-        "decimal": "comma" if decimal == "," else "point",
-        "time_column": names[index],
-        "time_format": _time_format(first, options["timezone"]),
-        "timezone": trend.timezone,
+        "separator": SEPARATORS.get(found["separator"], found["separator"]),
+        "decimal": DECIMALS[found["decimal"]],
+        "encoding": found["encoding"],
+        "time_column": found["time_column"],
+        "time_format": time_format,
+        "timezone": zone,
         "points": [{"name": p, "unit": trend.units.get(p)} for p in trend.points],
         "rows": int(trend.row_times.size),
         "start": iso(float(trend.row_times[0])),
@@ -125,22 +157,8 @@ def detect(path: Path, options: dict, *, name: str) -> dict:
         "samples": int(series.t.size),
         "gaps": [{"from": iso(a), "to": iso(b)} for a, b in series.gaps],
         "notes": list(trend.notes),
+        "change_of_value_proposed": [{"point": p, "silences": n} for p, n in proposed.items()],
     }
-
-
-def _time_format(cell: str, zone: str | None) -> str:
-    text = cell.strip()
-    try:
-        float(text)
-        return "epoch seconds"
-    except ValueError:
-        pass
-    try:
-        if datetime.fromisoformat(text).tzinfo is not None:
-            return "ISO 8601 with an offset"
-    except ValueError:
-        pass
-    return f"local time in {zone}" if zone else "local time"
 
 
 def store_trend(site, system_model, name: str, uploaded, user, *, options: dict) -> TrendRow:
@@ -172,6 +190,26 @@ def store_trend(site, system_model, name: str, uploaded, user, *, options: dict)
         )
 
 
+def set_options(trend: TrendRow, changes: dict) -> None:
+    """Read the stored trend again with ``changes`` to its options (e.g. the points logged on
+    change of value) and store them with what the reading found; TrendError or ValueError
+    (naming the option) if it cannot be read so, and nothing is stored."""
+    options = options_of({**trend.options, **changes})
+    detected = detect(local_file(trend), options, name=trend.original_filename or trend.name)
+    trend.options, trend.detected = options, detected
+    trend.save(update_fields=["options", "detected"])
+
+
+def user_unit(trend: TrendRow, point: str) -> str | None:
+    """The unit a point is shown in: the one the mapping gives it, else the file's."""
+    entry = trend.mapping.get(point) or {}
+    detected = {p["name"]: p.get("unit") for p in trend.detected.get("points", [])}
+    try:
+        return canonical(entry.get("unit") or detected.get(point))
+    except UnitError:
+        return None
+
+
 def variables(system_model) -> dict[str, dict]:
     """name -> variable (name, causality, unit, start, ...) of the model description."""
     return {v["name"]: v for v in system_model.model_info.get("variables", [])}
@@ -187,6 +225,11 @@ def mapping_issues(trend: TrendRow, mapping: dict) -> dict[str, str]:
         variable = entry.get("variable") if isinstance(entry, dict) else None
         if point not in points:
             issues[point] = f"'{point}' is not a point of the trend"
+        elif variable in ("", None) and isinstance(entry, dict) and entry.get("unit"):
+            try:  # a point without a variable, given its unit
+                canonical(entry["unit"])
+            except UnitError as exc:
+                issues[point] = f"{point}: {exc.message}"
         elif not isinstance(variable, str) or variable not in known:
             issues[point] = f"'{variable}' is not a variable of {trend.system_model.name}"
         else:
@@ -202,9 +245,14 @@ def mapped_series(trend: TrendRow) -> Series:
     """The trend resampled, every mapped point in the unit of its FMU variable."""
     known = variables(trend.system_model)
     units = {p: m["unit"] for p, m in trend.mapping.items() if m.get("unit")}
-    target = {p: known.get(m["variable"], {}).get("unit") for p, m in trend.mapping.items()}
+    target = {
+        p: known.get(m["variable"], {}).get("unit")
+        for p, m in trend.mapping.items()
+        if m.get("variable")
+    }
     options = options_of(trend.options)
-    return read(local_file(trend), options, units=units, target=target)[1]
+    name = trend.original_filename or trend.name
+    return read(local_file(trend), options, name=name, units=units, target=target)[1]
 
 
 def set_mapping(trend: TrendRow, mapping: dict) -> dict[str, str]:

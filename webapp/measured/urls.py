@@ -13,6 +13,7 @@ urlpatterns = [
     path("measured/trends/upload/", views.trend_upload, name="measured-trend-upload"),
     path("measured/trends/<int:pk>/", views.trend_detail, name="measured-trend"),
     path("measured/trends/<int:pk>/mapping/", views.trend_mapping, name="measured-trend-mapping"),
+    path("measured/trends/<int:pk>/options/", views.trend_options, name="measured-trend-options"),
     path("measured/trends/<int:pk>/steps/", views.trend_steps, name="measured-trend-steps"),
     path(
         "measured/trends/<int:pk>/steps/replay/",

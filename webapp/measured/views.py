@@ -112,6 +112,24 @@ def trend_mapping(request, pk: int):
 
 
 @login_required
+@require_POST
+def trend_options(request, pk: int):
+    """Read the trend again with the points logged on change of value as posted."""
+    trend = trend_for(request.user, pk, edit=True)
+    cov = request.POST.get("change_of_value", "")
+    try:
+        trendfile.set_options(trend, {"change_of_value": cov})
+    except (ValueError, trendfile.TrendError) as exc:
+        messages.error(request, getattr(exc, "message", None) or str(exc))
+    else:
+        declared = ", ".join(trend.options["change_of_value"]) or "none"
+        messages.success(
+            request, f"Read again with the points logged on change of value: {declared}."
+        )
+    return redirect("measured-trend", pk=trend.pk)
+
+
+@login_required
 @require_GET
 def trend_steps(request, pk: int):
     trend = trend_for(request.user, pk)
@@ -135,10 +153,12 @@ def trend_steps(request, pk: int):
         try:
             loop = steps.loop_of(trend, request.GET)
             series, found = steps.measured_steps(trend, loop)
-        except (ValueError, trendfile.TrendError) as exc:
+        except (ValueError, LoopcheckError) as exc:
             context["error"] = getattr(exc, "message", None) or str(exc)
         else:
             context.update(loop=loop, steps=found, kpi_names=kpi.ALL_NAMES)
+            context["unit"] = found[0]["unit"] if found else None
+            context["difference_unit"] = found[0]["difference_unit"] if found else None
             context["figures"] = [
                 figure_json(steps.step_figure(series, s, loop)) for s in found[:20]
             ]
@@ -146,7 +166,8 @@ def trend_steps(request, pk: int):
             if other is not None:
                 context["other"] = other
                 context["comparison"] = _compare(trend, other, loop, context)
-    context["kpi_labels"] = {n: labels.kpi_label(n) for n in kpi.ALL_NAMES}
+    shown_unit = context.get("difference_unit")
+    context["kpi_labels"] = {n: labels.kpi_label(n, shown_unit) for n in kpi.ALL_NAMES}
     context["system_types"] = list_system_types()
     context["replay_fields"] = {
         k: shown[k] for k in (*steps.DEFAULT_LOOP, *steps.DEFAULT_CONTROLLER) if shown[k] != ""
@@ -184,11 +205,11 @@ def trend_replay(request, pk: int):
 def _compare(trend, other, loop, context) -> list[dict] | None:
     try:
         before = steps.measured_steps(trend, loop)[1]
-        after = steps.measured_steps(other, loop)[1]
-    except (ValueError, trendfile.TrendError) as exc:
+        after = steps.measured_steps(other, loop, unit=before[0]["unit"] if before else None)[1]
+        return steps.before_after(before, after)
+    except (ValueError, LoopcheckError) as exc:
         context["error"] = f"{other.name}: {getattr(exc, 'message', None) or exc}"
         return None
-    return steps.before_after(before, after)
 
 
 @login_required
