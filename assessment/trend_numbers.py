@@ -180,6 +180,70 @@ class Parsed:
     present: np.ndarray
     grouped: int = 0
     grouped_line: int | None = None
+    marked: bool = False  # whether any cell holds a decimal mark or grouping
+
+
+def guess(evidence: Evidence) -> str | None:
+    """The decimal mark the evidence so far is sure of, None while it is not."""
+    comma, point = evidence.sure[","], evidence.sure["."]
+    if comma and not point:
+        return ","
+    if point and not comma:
+        return "."
+    return None
+
+
+class Columns:
+    """Parses the numeric columns of a table in one pass each: while the decimal mark is not
+    given, each column is parsed with the mark the evidence so far points to, and the file's
+    mark is decided over all of them at the end (:meth:`finish`); the few columns parsed with
+    another mark (or whose error may come from it) are named for parsing again."""
+
+    def __init__(self, table: Table, decimal: str | None, rows=None):
+        self.table, self.decimal, self.rows = table, decimal, rows
+        self.evidence = Evidence()
+        self.used: dict[int, tuple[str, bool]] = {}  # column -> (mark used, marked)
+        self.failed: set[int] = set()  # columns whose error may come from the mark used
+        self.lines = table.lines if rows is None else table.lines[rows]
+
+    def parse(self, column: int, *, label: str, column_id) -> Parsed | None:
+        """The column's numbers, or None when it must wait for the file's decimal mark."""
+        prepared = column_matrix(self.table, column, self.rows)
+        mat, length, _, _ = prepared
+        m = marks_of(mat, length)
+        if self.decimal is None:
+            collect(self.evidence, mat, m, self.lines, column)
+        mark = self.decimal or guess(self.evidence) or "."
+        try:
+            parsed = parse_column(
+                self.table,
+                column,
+                mark,
+                label=label,
+                rows=self.rows,
+                column_id=column_id,
+                prepared=(*prepared, m),
+            )
+        except TrendError:
+            if self.decimal is not None:
+                raise
+            self.used[column] = (mark, True)
+            self.failed.add(column)
+            return None
+        self.used[column] = (mark, parsed.marked)
+        return parsed
+
+    def finish(self) -> tuple[str, list[int]]:
+        """(the file's decimal mark, the columns to parse again with it)."""
+        final = self.decimal or decide(
+            self.evidence, separator=self.table.separator, name=self.table.name
+        )
+        again = [
+            c
+            for c, (mark, marked) in self.used.items()
+            if (marked and mark != final) or c in self.failed
+        ]
+        return final, again
 
 
 def column_matrix(table: Table, column: int, rows=None):
@@ -190,13 +254,24 @@ def column_matrix(table: Table, column: int, rows=None):
 
 
 def parse_column(
-    table: Table, column: int, decimal: str, *, label: str, rows=None, column_id=None
+    table: Table,
+    column: int,
+    decimal: str,
+    *,
+    label: str,
+    rows=None,
+    column_id=None,
+    prepared=None,
 ) -> Parsed:
     """The numbers of one column (of the data rows, or of ``rows``). TrendError naming the
-    line and ``label`` (how the column is named) for a cell that is not a number."""
-    mat, length, start, end = column_matrix(table, column, rows)
+    line and ``label`` (how the column is named) for a cell that is not a number. prepared:
+    the column's (matrix, length, start, end, marks) when they are at hand."""
+    if prepared is None:
+        mat, length, start, end = column_matrix(table, column, rows)
+        m = marks_of(mat, length)
+    else:
+        mat, length, start, end, m = prepared
     lines = table.lines if rows is None else table.lines[rows]
-    m = marks_of(mat, length)
     group = "." if decimal == "," else ","
     n_dec = m.n_comma if decimal == "," else m.n_point
     n_group = m.n_point if decimal == "," else m.n_comma
@@ -204,7 +279,7 @@ def parse_column(
     values = np.full(length.size, math.nan)
     values[fast] = _digits_value(mat[:, fast], ord(decimal), m.signed[fast])
     present = fast.copy()
-    out = Parsed(values, present)
+    out = Parsed(values, present, marked=bool((m.n_comma > 0).any() or (m.n_point > 0).any()))
     for k in np.flatnonzero(~fast & (length > 0)):
         text = table.text(int(start[k]), int(end[k]))
         try:

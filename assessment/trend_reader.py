@@ -12,11 +12,13 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 
 import numpy as np
 
 from assessment.trend_clock import LocalClock, Stamps, zone_of
 from assessment.trend_numbers import (
+    Columns,
     Evidence,
     collect,
     column_matrix,
@@ -247,26 +249,40 @@ def read_wide(table: Table, names, header_units, wanted, named, o: Options) -> R
     t_index = time_index(table, names, o.time_column)
     keep = _wide_columns(table, names, t_index, wanted)
     stamps = stamps_of(table, t_index, names, o.time_column, o.time_format)
-    decimal = o.decimal or detect_decimal(table, keep)
     clock = LocalClock(zone_of(o.timezone), o.timezone)
     n = stamps.seconds.size
     t, alive = clock.to_utc(stamps, np.arange(n) - 1)
     order = Order(table, order=o.order, duplicates=o.duplicates)
     rows, group = order.arrange(np.flatnonzero(alive), t, "")
-    points, notes, grouped = {}, [], (0, None)
+    points, notes, grouped_by = {}, [], {}
     t_rows = t[rows]
-    for c in keep:
-        label = f"column '{names[c]}'" if names[c] in named else f"column {c + 1}"
-        column_id = names[c] if names[c] in named else c + 1
-        parsed = parse_column(table, c, decimal, label=label, column_id=column_id)
+    columns = Columns(table, o.decimal)
+
+    def put(c: int, parsed) -> None:
         present = parsed.present[rows]
         if present.all():  # one array of times for every point logged on every row
             tp, vp, gp = t_rows, parsed.values[rows], group
         else:
             tp, vp, gp = t_rows[present], parsed.values[rows][present], group[present]
         points[names[c]] = _collapse(tp, vp, gp)
-        grouped = _more(grouped, parsed)
+        grouped_by[c] = SimpleNamespace(grouped=parsed.grouped, grouped_line=parsed.grouped_line)
+
+    def how(c: int) -> dict:
+        label = f"column '{names[c]}'" if names[c] in named else f"column {c + 1}"
+        return {"label": label, "column_id": names[c] if names[c] in named else c + 1}
+
+    for c in keep:
+        parsed = columns.parse(c, **how(c))
+        if parsed is not None:
+            put(c, parsed)
         del parsed
+    decimal, again = columns.finish()
+    for c in again:
+        put(c, parse_column(table, c, decimal, **how(c)))
+    points = {names[c]: points[names[c]] for c in keep}
+    grouped = (0, None)
+    for parsed in grouped_by.values():
+        grouped = _more(grouped, parsed)
     if grouped[0]:
         notes.append(grouping_note(grouped[0], grouped[1], decimal))
     row_times = t_rows if np.all(np.diff(group) != 0) else np.unique(t_rows)

@@ -239,9 +239,10 @@ def detect_separator(buf: np.ndarray, nl: np.ndarray, counts: dict[str, int]) ->
     occurring most often in the header)."""
     best, score = ",", (-1, -1)
     starts = np.concatenate([[0], nl[:-1] + 1])
+    head = buf[: int(nl[0]) + 1] if nl.size else buf
     for sep in _SEPARATORS:
-        if counts[sep] == 0:
-            continue
+        if counts[sep] == 0 or not (head == ord(sep)).any():
+            continue  # a separator the header lacks splits no line alike
         at = positions(buf, ord(sep))
         per_line = np.searchsorted(at, nl) - np.searchsorted(at, starts)
         header = int(per_line[0])
