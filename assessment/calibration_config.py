@@ -226,6 +226,8 @@ def _series(data: dict, base: Path, info: ModelInfo) -> Series:
             target_units=model_units(info, mapping),
             separator=t["separator"],
             decimal=t["decimal"],
+            order=t["order"],
+            duplicates=t["duplicates"],
         )
         return resample(
             trend,

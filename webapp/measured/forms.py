@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from django import forms
 
+from assessment.units import UnitError, canonical
 from webapp.measured.trendfile import DECIMALS, DUPLICATES, ORDERS, SEPARATORS, variables
 
 N_TUNERS = 6
@@ -85,9 +86,19 @@ def mapping_from_post(trend, post) -> dict:
     for row in mapping_rows(trend):
         variable = post.get(f"var-{row['index']}", "").strip()
         unit = post.get(f"unit-{row['index']}", "").strip()
-        if variable or unit:
+        # An unmapped point keeps a unit the table knows, or one the user typed (checked);
+        # an unknown unit the file gave a point nobody maps is no reason to refuse.
+        if variable or (unit and (unit != (row["detected"] or "") or known_unit(unit))):
             out[row["name"]] = {"variable": variable, "unit": unit}
     return out
+
+
+def known_unit(unit: str) -> bool:
+    try:
+        canonical(unit)
+    except UnitError:
+        return False
+    return True
 
 
 def goal_rows(trend) -> list[dict]:
