@@ -76,7 +76,7 @@ class Marks:
 def marks_of(mat: np.ndarray, length: np.ndarray) -> Marks:
     """The marks of a (width, n) cell matrix, a byte position at a time."""
     width, n = mat.shape
-    zeros = np.zeros(n, dtype=np.int64)
+    zeros = np.zeros(n, dtype=np.int16)  # a cell has at most MAX_WIDTH bytes
     digits, n_comma, n_point = zeros.copy(), zeros.copy(), zeros.copy()
     last_comma, last_point = zeros - 1, zeros - 1
     other = np.zeros(n, dtype=bool)
