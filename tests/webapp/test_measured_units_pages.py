@@ -121,3 +121,28 @@ def test_steps_of_a_degc_setpoint_without_a_variable_are_those_of_the_k_trend(
     page = r.content.decode()
     assert "From (degC)" in page and "ITAE (K·s²)" in page
     assert trendfile.user_unit(trend, "Zuluft") == "degC"
+
+
+def test_the_api_upload_takes_the_reading_options(people, reheater):  # noqa: F811
+    from tests.webapp.test_measured import api_for
+
+    data = b"time,y\n0,7.500\n60,7.500\n30,8.000\n"
+    body = {"site": people.site_a.pk, "system_model": reheater.pk, "step": 30, "max_gap": 120}
+    api = api_for(people.engineer)
+    r = api.post(
+        "/api/trends/", {**body, "file": SimpleUploadedFile("t.csv", data)}, format="multipart"
+    )
+    assert r.status_code == 400
+    assert r.json()["file"][0].startswith("t.csv: line 4") and "sort" in r.json()["file"][0]
+    r = api.post(
+        "/api/trends/",
+        {
+            **body,
+            "order": "sort",
+            "duplicates": "refuse",
+            "file": SimpleUploadedFile("t.csv", data),
+        },
+        format="multipart",
+    )
+    assert r.status_code == 201, r.json()
+    assert any("sorted by time" in n for n in r.json()["detected"]["notes"])

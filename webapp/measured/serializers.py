@@ -54,6 +54,22 @@ class TrendUploadSerializer(serializers.Serializer):
     step = serializers.FloatField(required=False, default=60.0)
     max_gap = serializers.FloatField(required=False, default=900.0)
     change_of_value = serializers.ListField(child=serializers.CharField(), required=False)
+    separator = serializers.ChoiceField(
+        choices=[";", ",", "\t"], required=False, allow_null=True, help_text="default: detected"
+    )
+    decimal = serializers.ChoiceField(
+        choices=[",", "."], required=False, allow_null=True, help_text="default: detected"
+    )
+    order = serializers.ChoiceField(
+        choices=["refuse", "sort"],
+        required=False,
+        help_text="a row whose time runs back: refused (default), or the rows sorted by time",
+    )
+    duplicates = serializers.ChoiceField(
+        choices=["refuse", "mean"],
+        required=False,
+        help_text="rows with one time stamp: refused (default), or their values averaged",
+    )
 
 
 class MappingEntrySerializer(serializers.Serializer):
