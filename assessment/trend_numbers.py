@@ -275,7 +275,7 @@ def parse_column(
     group = "." if decimal == "," else ","
     n_dec = m.n_comma if decimal == "," else m.n_point
     n_group = m.n_point if decimal == "," else m.n_comma
-    fast = m.plain & (m.digits > 0) & (m.digits <= 17) & (n_dec <= 1) & (n_group == 0)
+    fast = m.plain & (m.digits > 0) & (m.digits <= 15) & (n_dec <= 1) & (n_group == 0)
     values = np.full(length.size, math.nan)
     values[fast] = _digits_value(mat[:, fast], ord(decimal), m.signed[fast])
     present = fast.copy()

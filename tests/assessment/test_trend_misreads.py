@@ -209,3 +209,22 @@ def test_a_constant_point_logged_once_is_held_with_a_note(tmp_path):
     s = resample(trend, step=60.0, max_gap=120.0)
     assert s.valid.all() and s.values["valve"].tolist() == [100.0] * 61
     assert any("'valve' is logged once" in n and "held constant" in n for n in s.notes)
+
+
+@pytest.mark.parametrize("decimal", [".", ","])
+def test_the_vectorised_numbers_are_pythons_float_of_the_text(tmp_path, decimal):
+    rng = np.random.default_rng(3)
+    values = np.concatenate(
+        [
+            rng.normal(0, 1e3, 300),
+            rng.uniform(-1, 1, 300) * 10.0 ** rng.integers(-6, 9, 300),
+            [0.0, -0.0, 1e15, 123456789012345.0, 0.1, 291.15],
+        ]
+    )
+    texts = [f"{v:.{int(k) % 9}f}" for k, v in enumerate(values)]
+    texts += ["1234567890123456789", "1e-3", "-2.5E2"]  # read one by one
+    sep = "," if decimal == "." else ";"
+    rows = [f"{60 * k}{sep}{t.replace('.', decimal)}" for k, t in enumerate(texts)]
+    path = write(tmp_path, f"time{sep}x\n" + "\n".join(rows) + "\n")
+    got = read_trend(path, decimal=decimal).points["x"][1]
+    assert got.tolist() == [float(t) for t in texts]  # exactly, bit for bit
