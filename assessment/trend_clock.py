@@ -119,7 +119,9 @@ class Stamps:
             example = int(todo[0])
             same = todo[(shape[:, todo] == shape[:, example : example + 1]).all(axis=0)]
             self._shape(mat[:, same], same, example)
-            todo = np.setdiff1d(todo, same, assume_unique=True)
+            left = np.ones(length.size, dtype=bool)
+            left[same] = False
+            todo = todo[left[todo]]
         for k in np.flatnonzero(np.isnan(self.seconds)):
             self._one(int(k))
 
@@ -171,21 +173,25 @@ class Stamps:
 
 
 def _field(mat: np.ndarray, span: tuple[int, int], *, signed=False, decimal=False) -> np.ndarray:
+    """The number in byte positions [a, b) of cells of one shape: the digits sit where the
+    first cell (the shape's example) has them, its other bytes (a sign, a point) are the same
+    in every cell."""
     a, b = span
-    value = np.zeros(mat.shape[1])
-    frac = np.zeros(mat.shape[1])
-    after = np.zeros(mat.shape[1], dtype=bool)
+    example = mat[:, 0] if mat.shape[1] else np.zeros(mat.shape[0], dtype=np.uint8)
+    value = np.zeros(mat.shape[1], dtype=np.int64)
+    frac, after_point = 0, False
     for j in range(a, b):
-        col = mat[j]
-        digit = (col >= 48) & (col <= 57)
-        value = np.where(digit, value * 10.0 + (col - 48.0), value)
-        frac += digit & after
-        if decimal:
-            after |= col == ord(".")
-    value = value / 10.0**frac
-    if signed and a < b:
-        value = np.where(mat[a] == ord("-"), -value, value)
-    return value
+        if 48 <= example[j] <= 57:
+            value *= 10
+            value += mat[j]
+            value -= 48
+            frac += int(decimal and after_point)
+        elif example[j] == ord("."):
+            after_point = True
+    out = value / 10.0**frac
+    if signed and a < b and example[a] == ord("-"):
+        out = -out
+    return out
 
 
 def _days_in_month(y: np.ndarray, m: np.ndarray) -> np.ndarray:

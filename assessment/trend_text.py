@@ -156,11 +156,25 @@ def decode(raw: bytes) -> tuple[bytes, int, str]:
         return raw.decode("utf-16-be", errors="replace").encode("utf-8"), 0, "utf-8"
     if raw.isascii():
         return raw, 0, "ascii"
+    # Only the stretch from the first to the last byte above 127 can be invalid UTF-8 (often
+    # just the header's degree signs): decode that, not the whole file.
+    first, last = _high_span(np.frombuffer(raw, dtype=np.uint8))
     try:
-        raw.decode("utf-8")
+        raw[first : last + 1].decode("utf-8")
     except UnicodeDecodeError:
         return raw, 0, "cp1252"
     return raw, 0, "utf-8"
+
+
+def _high_span(buf: np.ndarray) -> tuple[int, int]:
+    """The first and last position of a byte above 127 (the file is not ASCII)."""
+    first = last = -1
+    for a in range(0, buf.size, _CHUNK):
+        at = np.flatnonzero(buf[a : a + _CHUNK] >= 128)
+        if at.size:
+            first = a + int(at[0]) if first < 0 else first
+            last = a + int(at[-1])
+    return first, last
 
 
 def _lines_of(buf: np.ndarray) -> np.ndarray:
@@ -240,9 +254,11 @@ def detect_separator(buf: np.ndarray, nl: np.ndarray, counts: dict[str, int]) ->
     best, score = ",", (-1, -1)
     starts = np.concatenate([[0], nl[:-1] + 1])
     head = buf[: int(nl[0]) + 1] if nl.size else buf
-    for sep in _SEPARATORS:
-        if counts[sep] == 0 or not (head == ord(sep)).any():
-            continue  # a separator the header lacks splits no line alike
+    # A separator the header lacks splits no line alike; one alone in the header is the one.
+    candidates = [sep for sep in _SEPARATORS if counts[sep] and (head == ord(sep)).any()]
+    if len(candidates) == 1:
+        return candidates[0]
+    for sep in candidates:
         at = positions(buf, ord(sep))
         per_line = np.searchsorted(at, nl) - np.searchsorted(at, starts)
         header = int(per_line[0])
