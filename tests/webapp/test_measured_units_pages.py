@@ -4,6 +4,8 @@ separator are settable; a point logged on change of value is proposed and declar
 
 from __future__ import annotations
 
+import json
+
 import pytest
 from django.core.files.uploadedfile import SimpleUploadedFile
 
@@ -120,6 +122,9 @@ def test_steps_of_a_degc_setpoint_without_a_variable_are_those_of_the_k_trend(
         assert got["kpis"][name] == pytest.approx(want["kpis"][name], rel=1e-4, abs=1e-9), name
     page = r.content.decode()
     assert "From (degC)" in page and "ITAE (K·s²)" in page
+    figure = json.loads(r.context["figures"][0])
+    setpoint, supply = (trace["y"] for trace in figure["data"][:2])
+    assert 18.9 < min(setpoint + supply) and max(setpoint + supply) < 25.0  # both in degC
     assert trendfile.user_unit(trend, "Zuluft") == "degC"
 
 

@@ -15,7 +15,7 @@ from plotly.subplots import make_subplots
 
 from assessment import kpi, plots
 from assessment.config import load_config
-from assessment.measured import assess_steps, compare, replay_step
+from assessment.measured import assess_steps, compare, loop_values, replay_step
 from assessment.trends import Series
 from models.registry import list_system_types, system_type
 from webapp.assessments import blobs
@@ -120,12 +120,14 @@ def step_figure(series: Series, step: dict, loop: dict) -> go.Figure:
     sl = slice(max(k - 1, 0), end)
     minutes = ((series.t[sl] - series.t[k]) / 60.0).tolist()
     figure = make_subplots(rows=2, cols=1, shared_xaxes=True, row_heights=[0.65, 0.35])
-    for name, row, colour in (
-        (loop["r"], 1, plots.SETPOINT_COLOUR),
-        (loop["y"], 1, plots.TESTED_COLOUR),
-        (loop["u"], 2, plots.OPTIMAL_COLOUR),
+    # r and y in the step's one unit, u in %, as the KPIs have them
+    shown, _ = loop_values(series, r=loop["r"], y=loop["y"], u=loop["u"], unit=step.get("unit"))
+    for key, name, row, colour in (
+        ("r", loop["r"], 1, plots.SETPOINT_COLOUR),
+        ("y", loop["y"], 1, plots.TESTED_COLOUR),
+        ("u", loop["u"], 2, plots.OPTIMAL_COLOUR),
     ):
-        values = [v if math.isfinite(v) else None for v in series.values[name][sl].tolist()]
+        values = [v if math.isfinite(v) else None for v in shown[key][sl].tolist()]
         figure.add_trace(
             go.Scatter(x=minutes, y=values, name=name, mode="lines", line={"color": colour}),
             row=row,
