@@ -59,7 +59,17 @@ from assessment.trend_reader import Options, Read, header, long_columns, read_lo
 from assessment.trend_text import TrendError, scan
 from assessment.units import UnitError, canonical, converter
 
-__all__ = ["Series", "Trend", "TrendError", "iso", "read_trend", "resample", "runs"]
+__all__ = [
+    "Series",
+    "Trend",
+    "TrendError",
+    "change_of_value_candidates",
+    "iso",
+    "model_units",
+    "read_trend",
+    "resample",
+    "runs",
+]
 
 MAX_BYTES = 64 * 1024 * 1024  # file size
 MAX_ROWS = 2_000_000  # data rows
