@@ -46,6 +46,7 @@ _FORMATS = (
 )
 _DIGIT_MARK = 1  # the digits of a cell's shape
 MAX_SHAPES = 64
+CHUNK_ROWS = 1 << 18  # rows of time stamps parsed at once
 
 
 def zone_of(timezone: str | None) -> ZoneInfo | None:
@@ -106,24 +107,31 @@ class Stamps:
             self.seconds[k] = (value - _EPOCH).total_seconds()
 
     def _by_shape(self) -> None:
-        length = self.end - self.start
-        if length.size == 0:
-            return
-        width = int(length.max())
-        mat = matrix(self.table.buf, self.start, self.end, min(width, 48))
+        for a in range(0, self.start.size, CHUNK_ROWS):  # bounded memory for any file
+            self._chunk(a, min(a + CHUNK_ROWS, self.start.size))
+        for k in np.flatnonzero(np.isnan(self.seconds)):
+            self._one(int(k))
+
+    def _chunk(self, a: int, b: int) -> None:
+        """Rows [a, b): grouped by the shape of their cell, each shape converted at once."""
+        length = self.end[a:b] - self.start[a:b]
+        width = min(int(length.max(initial=0)), 48)
+        mat = matrix(self.table.buf, self.start[a:b], self.end[a:b], width)
         shape = np.where((mat >= 48) & (mat <= 57), _DIGIT_MARK, mat)
         todo = np.flatnonzero(length <= 48)
         for _ in range(MAX_SHAPES):
             if todo.size == 0:
                 break
             example = int(todo[0])
-            same = todo[(shape[:, todo] == shape[:, example : example + 1]).all(axis=0)]
-            self._shape(mat[:, same], same, example)
+            every = todo.size == length.size
+            rows = shape if every else shape[:, todo]
+            same = todo[(rows == shape[:, example : example + 1]).all(axis=0)]
+            del rows
+            whole = same.size == length.size
+            self._shape(mat if whole else mat[:, same], same + a, example + a)
             left = np.ones(length.size, dtype=bool)
             left[same] = False
             todo = todo[left[todo]]
-        for k in np.flatnonzero(np.isnan(self.seconds)):
-            self._one(int(k))
 
     def _shape(self, mat: np.ndarray, rows: np.ndarray, example: int) -> None:
         text = self.table.text(int(self.start[example]), int(self.end[example]))

@@ -4,7 +4,8 @@ table of wall time, CPU time and peak memory (RSS) of a fresh process per case.
 The trend is a German wide export (``;``, decimal comma, ``dd.mm.yyyy HH:MM:SS`` in
 Europe/Berlin across the end of daylight saving time, degC and m3/h in the header, the valve
 logged on change of value) of 9 points sampled every second, written once into the cache
-folder. Each case runs in a child process, so its peak RSS is its own.
+folder; the case "long" reads three of its points as a long export
+(``Zeit;Datenpunkt;Wert;Einheit``) of the same size. Each case runs in a child process, so its peak RSS is its own.
 
     .venv/bin/python bench/bench_trends.py [--mb 60] [--folder /tmp/loopcheck-bench]
 
@@ -42,6 +43,14 @@ def peak_mb():  # this process's high-water mark of resident memory (VmHWM)
 
 base = peak_mb()
 path, case = sys.argv[1], sys.argv[2]
+if case == "long":
+    wall, cpu = time.perf_counter(), time.process_time()
+    trend = read_trend(path, timezone="Europe/Berlin")
+    t = (time.perf_counter() - wall, time.process_time() - cpu)
+    rows = sum(v[0].size for v in trend.points.values())
+    print(json.dumps({"rows": rows, "read_wall": t[0], "read_cpu": t[1], "wall": t[0],
+                      "cpu": t[1], "peak_mb": peak_mb(), "base_mb": base}))
+    sys.exit(0)
 targets = {"Sollwert": "K", "Zuluft": "K", "Aussenluft": "K", "Vorlauf": "K",
            "Ruecklauf": "K", "Volumenstrom": "m3/s", "Luftmenge": "m3/s"}
 wall, cpu = time.perf_counter(), time.process_time()
@@ -109,6 +118,22 @@ def write_trend(path: Path, megabytes: float) -> None:
             f.write(stamps[i] + ";" + ";".join(str(c[i]) for c in texts) + "\n")
 
 
+def write_long(path: Path, wide: Path, megabytes: float) -> None:
+    """The first three points of the wide trend as a long German export
+    (Zeit;Datenpunkt;Wert;Einheit), cut at the size."""
+    with open(wide, encoding="utf-8") as src, open(path, "w", encoding="utf-8") as out:
+        head = next(src).rstrip("\n").split(";")[1:4]
+        names = [h.split(" [")[0] for h in head]
+        units = [h.split(" [")[1].rstrip("]") for h in head]
+        out.write("Zeit;Datenpunkt;Wert;Einheit\n")
+        for line in src:
+            cells = line.rstrip("\n").split(";")
+            for name, unit, value in zip(names, units, cells[1:4], strict=True):
+                out.write(f"{cells[0]};{name};{value};{unit}\n")
+            if out.tell() > megabytes * 1e6:
+                break
+
+
 def run(path: Path, case: str) -> dict:
     env = dict(os.environ)
     done = subprocess.run(
@@ -133,14 +158,19 @@ def main() -> None:
     path = folder / f"trend_de_{args.mb:g}MB.csv"
     if not path.exists():
         write_trend(path, args.mb)
+    long = folder / f"trend_de_long_{args.mb:g}MB.csv"
+    if not long.exists():
+        write_long(long, path, args.mb)
     size = path.stat().st_size / 1e6
-    print(f"trend: {path} ({size:.1f} MB)")
+    print(
+        f"trend: {path} ({size:.1f} MB), long layout: {long} ({long.stat().st_size / 1e6:.1f} MB)"
+    )
     print(
         f"{'case':<16} {'rows':>9} {'read s':>8} {'read cpu':>9} {'total s':>8} "
         f"{'total cpu':>10} {'peak RSS MB':>12} {'imports MB':>11}"
     )
-    for case in ("read", "read+resample"):
-        r = run(path, case)
+    for case in ("read", "read+resample", "long"):
+        r = run(long if case == "long" else path, case)
         print(
             f"{case:<16} {r['rows']:>9} {r['read_wall']:>8.2f} {r['read_cpu']:>9.2f} "
             f"{r['wall']:>8.2f} {r['cpu']:>10.2f} {r['peak_mb']:>12.0f} {r['base_mb']:>11.0f}"
