@@ -1,5 +1,11 @@
-"""Measured step tests: setpoint steps found in a trend, their KPIs, before/after (the replay
-of a step on the model is ``assessment.replay``).
+"""Measured step tests: setpoint steps found in a trend, their KPIs, before/after, replay.
+
+Units: the setpoint and the process variable are compared in one unit, ``unit`` (default: the
+process variable's as the series has it); each point is converted into it from its own unit
+(``Series.units``), so a setpoint logged in degC beside a y converted to the FMU's K gives the
+right errors. KPIs of differences are in that unit's difference unit (K for a degC trend). Two
+points whose units do not convert into each other, or a unit known for one and not the other,
+are refused with the points named. The controller output is in % (a ratio 0-1 is converted).
 
 A measured step is assessed exactly as a simulated one (:func:`assessment.kpi.compute_kpis`):
 the window starts at the first sample with the new setpoint (t_step), r_before and u_before
@@ -22,6 +28,7 @@ import numpy as np
 
 from assessment import kpi
 from assessment.trends import Series, iso
+from assessment.units import UnitError, canonical, converter, difference_unit, dimension
 
 _NAN = float("nan")
 
@@ -60,17 +67,22 @@ def assess_steps(
     u_min: float = 0.0,
     u_max: float = 100.0,
     settling_band: float = 0.05,
+    unit: str | None = None,
 ) -> list[dict[str, Any]]:
     """Every setpoint step of a resampled trend with its KPIs.
 
     r, y, u: the names of the setpoint, process variable and controller output (%) points.
     window: length of the assessment window (s). steps: times marked by the user (s since the
     epoch; each is taken at the first sample at or after it); None finds them with
-    :func:`find_steps`. Returns per step {"t_step" (s since the epoch), "time" (ISO 8601),
-    "r_before", "r_after", "window" (s), "status" ("ok" or "gap"), "reason", "kpis"}.
+    :func:`find_steps`; min_size is in ``unit``. unit: the unit r and y are compared and
+    reported in (None: y's). Returns per step {"t_step" (s since the epoch), "time" (ISO
+    8601), "r_before", "r_after" (in ``unit``), "window" (s), "status" ("ok" or "gap"),
+    "reason", "kpis", "unit", "difference_unit" (of the KPIs of y, e.g. K)}. Raises
+    UnitError naming the points when r and y are not in convertible units.
     """
     t = series.t
-    rs = series.values[r]
+    values, unit = loop_values(series, r=r, y=y, u=u, unit=unit)
+    rs = values["r"]
     if steps is None:
         found = find_steps(rs, min_size=min_size)
     else:
@@ -80,13 +92,58 @@ def assess_steps(
     for n, k in enumerate(found):
         limit = found[n + 1] if n + 1 < len(found) else t.size
         end = min(int(np.searchsorted(t, t[k] + window + 1e-6, side="right")), limit)
-        out.append(_assess_one(series, k, end, r, y, u, u_min, u_max, settling_band))
+        entry = _assess_one(series, values, k, end, u_min, u_max, settling_band)
+        out.append({**entry, "unit": unit, "difference_unit": difference_unit(unit)})
     return out
 
 
-def _assess_one(series, k, end, r, y, u, u_min, u_max, band) -> dict[str, Any]:
+def loop_values(
+    series: Series, *, r: str, y: str, u: str, unit: str | None = None
+) -> tuple[dict[str, np.ndarray], str | None]:
+    """({"r", "y", "u"}: the loop's samples, r and y in one unit, u in %; that unit).
+
+    unit None takes y's. A point without a unit beside one with a unit, or two units of
+    different dimensions, raise UnitError naming the points."""
+    ur, uy = series.units.get(r), series.units.get(y)
+    if (ur is None) != (uy is None):
+        missing, known = (r, y) if ur is None else (y, r)
+        raise UnitError(
+            f"point '{missing}' has no unit while '{known}' is in "
+            f"{ur or uy}: give '{missing}' its unit (in the header, e.g. '{missing} [degC]', "
+            "or in the mapping)",
+            code="unit_missing",
+        )
+    unit = canonical(unit) if unit is not None else canonical(uy)
+    out = {}
+    for key, name, source in (("r", r, ur), ("y", y, uy)):
+        try:
+            out[key] = converter(source, unit)(series.values[name])
+        except UnitError:
+            raise UnitError(
+                f"the setpoint '{r}' ({ur}) and the process variable '{y}' ({uy}) are not in "
+                f"units that convert into each other{f' and into {unit}' if unit else ''}",
+                code="unit_mismatch",
+            ) from None
+    out["u"] = percent(series, u)
+    return out, unit
+
+
+def percent(series: Series, u: str) -> np.ndarray:
+    """The controller output in % (a point in a ratio unit such as 1 is converted)."""
+    unit = series.units.get(u)
+    if unit is None or canonical(unit) == "%":
+        return np.asarray(series.values[u], dtype=float)
+    if dimension(unit) != "ratio":
+        raise UnitError(
+            f"the controller output '{u}' is in {unit}, not in % or another ratio",
+            code="unit_mismatch",
+        )
+    return converter(unit, "%")(series.values[u])
+
+
+def _assess_one(series, values, k, end, u_min, u_max, band) -> dict[str, Any]:
     t = series.t
-    rs, ys, us = (series.values[n] for n in (r, y, u))
+    rs, ys, us = values["r"], values["y"], values["u"]
     entry = {
         "t_step": float(t[k]),
         "time": iso(float(t[k])),
@@ -126,6 +183,13 @@ def compare(
     parameters) to those of another (``after``, e.g. improved ones): per KPI the mean over
     the assessed steps of each and improvement = 1 - mean_after / mean_before (0.85 = 85 %
     lower; None when a mean is missing or mean_before is 0)."""
+    units = {s.get("unit") for s in (*before, *after) if s["status"] == "ok"}
+    if len(units) > 1:
+        raise UnitError(
+            f"the steps before and after are in different units ({', '.join(map(str, units))}):"
+            " assess both in one unit",
+            code="unit_mismatch",
+        )
     out = {}
     for name in names:
         b = _mean(s["kpis"][name] for s in before if s["status"] == "ok")

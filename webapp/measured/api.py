@@ -116,11 +116,11 @@ class TrendViewSet(
                 if other is None:
                     raise ValidationError({"compare": ["no trend of the same FMU with this id"]})
                 most = steps.MAX_COMPARED
-                comparison = steps.before_after(
-                    steps.measured_steps(trend, loop, limit=most)[1],
-                    steps.measured_steps(other, loop, limit=most)[1],
-                )
-        except (ValueError, trendfile.TrendError) as exc:
+                before = steps.measured_steps(trend, loop, limit=most)[1]
+                unit = before[0]["unit"] if before else None
+                after = steps.measured_steps(other, loop, limit=most, unit=unit)[1]
+                comparison = steps.before_after(before, after)
+        except (ValueError, LoopcheckError) as exc:
             raise ValidationError({"detail": _message(exc)}) from None
         following = offset + limit if offset + limit < page.total else None
         return Response(

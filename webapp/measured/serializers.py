@@ -55,10 +55,28 @@ class TrendUploadSerializer(serializers.Serializer):
     step = serializers.FloatField(required=False, default=60.0)
     max_gap = serializers.FloatField(required=False, default=900.0)
     change_of_value = serializers.ListField(child=serializers.CharField(), required=False)
+    separator = serializers.ChoiceField(
+        choices=[";", ",", "\t"], required=False, allow_null=True, help_text="default: detected"
+    )
+    decimal = serializers.ChoiceField(
+        choices=[",", "."], required=False, allow_null=True, help_text="default: detected"
+    )
+    order = serializers.ChoiceField(
+        choices=["refuse", "sort"],
+        required=False,
+        help_text="a row whose time runs back: refused (default), or the rows sorted by time",
+    )
+    duplicates = serializers.ChoiceField(
+        choices=["refuse", "mean"],
+        required=False,
+        help_text="rows with one time stamp: refused (default), or their values averaged",
+    )
 
 
 class MappingEntrySerializer(serializers.Serializer):
-    variable = serializers.CharField()
+    variable = serializers.CharField(
+        allow_blank=True, help_text="FMU variable; empty for a point given only its unit"
+    )
     unit = serializers.CharField(required=False, allow_blank=True, default="")
 
 
@@ -130,6 +148,10 @@ class StepSerializer(serializers.Serializer):
     status = serializers.CharField()
     reason = serializers.CharField(allow_null=True)
     kpis = serializers.DictField(child=serializers.FloatField(allow_null=True))
+    unit = serializers.CharField(allow_null=True, help_text="of r_before, r_after and y")
+    difference_unit = serializers.CharField(
+        allow_null=True, help_text="of the KPIs of y (K for a trend in degC)"
+    )
 
 
 class ComparisonRowSerializer(serializers.Serializer):

@@ -17,12 +17,12 @@ from plotly.subplots import make_subplots
 
 from assessment import kpi, plots
 from assessment.config import load_config
-from assessment.measured import assess_steps, compare, find_steps
+from assessment.measured import assess_steps, compare, find_steps, loop_values
 from assessment.trends import Series
 from models.registry import list_system_types, system_type
 from webapp.assessments import blobs
 from webapp.measured.models import Trend
-from webapp.measured.trendfile import mapped_series, positive, variables
+from webapp.measured.trendfile import mapped_series, positive, user_unit, variables
 
 #: The loop's points and the step rule, with their defaults; steps: the times marked by the
 #: user (h from the trend's first sample, comma separated), empty to find them.
@@ -96,17 +96,24 @@ def marked_times(series: Series, hours: list[float]) -> list[float]:
     return times
 
 
-def measured_steps(trend: Trend, loop: dict, *, limit: int = MAX_STEPS) -> tuple[Series, list]:
-    """The resampled trend and its first ``limit`` steps of ``loop`` with their KPIs."""
-    page = steps_page(trend, loop, limit=limit)
+def measured_steps(
+    trend: Trend, loop: dict, *, limit: int = MAX_STEPS, unit=None
+) -> tuple[Series, list]:
+    """The resampled trend and its first ``limit`` steps of ``loop`` with their KPIs, the
+    setpoint and the process variable compared in ``unit`` (None: the unit the user sees y in,
+    e.g. degC for a trend logged in degC, its KPIs of differences in K)."""
+    page = steps_page(trend, loop, limit=limit, unit=unit)
     return page.series, page.steps
 
 
-def steps_page(trend: Trend, loop: dict, *, offset: int = 0, limit: int = MAX_STEPS) -> StepsPage:
+def steps_page(
+    trend: Trend, loop: dict, *, offset: int = 0, limit: int = MAX_STEPS, unit=None
+) -> StepsPage:
     """Steps ``offset`` to ``offset + limit - 1`` of ``loop`` with their KPIs, and how many the
     trend has: the steps are found on the whole trend (cheap), the KPIs computed for the page
-    only (each window still cut at the next step)."""
+    only (each window still cut at the next step). ``unit`` as in :func:`measured_steps`."""
     series = mapped_series(trend)
+    unit = unit or user_unit(trend, loop["y"])
     marked = loop.get("steps")
     if marked is None:
         found = find_steps(series.values[loop["r"]], min_size=loop["min_size"])
@@ -124,6 +131,7 @@ def steps_page(trend: Trend, loop: dict, *, offset: int = 0, limit: int = MAX_ST
         window=loop["window"],
         min_size=loop["min_size"],
         steps=page,
+        unit=unit,
     )
     return StepsPage(series, steps[:limit], total, offset)
 
@@ -159,12 +167,14 @@ def step_figure(series: Series, step: dict, loop: dict) -> go.Figure:
     sl = slice(max(k - 1, 0), end)
     minutes = ((series.t[sl] - series.t[k]) / 60.0).tolist()
     figure = make_subplots(rows=2, cols=1, shared_xaxes=True, row_heights=[0.65, 0.35])
-    for name, row, colour in (
-        (loop["r"], 1, plots.SETPOINT_COLOUR),
-        (loop["y"], 1, plots.TESTED_COLOUR),
-        (loop["u"], 2, plots.OPTIMAL_COLOUR),
+    # r and y in the step's one unit, u in %, as the KPIs have them
+    shown, _ = loop_values(series, r=loop["r"], y=loop["y"], u=loop["u"], unit=step.get("unit"))
+    for key, name, row, colour in (
+        ("r", loop["r"], 1, plots.SETPOINT_COLOUR),
+        ("y", loop["y"], 1, plots.TESTED_COLOUR),
+        ("u", loop["u"], 2, plots.OPTIMAL_COLOUR),
     ):
-        values = [v if math.isfinite(v) else None for v in series.values[name][sl].tolist()]
+        values = [v if math.isfinite(v) else None for v in shown[key][sl].tolist()]
         figure.add_trace(
             go.Scatter(x=minutes, y=values, name=name, mode="lines", line={"color": colour}),
             row=row,
