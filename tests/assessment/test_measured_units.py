@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from assessment import kpi
-from assessment.measured import assess_steps, compare, replay_step
+from assessment.measured import assess_steps, compare
+from assessment.replay import replay_step
 from assessment.trends import Series, read_trend, resample
 from assessment.units import UnitError
 from tests.assessment.test_measured import PRE, T_START, pump_loop_config, simulated_step
