@@ -24,19 +24,25 @@ Methods:
   global search, for objectives with several minima or residuals that are not smooth, e.g. a
   model with switching), capped at ``max_evaluations``.
 
-Both are deterministic for a seed. After the fit the Jacobian at the optimum (forward
-differences) gives the standard errors s^2 (J^T J)^-1 with s^2 = sum r^2 / (m - p), the
-correlation of the tuners and the condition number of J with unit-norm columns; a tuner is
-identifiable when ``standard_errors`` (default 3) standard errors stay within ``tolerance``
-(default 5 %) of its value, else reported as weakly identifiable.
+Both are deterministic for a seed. The uncertainty (:mod:`assessment.identifiability`) comes
+from the Jacobian at the optimum in normalised tuners, scaled back to the FMU's units: for
+least squares the fit's own last Jacobian, for differential evolution a new one (p
+simulations). A tuner is identifiable when ``standard_errors`` (default 3) standard errors stay
+within ``tolerance`` (default 5 %) of its value, else reported as weakly identifiable.
 
-Before each fit a screening (:mod:`assessment.screening`; Morris elementary effects by default,
-one-at-a-time as the cheap option) ranks the class's tuners by mu*, the change of the goals
-per range of the tuner in NRMSE. With ``drop_below`` a tuner whose mu* is below that fraction
-of the largest is not fitted (it keeps its start value and is reported as screened out). That
-is off by default: a tuner with a small effect over its bounds may still be needed to fit, the
-screening ranks tuners at points away from the optimum, and the uncertainty after the fit
-already reports the tuners the data cannot fix, with their standard errors.
+Before each fit a screening (:mod:`assessment.screening`) ranks the class's tuners by mu*, the
+change of the goals per range of the tuner in NRMSE. The default takes the local effects from
+the fit's first Jacobian (computed before the fit, which then starts with it): no simulation of
+its own. Morris elementary effects or one-at-a-time over the bounds are on request, at
+r (p + 1) and 2 p simulations. With ``drop_below`` a tuner whose mu* is below that fraction of
+the largest is not fitted (it keeps its start value and is reported as screened out). That is
+off by default: a tuner with a small effect over its bounds may still be needed to fit, and the
+uncertainty after the fit already reports the tuners the data cannot fix.
+
+Simulations: ``simulations`` in the result counts every simulation of the FMU over a set of
+intervals (one objective evaluation; each runs the intervals' gap-free segments, counted as
+``segment_runs``). A simulation asked for again with the same values (the start, the optimum,
+the calibration NRMSE over the fitted intervals) is answered from memory and not run again.
 """
 
 from __future__ import annotations
@@ -47,19 +53,26 @@ import json
 import math
 import time
 import warnings
+from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from assessment import __version__, screening
+from assessment import __version__, identifiability, screening
 from assessment.calibration_config import (
     CalibrationClass,
     CalibrationSetup,
     Goal,
     Tuner,
     calibration_schema,
+)
+from assessment.calibration_fit import (
+    Tracker,
+    fit_differential_evolution,
+    fit_least_squares,
+    jacobian,
 )
 from assessment.errors import SimulationError
 from assessment.fmu import open_system
@@ -69,12 +82,13 @@ from assessment.schema_rules import fill
 from assessment.trends import runs
 
 PENALTY = 10.0  # NRMSE charged to every goal of a simulation that failed
+MEMO_BYTES = 64 * 2**20  # outputs of the latest runs kept to answer a repeated one
 
 Progress = Callable[[dict], None]
 
 
-class _Budget(Exception):
-    """The fit spent its simulations."""
+def _key(values: dict[str, float]) -> tuple:
+    return tuple((k, float(f"{float(v):.12g}")) for k, v in sorted(values.items()))
 
 
 class Simulator:
@@ -109,6 +123,9 @@ class Simulator:
         self.u = np.ascontiguousarray(np.column_stack(columns), dtype=float)
         self.out_names = list(outputs)
         self.count = 0
+        self.evaluations = 0
+        self.memo: OrderedDict[tuple, dict[str, np.ndarray]] = OrderedDict()
+        self.memo_bytes = 0
 
     @classmethod
     def from_setup(cls, setup: CalibrationSetup) -> Simulator:
@@ -126,7 +143,24 @@ class Simulator:
 
     def run(self, values: dict[str, float], i0: int, i1: int) -> dict[str, np.ndarray]:
         """Outputs (name -> shape (i1 - i0,)) at samples i0..i1-1 with the tuners at
-        ``values``. Raises SimulationError when the FMU fails."""
+        ``values``. Raises SimulationError when the FMU fails. A run asked for again (the
+        same segment, the values equal to 12 digits) is answered from memory, not counted."""
+        key = (_key(values), i0, i1)
+        if key in self.memo:
+            self.memo.move_to_end(key)
+            return self.memo[key]
+        out = self._run(values, i0, i1)
+        self._remember(key, out)
+        return out
+
+    def _remember(self, key: tuple, out: dict[str, np.ndarray]) -> None:
+        self.memo[key] = out
+        self.memo_bytes += sum(v.nbytes for v in out.values())
+        while self.memo_bytes > MEMO_BYTES and len(self.memo) > 1:
+            _, old = self.memo.popitem(last=False)
+            self.memo_bytes -= sum(v.nbytes for v in old.values())
+
+    def _run(self, values: dict[str, float], i0: int, i1: int) -> dict[str, np.ndarray]:
         self.count += 1
         system, h = self.system, self.h
         system.parameters = {**self.fixed, **values}
@@ -203,8 +237,10 @@ class Objective:
     # ---- simulation
 
     def simulate(self, values: dict[str, float]) -> dict[str, np.ndarray] | None:
-        """Simulated goal outputs at the scored samples, or None if the FMU failed."""
-        self.evaluations += 1
+        """Simulated goal outputs at the scored samples, or None if the FMU failed. Counts
+        one evaluation (of the objective and of the simulator) unless every segment was
+        answered from the simulator's memory."""
+        before = self.sim.count
         parts: dict[str, list] = {g.simulated: [] for g in self.goals}
         try:
             for i0, i1, first in self.segments:
@@ -213,6 +249,10 @@ class Objective:
                     parts[name].append(out[name][first - i0 :])
         except SimulationError:
             return None
+        finally:
+            if self.sim.count > before:
+                self.evaluations += 1
+                self.sim.evaluations += 1
         return {n: np.concatenate(v) for n, v in parts.items()}
 
     def residuals_of(self, simulated: dict[str, np.ndarray] | None) -> np.ndarray:
@@ -255,159 +295,31 @@ def screening_options(setup: CalibrationSetup, seed: int | None = None) -> dict[
 
 
 def screen(
-    obj: Objective, values: dict[str, float], options: dict, *, progress: Progress | None = None
+    obj: Objective,
+    values: dict[str, float],
+    options: dict,
+    *,
+    progress: Progress | None = None,
+    jac: np.ndarray | None = None,
 ) -> dict[str, Any]:
     """Screening of the objective's tuners (:mod:`assessment.screening`) around ``values``:
     f is the goals' residuals, whose changes are the scaled changes of the simulated outputs
-    (the measured values cancel), so the effects are in NRMSE per range of a tuner."""
+    (the measured values cancel), so the effects are in NRMSE per range of a tuner. The
+    method "jacobian" takes ``jac``, the Jacobian of the residuals at ``values`` (computed
+    here when not given)."""
 
     def f(x: np.ndarray) -> np.ndarray | None:
         simulated = obj.simulate(obj.values(x))
         return None if simulated is None else obj.residuals_of(simulated)
 
     names = [t.name for t in obj.tuners]
-    ranked = screening.screen(f, names, obj.normalise(values), options, progress=progress)
+    x0 = obj.normalise(values)
+    if options.get("method") == "jacobian" and jac is None:
+        spent = obj.evaluations
+        jac = jacobian(lambda x: obj.residuals_of(obj.simulate(obj.values(x))), x0, f(x0))
+        options = {**options, "simulations": obj.evaluations - spent}
+    ranked = screening.screen(f, names, x0, options, progress=progress, jac=jac)
     return {**ranked, "drop_below": options.get("drop_below")}
-
-
-# --------------------------------------------------------------------------- fitting
-
-
-class _Tracker:
-    """Counts evaluations, keeps the best point and the trace (evaluations, seconds, best)."""
-
-    def __init__(self, obj: Objective, budget: int, progress: Progress | None, stage: str):
-        self.obj, self.budget, self.progress, self.stage = obj, budget, progress, stage
-        self.best_x: np.ndarray | None = None
-        self.best = math.inf
-        self.trace: list[tuple[int, float, float]] = []
-        self.t0 = time.perf_counter()
-
-    def evaluate(self, x: np.ndarray) -> tuple[np.ndarray, float]:
-        if self.obj.evaluations >= self.budget:
-            raise _Budget
-        simulated = self.obj.simulate(self.obj.values(x))
-        value = self.obj.objective(self.obj.nrmse(simulated))
-        if value < self.best:
-            self.best, self.best_x = value, np.array(x, dtype=float)
-            if self.progress:
-                self.progress(
-                    {
-                        "phase": "fit",
-                        "stage": self.stage,
-                        "evaluations": self.obj.evaluations,
-                        "objective": value,
-                    }
-                )
-        self.trace.append((self.obj.evaluations, time.perf_counter() - self.t0, self.best))
-        return self.obj.residuals_of(simulated), value
-
-
-def fit_least_squares(obj: Objective, x0: np.ndarray, tracker: _Tracker) -> dict:
-    """Bounded trust-region reflective least squares from x0 (normalised)."""
-    # scipy.optimize is imported when a fit runs: the command line and the assessment start
-    # without scipy (tests/assessment/test_boundary.py), and only calibrations need it here.
-    from scipy.optimize import least_squares
-
-    try:
-        res = least_squares(
-            lambda x: tracker.evaluate(x)[0],
-            np.clip(x0, 0.0, 1.0),
-            bounds=(0.0, 1.0),
-            method="trf",
-            jac="2-point",
-            diff_step=1e-3,
-            x_scale=1.0,
-            ftol=1e-8,
-            xtol=1e-6,
-            gtol=1e-8,
-            max_nfev=10 * tracker.budget,
-        )
-        return {"success": bool(res.success), "message": str(res.message)}
-    except _Budget:
-        return {"success": False, "message": "the simulation budget (max_evaluations) is spent"}
-
-
-def fit_differential_evolution(obj: Objective, seed: int, tracker: _Tracker) -> dict:
-    """scipy's differential evolution with its default settings, capped by the budget."""
-    from scipy.optimize import differential_evolution  # when used, as in fit_least_squares
-
-    try:
-        res = differential_evolution(
-            lambda x: tracker.evaluate(x)[1], [(0.0, 1.0)] * len(obj.tuners), seed=seed
-        )
-        return {"success": bool(res.success), "message": str(res.message)}
-    except _Budget:
-        return {"success": False, "message": "the simulation budget (max_evaluations) is spent"}
-
-
-def jacobian(obj: Objective, x: np.ndarray, r0: np.ndarray, *, step: float = 1e-3) -> np.ndarray:
-    """Forward-difference Jacobian of the residuals at x (normalised tuners), shape (m, p);
-    steps inwards at an upper bound."""
-    cols = []
-    for i in range(x.size):
-        xi = x.copy()
-        h = step if xi[i] + step <= 1.0 else -step
-        xi[i] += h
-        cols.append((obj.residuals_of(obj.simulate(obj.values(xi))) - r0) / h)
-    return np.column_stack(cols)
-
-
-def uncertainty(
-    obj: Objective,
-    x: np.ndarray,
-    r0: np.ndarray,
-    jac: np.ndarray,
-    *,
-    tolerance: float,
-    n_se: float,
-    max_corr: float,
-) -> dict:
-    """Standard errors, correlation and condition number from the Jacobian (module doc)."""
-    values = obj.values(x)
-    m, p = jac.shape
-    s2 = float(r0 @ r0) / max(m - p, 1)
-    jp = jac / obj.width  # d r / d parameter (FMU units)
-    cov = s2 * np.linalg.pinv(jp.T @ jp)
-    se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        corr = cov / np.outer(se, se)
-    corr = np.where(np.isfinite(corr), corr, 0.0)
-    norms = np.linalg.norm(jac, axis=0)
-    scaled = jac / np.where(norms > 0, norms, 1.0)
-    cond = float(np.linalg.cond(scaled)) if p else 1.0
-    names = [t.name for t in obj.tuners]
-    tuners = {}
-    for i, t in enumerate(obj.tuners):
-        v = values[t.name]
-        rse = float(se[i] / abs(v)) if v != 0 else math.inf
-        partners = [names[j] for j in range(p) if j != i and abs(corr[i, j]) >= max_corr]
-        weak = not (norms[i] > 0 and n_se * rse <= tolerance)
-        reason = None
-        if weak:
-            reason = (
-                "the goals do not change with it"
-                if norms[i] == 0
-                else f"{n_se:g} standard errors are {100 * n_se * rse:.2g} % of its value "
-                f"(limit {100 * tolerance:g} %)"
-            )
-            if partners:
-                reason += f"; correlated with {', '.join(partners)}"
-        tuners[t.name] = {
-            "value": v,
-            "standard_error": float(se[i]),
-            "relative_standard_error": rse if math.isfinite(rse) else None,
-            "identifiable": not weak,
-            "reason": reason,
-            "correlated_with": partners,
-            "on_bound": bool(x[i] <= 1e-6 or x[i] >= 1 - 1e-6),
-        }
-    return {
-        "tuners": tuners,
-        "correlation": {"names": names, "matrix": np.round(corr, 6).tolist()},
-        "condition_number": cond,
-        "residual_sigma": math.sqrt(s2),
-    }
 
 
 # --------------------------------------------------------------------------- the whole run
@@ -424,8 +336,9 @@ def calibrate(
     """Screen and fit every calibration class in order; NRMSE on calibration and validation.
 
     method, seed, max_evaluations: None takes the config's. progress: called with a dict at
-    each screening simulation ({"phase": "screening", "stage", "done", "total"}) and at each
-    improvement of the fit ({"phase": "fit", "stage", "evaluations", "objective"}). Returns
+    each Morris or one-at-a-time screening simulation ({"phase": "screening", "stage", "done",
+    "total"}) and at each simulation of the fit ({"phase": "fit", "stage", "evaluations",
+    "budget", "objective"}). Returns
     the results document (written by :func:`assessment.calibration_report.write`).
     """
     d = setup.data
@@ -466,7 +379,8 @@ def calibrate(
             else None,
         },
         "model_version": model_version(sim.system.sha256, {**setup.fixed, **values}),
-        "simulations": sim.count,
+        "simulations": sim.evaluations,
+        "segment_runs": sim.count,
         "wall_time": time.perf_counter() - started,
         "trend": {"notes": setup.notes, "gaps": [list(g) for g in setup.series.gaps]},
     }
@@ -497,23 +411,36 @@ def _stage(setup, sim, cls: CalibrationClass, values, run: dict) -> dict:
     progress = run["progress"]
     report = (lambda info: progress({**info, "stage": cls.name})) if progress else None
     options = run["screening"]
-    ranked = screen(obj, values, options, progress=report) if options else None
+    jac0 = None
+    if options and options["method"] == "jacobian":
+        # the fit's first Jacobian, computed here so that it ranks the tuners too
+        x0 = obj.normalise(values)
+        r0 = obj.residuals_of(obj.simulate(obj.values(x0)))
+        jac0 = jacobian(lambda x: obj.residuals_of(obj.simulate(obj.values(x))), x0, r0)
+        options = {**options, "simulations": obj.evaluations}
+    ranked = screen(obj, values, options, progress=report, jac=jac0) if options else None
     dropped = screening.below(ranked["tuners"], options["drop_below"]) if ranked else []
     if dropped:
-        kept = [t for t in tuners if t.name not in dropped]
+        kept = [i for i, t in enumerate(tuners) if t.name not in dropped]
         spent = obj.evaluations
-        obj = Objective(sim, setup, obj.intervals, goals, kept, dict(values))
+        obj = Objective(sim, setup, obj.intervals, goals, [tuners[i] for i in kept], dict(values))
         obj.evaluations = spent
+        jac0 = None if jac0 is None else jac0[:, kept]
     start_eval = obj.evaluations
-    tracker = _Tracker(obj, start_eval + run["budget"], report, cls.name)
+    tracker = Tracker(obj, start_eval + run["budget"], report, cls.name)
     x0 = obj.normalise(values)
     if run["method"] == "least_squares":
-        outcome = fit_least_squares(obj, x0, tracker)
+        outcome = fit_least_squares(x0, tracker, jac0)
     else:
-        outcome = fit_differential_evolution(obj, run["seed"], tracker)
+        outcome = fit_differential_evolution(tracker, len(obj.tuners), run["seed"])
     fit_time = time.perf_counter() - tracker.t0
-    x = tracker.best_x if tracker.best_x is not None else x0
+    x = outcome.pop("x")
+    x = x0 if x is None else np.clip(x, 0.0, 1.0)
     fitted = obj.values(x)
+    simulated = obj.simulate(fitted)  # the fit's own last simulation: from memory
+    per_goal = obj.nrmse(simulated)
+    fit_evaluations = obj.evaluations - start_eval
+    unc = _uncertainty_at(obj, x, obj.residuals_of(simulated), outcome.pop("jacobian"), setup)
     return {
         "name": cls.name,
         "interval": [cls.start, cls.stop],
@@ -523,28 +450,35 @@ def _stage(setup, sim, cls: CalibrationClass, values, run: dict) -> dict:
         "screening": ranked,
         "start": {t.name: values[t.name] for t in obj.tuners},
         "values": {t.name: fitted[t.name] for t in obj.tuners},
-        "objective": tracker.best,
-        "nrmse": obj.nrmse(obj.simulate(fitted)),
-        "fit_evaluations": tracker.trace[-1][0] - start_eval if tracker.trace else 0,
+        "objective": obj.objective(per_goal),
+        "nrmse": per_goal,
+        "fit_evaluations": fit_evaluations,
         "fit_time": fit_time,
         "evaluations": obj.evaluations,
         "trace": [[n - start_eval, round(t, 4), b] for n, t, b in tracker.trace],
-        "uncertainty": _uncertainty_at(obj, x, setup.data["identifiability"]),
+        "uncertainty": unc,
         **outcome,
     }
 
 
-def _uncertainty_at(obj: Objective, x: np.ndarray, ident: dict) -> dict:
-    r0 = obj.residuals_of(obj.simulate(obj.values(x)))
-    return uncertainty(
-        obj,
+def _uncertainty_at(obj: Objective, x: np.ndarray, r0, jac, setup) -> dict:
+    """The uncertainty at x from the fit's last Jacobian, or a new one (p simulations) when
+    the fit has none there (differential evolution, a spent budget)."""
+    spent = obj.evaluations
+    if jac is None:
+        jac = jacobian(lambda xi: obj.residuals_of(obj.simulate(obj.values(xi))), x, r0)
+    ident = setup.data["identifiability"]
+    out = identifiability.uncertainty(
+        obj.tuners,
+        obj.values(x),
         x,
         r0,
-        jacobian(obj, x, r0),
+        jac,
         tolerance=ident["tolerance"],
         n_se=ident["standard_errors"],
         max_corr=ident["correlation"],
     )
+    return {**out, "simulations": obj.evaluations - spent}
 
 
 def _nrmse_over(sim, setup, intervals, values) -> dict[str, float]:

@@ -84,8 +84,9 @@ def screening_table(rows: list[dict]) -> str:
     return (
         f"<h2>Screening of the tuners ({html.escape(_method(first['method']))})</h2>"
         "<p>mu*: the mean size of a tuner's elementary effect, the change of the goals in NRMSE "
-        "(normalised by the range of the measured values) per range of its bounds; sigma: the "
-        f"spread of the effect (interactions, nonlinearity). {cost}.</p>"
+        "(normalised by the range of the measured values) per range of its bounds (at the start "
+        "values for the local effects); sigma: the spread of the effect (interactions, "
+        f"nonlinearity; Morris only). {cost}.</p>"
         "<table><thead><tr><th>stage</th><th>tuner</th><th>mu*</th><th>sigma</th>"
         f"<th>of the largest</th></tr></thead><tbody>{body}</tbody></table>"
     )
@@ -96,9 +97,12 @@ def _share(value: float | None) -> str:
 
 
 def _method(method: str) -> str:
-    return {"morris": "Morris elementary effects", "one_at_a_time": "one at a time"}.get(
-        method, method
-    )
+    names = {
+        "jacobian": "local effects from the fit's first Jacobian",
+        "morris": "Morris elementary effects",
+        "one_at_a_time": "one at a time",
+    }
+    return names.get(method, method)
 
 
 def screening_figure(rows: list[dict]) -> go.Figure:

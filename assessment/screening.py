@@ -1,5 +1,6 @@
-"""Sensitivity screening of candidate tuners before a calibration: Morris elementary effects,
-or one-at-a-time over the bounds as the cheap option.
+"""Sensitivity screening of candidate tuners before a calibration: the local effects from the
+Jacobian the fit computes anyway (the default, no simulation of its own), Morris elementary
+effects, or one-at-a-time over the bounds.
 
 Both work on a function f of the tuners normalised to [0, 1]^k (0 at the low bound, 1 at the
 high bound) that returns a vector (shape (m,)), or None when its simulation failed. In the
@@ -22,6 +23,12 @@ One-at-a-time: each tuner at its low and at its high bound with the others at th
 EE_i = f(high) - f(low), mu* = |EE_i| and sigma None (one effect per tuner says nothing about
 its spread). 2 k simulations.
 
+Jacobian: the forward-difference Jacobian J of f at the start (the fit's first, k + 1
+simulations that the fit uses too); EE_i = J_i, the change of f per whole range of tuner i
+there, mu* = |J_i| and sigma None. It ranks the tuners where the fit starts, not over the
+space: Morris says more about a tuner whose effect changes over its bounds, at r (k + 1)
+simulations.
+
 Paths whose simulations failed are left out of a tuner's effects (counted as ``failed``); a
 tuner without one effect has mu* None and ranks last. Ranks are 1 for the largest mu*.
 """
@@ -37,7 +44,7 @@ import numpy as np
 Function = Callable[[np.ndarray], "np.ndarray | None"]
 Progress = Callable[[dict], None]
 
-METHODS = ("morris", "one_at_a_time")
+METHODS = ("jacobian", "morris", "one_at_a_time")
 
 
 def grid_delta(levels: int) -> float:
@@ -121,6 +128,15 @@ def one_at_a_time(
     return {"mu_star": mu_star, "sigma": [None] * k, "simulations": 2 * k, "failed": failed}
 
 
+def local(jac: np.ndarray) -> dict[str, Any]:
+    """The local effects of the tuners from the Jacobian of f at a point (shape (m, k), per
+    whole range of each tuner): mu*_i = |J_i|, the norm of column i; sigma None."""
+    jac = np.asarray(jac, dtype=float)
+    k = jac.shape[1]
+    mu_star = [float(v) for v in np.linalg.norm(jac, axis=0)]
+    return {"mu_star": mu_star, "sigma": [None] * k, "simulations": 0, "failed": 0}
+
+
 def _statistics(effects: list[np.ndarray]) -> tuple[float | None, float | None]:
     if not effects:
         return None, None
@@ -159,11 +175,20 @@ def screen(
     options: dict[str, Any],
     *,
     progress: Progress | None = None,
+    jac: np.ndarray | None = None,
 ) -> dict[str, Any]:
     """The screening the options ask for ({"method", "trajectories", "levels", "seed"}):
-    {"method", "simulations", "failed", "trajectories", "levels", "seed", "tuners": ranking}."""
-    method = options.get("method", "morris")
-    if method == "morris":
+    {"method", "simulations", "failed", "trajectories", "levels", "seed", "tuners": ranking}.
+    "jacobian" (the default) ranks by the columns of ``jac``, the Jacobian of f at x0 that
+    the caller computed (its ``options["simulations"]``, those of the fit's first
+    Jacobian)."""
+    method = options.get("method", "jacobian")
+    if method == "jacobian":
+        if jac is None:
+            raise ValueError("the jacobian screening needs the Jacobian at the start")
+        outcome = {**local(jac), "simulations": int(options.get("simulations", 0))}
+        detail = {}
+    elif method == "morris":
         r, p, seed = options["trajectories"], options["levels"], options["seed"]
         outcome = morris(f, len(names), trajectories=r, levels=p, seed=seed, progress=progress)
         detail = {"trajectories": r, "levels": p, "seed": seed}

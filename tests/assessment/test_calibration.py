@@ -180,15 +180,15 @@ def test_calibrate_command_writes_results_and_plot(problem, tmp_path, capsys):
     assert "V_flow_max" in result["model_version"]["parameters"]
     page = (tmp_path / "out" / "calibration.html").read_text(encoding="utf-8")
     assert len(page) > 100_000
-    assert "Screening of the tuners (Morris elementary effects)" in page
+    assert "Screening of the tuners (local effects from the fit&#x27;s first Jacobian)" in page
     assert "<td>hydraulics</td><td>1. V_flow_max</td>" in page
-    assert '"name":"mu*"' in page and '"name":"sigma"' in page  # the bar chart's two series
+    assert '"name":"mu*"' in page and '"name":"sigma"' not in page  # no spread from one point
     assert (tmp_path / "out" / "fit.csv").read_text().startswith("time,measured.flow")
     out = capsys.readouterr().out
     assert "V_flow_max =" in out
     assert "screening [hydraulics] 1. V_flow_max: mu* " in out
-    assert result["screening"][0]["method"] == "morris"
-    assert result["screening"][0]["simulations"] == 2 * 10  # 10 paths of 1 tuner + 1
+    assert result["screening"][0]["method"] == "jacobian"
+    assert result["screening"][0]["simulations"] == 2  # the start and one step: the fit's too
 
 
 def test_calibrate_command_rejects_a_bad_config(tmp_path, capsys):
