@@ -7,8 +7,11 @@ from __future__ import annotations
 import html
 import json
 import math
+from collections.abc import Callable
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
+from zoneinfo import ZoneInfo
 
 import numpy as np
 import plotly.graph_objects as go
@@ -113,12 +116,19 @@ def screening_figure(rows: list[dict]) -> go.Figure:
         fig.add_trace(go.Bar(x=labels, y=[r["sigma"] for r in rows], name="sigma"))
     fig.update_layout(
         title=f"Screening ({_method(rows[0]['method'])}): the tuners ranked by mu*",
-        yaxis_title="NRMSE per range of the tuner",
+        yaxis_title="NRMSE per range of the tuner (1)",
+        xaxis_title="stage: tuner",
         barmode="group",
         height=380,
         template="plotly_white",
     )
     return fig
+
+
+def _unit_of(setup: CalibrationSetup, variable: str) -> str:
+    """The unit of an FMU variable as its model description declares it ("" if none)."""
+    v = setup.info.variable(variable)
+    return (getattr(v, "unit", None) or "") if v is not None else ""
 
 
 def _write_fit_csv(path: Path, setup: CalibrationSetup, simulated: dict) -> None:
@@ -135,11 +145,22 @@ def _write_fit_csv(path: Path, setup: CalibrationSetup, simulated: dict) -> None
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
 
 
-def fit_figure(setup: CalibrationSetup, simulated: dict, result: dict):
+def wall_clock(zone: ZoneInfo) -> Callable[[float], str]:
+    """A time (s since the epoch) as the wall-clock time of ``zone`` (the hour repeated at
+    the end of daylight saving time is drawn twice)."""
+    return lambda t: (
+        datetime.fromtimestamp(float(t), UTC).astimezone(zone).strftime("%Y-%m-%d %H:%M:%S")
+    )
+
+
+def fit_figure(setup: CalibrationSetup, simulated: dict, result: dict, zone: str | None = None):
     """One panel per goal: measured and simulated over the whole trend (gaps and warm-ups
-    left blank), the calibration classes and the validation interval shaded."""
+    left blank), the calibration classes and the validation interval shaded; times in
+    ``zone`` (an IANA name; default the trend's time zone), the axes titled with units."""
     s = setup.series
-    times = [iso(float(t)) for t in s.t]
+    zone_name = zone or (setup.data.get("trend") or {}).get("timezone") or "UTC"
+    when = wall_clock(ZoneInfo(zone_name))
+    times = [when(t) for t in s.t]
     goals = setup.goals
     cal, val = result["nrmse"]["calibration"], result["nrmse"].get("validation") or {}
     titles = [
@@ -160,14 +181,16 @@ def fit_figure(setup: CalibrationSetup, simulated: dict, result: dict):
             row=row,
             col=1,
         )
+        unit = unit or _unit_of(setup, g.simulated)
         fig.update_yaxes(title_text=f"{g.measured} ({unit})" if unit else g.measured, row=row)
     for c in setup.classes:
         fig.add_vrect(
-            x0=iso(c.start), x1=iso(c.stop), fillcolor="green", opacity=0.06, line_width=0
+            x0=when(c.start), x1=when(c.stop), fillcolor="green", opacity=0.06, line_width=0
         )
     if setup.validation:
         a, b = setup.validation
-        fig.add_vrect(x0=iso(a), x1=iso(b), fillcolor="orange", opacity=0.08, line_width=0)
+        fig.add_vrect(x0=when(a), x1=when(b), fillcolor="orange", opacity=0.08, line_width=0)
+    fig.update_xaxes(title_text=f"local time ({zone_name})", row=len(goals), col=1)
     fig.update_layout(
         title=f"{result['name']}: measured against simulated (green: calibration, orange: "
         "validation)",

@@ -1,15 +1,22 @@
-"""Calibration: simulations and wall time to reach the noise floor, least squares against
-scipy's default differential evolution, on the synthetic reheater problem.
+"""Calibration: every simulation and the wall time of the whole default ``calibrate``
+against differential evolution with scipy's defaults on the same objective, side by side in
+one run, on the synthetic reheater problem.
 
 The problem (``assessment.synthetic``): the bundled reheater with four parameters changed
 (V_flow_max, Q_nom, tau_air_sensor, UA_pipe), two days of varying inputs at 60 s, noise of
 0.1 K and 1 % flow, gaps and the end of DST in the trend. All four tuners are fitted at once in
-one class on day 1 against the flow, the air outlet and the forward temperature, without the
-screening; day 2 validates. "Reached" is the first simulation whose best objective (weighted
-sum of the goals' NRMSE) is within --within (default 1 %) of the objective of the true
-parameters, the noise floor. The differential evolution arm has scipy's defaults
-(popsize 15, tol 0.01, polish) and a cap on simulations (--de-cap), since it needs about a
-thousand on a machine that others share.
+one class on day 1 against the flow, the air outlet and the forward temperature; day 2
+validates. The default arm is ``calibrate`` as a user gets it (screening from the fit's first
+Jacobian, least squares, the uncertainty from its last Jacobian, the NRMSE at the start, on
+the calibration and on the validation data); the other arm is the same ``calibrate`` with
+``method="differential_evolution"`` and no screening, as AixCaliBuHA's default calibration
+runs (scipy's differential evolution, popsize 15, tol 0.01, polish), capped at --de-cap
+simulations. AixCaliBuHA itself drives the FMU through its own simulation layer, not this
+objective; scipy's differential evolution on the same objective stands in for it here. Both
+arms count every simulation of the FMU (``simulations`` in the result, one per run over a set
+of intervals; ``segment_runs`` counts the gap-free segments). "Reached" is the first
+simulation whose best objective (weighted sum of the goals' NRMSE) is within --within (default
+1 %) of the objective of the true parameters, the noise floor.
 
 Also: the time of one simulation of a day through the engine's loop against a plain Python
 loop over fmpy's FMU2Slave (setReal, doStep, getReal) on the same FMU and inputs; and the
@@ -44,10 +51,11 @@ from assessment.synthetic import FIXED, reheater_problem  # noqa: E402
 
 
 def one_class(problem: dict) -> dict:
+    """The problem's config with its four tuners in one class on day 1, screening as the
+    default has it."""
     config = copy.deepcopy(problem["config"])
     day = config["classes"][0]["stop"]
     config["classes"] = [{"name": "all tuners", "start": 0.0, "stop": day}]
-    config["screening"] = False
     return config
 
 
@@ -141,6 +149,7 @@ def screening_table(setup, args) -> None:
     print("| screening | simulations | wall s | ranking: tuner mu* (sigma), NRMSE per range |")
     print("|---|---|---|---|")
     methods = [
+        {"method": "jacobian"},
         {"method": "morris", "trajectories": args.trajectories, "levels": 4, "seed": args.seed},
         {"method": "one_at_a_time"},
     ]
@@ -163,53 +172,70 @@ def screening_table(setup, args) -> None:
 
 
 def fit_table(setup, problem, target, args) -> None:
-    rows = []
-    arms = [("least squares (trf)", "least_squares", 500)]
+    arms = [("default calibrate (least squares)", setup, {})]
     if not args.skip_de:
-        arms.append(
-            ("differential evolution (scipy defaults)", "differential_evolution", args.de_cap)
-        )
-    for label, method, cap in arms:
+        no_screening = load_calibration({**setup.data, "screening": False})
+        de = {"method": "differential_evolution", "max_evaluations": args.de_cap}
+        arms.append(("differential evolution (scipy defaults)", no_screening, de))
+    rows = []
+    for label, arm_setup, options in arms:
         started = time.perf_counter()
-        result = calibrate(setup, method=method, max_evaluations=cap, seed=args.seed)
+        result = calibrate(arm_setup, seed=args.seed, **options)
         total = time.perf_counter() - started
         stage = result["stages"][0]
         n_hit, t_hit = reached(stage["trace"], target)
         values = {n: p["value"] for n, p in result["parameters"].items()}
         errors = {n: 100 * (values[n] / problem["true"][n] - 1) for n in values}
+        screened = stage["screening"]["simulations"] if stage["screening"] else 0
         rows.append(
-            (
-                label,
-                n_hit,
-                t_hit,
-                stage["fit_evaluations"],
-                stage["fit_time"],
-                stage["objective"],
-                result["nrmse"]["validation"],
-                errors,
-                stage["message"],
-                total,
-            )
+            {
+                "label": label,
+                "total": result["simulations"],
+                "segments": result["segment_runs"],
+                "wall": total,
+                "screening": screened,
+                "fit": stage["fit_evaluations"],
+                "uncertainty": stage["uncertainty"]["simulations"],
+                "hit": n_hit,
+                "t_hit": t_hit,
+                "objective": stage["objective"],
+                "validation": result["nrmse"]["validation"],
+                "errors": errors,
+                "message": stage["message"],
+            }
         )
-
     print()
     print(
-        "| method | sims to target | wall s to target | sims in fit | fit wall s | final objective | validation NRMSE (flow, air out, forward) | parameter errors % | stop |"
+        "| method | simulations, all | segment runs | wall s, all | screening | fit | "
+        "uncertainty | fit sims to target | fit wall s to target | final objective | "
+        "validation NRMSE (flow, air out, forward) | parameter errors % | stop |"
     )
-    print("|---|---|---|---|---|---|---|---|---|")
-    for label, n_hit, t_hit, n_fit, t_fit, best, val, errors, message, _ in rows:
-        err = ", ".join(f"{k} {v:+.2f}" for k, v in errors.items())
-        vals = ", ".join(f"{v:.5f}" for v in val.values())
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        err = ", ".join(f"{k} {v:+.2f}" for k, v in r["errors"].items())
+        vals = ", ".join(f"{v:.5f}" for v in r["validation"].values())
+        hit = r["hit"] if r["hit"] is not None else "not reached"
+        t_hit = f"{r['t_hit']:.1f}" if r["t_hit"] is not None else "-"
         print(
-            f"| {label} | {n_hit if n_hit is not None else 'not reached'} | "
-            f"{f'{t_hit:.1f}' if t_hit is not None else '-'} | {n_fit} | {t_fit:.1f} | "
-            f"{best:.6f} | {vals} | {err} | {message} |"
+            f"| {r['label']} | {r['total']} | {r['segments']} | {r['wall']:.1f} | "
+            f"{r['screening']} | {r['fit']} | {r['uncertainty']} | {hit} | {t_hit} | "
+            f"{r['objective']:.6f} | {vals} | {err} | {r['message']} |"
         )
-    if len(rows) == 2 and rows[0][1] and rows[1][1]:
+    if len(rows) == 2:
+        ours, de = rows
         print(
-            f"\nDE / least squares to target: {rows[1][1] / rows[0][1]:.1f}x simulations, "
-            f"{rows[1][2] / rows[0][2]:.1f}x wall time"
+            f"\nDE / default calibrate, whole runs: {de['total'] / ours['total']:.1f}x "
+            f"simulations, {de['wall'] / ours['wall']:.1f}x wall time"
         )
+        if ours["hit"] and de["hit"]:
+            print(
+                f"to the target: {de['hit'] / ours['hit']:.1f}x simulations, "
+                f"{de['t_hit'] / ours['t_hit']:.1f}x wall time"
+            )
+    print(
+        "(scipy's differential evolution on the same objective stands in for AixCaliBuHA's "
+        "default calibration, which runs the FMU through its own simulation layer)"
+    )
 
 
 if __name__ == "__main__":

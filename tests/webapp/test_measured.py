@@ -369,7 +369,9 @@ def test_calibration_runs_recovers_and_becomes_a_model_version(
     v = r.json()
     assert (v["version"], v["parent"], v["calibration"]) == (2, reheater.pk, pk)
     values = {n: p["value"] for n, p in result["parameters"].items()}
-    assert v["parameters"] == values
+    # the parameters held during the calibration are part of the fitted model
+    assert request["parameters"] == {"pump_control": 0, "valve_control": 0}
+    assert v["parameters"] == {**request["parameters"], **values}
     # Stored once: the page's button gives the same version.
     client_for(people.engineer).post(f"/measured/calibrations/{pk}/version/")
     assert SystemModel.objects.filter(parent=reheater).count() == 1
@@ -381,7 +383,7 @@ def test_calibration_runs_recovers_and_becomes_a_model_version(
     assert version.sha256 == reheater.sha256
     config = {"system": {"type": "reheater-pump-loop", "parameters": {"pump_control": 0}}}
     engine = sources.engine_config(config, site_id=people.site_a.pk, system_model=version)
-    assert engine["system"]["parameters"] == {**values, "pump_control": 0}
+    assert engine["system"]["parameters"] == {**request["parameters"], **values, "pump_control": 0}
     page = (
         client_for(people.engineer)
         .get(f"/assessments/new/?site={people.site_a.pk}")

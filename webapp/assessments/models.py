@@ -55,6 +55,9 @@ class SystemModel(Upload):
     )
     version = models.PositiveIntegerField(default=1)
     parameters = models.JSONField(default=dict, help_text="Start values the engine applies.")
+    # The bundled system type whose FMU this is ("" for an FMU of the user's): its operating
+    # boundaries and loop are the defaults of an assessment on it and on its versions.
+    system_type = models.CharField(max_length=100, blank=True, default="")
 
     def version_info(self) -> dict | None:
         """Which model version this is (None for an upload that is no version)."""

@@ -176,6 +176,9 @@ def starter_config(choice: SystemChoice) -> dict:
     if choice.type_name:
         base["system"] = choice.type_name
         return base
+    type_name = type_of_model(choice.system_model)
+    if type_name:
+        return {**base, **typed_model_config(type_name)}
     outputs, inputs = choice.outputs, choice.inputs
     base["system"] = {"y": outputs[0] if outputs else "", "u": inputs[0] if inputs else ""}
     if choice.library_model:
@@ -187,6 +190,28 @@ def starter_config(choice: SystemChoice) -> dict:
         or {"function": "step", "initial": 0.0, "final": {"min": 1.0, "max": 2.0}},
     }
     return base
+
+
+def type_of_model(model: SystemModel | None) -> str:
+    """The bundled system type of a site's model or of the model it is a version of ("" for
+    an FMU of the user's)."""
+    seen = 0
+    while model is not None and seen < 100:
+        if model.system_type:
+            return model.system_type
+        model, seen = model.parent, seen + 1
+    return ""
+
+
+def typed_model_config(type_name: str) -> dict:
+    """The bundled type's loop, operating boundaries (setpoint, disturbances, bounds) and
+    times written out for a stored model of that type: the type's config without its FMU (the
+    model's own is run, with the model version's parameter values under the type's)."""
+    config = preset(type_name)
+    system = dict(config.get("system") or {})
+    system.pop("model", None)
+    system.pop("fmu", None)
+    return {**config, "system": system}
 
 
 def user_config(config: dict, choice: SystemChoice) -> dict:

@@ -25,6 +25,7 @@ from assessment.errors import ConfigError, ConfigIssue, LoopcheckError
 from webapp.assessments import blobs
 from webapp.assessments.figures import figure_json
 from webapp.assessments.models import SystemModel
+from webapp.measured import clock
 from webapp.measured.models import Calibration, CalibrationStatus, Trend
 from webapp.measured.trendfile import local_file, options_of, variables
 
@@ -135,28 +136,38 @@ def _send(task, pk: int) -> None:
 
 class _Progress:
     """The engine's progress reports as a percentage stored on the row (at most every
-    PROGRESS_EVERY s). Each stage is an equal share; within one, its screening simulations
-    (their total comes with the first report) and then about eight Jacobian rounds of the fit
-    (p + 1 evaluations each), so the bar moves during both and never goes back."""
+    PROGRESS_EVERY s). Each stage is an equal share; within one, its Morris or one-at-a-time
+    screening simulations (their total comes with the first report) and then the fit's
+    simulations against what the fit is expected to take: eight Jacobian rounds (p + 1
+    simulations each) at first, and once it runs past that one round more than it has spent,
+    never more than its budget. So the bar moves with every simulation of the fit, never goes
+    back, and reaches its stage's end only when the stage is done."""
 
     def __init__(self, pk: int, setup):
         self.pk = pk
         self.stages = [c.name for c in setup.classes]
-        self.fit = {c.name: 8 * (len(c.tuners) + 1) for c in setup.classes}
+        self.round = {c.name: len(c.tuners) + 1 for c in setup.classes}
         self.screening: dict[str, int] = {}
         self.last = 0.0
+
+    def expected(self, stage: str, evaluations: int, budget: int | None) -> int:
+        """Simulations the fit of ``stage`` is expected to take, ``evaluations`` spent."""
+        per_round = self.round.get(stage, 1)
+        expected = max(8 * per_round, evaluations + per_round)
+        return min(expected, budget) if budget else expected
 
     def percent(self, info: dict) -> float:
         stage = info.get("stage")
         i = self.stages.index(stage) if stage in self.stages else 0
-        fit = self.fit.get(stage, 1)
         if info.get("phase") == "screening":
             total = self.screening.setdefault(stage, max(1, int(info.get("total") or 1)))
-            within = info.get("done", 0) / (total + fit)
+            within = info.get("done", 0) / (total + self.expected(stage, 0, None))
         else:
             screened = self.screening.get(stage, 0)
-            within = (screened + info.get("evaluations", 0)) / (screened + fit)
-        return round(min(99.0, 100.0 * (i + min(0.95, within)) / max(1, len(self.stages))), 1)
+            spent = int(info.get("evaluations") or 0)
+            fit = max(self.expected(stage, spent, info.get("budget")), spent + 1)
+            within = (screened + spent) / (screened + fit)
+        return round(min(99.9, 100.0 * (i + within) / max(1, len(self.stages))), 1)
 
     def __call__(self, info: dict) -> None:
         now = time.monotonic()
@@ -169,6 +180,7 @@ class _Progress:
             "phase": info.get("phase"),
             "stage": info.get("stage"),
             "evaluations": info.get("evaluations"),
+            "budget": info.get("budget"),
             "objective": objective if objective is None or math.isfinite(objective) else None,
         }
         Calibration.objects.filter(pk=self.pk).update(progress=progress)
@@ -187,7 +199,8 @@ def run(pk: int) -> None:
         setup = load_calibration(engine_config(calibration.trend, calibration.request))
         result = calibrate(setup, progress=_Progress(pk, setup))
         values = {name: p["value"] for name, p in result["parameters"].items()}
-        figure = fit_figure(setup, simulated_series(setup, values), result)
+        zone = clock.zone_of(calibration.site).key  # the pages show the site's time
+        figure = fit_figure(setup, simulated_series(setup, values), result, zone=zone)
     except ConfigError as exc:
         _fail(
             pk,
@@ -253,7 +266,8 @@ def screening(result: dict) -> list[dict]:
 
 def store_version(calibration: Calibration, user) -> SystemModel:
     """The calibrated model as a new version of the trend's system model: the same FMU, the
-    parent's parameter values with the calibrated ones over them, the next version number of
+    parent's parameter values, those held fixed during the calibration and the calibrated ones
+    over them, the parent's bundled system type, the next version number of
     the site's models of that FMU. Returns the version already stored if there is one."""
     if calibration.model_version_id:
         return calibration.model_version
@@ -261,6 +275,8 @@ def store_version(calibration: Calibration, user) -> SystemModel:
         raise ValueError("only a finished calibration can be stored as a model version")
     parent = calibration.trend.system_model
     calibrated = {n: p["value"] for n, p in calibration.result["parameters"].items()}
+    # The parameters held during the calibration are part of the model that was fitted.
+    held = (calibration.result.get("config") or {}).get("parameters") or {}
     with transaction.atomic():
         family = SystemModel.objects.select_for_update().filter(
             site_id=parent.site_id, sha256=parent.sha256
@@ -283,7 +299,8 @@ def store_version(calibration: Calibration, user) -> SystemModel:
             uploaded_by=user,
             parent=parent,
             version=number,
-            parameters={**parent.parameters, **calibrated},
+            parameters={**parent.parameters, **held, **calibrated},
+            system_type=parent.system_type,
         )
         version.file.name = parent.file.name  # the same stored FMU
         version.save()

@@ -13,7 +13,14 @@ N_CLASSES = 3
 
 class TrendUploadForm(forms.Form):
     name = forms.CharField(max_length=200, required=False, help_text="Default: the file's name.")
-    system_model = forms.ModelChoiceField(queryset=None, help_text="The FMU the trend is of.")
+    system_model = forms.ModelChoiceField(
+        queryset=None, required=False, help_text="The site's FMU the trend is of."
+    )
+    system_type = forms.ChoiceField(
+        required=False,
+        label="or a bundled system type",
+        help_text="A bundled plant instead: its FMU is stored for the site with the trend.",
+    )
     file = forms.FileField(label="trend csv")
     timezone = forms.CharField(
         required=False,
@@ -29,9 +36,20 @@ class TrendUploadForm(forms.Form):
         required=False, help_text="Points logged on change only, comma separated."
     )
 
-    def __init__(self, *args, models=None, **kwargs):
+    def __init__(self, *args, models=None, types=(), **kwargs):
         super().__init__(*args, **kwargs)
         self.fields["system_model"].queryset = models
+        self.fields["system_type"].choices = [("", "—"), *types]
+        if types and models is not None and not models.exists():
+            self.fields["system_type"].initial = types[0][0]
+
+    def clean(self):
+        data = super().clean()
+        if not data.get("system_model") and not data.get("system_type"):
+            self.add_error("system_model", "choose the site's FMU or a bundled system type")
+        elif data.get("system_model") and data.get("system_type"):
+            self.add_error("system_type", "choose either the site's FMU or a bundled type")
+        return data
 
     def options(self) -> dict:
         d = self.cleaned_data
@@ -73,6 +91,36 @@ def goal_rows(trend) -> list[dict]:
         for i, (p, m) in enumerate(sorted(trend.mapping.items()))
         if known.get(m["variable"], {}).get("causality") in ("output", "local")
     ]
+
+
+def form_rows(trend, post) -> dict:
+    """The calibration page's rows as posted (every row as it was typed, for the page shown
+    again after an error) or empty: goals (checked, weight), tuners, classes, validation."""
+    sent = bool(post)
+    goals = [
+        {
+            **g,
+            "checked": bool(post.get(f"goal-{g['index']}")) if sent else True,
+            "weight": post.get(f"weight-{g['index']}", "1") if sent else "1",
+        }
+        for g in goal_rows(trend)
+    ]
+    tuners = [
+        {"j": j, **{k: post.get(f"{k}-{j}", "") for k in ("tuner", "low", "high")}}
+        for j in range(N_TUNERS)
+    ]
+    parts = ("", "-start", "-stop", "-tuners", "-goals")
+    classes = [
+        {"k": k, **{(p[1:] or "name"): post.get(f"class{p}-{k}", "") for p in parts}}
+        for k in range(N_CLASSES)
+    ]
+    return {
+        "goal_rows": goals,
+        "tuner_rows": tuners,
+        "class_rows": classes,
+        "validation": {k: post.get(f"validation-{k}", "") for k in ("start", "stop")},
+        "method": post.get("method", "least_squares"),
+    }
 
 
 def _float(post, key: str, errors: list, *, scale: float = 1.0) -> float | None:

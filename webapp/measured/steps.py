@@ -128,18 +128,32 @@ def step_figure(series: Series, step: dict, loop: dict) -> go.Figure:
             col=1,
         )
     title = f"step at {step['time']}: {step['r_before']:g} -> {step['r_after']:g}"
-    return step_layout(figure, title)
+    units = series.units or {}
+    return step_layout(
+        figure,
+        title,
+        axis_title(loop["y"], units.get(loop["y"])),
+        axis_title(loop["u"], units.get(loop["u"])),
+    )
 
 
-def step_layout(figure: go.Figure, title: str) -> go.Figure:
-    """The layout of a step's two rows (y above, u below) over minutes since the step."""
+def axis_title(name: str, unit: str | None) -> str:
+    """A y axis's title: the point or variable with its unit, e.g. "Zuluft (degC)"."""
+    return f"{name} ({unit})" if unit else name
+
+
+def step_layout(figure: go.Figure, title: str, y_title: str = "", u_title: str = "") -> go.Figure:
+    """The layout of a step's two rows (y above, u below) over minutes since the step, each
+    axis titled with its unit."""
     figure.update_layout(
         template="plotly_white",
         title={"text": title},
         legend={"orientation": "h", "y": -0.15},
         margin={"l": 60, "r": 20, "t": 50, "b": 40},
     )
-    figure.update_xaxes(title_text="min since the step", row=2, col=1)
+    figure.update_xaxes(title_text="time since the step (min)", row=2, col=1)
+    figure.update_yaxes(title_text=y_title, row=1, col=1)
+    figure.update_yaxes(title_text=u_title, row=2, col=1)
     return figure
 
 
@@ -222,8 +236,9 @@ def replay(trend: Trend, series: Series, step: dict, loop: dict, controller: dic
     )
 
 
-def replay_figure(result: dict, loop: dict, step: dict) -> go.Figure:
-    """Measured and simulated y above, u below, over minutes since the step."""
+def replay_figure(result: dict, loop: dict, step: dict, units: dict | None = None) -> go.Figure:
+    """Measured and simulated y above, u below, over minutes since the step; units: "y" and
+    "u" -> the unit they are compared in, for the axis titles."""
     minutes = [t / 60.0 for t in result["t"]]
     figure = make_subplots(rows=2, cols=1, shared_xaxes=True, row_heights=[0.65, 0.35])
     for key, name, row in ((("y", loop["y"], 1)), ("u", loop["u"], 2)):
@@ -243,4 +258,17 @@ def replay_figure(result: dict, loop: dict, step: dict) -> go.Figure:
                 row=row,
                 col=1,
             )
-    return step_layout(figure, f"step at {step['time']}: NRMSE of y {result['nrmse_y']:.4g}")
+    units = units or {}
+    return step_layout(
+        figure,
+        f"step at {step['time']}: NRMSE of y {result['nrmse_y']:.4g}",
+        axis_title(loop["y"], units.get("y")),
+        axis_title(loop["u"], units.get("u")),
+    )
+
+
+def replay_units(trend: Trend, controller: dict) -> dict[str, str | None]:
+    """The units a replay compares y and u in: those of the system type's FMU variables."""
+    system = system_type(controller["system_type"])["system"]
+    known = variables(trend.system_model)
+    return {k: known.get(system.get(k) or "", {}).get("unit") for k in ("y", "u")}

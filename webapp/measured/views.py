@@ -11,6 +11,7 @@ from django.contrib.auth.decorators import login_required
 from django.http import JsonResponse
 from django.shortcuts import redirect, render
 from django.urls import reverse
+from django.utils import timezone
 from django.views.decorators.http import require_GET, require_POST
 
 from assessment import kpi, labels
@@ -19,11 +20,18 @@ from models.registry import list_system_types
 from webapp.assessments.figures import figure_json
 from webapp.assessments.models import SystemModel
 from webapp.assessments.uploads import UploadError
-from webapp.measured import calibrations, forms, steps, trendfile
+from webapp.measured import bundled_models, calibrations, clock, forms, steps, trendfile
 from webapp.measured.access import calibration_for, engineer_site, trend_for
 from webapp.measured.models import Calibration, CalibrationStatus, Trend
 from webapp.sites import access
 from webapp.sites.models import Role
+
+
+def _render(request, site, template: str, context: dict, status: int = 200):
+    """The page with its times in the site's time zone (named on the page as ``zone``)."""
+    zone = clock.zone_of(site)
+    with timezone.override(zone):
+        return render(request, template, {**context, "zone": zone.key}, status=status)
 
 
 @login_required
@@ -52,13 +60,22 @@ def index(request):
 def trend_upload(request):
     site = engineer_site(request.user, request.POST.get("site") or request.GET.get("site"))
     models = SystemModel.objects.filter(site=site)
-    form = forms.TrendUploadForm(request.POST or None, request.FILES or None, models=models)
+    form = forms.TrendUploadForm(
+        request.POST or None,
+        request.FILES or None,
+        models=models,
+        types=bundled_models.offered(),
+        initial={"timezone": site.timezone},
+    )
     if request.method == "POST" and form.is_valid():
         try:
             options = trendfile.options_of(form.options())
+            model = form.cleaned_data["system_model"] or bundled_models.model_for_type(
+                site, form.cleaned_data["system_type"], request.user
+            )
             trend = trendfile.store_trend(
                 site,
-                form.cleaned_data["system_model"],
+                model,
                 form.cleaned_data["name"],
                 form.cleaned_data["file"],
                 request.user,
@@ -69,7 +86,7 @@ def trend_upload(request):
         else:
             messages.success(request, f"{trend.name} was read and stored.")
             return redirect("measured-trend", pk=trend.pk)
-    return render(request, "measured/upload.html", {"form": form, "site": site})
+    return _render(request, site, "measured/upload.html", {"form": form, "site": site})
 
 
 def _variable_choices(trend: Trend) -> list[dict]:
@@ -84,8 +101,9 @@ def _variable_choices(trend: Trend) -> list[dict]:
 @require_GET
 def trend_detail(request, pk: int):
     trend = trend_for(request.user, pk)
-    return render(
+    return _render(
         request,
+        trend.site,
         "measured/trend.html",
         {
             "trend": trend,
@@ -139,8 +157,9 @@ def trend_steps(request, pk: int):
             context["error"] = getattr(exc, "message", None) or str(exc)
         else:
             context.update(loop=loop, steps=found, kpi_names=kpi.ALL_NAMES)
+            zone = clock.zone_of(trend.site)
             context["figures"] = [
-                figure_json(steps.step_figure(series, s, loop)) for s in found[:20]
+                figure_json(steps.step_figure(series, _at(s, zone), loop)) for s in found[:20]
             ]
             other = others.filter(pk=request.GET.get("compare") or 0).first()
             if other is not None:
@@ -151,7 +170,7 @@ def trend_steps(request, pk: int):
     context["replay_fields"] = {
         k: shown[k] for k in (*steps.DEFAULT_LOOP, *steps.DEFAULT_CONTROLLER) if shown[k] != ""
     }
-    return render(request, "measured/steps.html", context)
+    return _render(request, trend.site, "measured/steps.html", context)
 
 
 @login_required
@@ -170,15 +189,27 @@ def trend_replay(request, pk: int):
         result = steps.replay(trend, series, step, loop, controller)
     except (ValueError, trendfile.TrendError, LoopcheckError) as exc:
         context["error"] = getattr(exc, "message", None) or str(exc)
-        return render(request, "measured/replay.html", context, status=400)
+        return _render(request, trend.site, "measured/replay.html", context, status=400)
     context.update(
         loop=loop,
         step=step,
         controller=controller,
         result=result,
-        figure=figure_json(steps.replay_figure(result, loop, step)),
+        figure=figure_json(
+            steps.replay_figure(
+                result,
+                loop,
+                _at(step, clock.zone_of(trend.site)),
+                steps.replay_units(trend, controller),
+            )
+        ),
     )
-    return render(request, "measured/replay.html", context)
+    return _render(request, trend.site, "measured/replay.html", context)
+
+
+def _at(step: dict, zone) -> dict:
+    """The step with its time in the site's time zone, for a figure's title."""
+    return {**step, "time": clock.local(step["time"], zone)}
 
 
 def _compare(trend, other, loop, context) -> list[dict] | None:
@@ -200,10 +231,8 @@ def calibration_new(request, pk: int):
     ]
     context = {
         "trend": trend,
-        "goals": forms.goal_rows(trend),
         "parameters": parameters,
-        "tuner_rows": range(forms.N_TUNERS),
-        "class_rows": range(forms.N_CLASSES),
+        **forms.form_rows(trend, request.POST),
         "post": request.POST,
         "issues": [],
     }
@@ -217,7 +246,7 @@ def calibration_new(request, pk: int):
             messages.success(request, f"{calibration.name} was queued.")
             return redirect("measured-calibration", pk=calibration.pk)
         context["issues"] = issues
-    return render(request, "measured/calibrate.html", context)
+    return _render(request, trend.site, "measured/calibrate.html", context)
 
 
 @login_required
@@ -225,8 +254,9 @@ def calibration_new(request, pk: int):
 def calibration_detail(request, pk: int):
     calibration = calibration_for(request.user, pk)
     result = calibration.result or {}
-    return render(
+    return _render(
         request,
+        calibration.site,
         "measured/calibration.html",
         {
             "c": calibration,

@@ -11,11 +11,19 @@ class Role(models.TextChoices):
     VIEWER = "viewer", "Viewer"
 
 
+def _default_timezone() -> str:
+    """The time zone of the installation (LOOPCHECK_TIME_ZONE), for a site that names none."""
+    return settings.TIME_ZONE
+
+
 class Site(models.Model):
     """A building whose system models and assessments only its members see."""
 
     name = models.CharField(max_length=200, unique=True)
     description = models.TextField(blank=True, default="")
+    # IANA name of the building's local time: pages show times in it (they are stored in UTC)
+    # and a trend's local time stamps are read in it unless the upload says otherwise.
+    timezone = models.CharField(max_length=64, default=_default_timezone)
     created_at = models.DateTimeField(auto_now_add=True)
 
     class Meta:

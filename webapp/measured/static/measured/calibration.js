@@ -11,7 +11,10 @@
         document.getElementById("calibration-bar").style.width = percent + "%";
         var text = percent + " %";
         if (p.stage) text += " · stage " + p.stage;
-        if (p.evaluations) text += " · " + p.evaluations + " simulations";
+        if (p.phase === "fit" && p.evaluations) {
+          text += " · fit: " + p.evaluations + " simulations";
+          if (p.budget) text += " of at most " + p.budget;
+        } else if (p.evaluations) text += " · " + p.evaluations + " simulations";
         document.getElementById("calibration-text").textContent = text;
         card.dataset.percent = String(percent);
         if (p.status === "done" || p.status === "failed") window.location.reload();
