@@ -56,10 +56,16 @@ def test_the_default_calibration_spends_at_most_35_simulations(problem, initiali
     simulations = (result["segment_runs"] - len(validation.segments)) / per_day + 1
     assert simulations == result["simulations"] <= 35
     assert result["screening"][0]["method"] == "jacobian"
+    # the trend is a BMS export in degC and m3/h; the changed parameters come back within 5 %
+    header = problem["trend"].read_text(encoding="utf-8").splitlines()[0]
+    assert "air out [degC]" in header and "flow [m3/h]" in header
     assert result["stages"][0]["uncertainty"]["simulations"] == 0  # the fit's last Jacobian
-    for name, p in result["parameters"].items():
-        if p["identifiable"]:
-            assert p["value"] == pytest.approx(problem["true"][name], rel=0.05), name
+    identified = {n for n, p in result["parameters"].items() if p["identifiable"]}
+    assert {"V_flow_max", "Q_nom", "tau_air_sensor"} <= identified
+    for name in identified:
+        assert result["parameters"][name]["value"] == pytest.approx(
+            problem["true"][name], rel=0.05
+        ), name
 
 
 @pytest.mark.slow
