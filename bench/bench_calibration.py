@@ -23,7 +23,15 @@ loop over fmpy's FMU2Slave (setReal, doStep, getReal) on the same FMU and inputs
 screening of the four tuners on day 1 from their start values (Morris with --trajectories paths
 and one-at-a-time): simulations, wall time and the ranking by mu* with sigma.
 
+With ``--aixcalibuha PYTHON`` (an interpreter of a venv with ``aixcalibuha`` installed,
+``python -m venv /tmp/aix && /tmp/aix/bin/pip install aixcalibuha``) AixCaliBuHA's own default
+calibration runs the same case too (``bench/aixcalibuha_arm.py``: the FMU through ebcpy's
+FMU_API over day 1, the NRMSE of each goal over the same scored stretches, scipy's
+differential evolution with AixCaliBuHA's defaults); its final values are scored with this
+objective and on day 2.
+
     python bench/bench_calibration.py [--hours 48] [--de-cap 2000] [--skip-de] [--skip-fit]
+        [--aixcalibuha /tmp/aix/bin/python]
 
 Prints a table; asserts nothing.
 """
@@ -32,7 +40,9 @@ from __future__ import annotations
 
 import argparse
 import copy
+import json
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -118,6 +128,8 @@ def main() -> None:
     ap.add_argument("--skip-fit", action="store_true", help="only the one-run time and screening")
     ap.add_argument("--trajectories", type=int, default=10, help="Morris paths of the screening")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--aixcalibuha", help="python of a venv with aixcalibuha installed")
+    ap.add_argument("--aix-maxiter", type=int, help="cap AixCaliBuHA's generations (default: its)")
     args = ap.parse_args()
     folder = Path(tempfile.mkdtemp(prefix="bench_calibration_"))
     problem = reheater_problem(folder, hours=args.hours, seed=args.seed)
@@ -141,6 +153,65 @@ def main() -> None:
     if args.skip_fit:
         return
     fit_table(setup, problem, target, args)
+
+
+def aixcalibuha_row(setup, problem, args) -> dict:
+    """AixCaliBuHA's default calibration of day 1 in its own environment (module doc)."""
+    cls = setup.classes[0]
+    obj = Objective(Simulator.from_setup(setup), setup, [(cls.start, cls.stop)], setup.goals)
+    s = setup.series
+    t0 = float(s.t[0])
+    n = int(np.searchsorted(s.t, cls.stop + 1e-6))
+
+    def listed(values) -> list:
+        return [float(v) if np.isfinite(v) else None for v in values[:n]]
+
+    case = {
+        "fmu": str(setup.fmu_path),
+        "fixed": setup.fixed,
+        "step": s.step,
+        "tuners": [
+            {"name": t.name, "low": t.low, "high": t.high, "start": t.start} for t in setup.tuners
+        ],
+        "goals": [{"name": g.name, "simulated": g.simulated} for g in setup.goals],
+        "t": (s.t[:n] - t0).tolist(),
+        "inputs": {var: listed(s.values[p]) for var, p in setup.inputs.items()},
+        "measured": {g.name: listed(s.values[g.measured]) for g in setup.goals},
+        "start": 0.0,
+        "stop": float(s.t[n - 1] - t0),
+        "intervals": [[float(s.t[f] - t0), float(s.t[i1 - 1] - t0)] for _, i1, f in obj.segments],
+    }
+    folder = Path(tempfile.mkdtemp(prefix="bench_aixcalibuha_"))
+    (folder / "case.json").write_text(json.dumps(case), encoding="utf-8")
+    command = [args.aixcalibuha, str(ROOT / "bench" / "aixcalibuha_arm.py")]
+    command += [str(folder / "case.json"), str(folder / "work")]
+    if args.aix_maxiter:
+        command.append(str(args.aix_maxiter))
+    started = time.perf_counter()
+    done = subprocess.run(command, capture_output=True, text=True, check=False)
+    total = time.perf_counter() - started
+    if done.returncode != 0:
+        raise SystemExit(f"the AixCaliBuHA arm failed:\n{done.stderr[-3000:]}")
+    out = json.loads(done.stdout.strip().splitlines()[-1])
+    values = out["values"]
+    scored = obj.objective(obj.nrmse(obj.simulate(values)))
+    validation = Objective(Simulator.from_setup(setup), setup, [setup.validation], setup.goals)
+    return {
+        "label": "AixCaliBuHA default (its differential evolution, own simulation layer)",
+        "total": out["simulations"],
+        "segments": out["simulations"],
+        "wall": out["wall"],
+        "process_wall": total,
+        "screening": 0,
+        "fit": out["simulations"],
+        "uncertainty": 0,
+        "hit": None,
+        "t_hit": None,
+        "objective": scored,
+        "validation": validation.nrmse(validation.simulate(values)),
+        "errors": {k: 100 * (v / problem["true"][k] - 1) for k, v in values.items()},
+        "message": f"whole process {total:.1f} s",
+    }
 
 
 def screening_table(setup, args) -> None:
@@ -204,6 +275,8 @@ def fit_table(setup, problem, target, args) -> None:
                 "message": stage["message"],
             }
         )
+    if args.aixcalibuha:
+        rows.append(aixcalibuha_row(setup, problem, args))
     print()
     print(
         "| method | simulations, all | segment runs | wall s, all | screening | fit | "
@@ -221,21 +294,26 @@ def fit_table(setup, problem, target, args) -> None:
             f"{r['screening']} | {r['fit']} | {r['uncertainty']} | {hit} | {t_hit} | "
             f"{r['objective']:.6f} | {vals} | {err} | {r['message']} |"
         )
-    if len(rows) == 2:
-        ours, de = rows
+    for other in rows[1:]:
         print(
-            f"\nDE / default calibrate, whole runs: {de['total'] / ours['total']:.1f}x "
-            f"simulations, {de['wall'] / ours['wall']:.1f}x wall time"
+            f"\n{other['label']} / default calibrate, whole runs: "
+            f"{other['total'] / rows[0]['total']:.1f}x simulations, "
+            f"{other['wall'] / rows[0]['wall']:.1f}x wall time "
+            f"({other['wall'] / other['total']:.3f} s against "
+            f"{rows[0]['wall'] / rows[0]['total']:.3f} s a simulation)"
         )
+    if len(rows) >= 2 and not args.skip_de:
+        ours, de = rows[:2]
         if ours["hit"] and de["hit"]:
             print(
-                f"to the target: {de['hit'] / ours['hit']:.1f}x simulations, "
+                f"DE / default calibrate to the target: {de['hit'] / ours['hit']:.1f}x simulations, "
                 f"{de['t_hit'] / ours['t_hit']:.1f}x wall time"
             )
-    print(
-        "(scipy's differential evolution on the same objective stands in for AixCaliBuHA's "
-        "default calibration, which runs the FMU through its own simulation layer)"
-    )
+    if not args.aixcalibuha:
+        print(
+            "(scipy's differential evolution on the same objective stands in for AixCaliBuHA's "
+            "default calibration: give --aixcalibuha PYTHON to run AixCaliBuHA itself)"
+        )
 
 
 if __name__ == "__main__":
