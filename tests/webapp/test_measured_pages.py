@@ -282,3 +282,11 @@ def bundled_models_model(people):
     from webapp.measured.bundled_models import model_for_type
 
     return model_for_type(people.site_a, TYPE, people.engineer)
+
+
+def test_a_time_zone_that_does_not_exist_is_refused(db):
+    from django.core.exceptions import ValidationError
+
+    with pytest.raises(ValidationError) as info:
+        Site(name="moon", timezone="Moon/Base").full_clean()
+    assert "'Moon/Base' is not a time zone" in str(info.value)

@@ -2,13 +2,25 @@
 
 from __future__ import annotations
 
+from zoneinfo import ZoneInfo, ZoneInfoNotFoundError
+
 from django.conf import settings
+from django.core.exceptions import ValidationError
 from django.db import models
 
 
 class Role(models.TextChoices):
     ENGINEER = "engineer", "Engineer"
     VIEWER = "viewer", "Viewer"
+
+
+def validate_timezone(value: str) -> None:
+    """An IANA time zone name that this machine's zone database knows."""
+    try:
+        ZoneInfo(value)
+    except (ZoneInfoNotFoundError, ValueError):
+        message = f"'{value}' is not a time zone (an IANA name, e.g. Europe/Berlin)"
+        raise ValidationError(message) from None
 
 
 def _default_timezone() -> str:
@@ -23,7 +35,9 @@ class Site(models.Model):
     description = models.TextField(blank=True, default="")
     # IANA name of the building's local time: pages show times in it (they are stored in UTC)
     # and a trend's local time stamps are read in it unless the upload says otherwise.
-    timezone = models.CharField(max_length=64, default=_default_timezone)
+    timezone = models.CharField(
+        max_length=64, default=_default_timezone, validators=[validate_timezone]
+    )
     created_at = models.DateTimeField(auto_now_add=True)
 
     class Meta:
