@@ -198,6 +198,9 @@ def test_the_calibration_form_keeps_every_row_after_an_error(people, problem):
     assert f'id="goal-{rows[1]["index"]}" value="1">' in page  # left unchecked
     for key in ("held", "warmup", "max_evaluations"):
         assert f'value="{post[key]}"' in page, key
+    start = datetime.fromisoformat(trend.detected["start"].replace("Z", "+00:00"))
+    local = start.astimezone(ZoneInfo(people.site_a.timezone)).strftime("%Y-%m-%d %H:%M:%S %Z")
+    assert f'<span id="trend-start">{local}</span>' in page
 
 
 def test_a_new_site_takes_the_installations_time_zone(db, settings):
