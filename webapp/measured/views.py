@@ -81,7 +81,7 @@ def trend_upload(request):
                 request.user,
                 options=options,
             )
-        except (UploadError, ValueError) as exc:
+        except (UploadError, ValueError, LoopcheckError) as exc:
             form.add_error("file", getattr(exc, "message", None) or str(exc))
         else:
             messages.success(request, f"{trend.name} was read and stored.")
