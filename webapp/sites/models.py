@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+from zoneinfo import ZoneInfo, ZoneInfoNotFoundError
+
 from django.conf import settings
+from django.core.exceptions import ValidationError
 from django.db import models
 
 
@@ -11,11 +14,30 @@ class Role(models.TextChoices):
     VIEWER = "viewer", "Viewer"
 
 
+def validate_timezone(value: str) -> None:
+    """An IANA time zone name that this machine's zone database knows."""
+    try:
+        ZoneInfo(value)
+    except (ZoneInfoNotFoundError, ValueError):
+        message = f"'{value}' is not a time zone (an IANA name, e.g. Europe/Berlin)"
+        raise ValidationError(message) from None
+
+
+def _default_timezone() -> str:
+    """The time zone of the installation (LOOPCHECK_TIME_ZONE), for a site that names none."""
+    return settings.TIME_ZONE
+
+
 class Site(models.Model):
     """A building whose system models and assessments only its members see."""
 
     name = models.CharField(max_length=200, unique=True)
     description = models.TextField(blank=True, default="")
+    # IANA name of the building's local time: pages show times in it (they are stored in UTC)
+    # and a trend's local time stamps are read in it unless the upload says otherwise.
+    timezone = models.CharField(
+        max_length=64, default=_default_timezone, validators=[validate_timezone]
+    )
     created_at = models.DateTimeField(auto_now_add=True)
 
     class Meta:
