@@ -7,7 +7,7 @@ import webapp.sites.models
 
 class Migration(migrations.Migration):
     dependencies = [
-        ("sites", "0001_initial"),
+        ("sites", "0002_invitations_first_password"),
     ]
 
     operations = [
