@@ -254,7 +254,7 @@ def made(tmp_path_factory):
 @pytest.mark.slow
 def test_the_step_and_replay_plots_have_axis_titles_with_units(people, made):
     from tests.webapp.test_measured import upload
-    from tests.webapp.test_measured_replay import CONTROLLER, LOOP, MAPPING, OPTIONS
+    from tests.webapp.test_measured_replay import LOOP, MAPPING, OPTIONS
 
     people.site_a.timezone = "Europe/Berlin"
     people.site_a.save()
@@ -266,18 +266,44 @@ def test_the_step_and_replay_plots_have_axis_titles_with_units(people, made):
     r = c.get(f"/measured/trends/{trend.pk}/steps/", LOOP)
     step = r.context["steps"][0]
     axes = titled_axes(r.context["figures"][0])
-    # the trend's points as the engine reads them: converted to the mapped variables' units
-    assert axes["yaxis"] == f"{LOOP['y']} (K)" and axes["yaxis2"] == f"{LOOP['u']} (%)"
+    # r and y in the step's one unit (the log's: degC), as the table has them; u in %
+    assert step["unit"] == "degC"
+    assert axes["yaxis"] == f"{LOOP['y']} (degC)" and axes["yaxis2"] == f"{LOOP['u']} (%)"
     assert axes["xaxis2"] == "time since the step (min)"
     local = datetime.fromisoformat(step["time"].replace("Z", "+00:00")).astimezone(
         ZoneInfo("Europe/Berlin")
     )
     title = json.loads(r.context["figures"][0])["layout"]["title"]["text"]
     assert title.startswith(f"step at {local.strftime('%Y-%m-%d %H:%M:%S %Z')}")
-    r = c.get(f"/measured/trends/{trend.pk}/steps/replay/", {**LOOP, **CONTROLLER, "step": 0})
+
+
+def test_the_replay_plot_has_axis_titles_in_the_steps_units(people_tx, made):
+    """The replay runs in a worker (the page answers 202 until it has): its figure's axes are
+    titled in the units of the step's own figure."""
+    from tests.webapp.harness import Worker, purge_queue
+    from tests.webapp.test_measured import upload
+    from tests.webapp.test_measured_replay import CONTROLLER, LOOP, MAPPING, OPTIONS, replayed
+
+    model = bundled_models_model(people_tx)
+    model.parameters = dict(made["true"])
+    model.save()
+    trend = mapped(
+        upload(people_tx.site_a, model, people_tx.engineer, made["trend"], OPTIONS), MAPPING
+    )
+    c = client_for(people_tx.viewer)
+    step_axes = titled_axes(
+        c.get(f"/measured/trends/{trend.pk}/steps/", LOOP).context["figures"][0]
+    )
+    purge_queue()
+    worker = Worker(concurrency=1).start()
+    try:
+        query = {**LOOP, **CONTROLLER, "step": 0}
+        r = replayed(c.get, f"/measured/trends/{trend.pk}/steps/replay/", query)
+    finally:
+        worker.stop()
     assert r.status_code == 200, r.context["error"]
     axes = titled_axes(r.context["figure"])
-    assert axes["yaxis"] == f"{LOOP['y']} (K)" and axes["yaxis2"] == f"{LOOP['u']} (%)"
+    assert axes["yaxis"] == step_axes["yaxis"] and axes["yaxis2"] == f"{LOOP['u']} (%)"
     assert axes["xaxis2"] == "time since the step (min)"
 
 

@@ -185,8 +185,8 @@ def step_figure(series: Series, step: dict, loop: dict) -> go.Figure:
     return step_layout(
         figure,
         title,
-        axis_title(loop["y"], units.get(loop["y"])),
-        axis_title(loop["u"], units.get(loop["u"])),
+        axis_title(loop["y"], step.get("unit") or units.get(loop["y"])),
+        axis_title(loop["u"], "%"),
     )
 
 
