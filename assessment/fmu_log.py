@@ -58,3 +58,38 @@ def log_text(log: deque[LogMessage], last: int = 5) -> str:
     worse = [m for m in said if m.status != "OK"]
     msgs = [str(m) for m in (worse or said)[-last:]]
     return ("; the FMU says: " + " | ".join(msgs)) if msgs else ""
+
+
+class SolverLog:
+    """What the ODE solver of model exchange said, counted instead of printed: how many
+    messages, the first and the last with the simulation time (s) they came at."""
+
+    def __init__(self) -> None:
+        self.count = 0
+        self.first: tuple[float, str] | None = None
+        self.last: tuple[float, str] | None = None
+
+    def add(self, t: float, message: str) -> None:
+        self.count += 1
+        entry = (float(t), " ".join(message.split()))
+        if self.first is None:
+            self.first = entry
+        self.last = entry
+
+    def clear(self) -> None:
+        self.count, self.first, self.last = 0, None, None
+
+    def summary(self) -> str:
+        """The tally as a sentence ("" when the solver said nothing)."""
+        if not self.count or self.first is None or self.last is None:
+            return ""
+        first = f"the first at t = {self.first[0]:.6g} s: {self.first[1]}"
+        if self.count == 1:
+            return (
+                f"the solver (CVode) reported 1 message, at t = {self.first[0]:.6g} s: "
+                + (self.first[1])
+            )
+        return (
+            f"the solver (CVode) reported {self.count} messages, {first}; the last at "
+            f"t = {self.last[0]:.6g} s: {self.last[1]}"
+        )

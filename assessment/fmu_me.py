@@ -7,20 +7,129 @@ models and would miss events, while CVode's error control and BDF handle both. C
 steps past a communication point and goes on across the jumps of the inputs there, its error
 control shortening the step, so that its Jacobian is kept; it is restarted where a run starts
 and at events.
+
+The FMI state machine is followed as the standard draws it: after initialisation the event
+mode (an event iteration), then continuous-time mode, where only SetTime, SetContinuousStates,
+the getters and CompletedIntegratorStep are called; at a state or time event back to event
+mode and out again. A model without continuous states is integrated with one dummy state that
+never reaches the FMU. A derivative evaluation that the FMU refuses (a trial state it cannot
+evaluate, e.g. a medium outside its tables) is reported to CVode as recoverable, so that it
+retries with a shorter step; should CVode give up, the step is made once more from a restart
+at its start with a first step of ``RETRY_FIRST_STEP`` of the communication step, and only
+then is it a failure. CVode's own messages are counted (:class:`~assessment.fmu_log.SolverLog`)
+and summarised in failures and warnings, never printed.
 """
 
 from __future__ import annotations
 
+import functools
 import math
-from ctypes import byref, c_double
+from ctypes import byref, c_double, c_int, c_void_p
 from typing import TYPE_CHECKING
+
+import numpy as np
 
 from assessment import sandbox
 from assessment.errors import SimulationError
+from assessment.fmu_log import SolverLog
 from assessment.rawcalls import NoInput, SolverFailed, StateCalls, cvode_step_calls
 
 if TYPE_CHECKING:  # annotations only: assessment.fmu imports this module
     from assessment.fmu import FmuSystem
+
+#: CVode's task: one internal step per call (CV_ONE_STEP of SUNDIALS).
+CV_ONE_STEP = 2
+
+#: CVode's steps within one communication step before it counts as stuck.
+MAX_STEPS = 5000
+
+#: The first step of the retry after CVode gave up, as a share of the communication step.
+RETRY_FIRST_STEP = 1e-4
+
+
+@functools.lru_cache(maxsize=1)
+def _sundials() -> dict:
+    """What of fmpy's SUNDIALS bindings the solver uses (loaded on first use: fmpy.sundials
+    loads the SUNDIALS libraries, which only model exchange needs)."""
+    from fmpy.sundials import CVodeSolver
+    from fmpy.sundials.cvode import CV_ROOT_RETURN, CVode, CVodeGetRootInfo
+    from fmpy.sundials.libraries import sundials_core
+    from fmpy.sundials.nvector_serial import NV_DATA_S
+    from fmpy.sundials.sundials_context import SUNContext_PushErrHandler
+
+    clear = sundials_core.SUNContext_ClearErrHandlers
+    clear.argtypes, clear.restype = [c_void_p], c_int
+    return {
+        "base": CVodeSolver, "root_return": CV_ROOT_RETURN, "cvode": CVode,
+        "root_info": CVodeGetRootInfo, "data": NV_DATA_S, "clear": clear,
+        "push": SUNContext_PushErrHandler,
+    }  # fmt: skip
+
+
+def _rhs(solver, t, y, ydot) -> int:
+    """CVode's right-hand side: 0, 1 (recoverable: the FMU refused these states, CVode tries
+    a shorter step) or -1 (another call failed: CVode stops)."""
+    calls, data = solver.calls, _sundials()["data"]
+    solver.t_last = t
+    calls.set_time(t)
+    if solver.discrete:
+        data(ydot)[0] = 0.0
+        return 0 if calls.failed is None else -1
+    calls.set_x(data(y), solver.nx)
+    if calls.failed is not None:
+        return -1
+    return 0 if calls.get_dx(data(ydot), solver.nx) else 1
+
+
+def _one_step(solver, t_next: float) -> tuple[bool, np.ndarray, float]:
+    """One internal step of CVode towards t_next (never past the stop time set): (a state
+    event?, the roots, the time reached). One step, not all up to t_next, so that the FMU
+    hears of every completed integrator step. RuntimeError when CVode fails."""
+    sd = _sundials()
+    if not solver.discrete:
+        solver.get_x(solver.px, solver.nx)
+    tret = c_double(0.0)
+    flag = sd["cvode"](solver.cvode_mem, t_next, solver.x, byref(tret), CV_ONE_STEP)
+    if not solver.discrete:
+        solver.set_x(solver.px, solver.nx)
+    roots = np.zeros(solver.nz, dtype=np.int32)
+    if flag == sd["root_return"]:
+        sd["root_info"](solver.cvode_mem, np.ctypeslib.as_ctypes(roots))
+    elif flag < 0:
+        said = solver.error_info[3] if solver.error_info else f"flag {flag}"
+        raise RuntimeError(f"CVode: {' '.join(said.split())}")
+    return flag == sd["root_return"], roots, tret.value
+
+
+@functools.lru_cache(maxsize=1)
+def _solver_class() -> type:
+    """fmpy's CVodeSolver with our right-hand side, one internal step per call and an error
+    handler that counts instead of printing."""
+    sd = _sundials()
+
+    class Solver(sd["base"]):
+        """CVode over the FMU: a refused derivative evaluation is a recoverable failure of the
+        right-hand side (CVode retries shorter), any other refused call stops it; its error
+        messages go to ``log`` (SUNDIALS's default handler, which prints, is removed)."""
+
+        def __init__(self, *args, calls: StateCalls, log: SolverLog, **kwargs):
+            self.calls, self.log, self.t_last = calls, log, math.nan
+            super().__init__(*args, **kwargs)
+            sd["clear"](self.sunctx)
+            sd["push"](self.sunctx, self.ehfun_, None)
+
+        def f(self, t, y, ydot, user_data):
+            return _rhs(self, t, y, ydot)
+
+        def step(self, t, tNext):  # noqa: N803 - fmpy's name
+            return _one_step(self, tNext)
+
+        def ehfun(self, line, func, file, msg, err_code, err_user_data, sunctx) -> None:
+            super().ehfun(line, func, file, msg, err_code, err_user_data, sunctx)
+            t = self.t_last if math.isfinite(self.t_last) else self.calls.time
+            self.log.add(t, msg.decode("utf-8", "replace") if msg else "")
+
+    return Solver
 
 
 class ModelExchange:
@@ -38,6 +147,10 @@ class ModelExchange:
         self._needs_completed_step = False
         self.fresh = True  # the next step restarts the solver
         self.next_event_time: float | None = None
+        #: CVode's messages since the last run started (see :meth:`start`).
+        self.log = SolverLog()
+        #: Derivative evaluations the FMU refused that CVode recovered from, this run.
+        self.recovered = 0
 
     @property
     def tolerance(self) -> float:
@@ -54,22 +167,24 @@ class ModelExchange:
 
     def start(self, t0: float) -> None:
         """After initialisation: the first event iteration, continuous-time mode, the solver."""
+        self.log.clear()
+        self.recovered = 0
         self._event_iteration()
         self._inst.fmu.enterContinuousTimeMode()
         self._ensure_solver(t0)
         self.fresh = True
 
+    @property
+    def nx(self) -> int:
+        """The FMU's number of continuous states (CVode integrates a dummy one when 0)."""
+        return int(self._inst.md.numberOfContinuousStates)
+
     def _ensure_solver(self, t0: float) -> None:
         md = self._inst.md
         comp = self._inst.component_address()
         if self._solver is None or self._component != comp:
-            # Here, not at the top: fmpy.sundials loads the SUNDIALS libraries and costs
-            # 20-40 ms on top of fmpy's own import (measured on the development machine);
-            # only model exchange needs it.
-            from fmpy.sundials import CVodeSolver
-
             calls = StateCalls(self._inst)
-            self._solver = CVodeSolver(
+            self._solver = _solver_class()(
                 nx=md.numberOfContinuousStates,
                 nz=md.numberOfEventIndicators,
                 get_x=calls.get_x,
@@ -82,6 +197,8 @@ class ModelExchange:
                 startTime=t0,
                 relativeTolerance=self.tolerance,
                 maxNumSteps=5000,
+                calls=calls,
+                log=self.log,
             )
             self._calls, self._component = calls, comp
 
@@ -110,25 +227,41 @@ class ModelExchange:
         # Jacobian (a restart would compute it anew by finite differences, one evaluation
         # per state, at every communication point). Should it fail on a jump, the step is
         # made again from a restart at t.
-        calls, nx = self._calls, self._solver.nx
-        saved = (c_double * nx)()
-        calls.get_x(saved, nx)
-        cvode_step_calls()[2](self._solver.cvode_mem, t + h)
+        calls, nx = self._calls, self.nx
+        saved = (c_double * max(nx, 1))()
+        if nx:
+            calls.get_x(saved, nx)
         try:
             self._integrate(t, t + h)
         except SolverFailed:
+            # Once more from the start of the step, with a short first step: CVode's own
+            # retries keep its step history, which may be what cannot be evaluated.
+            calls.failed = calls.dx_failed = None
             calls.set_time(t)
-            calls.set_x(saved, nx)
-            self._restart(t)
+            if nx:
+                calls.set_x(saved, nx)
+            self._restart(t, first_step=RETRY_FIRST_STEP * h)
             try:
                 self._integrate(t, t + h)
             except SolverFailed as exc:
-                raise self.system.failure(exc.args[0], exc.args[1]) from exc
+                raise self.system.failure(self._reason(exc.args[0]), exc.args[1]) from exc
+
+    def _reason(self, what: str) -> str:
+        """What failed, with the derivative evaluations refused and CVode's messages."""
+        said = self.log.summary()
+        return what + (f" ({said})" if said else "")
 
     def _integrate(self, t: float, t_end: float) -> None:
         """CVode from t to t_end with the FMU's events; SolverFailed when CVode gives up."""
-        time = t
+        time, steps = t, 0
         while time < t_end and not math.isclose(time, t_end, rel_tol=1e-12, abs_tol=1e-12):
+            steps += 1
+            if steps > MAX_STEPS:
+                raise SolverFailed(
+                    f"the solver took {MAX_STEPS} steps within one communication step "
+                    f"({t:g}..{t_end:g} s) and reached t = {time:.9g} s only",
+                    time,
+                )
             target, time_event = t_end, False
             ne = self.next_event_time
             if ne is not None and ne <= t_end + 1e-12 * max(1.0, abs(t_end)):
@@ -142,12 +275,18 @@ class ModelExchange:
         """One CVode step towards ``target``: (the time reached, whether a state event or the
         FMU's completed step asks for event mode)."""
         calls = self._calls
+        cvode_step_calls()[2](self._solver.cvode_mem, target)  # re-armed: cleared once reached
         try:
             returned, roots, time = self._solver.step(time, target)
         except RuntimeError as exc:  # CVode's error: the step could not be made
-            calls.failed = None
-            raise SolverFailed(str(exc), time) from exc
-        state_event = returned and bool(roots.any())  # not the stop time's return
+            what = calls.failed or calls.dx_failed
+            calls.failed = calls.dx_failed = None
+            why = f"{what}, and the solver gave up" if what else "the solver gave up"
+            raise SolverFailed(f"{why}: {exc}", time) from exc
+        if calls.dx_failed is not None:  # refused at a trial point only: CVode went shorter
+            self.recovered += 1
+            calls.dx_failed = None
+        state_event = returned and bool(roots.any())
         calls.set_time(time)
         step_event = False
         if self._needs_completed_step:
@@ -156,7 +295,7 @@ class ModelExchange:
                 raise self.system.failure("the FMU requested termination", time)
         if calls.failed:
             what, calls.failed = calls.failed, None
-            raise self.system.failure(what, time)
+            raise self.system.failure(self._reason(what), time)
         return time, state_event or step_event
 
     def _handle_event(self, time: float) -> None:
@@ -171,12 +310,14 @@ class ModelExchange:
             raise self.system.failure(str(exc), time) from exc
         self._restart(time)
 
-    def _restart(self, time: float) -> None:
+    def _restart(self, time: float, *, first_step: float | None = None) -> None:
         """Restart CVode at ``time`` (inputs changed, or an event) with the step it last took
-        as its first: its own estimate of a first step costs several evaluations each time."""
+        as its first (its own estimate of a first step costs several evaluations each time),
+        or with ``first_step`` (s)."""
         solver, last = self._solver, c_double()
         get_last, set_init, _ = cvode_step_calls()
         get_last(solver.cvode_mem, byref(last))
         solver.reset(time)
-        if last.value > 0:
-            set_init(solver.cvode_mem, last.value)
+        step = first_step if first_step is not None else last.value
+        if step > 0:
+            set_init(solver.cvode_mem, step)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import ctypes
 import functools
+import math
 from collections.abc import Callable
 from ctypes import POINTER, c_double, c_int, c_size_t, c_uint, c_void_p
 from typing import TYPE_CHECKING
@@ -135,7 +136,9 @@ class StateCalls:
     """The calls CVode's right-hand side and root functions make, straight to the FMU's C
     functions (fmpy's checked wrappers cost several times the model's own work per call).
     A failing status cannot raise inside the solver's callback: it is kept in ``failed``
-    (a phrase) for the step to raise."""
+    (a phrase) for the step to raise; a failed derivative evaluation in ``dx_failed`` (the
+    right-hand side reports it to CVode as recoverable). Each call returns whether it
+    succeeded."""
 
     def __init__(self, inst: FmuInstance):
         f, fmi = inst.fmu._functions, inst.fmi
@@ -160,16 +163,38 @@ class StateCalls:
         enter_event, terminate = flag(), flag()
         self.failed: str | None = None
 
-        def check(status: int, what: str) -> None:
-            if status > 1 and self.failed is None:
-                self.failed = f"{what} returned {STATUS[min(status, 5)]}"
+        def check(status: int, what: str) -> bool:
+            if status > 1:
+                if self.failed is None:
+                    self.failed = f"{what} returned {STATUS[min(status, 5)]}"
+                return False
+            return True
 
-        self.set_time = lambda t: check(set_time(comp, t), "setting the time")
+        self.time = math.nan  # the last time set (s)
+
+        def set_time_checked(t: float) -> bool:
+            self.time = t
+            return check(set_time(comp, t), "setting the time")
+
+        self.set_time = set_time_checked
         self.set_x = lambda x, n: check(set_x(comp, x, n), "setting the states")
         self.get_x = lambda x, n: check(get_x(comp, x, n), "reading the states")
-        self.get_dx = lambda dx, n: check(get_dx(comp, dx, n), "reading the derivatives")
         self.get_z = lambda z, n: check(get_z(comp, z, n), "reading the event indicators")
         self.get_nominals = lambda x, n: check(get_nominals(comp, x, n), "reading the nominals")
+        #: Failed derivative evaluations since the last look: the solver retries those with a
+        #: shorter step (a trial step the model cannot evaluate), so they are no failure yet.
+        self.dx_failures = 0
+
+        def get_dx_checked(dx, n) -> bool:
+            status = get_dx(comp, dx, n)
+            if status > 1:
+                self.dx_failures += 1
+                self.dx_failed = f"reading the derivatives returned {STATUS[min(status, 5)]}"
+                return False
+            return True
+
+        self.dx_failed: str | None = None
+        self.get_dx = get_dx_checked
 
         def completed_step() -> tuple[bool, bool]:
             check(completed(comp, 0, enter_event, terminate), "completedIntegratorStep")

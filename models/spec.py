@@ -101,6 +101,18 @@ class ModelSpec:
     sampled: bool = False
     checks_outputs: bool = False  # the C file implements model_check_outputs
     log_categories: tuple[str, ...] = ()  # declared in the model description
+    #: The C file implements model_check_derivatives (model exchange may fail to evaluate).
+    checks_derivatives: bool = False
+    #: The C file implements model_event_update (and model_event_indicators when
+    #: event_indicators names locals whose sign changes are state events).
+    events: bool = False
+    #: Messages go out only while their category is switched on (fmi2SetDebugLogging), errors
+    #: too, as some tools' FMUs do; else errors always and the rest with logging on.
+    log_filtered: bool = False
+    #: The FMU refuses to run past the stop time of its default experiment, as FMUs of some
+    #: tools do.
+    stops_at_stop_time: bool = False
+    event_indicators: tuple[str, ...] = ()
 
     @property
     def states(self) -> list[Variable]:
@@ -183,6 +195,11 @@ def load_spec(name: str | Path, *, directory: Path | None = None) -> ModelSpec:
         sampled=sampled,
         checks_outputs=bool(raw.get("checks_outputs", False)),
         log_categories=tuple(raw.get("log_categories", ())),
+        checks_derivatives=bool(raw.get("checks_derivatives", False)),
+        events=bool(raw.get("events", False)),
+        log_filtered=bool(raw.get("log_filtered", False)),
+        stops_at_stop_time=bool(raw.get("stops_at_stop_time", False)),
+        event_indicators=tuple(raw.get("event_indicators", ())),
     )
 
 
@@ -297,6 +314,15 @@ def generate_header(spec: ModelSpec) -> str:
         lines.append("#define MODEL_SAMPLED 1")
     if spec.checks_outputs:
         lines.append("#define MODEL_CHECKS_OUTPUTS 1")
+    if spec.checks_derivatives:
+        lines.append("#define MODEL_CHECKS_DERIVATIVES 1")
+    if spec.events:
+        lines.append("#define MODEL_EVENTS 1")
+    lines.append(f"#define N_EVENT_INDICATORS {len(spec.event_indicators)}")
+    lines += _log_header(spec)
+    if spec.stops_at_stop_time:
+        stop = float(spec.default_experiment["stopTime"])
+        lines.append(f"#define MODEL_STOP_TIME {_c_double(stop)}")
     lines += [f"#define VR_{v.c_name} {v.vr}" for v in spec.variables]
     starts = ", ".join(_c_double(v.start if v.start is not None else 0.0) for v in spec.variables)
     kinds = "".join(v.kind for v in spec.variables)
@@ -328,6 +354,26 @@ def generate_header(spec: ModelSpec) -> str:
         "",
     ]
     return "\n".join(lines)
+
+
+def _log_header(spec: ModelSpec) -> list[str]:
+    """The log categories for the glue: their names, the one errors and the one other messages
+    are logged under (the first whose name says error, status or level 1; "logAll" or the
+    last), and whether messages are filtered by them."""
+    names = list(spec.log_categories) or ["logStatusError", "logAll"]
+    error = next(
+        (i for i, n in enumerate(names) if re.search(r"error|status|level1$", n, re.I)), 0
+    )
+    info = names.index("logAll") if "logAll" in names else len(names) - 1
+    lines = [
+        f"#define N_LOG_CATEGORIES {len(names)}",
+        f"#define LOG_ERROR_CATEGORY {error}",
+        f"#define LOG_INFO_CATEGORY {info}",
+        "#define LOG_CATEGORY_NAMES {" + ", ".join(json.dumps(n) for n in names) + "}",
+    ]
+    if spec.log_filtered:
+        lines.append("#define LOG_FILTERED 1")
+    return lines
 
 
 def _variable_attributes(v: Variable) -> str:
@@ -454,7 +500,7 @@ def _xml_fmi2(spec: ModelSpec) -> str:
     out = [
         '<?xml version="1.0" encoding="UTF-8"?>',
         f'<fmiModelDescription fmiVersion="2.0"{_header_attrs(spec)}'
-        f' guid="{spec.guid}" numberOfEventIndicators="0">',
+        f' guid="{spec.guid}" numberOfEventIndicators="{len(spec.event_indicators)}">',
     ]
     if not spec.sampled:
         out.append(
@@ -533,6 +579,10 @@ def _xml_fmi3(spec: ModelSpec) -> str:
         f'    <InitialUnknown valueReference="{v.vr}"/>'
         for v in spec.variables
         if v.kind in ("o", "x", "d")
+    ]
+    out += [
+        f'    <EventIndicator valueReference="{spec.variable(n).vr}"/>'
+        for n in spec.event_indicators
     ]
     out.append("  </ModelStructure>")
     out.append("</fmiModelDescription>")

@@ -5,11 +5,11 @@
 
 #define INST ((Instance *)c)
 
-static void log_fmi2(Instance *inst, int is_error, const char *message) {
+static void log_fmi2(Instance *inst, int is_error, const char *category, const char *message) {
     const fmi2CallbackFunctions *cb = inst->callbacks;
     if (cb && cb->logger)
-        cb->logger(cb->componentEnvironment, inst->name, is_error ? fmi2Error : fmi2OK,
-                   is_error ? "logStatusError" : "logAll", "%s", message);
+        cb->logger(cb->componentEnvironment, inst->name, is_error ? fmi2Error : fmi2OK, category,
+                   "%s", message);
 }
 
 /* Reject calls on a missing instance or one that failed before. */
@@ -32,10 +32,8 @@ const char *fmi2GetVersion(void) { return fmi2Version; }
 
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
                                const fmi2String categories[]) {
-    (void)nCategories;
-    (void)categories;
     if (!c) return fmi2Error;
-    INST->logging_on = loggingOn ? 1 : 0;
+    rt_set_debug_logging(INST, loggingOn, nCategories, categories);
     return fmi2OK;
 }
 
@@ -49,7 +47,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     if (!inst) return NULL;
     inst->callbacks = functions;
     inst->log = log_fmi2;
-    inst->logging_on = loggingOn ? 1 : 0;
+    rt_set_debug_logging(inst, loggingOn, 0, NULL);
     if (!fmuGUID || strcmp(fmuGUID, MODEL_GUID) != 0) {
         rt_log(inst, 1, "GUID %s does not match this binary (%s)", fmuGUID ? fmuGUID : "(null)",
                MODEL_GUID);
@@ -231,27 +229,41 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
     return fmi2Error;
 }
 
-/* ---- model exchange ---- */
+/* ---- model exchange ----
+ * Every call checks the mode it is allowed in by the standard's state machine (as the FMI
+ * Reference-FMUs do): an illegal call logs "Illegal call sequence" and fails the instance. */
+
+#define ALLOW(fn, modes)                                                                     \
+    do {                                                                                     \
+        if (!c) return fmi2Error;                                                            \
+        if (!rt_allowed(INST, fn, modes)) return fmi2Error;                                  \
+    } while (0)
+#define SIZE_OK(fn, what, n, expected)                                                       \
+    do {                                                                                     \
+        if (!rt_size_ok(INST, fn, what, n, expected)) return fmi2Error;                      \
+    } while (0)
+#define READABLE (IN_INITIALIZATION | IN_EVENT | IN_CONTINUOUS_TIME | IN_TERMINATED)
 
 fmi2Status fmi2EnterEventMode(fmi2Component c) {
-    CHECK("fmi2EnterEventMode");
+    ALLOW("fmi2EnterEventMode", IN_EVENT | IN_CONTINUOUS_TIME);
     INST->mode = MODE_EVENT;
     return fmi2OK;
 }
 
 fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info) {
-    CHECK("fmi2NewDiscreteStates");
+    ALLOW("fmi2NewDiscreteStates", IN_EVENT);
+    double next = rt_event_update(INST);
     info->newDiscreteStatesNeeded = fmi2False;
     info->terminateSimulation = fmi2False;
     info->nominalsOfContinuousStatesChanged = fmi2False;
     info->valuesOfContinuousStatesChanged = fmi2False;
-    info->nextEventTimeDefined = fmi2False;
-    info->nextEventTime = 0.0;
+    info->nextEventTimeDefined = isfinite(next) ? fmi2True : fmi2False;
+    info->nextEventTime = isfinite(next) ? next : 0.0;
     return fmi2OK;
 }
 
 fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) {
-    CHECK("fmi2EnterContinuousTimeMode");
+    ALLOW("fmi2EnterContinuousTimeMode", IN_EVENT);
     INST->mode = MODE_CONTINUOUS_TIME;
     return fmi2OK;
 }
@@ -261,7 +273,7 @@ fmi2Status fmi2CompletedIntegratorStep(fmi2Component c,
                                        fmi2Boolean *enterEventMode,
                                        fmi2Boolean *terminateSimulation) {
     (void)noSetFMUStatePriorToCurrentPoint;
-    CHECK("fmi2CompletedIntegratorStep");
+    ALLOW("fmi2CompletedIntegratorStep", IN_CONTINUOUS_TIME);
     if (model_record_inputs(&INST->m, INST->time) != 0) return fail(INST);
     *enterEventMode = fmi2False;
     *terminateSimulation = fmi2False;
@@ -269,49 +281,45 @@ fmi2Status fmi2CompletedIntegratorStep(fmi2Component c,
 }
 
 fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) {
-    CHECK("fmi2SetTime");
+    ALLOW("fmi2SetTime", IN_EVENT | IN_CONTINUOUS_TIME);
+    if (!rt_within_stop_time(INST, time, "fmi2SetTime")) return fmi2Error;
     INST->time = time;
     INST->dirty = 1;
     return fmi2OK;
 }
 
 fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx) {
-    CHECK("fmi2SetContinuousStates");
-    if (nx != N_STATES) {
-        rt_log(INST, 1, "fmi2SetContinuousStates: %zu states given, the model has %d", nx,
-               N_STATES);
-        return fmi2Error;
-    }
+    ALLOW("fmi2SetContinuousStates", IN_CONTINUOUS_TIME);
+    SIZE_OK("fmi2SetContinuousStates", "nx", nx, N_STATES);
     for (int i = 0; i < N_STATES; i++) INST->m.v[STATE_VRS[i]] = x[i];
     INST->dirty = 1;
     return fmi2OK;
 }
 
 fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx) {
-    CHECK("fmi2GetDerivatives");
-    if (nx != N_STATES) return fmi2Error;
-    rt_update(INST);
-    for (int i = 0; i < N_STATES; i++) derivatives[i] = INST->m.v[DERIVATIVE_VRS[i]];
-    return fmi2OK;
+    ALLOW("fmi2GetDerivatives", READABLE);
+    SIZE_OK("fmi2GetDerivatives", "nx", nx, N_STATES);
+    return rt_get_derivatives(INST, derivatives) == 0 ? fmi2OK : fmi2Error;
 }
 
 fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni) {
-    (void)eventIndicators;
-    CHECK("fmi2GetEventIndicators");
-    return ni == 0 ? fmi2OK : fmi2Error;
+    ALLOW("fmi2GetEventIndicators", READABLE);
+    SIZE_OK("fmi2GetEventIndicators", "ni", ni, N_EVENT_INDICATORS);
+    rt_event_indicators(INST, eventIndicators);
+    return fmi2OK;
 }
 
 fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
-    CHECK("fmi2GetContinuousStates");
-    if (nx != N_STATES) return fmi2Error;
+    ALLOW("fmi2GetContinuousStates", READABLE);
+    SIZE_OK("fmi2GetContinuousStates", "nx", nx, N_STATES);
     for (int i = 0; i < N_STATES; i++) x[i] = INST->m.v[STATE_VRS[i]];
     return fmi2OK;
 }
 
 fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[],
                                              size_t nx) {
-    CHECK("fmi2GetNominalsOfContinuousStates");
-    if (nx != N_STATES) return fmi2Error;
+    ALLOW("fmi2GetNominalsOfContinuousStates", READABLE | IN_INSTANTIATED);
+    SIZE_OK("fmi2GetNominalsOfContinuousStates", "nx", nx, N_STATES);
     for (int i = 0; i < N_STATES; i++) x_nominal[i] = STATE_NOMINALS[i];
     return fmi2OK;
 }

@@ -5,10 +5,9 @@
 
 #define INST ((Instance *)instance)
 
-static void log_fmi3(Instance *inst, int is_error, const char *message) {
+static void log_fmi3(Instance *inst, int is_error, const char *category, const char *message) {
     fmi3LogMessageCallback cb = (fmi3LogMessageCallback)inst->callbacks;
-    if (cb) cb(inst->env, is_error ? fmi3Error : fmi3OK, is_error ? "logStatusError" : "logAll",
-               message);
+    if (cb) cb(inst->env, is_error ? fmi3Error : fmi3OK, category, message);
 }
 
 #define CHECK(fn)                                                                            \
@@ -34,10 +33,8 @@ const char *fmi3GetVersion(void) { return fmi3Version; }
 
 fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn,
                                size_t nCategories, const fmi3String categories[]) {
-    (void)nCategories;
-    (void)categories;
     if (!instance) return fmi3Error;
-    INST->logging_on = loggingOn ? 1 : 0;
+    rt_set_debug_logging(INST, loggingOn, nCategories, categories);
     return fmi3OK;
 }
 
@@ -49,7 +46,7 @@ static Instance *instantiate(fmi3String instanceName, fmi3String token, int is_c
     inst->env = env;
     inst->callbacks = (const void *)logMessage;
     inst->log = log_fmi3;
-    inst->logging_on = loggingOn ? 1 : 0;
+    rt_set_debug_logging(inst, loggingOn, 0, NULL);
     if (!token || strcmp(token, MODEL_GUID) != 0) {
         rt_log(inst, 1, "instantiation token %s does not match this binary (%s)",
                token ? token : "(null)", MODEL_GUID);
@@ -150,7 +147,11 @@ fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
 
 fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
     CHECK("fmi3EnterEventMode");
-    if (INST->is_cs) return unsupported(instance, "event mode in co-simulation");
+    if (INST->mode != MODE_EVENT && INST->mode != MODE_CONTINUOUS_TIME) {
+        rt_log(INST, 1, "fmi3EnterEventMode: Illegal call sequence (not allowed in %s mode).",
+               rt_mode_name(INST->mode));
+        return fail(INST);
+    }
     INST->mode = MODE_EVENT;
     return fmi3OK;
 }
@@ -490,26 +491,40 @@ fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance instance) {
     return fmi3OK;
 }
 
+#define ALLOW(fn, modes)                                                                     \
+    do {                                                                                     \
+        if (!instance) return fmi3Error;                                                     \
+        if (!rt_allowed(INST, fn, modes)) return fmi3Error;                                  \
+    } while (0)
+#define SIZE_OK(fn, what, n, expected)                                                       \
+    do {                                                                                     \
+        if (!rt_size_ok(INST, fn, what, n, expected)) return fmi3Error;                      \
+    } while (0)
+#define READABLE (IN_INITIALIZATION | IN_EVENT | IN_CONTINUOUS_TIME | IN_TERMINATED)
+
 fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discreteStatesNeedUpdate,
                                     fmi3Boolean *terminateSimulation,
                                     fmi3Boolean *nominalsOfContinuousStatesChanged,
                                     fmi3Boolean *valuesOfContinuousStatesChanged,
                                     fmi3Boolean *nextEventTimeDefined,
                                     fmi3Float64 *nextEventTime) {
-    CHECK("fmi3UpdateDiscreteStates");
+    ALLOW("fmi3UpdateDiscreteStates", IN_EVENT);
+    double next = rt_event_update(INST);
     *discreteStatesNeedUpdate = fmi3False;
     *terminateSimulation = fmi3False;
     *nominalsOfContinuousStatesChanged = fmi3False;
     *valuesOfContinuousStatesChanged = fmi3False;
-    *nextEventTimeDefined = fmi3False;
-    *nextEventTime = 0.0;
+    *nextEventTimeDefined = isfinite(next) ? fmi3True : fmi3False;
+    *nextEventTime = isfinite(next) ? next : 0.0;
     return fmi3OK;
 }
 
-/* ---- model exchange ---- */
+/* ---- model exchange ----
+ * Every call checks the mode it is allowed in by the standard's state machine (as the FMI
+ * Reference-FMUs do): an illegal call logs "Illegal call sequence" and fails the instance. */
 
 fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance) {
-    CHECK("fmi3EnterContinuousTimeMode");
+    ALLOW("fmi3EnterContinuousTimeMode", IN_EVENT);
     INST->mode = MODE_CONTINUOUS_TIME;
     return fmi3OK;
 }
@@ -519,7 +534,7 @@ fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
                                        fmi3Boolean *enterEventMode,
                                        fmi3Boolean *terminateSimulation) {
     (void)noSetFMUStatePriorToCurrentPoint;
-    CHECK("fmi3CompletedIntegratorStep");
+    ALLOW("fmi3CompletedIntegratorStep", IN_CONTINUOUS_TIME);
     if (model_record_inputs(&INST->m, INST->time) != 0) return fail(INST);
     *enterEventMode = fmi3False;
     *terminateSimulation = fmi3False;
@@ -527,7 +542,8 @@ fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
 }
 
 fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time) {
-    CHECK("fmi3SetTime");
+    ALLOW("fmi3SetTime", IN_EVENT | IN_CONTINUOUS_TIME);
+    if (!rt_within_stop_time(INST, time, "fmi3SetTime")) return fmi3Error;
     INST->time = time;
     INST->dirty = 1;
     return fmi3OK;
@@ -535,12 +551,8 @@ fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time) {
 
 fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 continuousStates[],
                                    size_t nContinuousStates) {
-    CHECK("fmi3SetContinuousStates");
-    if (nContinuousStates != N_STATES) {
-        rt_log(INST, 1, "fmi3SetContinuousStates: %zu states given, the model has %d",
-               nContinuousStates, N_STATES);
-        return fmi3Error;
-    }
+    ALLOW("fmi3SetContinuousStates", IN_CONTINUOUS_TIME);
+    SIZE_OK("fmi3SetContinuousStates", "nContinuousStates", nContinuousStates, N_STATES);
     for (int i = 0; i < N_STATES; i++) INST->m.v[STATE_VRS[i]] = continuousStates[i];
     INST->dirty = 1;
     return fmi3OK;
@@ -548,39 +560,41 @@ fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 cont
 
 fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 derivatives[],
                                              size_t nContinuousStates) {
-    CHECK("fmi3GetContinuousStateDerivatives");
-    if (nContinuousStates != N_STATES) return fmi3Error;
-    rt_update(INST);
-    for (int i = 0; i < N_STATES; i++) derivatives[i] = INST->m.v[DERIVATIVE_VRS[i]];
-    return fmi3OK;
+    ALLOW("fmi3GetContinuousStateDerivatives", READABLE);
+    SIZE_OK("fmi3GetContinuousStateDerivatives", "nContinuousStates", nContinuousStates,
+            N_STATES);
+    return rt_get_derivatives(INST, derivatives) == 0 ? fmi3OK : fmi3Error;
 }
 
 fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndicators[],
                                   size_t nEventIndicators) {
-    (void)eventIndicators;
-    CHECK("fmi3GetEventIndicators");
-    return nEventIndicators == 0 ? fmi3OK : fmi3Error;
+    ALLOW("fmi3GetEventIndicators", READABLE);
+    SIZE_OK("fmi3GetEventIndicators", "nEventIndicators", nEventIndicators,
+            N_EVENT_INDICATORS);
+    rt_event_indicators(INST, eventIndicators);
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuousStates[],
                                    size_t nContinuousStates) {
-    CHECK("fmi3GetContinuousStates");
-    if (nContinuousStates != N_STATES) return fmi3Error;
+    ALLOW("fmi3GetContinuousStates", READABLE);
+    SIZE_OK("fmi3GetContinuousStates", "nContinuousStates", nContinuousStates, N_STATES);
     for (int i = 0; i < N_STATES; i++) continuousStates[i] = INST->m.v[STATE_VRS[i]];
     return fmi3OK;
 }
 
 fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[],
                                              size_t nContinuousStates) {
-    CHECK("fmi3GetNominalsOfContinuousStates");
-    if (nContinuousStates != N_STATES) return fmi3Error;
+    ALLOW("fmi3GetNominalsOfContinuousStates", READABLE | IN_INSTANTIATED);
+    SIZE_OK("fmi3GetNominalsOfContinuousStates", "nContinuousStates", nContinuousStates,
+            N_STATES);
     for (int i = 0; i < N_STATES; i++) nominals[i] = STATE_NOMINALS[i];
     return fmi3OK;
 }
 
 fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators) {
     if (!instance) return fmi3Error;
-    *nEventIndicators = 0;
+    *nEventIndicators = N_EVENT_INDICATORS;
     return fmi3OK;
 }
 

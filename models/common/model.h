@@ -66,6 +66,25 @@ int model_record_inputs(Model *m, double time);
 int model_check_outputs(const Model *m, char *msg, size_t msg_size);
 #endif
 
+#ifdef MODEL_CHECKS_DERIVATIVES
+/* Called before the derivatives are read in model exchange: returns 0, or -1 with a reason
+ * in msg when the model cannot evaluate them at the current states (the read then returns an
+ * error with that reason logged, and the instance stays usable). */
+int model_check_derivatives(const Model *m, char *msg, size_t msg_size);
+#endif
+
+#ifdef MODEL_EVENTS
+#if N_EVENT_INDICATORS > 0
+/* The N_EVENT_INDICATORS event indicators at the current values: a change of sign of one of
+ * them is a state event. */
+void model_event_indicators(const Model *m, double *z);
+#endif
+/* Event mode at `time` (after initialization, at state and time events; in co-simulation at
+ * every communication point): update the discrete variables. Returns the time of the next
+ * time event, or INFINITY. */
+double model_event_update(Model *m, double time);
+#endif
+
 #ifdef MODEL_SAMPLED
 /* A sampled (discrete-time) model, e.g. a controller: called by doStep from `time` to
  * `time + h` after model_evaluate has computed the outputs at `time` from the inputs set

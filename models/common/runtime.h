@@ -26,7 +26,9 @@ typedef enum {
 } Mode;
 
 struct Instance;
-typedef void (*LogFunction)(struct Instance *inst, int is_error, const char *message);
+typedef void (*LogFunction)(struct Instance *inst, int is_error, const char *category,
+                            const char *message);
+static const char *const LOG_CATEGORIES[N_LOG_CATEGORIES] = LOG_CATEGORY_NAMES;
 
 typedef struct Instance {
     Model m;
@@ -40,6 +42,7 @@ typedef struct Instance {
     void *env; /* the importer's instance environment (FMI 3) */
     const void *callbacks;
     int logging_on;
+    unsigned log_mask; /* bit i: category LOG_CATEGORIES[i] is switched on */
 } Instance;
 
 typedef struct {
@@ -52,19 +55,70 @@ typedef struct {
 
 static void rt_log(Instance *inst, int is_error, const char *fmt, ...) {
     if (!inst || !inst->log) return;
+    int category = is_error ? LOG_ERROR_CATEGORY : LOG_INFO_CATEGORY;
+#ifdef LOG_FILTERED
+    if (!inst->logging_on || !(inst->log_mask & (1u << category))) return;
+#else
     if (!is_error && !inst->logging_on) return;
+#endif
     char buf[512];
     va_list ap;
     va_start(ap, fmt);
     vsnprintf(buf, sizeof(buf), fmt, ap);
     va_end(ap);
-    inst->log(inst, is_error, buf);
+    inst->log(inst, is_error, LOG_CATEGORIES[category], buf);
+}
+
+/* The importer switches logging on or off, for the named categories or (none named) all. */
+static void rt_set_debug_logging(Instance *inst, int on, size_t n, const char *const names[]) {
+    inst->logging_on = on ? 1 : 0;
+    if (n == 0) {
+        inst->log_mask = on ? ~0u : 0u;
+        return;
+    }
+    inst->log_mask = 0;
+    for (size_t i = 0; i < n; i++)
+        for (int j = 0; j < N_LOG_CATEGORIES; j++)
+            if (names[i] && strcmp(names[i], LOG_CATEGORIES[j]) == 0 && on)
+                inst->log_mask |= 1u << j;
 }
 
 static const char *rt_mode_name(Mode mode) {
     static const char *names[] = {"instantiated", "initialization", "event",
                                   "continuous-time", "step", "terminated", "error"};
     return names[mode];
+}
+
+/* Mode bits for rt_allowed. */
+#define IN_INSTANTIATED (1u << MODE_INSTANTIATED)
+#define IN_INITIALIZATION (1u << MODE_INITIALIZATION)
+#define IN_EVENT (1u << MODE_EVENT)
+#define IN_CONTINUOUS_TIME (1u << MODE_CONTINUOUS_TIME)
+#define IN_STEP (1u << MODE_STEP)
+#define IN_TERMINATED (1u << MODE_TERMINATED)
+
+/* Is function fn allowed in the current mode (a set of IN_* bits)? Like an FMU that checks the
+ * standard's state machine, an illegal call is logged as such and leaves the instance in the
+ * error mode, from which only reset (or free) brings it back. Returns 1 when allowed. */
+static int rt_allowed(Instance *inst, const char *fn, unsigned modes) {
+    if (inst->mode == MODE_ERROR) {
+        rt_log(inst, 1, "%s: the instance failed before; reset or free it", fn);
+        return 0;
+    }
+    if ((1u << inst->mode) & modes) return 1;
+    rt_log(inst, 1, "%s: Illegal call sequence (not allowed in %s mode).", fn,
+           rt_mode_name(inst->mode));
+    inst->mode = MODE_ERROR;
+    return 0;
+}
+
+/* Is the array size n of argument `what` the expected one? Else logged, and the error mode. */
+static int rt_size_ok(Instance *inst, const char *fn, const char *what, size_t n,
+                      size_t expected) {
+    if (n == expected) return 1;
+    rt_log(inst, 1, "%s: Invalid argument %s = %zu. Expected %zu.", fn, what, n, expected);
+    inst->mode = MODE_ERROR;
+    return 0;
 }
 
 static void rt_free_delays(Model *m) {
@@ -273,6 +327,50 @@ static int rt_initialize(Instance *inst) {
     return 0;
 }
 
+/* ---- events ---- */
+
+/* Event mode at the current time: the model's discrete update; the time of the next time
+ * event, or INFINITY. */
+static double rt_event_update(Instance *inst) {
+#ifdef MODEL_EVENTS
+    rt_update(inst);
+    double next = model_event_update(&inst->m, inst->time);
+    inst->dirty = 1;
+    rt_update(inst);
+    return next;
+#else
+    (void)inst;
+    return INFINITY;
+#endif
+}
+
+/* The event indicators at the current values (N_EVENT_INDICATORS of them). */
+static void rt_event_indicators(Instance *inst, double *z) {
+#if N_EVENT_INDICATORS > 0
+    rt_update(inst);
+    model_event_indicators(&inst->m, z);
+#else
+    (void)inst;
+    (void)z;
+#endif
+}
+
+/* The state derivatives at the current values into dx; 0, or -1 with the model's reason
+ * logged when it cannot evaluate them there (the instance stays usable: an importer may try
+ * other states, as solvers do after a failed trial step). */
+static int rt_get_derivatives(Instance *inst, double *dx) {
+    rt_update(inst);
+#ifdef MODEL_CHECKS_DERIVATIVES
+    char why[256];
+    if (model_check_derivatives(&inst->m, why, sizeof why) != 0) {
+        rt_log(inst, 1, "evaluating the derivatives at t = %g s: %s", inst->time, why);
+        return -1;
+    }
+#endif
+    for (int i = 0; i < N_STATES; i++) dx[i] = inst->m.v[DERIVATIVE_VRS[i]];
+    return 0;
+}
+
 /* ---- get and set ---- */
 
 static int rt_check_vr(Instance *inst, unsigned vr, const char *fn) {
@@ -366,7 +464,24 @@ static int rt_get_reals(Instance *inst, const unsigned *vr, size_t n, double *va
 
 /* ---- co-simulation solver ---- */
 
+/* A model that runs to its declared stop time only: may the time reach t? Logged if not. */
+static int rt_within_stop_time(Instance *inst, double t, const char *fn) {
+#ifdef MODEL_STOP_TIME
+    if (t > MODEL_STOP_TIME * (1.0 + 1e-12) + 1e-12) {
+        rt_log(inst, 1, "%s: t = %g s lies past the stop time of this model (%g s)", fn, t,
+               MODEL_STOP_TIME);
+        return 0;
+    }
+#else
+    (void)inst;
+    (void)t;
+    (void)fn;
+#endif
+    return 1;
+}
+
 static int rt_check_step(Instance *inst, double t0, double h) {
+    if (!rt_within_stop_time(inst, t0 + h, "doStep")) return -1;
     if (h < 0) {
         rt_log(inst, 1, "doStep: negative step size %g", h);
         return -1;
@@ -444,6 +559,9 @@ static double rt_next_break(const Instance *inst, double ta, double tb) {
  * the step stays exact). Inputs are held over the step (zero-order hold). Returns 0 or -1. */
 static int rt_do_step(Instance *inst, double t0, double h) {
     if (rt_check_step(inst, t0, h) != 0) return -1;
+#ifdef MODEL_EVENTS
+    (void)rt_event_update(inst); /* co-simulation: discrete updates at communication points */
+#endif
     if (model_record_inputs(&inst->m, t0) != 0) {
         rt_log(inst, 1, "out of memory");
         return -1;

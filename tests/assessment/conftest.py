@@ -141,3 +141,21 @@ def overwrite_config(overwrite_fmus):
             },
         }
     )
+
+
+@pytest.fixture(scope="session")
+def test_fmu(tmp_path_factory):
+    """build(name, fmi_version="2.0") -> the path of tests/fmus/<name> built once per
+    session."""
+    from tests.fmus import build_test_fmu
+
+    out = tmp_path_factory.mktemp("test-fmus")
+    built: dict[tuple[str, str], object] = {}
+
+    def build(name: str, fmi_version: str = "2.0"):
+        key = (name, fmi_version)
+        if key not in built:
+            built[key] = build_test_fmu(name, out, fmi_version=fmi_version)
+        return built[key]
+
+    return build
