@@ -361,9 +361,7 @@ def _log_header(spec: ModelSpec) -> list[str]:
     are logged under (the first whose name says error, status or level 1; "logAll" or the
     last), and whether messages are filtered by them."""
     names = list(spec.log_categories) or ["logStatusError", "logAll"]
-    error = next(
-        (i for i, n in enumerate(names) if re.search(r"error|status|level1$", n, re.I)), 0
-    )
+    error = next((i for i, n in enumerate(names) if re.search(r"error|status|level1$", n, re.I)), 0)
     info = names.index("logAll") if "logAll" in names else len(names) - 1
     lines = [
         f"#define N_LOG_CATEGORIES {len(names)}",
