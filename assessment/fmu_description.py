@@ -298,8 +298,26 @@ def binary_issue(info: ModelInfo) -> str | None:
 _REASON_CATEGORY = re.compile(r"status|error|warning|fatal|discard|assert|singular|nonlinear", re.I)
 
 
+#: A category of a numbered series (logLevel1 .. logLevel6 of some Modelica tools).
+_NUMBERED_CATEGORY = re.compile(r"^(\D*?)(\d+)$")
+#: How many of the lowest levels of a numbered series are switched on: errors and warnings.
+NUMBERED_LEVELS_ON = 2
+
+
 def debug_categories(info: ModelInfo) -> list[str]:
     """The declared log categories Loopcheck switches on (fmi2SetDebugLogging): those that
-    tell why a model fails. Empty when the FMU declares none (logging then stays off, and
-    the FMU logs its errors without being asked, as the standard requires)."""
-    return [c for c in info.log_categories if _REASON_CATEGORY.search(c)]
+    tell why a model fails, by name, and of a series of numbered categories (logLevel1 ..
+    logLevelN, at least two) the lowest :data:`NUMBERED_LEVELS_ON` levels, which such tools
+    give their errors and warnings. Empty when the FMU declares none (logging then stays
+    off, and the FMU logs its errors without being asked, as the standard requires)."""
+    names = list(info.log_categories)
+    on = [c for c in names if _REASON_CATEGORY.search(c)]
+    series: dict[str, list[tuple[int, str]]] = {}
+    for c in names:
+        m = _NUMBERED_CATEGORY.match(c)
+        if m:
+            series.setdefault(m.group(1), []).append((int(m.group(2)), c))
+    for levels in series.values():
+        if len(levels) >= 2:
+            on += [c for _, c in sorted(levels)[:NUMBERED_LEVELS_ON] if c not in on]
+    return on

@@ -52,11 +52,19 @@ def record(log_id: int, status: int, category: bytes | None, message: bytes | No
 
 
 def log_text(log: deque[LogMessage], last: int = 5) -> str:
-    """The FMU's last messages as a clause: its warnings and errors, or if it gave none,
-    whatever it logged last."""
+    """The FMU's messages as a clause: its warnings and errors (or if it gave none, whatever
+    it logged), the first of them and the last ones, each text once with how often it came
+    (the first error is often the cause, the later ones its consequences)."""
     said = [m for m in log if m.message]
     worse = [m for m in said if m.status != "OK"]
-    msgs = [str(m) for m in (worse or said)[-last:]]
+    chosen = worse or said
+    counts: dict[str, int] = {}
+    for m in chosen:
+        counts[str(m)] = counts.get(str(m), 0) + 1
+    texts = list(counts)  # in order of first appearance
+    if len(texts) > last:
+        texts = [texts[0], "...", *texts[-(last - 1) :]]
+    msgs = [t if counts.get(t, 1) == 1 else f"{t} ({counts[t]} times)" for t in texts]
     return ("; the FMU says: " + " | ".join(msgs)) if msgs else ""
 
 
