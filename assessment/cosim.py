@@ -108,6 +108,12 @@ class SteadyState:
     y_span: tuple[float, float] = (-math.inf, math.inf)
     sense: int = 0
     swing: float = 0.0
+    #: (y(t_end), drift) of the runs with u held at u_min and at u_max (what the plant does at
+    #: the output's limits; NaN when not searched).
+    at_limits: tuple[tuple[float, float], tuple[float, float]] = (
+        (math.nan, math.nan),
+        (math.nan, math.nan),
+    )
 
 
 def _steps(t0: float, t_end: float, h: float) -> int:
@@ -475,6 +481,10 @@ def find_steady_state(
         warnings=notes,
         y_span=(min(f_lo, f_hi) + y_target, max(f_lo, f_hi) + y_target),
         sense=(f_hi > f_lo) - (f_hi < f_lo),
+        at_limits=(
+            (f_lo + y_target, search.drifts[u_min]),
+            (f_hi + y_target, search.drifts[u_max]),
+        ),
     )
 
 
@@ -487,6 +497,7 @@ class _Search:
         self.system, self.y_target, self.t0, self.n, self.h = system, y_target, t0, n, h
         self.inputs, self.r0, self.native = inputs, r0, native
         self.ends: dict[float, float] = {}  # u -> y(t_end)
+        self.drifts: dict[float, float] = {}  # u -> y(t_end) - y at 90 % of the run
         self.last: tuple[float, Trajectory] | None = None  # the run the FMU is at now
 
     def run(self, u: float) -> Trajectory:
@@ -507,7 +518,9 @@ class _Search:
     def f(self, u: float) -> float:
         """y(t_end) - y_target with u held."""
         if u not in self.ends:
-            self.ends[u] = float(self.run(u).y[-1])
+            y = self.run(u).y
+            self.ends[u] = float(y[-1])
+            self.drifts[u] = float(y[-1] - y[max(0, min(self.n, round(0.9 * self.n)))])
         return self.ends[u] - self.y_target
 
     def end_at(self, u: float) -> tuple[Trajectory, int]:

@@ -21,6 +21,7 @@ import numpy as np
 from assessment import cosim, fmu, kpi, plant, signals
 from assessment.config import Config, PidConfig
 from assessment.controllers import ConstantOutput, Controller, PidController
+from assessment.errors import SimulationError
 from assessment.fmu_description import FmuWarning
 
 
@@ -145,6 +146,10 @@ class PreparedScenario:
         self.inputs = dict(cfg.system.inputs)
         self.r_before = float(r_full[k0])
         self.r = r_full[self.n_init :]
+        change = float(np.max(np.abs(self.r - self.r_before))) if len(self.r) else 0.0
+        deaf = plant.not_responding(cfg, self.start, self.system.info, change=change)
+        if deaf:
+            raise SimulationError(deaf, code=plant.NOT_RESPONDING)
         self.unsteady = plant.unsteady_start(
             self.start,
             r_before=self.r_before,
@@ -168,7 +173,12 @@ class PreparedScenario:
         the limiting output (``find_steady_state`` gives it), flagged start-saturated.
         """
         if self.unsteady:
-            return None, False  # what a still moving plant ends at says nothing of what it holds
+            # What a still moving plant ends at says nothing of what it holds: judged by where
+            # the runs at the output's limits go.
+            verdict = plant.unsteady_verdict(
+                self.start, self.r, y_name=self.cfg.system.y, limits=self._limits()[:2]
+            )
+            return verdict, False
         lo, hi = self.start.y_span
         if not (math.isfinite(lo) and math.isfinite(hi)):
             return None, False  # not searched (u_start given): the first run has judged it

@@ -173,13 +173,16 @@ def test_a_plant_still_moving_at_the_step_is_warned_with_figures_and_remedy(
     assert "longer simulation.initialization_time" in note and "fmi_type 'me'" in note
 
 
-def test_a_start_that_is_not_steady_is_never_judged_infeasible(tmp_path, tank_config):
+def test_a_start_still_rising_below_an_unreached_setpoint_is_not_counted(tmp_path, tank_config):
     # 2.2 m lies above every level the still-filling tank reaches by the step (1.8 m at a
-    # closed valve), yet the tank holds it at steady state (about 0.2 % opening).
+    # closed valve); it still rises, but whether it gets there the runs do not show: the
+    # scenario is not judged, and never counted with an eta.
     planned = pipeline.plan(ramping(tank_config, 2.2))
     result = pipeline.run_scenario(planned["config"], planned["scenarios"][0])
-    assert result["status"] == "ok" and result["start"]["steady"] is False
-    assert result["feasible"] is True
+    assert result["start"]["steady"] is False
+    assert result["feasible"] is False  # left out of the eta statistics
+    assert result["infeasible_reason"].startswith("not judged: the plant is not steady")
+    assert "still rising" in result["infeasible_reason"]
 
 
 def test_a_steady_start_gets_no_warning(tmp_path, tank_config):
@@ -264,8 +267,8 @@ def test_an_overwrite_without_its_activate_input_is_said_once_for_the_run(
     code, _ = run(tmp_path, overwrite_config)
     assert code == EXIT_NONE_ASSESSED  # every scenario infeasible: y never moves
     err = capsys.readouterr().err
-    assert err.count("y does not respond to u (u_ove) in 2 of 2 scenarios") == 1
-    assert "_activate input is true (set it under system.inputs)" in err
+    assert err.count("2 of 2 scenarios not assessed: y does not respond to u (u_ove)") == 1
+    assert "set u_ove_activate true under system.inputs" in err
 
 
 def test_a_boolean_input_switched_by_an_input_function(overwrite_config):
@@ -374,12 +377,10 @@ def test_the_step_test_separates_the_plants_own_motion(fopdt_config):
     assert model["dead_time"] == pytest.approx(20.0, abs=1.5)
 
 
-def test_a_plant_that_does_not_respond_gets_no_model(overwrite_config):
+def test_a_plant_that_does_not_respond_is_not_assessed_at_all(overwrite_config):
     result = first_scenario(overwrite_config)  # the overwrite is not activated
-    assert result["reference"]["plant_model"] == {
-        "reliable": False,
-        "reason": "y does not respond to u in the open-loop runs at u_min and u_max",
-    }
+    assert result["status"] == "failed" and result["reference"] is None
+    assert result["error"]["code"] == "plant_not_responding"
 
 
 def test_a_step_response_that_has_not_settled_gets_no_model(fopdt_config):

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import copy
 import json
+import math
 
 import pytest
 
@@ -70,3 +71,68 @@ def test_an_fmu_that_logs_under_numbered_categories_says_why_it_failed(tmp_path,
     for s in scenarios(out):
         assert "the tank overflows: level" in s["error"]["message"]
     assert "the tank overflows" in capsys.readouterr().err
+
+
+# --------------------------------------------------------------------------- unsteady starts
+
+
+def tank_start(test_fmu, h_start: float) -> dict:
+    """The tank started at h_start (not steady) with the valve limited to 30..100 %: held at
+    30 % its level tends to q_in / (c 0.3) = 1.667 m with the rate c 0.3 / A = 0.0015 1/s."""
+    config = loop(
+        test_fmu("tank"), "level", "u", (2.6, 2.7), (2.8, 2.9), kp=20.0, ti=300.0,
+        action="reverse", parameters={"steady_start": 0, "h_start": h_start},
+    )  # fmt: skip
+    config["controller"]["u_min"] = 30.0
+    return config
+
+
+def tank_level(h_start: float, t: float) -> float:
+    h_ss = 0.005 / (0.01 * 0.3)
+    return h_ss + (h_start - h_ss) * math.exp(-0.0015 * t)
+
+
+def test_a_start_drifting_away_from_the_setpoint_at_the_output_limit_is_infeasible(
+    tmp_path, test_fmu
+):
+    code, out = run(tmp_path, tank_start(test_fmu, 2.5))
+    assert code == EXIT_NONE_ASSESSED
+    for s in scenarios(out):
+        assert s["status"] == "infeasible" and s["eta"] is None
+        reason = s["infeasible_reason"]
+        assert "cannot reach the setpoint" in reason and "away from it" in reason
+        assert f"ends at {tank_level(2.5, 300.0):.6g}" in reason  # held at 30 % for 300 s
+        assert "30 (u_min)" in reason
+
+
+def test_a_start_still_moving_towards_an_unreached_setpoint_is_not_judged(tmp_path, test_fmu):
+    code, out = run(tmp_path, tank_start(test_fmu, 1.2))
+    assert code == EXIT_NONE_ASSESSED
+    for s in scenarios(out):
+        assert s["status"] == "infeasible" and s["eta"] is None
+        assert s["infeasible_reason"].startswith("not judged: the plant is not steady")
+        assert f"ends at {tank_level(1.2, 300.0):.6g}" in s["infeasible_reason"]
+
+
+# --------------------------------------------------------------------------- no response
+
+
+@pytest.mark.parametrize("action", ["direct", "reverse"])
+def test_a_plant_whose_switch_is_off_does_not_respond_whatever_the_noise(
+    tmp_path, test_fmu, action, capsys
+):
+    # The overwrite is not activated; u_ove leaks 1e-7 K/% into y: 1e-5 K over 0..100 %.
+    config = loop(
+        test_fmu("overwrite"), "y", "u_ove", (292, 294), (295, 297), kp=5.0, ti=200.0,
+        action=action, parameters={"leak": 1e-7},
+    )  # fmt: skip
+    code, out = run(tmp_path, config)
+    assert code == EXIT_NONE_ASSESSED
+    for s in scenarios(out):
+        assert s["status"] == "failed" and s["eta"] is None
+        assert s["error"]["code"] == "plant_not_responding"
+        assert "y does not respond to u (u_ove)" in s["error"]["message"]
+        assert "1e-05 apart, less than 1 % of the setpoint's change" in s["error"]["message"]
+    err = capsys.readouterr().err
+    assert "wrong action" not in err
+    assert err.count("set u_ove_activate true under system.inputs") == 1
