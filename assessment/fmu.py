@@ -490,6 +490,46 @@ def probe(
     parameters and inputs: start values, as :func:`open_system` and
     :meth:`FmuSystem.initialize` take them. timeout: s before the child is killed.
     """
+
+    def work() -> None:
+        system = open_system(path, fmi_type=fmi_type, parameters=parameters)
+        system.initialize(inputs=inputs)
+
+    return _in_child(work, Path(path).name, "loading and initialising it", timeout)
+
+
+def probe_stop_time(
+    path: str | os.PathLike,
+    *,
+    step: float,
+    fmi_type: str = "auto",
+    parameters: Mapping[str, Any] | None = None,
+    inputs: Mapping[str, Any] | None = None,
+    timeout: float = 120.0,
+) -> LoopcheckError | None:
+    """Whether the FMU runs past the stop time its default experiment declares: initialised
+    one ``step`` (s) before it, two steps across it, in a child process. The error it meets
+    (some tools' FMUs refuse to run past their stop time), or None (none declared, or it
+    runs on)."""
+
+    def work() -> None:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            system = open_system(path, fmi_type=fmi_type, parameters=parameters)
+        stop = system.info.default_experiment.stop_time
+        if stop is None:
+            return
+        t0 = max(stop - step, system.info.default_experiment.start_time or 0.0)
+        system.initialize(t0=t0, inputs=inputs)
+        for k in range(2):
+            system.do_step(t0 + k * step, step)
+
+    return _in_child(work, Path(path).name, "running it across its stop time", timeout)
+
+
+def _in_child(work: Callable[[], None], name: str, doing: str, timeout: float):
+    """Run ``work`` in a forked child: the LoopcheckError it raised (or one for a crash, a
+    hang past ``timeout`` s, any other exception), or None."""
     read_end, write_end = os.pipe()
     pid = os.fork()
     if pid == 0:  # the child: report and leave without running the parent's exit handlers
@@ -498,8 +538,7 @@ def probe(
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                system = open_system(path, fmi_type=fmi_type, parameters=parameters)
-                system.initialize(inputs=inputs)
+                work()
         except LoopcheckError as exc:
             payload = {**exc.to_dict(), "kind": type(exc).__name__}
         except BaseException as exc:  # noqa: BLE001 - whatever it is, the parent reports it
@@ -507,7 +546,6 @@ def probe(
         os.write(write_end, json.dumps(payload).encode())
         os._exit(0)
     os.close(write_end)
-    name = Path(path).name
     try:
         ready, _, _ = select.select([read_end], [], [], timeout)
         data = b""
@@ -521,11 +559,11 @@ def probe(
         _, status = os.waitpid(pid, 0)
     if not data:
         if not ready:
-            why = f"loading and initialising it did not finish within {timeout:g} s"
+            why = f"{doing} did not finish within {timeout:g} s"
         elif os.WIFSIGNALED(status):
-            why = f"loading and initialising it crashed the process (signal {os.WTERMSIG(status)})"
+            why = f"{doing} crashed the process (signal {os.WTERMSIG(status)})"
         else:
-            why = "loading and initialising it ended the process"
+            why = f"{doing} ended the process"
         return FmuError(f"{name}: {why}", code="fmu_load_failed")
     payload = json.loads(data)
     if not payload:

@@ -51,11 +51,14 @@ RETRY_FIRST_STEP = 1e-4
 def _sundials() -> dict:
     """What of fmpy's SUNDIALS bindings the solver uses (loaded on first use: fmpy.sundials
     loads the SUNDIALS libraries, which only model exchange needs)."""
-    from fmpy.sundials import CVodeSolver
-    from fmpy.sundials.cvode import CV_ROOT_RETURN, CVode, CVodeGetRootInfo
-    from fmpy.sundials.libraries import sundials_core
-    from fmpy.sundials.nvector_serial import NV_DATA_S
-    from fmpy.sundials.sundials_context import SUNContext_PushErrHandler
+    # Here, not at the top: fmpy.sundials loads the SUNDIALS libraries and costs 20-40 ms on
+    # top of fmpy's own import (measured on the development machine); only model exchange
+    # needs them.
+    from fmpy.sundials import CVodeSolver  # (see above)
+    from fmpy.sundials.cvode import CV_ROOT_RETURN, CVode, CVodeGetRootInfo  # (see above)
+    from fmpy.sundials.libraries import sundials_core  # (see above)
+    from fmpy.sundials.nvector_serial import NV_DATA_S  # (see above)
+    from fmpy.sundials.sundials_context import SUNContext_PushErrHandler  # (see above)
 
     clear = sundials_core.SUNContext_ClearErrHandlers
     clear.argtypes, clear.restype = [c_void_p], c_int

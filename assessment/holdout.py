@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from assessment import checks, doe
+from assessment import checks, doe, horizon
 from assessment.config import Config, load_config
 from assessment.scenario import design_parameters
 
@@ -53,6 +53,23 @@ def holdout_settings(cfg: Config) -> dict[str, Any]:
     }
 
 
+def holdout_horizon(cfg: Config) -> horizon.Horizon:
+    """The holdout's runs: ``time_factor`` times the simulation time after the
+    initialization, within the FMU's declared stop time if it refuses to run past it."""
+    sim = cfg.simulation
+    total = sim.initialization_time + holdout_settings(cfg)["time_factor"] * sim.time
+    return horizon.bounded(cfg, total, what="the holdout")
+
+
+def horizon_notes(cfg: Config) -> list[str]:
+    """What the run should say about the holdout's horizon (shortened to the FMU's stop
+    time, or none left), as sentences; empty when the holdout is off or untouched."""
+    if holdout_settings(cfg)["n_points"] <= 0:
+        return []
+    note = holdout_horizon(cfg).note
+    return [note] if note else []
+
+
 def holdout_configs(cfg: Config) -> dict[str, dict]:
     """The configs of the holdout's two kinds of points: "setpoint" (the DOE's setpoint
     function) and, where the DOE has a stepped setpoint and constant disturbances, "disturbance"
@@ -63,7 +80,7 @@ def holdout_configs(cfg: Config) -> dict[str, dict]:
     # The complete config needs no bundled system type, whose preset would merge back in.
     data["system"].pop("type", None)
     sim = data["simulation"]
-    sim["time"] = sim["initialization_time"] + settings["time_factor"] * sim["time"]
+    sim["time"] = holdout_horizon(cfg).time
     inputs = data["system"]["inputs"]
     disturbed = {d["variable"] for d in data["doe"]["disturbances"]}
     for name, (lo, hi) in settings["inputs"].items():
@@ -151,6 +168,10 @@ def run_holdout(
     settings = holdout_settings(cfg)
     if settings["n_points"] <= 0 or not sets:
         return {}
+    bound = holdout_horizon(cfg)
+    if not bound.usable:  # no window within the FMU's stop time: no point can be tested
+        empty = _tally([], 0, checks.Constraints.of(cfg))
+        return {name: empty | {"time": 0.0, "inputs": {}, "note": bound.note} for name in sets}
     configs = holdout_configs(cfg)
     texts = config_texts(cfg)
     names = list(sets)
@@ -173,12 +194,16 @@ def run_holdout(
         )
         for p, r in zip(points, rows, strict=True):
             ran.append((p, r))
-            feasible += bool(r and r[0].get("feasible") is not False and r[0].get("failed") is None)
+            # A point that fails to simulate is a failure of that point, not a reason to draw
+            # another: only points the plant cannot hold are replaced.
+            feasible += bool(r and r[0].get("feasible") is not False)
     cons = checks.Constraints.of(cfg)
-    window = settings["time_factor"] * cfg.simulation.time
+    window = bound.time - cfg.simulation.initialization_time
+    noted = {"note": bound.note} if bound.note else {}
     return {
         name: _tally(ran, k, cons, near)
         | {"time": window, "inputs": {a: list(b) for a, b in settings["inputs"].items()}}
+        | noted
         for k, name in enumerate(names)
     }
 

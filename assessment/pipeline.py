@@ -28,6 +28,7 @@ from assessment import (
     crosscheck,
     doe,
     fmu,
+    holdout,
     plant,
     prepared,
     reference,
@@ -417,7 +418,7 @@ def _counted(cfg: Config, results: Sequence[Mapping[str, Any]], cross_kpi: Any) 
         kpi=cfg.kpi.index,
         eta=_stats([s["eta"] for s in usable if s["eta"] is not None]),
         cross_kpi=cross_kpi,
-        warnings=plant.run_warnings(cfg, results),
+        warnings=plant.run_warnings(cfg, results) + holdout.horizon_notes(cfg),
         units=plant.units(cfg),
     )
 

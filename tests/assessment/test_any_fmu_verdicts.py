@@ -11,8 +11,9 @@ import math
 
 import pytest
 
-from assessment import fmu_description
+from assessment import fmu_description, holdout
 from assessment.cli import EXIT_NONE_ASSESSED, EXIT_OK, main
+from assessment.config import load_config
 
 
 def run(tmp_path, config, *extra):
@@ -136,3 +137,31 @@ def test_a_plant_whose_switch_is_off_does_not_respond_whatever_the_noise(
     err = capsys.readouterr().err
     assert "wrong action" not in err
     assert err.count("set u_ove_activate true under system.inputs") == 1
+
+
+# --------------------------------------------------------------------------- stop time
+
+
+def stopping_loop(fmu) -> dict:
+    return loop(fmu, "y", "u", (292, 294), (295, 297), kp=5.0, ti=200.0)
+
+
+def test_the_holdout_stays_within_a_stop_time_the_fmu_enforces(tmp_path, test_fmu):
+    # The DOE runs to 600 s, the holdout's 3x horizon to 300 + 3 x 600 = 2100 s, past the
+    # 1200 s the model runs to: cut back to 1200 s, each point runs and passes or fails.
+    code, out = run(tmp_path, stopping_loop(test_fmu("stopping")))
+    assert code == EXIT_OK
+    summary = json.loads((out / "results.json").read_text())["summary"]
+    said = "the holdout runs to 1200 s instead of 2100 s: stopping.fmu refuses to run past"
+    assert any(said in w for w in summary["warnings"])
+    held = summary["suggestion"]["holdout"]
+    assert held["n"] == 3 and held["time"] == 900.0
+    assert not any("past the stop time" in f["reason"] for f in held["failures"])
+
+
+def test_a_declared_stop_time_the_fmu_runs_past_bounds_nothing(test_fmu):
+    # tests/fmus/stages declares 3600 s and runs on past it
+    config = loop(test_fmu("stages"), "y", "u", (292, 293), (294, 296), kp=10.0, ti=60.0)
+    config["simulation"].update(time=1800.0, initialization_time=300.0)
+    bound = holdout.holdout_horizon(load_config(config))
+    assert bound.time == 300.0 + 3 * 1800.0 and bound.note is None
