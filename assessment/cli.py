@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import re
 import sys
@@ -22,10 +23,10 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from assessment import __version__, calibration, columns, outcome, pipeline, screening
+from assessment import __version__, calibration, columns, outcome, pipeline, screening, stopping
 from assessment.calibration_config import load_calibration
 from assessment.config import schema
-from assessment.errors import ConfigError, LoopcheckError
+from assessment.errors import ConfigError, LoopcheckError, SimulationError
 from assessment.sandbox import SandboxError
 from assessment.workers import Workers
 from assessment.workers import pool as workers_pool
@@ -76,6 +77,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     p_run.add_argument("--out", type=Path, required=True, help="output folder")
     p_run.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
     p_run.add_argument("--quiet", action="store_true", help="no progress bar")
+    p_run.add_argument(
+        "--time-limit",
+        type=float,
+        default=None,
+        metavar="S",
+        help="stop after S s of wall-clock time, writing what was done (default: the "
+        "config's simulation.time_limit, else none)",
+    )
     p_cal = sub.add_parser("calibrate", help="calibrate FMU parameters to a measured trend")
     p_cal.add_argument("config", type=Path)
     p_cal.add_argument("--out", type=Path, required=True, help="output folder")
@@ -98,7 +107,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.command == "calibrate":
             return calibrate(args.config, args.out, progress=not args.quiet)
-        return run(args.config, args.out, workers=args.workers, progress=not args.quiet)
+        return run(
+            args.config,
+            args.out,
+            workers=args.workers,
+            progress=not args.quiet,
+            time_limit=args.time_limit,
+        )
     except OSError as exc:  # e.g. an output folder that cannot be written
         print(
             f"cannot write the results: {exc.filename or ''} {exc.strerror or exc}", file=sys.stderr
@@ -123,13 +138,27 @@ def _load(loader, config_path: Path):
     return None
 
 
-def run(config_path: Path, out: Path, *, workers: int = 1, progress: bool = True) -> int:
-    """Plan, run every scenario (in ``workers`` processes), summarise, write the outputs."""
+def run(
+    config_path: Path,
+    out: Path,
+    *,
+    workers: int = 1,
+    progress: bool = True,
+    time_limit: float | None = None,
+) -> int:
+    """Plan, run every scenario (in ``workers`` processes), summarise, write the outputs.
+
+    SIGINT, SIGTERM and ``time_limit`` s (default: the config's simulation.time_limit) stop
+    the run: the outputs are written all the same, with the scenarios done, those not run
+    marked so, and "summary incomplete" instead of the suggestion."""
     planned = _load(pipeline.plan, config_path)
     if planned is None:
         return EXIT_INVALID
     config, scenarios = planned["config"], planned["scenarios"]
-    results = []
+    if time_limit is None:
+        time_limit = (config.get("simulation") or {}).get("time_limit")
+    clock = stopping.Clock()
+    results: list[dict] = []
     bar = _progress(len(scenarios), enabled=progress)
     series_dir = out / "timeseries"
     series_dir.mkdir(parents=True, exist_ok=True)
@@ -138,32 +167,111 @@ def run(config_path: Path, out: Path, *, workers: int = 1, progress: bool = True
     # otherwise: from the start in a single process (its simulations run compiled, without the
     # GIL), once fewer scenarios are left than workers with a pool.
     warm = threading.Thread(target=_warm_up_tail, daemon=True)
+    stopped: str | None = None
     # Every simulation runs in a sandboxed worker process, with one worker too: a scenario that
     # crashes its process, hangs or exceeds a limit fails with that reason, the others go on.
     with workers_pool(processes) as pool:
-        for result in _run_all(pool, config, scenarios, series_dir):
-            results.append(result)
-            if warm.ident is None and len(scenarios) - len(results) < processes:
-                warm.start()
-            bar.update(1)
-        bar.close()
-        results.sort(key=lambda s: s["index"])
-        # The suggestion's polish and verification re-simulate every scenario: each on the
-        # worker that ran it.
         try:
-            summary = pipeline.summarize(config, results, map_fn=pool.map_by_key)
-        except SandboxError as exc:
-            bar.write(f"no suggestion: its re-simulations failed: {exc.message}")
-            summary = pipeline.summary_without_suggestion(config, results, exc)
-    for s in results:  # a reference the cross-check replaced has a new optimal run
-        if (s.get("reference") or {}).get("beaten_by") is not None:
-            write_series(series_dir, s)
-    warm.join()
-    write_outputs(out, planned, results, summary, series=False)
+            with stopping.stoppable(time_limit):
+                for result in _run_all(pool, config, scenarios, series_dir):
+                    results.append(result)  # kept should the run be stopped
+                    if warm.ident is None and len(scenarios) - len(results) < processes:
+                        warm.start()
+                    bar.update(1)
+                summary = _summarize(config, results, pool, bar, clock, enabled=progress)
+        except stopping.RunStopped as exc:
+            stopped = exc.why
+    with stopping.shielded():
+        if stopped is not None:
+            bar.close()
+            results, summary = _stopped_summary(config, scenarios, results, stopped, clock)
+        for s in results:  # a reference the cross-check replaced has a new optimal run
+            if (s.get("reference") or {}).get("beaten_by") is not None:
+                write_series(series_dir, s)
+        _join(warm)
+        write_outputs(out, planned, results, summary, series=False)
     _print_summary(out, summary, results)
     if results and summary["n_ok"] - summary["n_infeasible"] == 0:
         return EXIT_NONE_ASSESSED
     return EXIT_OK
+
+
+def _join(thread: threading.Thread) -> None:
+    if thread.ident is not None:  # started
+        thread.join()
+
+
+#: The summary's progress lines come at most this often (s), and when its work changes kind.
+PROGRESS_EVERY_S = 5.0
+
+#: What the summary's re-simulations are, by the function the pool maps.
+_SUMMARY_WORK = {
+    "evaluate_candidates": "candidate runs",
+    "polish_candidate": "polish runs",
+    "evaluate_checks": "check runs",
+    "evaluate_point": "holdout points",
+}
+
+
+def _summarize(config: dict, results: list[dict], pool: Workers, bar, clock, *, enabled: bool):
+    """The summary, its re-simulations on the workers that ran their scenarios, with a line of
+    progress after each batch of them (stderr) unless not ``enabled``."""
+    bar.close()
+    results.sort(key=lambda s: s["index"])
+    done: dict[str, int] = {}
+    last = [-math.inf, ""]  # when the last line was printed, and its kind of work
+
+    def mapped(fn, *iterables):
+        label = _SUMMARY_WORK.get(getattr(fn, "__name__", ""), "re-simulations")
+        out = list(pool.map_by_key(fn, *iterables))
+        done[label] = done.get(label, 0) + len(out)
+        now = clock.elapsed()
+        if enabled and (now - last[0] >= PROGRESS_EVERY_S or label != last[1]):
+            last[:] = [now, label]
+            shown = ", ".join(f"{n} {what}" for what, n in done.items())
+            print(f"summary: {shown} ({now:.0f} s)", file=sys.stderr, flush=True)
+        return out
+
+    if enabled:
+        print(
+            f"summary: {len(results)} scenarios done ({clock.elapsed():.0f} s); cross-check, "
+            "suggestion, holdout and verification follow",
+            file=sys.stderr,
+            flush=True,
+        )
+    try:
+        return pipeline.summarize(config, results, map_fn=mapped)
+    except SandboxError as exc:
+        bar.write(f"no suggestion: its re-simulations failed: {exc.message}")
+        return pipeline.summary_without_suggestion(config, results, exc)
+
+
+def _stopped_summary(
+    config: dict, scenarios: list[dict], results: list[dict], why: str, clock
+) -> tuple[list[dict], dict]:
+    """The results of a stopped run (those not run marked so) and its summary: counts and
+    eta statistics of what was done, and "summary incomplete" instead of the suggestion."""
+    ran = {s["index"] for s in results}
+    skipped = [s for s in scenarios if s["index"] not in ran]
+    not_run = SimulationError(f"not run: the run was {why}", code="run_stopped")
+    results = sorted(
+        [*results, *(pipeline.failed_result(s, not_run) for s in skipped)],
+        key=lambda s: s["index"],
+    )
+    what = (
+        f"{len(skipped)} of {len(scenarios)} scenarios not run"
+        if skipped
+        else "every scenario done"
+    )
+    note = (
+        f"summary incomplete: the run was {why} after {clock.elapsed():.0f} s ({what}); no "
+        "suggestion, holdout or verification"
+    )
+    summary = pipeline.summary_without_suggestion(
+        config, results, SimulationError(note, code="summary_incomplete")
+    )
+    summary["warnings"] = [note, *summary.get("warnings", [])]
+    return results, summary
 
 
 def calibrate(config_path: Path, out: Path, *, progress: bool = True) -> int:

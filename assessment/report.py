@@ -464,6 +464,9 @@ def _suggestion_section(r: _Report) -> list[str]:
             f'<p class="{"lead" if recommended else "bad"}">{_e(suggestion["statement"])}</p>'
         )
     if suggestion.get("kp") is None:
+        why = (r.summary.get("suggestion_error") or {}).get("message")
+        if why:  # e.g. "summary incomplete: ..." of a run that was stopped
+            return [*out, f'<p class="bad">No suggestion: {_e(why)}</p>']
         return [*out, "<p>No suggestion (no successful worst case).</p>"]
     head = ["parameter", "now" if r.controller.get("type") == "pid" else "—", "suggested"]
     out.append(_table(head, _suggestion_rows(r.controller, suggestion, r.units)))
