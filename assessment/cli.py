@@ -462,6 +462,12 @@ def _write_scenarios_csv(path: Path, names: list[str], results: list[dict], summ
     path.write_text(columns.csv_text(header, rows), encoding="utf-8")
 
 
+def eta_text(eta: float) -> str:
+    """An eta for the command line: three decimals, or two significant digits below 0.01
+    (1.3e-05, never 0.000 for a controller that reaches a hundred-thousandth of the optimum)."""
+    return f"{eta:.3f}" if eta == 0 or abs(eta) >= 0.01 else f"{eta:.2g}"
+
+
 def _print_summary(out: Path, summary: dict, results: Sequence[dict]) -> None:
     eta = summary["eta"]
     print(
@@ -478,7 +484,7 @@ def _print_summary(out: Path, summary: dict, results: Sequence[dict]) -> None:
         which = "every scenario" if len(indices) == len(results) else _scenario_list(indices)
         print(f"{which} failed: {reason}", file=sys.stderr)
     if eta["mean"] is not None:
-        print(f"eta ({summary['kpi']}): mean {eta['mean']:.3f}, min {eta['min']:.3f}")
+        print(f"eta ({summary['kpi']}): mean {eta_text(eta['mean'])}, min {eta_text(eta['min'])}")
     sug = summary.get("suggestion")
     if sug:
         what = (

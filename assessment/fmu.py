@@ -263,6 +263,12 @@ class FmuSystem:
     def clear_log(self) -> None:
         self._inst.log.clear()
 
+    def solver_note(self) -> str | None:
+        """Model exchange: what CVode met in this system's runs so far (its messages counted,
+        the first and the last with their times; refused derivative evaluations it recovered
+        from), as a sentence; None when nothing (or co-simulation)."""
+        return self._me.note() if self.fmi_type == "me" else None
+
     def warn_horizon(self, t_end: float) -> None:
         """Warn once when the model declares a stop time before ``t_end`` (s)."""
         stop = self.info.default_experiment.stop_time

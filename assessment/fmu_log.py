@@ -72,10 +72,11 @@ class SolverLog:
     """What the ODE solver of model exchange said, counted instead of printed: how many
     messages, the first and the last with the simulation time (s) they came at."""
 
-    def __init__(self) -> None:
+    def __init__(self, parent: SolverLog | None = None) -> None:
         self.count = 0
         self.first: tuple[float, str] | None = None
         self.last: tuple[float, str] | None = None
+        self.parent = parent  # a longer tally (e.g. of every run of a scenario) it adds to
 
     def add(self, t: float, message: str) -> None:
         self.count += 1
@@ -83,6 +84,8 @@ class SolverLog:
         if self.first is None:
             self.first = entry
         self.last = entry
+        if self.parent is not None:
+            self.parent.add(t, message)
 
     def clear(self) -> None:
         self.count, self.first, self.last = 0, None, None

@@ -150,10 +150,12 @@ class ModelExchange:
         self._needs_completed_step = False
         self.fresh = True  # the next step restarts the solver
         self.next_event_time: float | None = None
-        #: CVode's messages since the last run started (see :meth:`start`).
-        self.log = SolverLog()
-        #: Derivative evaluations the FMU refused that CVode recovered from, this run.
-        self.recovered = 0
+        #: CVode's messages since the last run started (see :meth:`start`), and in all runs.
+        self.total = SolverLog()
+        self.log = SolverLog(self.total)
+        #: Steps in which CVode recovered from derivative evaluations the FMU refused: this
+        #: run, and in all runs.
+        self.recovered = self.recovered_total = 0
 
     @property
     def tolerance(self) -> float:
@@ -249,6 +251,21 @@ class ModelExchange:
             except SolverFailed as exc:
                 raise self.system.failure(self._reason(exc.args[0]), exc.args[1]) from exc
 
+    def note(self) -> str | None:
+        """What the solver met over every run so far, as a sentence for the user (messages,
+        derivative evaluations the FMU refused and CVode recovered from), or None."""
+        parts = []
+        if self.recovered_total:
+            parts.append(
+                f"the FMU refused the derivatives at trial points of {self.recovered_total} "
+                f"solver step{'s' if self.recovered_total > 1 else ''}, each made again "
+                "shorter"
+            )
+        said = self.total.summary()
+        if said:
+            parts.append(said)
+        return ("model exchange: " + "; ".join(parts)) if parts else None
+
     def _reason(self, what: str) -> str:
         """What failed, with the derivative evaluations refused and CVode's messages."""
         said = self.log.summary()
@@ -288,6 +305,7 @@ class ModelExchange:
             raise SolverFailed(f"{why}: {exc}", time) from exc
         if calls.dx_failed is not None:  # refused at a trial point only: CVode went shorter
             self.recovered += 1
+            self.recovered_total += 1
             calls.dx_failed = None
         state_event = returned and bool(roots.any())
         calls.set_time(time)

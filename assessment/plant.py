@@ -236,6 +236,18 @@ def run_warnings(cfg: Config, results: Sequence[Mapping[str, Any]]) -> list[str]
             + next((w for w in unsteady[0].get("warnings", []) if "not steady" in w), "")
             + ")"
         )
+    solver = [
+        (s["index"], w)
+        for s in results
+        for w in s.get("warnings", [])
+        if w.startswith("model exchange: ")
+    ]
+    if solver:
+        notes.append(
+            f"model exchange met trouble it got past in {len(solver)} of {len(results)} "
+            f"scenarios (scenario {solver[0][0]}: "
+            f"{solver[0][1].removeprefix('model exchange: ')})"
+        )
     if cfg.controller.get("action") == "auto":
         chosen = sorted({(s.get("start") or {}).get("action") for s in results} - {None})
         if chosen:

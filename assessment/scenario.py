@@ -202,6 +202,9 @@ class PreparedScenario:
         """What the user should know about this scenario's runs (FMU quirks, an unreachable
         initial setpoint: a start at the output's limit), each sentence once."""
         notes = [*self.system.warnings, *self.start.warnings]
+        solver = self.system.solver_note()
+        if solver:
+            notes.append(solver)
         if self.unsteady:
             notes.append(self.unsteady)
         if self.infeasible:

@@ -542,11 +542,13 @@ def _verdict(report: Mapping[str, Any], feasible: bool) -> dict[str, Any]:
         if improvement is None
         else f" Verified mean improvement over the feasible scenarios: {100 * improvement:.0f} %."
     )
-    if not feasible or not report["constraints_met"]:
-        reasons = "; ".join(
-            (f"scenario {v['index']}: " if v["index"] is not None else "") + v["reason"]
-            for v in report["violations"][:5]
-        )
+    reasons = "; ".join(
+        (f"scenario {v['index']}: " if v["index"] is not None else "") + v["reason"]
+        for v in report["violations"][:5]
+    )
+    holdout_fails = bool(held and held["n_pass"] < held["n"])
+    # Met on every scenario, failed on holdout points only: that is the reason to name.
+    if (not feasible or not report["constraints_met"]) and (reasons or not holdout_fails):
         detail = f" ({reasons})" if reasons else ""  # no violation named: no empty "()"
         return {
             "recommended": False,
@@ -556,7 +558,7 @@ def _verdict(report: Mapping[str, Any], feasible: bool) -> dict[str, Any]:
                 f"scenario; the best found is shown, not recommended{detail}." + gain
             ),
         }
-    if held and held["n_pass"] < held["n"]:
+    if holdout_fails:
         refined = report.get("refinements") or []
         tried = (
             " Held to those points as well, no set within the bounds improves on the tested "

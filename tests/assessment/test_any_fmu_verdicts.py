@@ -12,7 +12,7 @@ import math
 import pytest
 
 from assessment import fmu_description, holdout
-from assessment.cli import EXIT_NONE_ASSESSED, EXIT_OK, main
+from assessment.cli import EXIT_NONE_ASSESSED, EXIT_OK, eta_text, main
 from assessment.config import load_config
 
 
@@ -165,3 +165,34 @@ def test_a_declared_stop_time_the_fmu_runs_past_bounds_nothing(test_fmu):
     config["simulation"].update(time=1800.0, initialization_time=300.0)
     bound = holdout.holdout_horizon(load_config(config))
     assert bound.time == 300.0 + 3 * 1800.0 and bound.note is None
+
+
+# --------------------------------------------------------------------------- quiet and exact
+
+
+def test_refused_derivative_evaluations_pass_and_are_summarised_not_printed(
+    tmp_path, test_fmu, capfd
+):
+    # The medium model refuses derivatives more than 4 kPa from its last completed step:
+    # CVode's long trial steps after the setpoint step fail, shorter ones pass.
+    config = loop(
+        test_fmu("medium"), "y", "u", (2.2, 2.4), (1.4, 1.6), kp=50.0, ti=60.0,
+        action="reverse", fmi_type="me",
+    )  # fmt: skip
+    config["suggestion"] = {"holdout": {"n_points": 0}}
+    code, out = run(tmp_path, config)
+    assert code == EXIT_OK
+    document = json.loads((out / "results.json").read_text())
+    assert all(s["status"] == "ok" and s["eta"] is not None for s in document["scenarios"])
+    assert any(
+        "model exchange met trouble it got past" in w and "refused the derivatives" in w
+        for w in document["summary"]["warnings"]
+    )
+    err = capfd.readouterr().err
+    assert "[ERROR][rank" not in err and "cvHandleFailure" not in err  # SUNDIALS's own lines
+
+
+def test_small_etas_keep_their_significant_digits():
+    assert eta_text(1.3e-5) == "1.3e-05"
+    assert eta_text(0.0049) == "0.0049"
+    assert eta_text(0.5) == "0.500" and eta_text(0.0) == "0.000"

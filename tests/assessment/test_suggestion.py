@@ -262,3 +262,12 @@ def test_detuned_copies_are_slower_inside_the_bounds():
     assert sets[0] == (3.8, 100.0, 10.0) and sets[1] == (3.8, pytest.approx(100 / 0.95), 10.0)
     assert all(s[0] < x[0] and s[1] >= x[1] and s[2] == x[2] for s in sets)
     assert all(10.0 <= s[1] <= 200.0 for s in sets) and max(s[1] for s in sets) == 200.0
+
+
+def test_a_set_met_on_every_scenario_but_failing_holdout_points_names_them():
+    # feasible False from the holdout alone: constraints met, no violation on the scenarios
+    verdict = _verdict(report_of(n_pass=40), False)
+    assert verdict["status"] == "fails_holdout" and "()" not in verdict["statement"]
+    assert "fails 10 of 50 holdout points" in verdict["statement"]
+    nothing = _verdict(report_of(), False)  # no reason known at all: no empty parentheses
+    assert "()" not in nothing["statement"] and not nothing["recommended"]
