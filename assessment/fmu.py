@@ -51,7 +51,7 @@ from assessment.fmu_description import (
 from assessment.fmu_fmi import TERMINATED, address, set_value
 from assessment.fmu_instance import FmuInstance, file_sha256, instance
 from assessment.fmu_log import STATUS, LogMessage
-from assessment.fmu_me import ModelExchange
+from assessment.fmu_me import EventPort, ModelExchange
 from assessment.rawcalls import MixedPort, RealPort
 from assessment.requirements import (
     NUMERIC_TYPES,
@@ -235,19 +235,37 @@ class FmuSystem:
             vrs = self._vr_cache[key] = np.asarray(refs, dtype=np.uint32)
         return vrs
 
-    def port(self, names: Iterable[str]) -> RealPort | MixedPort:
+    def port(self, names: Iterable[str]) -> RealPort | MixedPort | EventPort:
         """A port over variables ``names``: a RealPort when all are Float64 (one FMI call per
-        read or write), else a MixedPort (one call per type); the same names give the same
-        port (and buffer)."""
+        read or write), else a MixedPort (one call per type); for model exchange with
+        discrete variables among them an EventPort (those set in event mode). The same names
+        give the same port (and buffer)."""
         key = tuple(names)
         port = self._ports.get(key)
         if port is None:
-            if self.all_float64(key):
-                port = RealPort(self._inst, self.value_references(key).tolist())
+            split = [self.fmi_type == "me" and self.discrete(n) for n in key]
+            if any(split):
+                cont = [n for n, d in zip(key, split, strict=True) if not d]
+                disc = [n for n, d in zip(key, split, strict=True) if d]
+                raw = self._raw_port
+                port = EventPort(self._me, raw(cont) if cont else None, raw(disc), split)
             else:
-                port = MixedPort(self._inst, [self.variable(n) for n in key])
+                port = self._raw_port(key)
             self._ports[key] = port
         return port
+
+    def _raw_port(self, names: Iterable[str]) -> RealPort | MixedPort:
+        """A port whose writes go straight to the FMU (see :meth:`port`)."""
+        key = tuple(names)
+        if self.all_float64(key):
+            return RealPort(self._inst, self.value_references(key).tolist())
+        return MixedPort(self._inst, [self.variable(n) for n in key])
+
+    def discrete(self, name: str) -> bool:
+        """Whether the variable changes only at events (Booleans, integers, discrete reals,
+        parameters): model exchange sets it in event mode."""
+        v = self.variable(name)
+        return v.variability != "continuous" or not (v.is_float or v.type == "Float32")
 
     def all_float64(self, names: Iterable[str]) -> bool:
         """Whether every variable of ``names`` is a Float64 (Real): what the compiled loop
@@ -316,17 +334,27 @@ class FmuSystem:
         floats = {n: v for n, v in values.items() if self.variable(n).type in NUMERIC_TYPES}
         if floats:
             port = self.port(list(floats))
+            if isinstance(port, EventPort):
+                port.forget()  # set them whatever the FMU had before
             port.values[:] = [float(v) for v in floats.values()]
             if port.write() > 1:
                 raise self.failure("setting the constant inputs failed", self.time)
+        others = {n: v for n, v in values.items() if n not in floats}
+        if others and self.fmi_type == "me" and self._inst.initialized:
+            self._me.in_event_mode(lambda: self._set_others(others), "setting the inputs")
+        elif others:
+            self._set_others(others)
+
+    def _set_others(self, values: Mapping[str, Any]) -> int:
+        """Set inputs of types without a port (Strings, ...) one by one; 0 (FMI OK)."""
         for name, value in values.items():
-            if name not in floats:
-                try:
-                    self._set_any(name, value)
-                except FmuError:
-                    raise
-                except Exception as exc:  # noqa: BLE001 - fmpy raises FMICallException
-                    raise self.failure(f"setting {name} = {value!r} failed", self.time) from exc
+            try:
+                self._set_any(name, value)
+            except FmuError:
+                raise
+            except Exception as exc:  # noqa: BLE001 - fmpy raises FMICallException
+                raise self.failure(f"setting {name} = {value!r} failed", self.time) from exc
+        return 0
 
     def _set_any(self, name: str, value: Any) -> None:
         v = self.variable(name)
@@ -392,10 +420,11 @@ class FmuSystem:
             k = step - 1 if what.startswith("reading") and step > 0 else step
             text += f"; the inputs of step {k}: {self.inputs_at(k)}"
         stop = self.info.default_experiment.stop_time
-        if stop is not None and t >= stop - 1e-9 * max(1.0, abs(stop)):
+        at_stop = stop is not None and t >= stop - 1e-9 * max(1.0, abs(stop))
+        if at_stop:
             text += f". The model declares a stop time of {stop:g} s"
         diverged = what.startswith("doStep") or "not a finite number" in what
-        if diverged and self.fmi_type == "cs" and self.info.supports_me:
+        if diverged and not at_stop and self.fmi_type == "cs" and self.info.supports_me:
             text += (
                 ". The FMU also supports model exchange: models that diverge as co-simulation "
                 "(stiff ones) often run with system.fmi_type = 'me'"

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Callable
 from ctypes import byref, c_double, c_int, c_void_p
 from typing import TYPE_CHECKING
 
@@ -133,6 +134,55 @@ def _solver_class() -> type:
             self.log.add(t, msg.decode("utf-8", "replace") if msg else "")
 
     return Solver
+
+
+class EventPort:
+    """A port over inputs of which some are discrete (Booleans, integers, discrete reals) for
+    model exchange, with the interface of :class:`~assessment.rawcalls.RealPort`: the
+    continuous ones are set in continuous-time mode, the discrete ones only when they change,
+    in event mode (:meth:`ModelExchange.in_event_mode`)."""
+
+    def __init__(self, me: ModelExchange, continuous, discrete, split: list[bool]):
+        self._me, self._cont, self._disc, self._split = me, continuous, discrete, split
+        self.n = len(split)
+        self.values = (c_double * self.n)()
+        self._set: tuple[float, ...] | None = None  # the discrete values the FMU has
+
+    def _parts(self) -> tuple[list[float], list[float]]:
+        cont = [self.values[i] for i, d in enumerate(self._split) if not d]
+        disc = [self.values[i] for i, d in enumerate(self._split) if d]
+        return cont, disc
+
+    def write(self) -> int:
+        cont, disc = self._parts()
+        status = 0
+        if self._cont is not None:
+            self._cont.values[:] = cont
+            status = self._cont.write()
+        if tuple(disc) != self._set:
+            self._disc.values[:] = disc
+            self._me.in_event_mode(self._disc.write, "setting the discrete inputs")
+            self._set = tuple(disc)
+        return status
+
+    def read(self) -> int:
+        status = 0
+        parts = [p for p in (self._cont, self._disc) if p is not None]
+        for p in parts:
+            status = max(status, p.read())
+        it = {False: iter(self._cont.values if self._cont else ()), True: iter(self._disc.values)}
+        for i, d in enumerate(self._split):
+            self.values[i] = next(it[d])
+        return status
+
+    def forget(self) -> None:
+        """The FMU's values are unknown (a new run, a restored state): the next write sets the
+        discrete inputs again."""
+        self._set = None
+
+    def fast(self) -> tuple[Callable[[], int], Callable[[], int]]:
+        self.forget()  # taken at the start of each run
+        return self.write, self.read
 
 
 class ModelExchange:
@@ -318,6 +368,24 @@ class ModelExchange:
             what, calls.failed = calls.failed, None
             raise self.system.failure(self._reason(what), time)
         return time, state_event or step_event
+
+    def in_event_mode(self, change: Callable[[], int], what: str) -> None:
+        """Make ``change`` (a call that sets discrete inputs or parameters; its FMI status) in
+        event mode, as the standard wants them changed: enter it, change, the event
+        iteration, back to continuous-time mode; the solver restarts there."""
+        fmu, t = self._inst.fmu, self.system.time
+        try:
+            fmu.enterEventMode()
+            status = change()
+            if status > 1:
+                raise self.system.failure(f"{what} failed", t)
+            self._event_iteration()
+            fmu.enterContinuousTimeMode()
+        except SimulationError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - fmpy's FMICallException
+            raise self.system.failure(f"{what} failed ({exc})", t) from exc
+        self.fresh = True
 
     def _handle_event(self, time: float) -> None:
         fmu = self._inst.fmu

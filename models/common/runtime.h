@@ -396,6 +396,14 @@ static int rt_check_settable(Instance *inst, unsigned vr) {
     char kind = VAR_KIND[vr];
     int before_init = inst->mode == MODE_INSTANTIATED || inst->mode == MODE_INITIALIZATION;
     int alive = inst->mode != MODE_TERMINATED && inst->mode != MODE_ERROR;
+    if ((kind == 'i' || kind == 't') && inst->mode == MODE_CONTINUOUS_TIME &&
+        (kind == 't' || VAR_DISCRETE[vr] == '1')) {
+        /* model exchange: a discrete input (or a parameter) changes in event mode only */
+        rt_log(inst, 1, "setting %s: Illegal call sequence (a discrete input, not allowed in %s "
+               "mode).", VAR_NAMES[vr], rt_mode_name(inst->mode));
+        inst->mode = MODE_ERROR;
+        return -1;
+    }
     if ((kind == 'i' || kind == 't') && alive) return 0;
     if (kind == 'p' && before_init) return 0;
     if (kind == 'p')

@@ -124,3 +124,46 @@ def test_a_scenario_on_a_stateless_model_exchange_fmu_is_assessed(test_fmu, vers
     r0 = planned["scenarios"][0]["parameters"]["setpoint.initial"]
     assert result["start"]["u"] == pytest.approx((r0 - 290.0) / 0.1, rel=1e-6)
     assert result["eta"] is not None and 0 < result["eta"] <= 1.0 + 1e-9
+
+
+def overwrite_me(test_fmu, version, **system) -> dict:
+    return {
+        "name": "overwrite as model exchange",
+        "system": {"fmu": str(test_fmu("overwrite", version)), "y": "y", "u": "u_ove",
+                   "fmi_type": "me", **system},
+        "controller": {"type": "pid", "kp": 5.0, "ti": 200.0},
+        "doe": {
+            "n_scenarios": 1,
+            "seed": 3,
+            "setpoint": {"function": "step", "initial": {"min": 292, "max": 294},
+                         "final": {"min": 295, "max": 297}},
+        },
+        "simulation": {"time": 600.0, "initialization_time": 300.0, "step": 1.0,
+                       "reference": {"max_evaluations": 10}},
+    }  # fmt: skip
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_a_boolean_input_is_set_in_event_mode(test_fmu, version):
+    # The test models refuse a discrete input in continuous-time mode, as the standard says.
+    config = overwrite_me(test_fmu, version, inputs={"u_ove_activate": True})
+    planned = pipeline.plan(config)
+    result = pipeline.run_scenario(planned["config"], planned["scenarios"][0])
+    assert result["status"] == "ok", result["error"]
+    r0 = planned["scenarios"][0]["parameters"]["setpoint.initial"]
+    assert result["start"]["u"] == pytest.approx((r0 - 288.15) / 0.2, rel=1e-6)
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_a_boolean_input_switched_in_the_window_takes_an_event(test_fmu, version):
+    # Released at 450 s: the actuator falls back to u_int = 0 % and y decays to 288.15 K.
+    config = overwrite_me(test_fmu, version)
+    config["doe"]["disturbances"] = [
+        {"variable": "u_ove_activate", "function": "step", "initial": 1, "final": 0, "time": 450}
+    ]
+    planned = pipeline.plan(config)
+    result = pipeline.run_scenario(planned["config"], planned["scenarios"][0])
+    assert result["status"] == "ok", result["error"]
+    t, y = result["tested"]["trajectory"]["t"], result["tested"]["trajectory"]["y"]
+    at = y[t.index(450.0)]
+    assert y[-1] == pytest.approx(288.15 + (at - 288.15) * math.exp(-150 / 120), rel=1e-6)
