@@ -333,7 +333,7 @@ def generate_header(spec: ModelSpec) -> str:
         f"static const double START_VALUES[N_VARS] = {{{starts}}};",
         f'static const char VAR_KIND[N_VARS + 1] = "{kinds}";',
         f'static const char VAR_TYPE[N_VARS + 1] = "{types}";',
-        "static const char VAR_DISCRETE[N_VARS + 1] = \""
+        'static const char VAR_DISCRETE[N_VARS + 1] = "'
         + "".join("1" if v.variability == "discrete" else "0" for v in spec.variables)
         + '";',
         f"static const char *const VAR_NAMES[N_VARS] = {{{names}}};",
