@@ -38,8 +38,9 @@ from assessment.rawcalls import NoInput, SolverFailed, StateCalls, cvode_step_ca
 if TYPE_CHECKING:  # annotations only: assessment.fmu imports this module
     from assessment.fmu import FmuSystem
 
-#: CVode's task: one internal step per call (CV_ONE_STEP of SUNDIALS).
-CV_ONE_STEP = 2
+#: CVode's tasks: to the target in as many internal steps as it takes, or one internal step
+#: per call (CV_NORMAL, CV_ONE_STEP of SUNDIALS).
+CV_NORMAL, CV_ONE_STEP = 1, 2
 
 #: CVode's steps within one communication step before it counts as stuck.
 MAX_STEPS = 5000
@@ -86,14 +87,15 @@ def _rhs(solver, t, y, ydot) -> int:
 
 
 def _one_step(solver, t_next: float) -> tuple[bool, np.ndarray, float]:
-    """One internal step of CVode towards t_next (never past the stop time set): (a state
-    event?, the roots, the time reached). One step, not all up to t_next, so that the FMU
-    hears of every completed integrator step. RuntimeError when CVode fails."""
+    """CVode towards t_next (never past the stop time set): (a state event?, the roots, the
+    time reached). One internal step when ``solver.one_step``, so that the FMU hears of every
+    completed integrator step, else up to t_next. RuntimeError when CVode fails."""
     sd = _sundials()
     if not solver.discrete:
         solver.get_x(solver.px, solver.nx)
     tret = c_double(0.0)
-    flag = sd["cvode"](solver.cvode_mem, t_next, solver.x, byref(tret), CV_ONE_STEP)
+    task = CV_ONE_STEP if solver.one_step else CV_NORMAL
+    flag = sd["cvode"](solver.cvode_mem, t_next, solver.x, byref(tret), task)
     if not solver.discrete:
         solver.set_x(solver.px, solver.nx)
     roots = np.zeros(solver.nz, dtype=np.int32)
@@ -118,6 +120,7 @@ def _solver_class() -> type:
 
         def __init__(self, *args, calls: StateCalls, log: SolverLog, **kwargs):
             self.calls, self.log, self.t_last = calls, log, math.nan
+            self.one_step = True  # each internal step returns (completedIntegratorStep)
             super().__init__(*args, **kwargs)
             sd["clear"](self.sunctx)
             sd["push"](self.sunctx, self.ehfun_, None)
@@ -273,6 +276,9 @@ class ModelExchange:
         self._needs_completed_step = self._inst.fmi.needs_completed_step(
             self._inst.md.modelExchange
         )
+        # An FMU that wants to hear of every completed integrator step gets it; one that
+        # does not is integrated to the target in one call (less overhead per step).
+        self._solver.one_step = self._needs_completed_step
         if self.fresh:  # a new run, or a restored state: the solver starts there
             self._restart(t)
             self.fresh = False
