@@ -52,9 +52,55 @@ def record(log_id: int, status: int, category: bytes | None, message: bytes | No
 
 
 def log_text(log: deque[LogMessage], last: int = 5) -> str:
-    """The FMU's last messages as a clause: its warnings and errors, or if it gave none,
-    whatever it logged last."""
+    """The FMU's messages as a clause: its warnings and errors (or if it gave none, whatever
+    it logged), the first of them and the last ones, each text once with how often it came
+    (the first error is often the cause, the later ones its consequences)."""
     said = [m for m in log if m.message]
     worse = [m for m in said if m.status != "OK"]
-    msgs = [str(m) for m in (worse or said)[-last:]]
+    chosen = worse or said
+    counts: dict[str, int] = {}
+    for m in chosen:
+        counts[str(m)] = counts.get(str(m), 0) + 1
+    texts = list(counts)  # in order of first appearance
+    if len(texts) > last:
+        texts = [texts[0], "...", *texts[-(last - 1) :]]
+    msgs = [t if counts.get(t, 1) == 1 else f"{t} ({counts[t]} times)" for t in texts]
     return ("; the FMU says: " + " | ".join(msgs)) if msgs else ""
+
+
+class SolverLog:
+    """What the ODE solver of model exchange said, counted instead of printed: how many
+    messages, the first and the last with the simulation time (s) they came at."""
+
+    def __init__(self, parent: SolverLog | None = None) -> None:
+        self.count = 0
+        self.first: tuple[float, str] | None = None
+        self.last: tuple[float, str] | None = None
+        self.parent = parent  # a longer tally (e.g. of every run of a scenario) it adds to
+
+    def add(self, t: float, message: str) -> None:
+        self.count += 1
+        entry = (float(t), " ".join(message.split()))
+        if self.first is None:
+            self.first = entry
+        self.last = entry
+        if self.parent is not None:
+            self.parent.add(t, message)
+
+    def clear(self) -> None:
+        self.count, self.first, self.last = 0, None, None
+
+    def summary(self) -> str:
+        """The tally as a sentence ("" when the solver said nothing)."""
+        if not self.count or self.first is None or self.last is None:
+            return ""
+        first = f"the first at t = {self.first[0]:.6g} s: {self.first[1]}"
+        if self.count == 1:
+            return (
+                f"the solver (CVode) reported 1 message, at t = {self.first[0]:.6g} s: "
+                + (self.first[1])
+            )
+        return (
+            f"the solver (CVode) reported {self.count} messages, {first}; the last at "
+            f"t = {self.last[0]:.6g} s: {self.last[1]}"
+        )
