@@ -374,7 +374,9 @@ def _print_summary(out: Path, summary: dict, results: Sequence[dict]) -> None:
     sug = summary.get("suggestion")
     if sug:
         what = (
-            "suggested PID" if sug.get("recommended", True) else "best PID found (NOT recommended)"
+            "suggested PID"
+            if sug.get("recommended")
+            else "keep the tested controller; best PID found (NOT recommended)"
         )
         kp_unit = (summary.get("units") or {}).get("kp", "%/K")
         print(

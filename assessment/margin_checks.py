@@ -55,7 +55,7 @@ def margin_violations(summary: Mapping[str, Any], cons: Constraints) -> list[str
     if cons.min_phase_margin is not None and pm is not None and pm < cons.min_phase_margin:
         out.append(f"phase margin {pm:.0f} deg below {cons.min_phase_margin:g} deg")
     if cons.max_ms is not None and ms is not None and ms > cons.max_ms:
-        out.append(f"Ms {ms:.2f} above {cons.max_ms:g}")
+        out.append(f"Ms {ms:.4g} above {cons.max_ms:g}")
     return out
 
 

@@ -122,7 +122,7 @@ def bound_caveat(
         f"{n.capitalize()} {num(b)} {units[n]} is the {side} bound" for n, side, b in hits
     )
     return (
-        f"The suggestion sits on the edge of the search ({names}): a better setting may lie "
+        f"The best set found sits on the edge of the search ({names}): a better setting may lie "
         "beyond it. Widen the reference bounds and run again before relying on this value."
     )
 
@@ -247,10 +247,12 @@ def _change(suggestion: Mapping[str, Any], units: Mapping[str, str]) -> str:
     )
     if suggestion.get("td_dropped"):
         setting += " The derivative part is not needed: it would change the result by very little."
-    if suggestion.get("recommended") is False:  # the checks of the suggestion failed
+    if not suggestion.get("recommended"):  # the one rule of assessment.recommendation
         return (
-            "We do not recommend a change yet: " + str(suggestion.get("statement") or "") + " "
-            "The best setting found was " + setting
+            "Keep the controller as it is: we do not recommend a change. "
+            + str(suggestion.get("statement") or "")
+            + " For the record, the best setting found (do not apply) was "
+            + setting
         )
     return "Set the controller to " + setting
 
@@ -265,7 +267,7 @@ def _improvement(summary: Mapping[str, Any], groups: dict[str, list[dict]], kpi:
     over = _reachable(n_ok) if groups[outcome.INFEASIBLE] else "every situation"
     which = (
         "the suggested setting"
-        if (summary.get("suggestion") or {}).get("recommended", True)
+        if (summary.get("suggestion") or {}).get("recommended")
         else "the best setting found (not a recommendation)"
     )
     text = (
@@ -311,9 +313,9 @@ def next_steps(results: Mapping[str, Any]) -> list[str]:
     steps = []
     suggestion = summary.get("suggestion")
     improvement = (summary.get("verification") or {}).get("mean_improvement")
-    if suggestion and suggestion.get("recommended") is False:
+    if suggestion and not suggestion.get("recommended"):
         steps.append(
-            "Do not apply the best setting found yet: "
+            "Keep the tested controller; do not apply the best setting found: "
             + str(suggestion.get("statement") or "it fails the checks")
         )
     elif suggestion and improvement is not None and improvement > 0:

@@ -453,11 +453,11 @@ def _worst_section(r: _Report) -> list[str]:
 
 def _suggestion_section(r: _Report) -> list[str]:
     suggestion = r.summary.get("suggestion") or {}
-    recommended = suggestion.get("recommended", True)
+    recommended = bool(suggestion.get("recommended"))
     out = [
         "<h2>Suggested parameters</h2>"
         if recommended
-        else "<h2>Best parameters found: not a recommendation</h2>"
+        else "<h2>Keep the tested controller (best parameters found: not a recommendation)</h2>"
     ]
     if suggestion.get("statement"):
         out.append(
@@ -465,7 +465,11 @@ def _suggestion_section(r: _Report) -> list[str]:
         )
     if suggestion.get("kp") is None:
         return [*out, "<p>No suggestion (no successful worst case).</p>"]
-    head = ["parameter", "now" if r.controller.get("type") == "pid" else "—", "suggested"]
+    head = [
+        "parameter",
+        "now" if r.controller.get("type") == "pid" else "—",
+        "suggested" if recommended else "best found (do not apply)",
+    ]
     out.append(_table(head, _suggestion_rows(r.controller, suggestion, r.units)))
     out.append(f"<p>{_search_note(suggestion)} Xp = output span / Kp; Tn = Ti; Tv = Td.</p>")
     caveat = narrative.bound_caveat(suggestion, r.config, kp_unit=r.units["kp"])

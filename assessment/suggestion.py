@@ -46,7 +46,7 @@ from typing import Any
 
 import numpy as np
 
-from assessment import analysis, holdout, reference, scheduling, tuning
+from assessment import analysis, holdout, recommendation, reference, scheduling, tuning
 from assessment.analysis import eta_of
 from assessment.checks import Constraints, Gains, evaluate_checks, excess, violations
 from assessment.config import Config
@@ -473,7 +473,15 @@ def suggest(
         score=choice["worst_eta"],
         refinements=refinements,
     )
-    sug.update(_verdict(sug, choice["feasible"]))
+    sug.update(
+        recommendation.decide(
+            sug,
+            feasible=choice["feasible"],
+            cons=problem.cons,
+            margin=recommendation.min_improvement(cfg),
+            tested=reports.get("tested"),
+        )
+    )
     return {
         "suggestion": sug,
         "verification": _verification(
@@ -492,7 +500,12 @@ def suggest(
             _comparison_row(label, reports[name])
             for name, label in (
                 ("tested", "tested controller"),
-                ("suggestion", "robust suggestion"),
+                (
+                    "suggestion",
+                    "robust suggestion"
+                    if sug["recommended"]
+                    else "best set found (not recommended)",
+                ),
                 ("cluster", "cluster choice (paper)"),
             )
             if name in reports
@@ -531,54 +544,6 @@ def _scheduling(problem: _Problem, choice: Mapping[str, Any]) -> dict[str, Any]:
         problem.cons,
         min_gain=float(settings.get("min_gain", 0.1)),
     )
-
-
-def _verdict(report: Mapping[str, Any], feasible: bool) -> dict[str, Any]:
-    """Whether the suggestion is a recommendation, and the sentence that says why (not)."""
-    held = report.get("holdout")
-    improvement = report.get("mean_improvement")
-    gain = (
-        ""
-        if improvement is None
-        else f" Verified mean improvement over the feasible scenarios: {100 * improvement:.0f} %."
-    )
-    if not feasible or not report["constraints_met"]:
-        reasons = "; ".join(
-            (f"scenario {v['index']}: " if v["index"] is not None else "") + v["reason"]
-            for v in report["violations"][:5]
-        )
-        return {
-            "recommended": False,
-            "status": "fails_constraints",
-            "statement": (
-                "No parameter set within the reference bounds meets the constraints on every "
-                f"scenario; the best found is shown, not recommended ({reasons})." + gain
-            ),
-        }
-    if held and held["n_pass"] < held["n"]:
-        refined = report.get("refinements") or []
-        tried = (
-            " Held to those points as well, no set within the bounds improves on the tested "
-            "controller on average: this plant cannot give both here."
-            if refined and refined[-1].get("kept") is False
-            else ""
-        )
-        return {
-            "recommended": False,
-            "status": "fails_holdout",
-            "statement": (
-                f"The suggestion meets the constraints on the scenarios but fails "
-                f"{held['n'] - held['n_pass']} of {held['n']} holdout points (listed): it is not "
-                "a recommendation." + tried + gain
-            ),
-        }
-    where = f" and all {held['n']} holdout points" if held else ""
-    return {
-        "recommended": True,
-        "status": "recommended",
-        "statement": f"The suggestion meets the constraints on every feasible scenario{where}."
-        + gain,
-    }
 
 
 def _verification(index, rows, kpi_opt, kpi_tested, usable_ids, cons) -> dict[str, Any]:

@@ -65,7 +65,10 @@ def test_a_suggestion_that_fails_its_checks_is_no_recommendation_in_any_sentence
         },
     }
     text = narrative.report_text(results)
-    assert text["change"].startswith("We do not recommend a change yet: it oscillates")
+    assert text["change"].startswith(
+        "Keep the controller as it is: we do not recommend a change. it oscillates"
+    )
+    assert "Set the controller to" not in text["change"]
     assert "the best setting found (not a recommendation)" in text["improvement"]
-    assert text["next_steps"][0].startswith("Do not apply the best setting found yet")
+    assert text["next_steps"][0].startswith("Keep the tested controller; do not apply")
     assert not any(s.startswith("Apply the suggestion") for s in text["next_steps"])

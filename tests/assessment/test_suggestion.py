@@ -8,10 +8,10 @@ import math
 import numpy as np
 import pytest
 
+from assessment import recommendation
 from assessment.checks import Constraints, excess, violations
 from assessment.scheduling import scheduling_hint
 from assessment.suggestion import (
-    _verdict,
     candidate_sets,
     clip,
     detuned,
@@ -190,6 +190,10 @@ def report_of(*, met=True, n=50, n_pass=50, refinements=()):
         "mean_improvement": 0.72,
         "refinements": list(refinements),
     }
+
+
+def _verdict(report, feasible):
+    return recommendation.decide(report, feasible=feasible, cons=CONS, margin=0.05)
 
 
 def test_only_a_set_that_passes_everything_is_recommended():

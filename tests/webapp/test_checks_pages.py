@@ -48,7 +48,7 @@ def test_a_suggestion_that_fails_the_holdout_is_no_recommendation(people):
     a.summary = summary
     a.save()
     detail, report = pages(a, people.viewer)
-    assert "Best PID found (not a recommendation)" in detail
+    assert "Keep the tested controller: best PID found, not a recommendation" in detail
     assert "d.value = 1.25: overshoot 12.0 % above 10 %" in detail
-    assert "We do not recommend a change yet" in report
+    assert "we do not recommend a change" in report
     assert "Set the controller to" not in report

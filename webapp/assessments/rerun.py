@@ -14,8 +14,8 @@ def suggested_controller(assessment: Assessment) -> dict | None:
     built-in PID; Xp, Tn, Tv of a controller FMU parameterised so), or None when there is no
     suggestion or the controller does not take PID parameters."""
     suggestion = (assessment.summary or {}).get("suggestion")
-    if not suggestion:
-        return None
+    if not suggestion or not suggestion.get("recommended"):
+        return None  # keep the tested controller: nothing to re-run with
     controller = copy.deepcopy((assessment.config or {}).get("controller") or {"type": "pid"})
     kind = controller.get("type", "pid")
     if kind == "pid":
