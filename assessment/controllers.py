@@ -21,13 +21,32 @@ step; s = +1 for direct action, -1 for reverse action; j counts samples)::
                               (v_j < u_min and e_j < 0)  (conditional integration)
             back_calculation: aw_j = bt * (u_j - v_j),  bt = Ts / Tt,
                               Tt = sqrt(Ti * Td), or Ti when Td = 0, unless given
+            conditional_integration: the increment is skipped whenever the output is
+                              saturated (v_j > u_max or v_j < u_min), whichever way e_j drives
     Ti = None: ci = 0 and no anti-windup; I stays at the constant bias set by reset (the manual
     reset of a P controller).
 
 Between samples (steps k with k mod m != 0 since reset) the output is held and no state moves.
 
 Bumpless start: ``reset(r0=, y0=, u0=)`` sets y_{-1} = y0, D_{-1} = 0 and
-I_0 = u0 - Kp * s * (r0 - y0), so the first output equals u0 when the first step sees r0, y0.
+I_0 = u0 - Kp * e0, e0 = s * (r0 - y0), so the first output equals u0 when the first step sees
+r0, y0.
+
+Saturated start: when u0 sits at a limit and e0 drives the output beyond it (a plant the
+controller cannot hold at r0, e.g. a heater off while the air is warmer than the setpoint),
+the integral starts where the anti-windup scheme holds it on a real controller held at that
+limit for long (the fixed point of the update above with u_j = u0, e_j = e0):
+
+    clamping, none:           I_0 = u0 - Kp * e0            (v = u0: integration stops there;
+                                                              "none" has no fixed point and
+                                                              starts as clamping)
+    back_calculation:         I_0 = u0 - Kp * e0 * (1 - Tt / Ti)   (ci * e0 = bt * (v - u0))
+    conditional_integration:  I_0 = u0                      (frozen since the output reached
+                                                              the limit from a steady state)
+
+so a setpoint step that brings e to e1 gives a first output of u0 + Kp * (e1 - e0) (clamping),
+u0 + Kp * (e1 - e0 * (1 - Tt/Ti)) (back-calculation) or u0 + Kp * e1 (conditional
+integration), each clamped into the limits.
 
 The compiled inner loop (``assessment.native``) runs the same equations in C on the coefficients
 of :meth:`PidController.coefficients`, in the same order of operations, so both give the same
@@ -40,7 +59,12 @@ import math
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
-ANTI_WINDUP = ("clamping", "back_calculation", "none")
+ANTI_WINDUP = ("clamping", "back_calculation", "conditional_integration", "none")
+
+#: The scheme of the built-in PID when the config names none.
+DEFAULT_ANTI_WINDUP = "clamping"
+
+_MODES = {"none": 0, "clamping": 1, "back_calculation": 2, "conditional_integration": 3}
 ACTIONS = ("direct", "reverse")
 
 
@@ -62,7 +86,8 @@ class PidCoefficients:
     """The per-sample coefficients of the discrete PID (see the module docstring).
 
     kp (%/K), ci = Kp*Ts/Ti (%/(K)) or 0, ad (1), bd (%/K), bt = Ts/Tt (1), u_min/u_max (%),
-    sign (+1 direct, -1 reverse), anti_windup (0 none, 1 clamping, 2 back_calculation),
+    sign (+1 direct, -1 reverse), anti_windup (0 none, 1 clamping, 2 back_calculation,
+    3 conditional_integration),
     ratio m = Ts/h (steps per sample).
     """
 
@@ -96,7 +121,7 @@ class PidController:
     kp: proportional gain Kp (%/K, > 0); ti: integral time Ti (s) or None for no integral action;
     td: derivative time Td (s, >= 0); h: communication step (s); u_min/u_max: output limits (%);
     action: "direct" (e = r - y) or "reverse" (e = y - r); anti_windup: "clamping",
-    "back_calculation" or "none"; tracking_time: Tt (s) of back-calculation, None derives it;
+    "back_calculation", "conditional_integration" or "none"; tracking_time: Tt (s) of back-calculation, None derives it;
     derivative_filter: N of the filter time constant Td/N; sample_time: Ts (s), a whole multiple
     of h, None = h.
     """
@@ -111,7 +136,7 @@ class PidController:
         u_min: float = 0.0,
         u_max: float = 100.0,
         action: str = "direct",
-        anti_windup: str = "clamping",
+        anti_windup: str = DEFAULT_ANTI_WINDUP,
         tracking_time: float | None = None,
         derivative_filter: float = 10.0,
         sample_time: float | None = None,
@@ -138,7 +163,7 @@ class PidController:
             bd = self.kp * td * n / (td + n * ts)
         else:
             ad = bd = 0.0
-        mode = {"none": 0, "clamping": 1, "back_calculation": 2}[self.anti_windup]
+        mode = _MODES[self.anti_windup]
         if self.ti is None:
             mode = 0  # a constant bias has nothing to wind up
         bt = ts / self.tracking_time if mode == 2 else 0.0
@@ -161,16 +186,29 @@ class PidController:
         return self._c
 
     def reset(self, *, r0: float, y0: float, u0: float) -> None:
-        """Bumpless start: the first step at (r0, y0) returns u0 (clamped into the limits)."""
+        """Bumpless start: the first step at (r0, y0) returns u0 (clamped into the limits); at
+        a saturated start the integral of the scheme held at that limit (module docstring)."""
         c = self._c
         u0 = min(max(float(u0), c.u_min), c.u_max)
         self.state = PidState(
-            integral=u0 - c.kp * (c.sign * (r0 - y0)),
+            integral=self.start_integral(u0, c.sign * (r0 - y0)),
             derivative=0.0,
             y_prev=float(y0),
             u_hold=u0,
             counter=0,
         )
+
+    def start_integral(self, u0: float, e0: float) -> float:
+        """I_0 of a start at output u0 (inside the limits) with error e0 (module docstring)."""
+        c = self._c
+        saturated = (u0 <= c.u_min and e0 < 0.0) or (u0 >= c.u_max and e0 > 0.0)
+        if not saturated or c.ci == 0.0:
+            return u0 - c.kp * e0
+        if c.anti_windup == 2:
+            return u0 - c.kp * e0 * (1.0 - self.tracking_time / self.ti)
+        if c.anti_windup == 3:
+            return u0
+        return u0 - c.kp * e0
 
     def step(self, t: float, r: float, y: float, z: dict[str, float] | None = None) -> float:
         """Output u (%) for setpoint r and measurement y (t and z are not used by a PID)."""
@@ -192,6 +230,9 @@ class PidController:
                 s.integral = s.integral + c.ci * e
         elif c.anti_windup == 2:
             s.integral = s.integral + c.ci * e + c.bt * (u - v)
+        elif c.anti_windup == 3:
+            if c.u_min <= v <= c.u_max:
+                s.integral = s.integral + c.ci * e
         else:
             s.integral = s.integral + c.ci * e
         s.derivative = d

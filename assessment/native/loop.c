@@ -8,7 +8,8 @@
  *   e_j = s (r_j - y_j)
  *   D_j = ad D_{j-1} - bd s (y_j - y_{j-1})
  *   v_j = Kp e_j + I_j + D_j,  u_j = min(max(v_j, u_min), u_max)
- *   I_{j+1} = I_j + ci e_j          (none; clamping skips it while saturated further)
+ *   I_{j+1} = I_j + ci e_j          (none; clamping skips it while saturated further;
+ *                                    conditional integration while saturated at all)
  *   I_{j+1} = I_j + ci e_j + bt (u_j - v_j)   (back calculation)
  *
  * Step k: u[k] from y[k], r[k]; set all inputs (u * u_scale, r, z) in one call; step from
@@ -44,7 +45,7 @@ typedef struct {
 
 typedef struct {
     double kp, ci, ad, bd, bt, u_min, u_max, sign;
-    int anti_windup; /* 0 none, 1 clamping, 2 back calculation */
+    int anti_windup; /* 0 none, 1 clamping, 2 back calculation, 3 conditional integration */
     int ratio;       /* communication steps per controller sample */
     int enabled;     /* 0: open loop, u[] is given */
     /* state */
@@ -110,6 +111,9 @@ static double pid_step(lc_pid *c, double r, double y)
             c->integral = c->integral + c->ci * e;
     } else if (c->anti_windup == 2) {
         c->integral = c->integral + c->ci * e + c->bt * (u - v);
+    } else if (c->anti_windup == 3) {
+        if (v <= c->u_max && v >= c->u_min)
+            c->integral = c->integral + c->ci * e;
     } else {
         c->integral = c->integral + c->ci * e;
     }

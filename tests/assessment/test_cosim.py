@@ -180,6 +180,9 @@ PIDS = {
         kp=30.0, ti=20.0, td=2.0, u_max=20.0, anti_windup="back_calculation"
     ),
     "no_windup_guard": dict(kp=30.0, ti=20.0, u_max=20.0, anti_windup="none"),
+    "saturating_conditional": dict(
+        kp=30.0, ti=20.0, u_max=20.0, anti_windup="conditional_integration"
+    ),
     "sampled": dict(kp=3.0, ti=40.0, td=4.0, sample_time=5.0),
     "reverse": dict(kp=3.0, ti=40.0, td=3.0, action="reverse"),
 }
