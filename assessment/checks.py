@@ -164,6 +164,28 @@ def evaluate_point(
     return evaluate_checks(config_json, parameters_json, candidates, u_start)
 
 
+def point_feasibility(
+    config_json: str,
+    parameters_json: str,
+    candidates: Sequence[Sequence[float | None]] = (),
+    u_start: float | None = None,
+) -> list[dict[str, Any]]:
+    """Whether the plant can hold an operating point's setpoints, without a closed-loop run:
+    [{"feasible", "start_saturated", "failed"}] (one row; the arguments of ``evaluate_point``,
+    so a pool sends it where the point is prepared, and its closed-loop runs find it there)."""
+    try:
+        prep = prepared.prepared(config_json, parameters_json, u_start)
+    except LoopcheckError as exc:
+        return [{"feasible": False, "start_saturated": False, "failed": exc.message}]
+    return [
+        {
+            "feasible": prep.infeasible is None,
+            "start_saturated": bool(prep.start_saturated),
+            "failed": None,
+        }
+    ]
+
+
 def _failed(reason: str) -> dict[str, Any]:
     return {"kpi": math.inf, "failed": reason, "feasible": None}
 

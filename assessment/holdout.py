@@ -15,8 +15,15 @@ The DOE's scenarios vary only what its design names; the holdout varies more and
 Every point runs each parameter set through ``checks.evaluate_point`` (the same map_fn as
 the verification, so workers share the work); a point passes for a set when its run meets the
 constraints (overshoot only where the setpoint steps). Points whose setpoints the plant cannot
-hold at all are counted apart, as in the DOE. Up to ``MAX_ROUNDS`` samples are drawn until at
-least ``n_points`` feasible points have run.
+hold at all are counted apart, as in the DOE.
+
+The sample covers the feasible region, not the box: a point whose setpoints the plant cannot
+hold is replaced by the nearest holdable point on its line to the centre of the setpoint ranges
+(the disturbances stay; bisection on the setpoint to ``edge_tolerance`` of the line), and a
+share ``edge_share`` of the points is moved out along the same line to the edge of what the
+plant holds (or of the box where the plant holds all of it). Near that edge a start-saturated
+PI meets its largest setpoint steps; the points keep whether they start saturated, and the
+figures count the edge points, the moved points and the start-saturated ones.
 """
 
 from __future__ import annotations
@@ -33,8 +40,8 @@ from assessment import checks, doe
 from assessment.config import Config, load_config
 from assessment.scenario import design_parameters
 
-#: Samples drawn at most to collect ``n_points`` feasible points.
-MAX_ROUNDS = 3
+#: A bisection's centre end is taken as holdable (checked at the end, counted apart if not).
+_CENTRE = 0.0
 
 
 def holdout_settings(cfg: Config) -> dict[str, Any]:
@@ -50,6 +57,8 @@ def holdout_settings(cfg: Config) -> dict[str, Any]:
         },
         "disturbance_steps": float(h.get("disturbance_steps", 0.3)),
         "refine_rounds": int(h.get("refine_rounds", 2)),
+        "edge_share": float(h.get("edge_share", 0.3)),
+        "edge_tolerance": float(h.get("edge_tolerance", 0.02)),
     }
 
 
@@ -156,31 +165,162 @@ def run_holdout(
     names = list(sets)
     xs = [list(sets[k]) for k in names]
     mapper = map_fn or map
-    ran: list[tuple[dict, list[dict]]] = []
-    feasible = 0
-    for draw in range(MAX_ROUNDS):
-        want = settings["n_points"] - feasible
-        if want <= 0:
-            break
-        rate = feasible / len(ran) if ran else 1.0
-        n = want if draw == 0 else min(4 * want, math.ceil(want / max(rate, 0.25)))
-        seed = settings["seed"] + 1000 * draw + 100_003 * round_
-        points = holdout_points(cfg, configs, n, seed)
-        params = [json.dumps(p["parameters"], sort_keys=True) for p in points]
-        cfgs = [texts[p["kind"]] for p in points]
-        rows = list(
-            mapper(checks.evaluate_point, cfgs, params, [xs] * len(points), [None] * len(points))
-        )
-        for p, r in zip(points, rows, strict=True):
-            ran.append((p, r))
-            feasible += bool(r and r[0].get("feasible") is not False and r[0].get("failed") is None)
+    seed = settings["seed"] + 100_003 * round_
+    points = feasible_points(cfg, configs, texts, settings["n_points"], seed, mapper)
+    params = [json.dumps(p["parameters"], sort_keys=True) for p in points]
+    cfgs = [texts[p["kind"]] for p in points]
+    rows = list(
+        mapper(checks.evaluate_point, cfgs, params, [xs] * len(points), [None] * len(points))
+    )
+    ran = list(zip(points, rows, strict=True))
     cons = checks.Constraints.of(cfg)
     window = settings["time_factor"] * cfg.simulation.time
     return {
         name: _tally(ran, k, cons, near)
-        | {"time": window, "inputs": {a: list(b) for a, b in settings["inputs"].items()}}
+        | {
+            "time": window,
+            "inputs": {a: list(b) for a, b in settings["inputs"].items()},
+            "edge_share": settings["edge_share"],
+        }
         for k, name in enumerate(names)
     }
+
+
+def feasible_points(
+    cfg: Config,
+    configs: Mapping[str, dict],
+    texts: Mapping[str, str],
+    n: int,
+    seed: int,
+    mapper: Callable,
+) -> list[dict]:
+    """``n`` holdout points (``holdout_points``) in the region the plant can hold (module
+    docstring), each {"kind", "parameters", "edge", "moved", "start_saturated"}: the first
+    ``edge_share`` of each kind's points (the LHS order is random) go out to the edge."""
+    settings = holdout_settings(cfg)
+    points = holdout_points(cfg, configs, n, seed)
+    lines = [_Line(p, _setpoint_ranges(configs[p["kind"]])) for p in points]
+    n_edge = {
+        k: round(settings["edge_share"] * sum(p["kind"] == k for p in points)) for k in configs
+    }
+    for line in lines:
+        kind = line.point["kind"]
+        if n_edge.get(kind, 0) > 0:
+            n_edge[kind] -= 1
+            line.to_edge()
+    steps = max(1, math.ceil(math.log2(1.0 / settings["edge_tolerance"])))
+    # The first look: each point where it lies (an edge point at the box's edge); then, for
+    # those the plant cannot hold, a holdable end of the line: the centre, or else the box's
+    # edge on the other side of it; then the bisection between the two ends.
+    _judge(lines, [line.hi for line in lines], texts, mapper)
+    for stage in ("centre", "opposite"):
+        todo = [line for line in lines if line.needs_anchor()]
+        if todo:
+            _judge(todo, [line.anchor_t(stage) for line in todo], texts, mapper, anchor=True)
+    for _ in range(steps):
+        todo = [line for line in lines if line.open]
+        if not todo:
+            break
+        _judge(todo, [0.5 * (line.lo + line.hi) for line in todo], texts, mapper)
+    return [line.result() for line in lines]
+
+
+def _setpoint_ranges(data: dict) -> dict[str, tuple[float, float]]:
+    """The setpoint's design parameters of a holdout config: name -> (lo, hi)."""
+    dims = design_parameters(_loaded(data))
+    return {p.name: (p.lo, p.hi) for p in dims if p.variable is None and p.hi > p.lo}
+
+
+class _Line:
+    """One point's line from the centre of the setpoint ranges (t = 0) through the point
+    (t = 1), and the bisection for its holdable end: ``lo`` the holdable end once known
+    (``anchored``), ``hi`` the end the plant cannot hold; ``open`` while bisecting."""
+
+    def __init__(self, point: dict, ranges: Mapping[str, tuple[float, float]]):
+        self.point, self.ranges = point, dict(ranges)
+        self.centre = {k: 0.5 * (lo + hi) for k, (lo, hi) in ranges.items()}
+        self.lo, self.hi = _CENTRE, 1.0
+        self.edge = self.moved = self.open = self.anchored = False
+        self.held = False  # the plant holds the point where the first look found it
+        self.looked = 0  # anchors tried
+        self.saturated = False
+
+    def _box_t(self, sign: float) -> float | None:
+        """The t at which the line leaves the setpoint's box, forwards (+1) or backwards."""
+        limits = []
+        for k, (lo, hi) in self.ranges.items():
+            d = sign * (self.point["parameters"][k] - self.centre[k])
+            if abs(d) > 1e-12:
+                limits.append(((hi if d > 0 else lo) - self.centre[k]) / d)
+        return sign * min(limits) if limits else None
+
+    def to_edge(self) -> None:
+        """Aim at the box's edge along the line (the largest t inside the ranges)."""
+        t = self._box_t(1.0)
+        if t is not None:
+            self.hi, self.edge = t, True
+
+    def needs_anchor(self) -> bool:
+        return not self.held and not self.anchored and self.looked < 2
+
+    def anchor_t(self, stage: str) -> float:
+        self.looked += 1
+        if stage == "centre":
+            return 0.0
+        t = self._box_t(-1.0)
+        return 0.0 if t is None else t
+
+    def at(self, t: float) -> dict[str, float]:
+        out = dict(self.point["parameters"])
+        for k, c in self.centre.items():
+            out[k] = c + t * (self.point["parameters"][k] - c)
+        return out
+
+    def judged(self, t: float, row: Mapping[str, Any], anchor: bool) -> None:
+        feasible = bool(row.get("feasible"))
+        if feasible:
+            self.saturated = bool(row.get("start_saturated"))
+        if anchor:
+            if feasible:
+                self.lo, self.anchored, self.open = t, True, True
+            elif self.looked == 1:
+                self.hi = t  # the centre is out of reach too: bisect on its far side
+            return
+        if not self.anchored and not self.open and not self.held and t == self.hi:
+            # the first look
+            if feasible:
+                self.lo, self.held = t, True
+            else:
+                self.moved = True
+            return
+        if feasible:
+            self.lo = t
+        else:
+            self.hi = t
+
+    def result(self) -> dict:
+        t = self.lo
+        return {
+            "kind": self.point["kind"],
+            "parameters": self.at(t),
+            "edge": self.edge or (self.moved and self.anchored),
+            "moved": self.moved,
+            "start_saturated": self.saturated,
+        }
+
+
+def _judge(lines, ts, texts, mapper, *, anchor: bool = False) -> None:
+    """Whether the plant holds each line's point at t (one batch over the workers)."""
+    at = [line.at(t) for line, t in zip(lines, ts, strict=True)]
+    rows = mapper(
+        checks.point_feasibility,
+        [texts[line.point["kind"]] for line in lines],
+        [json.dumps(p, sort_keys=True) for p in at],
+        [[] for _ in lines],
+        [None] * len(lines),
+    )
+    for line, t, row in zip(lines, ts, rows, strict=True):
+        line.judged(t, row[0], anchor)
 
 
 def _loaded(data: dict) -> Config:
@@ -195,6 +335,7 @@ def _tally(
 ) -> dict:
     """The holdout figures of the k-th set over the points run."""
     n = n_pass = n_infeasible = n_osc = 0
+    placed = {"edge": 0, "moved": 0, "start_saturated": 0}
     failures, close = [], []
     overshoots, reversals = [], []
     for point, rows in ran:
@@ -203,6 +344,8 @@ def _tally(
             n_infeasible += 1
             continue
         n += 1
+        for key in placed:
+            placed[key] += bool(point.get(key))
         reasons = checks.violations(row, cons)
         if row.get("overshoot") is not None:
             overshoots.append(row["overshoot"])
@@ -215,6 +358,8 @@ def _tally(
                     "parameters": point["parameters"],
                     "kind": point["kind"],
                     "reason": "; ".join(reasons),
+                    "edge": bool(point.get("edge")),
+                    "start_saturated": bool(point.get("start_saturated")),
                 }
             )
         else:
@@ -231,6 +376,9 @@ def _tally(
         "n": n,
         "n_pass": n_pass,
         "n_infeasible": n_infeasible,
+        "n_edge": placed["edge"],
+        "n_moved": placed["moved"],
+        "n_start_saturated": placed["start_saturated"],
         "failures": failures,
         "max_overshoot": max(overshoots) if overshoots else None,
         "max_reversals_per_hour": max(reversals) if reversals else None,

@@ -136,3 +136,49 @@ def test_a_held_input_range_is_checked_by_name_and_order(fopdt_config):
     with pytest.raises(ConfigError) as caught:
         load_config(config)
     assert [i.pointer for i in caught.value.issues] == ["/suggestion/holdout/inputs/T_nowhere"]
+
+
+def test_the_sample_covers_the_holdable_region_up_to_its_edge(fopdt_config):
+    # y = 288.15 + 0.5 u + d with u in 0..100: the plant holds 288.15 + d .. 338.15 + d.
+    config = fopdt_config
+    config["doe"]["setpoint"] = {
+        "function": "step",
+        "initial": {"min": 280.0, "max": 296.0},
+        "final": {"min": 292.0, "max": 360.0},
+    }
+    config["suggestion"] = {
+        "holdout": {
+            "n_points": 20,
+            "disturbance_steps": 0.0,
+            "edge_share": 0.5,
+            "edge_tolerance": 0.005,
+        }
+    }
+    cfg = load_config(config)
+    configs = holdout.holdout_configs(cfg)
+    texts = holdout.config_texts(cfg)
+    points = holdout.feasible_points(cfg, configs, texts, 20, seed=4, mapper=map)
+    steps = 8  # ceil(log2(1 / 0.005))
+    widest = 360.0 - 292.0  # no bisection interval spans more of the final setpoint
+    assert len(points) == 20 and sum(p["edge"] for p in points) >= 10
+    for p in points:
+        x = p["parameters"]
+        top = 338.15 + x["d.value"]
+        # holdable, within the feasibility check's tolerance of 1e-3 of the 50 K span
+        assert x["setpoint.final"] <= top + 0.05 + 1e-9
+        if p["edge"]:  # at the holdable top, or where the line leaves the box
+            on_box = min(abs(x["setpoint.initial"] - b) for b in (280.0, 296.0)) < 1e-9 or (
+                abs(x["setpoint.final"] - 292.0) < 1e-9
+            )
+            assert on_box or top - x["setpoint.final"] <= widest / 2**steps + 0.05
+        assert p["start_saturated"] == (x["setpoint.initial"] < 288.15 + x["d.value"])
+    # drawn beyond what the plant holds: (338.15 + d .. 360) is a third of the final's range
+    assert sum(p["moved"] for p in points) >= 3
+    assert any(p["start_saturated"] and p["edge"] for p in points)
+    assert (
+        sum(
+            abs(338.15 + p["parameters"]["d.value"] - p["parameters"]["setpoint.final"]) < 0.4
+            for p in points
+        )
+        >= 5
+    )
