@@ -15,6 +15,7 @@ import os
 import re
 import sys
 import threading
+import time
 import warnings
 from collections.abc import Iterator, Sequence
 from pathlib import Path
@@ -26,6 +27,7 @@ from assessment import __version__, calibration, columns, outcome, pipeline, scr
 from assessment.calibration_config import load_calibration
 from assessment.config import schema
 from assessment.errors import ConfigError, LoopcheckError
+from assessment.progress import TrackedMap
 from assessment.sandbox import SandboxError
 from assessment.workers import Workers
 from assessment.workers import pool as workers_pool
@@ -140,6 +142,7 @@ def run(config_path: Path, out: Path, *, workers: int = 1, progress: bool = True
     warm = threading.Thread(target=_warm_up_tail, daemon=True)
     # Every simulation runs in a sandboxed worker process, with one worker too: a scenario that
     # crashes its process, hangs or exceeds a limit fails with that reason, the others go on.
+    began = time.monotonic()
     with workers_pool(processes) as pool:
         for result in _run_all(pool, config, scenarios, series_dir):
             results.append(result)
@@ -150,17 +153,24 @@ def run(config_path: Path, out: Path, *, workers: int = 1, progress: bool = True
         results.sort(key=lambda s: s["index"])
         # The suggestion's polish and verification re-simulate every scenario: each on the
         # worker that ran it.
+        scenarios_s = time.monotonic() - began
+        tracked = TrackedMap(pool.map_by_key, _summary_reporter(bar, enabled=progress))
         try:
-            summary = pipeline.summarize(config, results, map_fn=pool.map_by_key)
+            summary = pipeline.summarize(config, results, map_fn=tracked)
         except SandboxError as exc:
             bar.write(f"no suggestion: its re-simulations failed: {exc.message}")
             summary = pipeline.summary_without_suggestion(config, results, exc)
     for s in results:  # a reference the cross-check replaced has a new optimal run
         if (s.get("reference") or {}).get("beaten_by") is not None:
             write_series(series_dir, s)
+    summary_s = time.monotonic() - began - scenarios_s
     warm.join()
     write_outputs(out, planned, results, summary, series=False)
     _print_summary(out, summary, results)
+    print(
+        f"wall time: scenarios {scenarios_s:.1f} s, summary {summary_s:.1f} s "
+        f"({processes} worker process{'es' if processes > 1 else ''})"
+    )
     if results and summary["n_ok"] - summary["n_infeasible"] == 0:
         return EXIT_NONE_ASSESSED
     return EXIT_OK
@@ -260,6 +270,24 @@ class _NoBar:
 
     def close(self) -> None:
         pass
+
+
+def _summary_reporter(bar, *, enabled: bool):
+    """Each new stage or count of the summary's progress as a line ('suggestion: holdout 16 of
+    50'), at most one a second within a stage."""
+    last = {"text": None, "stage": None, "t": 0.0}
+
+    def report(p) -> None:
+        if not enabled:
+            return
+        now = time.monotonic()
+        text = p.text()
+        if text == last["text"] or (p.stage == last["stage"] and now - last["t"] < 1.0):
+            return
+        last.update(text=text, stage=p.stage, t=now)
+        bar.write(text)
+
+    return report
 
 
 def _progress(total: int, *, enabled: bool):

@@ -36,9 +36,15 @@ from typing import Any
 
 import numpy as np
 
-from assessment import checks, doe
+from assessment import checks, doe, progress
 from assessment.config import Config, load_config
 from assessment.scenario import design_parameters
+
+#: Holdout points a progress report waits for (the batch is cut into chunks of this many).
+PROGRESS_CHUNK = 16
+
+#: Points of the largest overshoots a holdout's figures keep (``_tally``'s "highest").
+HIGHEST = 8
 
 #: A bisection's centre end is taken as holdable (checked at the end, counted apart if not).
 _CENTRE = 0.0
@@ -147,6 +153,7 @@ def run_holdout(
     map_fn: Callable | None = None,
     round_: int = 0,
     near: checks.Constraints | None = None,
+    label: str = "holdout",
 ) -> dict[str, dict[str, Any]]:
     """Each named parameter set on the holdout: name -> {"n" (feasible points run), "n_pass",
     "n_infeasible", "failures": [{"parameters", "kind", "reason"}], "max_overshoot",
@@ -166,12 +173,14 @@ def run_holdout(
     xs = [list(sets[k]) for k in names]
     mapper = map_fn or map
     seed = settings["seed"] + 100_003 * round_
-    points = feasible_points(cfg, configs, texts, settings["n_points"], seed, mapper)
+    with progress.stage(map_fn, "holdout: placing the points"):
+        points = feasible_points(cfg, configs, texts, settings["n_points"], seed, mapper)
     params = [json.dumps(p["parameters"], sort_keys=True) for p in points]
     cfgs = [texts[p["kind"]] for p in points]
-    rows = list(
-        mapper(checks.evaluate_point, cfgs, params, [xs] * len(points), [None] * len(points))
-    )
+    with progress.stage(map_fn, label, len(points), chunk=PROGRESS_CHUNK):
+        rows = list(
+            mapper(checks.evaluate_point, cfgs, params, [xs] * len(points), [None] * len(points))
+        )
     ran = list(zip(points, rows, strict=True))
     cons = checks.Constraints.of(cfg)
     window = settings["time_factor"] * cfg.simulation.time
@@ -335,6 +344,7 @@ def _tally(
 ) -> dict:
     """The holdout figures of the k-th set over the points run."""
     n = n_pass = n_infeasible = n_osc = 0
+    highest: list[tuple[float, dict]] = []
     placed = {"edge": 0, "moved": 0, "start_saturated": 0}
     failures, close = [], []
     overshoots, reversals = [], []
@@ -349,6 +359,8 @@ def _tally(
         reasons = checks.violations(row, cons)
         if row.get("overshoot") is not None:
             overshoots.append(row["overshoot"])
+            if (row.get("overshoot_abs") or 0.0) >= cons.overshoot_floor:
+                highest.append((row["overshoot"], point["parameters"]))
         if row.get("reversals_per_hour") is not None:
             reversals.append(row["reversals_per_hour"])
         n_osc += bool(row.get("oscillating"))
@@ -383,4 +395,6 @@ def _tally(
         "max_overshoot": max(overshoots) if overshoots else None,
         "max_reversals_per_hour": max(reversals) if reversals else None,
         "n_oscillating": n_osc,
+        # the points of the largest overshoots (above the floor): where a search starts
+        "highest": [p for _, p in sorted(highest, key=lambda h: -h[0])[:HIGHEST]],
     } | ({"near": sorted(close, key=lambda c: -c["overshoot"])} if near is not None else {})

@@ -46,7 +46,16 @@ from typing import Any
 
 import numpy as np
 
-from assessment import analysis, holdout, recommendation, reference, scheduling, tuning
+from assessment import (
+    analysis,
+    falsification,
+    holdout,
+    progress,
+    recommendation,
+    reference,
+    scheduling,
+    tuning,
+)
 from assessment.analysis import eta_of
 from assessment.checks import Constraints, Gains, evaluate_checks, excess, violations
 from assessment.config import Config
@@ -346,9 +355,15 @@ class _Problem:
         )
         return margin_summary(rows)
 
-    def choose(self, starts: Sequence[Gains], added: Sequence[Any]) -> dict[str, Any]:
+    def choose(
+        self, starts: Sequence[Gains], added: Sequence[Any], label: str = "search"
+    ) -> dict[str, Any]:
         """The max-min choice from ``starts``, the ``added`` points constraining too."""
         keys = self.scored + list(added)
+        with progress.stage(self.runs.mapper, label):
+            return self._choose(starts, keys)
+
+    def _choose(self, starts: Sequence[Gains], keys: Sequence[Any]) -> dict[str, Any]:
         return robust_choice(
             lambda xs: self.runs(xs, keys),
             starts,
@@ -374,12 +389,13 @@ class _Problem:
 
 def _refined(
     problem: _Problem, starts: Sequence[Gains], *, map_fn: Callable | None
-) -> tuple[dict, dict, list[dict]]:
+) -> tuple[dict, dict, list[dict], dict]:
     """The max-min choice, refined for up to ``holdout.refine_rounds`` rounds: the holdout
-    points it fails join the constraints and the search runs again, from the starting sets and
-    detuned copies of the last set; each round's holdout is a fresh sample that only the
-    suggestion runs on. Returns (choice, its holdout figures, the refinements). A refined set
-    that no longer improves on the tested controller on average gives way to the one before."""
+    points it fails, or else the points where the falsification search breaks it, join the
+    constraints and the search runs again, from the starting sets and detuned copies of the
+    last set; each round's holdout is a fresh sample that only the suggestion runs on. Returns
+    (choice, its holdout figures, the refinements, its falsification). A refined set that no
+    longer improves on the tested controller on average gives way to the one before."""
     cfg = problem.cfg
     texts = holdout.config_texts(cfg)
     rounds = holdout.holdout_settings(cfg)["refine_rounds"]
@@ -390,21 +406,14 @@ def _refined(
     for round_ in range(rounds + 1):
         if previous is not None and not ((problem.gain(choice["x"]) or 0.0) > 0):
             # Safe on the failed points only by giving up on performance: report the set
-            # before this refinement, with the holdout points it fails.
+            # before this refinement, with the points it fails.
             refinements[-1]["kept"] = False
             return (*previous, refinements)
-        held = holdout.run_holdout(
-            cfg,
-            {"suggestion": choice["x"]},
-            map_fn=map_fn,
-            round_=round_,
-            near=problem.cons.tightened(problem.share),
+        held, close, failures, falsified = _judged(
+            problem, choice, round_, round_ == rounds, map_fn
         )
-        close = (held.get("suggestion") or {}).pop("near", [])[:MAX_CLOSE_CALLS]
-        held["round"] = round_
         if refinements:
             refinements[-1]["kept"] = True
-        failures = (held.get("suggestion") or {}).get("failures") or []
         if not failures or not choice["feasible"] or round_ == rounds:
             break
         # The points it fails join the search as constraints, and so do its close calls (the
@@ -419,14 +428,55 @@ def _refined(
                 "kp": choice["x"][0],
                 "ti": choice["x"][1],
                 "td": choice["x"][2],
-                "holdout_failures": len(failures),
+                "holdout_failures": len((held.get("suggestion") or {}).get("failures") or []),
+                "falsification_failures": len(falsified.get("violations") or []),
                 "close_calls": len(close),
                 "n": held["suggestion"]["n"],
             }
         )
-        previous = (choice, held)
-        choice = problem.choose([*detuned(choice["x"], problem.bounds), *starts], added)
-    return choice, held, refinements
+        previous = (choice, held, falsified)
+        choice = problem.choose(
+            [*detuned(choice["x"], problem.bounds), *starts],
+            added,
+            f"search, refinement {round_ + 1}",
+        )
+    return choice, held, refinements, falsified
+
+
+def _judged(
+    problem: _Problem, choice: Mapping[str, Any], round_: int, last: bool, map_fn
+) -> tuple[dict, list[dict], list[dict], dict]:
+    """One round's holdout of the choice and, where it passes the holdout (or in the last
+    round), the falsification search: (holdout figures, close calls, the points it fails,
+    the falsification)."""
+    cfg = problem.cfg
+    held = holdout.run_holdout(
+        cfg,
+        {"suggestion": choice["x"]},
+        map_fn=map_fn,
+        round_=round_,
+        near=problem.cons.tightened(problem.share),
+        label="holdout" if round_ == 0 else f"holdout, refinement {round_}",
+    )
+    mine = held.get("suggestion") or {}
+    close = mine.pop("near", [])[:MAX_CLOSE_CALLS]
+    held["round"] = round_
+    failures = list(mine.get("failures") or [])
+    falsified: dict = {"evaluations": 0, "worst": [], "violations": [], "skipped": True}
+    if choice["feasible"] and (last or not failures):
+        falsified = falsification.falsify(
+            cfg, choice["x"], map_fn=map_fn, starts=mine.get("highest") or []
+        )
+        if not failures:
+            failures = [
+                {
+                    "kind": "setpoint",
+                    "parameters": v["parameters"],
+                    "reason": f"{v['constraint']} {v['value']:.3g} above {v['limit']:g}",
+                }
+                for v in falsified["violations"]
+            ]
+    return held, close, failures, falsified
 
 
 def suggest(
@@ -452,14 +502,21 @@ def suggest(
     starts = candidate_sets(
         center, optima, list(problem.models.values()), problem.bounds, tested=tested
     )
-    choice, held, refinements = _refined(problem, starts, map_fn=map_fn)
+    choice, held, refinements, falsified = _refined(problem, starts, map_fn=map_fn)
     sets: dict[str, Gains] = {"suggestion": choice["x"], "cluster": tuple(center)}
     if tested is not None:
         sets["tested"] = tested
     # The sets beside it run on the same sample as the suggestion's last holdout.
     others = {k: v for k, v in sets.items() if k != "suggestion"}
-    held = held | holdout.run_holdout(cfg, others, map_fn=map_fn, round_=held.pop("round", 0))
-    reports = _reports(problem, sets, held)
+    held = held | holdout.run_holdout(
+        cfg,
+        others,
+        map_fn=map_fn,
+        round_=held.pop("round", 0),
+        label="holdout of the tested controller and the cluster choice",
+    )
+    with progress.stage(map_fn, "verification"):
+        reports = _reports(problem, sets, held)
     sug = reports["suggestion"]
     sug.update(
         source=choice["source"],
@@ -480,6 +537,7 @@ def suggest(
             cons=problem.cons,
             margin=recommendation.min_improvement(cfg),
             tested=reports.get("tested"),
+            falsified=(falsified.get("violations") or [None])[0],
         )
     )
     return {
@@ -495,6 +553,7 @@ def suggest(
         "cluster_choice": reports["cluster"],
         "tested_checks": reports.get("tested"),
         "holdout": held.get("suggestion"),
+        "falsification": _falsification_summary(falsified),
         "scheduling": _scheduling(problem, choice),
         "comparison": [
             _comparison_row(label, reports[name])
@@ -511,6 +570,13 @@ def suggest(
             if name in reports
         ],
     }
+
+
+def _falsification_summary(found: Mapping[str, Any]) -> dict[str, Any]:
+    """The summary's "falsification": {"evaluations", "budget", "seed", "n_infeasible",
+    "worst": [{"constraint", "parameters", "value", "limit", "violated"}]}."""
+    keys = ("evaluations", "budget", "seed", "n_infeasible", "worst", "skipped")
+    return {k: found[k] for k in keys if k in found}
 
 
 def _reports(problem: _Problem, sets: Mapping[str, Gains], held: Mapping[str, Any]) -> dict:

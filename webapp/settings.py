@@ -49,6 +49,7 @@ limits and the sandbox's) are read by assessment.environment; docs/architecture.
     LOOPCHECK_SWEEP_S                  number   15                     s between watchdog sweeps
     LOOPCHECK_BATCH_TIME_LIMIT_S       number   21600                  batch task's soft limit (s)
     LOOPCHECK_LIVE_CONCURRENCY         integer  4                      serve's live workers
+    LOOPCHECK_SUMMARY_HELPERS          integer  4                      helper tasks a summary batch
     LOOPCHECK_ADDRPORT                 text     127.0.0.1:8000         where serve listens
     LOOPCHECK_ADMIN_USER               text     engineer               bootstrap's first user
     LOOPCHECK_ADMIN_PASSWORD           text     generated              its first password
@@ -392,6 +393,9 @@ SWEEP_S = env_float("LOOPCHECK_SWEEP_S", 15)
 BATCH_TIME_LIMIT_S = env_float("LOOPCHECK_BATCH_TIME_LIMIT_S", 6 * 3600)
 # Worker processes of `manage.py serve` for live sessions.
 LIVE_CONCURRENCY = env_int("LOOPCHECK_LIVE_CONCURRENCY", 4, minimum=1)
+# The summary's batches are shared with up to this many helper tasks (webapp.assessments.fanout);
+# 0 keeps the whole summary in its own task.
+SUMMARY_HELPERS = env_int("LOOPCHECK_SUMMARY_HELPERS", 4, minimum=0)
 # `manage.py serve`'s address and `manage.py bootstrap`'s first user, site and URL.
 ADDRPORT = env_str("LOOPCHECK_ADDRPORT") or "127.0.0.1:8000"
 ADMIN_USER = env_str("LOOPCHECK_ADMIN_USER") or "engineer"

@@ -43,7 +43,14 @@ def test_the_suggestion_carries_its_checks_and_the_holdout(summarized):
     held = summary["holdout"]
     assert held["n"] >= 10 and 0 <= held["n_pass"] <= held["n"]
     assert len(held["failures"]) == held["n"] - held["n_pass"]
-    assert sug["recommended"] == (sug["constraints_met"] and held["n_pass"] == held["n"])
+    worst = [w for w in summary["falsification"]["worst"] if w["value"] > w["limit"]]
+    assert sug["recommended"] == (
+        sug["constraints_met"]
+        and held["n_pass"] == held["n"]
+        and not worst
+        and sug["mean_improvement"] > sug["min_improvement"]
+    )
+    assert sug["action"] == ("apply" if sug["recommended"] else "keep_tested")
     json.dumps(summary, allow_nan=False)
 
 

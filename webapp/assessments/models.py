@@ -190,6 +190,10 @@ class Assessment(models.Model):
         from webapp.assessments import watchdog
 
         stalled = watchdog.progress_stalled(self, now)
+        summary = self._summary_progress()
+        if summary is not None:
+            # The summary's own stage and its runs: "suggestion: holdout 23 of 50".
+            left = summary.get("stage_left_s")
         if stalled:
             left = None
         if self.status == Status.DONE:
@@ -209,7 +213,16 @@ class Assessment(models.Model):
             "time_left_s": None if left is None else round(left, 1),
             "stalled": stalled,
             "error": self.error,
+            "summary": summary,
         }
+
+    def _summary_progress(self) -> dict | None:
+        """Where the summary stands while it runs (webapp.assessments.summary_progress)."""
+        if self.status != Status.SUMMARIZING or not self.run_token:
+            return None
+        from webapp.assessments import summary_progress
+
+        return summary_progress.read(self.pk, self.run_token)
 
 
 class ScenarioResult(models.Model):

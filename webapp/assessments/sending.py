@@ -20,6 +20,7 @@ log = logging.getLogger("webapp.sending")
 PLAN = "webapp.assessments.tasks.plan_assessment"
 BATCH = "webapp.assessments.tasks.run_scenarios"
 SUMMARY = "webapp.assessments.tasks.summarize_assessment"
+SUMMARY_CHUNK = "webapp.assessments.tasks.run_summary_chunk"
 
 
 def plan(assessment_id: int, token: str) -> Signature:
@@ -35,6 +36,11 @@ def batch(assessment_id: int, token: str, indices: list[int]) -> Signature:
 def summary(assessment_id: int, token: str) -> Signature:
     """Summarize run ``token`` once every scenario is stored."""
     return app.signature(SUMMARY, args=(assessment_id, token), immutable=True)
+
+
+def summary_chunk(batch: str) -> Signature:
+    """Take and run chunks of the summary's batch ``batch`` (webapp.assessments.fanout)."""
+    return app.signature(SUMMARY_CHUNK, args=(batch,), immutable=True)
 
 
 def revoke(task_ids: list[str]) -> None:

@@ -26,7 +26,15 @@ from django.utils import timezone
 from assessment import contract, pipeline, sandbox
 from assessment.errors import LoopcheckError
 from assessment.sandbox import Cancelled, SandboxError
-from webapp.assessments import blobs, sending, signals, watchdog, workflow
+from webapp.assessments import (
+    blobs,
+    fanout,
+    sending,
+    signals,
+    summary_progress,
+    watchdog,
+    workflow,
+)
 from webapp.assessments.models import Assessment, ScenarioResult, Status
 from webapp.assessments.results import light_rows, scenario_dict
 
@@ -234,7 +242,9 @@ def summarize_assessment(self, assessment_id: int, token: str) -> bool:
     try:
         # The suggestion's re-simulations run FMU code: in the sandbox too.
         config = blobs.localize(a.resolved_config, a)
-        summary = pipeline.summarize(config, scenarios, map_fn=_sandbox().map)
+        summary = pipeline.summarize(
+            config, scenarios, map_fn=summary_progress.tracked(_fan_out(), assessment_id, token)
+        )
     except SandboxError as exc:
         summary = pipeline.summary_without_suggestion(a.resolved_config, scenarios, exc)
     except LoopcheckError as exc:
@@ -246,6 +256,23 @@ def summarize_assessment(self, assessment_id: int, token: str) -> bool:
     )
     _forget_results(assessment_id, token, a.n_scenarios)
     return True
+
+
+def _fan_out() -> fanout.FanOut:
+    """The summary's map over the workers: this task's sandbox and helper tasks."""
+    return fanout.FanOut(
+        fanout.client(),
+        _sandbox().map,
+        lambda batch: sending.summary_chunk(batch).apply_async(),
+        helpers=settings.SUMMARY_HELPERS,
+    )
+
+
+@shared_task(ignore_result=True)
+def run_summary_chunk(batch: str) -> int:
+    """Take and run chunks of a summary's batch in this worker's sandbox until none is left
+    (webapp.assessments.fanout); a chunk its coordinator ran already is not there."""
+    return fanout.take(fanout.client(), batch, _sandbox().map)
 
 
 def _forget_results(assessment_id: int, token: str, n: int) -> None:

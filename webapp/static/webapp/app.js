@@ -94,6 +94,7 @@
   function formatProgress(p) {
     if (!p.n_total) return p.status === "queued" ? "queued" : "—";
     var text = p.n_done + " of " + p.n_total + " scenarios · " + p.percent + " %";
+    if (p.summary && p.summary.text) text += " · " + p.summary.text;
     if (p.time_left_s !== null && p.time_left_s !== undefined) text += " · " + Math.round(p.time_left_s) + " s left";
     if (p.stalled) text += " · not moving: lost tasks are sent again";
     return text;
