@@ -1,7 +1,10 @@
 """Wall time of `python -m assessment run` with 1 and 2 worker processes.
 
-Prints the whole command's time and the speed-up, and checks that every worker count wrote the
-same results.json and scenarios.csv. Usage:
+Prints the whole command's time, its scenarios phase and its summary phase (as the command
+reports them: the summary is the cross-check, the robust search, the holdout, the
+falsification and the refinements, all sent over the same workers), the speed-up of each, and
+the whole run against its scenarios phase; and checks that every worker count wrote the same
+results.json and scenarios.csv. Usage:
 `python bench/bench_workers.py [CONFIG.json] [--scenarios N] [--workers 1 2] [--repeat R]`
 (with R > 1 the runs alternate between the worker counts and the medians are compared). It also
 measures how plain CPU work scales on the machine at the time, before and after: a machine that
@@ -13,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import statistics
 import subprocess
 import sys
@@ -44,6 +48,14 @@ def machine_scaling(processes: int, *, tasks: int = 16, size: int = 1_500_000) -
     return walls[0] / walls[1]
 
 
+def _phases(stdout: str) -> tuple[float, float]:
+    """(scenarios s, summary s) of the command's 'wall time:' line."""
+    found = re.search(r"wall time: scenarios ([0-9.]+) s, summary ([0-9.]+) s", stdout)
+    if found is None:
+        raise SystemExit(f"the command printed no wall time line:\n{stdout}")
+    return float(found.group(1)), float(found.group(2))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument(
@@ -58,6 +70,7 @@ def main() -> None:
         config.setdefault("doe", {})["n_scenarios"] = args.scenarios
     ceiling_before = machine_scaling(max(args.workers))
     walls: dict[int, list[float]] = {n: [] for n in args.workers}
+    phases: dict[int, list[tuple[float, float]]] = {n: [] for n in args.workers}
     outputs: dict[int, tuple[dict, str]] = {}
     with tempfile.TemporaryDirectory() as tmp:
         cfg = Path(tmp) / "config.json"
@@ -68,7 +81,7 @@ def main() -> None:
             for n in args.workers:
                 out = Path(tmp) / f"out{n}"
                 t0 = time.perf_counter()
-                subprocess.run(
+                done = subprocess.run(
                     [
                         sys.executable,
                         "-m",
@@ -84,9 +97,11 @@ def main() -> None:
                     check=True,
                     cwd=args.config.resolve().parent,
                     env=env,
-                    stdout=subprocess.DEVNULL,
+                    stdout=subprocess.PIPE,
+                    text=True,
                 )
                 walls[n].append(time.perf_counter() - t0)
+                phases[n].append(_phases(done.stdout))
                 outputs[n] = (
                     json.loads((out / "results.json").read_text()),
                     (out / "scenarios.csv").read_text(),
@@ -95,10 +110,19 @@ def main() -> None:
         f"config: {args.config}  scenarios: {config['doe'].get('n_scenarios', 20)}  cores: {os.cpu_count()}"
     )
     first = statistics.median(walls[args.workers[0]])
-    print(f"{'workers':>7} {'wall s':>8} {'speed-up':>9}" + ("  runs" if args.repeat > 1 else ""))
+    first_summary = statistics.median(s for _, s in phases[args.workers[0]])
+    print(
+        f"{'workers':>7} {'wall s':>8} {'speed-up':>9} {'scenarios s':>12} {'summary s':>10} "
+        f"{'summary speed-up':>17} {'wall / scenarios':>17}" + ("  runs" if args.repeat > 1 else "")
+    )
     for n, runs in walls.items():
         wall = statistics.median(runs)
-        line = f"{n:>7} {wall:>8.2f} {first / wall:>8.2f}x"
+        scen = statistics.median(p for p, _ in phases[n])
+        summ = statistics.median(s for _, s in phases[n])
+        line = (
+            f"{n:>7} {wall:>8.2f} {first / wall:>8.2f}x {scen:>12.2f} {summ:>10.2f} "
+            f"{first_summary / summ:>16.2f}x {wall / scen:>16.2f}x"
+        )
         if args.repeat > 1:
             line += "  " + " ".join(f"{w:.2f}" for w in runs)
         print(line)
