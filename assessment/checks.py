@@ -164,6 +164,28 @@ def evaluate_point(
     return evaluate_checks(config_json, parameters_json, candidates, u_start)
 
 
+def recorded_runs(
+    config_json: str,
+    parameters_json: str,
+    candidates: Sequence[Sequence[float | None]],
+    u_start: float | None = None,
+) -> list[dict[str, Any] | None]:
+    """The trajectory (``Trajectory.to_dict``: t, y, r, u, z, outputs over the window) of each
+    (kp, ti, td) on one scenario, as the tested and optimal runs keep theirs; None where the run
+    fails. Arguments as ``evaluate_checks``."""
+    try:
+        prep = prepared.prepared(config_json, parameters_json, u_start)
+    except LoopcheckError:
+        return [None] * len(candidates)
+    out: list[dict[str, Any] | None] = []
+    for x in candidates:
+        try:
+            out.append(prep.simulate(prep.cfg.reference_pid(*x)).to_dict())
+        except SimulationError:
+            out.append(None)
+    return out
+
+
 def point_feasibility(
     config_json: str,
     parameters_json: str,

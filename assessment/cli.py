@@ -160,8 +160,9 @@ def run(config_path: Path, out: Path, *, workers: int = 1, progress: bool = True
         except SandboxError as exc:
             bar.write(f"no suggestion: its re-simulations failed: {exc.message}")
             summary = pipeline.summary_without_suggestion(config, results, exc)
-    for s in results:  # a reference the cross-check replaced has a new optimal run
-        if (s.get("reference") or {}).get("beaten_by") is not None:
+    for s in results:  # the suggestion's runs, and a new optimal run where the cross-check
+        # replaced a reference
+        if s.get("suggested") or (s.get("reference") or {}).get("beaten_by") is not None:
             write_series(series_dir, s)
     summary_s = time.monotonic() - began - scenarios_s
     warm.join()
@@ -354,7 +355,7 @@ def write_series(folder: Path, s: dict) -> None:
 
 def _without_trajectories(s: dict) -> dict:
     slim = dict(s)
-    for key in ("tested", "reference"):
+    for key in ("tested", "reference", "suggested"):
         if slim.get(key):
             slim[key] = {k: v for k, v in slim[key].items() if k != "trajectory"}
     return slim
@@ -362,6 +363,8 @@ def _without_trajectories(s: dict) -> dict:
 
 def _write_series(path: Path, s: dict) -> None:
     runs = {"tested": s["tested"]["trajectory"], "reference": s["reference"]["trajectory"]}
+    if s.get("suggested"):
+        runs["suggested"] = s["suggested"]["trajectory"]
     header, series = columns.series_columns(runs)
     table = np.array(series, dtype=float).T  # None (a non-finite value) becomes nan
     with path.open("w", encoding="utf-8") as fh:

@@ -132,18 +132,20 @@ def _is_number(text: str) -> bool:
 
 
 #: The runs of a scenario's time series as results.json names them, and their column prefixes.
-SERIES_RUNS = (("tested", "tested"), ("reference", "optimal"))
+SERIES_RUNS = (("tested", "tested"), ("reference", "optimal"), ("suggested", "suggested"))
 
 
 def series_columns(runs: Mapping[str, Mapping[str, Any] | None]) -> tuple[list[str], list]:
     """The columns of a scenario's time series, for timeseries/scenario_NNN.csv and the web
     and API downloads: (header, one sequence per column).
 
-    ``runs``: "tested" and "reference" trajectories ({t, y, r, u, z: {name: values}, outputs:
-    {name: values}}), either may be None. Columns: ``time`` and ``r`` and the disturbances
-    ``z.<name>`` of the tested run (the optimal one where there is no tested run; the same in
-    both), ``tested_y``, ``tested_u``, ``optimal_y``, ``optimal_u`` of the runs there are, then
-    each run's further outputs as ``tested.<name>``, ``optimal.<name>``. No run: no columns.
+    ``runs``: "tested", "reference" and "suggested" trajectories ({t, y, r, u, z: {name:
+    values}, outputs: {name: values}}), any may be None or missing ("suggested" is the
+    recommended set's run, kept by the summary). Columns: ``time`` and ``r`` and the
+    disturbances ``z.<name>`` of the tested run (the optimal one where there is no tested run;
+    the same in all), ``tested_y``, ``tested_u``, ``optimal_y``, ``optimal_u``, ``suggested_y``,
+    ``suggested_u`` of the runs there are, then each run's further outputs as
+    ``tested.<name>``, ``optimal.<name>``, ``suggested.<name>``. No run: no columns.
     """
     present = [(prefix, runs[run]) for run, prefix in SERIES_RUNS if runs.get(run)]
     if not present:

@@ -24,12 +24,14 @@ import numpy as np
 from assessment import (
     __version__,
     analysis,
+    checks,
     contract,
     crosscheck,
     doe,
     fmu,
     plant,
     prepared,
+    progress,
     reference,
     tuning,
 )
@@ -388,7 +390,36 @@ def summarize(
     usable_ids = {s["index"] for s in results if _usable(s)}
     if usable_ids:
         _suggest_into(summary, cfg, results, usable_ids, map_fn)
+        _keep_suggested_runs(cfg, results, summary.suggestion, map_fn)
     return jsonable(summary.to_dict())
+
+
+def _keep_suggested_runs(
+    cfg: Config,
+    results: Sequence[Mapping[str, Any]],
+    suggestion: Mapping[str, Any] | None,
+    map_fn: Callable | None,
+) -> None:
+    """The recommended set's run on every scenario that ran, kept in ``results`` as each
+    scenario's "suggested" = {"kp", "ti", "td", "trajectory"} (its time series gain
+    suggested_y and suggested_u). A set that is not recommended leaves no such runs: nothing
+    calls it suggested."""
+    if not suggestion or not suggestion.get("recommended"):
+        return
+    x = [suggestion["kp"], suggestion["ti"], suggestion["td"]]
+    ok = [s for s in results if s["status"] == contract.OK]
+    text = json.dumps(cfg.to_dict(), sort_keys=True)
+    with progress.stage(map_fn, "runs of the suggestion", len(ok)):
+        runs = (map_fn or map)(
+            checks.recorded_runs,
+            [text] * len(ok),
+            [json.dumps(s["parameters"], sort_keys=True) for s in ok],
+            [[x]] * len(ok),
+            [(s.get("start") or {}).get("u") for s in ok],
+        )
+    for s, (trajectory,) in zip(ok, runs, strict=True):
+        if trajectory is not None:
+            s["suggested"] = {"kp": x[0], "ti": x[1], "td": x[2], "trajectory": trajectory}
 
 
 def _usable(s: Mapping[str, Any]) -> bool:

@@ -20,6 +20,7 @@ from assessment import labels, outcome
 
 TESTED_COLOUR = "#c0392b"
 OPTIMAL_COLOUR = "#2471a3"
+SUGGESTED_COLOUR = "#1e8449"
 SETPOINT_COLOUR = "#555555"
 FAILED_COLOUR = "#aaaaaa"
 INFEASIBLE_COLOUR = "#7f8c8d"
@@ -161,7 +162,8 @@ def step_response_spec(
 ) -> dict:
     """The step response of one scenario as plotly JSON ({"data", "layout"}, not validated).
 
-    Top: setpoint r, y of the tested run and y of the optimal reference; bottom: u of both (%).
+    Top: setpoint r, y of the tested run, of the optimal reference and of the recommended
+    suggestion (where the summary kept its run); bottom: u of each (%).
     x: minutes since the step at ``t_step`` (s; None = the first sample of the tested run).
     A scenario without a reference trajectory shows the tested run alone.
     """
@@ -199,8 +201,8 @@ def step_response_spec(
 
 
 def _runs(scenario: dict, tested: dict | None, reference: dict | None) -> list[tuple]:
-    """(trajectory, label, colour) of the tested run and the optimal reference, where each
-    has a trajectory."""
+    """(trajectory, label, colour) of the tested run, the optimal reference and the recommended
+    suggestion's run (kept by the summary), where each has a trajectory."""
     runs = [(tested, "tested controller", TESTED_COLOUR)]
     ref = scenario.get("reference") or {}
     if reference is not None:
@@ -210,6 +212,13 @@ def _runs(scenario: dict, tested: dict | None, reference: dict | None) -> list[t
                 f" (Kp {_fmt(ref.get('kp'))}, Ti {_fmt(ref.get('ti'))}, Td {_fmt(ref.get('td'))})"
             )
         runs.append((reference, label, OPTIMAL_COLOUR))
+    suggested = scenario.get("suggested") or {}
+    if suggested.get("trajectory"):
+        label = (
+            f"suggested PID (Kp {_fmt(suggested.get('kp'))}, Ti {_fmt(suggested.get('ti'))}, "
+            f"Td {_fmt(suggested.get('td'))})"
+        )
+        runs.append((_trajectory(suggested), label, SUGGESTED_COLOUR))
     return [run for run in runs if run[0] is not None]
 
 

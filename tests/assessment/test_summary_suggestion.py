@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from assessment import kpi, pipeline
@@ -122,3 +123,25 @@ def test_disturbance_steps_at_a_constant_setpoint_run_and_are_checked_without_ov
     assert summary["suggestion"]["checks"]["max_overshoot"] is None
     assert all(r["overshoot"] is None for r in summary["verification"]["scenarios"])
     assert summary["holdout"] is None
+
+
+def test_the_suggestions_runs_are_kept_and_give_the_verified_kpi(summarized):
+    planned, results, summary = summarized
+    if not summary["suggestion"]["recommended"]:
+        assert not any(s.get("suggested") for s in results)
+        return
+    by_index = {r["index"]: r for r in summary["verification"]["scenarios"]}
+    cfg = load_config(planned["config"])
+    for s in results:
+        run = s["suggested"]
+        assert (run["kp"], run["ti"], run["td"]) == tuple(
+            summary["suggestion"][k] for k in ("kp", "ti", "td")
+        )
+        traj = run["trajectory"]
+        # the ITAE of the kept run, by the trapezoidal rule here, against the verification's
+        # KPI of its own, separate run
+        tau = np.asarray(traj["t"]) - cfg.simulation.initialization_time
+        e = np.asarray(traj["r"]) - np.asarray(traj["y"])
+        f = tau * np.abs(e)
+        itae = float(np.sum((f[1:] + f[:-1]) / 2 * np.diff(tau)))
+        assert itae == pytest.approx(by_index[s["index"]]["kpi_suggested"], rel=1e-9)

@@ -70,15 +70,32 @@ def test_the_command_line_and_the_web_time_series_have_the_same_columns_and_valu
     z = sorted(tested["z"])
     assert by_cli[0] == by_web[0]
     assert by_cli[0][:6] == ["time", "r", "tested_y", "tested_u", "optimal_y", "optimal_u"]
-    assert by_cli[0][6:] == [f"z.{n}" for n in z] + [
+    # the recommended suggestion's run, which the summary kept (FOPDT: recommended)
+    assert computed_fopdt(2)["summary"]["suggestion"]["recommended"]
+    suggested = s["suggested"]["trajectory"]
+    assert by_cli[0][6:8] == ["suggested_y", "suggested_u"]
+    assert by_cli[0][8:] == [f"z.{n}" for n in z] + [
         f"{run}.{n}"
-        for run, traj in (("tested", tested), ("optimal", optimal))
+        for run, traj in (("tested", tested), ("optimal", optimal), ("suggested", suggested))
         for n in sorted(traj.get("outputs") or {})
     ]
     assert len(by_cli) == len(by_web) == 1 + len(tested["t"])
     for i in (1, len(tested["t"]) // 2, len(tested["t"])):
         expected = [tested["t"][i - 1], tested["r"][i - 1], tested["y"][i - 1]]
         expected += [tested["u"][i - 1], optimal["y"][i - 1], optimal["u"][i - 1]]
+        expected += [suggested["y"][i - 1], suggested["u"][i - 1]]
         # the command line writes 12 significant digits, the web app every digit
-        assert [float(v) for v in by_cli[i][:6]] == pytest.approx(expected, rel=1e-11)
-        assert [float(v) for v in by_web[i][:6]] == expected
+        assert [float(v) for v in by_cli[i][:8]] == pytest.approx(expected, rel=1e-11)
+        assert [float(v) for v in by_web[i][:8]] == expected
+
+
+def test_the_scenario_figure_plots_tested_optimal_and_suggested_together(people):
+    a = make_done_assessment(people.site_a, people.engineer)
+    sug = a.summary["suggestion"]
+    body = viewer(people).get(f"/assessments/{a.pk}/scenarios/0/figure.json").json()
+    names = [t.get("name") or "" for t in body["data"]]
+    for run in ("tested controller", "optimal reference PID", "suggested PID"):
+        assert f"y, {run}" in {n.split(" (")[0] for n in names}
+        assert f"u, {run}" in {n.split(" (")[0] for n in names}
+    label = next(n for n in names if n.startswith("y, suggested PID"))
+    assert label.startswith(f"y, suggested PID (Kp {sug['kp']:.3g}"[:24])

@@ -23,8 +23,11 @@ def light_rows(assessment: Assessment):
     )
 
 
-def scenario_dict(row: ScenarioResult, *, trajectories: str = "none") -> dict:
-    """One scenario result; ``trajectories`` is "none", "preview" or "full"."""
+def scenario_dict(
+    row: ScenarioResult, *, trajectories: str = "none", summary: dict | None = None
+) -> dict:
+    """One scenario result; ``trajectories`` is "none", "preview" or "full"; ``summary``, the
+    assessment's, names the gains of the recommended suggestion whose run the row keeps."""
     runs: dict[str, dict] = {}
     if trajectories == "full":
         runs = timeseries.as_lists(timeseries.unpack(row.timeseries))
@@ -36,6 +39,11 @@ def scenario_dict(row: ScenarioResult, *, trajectories: str = "none") -> dict:
         tested["trajectory"] = runs["tested"]
     if reference is not None and "reference" in runs:
         reference["trajectory"] = runs["reference"]
+    suggested = None
+    if "suggested" in runs:  # the recommended set's run, kept by the summary
+        sug = (summary or {}).get("suggestion") or {}
+        gains = {k: sug.get(k) for k in ("kp", "ti", "td")} if sug.get("recommended") else {}
+        suggested = {**gains, "trajectory": runs["suggested"]}
     return {
         "index": row.index,
         "parameters": row.parameters,
@@ -49,6 +57,7 @@ def scenario_dict(row: ScenarioResult, *, trajectories: str = "none") -> dict:
         "start_saturated": bool((row.start or {}).get("saturated")),
         "infeasible_reason": row.infeasible_reason or None,
         "start": row.start,
+        **({"suggested": suggested} if suggested else {}),
     }
 
 
@@ -68,7 +77,10 @@ def results_dict(assessment: Assessment, *, trajectories: str = "none") -> dict:
         else None,
         "seed": assessment.seed,
         "parameter_names": assessment.parameter_names,
-        "scenarios": [outcome.public(scenario_dict(r, trajectories=trajectories)) for r in rows],
+        "scenarios": [
+            outcome.public(scenario_dict(r, trajectories=trajectories, summary=assessment.summary))
+            for r in rows
+        ],
         "summary": assessment.summary,
     }
 

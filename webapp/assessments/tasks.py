@@ -251,6 +251,7 @@ def summarize_assessment(self, assessment_id: int, token: str) -> bool:
         _fail(assessment_id, token, exc.to_dict())
         return False
     workflow.store_cross_check(assessment_id, scenarios)
+    workflow.store_suggested_runs(assessment_id, scenarios)
     Assessment.objects.filter(pk=assessment_id, run_token=token, status=Status.SUMMARIZING).update(
         status=Status.DONE, summary=summary, finished_at=timezone.now()
     )

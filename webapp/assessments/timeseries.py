@@ -16,7 +16,7 @@ import numpy as np
 
 from assessment import plots
 
-RUNS = ("tested", "reference")
+RUNS = ("tested", "reference", "suggested")
 SERIES = ("t", "y", "r", "u")
 GROUPS = ("z", "outputs")
 PREVIEW_POINTS = 600

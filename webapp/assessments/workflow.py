@@ -177,6 +177,22 @@ def store_scenario(assessment_id: int, result: dict, *, duration_s: float | None
     )
 
 
+def store_suggested_runs(assessment_id: int, scenarios: list[dict]) -> None:
+    """Add the recommended suggestion's run that the summary kept in ``scenarios`` (each one's
+    "suggested" trajectory) to the stored time series and their preview."""
+    for s in scenarios:
+        trajectory = (s.get("suggested") or {}).get("trajectory")
+        if trajectory is None:
+            continue
+        rows = ScenarioResult.objects.filter(assessment_id=assessment_id, index=int(s["index"]))
+        row = rows.first()
+        if row is None:
+            continue
+        runs = timeseries.as_lists(timeseries.unpack(row.timeseries))
+        runs["suggested"] = trajectory
+        rows.update(timeseries=timeseries.pack(runs), preview=timeseries.pack_preview(runs))
+
+
 def store_cross_check(assessment_id: int, scenarios: list[dict]) -> None:
     """Write back what the summary's cross-check changed in ``scenarios``: every reference's
     ``cross_checked``/``beaten_by``; for a reference it replaced (it carries its new optimal

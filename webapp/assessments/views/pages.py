@@ -103,7 +103,7 @@ def _step_figure(a: Assessment, row: ScenarioResult) -> str:
     """The step-response figure (JSON) of one stored scenario, from its preview."""
     return figures.figure_json(
         figures.step_response(
-            results.scenario_dict(row, trajectories="preview"),
+            results.scenario_dict(row, trajectories="preview", summary=a.summary),
             a.resolved_config,
             y_unit=systems.y_unit(a),
         )
