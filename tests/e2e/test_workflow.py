@@ -82,6 +82,11 @@ def test_api_run_completes_and_matches_the_pipeline(people_tx, worker):
     assert a.summary["suggestion"]["kp"] == pytest.approx(
         expected_summary["suggestion"]["kp"], rel=1e-9
     )
+    # The summary's batches went out in chunks (webapp.assessments.fanout): whoever ran them,
+    # the summary is the one computed here in one process.
+    assert a.summary["falsification"] == expected_summary["falsification"]
+    assert a.summary["holdout"] == expected_summary["holdout"]
+    assert "chunks, " in worker.log() and "run by helpers" in worker.log()
 
     # The API reports it as done with all scenarios, and serves time series at full resolution.
     detail = api.get(f"/api/assessments/{a.pk}/").json()

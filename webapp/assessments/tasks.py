@@ -242,8 +242,16 @@ def summarize_assessment(self, assessment_id: int, token: str) -> bool:
     try:
         # The suggestion's re-simulations run FMU code: in the sandbox too.
         config = blobs.localize(a.resolved_config, a)
+        fan = _fan_out()
         summary = pipeline.summarize(
-            config, scenarios, map_fn=summary_progress.tracked(_fan_out(), assessment_id, token)
+            config, scenarios, map_fn=summary_progress.tracked(fan, assessment_id, token)
+        )
+        log.info(
+            "summary of assessment %s: %d batches in %d chunks, %d of them run by helpers",
+            assessment_id,
+            fan.stats["batches"],
+            fan.stats["chunks"],
+            fan.stats["chunks"] - fan.stats["chunks_here"],
         )
     except SandboxError as exc:
         summary = pipeline.summary_without_suggestion(a.resolved_config, scenarios, exc)
