@@ -135,6 +135,11 @@ def evaluate_checks(
         prep = prepared.prepared(config_json, parameters_json, u_start)
     except LoopcheckError as exc:
         return [_failed(exc.message)] * len(candidates)
+    return _checks_of(prep, candidates)
+
+
+def _checks_of(prep: Any, candidates: Sequence[Sequence[float | None]]) -> list[dict[str, Any]]:
+    """``trajectory_checks`` of each set on a prepared scenario."""
     cons = Constraints.of(prep.cfg)
     out = []
     for x in candidates:
@@ -156,12 +161,12 @@ def evaluate_point(
     """``evaluate_checks`` for an operating point that only checks: a point whose setpoints the
     plant cannot hold is not simulated ({"feasible": False} for each set)."""
     try:
-        prep = prepared.prepared(config_json, parameters_json, u_start)
+        prep = prepared.prepared(config_json, parameters_json, u_start, point=True)
     except LoopcheckError as exc:
         return [_failed(exc.message)] * len(candidates)
     if prep.infeasible is not None:
         return [{"kpi": None, "failed": None, "feasible": False}] * len(candidates)
-    return evaluate_checks(config_json, parameters_json, candidates, u_start)
+    return _checks_of(prep, candidates)
 
 
 def recorded_runs(
@@ -196,7 +201,7 @@ def point_feasibility(
     [{"feasible", "start_saturated", "failed"}] (one row; the arguments of ``evaluate_point``,
     so a pool sends it where the point is prepared, and its closed-loop runs find it there)."""
     try:
-        prep = prepared.prepared(config_json, parameters_json, u_start)
+        prep = prepared.prepared(config_json, parameters_json, u_start, point=True)
     except LoopcheckError as exc:
         return [{"feasible": False, "start_saturated": False, "failed": exc.message}]
     return [

@@ -364,3 +364,25 @@ def _system_label(system: Any) -> str:
     if isinstance(system, dict):
         return str(system.get("model") or system.get("type") or system.get("fmu") or "the system")
     return "the system"
+
+
+def falsification_words(summary: Mapping[str, Any]) -> str:
+    """The falsification search's result as a sentence ('' without one)."""
+    found = summary.get("falsification") or {}
+    if not found.get("evaluations"):
+        return ""
+    worst = found.get("worst") or []
+    parts = [
+        f"{w['constraint'].replace('_', ' ')} {num(w['value'])} (limit {num(w['limit'])})"
+        + (" BROKEN" if w.get("violated") else "")
+        for w in worst
+    ]
+    text = (
+        f"A search of {found['evaluations']} operating points for the set found tried to break "
+        "its constraints; the worst it found: " + "; ".join(parts) + "."
+    )
+    broken = [w for w in worst if w.get("violated")]
+    if broken:
+        where = ", ".join(f"{k} = {num(v)}" for k, v in broken[0]["parameters"].items())
+        text += f" The first broken limit is at {where}."
+    return text

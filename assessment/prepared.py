@@ -16,9 +16,16 @@ from functools import lru_cache
 from assessment.config import Config, load_config
 from assessment.scenario import PreparedScenario
 
-#: Prepared scenarios kept per process, most recently used last.
+#: Prepared scenarios kept per process, most recently used last: the DOE's scenarios (and
+#: the points the suggestion's refinement holds) apart from the operating points that the
+#: holdout and the falsification search look at once or twice, so that these, hundreds of
+#: them, never push out a scenario, which would then be prepared again from its saved
+#: output instead of its searched start (the same run to rounding, not to the bit: results
+#: would depend on how many processes share the work).
 _PREPARED: OrderedDict[tuple[str, str], PreparedScenario] = OrderedDict()
 _PREPARED_MAX = 256
+_POINTS: OrderedDict[tuple[str, str], PreparedScenario] = OrderedDict()
+_POINTS_MAX = 64
 
 
 @lru_cache(maxsize=8)
@@ -28,19 +35,24 @@ def config_from_json(text: str) -> Config:
 
 
 def prepared(
-    config_json: str, parameters_json: str, u_start: float | None = None
+    config_json: str, parameters_json: str, u_start: float | None = None, *, point: bool = False
 ) -> PreparedScenario:
     """The prepared scenario of a config and parameters as JSON with sorted keys; ``u_start``,
-    the steady output a first run found, spares the search for the start state."""
+    the steady output a first run found, spares the search for the start state. ``point``: an
+    operating point of the holdout or the falsification, kept apart (see ``_POINTS``)."""
     key = (config_json, parameters_json)
+    kept, most = (_POINTS, _POINTS_MAX) if point else (_PREPARED, _PREPARED_MAX)
     prep = _PREPARED.get(key)
+    if prep is None:
+        prep = kept.get(key)
     if prep is None:
         cfg = config_from_json(config_json)
         prep = PreparedScenario(cfg, json.loads(parameters_json), u_start=u_start)
-        _PREPARED[key] = prep
-        if len(_PREPARED) > _PREPARED_MAX:
-            _PREPARED.popitem(last=False)
-    _PREPARED.move_to_end(key)
+        kept[key] = prep
+        if len(kept) > most:
+            kept.popitem(last=False)
+    if key in kept:
+        kept.move_to_end(key)
     return prep
 
 

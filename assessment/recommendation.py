@@ -152,6 +152,7 @@ def _statement(status, report, held, falsified, bind, tested, margin) -> str:
             f"The suggestion meets the constraints on every feasible scenario{where}, and the "
             "falsification search found no operating point that breaks them. Verified mean "
             f"improvement over the feasible scenarios: {100 * improvement:.0f} %."
+            + _refined_words(report.get("refinements") or [], improvement)
         )
     if status == "fails_constraints":
         reasons = "; ".join(
@@ -197,6 +198,22 @@ def _statement(status, report, held, falsified, bind, tested, margin) -> str:
             + "."
         )
     return text + keep
+
+
+def _refined_words(refinements, improvement: float) -> str:
+    """What holding the first set's failed points cost, with the first of them ('' none)."""
+    first = refinements[0] if refinements else None
+    if not first or first.get("mean_improvement") is None or not first.get("points"):
+        return ""
+    point = first["points"][0]
+    where = ", ".join(f"{k} = {v:.4g}" for k, v in point["parameters"].items())
+    n = first.get("holdout_failures", 0) + first.get("falsification_failures", 0)
+    return (
+        f" The first set found (Kp {first['kp']:.4g}, Ti {first['ti']:.4g} s) was "
+        f"{100 * first['mean_improvement']:.0f} % better but failed {n} operating point"
+        f"{'s' if n != 1 else ''} (e.g. {where}: {point['reason']}); held to them, the "
+        f"suggestion keeps {100 * improvement:.0f} %."
+    )
 
 
 def _tested_words(tested: Mapping[str, Any] | None) -> str:

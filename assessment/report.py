@@ -194,6 +194,9 @@ def _checks_section(summary: dict) -> str:
             )
         )
         out.append("</details>")
+    searched = narrative.falsification_words(summary)
+    if searched:
+        out.append(f'<p id="falsification">{_e(searched)}</p>')
     hint = summary.get("scheduling") or {}
     if hint.get("worthwhile"):
         regions = "; ".join(

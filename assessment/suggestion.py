@@ -432,6 +432,11 @@ def _refined(
                 "falsification_failures": len(falsified.get("violations") or []),
                 "close_calls": len(close),
                 "n": held["suggestion"]["n"],
+                "mean_improvement": problem.gain(choice["x"]),
+                "points": [
+                    {"parameters": f["parameters"], "reason": f["reason"]}
+                    for f in failures[:MAX_CLOSE_CALLS]
+                ],
             }
         )
         previous = (choice, held, falsified)

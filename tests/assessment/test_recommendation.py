@@ -89,3 +89,22 @@ def test_constraint_values_take_the_sense_of_each_limit():
     assert abs(rows["overshoot"]["slack"] - (10.0 - 12.0) / 10.0) < 1e-12  # broken: negative
     assert abs(rows["gain_margin"]["slack"] - (30.0 - 2.0) / 2.0) < 1e-12  # lower limit
     assert abs(rows["phase_margin"]["slack"] - (80.0 - 45.0) / 45.0) < 1e-12
+
+
+def test_a_recommendation_says_what_holding_the_first_sets_failed_points_cost():
+    rep = report(0.49, ms=1.0)
+    rep["refinements"] = [
+        {
+            "kp": 2.49,
+            "ti": 492.8,
+            "holdout_failures": 4,
+            "falsification_failures": 0,
+            "mean_improvement": 0.66,
+            "points": [{"parameters": {"T_air_in.value": 289.0}, "reason": "overshoot 12.1 %"}],
+        }
+    ]
+    v = recommendation.decide(rep, feasible=True, cons=CONS, margin=0.05)
+    assert v["recommended"]
+    assert "was 66 % better but failed 4 operating points" in v["statement"]
+    assert "T_air_in.value = 289: overshoot 12.1 %" in v["statement"]
+    assert v["statement"].endswith("the suggestion keeps 49 %.")

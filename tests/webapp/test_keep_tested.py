@@ -24,7 +24,7 @@ def tight_ms_summary() -> dict:
         config["suggestion"] = {
             "constraints": {"max_ms": 1.04},
             "holdout": {"n_points": 6, "refine_rounds": 0},
-            "falsification": {"evaluations": 0},
+            "falsification": {"evaluations": 20},
         }
         plan = pipeline.plan(config)
         scenarios = [pipeline.run_scenario(plan["config"], s) for s in plan["scenarios"]]
@@ -63,6 +63,8 @@ def test_no_page_or_report_calls_it_suggested_or_offers_a_rerun(kept, people):
     assert "Keep the tested controller" in download
     for page in (detail, report, download):
         assert "Ms &lt;= 1.04" in page or "Ms <= 1.04" in page
+    for page in (detail, download):
+        assert "A search of 20 operating points for the set found" in page
 
 
 def test_the_api_carries_the_same_verdict(kept, people):
