@@ -33,8 +33,11 @@ eta falls by less than ``kpi.td_tolerance`` and the constraints still hold.
 
 The paper's choice, the cluster centre, is kept beside the suggestion with its own figures, and
 so is the tested controller. ``holdout`` re-simulates all three on an independent sample over
-the whole envelope; a suggestion that fails a constraint or the holdout is reported as such,
-never as a recommendation.
+the whole envelope. A set that passes the holdout then meets ``falsification``, a search for
+the operating points where it breaks a constraint; what that finds joins the refinement like a
+failed holdout point. Whether the set is recommended is decided in one place,
+``recommendation.decide``: never a set that breaks a constraint, fails the holdout or the
+falsification, or does not improve on the tested controller by ``suggestion.min_improvement``.
 """
 
 from __future__ import annotations
