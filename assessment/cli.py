@@ -172,6 +172,9 @@ def run(config_path: Path, out: Path, *, workers: int = 1, progress: bool = True
         f"wall time: scenarios {scenarios_s:.1f} s, summary {summary_s:.1f} s "
         f"({processes} worker process{'es' if processes > 1 else ''})"
     )
+    tracked._clock()
+    stages = sorted(tracked.seconds.items(), key=lambda kv: -kv[1])
+    print("summary stages: " + ", ".join(f"{name} {s:.1f} s" for name, s in stages if s >= 0.05))
     if results and summary["n_ok"] - summary["n_infeasible"] == 0:
         return EXIT_NONE_ASSESSED
     return EXIT_OK

@@ -65,6 +65,9 @@ class TrackedMap:
     _done: int = 0
     _began: float = field(default_factory=time.monotonic)
     _stage_began: float = field(default_factory=time.monotonic)
+    #: Seconds spent in each stage so far (a nested stage's time is its own, not its parent's).
+    seconds: dict[str, float] = field(default_factory=dict)
+    _mark: float = field(default_factory=time.monotonic)
 
     def __call__(self, fn: Callable, *iterables: Sequence) -> list:
         calls = [list(it) for it in iterables]
@@ -84,7 +87,14 @@ class TrackedMap:
             self._stage, self._done, self._total, t - self._stage_began, t - self._began
         )
 
+    def _clock(self) -> None:
+        """Add the time since the last change of stage to the stage that ran."""
+        now = time.monotonic()
+        self.seconds[self._stage] = self.seconds.get(self._stage, 0.0) + now - self._mark
+        self._mark = now
+
     def begin(self, name: str, total: int | None, chunk: int | None = None) -> None:
+        self._clock()
         self._stage, self._total, self._done, self._chunk = name, total, 0, chunk
         self._stage_began = time.monotonic()
         self.report(self.now())
@@ -102,6 +112,7 @@ def stage(
         try:
             yield
         finally:
+            map_fn._clock()
             for k, v in before.items():
                 setattr(map_fn, k, v)
     else:
