@@ -71,6 +71,7 @@ def main() -> None:
     ceiling_before = machine_scaling(max(args.workers))
     walls: dict[int, list[float]] = {n: [] for n in args.workers}
     phases: dict[int, list[tuple[float, float]]] = {n: [] for n in args.workers}
+    stage_lines: dict[int, str] = {}
     outputs: dict[int, tuple[dict, str]] = {}
     with tempfile.TemporaryDirectory() as tmp:
         cfg = Path(tmp) / "config.json"
@@ -102,6 +103,9 @@ def main() -> None:
                 )
                 walls[n].append(time.perf_counter() - t0)
                 phases[n].append(_phases(done.stdout))
+                stage_lines[n] = next(
+                    (ln for ln in done.stdout.splitlines() if ln.startswith("summary stages:")), ""
+                )
                 outputs[n] = (
                     json.loads((out / "results.json").read_text()),
                     (out / "scenarios.csv").read_text(),
@@ -126,6 +130,8 @@ def main() -> None:
         if args.repeat > 1:
             line += "  " + " ".join(f"{w:.2f}" for w in runs)
         print(line)
+    for n, line in stage_lines.items():
+        print(f"{n} worker(s), last run's {line}")
     ceiling = (ceiling_before + machine_scaling(max(args.workers))) / 2
     print(
         f"plain CPU work in {max(args.workers)} processes on this machine, before and after: "
