@@ -101,7 +101,9 @@ class ScenarioResult:
     """One scenario's result. ``reference`` is the optimal reference PID as
     ``reference.OptimizationResult.to_dict`` gives it with its ``kpis`` and ``trajectory`` (and
     the cross-check's ``cross_checked``, ``beaten_by``, ``cross_nfev``); ``eta`` the KPI
-    ratio optimal / tested, None where there is none."""
+    ratio optimal / tested, None where there is none; ``suggested`` the recommended
+    suggestion's run on it ({"kp", "ti", "td", "trajectory"}), which the summary adds (only
+    then is the key there)."""
 
     index: int
     parameters: dict[str, float]
@@ -115,13 +117,14 @@ class ScenarioResult:
     start_saturated: bool | None = None
     infeasible_reason: str | None = None
     start: Start | None = None
+    suggested: dict[str, Any] | None = None
 
     @property
     def ok(self) -> bool:
         return self.status == OK
 
     def to_dict(self) -> dict[str, Any]:
-        return {
+        out = {
             "index": self.index,
             "parameters": self.parameters,
             "status": self.status,
@@ -135,6 +138,9 @@ class ScenarioResult:
             "infeasible_reason": self.infeasible_reason,
             "start": None if self.start is None else self.start.to_dict(),
         }
+        if self.suggested is not None:
+            out["suggested"] = self.suggested
+        return out
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> ScenarioResult:
@@ -151,6 +157,7 @@ class ScenarioResult:
             start_saturated=data.get("start_saturated"),
             infeasible_reason=data.get("infeasible_reason"),
             start=Start.from_dict(data.get("start")),
+            suggested=None if data.get("suggested") is None else dict(data["suggested"]),
         )
 
 
