@@ -17,6 +17,7 @@ import argparse
 import json
 import os
 import re
+import shutil
 import statistics
 import subprocess
 import sys
@@ -48,6 +49,13 @@ def machine_scaling(processes: int, *, tasks: int = 16, size: int = 1_500_000) -
     return walls[0] / walls[1]
 
 
+def _run(cfg: Path, out: Path, n: int, cwd: Path, env: dict) -> subprocess.CompletedProcess:
+    """`python -m assessment run` of ``cfg`` into ``out`` on ``n`` worker processes."""
+    command = [sys.executable, "-m", "assessment", "run", str(cfg), "--out", str(out)]
+    command += ["--workers", str(n), "--quiet"]
+    return subprocess.run(command, check=True, cwd=cwd, env=env, stdout=subprocess.PIPE, text=True)
+
+
 def _phases(stdout: str) -> tuple[float, float]:
     """(scenarios s, summary s) of the command's 'wall time:' line."""
     found = re.search(r"wall time: scenarios ([0-9.]+) s, summary ([0-9.]+) s", stdout)
@@ -64,6 +72,7 @@ def main() -> None:
     ap.add_argument("--scenarios", type=int, default=None)
     ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--repeat", type=int, default=1, help="runs per worker count (default 1)")
+    ap.add_argument("--keep", type=Path, default=None, help="copy the last outputs here")
     args = ap.parse_args()
     config = json.loads(args.config.read_text())
     if args.scenarios:
@@ -82,25 +91,7 @@ def main() -> None:
             for n in args.workers:
                 out = Path(tmp) / f"out{n}"
                 t0 = time.perf_counter()
-                done = subprocess.run(
-                    [
-                        sys.executable,
-                        "-m",
-                        "assessment",
-                        "run",
-                        str(cfg),
-                        "--out",
-                        str(out),
-                        "--workers",
-                        str(n),
-                        "--quiet",
-                    ],
-                    check=True,
-                    cwd=args.config.resolve().parent,
-                    env=env,
-                    stdout=subprocess.PIPE,
-                    text=True,
-                )
+                done = _run(cfg, out, n, args.config.resolve().parent, env)
                 walls[n].append(time.perf_counter() - t0)
                 phases[n].append(_phases(done.stdout))
                 stage_lines[n] = next(
@@ -110,6 +101,8 @@ def main() -> None:
                     json.loads((out / "results.json").read_text()),
                     (out / "scenarios.csv").read_text(),
                 )
+                if args.keep is not None:
+                    shutil.copytree(out, args.keep / f"workers{n}", dirs_exist_ok=True)
     print(
         f"config: {args.config}  scenarios: {config['doe'].get('n_scenarios', 20)}  cores: {os.cpu_count()}"
     )
