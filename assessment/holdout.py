@@ -221,16 +221,16 @@ def feasible_points(
     # The first look: each point where it lies (an edge point at the box's edge); then, for
     # those the plant cannot hold, a holdable end of the line: the centre, or else the box's
     # edge on the other side of it; then the bisection between the two ends.
-    _judge(lines, [line.hi for line in lines], texts, mapper)
+    _judge(lines, [line.hi for line in lines], texts, mapper, "first")
     for stage in ("centre", "opposite"):
         todo = [line for line in lines if line.needs_anchor()]
         if todo:
-            _judge(todo, [line.anchor_t(stage) for line in todo], texts, mapper, anchor=True)
+            _judge(todo, [line.anchor_t(stage) for line in todo], texts, mapper, "anchor")
     for _ in range(steps):
         todo = [line for line in lines if line.open]
         if not todo:
             break
-        _judge(todo, [0.5 * (line.lo + line.hi) for line in todo], texts, mapper)
+        _judge(todo, [0.5 * (line.lo + line.hi) for line in todo], texts, mapper, "bisect")
     return [line.result() for line in lines]
 
 
@@ -285,24 +285,23 @@ class _Line:
             out[k] = c + t * (self.point["parameters"][k] - c)
         return out
 
-    def judged(self, t: float, row: Mapping[str, Any], anchor: bool) -> None:
+    def judged(self, t: float, row: Mapping[str, Any], phase: str) -> None:
+        """What the plant holds at t: the first look at the point ("first"), a holdable end
+        ("anchor") or a step of the bisection ("bisect")."""
         feasible = bool(row.get("feasible"))
         if feasible:
-            self.saturated = bool(row.get("start_saturated"))
-        if anchor:
-            if feasible:
-                self.lo, self.anchored, self.open = t, True, True
-            elif self.looked == 1:
-                self.hi = t  # the centre is out of reach too: bisect on its far side
-            return
-        if not self.anchored and not self.open and not self.held and t == self.hi:
-            # the first look
+            self.saturated = bool(row.get("start_saturated"))  # of the point at lo
+        if phase == "first":
             if feasible:
                 self.lo, self.held = t, True
             else:
                 self.moved = True
-            return
-        if feasible:
+        elif phase == "anchor":
+            if feasible:
+                self.lo, self.anchored, self.open = t, True, True
+            elif self.looked == 1:
+                self.hi = t  # the centre is out of reach too: bisect on its far side
+        elif feasible:
             self.lo = t
         else:
             self.hi = t
@@ -318,7 +317,7 @@ class _Line:
         }
 
 
-def _judge(lines, ts, texts, mapper, *, anchor: bool = False) -> None:
+def _judge(lines, ts, texts, mapper, phase: str) -> None:
     """Whether the plant holds each line's point at t (one batch over the workers)."""
     at = [line.at(t) for line, t in zip(lines, ts, strict=True)]
     rows = mapper(
@@ -329,7 +328,7 @@ def _judge(lines, ts, texts, mapper, *, anchor: bool = False) -> None:
         [None] * len(lines),
     )
     for line, t, row in zip(lines, ts, rows, strict=True):
-        line.judged(t, row[0], anchor)
+        line.judged(t, row[0], phase)
 
 
 def _loaded(data: dict) -> Config:
