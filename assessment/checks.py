@@ -135,6 +135,11 @@ def evaluate_checks(
         prep = prepared.prepared(config_json, parameters_json, u_start)
     except LoopcheckError as exc:
         return [_failed(exc.message)] * len(candidates)
+    return _checks_of(prep, candidates)
+
+
+def _checks_of(prep: Any, candidates: Sequence[Sequence[float | None]]) -> list[dict[str, Any]]:
+    """``trajectory_checks`` of each set on a prepared scenario."""
     cons = Constraints.of(prep.cfg)
     out = []
     for x in candidates:
@@ -156,12 +161,56 @@ def evaluate_point(
     """``evaluate_checks`` for an operating point that only checks: a point whose setpoints the
     plant cannot hold is not simulated ({"feasible": False} for each set)."""
     try:
-        prep = prepared.prepared(config_json, parameters_json, u_start)
+        prep = prepared.prepared(config_json, parameters_json, u_start, point=True)
     except LoopcheckError as exc:
         return [_failed(exc.message)] * len(candidates)
     if prep.infeasible is not None:
         return [{"kpi": None, "failed": None, "feasible": False}] * len(candidates)
-    return evaluate_checks(config_json, parameters_json, candidates, u_start)
+    return _checks_of(prep, candidates)
+
+
+def recorded_runs(
+    config_json: str,
+    parameters_json: str,
+    candidates: Sequence[Sequence[float | None]],
+    u_start: float | None = None,
+) -> list[dict[str, Any] | None]:
+    """The trajectory (``Trajectory.to_dict``: t, y, r, u, z, outputs over the window) of each
+    (kp, ti, td) on one scenario, as the tested and optimal runs keep theirs; None where the run
+    fails. Arguments as ``evaluate_checks``."""
+    try:
+        prep = prepared.prepared(config_json, parameters_json, u_start)
+    except LoopcheckError:
+        return [None] * len(candidates)
+    out: list[dict[str, Any] | None] = []
+    for x in candidates:
+        try:
+            out.append(prep.simulate(prep.cfg.reference_pid(*x)).to_dict())
+        except SimulationError:
+            out.append(None)
+    return out
+
+
+def point_feasibility(
+    config_json: str,
+    parameters_json: str,
+    candidates: Sequence[Sequence[float | None]] = (),
+    u_start: float | None = None,
+) -> list[dict[str, Any]]:
+    """Whether the plant can hold an operating point's setpoints, without a closed-loop run:
+    [{"feasible", "start_saturated", "failed"}] (one row; the arguments of ``evaluate_point``,
+    so a pool sends it where the point is prepared, and its closed-loop runs find it there)."""
+    try:
+        prep = prepared.prepared(config_json, parameters_json, u_start, point=True)
+    except LoopcheckError as exc:
+        return [{"feasible": False, "start_saturated": False, "failed": exc.message}]
+    return [
+        {
+            "feasible": prep.infeasible is None,
+            "start_saturated": bool(prep.start_saturated),
+            "failed": None,
+        }
+    ]
 
 
 def _failed(reason: str) -> dict[str, Any]:

@@ -11,11 +11,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import re
 import sys
 import threading
+import time
 import warnings
 from collections.abc import Iterator, Sequence
 from pathlib import Path
@@ -27,6 +27,7 @@ from assessment import __version__, calibration, columns, outcome, pipeline, scr
 from assessment.calibration_config import load_calibration
 from assessment.config import schema
 from assessment.errors import ConfigError, LoopcheckError, SimulationError
+from assessment.progress import TrackedMap
 from assessment.sandbox import SandboxError
 from assessment.workers import Workers
 from assessment.workers import pool as workers_pool
@@ -170,7 +171,11 @@ def run(
     stopped: str | None = None
     # Every simulation runs in a sandboxed worker process, with one worker too: a scenario that
     # crashes its process, hangs or exceeds a limit fails with that reason, the others go on.
+    began = time.monotonic()
+    scenarios_s = None
+    tracked = TrackedMap(None, _summary_reporter(bar, enabled=progress))
     with workers_pool(processes) as pool:
+        tracked.inner = pool.map_by_key
         try:
             with stopping.stoppable(time_limit):
                 for result in _run_all(pool, config, scenarios, series_dir):
@@ -178,19 +183,22 @@ def run(
                     if warm.ident is None and len(scenarios) - len(results) < processes:
                         warm.start()
                     bar.update(1)
-                summary = _summarize(config, results, pool, bar, clock, enabled=progress)
+                scenarios_s = time.monotonic() - began
+                summary = _summarize(config, results, pool, bar, tracked, clock, enabled=progress)
         except stopping.RunStopped as exc:
             stopped = exc.why
     with stopping.shielded():
         if stopped is not None:
             bar.close()
             results, summary = _stopped_summary(config, scenarios, results, stopped, clock)
-        for s in results:  # a reference the cross-check replaced has a new optimal run
-            if (s.get("reference") or {}).get("beaten_by") is not None:
+        for s in results:  # the suggestion's runs, and a new optimal run where the cross-check
+            # replaced a reference
+            if s.get("suggested") or (s.get("reference") or {}).get("beaten_by") is not None:
                 write_series(series_dir, s)
         _join(warm)
         write_outputs(out, planned, results, summary, series=False)
     _print_summary(out, summary, results)
+    _print_times(began, scenarios_s, tracked, processes)
     if results and summary["n_ok"] - summary["n_infeasible"] == 0:
         return EXIT_NONE_ASSESSED
     return EXIT_OK
@@ -201,49 +209,39 @@ def _join(thread: threading.Thread) -> None:
         thread.join()
 
 
-#: The summary's progress lines come at most this often (s), and when its work changes kind.
-PROGRESS_EVERY_S = 5.0
-
-#: What the summary's re-simulations are, by the function the pool maps.
-_SUMMARY_WORK = {
-    "evaluate_candidates": "candidate runs",
-    "polish_candidate": "polish runs",
-    "evaluate_checks": "check runs",
-    "evaluate_point": "holdout points",
-}
-
-
-def _summarize(config: dict, results: list[dict], pool: Workers, bar, clock, *, enabled: bool):
-    """The summary, its re-simulations on the workers that ran their scenarios, with a line of
-    progress after each batch of them (stderr) unless not ``enabled``."""
+def _summarize(
+    config: dict, results: list[dict], pool: Workers, bar, tracked: TrackedMap, clock, *, enabled
+):
+    """The summary, its re-simulations on the workers that ran their scenarios (``tracked``
+    reports each stage's progress, stderr, unless not ``enabled``)."""
     bar.close()
     results.sort(key=lambda s: s["index"])
-    done: dict[str, int] = {}
-    last = [-math.inf, ""]  # when the last line was printed, and its kind of work
-
-    def mapped(fn, *iterables):
-        label = _SUMMARY_WORK.get(getattr(fn, "__name__", ""), "re-simulations")
-        out = list(pool.map_by_key(fn, *iterables))
-        done[label] = done.get(label, 0) + len(out)
-        now = clock.elapsed()
-        if enabled and (now - last[0] >= PROGRESS_EVERY_S or label != last[1]):
-            last[:] = [now, label]
-            shown = ", ".join(f"{n} {what}" for what, n in done.items())
-            print(f"summary: {shown} ({now:.0f} s)", file=sys.stderr, flush=True)
-        return out
-
     if enabled:
         print(
             f"summary: {len(results)} scenarios done ({clock.elapsed():.0f} s); cross-check, "
-            "suggestion, holdout and verification follow",
+            "suggestion, holdout, falsification and verification follow",
             file=sys.stderr,
             flush=True,
         )
     try:
-        return pipeline.summarize(config, results, map_fn=mapped)
+        return pipeline.summarize(config, results, map_fn=tracked)
     except SandboxError as exc:
         bar.write(f"no suggestion: its re-simulations failed: {exc.message}")
         return pipeline.summary_without_suggestion(config, results, exc)
+
+
+def _print_times(began: float, scenarios_s: float | None, tracked: TrackedMap, processes: int):
+    """The wall time of the scenarios and of the summary, and the summary's stages."""
+    if scenarios_s is None:  # stopped before every scenario was done
+        return
+    summary_s = time.monotonic() - began - scenarios_s
+    print(
+        f"wall time: scenarios {scenarios_s:.1f} s, summary {summary_s:.1f} s "
+        f"({processes} worker process{'es' if processes > 1 else ''})"
+    )
+    tracked._clock()
+    stages = sorted(tracked.seconds.items(), key=lambda kv: -kv[1])
+    print("summary stages: " + ", ".join(f"{name} {t:.1f} s" for name, t in stages if t >= 0.05))
 
 
 def _stopped_summary(
@@ -370,6 +368,24 @@ class _NoBar:
         pass
 
 
+def _summary_reporter(bar, *, enabled: bool):
+    """Each new stage or count of the summary's progress as a line ('suggestion: holdout 16 of
+    50'), at most one a second within a stage."""
+    last = {"text": None, "stage": None, "t": 0.0}
+
+    def report(p) -> None:
+        if not enabled:
+            return
+        now = time.monotonic()
+        text = p.text()
+        if text == last["text"] or (p.stage == last["stage"] and now - last["t"] < 1.0):
+            return
+        last.update(text=text, stage=p.stage, t=now)
+        bar.write(text)
+
+    return report
+
+
 def _progress(total: int, *, enabled: bool):
     if not enabled:
         return _NoBar()
@@ -434,7 +450,7 @@ def write_series(folder: Path, s: dict) -> None:
 
 def _without_trajectories(s: dict) -> dict:
     slim = dict(s)
-    for key in ("tested", "reference"):
+    for key in ("tested", "reference", "suggested"):
         if slim.get(key):
             slim[key] = {k: v for k, v in slim[key].items() if k != "trajectory"}
     return slim
@@ -442,6 +458,8 @@ def _without_trajectories(s: dict) -> dict:
 
 def _write_series(path: Path, s: dict) -> None:
     runs = {"tested": s["tested"]["trajectory"], "reference": s["reference"]["trajectory"]}
+    if s.get("suggested"):
+        runs["suggested"] = s["suggested"]["trajectory"]
     header, series = columns.series_columns(runs)
     table = np.array(series, dtype=float).T  # None (a non-finite value) becomes nan
     with path.open("w", encoding="utf-8") as fh:
@@ -488,7 +506,9 @@ def _print_summary(out: Path, summary: dict, results: Sequence[dict]) -> None:
     sug = summary.get("suggestion")
     if sug:
         what = (
-            "suggested PID" if sug.get("recommended", True) else "best PID found (NOT recommended)"
+            "suggested PID"
+            if sug.get("recommended")
+            else "keep the tested controller; best PID found (NOT recommended)"
         )
         kp_unit = (summary.get("units") or {}).get("kp", "%/K")
         print(

@@ -1,7 +1,10 @@
 """Wall time of `python -m assessment run` with 1 and 2 worker processes.
 
-Prints the whole command's time and the speed-up, and checks that every worker count wrote the
-same results.json and scenarios.csv. Usage:
+Prints the whole command's time, its scenarios phase and its summary phase (as the command
+reports them: the summary is the cross-check, the robust search, the holdout, the
+falsification and the refinements, all sent over the same workers), the speed-up of each, and
+the whole run against its scenarios phase; and checks that every worker count wrote the same
+results.json and scenarios.csv. Usage:
 `python bench/bench_workers.py [CONFIG.json] [--scenarios N] [--workers 1 2] [--repeat R]`
 (with R > 1 the runs alternate between the worker counts and the medians are compared). It also
 measures how plain CPU work scales on the machine at the time, before and after: a machine that
@@ -13,6 +16,8 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
+import shutil
 import statistics
 import subprocess
 import sys
@@ -44,6 +49,21 @@ def machine_scaling(processes: int, *, tasks: int = 16, size: int = 1_500_000) -
     return walls[0] / walls[1]
 
 
+def _run(cfg: Path, out: Path, n: int, cwd: Path, env: dict) -> subprocess.CompletedProcess:
+    """`python -m assessment run` of ``cfg`` into ``out`` on ``n`` worker processes."""
+    command = [sys.executable, "-m", "assessment", "run", str(cfg), "--out", str(out)]
+    command += ["--workers", str(n), "--quiet"]
+    return subprocess.run(command, check=True, cwd=cwd, env=env, stdout=subprocess.PIPE, text=True)
+
+
+def _phases(stdout: str) -> tuple[float, float]:
+    """(scenarios s, summary s) of the command's 'wall time:' line."""
+    found = re.search(r"wall time: scenarios ([0-9.]+) s, summary ([0-9.]+) s", stdout)
+    if found is None:
+        raise SystemExit(f"the command printed no wall time line:\n{stdout}")
+    return float(found.group(1)), float(found.group(2))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument(
@@ -52,12 +72,15 @@ def main() -> None:
     ap.add_argument("--scenarios", type=int, default=None)
     ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--repeat", type=int, default=1, help="runs per worker count (default 1)")
+    ap.add_argument("--keep", type=Path, default=None, help="copy the last outputs here")
     args = ap.parse_args()
     config = json.loads(args.config.read_text())
     if args.scenarios:
         config.setdefault("doe", {})["n_scenarios"] = args.scenarios
     ceiling_before = machine_scaling(max(args.workers))
     walls: dict[int, list[float]] = {n: [] for n in args.workers}
+    phases: dict[int, list[tuple[float, float]]] = {n: [] for n in args.workers}
+    stage_lines: dict[int, str] = {}
     outputs: dict[int, tuple[dict, str]] = {}
     with tempfile.TemporaryDirectory() as tmp:
         cfg = Path(tmp) / "config.json"
@@ -68,40 +91,40 @@ def main() -> None:
             for n in args.workers:
                 out = Path(tmp) / f"out{n}"
                 t0 = time.perf_counter()
-                subprocess.run(
-                    [
-                        sys.executable,
-                        "-m",
-                        "assessment",
-                        "run",
-                        str(cfg),
-                        "--out",
-                        str(out),
-                        "--workers",
-                        str(n),
-                        "--quiet",
-                    ],
-                    check=True,
-                    cwd=args.config.resolve().parent,
-                    env=env,
-                    stdout=subprocess.DEVNULL,
-                )
+                done = _run(cfg, out, n, args.config.resolve().parent, env)
                 walls[n].append(time.perf_counter() - t0)
+                phases[n].append(_phases(done.stdout))
+                stage_lines[n] = next(
+                    (ln for ln in done.stdout.splitlines() if ln.startswith("summary stages:")), ""
+                )
                 outputs[n] = (
                     json.loads((out / "results.json").read_text()),
                     (out / "scenarios.csv").read_text(),
                 )
+                if args.keep is not None:
+                    shutil.copytree(out, args.keep / f"workers{n}", dirs_exist_ok=True)
     print(
         f"config: {args.config}  scenarios: {config['doe'].get('n_scenarios', 20)}  cores: {os.cpu_count()}"
     )
     first = statistics.median(walls[args.workers[0]])
-    print(f"{'workers':>7} {'wall s':>8} {'speed-up':>9}" + ("  runs" if args.repeat > 1 else ""))
+    first_summary = statistics.median(s for _, s in phases[args.workers[0]])
+    print(
+        f"{'workers':>7} {'wall s':>8} {'speed-up':>9} {'scenarios s':>12} {'summary s':>10} "
+        f"{'summary speed-up':>17} {'wall / scenarios':>17}" + ("  runs" if args.repeat > 1 else "")
+    )
     for n, runs in walls.items():
         wall = statistics.median(runs)
-        line = f"{n:>7} {wall:>8.2f} {first / wall:>8.2f}x"
+        scen = statistics.median(p for p, _ in phases[n])
+        summ = statistics.median(s for _, s in phases[n])
+        line = (
+            f"{n:>7} {wall:>8.2f} {first / wall:>8.2f}x {scen:>12.2f} {summ:>10.2f} "
+            f"{first_summary / summ:>16.2f}x {wall / scen:>16.2f}x"
+        )
         if args.repeat > 1:
             line += "  " + " ".join(f"{w:.2f}" for w in runs)
         print(line)
+    for n, line in stage_lines.items():
+        print(f"{n} worker(s), last run's {line}")
     ceiling = (ceiling_before + machine_scaling(max(args.workers))) / 2
     print(
         f"plain CPU work in {max(args.workers)} processes on this machine, before and after: "
