@@ -10,7 +10,9 @@ its own. The control error is e = r - y (units of y).
     outside_band         share of the valid samples with |e| > band (0..1)
     oscillation_index    share of the valid time inside Hägglund loads (0..1): half-cycles of e
                          between two zero crossings whose IAE exceeds that of a half sine of
-                         amplitude ``amplitude`` (``assessment.oscillation``); a sustained
+                         amplitude ``amplitude`` (``assessment.oscillation``) and that last
+                         at most ``max_half_period`` (a longer one is an offset that a load or
+                         a saturated output holds, not an oscillation); a sustained
                          oscillation larger than the amplitude gives ~1, a quiet loop 0
     loads_per_hour       those loads per valid hour
     oscillating          oscillation_index >= 0.5 (loads cover at least half the time)
@@ -57,7 +59,8 @@ class HealthOptions:
     """How the figures are taken (units of y unless said otherwise).
 
     band: the error band (> 0); amplitude: the smallest oscillation amplitude that makes a
-    load (None: the band); deadband: the actuator reversal hysteresis (% of u); u_min, u_max:
+    load (None: the band); max_half_period: the longest half-cycle that counts as one (s);
+    deadband: the actuator reversal hysteresis (% of u); u_min, u_max:
     the output limits (%); saturation_tol: how near a limit counts as at it (% of u);
     step_min: the smallest setpoint step (None: twice the band); step_hold: how long a new
     setpoint must hold to count as a step (s); settling_band: fraction of the step.
@@ -69,12 +72,13 @@ class HealthOptions:
     u_min: float = 0.0
     u_max: float = 100.0
     saturation_tol: float = 0.5
+    max_half_period: float = 3600.0
     step_min: float | None = None
     step_hold: float = 1800.0
     settling_band: float = 0.05
 
     def __post_init__(self) -> None:
-        for name in ("band", "deadband", "step_hold", "settling_band"):
+        for name in ("band", "deadband", "step_hold", "settling_band", "max_half_period"):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a number > 0, got {value!r}")
@@ -176,7 +180,7 @@ def _error_figures(t, e, segments, hours, n_valid, o: HealthOptions) -> dict:
     for a, b in segments:
         _, durations, iae = half_cycles(t[a:b], e[a:b])
         equivalent = np.pi * iae / (2.0 * np.maximum(durations, 1e-300))
-        load = equivalent > amplitude
+        load = (equivalent > amplitude) & (durations <= o.max_half_period)
         loads += int(np.count_nonzero(load))
         loaded += float(np.sum(durations[load]))
     h = (hours * 3600.0) / n_valid

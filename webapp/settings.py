@@ -145,6 +145,7 @@ INSTALLED_APPS = [
     "webapp.live",
     "webapp.api",
     "webapp.measured",
+    "webapp.loops",
 ]
 
 MIDDLEWARE = [

@@ -16,6 +16,7 @@ urlpatterns = [
     path("favicon.ico", RedirectView.as_view(url="/static/webapp/favicon.svg", permanent=True)),
     path("api/", include("webapp.api.urls")),
     path("", include("webapp.measured.urls")),
+    path("", include("webapp.loops.urls")),
     path("", include("webapp.assessments.urls")),
     path("", include("webapp.live.urls")),
 ]

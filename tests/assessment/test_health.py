@@ -65,6 +65,19 @@ def test_oscillation_smaller_than_the_amplitude_gives_no_loads():
     assert h.oscillation_index == 0.0 and h.loads_per_hour == 0.0 and not h.oscillating
 
 
+def test_long_offsets_of_one_sign_are_no_oscillation():
+    # a day/night square wave of the error (16 h and 8 h halves) is a held offset
+    t = grid()
+    hour = (t / 3600.0) % 24.0
+    e = np.where((hour >= 6) & (hour < 22), 2.0, -2.0)
+    r = np.full(t.size, 21.0)
+    h = loop_health(t, r - e, r, options=HealthOptions(band=0.5, max_half_period=3600.0))
+    assert h.oscillation_index == 0.0 and h.loads_per_hour == 0.0
+    # the same with the limit above the halves: every complete half-cycle is a load
+    h = loop_health(t, r - e, r, options=HealthOptions(band=0.5, max_half_period=20 * 3600.0))
+    assert h.loads_per_hour * h.hours == pytest.approx(13)  # 14 crossings in the week
+
+
 def test_triangle_output_reverses_twice_a_period_with_its_travel():
     # u rises 20 -> 80 and falls back over each period: 2n - 1 reversals, 120 % travel a period
     period, n = 3600.0, 24
@@ -145,7 +158,7 @@ def test_no_valid_sample_gives_no_figures():
     assert h.hours == 0.0 and h.mean_abs_error is None and not h.oscillating
 
 
-@pytest.mark.parametrize("field", ["band", "deadband", "step_hold"])
+@pytest.mark.parametrize("field", ["band", "deadband", "step_hold", "max_half_period"])
 def test_bad_options_are_named(field):
     with pytest.raises(ValueError, match=field):
         HealthOptions(**{field: 0.0})
