@@ -352,6 +352,11 @@ CELERY_RESULT_EXPIRES = 3600
 CELERY_RESULT_CHORD_RETRY_INTERVAL = 0.2
 CELERY_BROKER_CONNECTION_RETRY_ON_STARTUP = True
 CELERY_WORKER_HIJACK_ROOT_LOGGER = False
+# Celery beat (started by `manage.py serve`) sends the loops' check every 10 minutes: it starts
+# the re-assessments that are due (webapp.loops.schedule) and stores what changed.
+CELERY_BEAT_SCHEDULE = {
+    "loops-check": {"task": "webapp.loops.tasks.check_loops", "schedule": 600.0},
+}
 
 # Throttle counts: in Redis when there is one, so that every web process counts together.
 if REDIS_URL:

@@ -47,6 +47,7 @@ def test_serve_starts_one_worker_per_queue(monkeypatch):
     monkeypatch.setattr(serve.subprocess, "Popen", lambda cmd, **kw: started.append(cmd))
     monkeypatch.setattr(serve.time, "sleep", lambda s: None)
     serve.start_workers(2)
-    queues = [cmd[cmd.index("-Q") + 1] for cmd in started]
+    queues = [cmd[cmd.index("-Q") + 1] for cmd in started if "worker" in cmd]
     assert queues == [settings.CELERY_TASK_DEFAULT_QUEUE, settings.LIVE_QUEUE]
+    assert started[2] == serve.beat_command()  # the periodic tasks (the loops' check)
     assert started[1] == worker_command(LIVE_CONCURRENCY, queue=settings.LIVE_QUEUE, name="live@%h")

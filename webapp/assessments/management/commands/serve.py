@@ -91,16 +91,33 @@ def worker_command(
     return cmd
 
 
+def beat_command(loglevel: str = "INFO") -> list[str]:
+    """Celery beat: the periodic tasks of ``CELERY_BEAT_SCHEDULE`` (the loops' check), its
+    schedule state kept under the var folder."""
+    state = settings.VAR_DIR / "celerybeat-schedule"
+    return [
+        sys.executable,
+        "-m",
+        "celery",
+        "-A",
+        "webapp",
+        "beat",
+        f"--loglevel={loglevel}",
+        f"--schedule={state}",
+    ]
+
+
 #: Worker processes for live sessions: each holds one while its controller answers.
 LIVE_CONCURRENCY = settings.LIVE_CONCURRENCY
 
 
 def start_workers(concurrency: int | None = None) -> list[subprocess.Popen]:
-    """One worker on the task queue and one on the live-session queue."""
+    """One worker on the task queue, one on the live-session queue, and Celery beat."""
     env = dict(os.environ, DJANGO_SETTINGS_MODULE="webapp.settings")
     commands = [
         worker_command(concurrency, name="tasks@%h"),
         worker_command(LIVE_CONCURRENCY, queue=settings.LIVE_QUEUE, name="live@%h"),
+        beat_command(),
     ]
     procs = [subprocess.Popen(cmd, cwd=settings.BASE_DIR, env=env) for cmd in commands]
     time.sleep(0.5)
