@@ -4,7 +4,7 @@ from rest_framework.routers import SimpleRouter
 from webapp.loops import api, views
 
 router = SimpleRouter()
-router.register("loops", api.LoopViewSet, basename="loop")
+router.register("loops", api.LoopViewSet, basename="api-loop")
 
 urlpatterns = [
     path("loops/", views.league_page, name="loops"),

@@ -1,0 +1,167 @@
+"""A building of 200 loops: the health figures of a week of trends per loop, and the league.
+
+    .venv/bin/python bench/bench_site.py [--loops 200] [--days 7] [--repeat 5]
+
+Builds 200 loops (assessment.loop_synthetic: half of them fine, the others oscillating,
+saturated or sluggish, in turn), each with a simulated week at 60 s written as a BMS trend CSV.
+Prints the time per loop-week of the health figures, read from the CSV (read, resample,
+figures: what an upload costs) and from the arrays alone; then stores the 200 loops with
+their trends' figures in a fresh SQLite database and times the league page, its JSON and the
+portfolio report in the Django test client (the server's time, no network), median of
+``--repeat`` requests. Goals: 200 loop-weeks in under 60 s on one process; the league page
+of 200 loops under 300 ms.
+
+Not here yet: the nightly re-assessment of 50 loops x 8 scenarios on 1 and 2 workers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import tempfile
+import time
+from datetime import UTC, datetime
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+TMP = Path(tempfile.mkdtemp(prefix="loopcheck-bench-site-"))
+os.environ.setdefault("LOOPCHECK_VAR_DIR", str(TMP / "var"))
+os.environ.setdefault("DATABASE_URL", f"sqlite:///{TMP / 'bench.sqlite3'}")
+os.environ.setdefault("DJANGO_SETTINGS_MODULE", "webapp.settings")
+os.environ["LOOPCHECK_QUEUE"] = f"loopcheck-bench-{os.getpid()}"
+
+import django  # noqa: E402
+
+django.setup()
+
+from django.contrib.auth import get_user_model  # noqa: E402
+from django.core.management import call_command  # noqa: E402
+from django.test import Client  # noqa: E402
+
+from assessment import loop_synthetic  # noqa: E402
+from assessment.health import HealthOptions, loop_health  # noqa: E402
+from webapp.loops import records, watching  # noqa: E402
+from webapp.loops.models import LoopTrend  # noqa: E402
+from webapp.sites.models import Membership, Role, Site  # noqa: E402
+
+KINDS = ("fine", "oscillating", "fine", "saturated", "fine", "sluggish")
+
+
+def build_trends(n: int, days: float) -> list[tuple[str, dict, Path]]:
+    out = []
+    for k in range(n):
+        kind = KINDS[k % len(KINDS)]
+        signals = loop_synthetic.simulate(kind, days=days, seed=k)
+        points = {"y": f"L{k}.T", "u": f"L{k}.u", "r": f"L{k}.Tsp"}
+        path = loop_synthetic.write_csv(TMP / f"loop{k}.csv", signals, points=points)
+        out.append((kind, signals, path))
+    return out
+
+
+class _Loop:
+    """What watching.health_of reads of a loop."""
+
+    def __init__(self, k: int):
+        self.points = {
+            key: {"name": f"L{k}.{p}"} for key, p in (("y", "T"), ("u", "u"), ("r", "Tsp"))
+        }
+        self.controller = {"u_min": 0.0, "u_max": 100.0}
+        self.band = 0.5
+
+
+def time_health(trends, days: float) -> list[tuple[str, float, float]]:
+    t0 = time.perf_counter()
+    for _, s, _ in trends:
+        loop_health(s["t"], s["y"], s["r"], s["u"], options=HealthOptions(band=0.5))
+    arrays = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    figures = []
+    for k, (_, _, path) in enumerate(trends):
+        figures.append(watching.health_of(_Loop(k), path))
+    from_csv = time.perf_counter() - t0
+    weeks = len(trends) * days / 7.0
+    return [
+        ("health figures from the arrays", arrays, arrays / weeks),
+        ("read + resample + figures from the CSV", from_csv, from_csv / weeks),
+    ], figures
+
+
+def store_site(trends, figures):
+    call_command("migrate", verbosity=0)
+    site = Site.objects.create(name="Bench building")
+    user = get_user_model().objects.create_user("bench", password="bench-pw-123")
+    Membership.objects.create(user=user, site=site, role=Role.VIEWER)
+    for k, ((kind, _, path), (health, start, stop)) in enumerate(zip(trends, figures, strict=True)):
+        loop = records.create(
+            {
+                "name": f"Loop {k:03d} ({kind})",
+                "equipment": f"AHU-{k // 10}",
+                "kp": 8,
+                "ti": 900,
+                "y_point": f"L{k}.T",
+                "u_point": f"L{k}.u",
+                "r_point": f"L{k}.Tsp",
+                "tags": "heating" if k % 2 else "cooling",
+            },
+            site,
+            None,
+        )
+        LoopTrend.objects.create(
+            loop=loop,
+            name=path.name,
+            sha256="0" * 64,
+            health=health,
+            start=datetime.fromtimestamp(start, UTC),
+            stop=datetime.fromtimestamp(stop, UTC),
+        )
+    return site, user
+
+
+def time_pages(site, user, repeat: int) -> list[tuple[str, float]]:
+    c = Client()
+    c.force_login(user)
+    out = []
+    for label, url in (
+        ("league page", f"/loops/?site={site.pk}"),
+        ("league JSON", f"/loops/league.json?site={site.pk}"),
+        ("league CSV", f"/loops/league.csv?site={site.pk}"),
+        ("portfolio report", f"/loops/report/?site={site.pk}"),
+    ):
+        c.get(url)  # warm: templates compiled, connections open
+        times = []
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            r = c.get(url)
+            times.append(time.perf_counter() - t0)
+            assert r.status_code == 200, (url, r.status_code)
+        out.append((label, statistics.median(times)))
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--loops", type=int, default=200)
+    parser.add_argument("--days", type=float, default=7.0)
+    parser.add_argument("--repeat", type=int, default=5)
+    args = parser.parse_args()
+    t0 = time.perf_counter()
+    trends = build_trends(args.loops, args.days)
+    print(
+        f"{args.loops} loops, {args.days:g} days at 60 s each: simulated and written in "
+        f"{time.perf_counter() - t0:.1f} s\n"
+    )
+    rows, figures = time_health(trends, args.days)
+    print(f"{'health figures':42s} {'total s':>9s} {'ms per loop-week':>17s}")
+    for label, total, per in rows:
+        print(f"{label:42s} {total:9.2f} {per * 1000:17.1f}")
+    site, user = store_site(trends, figures)
+    print(f"\n{'page (' + str(args.loops) + ' loops)':42s} {'median ms':>9s}")
+    for label, median in time_pages(site, user, args.repeat):
+        print(f"{label:42s} {median * 1000:9.1f}")
+
+
+if __name__ == "__main__":
+    main()
