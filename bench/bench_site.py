@@ -73,19 +73,19 @@ class _Loop:
 
 
 def time_health(trends, days: float) -> list[tuple[str, float, float]]:
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for _, s, _ in trends:
         loop_health(s["t"], s["y"], s["r"], s["u"], options=HealthOptions(band=0.5))
-    arrays = time.perf_counter() - t0
-    t0 = time.perf_counter()
+    arrays, arrays_cpu = time.perf_counter() - t0, time.process_time() - c0
+    t0, c0 = time.perf_counter(), time.process_time()
     figures = []
     for k, (_, _, path) in enumerate(trends):
         figures.append(watching.health_of(_Loop(k), path))
-    from_csv = time.perf_counter() - t0
+    from_csv, from_csv_cpu = time.perf_counter() - t0, time.process_time() - c0
     weeks = len(trends) * days / 7.0
     return [
-        ("health figures from the arrays", arrays, arrays / weeks),
-        ("read + resample + figures from the CSV", from_csv, from_csv / weeks),
+        ("health figures from the arrays", arrays, arrays_cpu / weeks),
+        ("read + resample + figures from the CSV", from_csv, from_csv_cpu / weeks),
     ], figures
 
 
@@ -131,13 +131,14 @@ def time_pages(site, user, repeat: int) -> list[tuple[str, float]]:
         ("portfolio report", f"/loops/report/?site={site.pk}"),
     ):
         c.get(url)  # warm: templates compiled, connections open
-        times = []
+        times, cpu = [], []
         for _ in range(repeat):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             r = c.get(url)
             times.append(time.perf_counter() - t0)
+            cpu.append(time.process_time() - c0)
             assert r.status_code == 200, (url, r.status_code)
-        out.append((label, statistics.median(times)))
+        out.append((label, statistics.median(times), statistics.median(cpu)))
     return out
 
 
@@ -154,13 +155,14 @@ def main() -> None:
         f"{time.perf_counter() - t0:.1f} s\n"
     )
     rows, figures = time_health(trends, args.days)
-    print(f"{'health figures':42s} {'total s':>9s} {'ms per loop-week':>17s}")
+    print(f"{'health figures':42s} {'total s':>9s} {'CPU ms per loop-week':>21s}")
     for label, total, per in rows:
-        print(f"{label:42s} {total:9.2f} {per * 1000:17.1f}")
+        print(f"{label:42s} {total:9.2f} {per * 1000:21.1f}")
     site, user = store_site(trends, figures)
-    print(f"\n{'page (' + str(args.loops) + ' loops)':42s} {'median ms':>9s}")
-    for label, median in time_pages(site, user, args.repeat):
-        print(f"{label:42s} {median * 1000:9.1f}")
+    print(f"\n{'page (' + str(args.loops) + ' loops)':42s} {'median ms':>9s} {'CPU ms':>9s}")
+    for label, median, cpu in time_pages(site, user, args.repeat):
+        print(f"{label:42s} {median * 1000:9.1f} {cpu * 1000:9.1f}")
+    print(f"\nload average at the end: {os.getloadavg()[0]:.1f} (on {os.cpu_count()} cores)")
 
 
 if __name__ == "__main__":

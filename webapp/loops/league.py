@@ -14,6 +14,7 @@ from datetime import timedelta
 from django.db.models import Prefetch
 from django.utils import timezone
 
+from webapp.assessments import wording
 from webapp.assessments.models import Status
 from webapp.loops.models import Loop, LoopAssessment, LoopTrend
 
@@ -211,6 +212,32 @@ def sparkline(values: list[float], *, width: int = 80, height: int = 18) -> str:
         f"{k * dx:.1f},{height - 1 - (v - lo) / span * (height - 2):.1f}"
         for k, v in enumerate(values)
     )
+
+
+#: How the page shows each figure column: (key, "num" with digits, or "pct").
+SHOWN = (
+    ("eta_mean", 2),
+    ("eta_worst", 2),
+    ("improvement", "pct"),
+    ("mean_abs_error", 3),
+    ("outside_band", "pct"),
+    ("oscillation_index", 2),
+    ("reversals_per_hour", 3),
+    ("saturated", "pct"),
+    ("rise_time", 3),
+)
+
+
+def cells(row: Row) -> list[str]:
+    """The figure columns of a row as the page shows them (formatted once, not per filter)."""
+    out = []
+    for key, how in SHOWN:
+        value = row.values[key]
+        if value is None:
+            out.append("")
+        else:
+            out.append(wording.percent(value) if how == "pct" else wording.num(value, how))
+    return out
 
 
 def table(rows: list[Row]) -> list[dict]:

@@ -39,9 +39,10 @@ def _rows(request):
 @require_GET
 def league_page(request):
     site, rows, equipment, tag = _rows(request)
-    tags = sorted({t for lp in site.loops.all() for t in lp.tags})
+    tags = sorted({t for tags in site.loops.values_list("tags", flat=True) for t in tags})
     for row in rows:
         row.spark = league.sparkline(row.history)
+        row.cells = league.cells(row)
     return render(
         request,
         "loops/league.html",
