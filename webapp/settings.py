@@ -47,6 +47,7 @@ limits and the sandbox's) are read by assessment.environment; docs/architecture.
     LOOPCHECK_LOG_LEVEL                text     INFO                   the app's log lines
     LOOPCHECK_LEASE_S                  number   45                     s: a silent lease is lost
     LOOPCHECK_SWEEP_S                  number   15                     s between watchdog sweeps
+    LOOPCHECK_LOOPS_CHECK_S            number   600                    s between the loops' checks
     LOOPCHECK_BATCH_TIME_LIMIT_S       number   21600                  batch task's soft limit (s)
     LOOPCHECK_LIVE_CONCURRENCY         integer  4                      serve's live workers
     LOOPCHECK_ADDRPORT                 text     127.0.0.1:8000         where serve listens
@@ -352,10 +353,13 @@ CELERY_RESULT_EXPIRES = 3600
 CELERY_RESULT_CHORD_RETRY_INTERVAL = 0.2
 CELERY_BROKER_CONNECTION_RETRY_ON_STARTUP = True
 CELERY_WORKER_HIJACK_ROOT_LOGGER = False
-# Celery beat (started by `manage.py serve`) sends the loops' check every 10 minutes: it starts
+# Celery beat (started by `manage.py serve`) sends the loops' check (every 10 minutes): it starts
 # the re-assessments that are due (webapp.loops.schedule) and stores what changed.
 CELERY_BEAT_SCHEDULE = {
-    "loops-check": {"task": "webapp.loops.tasks.check_loops", "schedule": 600.0},
+    "loops-check": {
+        "task": "webapp.loops.tasks.check_loops",
+        "schedule": env_float("LOOPCHECK_LOOPS_CHECK_S", 600),
+    },
 }
 
 # Throttle counts: in Redis when there is one, so that every web process counts together.

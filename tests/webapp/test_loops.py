@@ -382,6 +382,15 @@ def test_a_scheduled_run_reuses_the_last_config_with_the_current_parameters(peop
     assert schedule.run_due([loop], now=later + timedelta(hours=1)) == []  # its run is active
 
 
+def test_a_loop_held_by_another_check_is_left_to_it(people):
+    loop = make_loop(people.site_a, people.engineer, every_days=1)
+    assert schedule.claim(loop)  # another check holds it
+    assert schedule.run_due([loop], now=timezone.now()) == []
+    schedule.release(loop)
+    assert [r.trigger for r in schedule.run_due([loop], now=timezone.now())] == [Trigger.SCHEDULE]
+    assert Loop.objects.get(pk=loop.pk).claimed_until is None
+
+
 def test_what_changed_between_two_runs_is_stored(people):
     loop = make_loop(people.site_a, people.engineer)
     first = make_done_assessment(people.site_a, people.engineer, name="first")

@@ -48,6 +48,9 @@ class Loop(models.Model):
     every_days = models.PositiveIntegerField(null=True, blank=True)
     on_new_trend = models.BooleanField(default=False)
     on_change = models.BooleanField(default=True)
+    # Claimed by the check that decides whether the loop is due (webapp.loops.schedule), so
+    # two checks at once never start two runs.
+    claimed_until = models.DateTimeField(null=True, blank=True)
     created_by = models.ForeignKey(
         settings.AUTH_USER_MODEL, null=True, blank=True, on_delete=models.SET_NULL, related_name="+"
     )

@@ -13,6 +13,8 @@ import logging
 from datetime import timedelta
 
 from django.db import transaction
+from django.db.models import Q
+from django.utils import timezone
 
 from assessment.errors import LoopcheckError
 from models.registry import SYSTEM_TYPES
@@ -106,18 +108,39 @@ def due(loop: Loop, now) -> str | None:
     return None
 
 
+#: How long a check holds a loop it decides on (s): longer than starting a run takes.
+CLAIM_S = 120.0
+
+
+def claim(loop: Loop) -> bool:
+    """Take ``loop`` for one check (an atomic UPDATE, on every database); False while another
+    check holds it."""
+    wall = timezone.now()
+    free = Q(claimed_until__isnull=True) | Q(claimed_until__lt=wall)
+    until = wall + timedelta(seconds=CLAIM_S)
+    return Loop.objects.filter(free, pk=loop.pk).update(claimed_until=until) == 1
+
+
+def release(loop: Loop) -> None:
+    Loop.objects.filter(pk=loop.pk).update(claimed_until=None)
+
+
 def run_due(loops, *, now) -> list[LoopAssessment]:
     """Start a run of every loop that is due at ``now``; a loop whose run cannot start is
-    logged with its reason and the others go on."""
+    logged with its reason and the others go on. A loop that another check holds is left to
+    it."""
     started = []
     for loop in loops:
-        trigger = due(loop, now)
-        if trigger is None:
+        if not claim(loop):
             continue
         try:
-            started.append(start_run(loop, trigger, now=now))
+            trigger = due(loop, now)
+            if trigger is not None:
+                started.append(start_run(loop, trigger, now=now))
         except (LoopcheckError, workflow.WorkflowError) as exc:
             log.warning("loop %s could not be re-assessed: %s", loop.pk, exc)
+        finally:
+            release(loop)
     return started
 
 
