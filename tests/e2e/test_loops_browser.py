@@ -101,14 +101,30 @@ def test_point_list_trends_league_report_schedule_and_applied(
 
     page.goto(f"{live_server.url}/loops/{loop.pk}/")
     assert "Every N days" in page.inner_text("#loop-runs")
+    applied_at = start + timedelta(days=7, minutes=30)  # after the week's trend
     page.fill("#applied-form input[name=kp]", "3")
     page.fill("#applied-form input[name=ti]", "1200")
+    page.fill("#applied-form input[name=applied_at]", applied_at.isoformat())
     page.fill("#applied-form input[name=note]", "retuned after the league")
     page.click("#applied-submit")
     page.wait_for_selector(".applied")
     change = ParameterChange.objects.get(loop=loop)
     assert change.after["kp"] == 3.0 and change.recorded_by == people_tx.engineer
+    assert change.applied_at == applied_at
     text = page.inner_text("#loop-changes")
-    assert "Kp 40.00" not in text  # the list held 8, the change is from 8 to 3
     assert "Kp 8.000 → 3.000" in text and "before (oscillating-1.csv)" in text
     assert "after (no trend yet)" in text
+
+    # the next trend, after the change, is shown beside the one before
+    after = loop_synthetic.write_csv(
+        tmp_path / "after.csv",
+        loop_synthetic.simulate("fine", days=0.5, seed=9),
+        points={"y": "P1.T", "u": "P1.u", "r": "P1.Tsp"},
+        start=applied_at + timedelta(hours=1),
+    )
+    page.set_input_files("#trend-file", str(after))
+    page.click("#trend-submit")
+    page.wait_for_selector("text=after (after.csv)")
+    row = page.locator(".before-after tr", has_text="oscillation index")
+    before_value, after_value = (float(x) for x in row.locator("td").all_inner_texts())
+    assert before_value > 0.5 > after_value
