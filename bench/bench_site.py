@@ -11,14 +11,20 @@ portfolio report in the Django test client (the server's time, no network), medi
 ``--repeat`` requests. Goals: 200 loop-weeks in under 60 s on one process; the league page
 of 200 loops under 300 ms.
 
-Not here yet: the nightly re-assessment of 50 loops x 8 scenarios on 1 and 2 workers.
+With ``--nightly N`` it then re-assesses N loops of the bundled FOPDT type (its plan: 8
+scenarios each) as the nightly check starts them (``webapp.loops.schedule.run_due``), on one
+real Celery worker with 1 and then 2 processes over the Redis of REDIS_URL (default
+redis://127.0.0.1:6379/13), and prints the scenarios per second and their ratio (the goal: at
+least 1.7 from 1 to 2 processes).
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import signal
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -32,6 +38,7 @@ os.environ.setdefault("LOOPCHECK_VAR_DIR", str(TMP / "var"))
 os.environ.setdefault("DATABASE_URL", f"sqlite:///{TMP / 'bench.sqlite3'}")
 os.environ.setdefault("DJANGO_SETTINGS_MODULE", "webapp.settings")
 os.environ["LOOPCHECK_QUEUE"] = f"loopcheck-bench-{os.getpid()}"
+os.environ.setdefault("REDIS_URL", "redis://127.0.0.1:6379/13")
 
 import django  # noqa: E402
 
@@ -40,10 +47,13 @@ django.setup()
 from django.contrib.auth import get_user_model  # noqa: E402
 from django.core.management import call_command  # noqa: E402
 from django.test import Client  # noqa: E402
+from django.utils import timezone  # noqa: E402
 
 from assessment import loop_synthetic  # noqa: E402
 from assessment.health import HealthOptions, loop_health  # noqa: E402
-from webapp.loops import records, watching  # noqa: E402
+from webapp.assessments.management.commands.serve import worker_command  # noqa: E402
+from webapp.assessments.models import Assessment, Status  # noqa: E402
+from webapp.loops import records, schedule, watching  # noqa: E402
 from webapp.loops.models import LoopTrend  # noqa: E402
 from webapp.sites.models import Membership, Role, Site  # noqa: E402
 
@@ -142,11 +152,63 @@ def time_pages(site, user, repeat: int) -> list[tuple[str, float]]:
     return out
 
 
+def nightly(site, n_loops: int, processes: int) -> tuple[float, int, int]:
+    """Wall time (s), scenarios done and runs failed of the re-assessment of ``n_loops`` new
+    FOPDT loops on one worker of ``processes`` processes."""
+    loops = [
+        records.create(
+            {
+                "name": f"Nightly {processes}-{k}",
+                "system": "fopdt",
+                "kp": 2.0,
+                "ti": 120,
+                "y_point": "y",
+                "r_point": "r",
+                "every_days": 1,
+            },
+            site,
+            None,
+        )
+        for k in range(n_loops)
+    ]
+    log = open(TMP / f"worker-{processes}.log", "w")  # noqa: SIM115 - the child writes to it
+    worker = subprocess.Popen(
+        worker_command(processes, loglevel="WARNING", lean=True),
+        cwd=ROOT,
+        env=dict(os.environ),
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+    )
+    try:
+        time.sleep(8)  # the worker imports and forks its pool
+        t0 = time.perf_counter()
+        runs = schedule.run_due(loops, now=timezone.now())
+        ids = [r.assessment_id for r in runs]
+        ended = (Status.DONE, Status.FAILED)
+        while Assessment.objects.filter(pk__in=ids).exclude(status__in=ended).exists():
+            time.sleep(0.5)
+        wall = time.perf_counter() - t0
+        done = Assessment.objects.filter(pk__in=ids)
+        scenarios = sum(a.results.filter(status="ok").count() for a in done)
+        failed = done.filter(status=Status.FAILED).count()
+        return wall, scenarios, failed
+    finally:
+        os.killpg(worker.pid, signal.SIGTERM)
+        try:
+            worker.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            os.killpg(worker.pid, signal.SIGKILL)
+            worker.wait(timeout=30)
+        log.close()
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--loops", type=int, default=200)
     parser.add_argument("--days", type=float, default=7.0)
     parser.add_argument("--repeat", type=int, default=5)
+    parser.add_argument("--nightly", type=int, default=0, help="loops re-assessed (e.g. 50)")
     args = parser.parse_args()
     t0 = time.perf_counter()
     trends = build_trends(args.loops, args.days)
@@ -162,6 +224,15 @@ def main() -> None:
     print(f"\n{'page (' + str(args.loops) + ' loops)':42s} {'median ms':>9s} {'CPU ms':>9s}")
     for label, median, cpu in time_pages(site, user, args.repeat):
         print(f"{label:42s} {median * 1000:9.1f} {cpu * 1000:9.1f}")
+    if args.nightly:
+        print(f"\n{'nightly re-assessment':42s} {'wall s':>9s} {'scenarios':>9s} {'per s':>9s}")
+        rates = {}
+        for processes in (1, 2):
+            wall, scenarios, failed = nightly(site, args.nightly, processes)
+            rates[processes] = scenarios / wall
+            label = f"{args.nightly} loops, {processes} worker process(es), {failed} failed"
+            print(f"{label:42s} {wall:9.1f} {scenarios:9d} {rates[processes]:9.2f}")
+        print(f"throughput ratio 2 : 1 processes: {rates[2] / rates[1]:.2f}")
     print(f"\nload average at the end: {os.getloadavg()[0]:.1f} (on {os.cpu_count()} cores)")
 
 
