@@ -430,11 +430,13 @@ def loop_urls(loop) -> tuple[list[str], list[tuple[str, dict]]]:
         (f"/loops/{loop.pk}/applied/", {"kp": "1"}),
         (f"/loops/{loop.pk}/assess/", {}),
         (f"/loops/{loop.pk}/delete/", {}),
+        (f"/loops/{loop.pk}/link/", {"assessment": "1"}),
         (f"/loops/new/?site={loop.site_id}", {"site": loop.site_id, "name": "x", "kp": "1"}),
         (f"/loops/import/?site={loop.site_id}", {"site": loop.site_id, "text": "name\nx\n"}),
         (f"/api/loops/{loop.pk}/trends/", {}),
         (f"/api/loops/{loop.pk}/applied/", {"kp": "1"}),
         (f"/api/loops/{loop.pk}/assess/", {}),
+        (f"/api/loops/{loop.pk}/link/", {"assessment": "1"}),
     ]
     return reads, writes
 
@@ -496,3 +498,43 @@ def test_a_viewer_reads_everything_and_changes_nothing(people, tmp_path):
     assert not LoopAssessment.objects.exists()
     page = c.get(f"/loops/{loop.pk}/").content.decode()
     assert 'id="applied-form"' not in page and 'id="trend-form"' not in page
+
+
+def test_editing_a_loops_band_takes_its_trends_figures_again(people, tmp_path):
+    loop = make_loop(people.site_a, people.engineer)
+    row = attach(loop, "fine", tmp_path, people.engineer)
+    narrow = row.health["outside_band"]
+    c = client_for(people.engineer)
+    values = {**records_flat(loop), "band": "0.01", "equipment": "AHU-1 new"}
+    r = c.post(f"/loops/{loop.pk}/edit/", values)
+    assert r.status_code == 302
+    loop.refresh_from_db()
+    row.refresh_from_db()
+    assert loop.band == 0.01 and loop.equipment == "AHU-1 new"
+    assert loop.controller["kp"] == 8.0  # parameters change only by a recorded change
+    assert row.health["outside_band"] > narrow
+
+
+def records_flat(loop) -> dict:
+    from webapp.loops.records import flat
+
+    return {k: v for k, v in flat(loop).items() if v is not None}
+
+
+def test_an_assessment_made_before_is_linked_to_the_loop_and_repeated(people):
+    loop = make_loop(people.site_a, people.engineer, every_days=1)
+    done = make_done_assessment(people.site_a, people.engineer)
+    other = make_done_assessment(people.site_b, people.outsider, name="elsewhere")
+    c = client_for(people.engineer)
+    c.post(f"/loops/{loop.pk}/link/", {"assessment": other.pk})
+    assert not LoopAssessment.objects.exists()  # another site's assessment is none of its own
+    c.post(f"/loops/{loop.pk}/link/", {"assessment": done.pk})
+    run = LoopAssessment.objects.get(loop=loop)
+    assert run.assessment == done and run.created_at == done.created_at
+    assert done.name in c.get(f"/loops/{loop.pk}/").content.decode()
+    r = c.post(
+        f"/api/loops/{loop.pk}/link/", {"assessment": done.pk}, content_type="application/json"
+    )
+    assert r.status_code == 400 and "belongs to a loop already" in r.json()["assessment"][0]
+    started = schedule.run_due([loop], now=timezone.now() + timedelta(days=1))
+    assert started[0].assessment.config["doe"] == done.config["doe"]

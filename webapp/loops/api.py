@@ -118,7 +118,7 @@ class LoopViewSet(viewsets.ModelViewSet):
     permission_classes = [SiteRole]
     serializer_class = LoopSerializer
     # trends and applied also read (GET): their POST checks the role itself
-    write_actions = ("create", "update", "partial_update", "destroy", "assess")
+    write_actions = ("create", "update", "partial_update", "destroy", "assess", "link")
     http_method_names = ["get", "post", "patch", "delete", "head", "options"]
 
     def get_queryset(self):
@@ -220,6 +220,17 @@ class LoopViewSet(viewsets.ModelViewSet):
             run = schedule.start_run(loop, Trigger.MANUAL, user=request.user)
         except (LoopcheckError, WorkflowError) as exc:
             raise ValidationError({"detail": getattr(exc, "message", None) or str(exc)}) from None
+        return Response({"assessment": run.assessment_id}, status=status.HTTP_201_CREATED)
+
+    @extend_schema(request=OpenApiTypes.OBJECT, responses={201: OpenApiTypes.OBJECT})
+    @action(detail=True, methods=["post"])
+    def link(self, request, pk=None):
+        """{"assessment": id}: an assessment of the site made before becomes the loop's run."""
+        loop = self.get_object()
+        try:
+            run = schedule.link(loop, request.data.get("assessment"))
+        except LoopcheckError as exc:
+            raise ValidationError({"assessment": [exc.message]}) from None
         return Response({"assessment": run.assessment_id}, status=status.HTTP_201_CREATED)
 
     @extend_schema(

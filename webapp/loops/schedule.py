@@ -85,6 +85,21 @@ def start_run(loop: Loop, trigger: str, *, user=None, now=None) -> LoopAssessmen
     return run
 
 
+def link(loop: Loop, assessment_id) -> LoopAssessment:
+    """Make an existing assessment of the loop's site one of the loop's runs (its next runs
+    repeat its config); LoopcheckError when there is none such or it belongs to a loop."""
+    try:
+        assessment = Assessment.objects.get(site=loop.site, pk=int(assessment_id))
+    except (TypeError, ValueError, Assessment.DoesNotExist):
+        raise LoopcheckError("no such assessment at this site", code="loop_link") from None
+    if LoopAssessment.objects.filter(assessment=assessment).exists():
+        raise LoopcheckError("that assessment belongs to a loop already", code="loop_link")
+    run = LoopAssessment.objects.create(loop=loop, assessment=assessment, trigger=Trigger.MANUAL)
+    LoopAssessment.objects.filter(pk=run.pk).update(created_at=assessment.created_at)
+    run.created_at = assessment.created_at
+    return run
+
+
 def due(loop: Loop, now) -> str | None:
     """Why ``loop`` should be re-assessed at ``now`` (a Trigger), or None. Nothing is due while
     one of its runs is active; a change of the parameters comes first, then a new trend, then

@@ -18,6 +18,7 @@ urlpatterns = [
     path("loops/<int:pk>/trends/", views.loop_trend, name="loop-trend"),
     path("loops/<int:pk>/applied/", views.loop_applied, name="loop-applied"),
     path("loops/<int:pk>/assess/", views.loop_assess, name="loop-assess"),
+    path("loops/<int:pk>/link/", views.loop_link, name="loop-link"),
     path("loops/<int:pk>/delete/", views.loop_delete, name="loop-delete"),
     path("api/", include(router.urls)),
 ]

@@ -17,7 +17,7 @@ from django.views.decorators.http import require_GET, require_POST
 
 from assessment.errors import LoopcheckError
 from models.registry import list_system_types
-from webapp.assessments.models import SystemModel
+from webapp.assessments.models import Assessment, SystemModel
 from webapp.assessments.uploads import UploadError
 from webapp.assessments.workflow import WorkflowError
 from webapp.loops import applied, league, records, schedule, watching
@@ -208,6 +208,7 @@ def loop_detail(request, pk: int):
             "due": schedule.due(loop, timezone.now()),
             "trigger_labels": dict(Trigger.choices),
             "site_trends": Trend.objects.filter(site=loop.site)[:100],
+            "unlinked": Assessment.objects.filter(site=loop.site, loop_run__isnull=True)[:100],
             "engineer": access.can_edit(request.user, loop.site_id),
         },
     )
@@ -263,6 +264,19 @@ def loop_assess(request, pk: int):
         messages.error(request, f"No run was started: {getattr(exc, 'message', None) or exc}")
         return redirect("loop", pk=loop.pk)
     return redirect("assessment", pk=run.assessment_id)
+
+
+@login_required
+@require_POST
+def loop_link(request, pk: int):
+    loop = loop_for(request.user, pk, edit=True)
+    try:
+        run = schedule.link(loop, request.POST.get("assessment"))
+    except LoopcheckError as exc:
+        messages.error(request, f"Not linked: {exc.message}")
+    else:
+        messages.success(request, f"{run.assessment.name} belongs to this loop now.")
+    return redirect("loop", pk=loop.pk)
 
 
 @login_required
