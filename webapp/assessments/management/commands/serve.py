@@ -190,18 +190,36 @@ def worker_command(
     return cmd
 
 
+def beat_command(loglevel: str = "INFO") -> list[str]:
+    """Celery beat: the periodic tasks of ``CELERY_BEAT_SCHEDULE`` (the loops' check), its
+    schedule state kept under the var folder."""
+    state = settings.VAR_DIR / "celerybeat-schedule"
+    return [
+        sys.executable,
+        "-m",
+        "celery",
+        "-A",
+        "webapp",
+        "beat",
+        f"--loglevel={loglevel}",
+        f"--schedule={state}",
+    ]
+
+
 #: Worker processes for live sessions: each holds one while its controller answers.
 LIVE_CONCURRENCY = settings.LIVE_CONCURRENCY
 
 
 def worker_commands(concurrency: int | None = None) -> list[tuple[str, list[str]]]:
-    """One worker on the task queue and one on the live-session queue, by name."""
+    """One worker on the task queue, one on the live-session queue, and Celery beat (the
+    loops' periodic check), by name."""
     return [
         ("the task worker", worker_command(concurrency, name="tasks@%h")),
         (
             "the live-session worker",
             worker_command(LIVE_CONCURRENCY, queue=settings.LIVE_QUEUE, name="live@%h"),
         ),
+        ("Celery beat", beat_command()),
     ]
 
 
