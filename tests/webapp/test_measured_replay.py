@@ -172,6 +172,7 @@ def engine_replay(made):
     )
 
 
+@pytest.mark.redis
 def test_replay_gives_the_engines_nrmse_on_the_page_and_in_the_api(
     people_tx, trend_tx, made, engine_replay, worker
 ):
@@ -200,6 +201,7 @@ def test_replay_gives_the_engines_nrmse_on_the_page_and_in_the_api(
     assert len(body["t"]) == len(body["measured"]["y"]) == 1801
 
 
+@pytest.mark.redis
 def test_a_different_controller_does_not_fit(people_tx, trend_tx, engine_replay, worker):
     r = replayed(
         api_for(people_tx.viewer).get,
@@ -232,6 +234,7 @@ def test_bad_replay_input_names_the_field(people, trend, field):
     assert r.status_code == 400 and expected in str(r.json())
 
 
+@pytest.mark.redis
 def test_another_sites_user_gets_404_and_a_viewers_replay_stores_nothing(
     people_tx, trend_tx, worker
 ):
