@@ -146,3 +146,21 @@ def test_a_short_production_key_refuses_to_start(tmp_path):
         tmp_path, "manage.py", "check", LOOPCHECK_HTTPS="1", LOOPCHECK_SECRET_KEY=random_key()
     )
     assert ok.returncode == 0, ok.stderr
+
+
+def test_a_user_that_staff_add_changes_the_given_password_first(people):
+    staff = get_user_model().objects.create_superuser("root", password="root-pass-8812")
+    c = client_of(staff)
+    r = c.post(
+        "/admin/auth/user/add/",
+        {
+            "username": "given",
+            "password1": "given-by-staff-5521",
+            "password2": "given-by-staff-5521",
+            "usable_password": "true",
+        },
+    )
+    assert r.status_code == 302, r.content.decode()[:2000]
+    given = get_user_model().objects.get(username="given")
+    assert FirstPassword.objects.filter(user=given).exists()
+    assert client_of(given).get("/")["Location"] == "/password/"
