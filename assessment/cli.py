@@ -369,8 +369,8 @@ class _NoBar:
 
 
 def _summary_reporter(bar, *, enabled: bool):
-    """Each new stage or count of the summary's progress as a line ('suggestion: holdout 16 of
-    50'), at most one a second within a stage."""
+    """Each new stage or count of the summary's progress as a line on stderr ('summary:
+    suggestion: holdout 16 of 50'), at most one a second within a stage."""
     last = {"text": None, "stage": None, "t": 0.0}
 
     def report(p) -> None:
@@ -381,7 +381,8 @@ def _summary_reporter(bar, *, enabled: bool):
         if text == last["text"] or (p.stage == last["stage"] and now - last["t"] < 1.0):
             return
         last.update(text=text, stage=p.stage, t=now)
-        bar.write(text)
+        # The scenarios' bar is closed by then: a plain line, where the first one went.
+        print(f"summary: {text}", file=sys.stderr, flush=True)
 
     return report
 

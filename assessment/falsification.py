@@ -27,7 +27,6 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
-from scipy.optimize import differential_evolution
 
 from assessment import checks, holdout
 from assessment.config import Config, load_config
@@ -149,6 +148,9 @@ def falsify(
 
 def _search(batch, dims, n_pop: int, budget: int, seed: int, starts) -> None:
     """Differential evolution over the dimensions, its generations scored by ``batch``."""
+    # scipy loads when a search runs: the command line starts without it
+    from scipy.optimize import differential_evolution
+
     generations = max(0, math.ceil(budget / n_pop) - 1)
     differential_evolution(
         batch,
@@ -170,6 +172,7 @@ def _initial(
 ) -> np.ndarray:
     """The first generation: ``starts`` that name every dimension (at most half of ``n``,
     clipped into the bounds), the rest a Latin hypercube over the dimensions."""
+    # scipy loads when a search runs: the command line starts without it
     from scipy.stats import qmc
 
     lo = np.array([p.lo for p in dims])

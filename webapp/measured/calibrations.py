@@ -207,6 +207,7 @@ def run(pk: int) -> None:
     """Run calibration ``pk`` in this process: load, calibrate, store the result and the fit
     figure; a config or simulation problem fails it with its message. Runs FMU code: in a
     worker (``measured/tasks.py``), so the engine's calibration loads there only."""
+    # The engine's calibration (FMU code) loads in the worker that runs this, never the web
     from assessment.calibration import calibrate, simulated_series
     from assessment.calibration_report import fit_figure
 
