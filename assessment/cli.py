@@ -423,7 +423,9 @@ def _print_summary(out: Path, summary: dict, results: Sequence[dict]) -> None:
             print(sug["statement"])
     ver = summary.get("verification")
     if ver and ver["mean_improvement"] is not None:
+        which = "" if (sug or {}).get("recommended") else " of the best set found (not applied)"
         print(
-            f"verified mean {ver['kpi'].upper()} improvement: {100 * ver['mean_improvement']:.1f} %"
+            f"verified mean {ver['kpi'].upper()} improvement{which}: "
+            f"{100 * ver['mean_improvement']:.1f} %"
         )
     print(f"report: {os.path.abspath(out / 'report.html')}")
