@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 from scipy.optimize import differential_evolution
+from scipy.stats import qmc
 
 from assessment import checks, holdout
 from assessment.config import Config, load_config
@@ -170,8 +171,6 @@ def _initial(
 ) -> np.ndarray:
     """The first generation: ``starts`` that name every dimension (at most half of ``n``,
     clipped into the bounds), the rest a Latin hypercube over the dimensions."""
-    from scipy.stats import qmc
-
     lo = np.array([p.lo for p in dims])
     hi = np.array([p.hi for p in dims])
     given = [

@@ -27,6 +27,9 @@ from collections.abc import Callable, Sequence
 from functools import lru_cache
 from typing import Any
 
+import redis
+from django.conf import settings
+
 #: Seconds the keys of a batch live in Redis.
 TTL_S = 3600
 
@@ -39,9 +42,6 @@ PREFIX = "loopcheck:fanout"
 @lru_cache(maxsize=1)
 def client():
     """The Redis of the settings (REDIS_URL, or the embedded one), one per process."""
-    import redis
-    from django.conf import settings
-
     return redis.Redis.from_url(settings.REDIS_URL, socket_connect_timeout=5)
 
 

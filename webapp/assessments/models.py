@@ -11,6 +11,7 @@ from django.db import models
 from django.utils import timezone
 
 from assessment import outcome
+from webapp.assessments import summary_progress
 from webapp.sites.models import Site
 
 
@@ -220,8 +221,6 @@ class Assessment(models.Model):
         """Where the summary stands while it runs (webapp.assessments.summary_progress)."""
         if self.status != Status.SUMMARIZING or not self.run_token:
             return None
-        from webapp.assessments import summary_progress
-
         return summary_progress.read(self.pk, self.run_token)
 
 
