@@ -27,8 +27,6 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
-from scipy.optimize import differential_evolution
-from scipy.stats import qmc
 
 from assessment import checks, holdout
 from assessment.config import Config, load_config
@@ -150,6 +148,10 @@ def falsify(
 
 def _search(batch, dims, n_pop: int, budget: int, seed: int, starts) -> None:
     """Differential evolution over the dimensions, its generations scored by ``batch``."""
+    # scipy is imported when the search runs: the command line and the assessment start
+    # without it (tests/assessment/test_boundary.py), and only the summary needs it.
+    from scipy.optimize import differential_evolution
+
     generations = max(0, math.ceil(budget / n_pop) - 1)
     differential_evolution(
         batch,
@@ -171,6 +173,8 @@ def _initial(
 ) -> np.ndarray:
     """The first generation: ``starts`` that name every dimension (at most half of ``n``,
     clipped into the bounds), the rest a Latin hypercube over the dimensions."""
+    from scipy.stats import qmc  # when the search runs, as in _search
+
     lo = np.array([p.lo for p in dims])
     hi = np.array([p.hi for p in dims])
     given = [
