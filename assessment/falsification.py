@@ -148,7 +148,8 @@ def falsify(
 
 def _search(batch, dims, n_pop: int, budget: int, seed: int, starts) -> None:
     """Differential evolution over the dimensions, its generations scored by ``batch``."""
-    # scipy loads when a search runs: the command line starts without it
+    # scipy is imported when the search runs: the command line and the assessment start
+    # without it (tests/assessment/test_boundary.py), and only the summary needs it.
     from scipy.optimize import differential_evolution
 
     generations = max(0, math.ceil(budget / n_pop) - 1)
@@ -172,8 +173,7 @@ def _initial(
 ) -> np.ndarray:
     """The first generation: ``starts`` that name every dimension (at most half of ``n``,
     clipped into the bounds), the rest a Latin hypercube over the dimensions."""
-    # scipy loads when a search runs: the command line starts without it
-    from scipy.stats import qmc
+    from scipy.stats import qmc  # when the search runs, as in _search
 
     lo = np.array([p.lo for p in dims])
     hi = np.array([p.hi for p in dims])
