@@ -3,7 +3,7 @@
 ``run CONFIG.json --out DIR [--workers N]`` writes DIR/results.json, DIR/scenarios.csv,
 DIR/timeseries/scenario_NNN.csv (tested and optimal runs) and a self-contained DIR/report.html.
 ``calibrate CONFIG.json --out DIR`` fits FMU parameters to a measured trend and writes
-DIR/results.json, DIR/fit.csv and DIR/calibration.html (see ``assessment.calibration``).
+DIR/results.json, DIR/fit.csv and DIR/calibration.html (see ``assessment.measured.calibration``).
 Exit codes (also in ``--help`` and the README): see :data:`EXIT_CODES`.
 """
 
@@ -23,12 +23,15 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from assessment import __version__, calibration, columns, outcome, pipeline, screening, stopping
-from assessment.calibration_config import load_calibration
+from assessment import __version__, pipeline, stopping
+from assessment.advice import outcome
+from assessment.advice.progress import TrackedMap
 from assessment.config import schema
 from assessment.errors import ConfigError, LoopcheckError, SimulationError
-from assessment.progress import TrackedMap
-from assessment.sandbox import SandboxError
+from assessment.loop.sandbox import SandboxError
+from assessment.measured import calibration, screening
+from assessment.measured.calibration_config import load_calibration
+from assessment.report import columns
 from assessment.workers import Workers
 from assessment.workers import pool as workers_pool
 
@@ -277,7 +280,7 @@ def calibrate(config_path: Path, out: Path, *, progress: bool = True) -> int:
     # Loaded here, not at the top: with its plotly figures it adds 0.1 to 0.2 s of CPU time to
     # every start of the command line (importing assessment.cli with and without it, best of
     # 15), and only calibrate uses it.
-    from assessment import calibration_report
+    from assessment.measured import calibration_report
 
     setup = _load(load_calibration, config_path)
     if setup is None:
@@ -407,7 +410,7 @@ def write_outputs(
     # every start of the command line (importing assessment.cli with and without it, best of
     # 15), which schema, validate and calibrate do not need; a run loads it in a spare thread
     # (_warm_up_tail) while its last scenarios run.
-    from assessment import report
+    from assessment.report import html as report
 
     out.mkdir(parents=True, exist_ok=True)
     if series:
@@ -438,7 +441,7 @@ def _warm_up_tail() -> None:
     # Importing them is this function's work: it runs in a thread while the last scenarios run.
     import numpy.ma  # noqa: F401
 
-    from assessment import report
+    from assessment.report import html as report
 
     report.load_report_tools()
 
@@ -475,7 +478,7 @@ def _run_and_write(config: dict, scenario: dict, series_dir: Path) -> dict:
 
 
 def _write_scenarios_csv(path: Path, names: list[str], results: list[dict], summary: dict) -> None:
-    """scenarios.csv: the scenario table of ``assessment.columns``, as the web app and the API
+    """scenarios.csv: the scenario table of ``assessment.report.columns``, as the web app and the API
     give it."""
     header, rows = columns.scenario_table(names, results, summary.get("worst_cases"))
     path.write_text(columns.csv_text(header, rows), encoding="utf-8")

@@ -21,27 +21,19 @@ from typing import Any
 
 import numpy as np
 
-from assessment import (
-    __version__,
-    analysis,
-    checks,
-    contract,
-    crosscheck,
-    doe,
-    fmu,
-    holdout,
-    plant,
-    prepared,
-    progress,
-    reference,
-    tuning,
-)
-from assessment import suggestion as suggestion_module
-from assessment.config import Config, PidConfig, load_config
-from assessment.controller_fmu import open_controller_fmu
-from assessment.controllers import ConstantOutput, Controller
+from assessment import __version__, contract
+from assessment.advice import analysis, checks, holdout, progress
+from assessment.advice import suggestion as suggestion_module
+from assessment.config.loading import Config, PidConfig, load_config
+from assessment.doe import samplers as doe
 from assessment.errors import ConfigError, ConfigIssue, LoopcheckError, SimulationError
-from assessment.scenario import PreparedScenario, design_parameters
+from assessment.fmi import fmu
+from assessment.loop import prepared
+from assessment.loop.controller_fmu import open_controller_fmu
+from assessment.loop.controllers import ConstantOutput, Controller
+from assessment.loop.scenario import PreparedScenario, design_parameters
+from assessment.reference import crosscheck, plant, tuning
+from assessment.reference import search as reference
 
 
 def plan(config: Mapping[str, Any] | str | Path) -> dict:
@@ -83,7 +75,7 @@ def plan(config: Mapping[str, Any] | str | Path) -> dict:
 
 def check(config: Mapping[str, Any] | str | Path) -> Config:
     """The config, validated, and its FMU loaded, instantiated and initialised once in a child
-    process (:func:`assessment.fmu.probe`): what ``validate`` checks and ``plan`` relies on.
+    process (:func:`assessment.fmi.fmu.probe`): what ``validate`` checks and ``plan`` relies on.
 
     Raises ConfigError with every problem (the FMU's at /system/fmu or /system/model).
     """
@@ -366,11 +358,11 @@ def summarize(
     of reach, the window's reachable: ``start_saturated``) count like any other; the summary
     lists them.
 
-    The suggestion must serve every operating point, not one: ``assessment.suggestion`` picks
+    The suggestion must serve every operating point, not one: ``assessment.advice.suggestion`` picks
     the set with the largest worst-case eta over the feasible scenarios that meets the
     constraints of ``suggestion.constraints`` on each, keeps the cluster centre (the paper's
     choice) and the tested controller beside it with their own checks, and re-simulates all
-    three on the holdout sample (``assessment.holdout``). The verification re-simulates the
+    three on the holdout sample (``assessment.advice.holdout``). The verification re-simulates the
     suggestion on every scenario and reports the improvement 1 - KPI_suggested / KPI_tested,
     its mean over the feasible scenarios and over all.
 
@@ -539,7 +531,7 @@ def _candidates(
 
 
 def prepare(cfg: Config, parameters: Mapping[str, float]) -> PreparedScenario:
-    """The prepared scenario, kept per process (``assessment.prepared``): a worker that ran a
+    """The prepared scenario, kept per process (``assessment.loop.prepared``): a worker that ran a
     scenario verifies the suggestion on it without running its initialization again."""
     return prepared.prepare(cfg, parameters)
 

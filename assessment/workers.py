@@ -13,13 +13,13 @@ import contextlib
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from multiprocessing.connection import wait
 
-from assessment.sandbox import POLL_S, Limits, Sandbox, SandboxError
+from assessment.loop.sandbox import POLL_S, Limits, Sandbox, SandboxError
 
 
 class Workers:
     """Worker processes, each fed through its own pipe, so that the caller picks the worker.
 
-    Each worker is a :class:`~assessment.sandbox.Sandbox`: a scenario that crashes it, hangs
+    Each worker is a :class:`~assessment.loop.sandbox.Sandbox`: a scenario that crashes it, hangs
     or exceeds a limit ends with that reason and a fresh process takes the worker's place.
 
     A process keeps the scenarios it prepared (``pipeline.prepare``); the suggestion's polish

@@ -2,7 +2,7 @@
 against differential evolution with scipy's defaults on the same objective, side by side in
 one run, on the synthetic reheater problem.
 
-The problem (``assessment.synthetic``): the bundled reheater with four parameters changed
+The problem (``assessment.measured.synthetic``): the bundled reheater with four parameters changed
 (V_flow_max, Q_nom, tau_air_sensor, UA_pipe), two days of varying inputs at 60 s, noise of
 0.1 K and 1 % flow, gaps and the end of DST in the trend. All four tuners are fitted at once in
 one class on day 1 against the flow, the air outlet and the forward temperature; day 2
@@ -55,9 +55,9 @@ from fmpy.fmi2 import FMU2Slave
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from assessment.calibration import Objective, Simulator, calibrate, screen  # noqa: E402
-from assessment.calibration_config import load_calibration  # noqa: E402
-from assessment.synthetic import FIXED, reheater_problem  # noqa: E402
+from assessment.measured.calibration import Objective, Simulator, calibrate, screen  # noqa: E402
+from assessment.measured.calibration_config import load_calibration  # noqa: E402
+from assessment.measured.synthetic import FIXED, reheater_problem  # noqa: E402
 
 
 def one_class(problem: dict) -> dict:

@@ -34,8 +34,9 @@ from fmpy import simulate_fmu  # noqa: E402
 from fmpy.fmi2 import FMU2Slave  # noqa: E402
 
 import models  # noqa: E402
-from assessment import cosim, fmu, fmu_description, native  # noqa: E402
-from assessment.controllers import PidController  # noqa: E402
+from assessment.fmi import fmu, fmu_description  # noqa: E402
+from assessment.loop import cosim, native  # noqa: E402
+from assessment.loop.controllers import PidController  # noqa: E402
 
 H, N_INIT, N = 1.0, 1800, 3600
 

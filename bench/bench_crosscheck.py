@@ -23,8 +23,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_reference import cross_checked, searched  # noqa: E402
 
 from assessment import pipeline  # noqa: E402
-from assessment.config import load_config  # noqa: E402
-from assessment.scenario import PreparedScenario  # noqa: E402
+from assessment.config.loading import load_config  # noqa: E402
+from assessment.loop.scenario import PreparedScenario  # noqa: E402
 
 DEFAULT_CONFIG = Path(__file__).resolve().parents[1] / "examples" / "fopdt.json"
 

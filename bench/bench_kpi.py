@@ -13,7 +13,7 @@ from functools import partial
 
 import numpy as np
 
-from assessment.kpi import KPI_NAMES, compute_kpis, integral_kpi
+from assessment.advice.kpi import KPI_NAMES, compute_kpis, integral_kpi
 
 
 def trajectory(n: int) -> tuple[np.ndarray, ...]:

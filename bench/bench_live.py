@@ -6,7 +6,7 @@
 Starts what a deployment runs: gunicorn (gthread workers, keep-alive) serving the web app, a
 Celery worker whose tasks run the master loops, Redis (REDIS_URL, default db 14) as broker and
 channel store, SQLite in a temporary folder. Each controller is a separate process running the
-reference client's protocol (assessment.client.Http, one keep-alive connection, the built-in
+reference client's protocol (assessment.loop.client.Http, one keep-alive connection, the built-in
 PID) and timing every POST .../step/ round trip: the observation goes out, u comes back, the
 FMU steps, the next observation is the answer.
 
@@ -97,7 +97,7 @@ def config(n: int, steps: int) -> dict:
 
 def drive(args: tuple[str, int, str]) -> tuple[list[float], float, float]:
     """One controller process: (round trips in s, wall time of its first and last step)."""
-    from assessment.client import Http, PidOptions
+    from assessment.loop.client import Http, PidOptions
 
     url, sid, token = args
     http_ = Http(url, headers={"Authorization": f"Bearer {token}"})
@@ -132,7 +132,7 @@ def drive(args: tuple[str, int, str]) -> tuple[list[float], float, float]:
 
 
 def run_assessment(url: str, api_token: str, site: int, n: int, steps: int) -> list:
-    from assessment.client import Http, wait_sessions
+    from assessment.loop.client import Http, wait_sessions
 
     api = Http(url, headers={"Authorization": f"Token {api_token}"})
     code, a = api.call("POST", "/api/assessments/", {"site": site, "config": config(n, steps)})

@@ -32,8 +32,9 @@ import fmpy  # noqa: E402
 from fmpy import simulate_fmu  # noqa: E402
 
 import models  # noqa: E402
-from assessment import cosim, fmu, fmu_description  # noqa: E402
-from assessment.controllers import PidController  # noqa: E402
+from assessment.fmi import fmu, fmu_description  # noqa: E402
+from assessment.loop import cosim  # noqa: E402
+from assessment.loop.controllers import PidController  # noqa: E402
 
 H, N_INIT = 1.0, 600
 

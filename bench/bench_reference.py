@@ -23,10 +23,13 @@ from scipy import optimize
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from assessment import analysis, crosscheck, pipeline, schema_rules  # noqa: E402
-from assessment.config import load_config  # noqa: E402
-from assessment.reference import optimize_reference  # noqa: E402
-from assessment.scenario import PreparedScenario  # noqa: E402
+from assessment import pipeline  # noqa: E402
+from assessment.advice import analysis  # noqa: E402
+from assessment.config import schema_rules  # noqa: E402
+from assessment.config.loading import load_config  # noqa: E402
+from assessment.loop.scenario import PreparedScenario  # noqa: E402
+from assessment.reference import crosscheck  # noqa: E402
+from assessment.reference.search import optimize_reference  # noqa: E402
 
 DEFAULT_CONFIG = Path(__file__).resolve().parents[1] / "examples" / "fopdt.json"
 

@@ -2,7 +2,7 @@
 
     .venv/bin/python bench/bench_site.py [--loops 200] [--days 7] [--repeat 5]
 
-Builds 200 loops (assessment.loop_synthetic: half of them fine, the others oscillating,
+Builds 200 loops (assessment.measured.loop_synthetic: half of them fine, the others oscillating,
 saturated or sluggish, in turn), each with a simulated week at 60 s written as a BMS trend CSV.
 Prints the time per loop-week of the health figures, read from the CSV (read, resample,
 figures: what an upload costs) and from the arrays alone; then stores the 200 loops with
@@ -49,8 +49,8 @@ from django.core.management import call_command  # noqa: E402
 from django.test import Client  # noqa: E402
 from django.utils import timezone  # noqa: E402
 
-from assessment import loop_synthetic  # noqa: E402
-from assessment.health import HealthOptions, loop_health  # noqa: E402
+from assessment.measured import loop_synthetic  # noqa: E402
+from assessment.measured.health import HealthOptions, loop_health  # noqa: E402
 from webapp.assessments.management.commands.serve import worker_command  # noqa: E402
 from webapp.assessments.models import Assessment, Status  # noqa: E402
 from webapp.loops import records, schedule, watching  # noqa: E402

@@ -34,7 +34,7 @@ BYTES_PER_ROW = 69.5  # of the rows below, to size the file
 
 CHILD = r"""
 import json, sys, time
-from assessment.trends import read_trend, resample
+from assessment.measured.trends import read_trend, resample
 
 def peak_mb():  # this process's high-water mark of resident memory (VmHWM)
     for line in open("/proc/self/status"):

@@ -40,7 +40,7 @@ from django.test import Client  # noqa: E402
 from django.utils import timezone  # noqa: E402
 from rest_framework.authtoken.models import Token  # noqa: E402
 
-from assessment import kpi  # noqa: E402
+from assessment.advice import kpi  # noqa: E402
 from webapp.assessments import workflow  # noqa: E402
 from webapp.assessments.management.commands.serve import worker_command  # noqa: E402
 from webapp.assessments.models import Assessment, Status  # noqa: E402

@@ -41,7 +41,7 @@ class BuildError(Exception):
 
     ``code`` is stable (gcc_missing, model_build_failed, model_unknown, ...); ``message`` is a
     sentence a person understands. The model library imports nothing of the engine: the engine
-    turns this into its FmuError (``assessment.bundled``).
+    turns this into its FmuError (``assessment.fmi.bundled``).
     """
 
     def __init__(self, message: str, *, code: str):

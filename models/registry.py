@@ -1,6 +1,6 @@
 """Bundled system types: partial configs that a config names, e.g. ``"system": "fopdt"``.
 
-Each system type follows ``assessment/schema/config.schema.json``: the model and its variable
+Each system type follows ``assessment/config/schema/config.schema.json``: the model and its variable
 mapping (``system``), the operating boundaries (``doe``) and simulation times with the bounds
 of the reference PID (``simulation``). The config loader deep-merges the user's config over
 it, so the user can override each value. The defaults are "values based on experience"

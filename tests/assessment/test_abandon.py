@@ -8,9 +8,12 @@ import math
 import numpy as np
 import pytest
 
-from assessment import kpi, pipeline, reference, simplex
-from assessment.config import load_config
-from assessment.scenario import PreparedScenario
+from assessment import pipeline
+from assessment.advice import kpi
+from assessment.config.loading import load_config
+from assessment.loop.scenario import PreparedScenario
+from assessment.reference import search as reference
+from assessment.reference import simplex
 
 
 @pytest.fixture
@@ -53,7 +56,7 @@ def test_a_run_below_its_limit_is_the_run_without_one(prep, native, monkeypatch)
 
 def _simulate(prep, name, limit, native, monkeypatch):
     """prep's run of the tested PI with ``stop_above``; native False: in the Python loop."""
-    from assessment import cosim
+    from assessment.loop import cosim
 
     if native is False:
         monkeypatch.setattr(cosim, "_use_native", lambda *a: False)

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from assessment.analysis import (
+from assessment.advice.analysis import (
     cluster_parameters,
     derivative_negligible,
     eta,

@@ -11,9 +11,12 @@ import subprocess
 import numpy as np
 import pytest
 
-from assessment import cosim, fmu, fmu_description, pipeline, requirements
+from assessment import pipeline
 from assessment.cli import EXIT_NONE_ASSESSED, main
+from assessment.config import requirements
 from assessment.errors import FmuError
+from assessment.fmi import fmu, fmu_description
+from assessment.loop import cosim
 from tests.assessment.test_fmu import rewrite
 from tests.fmus import build_test_fmu
 

@@ -11,9 +11,10 @@ import math
 
 import pytest
 
-from assessment import fmu_description, holdout
+from assessment.advice import holdout
 from assessment.cli import EXIT_NONE_ASSESSED, EXIT_OK, eta_text, main
-from assessment.config import load_config
+from assessment.config.loading import load_config
+from assessment.fmi import fmu_description
 
 
 def run(tmp_path, config, *extra):

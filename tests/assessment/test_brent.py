@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from assessment.brent import brentq
+from assessment.loop.brent import brentq
 
 
 def test_brentq_finds_a_closed_form_root_within_its_tolerance():

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from assessment import cli
-from assessment.calibration import Objective, Simulator, calibrate, model_version
-from assessment.calibration_config import load_calibration
 from assessment.errors import ConfigError
-from assessment.synthetic import reheater_problem
+from assessment.measured.calibration import Objective, Simulator, calibrate, model_version
+from assessment.measured.calibration_config import load_calibration
+from assessment.measured.synthetic import reheater_problem
 
 HOURS = 12.0  # 6 h to calibrate, 6 h to validate (the bench runs 2 x 24 h)
 

@@ -10,10 +10,10 @@ import copy
 import numpy as np
 import pytest
 
-from assessment.calibration import Objective, Simulator, calibrate
-from assessment.calibration_config import load_calibration
-from assessment.fmu import FmuSystem
-from assessment.synthetic import reheater_problem
+from assessment.fmi.fmu import FmuSystem
+from assessment.measured.calibration import Objective, Simulator, calibrate
+from assessment.measured.calibration_config import load_calibration
+from assessment.measured.synthetic import reheater_problem
 
 
 @pytest.fixture(scope="module")

@@ -10,9 +10,9 @@ import zipfile
 import pytest
 
 from assessment import cli, pipeline
-from assessment.config import load_config
+from assessment.config.loading import load_config
 from assessment.errors import ConfigError
-from assessment.fmu_description import describe_model
+from assessment.fmi.fmu_description import describe_model
 from tests.assessment.conftest import fopdt_loop
 
 

@@ -8,9 +8,9 @@ import copy
 
 import pytest
 
-from assessment.calibration_config import calibration_schema, load_calibration
 from assessment.errors import ConfigError
-from assessment.synthetic import reheater_problem
+from assessment.measured.calibration_config import calibration_schema, load_calibration
+from assessment.measured.synthetic import reheater_problem
 
 
 @pytest.fixture(scope="module")
@@ -53,8 +53,8 @@ def test_bounds_outside_the_declared_range_are_refused(config):
     # V_flow_max declared within [4e-4, 9e-4] m3/s.
     import dataclasses
 
-    from assessment.calibration_config import _declared_range_issues
-    from assessment.fmu_description import describe_model
+    from assessment.fmi.fmu_description import describe_model
+    from assessment.measured.calibration_config import _declared_range_issues
 
     info = describe_model(load_calibration(config).fmu_path)
     declared = tuple(

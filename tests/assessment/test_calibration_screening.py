@@ -9,11 +9,11 @@ import math
 import numpy as np
 import pytest
 
-from assessment import screening
-from assessment.calibration import calibrate
-from assessment.calibration_config import load_calibration
 from assessment.errors import ConfigError
-from assessment.synthetic import reheater_problem
+from assessment.measured import screening
+from assessment.measured.calibration import calibrate
+from assessment.measured.calibration_config import load_calibration
+from assessment.measured.synthetic import reheater_problem
 
 # f(x) = A x1 + B x2 + C x1 x2 on [0, 1]^3 (x3 has no effect). f is linear in x1, so every
 # elementary effect of x1 is exactly A + C x2 (x2 at the grid level it holds when x1 moves),

@@ -12,10 +12,10 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from assessment.calibration import Objective, Simulator, calibrate
-from assessment.calibration_config import load_calibration
-from assessment.identifiability import scaled_covariance, uncertainty
-from assessment.synthetic import reheater_problem
+from assessment.measured.calibration import Objective, Simulator, calibrate
+from assessment.measured.calibration_config import load_calibration
+from assessment.measured.identifiability import scaled_covariance, uncertainty
+from assessment.measured.synthetic import reheater_problem
 
 # -- closed form ---------------------------------------------------------------------------------
 

@@ -171,8 +171,8 @@ def test_a_reference_the_cross_check_replaced_is_in_results_and_its_series(tmp_p
     assert all(s["reference"]["cross_checked"] for s in scenarios)
     replaced = [s for s in scenarios if s["reference"]["beaten_by"] is not None]
     assert replaced, "the constructed case needs a beaten reference"
-    from assessment.config import load_config
-    from assessment.scenario import PreparedScenario
+    from assessment.config.loading import load_config
+    from assessment.loop.scenario import PreparedScenario
 
     conf = load_config(results["config"])
     for s in replaced:

@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from assessment.config import deep_merge, fill_defaults, load_config, schema
+from assessment.config.loading import deep_merge, fill_defaults, load_config, schema
 from assessment.errors import ConfigError
 
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import pytest
 
-from assessment import cost, jsonguard
-from assessment.config import load_config
+from assessment.config import cost, jsonguard
+from assessment.config.loading import load_config
 from assessment.errors import ConfigError
 from tests.assessment.configs import fopdt_config
 

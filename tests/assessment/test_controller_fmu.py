@@ -11,12 +11,14 @@ import numpy as np
 import pytest
 
 import models
-from assessment import cosim, fmu, pipeline
+from assessment import pipeline
 from assessment.cli import main
-from assessment.config import load_config
-from assessment.controller_fmu import ControllerMapping, FmuController, open_controller_fmu
-from assessment.controllers import PidController
+from assessment.config.loading import load_config
 from assessment.errors import ConfigError, FmuError
+from assessment.fmi import fmu
+from assessment.loop import cosim
+from assessment.loop.controller_fmu import ControllerMapping, FmuController, open_controller_fmu
+from assessment.loop.controllers import PidController
 
 VERSIONS = ("2.0", "3.0")
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "fopdt-controller-fmu.json"

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from assessment.controllers import Controller, PidController
+from assessment.loop.controllers import Controller, PidController
 
 
 def run(pid: PidController, points: list[tuple[float, float]]) -> list[float]:

@@ -19,11 +19,12 @@ import numpy as np
 import pytest
 
 import models
-from assessment import cosim, fmu, native
-from assessment.controllers import PidController
 from assessment.errors import SimulationError
+from assessment.fmi import fmu
+from assessment.loop import cosim, native
+from assessment.loop.controllers import PidController
 
-pytestmark = pytest.mark.filterwarnings("ignore::assessment.fmu_description.FmuWarning")
+pytestmark = pytest.mark.filterwarnings("ignore::assessment.fmi.fmu_description.FmuWarning")
 
 needs_gcc = pytest.mark.skipif(shutil.which("gcc") is None, reason="the compiled loop needs gcc")
 

@@ -7,9 +7,12 @@ import json
 import numpy as np
 import pytest
 
-from assessment import analysis, crosscheck, pipeline, reference
-from assessment.config import load_config
-from assessment.scenario import PreparedScenario
+from assessment import pipeline
+from assessment.advice import analysis
+from assessment.config.loading import load_config
+from assessment.loop.scenario import PreparedScenario
+from assessment.reference import crosscheck
+from assessment.reference import search as reference
 
 
 def test_nearest_neighbours_on_a_line_by_hand():

@@ -8,9 +8,9 @@ import os
 import numpy as np
 import pytest
 
-from assessment import signals
+from assessment.doe import signals
+from assessment.doe.signals import check_spec, evaluate
 from assessment.errors import ConfigError
-from assessment.signals import check_spec, evaluate
 
 
 def issue_of(spec: dict, **kw):

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.stats import qmc
 
-from assessment.doe import METHODS, grid_levels, sample, sample_grid, sample_lhs
+from assessment.doe.samplers import METHODS, grid_levels, sample, sample_grid, sample_lhs
 
 # setpoint.initial, setpoint.final (K), disturbance (K): the paper's Table 3.
 BOUNDS = np.array([[290.0, 298.0], [290.0, 298.0], [285.0, 295.0]])

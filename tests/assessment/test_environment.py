@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import pytest
 
-from assessment import environment, jsonguard
+from assessment import environment
+from assessment.config import jsonguard
 from assessment.errors import SettingError
-from assessment.sandbox import Limits
+from assessment.loop.sandbox import Limits
 
 
 def test_unset_or_blank_gives_the_default(monkeypatch):

@@ -9,8 +9,8 @@ import json
 import numpy as np
 import pytest
 
-from assessment import checks, falsification, holdout
-from assessment.config import load_config
+from assessment.advice import checks, falsification, holdout
+from assessment.config.loading import load_config
 
 X = (30.0, 60.0, 0.0)  # a brisk PI: it saturates on large steps, so overshoot varies
 

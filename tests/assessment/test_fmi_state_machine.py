@@ -10,8 +10,10 @@ import warnings
 import numpy as np
 import pytest
 
-from assessment import cosim, fmu, pipeline
+from assessment import pipeline
 from assessment.errors import SimulationError
+from assessment.fmi import fmu
+from assessment.loop import cosim
 
 VERSIONS = ("2.0", "3.0")
 

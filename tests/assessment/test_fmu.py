@@ -16,10 +16,11 @@ import numpy as np
 import pytest
 
 import models
-from assessment import cosim, fmu, fmu_description
 from assessment.errors import FmuError, SimulationError
+from assessment.fmi import fmu, fmu_description
+from assessment.loop import cosim
 
-pytestmark = pytest.mark.filterwarnings("ignore::assessment.fmu_description.FmuWarning")
+pytestmark = pytest.mark.filterwarnings("ignore::assessment.fmi.fmu_description.FmuWarning")
 
 
 @pytest.fixture(scope="module")

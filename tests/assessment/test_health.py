@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from assessment.health import HealthOptions, loop_health, setpoint_steps
+from assessment.measured.health import HealthOptions, loop_health, setpoint_steps
 
 H = 60.0  # s, the trend's grid
 WEEK = 7 * 24 * 3600.0

@@ -8,10 +8,11 @@ import json
 
 import pytest
 
-from assessment import checks, holdout, pipeline
-from assessment.config import load_config
+from assessment import pipeline
+from assessment.advice import checks, holdout
+from assessment.config.loading import load_config
 from assessment.errors import ConfigError
-from assessment.scenario import design_parameters
+from assessment.loop.scenario import design_parameters
 
 
 @pytest.fixture

@@ -6,9 +6,10 @@ from __future__ import annotations
 
 import pytest
 
-from assessment import narrative, pipeline
+from assessment import pipeline
+from assessment.report import narrative
 
-pytestmark = pytest.mark.filterwarnings("ignore::assessment.fmu_description.FmuWarning")
+pytestmark = pytest.mark.filterwarnings("ignore::assessment.fmi.fmu_description.FmuWarning")
 
 
 @pytest.fixture(scope="module")

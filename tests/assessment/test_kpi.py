@@ -8,7 +8,7 @@ import control
 import numpy as np
 import pytest
 
-from assessment.kpi import ALL_NAMES, KPI_NAMES, compute_kpis, integral_kpi
+from assessment.advice.kpi import ALL_NAMES, KPI_NAMES, compute_kpis, integral_kpi
 
 # -- integral KPIs -------------------------------------------------------------------------------
 

@@ -1,4 +1,4 @@
-"""The engine side of live sessions (assessment.live) on an in-process channel: no server.
+"""The engine side of live sessions (assessment.loop.live) on an in-process channel: no server.
 
 The external controller here is the engine's own PidController on the other side of a
 QueueChannel, so the run must equal the built-in PID run (the compiled loop) exactly.
@@ -10,8 +10,9 @@ import threading
 
 import pytest
 
-from assessment import live, pipeline
-from assessment.controllers import PidController
+from assessment import pipeline
+from assessment.loop import live
+from assessment.loop.controllers import PidController
 from tests.assessment.configs import fopdt_config
 
 KP, TI = 1.0, 100.0

@@ -9,7 +9,7 @@ import control
 import numpy as np
 import pytest
 
-from assessment.margins import loop_response, margins_of, pid_fopdt_margins
+from assessment.advice.margins import loop_response, margins_of, pid_fopdt_margins
 
 #: Pade order for the delay in python-control; its phase error at the crossovers of these loops
 #: (w L < 2) is below 1e-9 rad, so the margins agree to the stated tolerance.

@@ -9,11 +9,12 @@ from zoneinfo import ZoneInfo
 import numpy as np
 import pytest
 
-from assessment import kpi, pipeline
-from assessment.measured import assess_steps, compare, find_steps, nrmse
-from assessment.replay import replay_step
-from assessment.synthetic import step_test
-from assessment.trends import Series, read_trend, resample
+from assessment import pipeline
+from assessment.advice import kpi
+from assessment.measured.replay import replay_step
+from assessment.measured.steps import assess_steps, compare, find_steps, nrmse
+from assessment.measured.synthetic import step_test
+from assessment.measured.trends import Series, read_trend, resample
 
 # 25 Oct 2026 01:50 UTC = 02:50 CEST; the window crosses the end of DST (03:00 CEST -> 02:00 CET)
 T_START = datetime(2026, 10, 25, 0, 50, tzinfo=UTC).timestamp()
@@ -179,7 +180,7 @@ def test_nrmse_is_eq_5():
 
 def disturbed_step(folder, **kwargs):
     """The true plant's pump loop stepped while T_air_in falls 6 K over 20 min, logged with
-    noise (``assessment.synthetic.step_test``): the trend resampled, its step, the noise floor
+    noise (``assessment.measured.synthetic.step_test``): the trend resampled, its step, the noise floor
     (eq. 5 of the measured y against the noise-free y over the window)."""
     made = step_test(folder, **kwargs)
     p = made["points"]

@@ -10,11 +10,11 @@ from zoneinfo import ZoneInfo
 import numpy as np
 import pytest
 
-from assessment import kpi
-from assessment.measured import assess_steps, compare
-from assessment.replay import replay_step
-from assessment.trends import Series, read_trend, resample
-from assessment.units import UnitError
+from assessment.advice import kpi
+from assessment.measured.replay import replay_step
+from assessment.measured.steps import assess_steps, compare
+from assessment.measured.trends import Series, read_trend, resample
+from assessment.measured.units import UnitError
 from tests.assessment.test_measured import PRE, T_START, pump_loop_config, simulated_step
 
 BERLIN = ZoneInfo("Europe/Berlin")

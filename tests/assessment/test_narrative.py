@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from assessment import narrative
-from assessment.plots import _log_ticks
+from assessment.report import narrative
+from assessment.report.plots import _log_ticks
 
 CONFIG = {"simulation": {"reference": {"kp": [0.1, 50.0], "ti": [10.0, 2000.0], "td": [0, 100]}}}
 

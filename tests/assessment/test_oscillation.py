@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from assessment.oscillation import count_reversals, detect_oscillation, half_cycles
+from assessment.advice.oscillation import count_reversals, detect_oscillation, half_cycles
 
 T = np.arange(0.0, 10800.0 + 1.0, 1.0)  # a 3 h holdout window, 1 s steps
 

@@ -1,8 +1,8 @@
-"""One status per scenario from its flags (assessment.outcome)."""
+"""One status per scenario from its flags (assessment.advice.outcome)."""
 
 from __future__ import annotations
 
-from assessment import outcome
+from assessment.advice import outcome
 
 WHY = "the lowest setpoint 1 lies outside ...: no controller can reach it"
 

@@ -9,9 +9,11 @@ import numpy as np
 import pytest
 from scipy import optimize
 
-from assessment import kpi, pipeline, reference
-from assessment.config import load_config
-from assessment.scenario import PreparedScenario
+from assessment import pipeline
+from assessment.advice import kpi
+from assessment.config.loading import load_config
+from assessment.loop.scenario import PreparedScenario
+from assessment.reference import search as reference
 
 
 def test_plan_is_reproducible_and_inside_the_boundaries(fopdt_config):

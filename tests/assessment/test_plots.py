@@ -9,8 +9,9 @@ import numpy as np
 import plotly.graph_objects as go
 import pytest
 
-from assessment.figure_html import figure_json
-from assessment.plots import (
+from assessment.report.figure_html import figure_json
+from assessment.report.html import report_html
+from assessment.report.plots import (
     downsample,
     eta_over_parameters_figure,
     eta_over_parameters_spec,
@@ -19,7 +20,6 @@ from assessment.plots import (
     step_response_figure,
     step_response_spec,
 )
-from assessment.report import report_html
 
 T_STEP = 1800.0
 NAMES = ["setpoint.initial", "setpoint.final", "T_air_in.value"]

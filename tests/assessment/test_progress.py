@@ -3,8 +3,8 @@ stage with a chunk, one report a batch otherwise, and the stage's time counted a
 
 from __future__ import annotations
 
-from assessment import progress
-from assessment.progress import TrackedMap
+from assessment.advice import progress
+from assessment.advice.progress import TrackedMap
 
 
 def test_a_chunked_stage_reports_each_chunk_and_keeps_the_results_in_order():

@@ -15,11 +15,11 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from assessment.calibration_config import load_calibration
-from assessment.config import load_config
+from assessment.config.loading import load_config
 from assessment.errors import LoopcheckError
-from assessment.synthetic import reheater_problem
-from assessment.trends import read_trend
+from assessment.measured.calibration_config import load_calibration
+from assessment.measured.synthetic import reheater_problem
+from assessment.measured.trends import read_trend
 from tests.assessment.configs import fopdt_config
 
 EXAMPLES = 60

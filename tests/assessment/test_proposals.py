@@ -3,7 +3,7 @@ against values read by hand off the variable lists below."""
 
 from __future__ import annotations
 
-from assessment import proposals
+from assessment.config import proposals
 
 ROOM = [
     {"name": "valve_position", "causality": "input", "unit": "%", "start": "30.0"},

@@ -1,11 +1,11 @@
-"""The one rule that decides whether a set is recommended (assessment.recommendation)."""
+"""The one rule that decides whether a set is recommended (assessment.advice.recommendation)."""
 
 from __future__ import annotations
 
 import dataclasses
 
-from assessment import recommendation
-from assessment.checks import Constraints
+from assessment.advice import recommendation
+from assessment.advice.checks import Constraints
 
 CONS = Constraints(
     max_overshoot=10.0,

@@ -4,8 +4,8 @@ import math
 
 import pytest
 
-from assessment import reference
-from assessment.reference import optimize_reference
+from assessment.reference import search as reference
+from assessment.reference.search import optimize_reference
 
 BOUNDS = {"kp": (0.1, 50.0), "ti": (10.0, 2000.0), "td": (0.0, 100.0)}
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import pytest
 
-from assessment.config import load_config
-from assessment.scenario import PreparedScenario
+from assessment.config.loading import load_config
+from assessment.loop.scenario import PreparedScenario
 
 
 def _scenario(system: str, initial: float, final: float, variable: str, value: float):

@@ -9,7 +9,7 @@ import signal
 import pytest
 
 from assessment import pipeline
-from assessment.sandbox import Limits, Sandbox, SandboxError
+from assessment.loop.sandbox import Limits, Sandbox, SandboxError
 from tests.assessment import faulty
 
 

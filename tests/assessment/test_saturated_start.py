@@ -22,10 +22,11 @@ import numpy as np
 import pytest
 
 import models
-from assessment import cosim, fmu
-from assessment.controllers import PidController
+from assessment.fmi import fmu
+from assessment.loop import cosim
+from assessment.loop.controllers import PidController
 
-pytestmark = pytest.mark.filterwarnings("ignore::assessment.fmu_description.FmuWarning")
+pytestmark = pytest.mark.filterwarnings("ignore::assessment.fmi.fmu_description.FmuWarning")
 
 KP, TI, H = 2.0, 50.0, 1.0
 CI = KP * H / TI  # 0.04 %/K a step

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
+from assessment.doe.signals import check_spec, evaluate, resolve, varied_parameters
 from assessment.errors import ConfigError
-from assessment.signals import check_spec, evaluate, resolve, varied_parameters
 
 
 def values(spec: dict, times: list[float], *, default_time: float = 1800.0, **kw) -> list:

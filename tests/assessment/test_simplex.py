@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from scipy import optimize
 
-from assessment import simplex
+from assessment.reference import simplex
 
 
 def rosenbrock(x):

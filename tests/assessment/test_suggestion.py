@@ -8,10 +8,10 @@ import math
 import numpy as np
 import pytest
 
-from assessment import recommendation
-from assessment.checks import Constraints, excess, violations
-from assessment.scheduling import scheduling_hint
-from assessment.suggestion import (
+from assessment.advice import recommendation
+from assessment.advice.checks import Constraints, excess, violations
+from assessment.advice.scheduling import scheduling_hint
+from assessment.advice.suggestion import (
     candidate_sets,
     clip,
     detuned,

@@ -4,7 +4,7 @@ meets the constraints on every scenario and fails holdout points only says so.""
 
 from __future__ import annotations
 
-from assessment import recommendation
+from assessment.advice import recommendation
 from tests.assessment.test_recommendation import CONS
 
 

@@ -7,9 +7,10 @@ import json
 import numpy as np
 import pytest
 
-from assessment import kpi, pipeline
-from assessment.config import load_config
-from assessment.scenario import PreparedScenario
+from assessment import pipeline
+from assessment.advice import kpi
+from assessment.config.loading import load_config
+from assessment.loop.scenario import PreparedScenario
 from tests.assessment.conftest import fopdt_loop
 
 

@@ -11,7 +11,7 @@ from datetime import UTC, datetime
 import numpy as np
 import pytest
 
-from assessment.trends import TrendError, read_trend, resample
+from assessment.measured.trends import TrendError, read_trend, resample
 
 T0 = datetime(2026, 6, 1, 10, 0, tzinfo=UTC).timestamp()
 # 25 Oct 2026 in Europe/Berlin: 03:00 CEST -> 02:00 CET, 02:00-03:00 local happens twice.

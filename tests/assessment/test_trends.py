@@ -8,8 +8,8 @@ from datetime import UTC, datetime
 import numpy as np
 import pytest
 
-from assessment.trends import TrendError, read_trend, resample
-from assessment.units import UnitError, convert
+from assessment.measured.trends import TrendError, read_trend, resample
+from assessment.measured.units import UnitError, convert
 
 T0 = datetime(2026, 6, 1, 10, 0, tzinfo=UTC).timestamp()
 
@@ -273,8 +273,8 @@ def test_empty_cells_and_nan_are_missing_values(tmp_path):
 
 
 def test_target_units_come_from_the_model_description(tmp_path):
-    from assessment.fmu_description import describe_model
-    from assessment.trends import model_units
+    from assessment.fmi.fmu_description import describe_model
+    from assessment.measured.trends import model_units
     from models import fmu_path
 
     info = describe_model(fmu_path("reheater"))

@@ -6,9 +6,10 @@ import math
 import numpy as np
 import pytest
 
-from assessment import pipeline, tuning
-from assessment.config import load_config
-from assessment.scenario import PreparedScenario
+from assessment import pipeline
+from assessment.config.loading import load_config
+from assessment.loop.scenario import PreparedScenario
+from assessment.reference import tuning
 
 
 def fopdt_response(t, *, k, tau, dead, du):

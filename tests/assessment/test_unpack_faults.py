@@ -11,9 +11,9 @@ import zipfile
 import pytest
 
 import models
-from assessment import archive, fmu
 from assessment.cli import main
 from assessment.errors import FmuError
+from assessment.fmi import archive, fmu
 from tests.assessment.test_fmu import rewrite
 
 

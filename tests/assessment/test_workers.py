@@ -6,7 +6,7 @@ from collections import Counter
 
 import pytest
 
-from assessment.sandbox import SandboxError
+from assessment.loop.sandbox import SandboxError
 from assessment.workers import pool as workers_pool
 
 

@@ -168,7 +168,7 @@ def calibration_on(people, tmp_path) -> int:
     """A calibration of the synthetic reheater's trend, queued through the API."""
     from django.core.files.uploadedfile import SimpleUploadedFile
 
-    from assessment import synthetic
+    from assessment.measured import synthetic
     from tests.e2e.test_workflow import api_for
     from tests.webapp.harness import fmu_bytes, make_system_model
     from tests.webapp.test_measured import CAL_MAPPING, calibration_request

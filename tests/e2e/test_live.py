@@ -105,7 +105,7 @@ def start(people, config: dict) -> Assessment:
 
 def run_client(url: str, *args: str, timeout: float = 90.0) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "assessment.client", "--url", url, *args],
+        [sys.executable, "-m", "assessment.loop.client", "--url", url, *args],
         cwd=ROOT,
         capture_output=True,
         text=True,

@@ -63,7 +63,16 @@ def test_a_live_assessment_runs_on_the_embedded_defaults():
         )
         client_args = ["--url", base, "--assessment", str(created["id"]), "--api-token", token]
         client = subprocess.run(
-            [sys.executable, "-m", "assessment.client", *client_args, "--kp", "1", "--ti", "100"],
+            [
+                sys.executable,
+                "-m",
+                "assessment.loop.client",
+                *client_args,
+                "--kp",
+                "1",
+                "--ti",
+                "100",
+            ],
             cwd=ROOT,
             capture_output=True,
             text=True,

@@ -11,7 +11,7 @@ from datetime import timedelta
 import pytest
 from django.utils import timezone
 
-from assessment import loop_synthetic
+from assessment.measured import loop_synthetic
 from tests.e2e.test_browser import browser_page  # noqa: F401 - the fixture, found by name
 from tests.webapp.harness import purge_queue
 from webapp.loops.models import Loop, LoopAssessment, ParameterChange, Trigger

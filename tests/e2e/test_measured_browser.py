@@ -10,7 +10,7 @@ import os
 import pytest
 from playwright.sync_api import Error as PlaywrightError
 
-from assessment import synthetic
+from assessment.measured import synthetic
 from tests.assessment.test_measured import pump_loop_config, simulated_step, write_trend_csv
 from tests.e2e.test_browser import (  # noqa: F401 - the fixture, found by name
     browser_page,

@@ -10,9 +10,9 @@ import os
 
 import pytest
 
-from assessment import kpi
-from assessment.measured import assess_steps
-from assessment.trends import read_trend, resample
+from assessment.advice import kpi
+from assessment.measured.steps import assess_steps
+from assessment.measured.trends import read_trend, resample
 from tests.assessment.test_measured import pump_loop_config, simulated_step
 from tests.assessment.test_measured_units import _english, _german, _loop
 from tests.e2e.test_browser import browser_page  # noqa: F401 - the fixture, found by name

@@ -10,7 +10,7 @@ import time
 import pytest
 from django.core.files.uploadedfile import SimpleUploadedFile
 
-from assessment import synthetic
+from assessment.measured import synthetic
 from models.registry import system_type
 from tests.e2e.test_workflow import api_for, worker  # noqa: F401 - worker: the fixture
 from tests.webapp.harness import fmu_bytes, make_system_model, wait_for

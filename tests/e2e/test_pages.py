@@ -265,7 +265,7 @@ def test_the_printed_report_shows_still_pictures_of_its_figures(
 def test_report_html_prints_still_pictures_of_every_figure_the_3d_one_too(
     django_db_setup, live_server, people_tx, browser, close_db
 ):
-    from assessment.report import report_html
+    from assessment.report.html import report_html
     from webapp.assessments import results
 
     a = with_infeasible(people_tx.site_a, people_tx.engineer)

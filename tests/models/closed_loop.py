@@ -7,8 +7,9 @@ from dataclasses import dataclass
 import numpy as np
 
 import models
-from assessment import cosim, fmu
-from assessment.controllers import PidController
+from assessment.fmi import fmu
+from assessment.loop import cosim
+from assessment.loop.controllers import PidController
 
 
 @dataclass(frozen=True)

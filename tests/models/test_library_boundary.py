@@ -28,4 +28,6 @@ def test_the_model_library_imports_nothing_of_the_engine():
 
 
 def test_controller_fmu_does_not_import_config():
-    assert "assessment.config" not in _imports(ROOT / "assessment" / "controller_fmu.py")
+    assert "assessment.config.loading" not in _imports(
+        ROOT / "assessment" / "loop" / "controller_fmu.py"
+    )

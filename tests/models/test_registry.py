@@ -14,7 +14,7 @@ from models.registry import SYSTEM_TYPES, list_system_types, system_type
 from models.spec import load_spec
 
 ROOT = Path(__file__).resolve().parents[2]
-SCHEMA = json.loads((ROOT / "assessment" / "schema" / "config.schema.json").read_text())
+SCHEMA = json.loads((ROOT / "assessment" / "config" / "schema" / "config.schema.json").read_text())
 PID = {"type": "pid", "kp": 2.0, "ti": 100.0}
 EXAMPLES = sorted((ROOT / "examples").glob("*.json"))
 

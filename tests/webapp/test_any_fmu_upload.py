@@ -60,8 +60,8 @@ def test_the_form_accepts_float32_ports(eng):
 
 
 def test_the_plain_report_speaks_the_units_of_the_model():
-    # The report page's sentences (webapp.assessments.wording) come from assessment.narrative.
-    from assessment.narrative import report_text
+    # The report page's sentences (webapp.assessments.wording) come from assessment.report.narrative.
+    from assessment.report.narrative import report_text
 
     results = {
         "config": {"controller": {"type": "pid", "kp": 20.0, "ti": 300.0}},

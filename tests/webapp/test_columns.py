@@ -9,7 +9,8 @@ import io
 import pytest
 from rest_framework.authtoken.models import Token
 
-from assessment import cli, kpi
+from assessment import cli
+from assessment.advice import kpi
 from tests.webapp.harness import computed_fopdt, make_done_assessment
 from tests.webapp.test_truth import viewer
 

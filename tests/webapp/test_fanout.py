@@ -10,7 +10,7 @@ import threading
 import pytest
 import redis
 
-from assessment.analysis import improvement
+from assessment.advice.analysis import improvement
 from tests.webapp.harness import REDIS_URL
 from webapp.assessments import fanout
 

@@ -10,7 +10,7 @@ import re
 import pytest
 from django.test import Client
 
-from assessment.config import load_config
+from assessment.config.loading import load_config
 from assessment.errors import ConfigError
 from tests.webapp.harness import fopdt_config, make_done_assessment, make_system_model
 from webapp.assessments.models import Assessment, Status

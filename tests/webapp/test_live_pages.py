@@ -7,7 +7,7 @@ from django.test import Client
 from rest_framework.authtoken.models import Token
 from rest_framework.test import APIClient
 
-from assessment import live
+from assessment.loop import live
 from tests.webapp.harness import fopdt_config
 from webapp.assessments.models import Assessment, Status
 from webapp.live import flow as liveflow

@@ -9,7 +9,7 @@ import threading
 
 import pytest
 
-from assessment import live
+from assessment.loop import live
 from tests.webapp.harness import REDIS_URL
 from webapp.live import store as livestore
 

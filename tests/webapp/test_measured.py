@@ -14,7 +14,7 @@ from django.test import Client
 from rest_framework.authtoken.models import Token
 from rest_framework.test import APIClient
 
-from assessment import synthetic
+from assessment.measured import synthetic
 from tests.assessment.test_measured import pump_loop_config, simulated_step, write_trend_csv
 from tests.webapp.harness import fmu_bytes, make_system_model
 from webapp.assessments import sources

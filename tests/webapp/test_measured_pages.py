@@ -13,7 +13,9 @@ from zoneinfo import ZoneInfo
 import pytest
 from django.core.files.uploadedfile import SimpleUploadedFile
 
-from assessment import bundled, pipeline, synthetic
+from assessment import pipeline
+from assessment.fmi import bundled
+from assessment.measured import synthetic
 from tests.webapp.test_measured import CAL_MAPPING, client_for, mapped
 from webapp.assessments import sources, systems
 from webapp.assessments.models import SystemModel

@@ -1,5 +1,5 @@
 """Steps marked by the user and the replay of a measured step on the model, in the pages and the
-API: the synthetic plant's step test (``assessment.synthetic.step_test``) as an uploaded trend,
+API: the synthetic plant's step test (``assessment.measured.synthetic.step_test``) as an uploaded trend,
 against the engine's ``assess_steps`` and ``replay_step`` called on the same file read by the
 engine itself; bad input names its field; another site's user gets 404, a viewer may replay
 (nothing is stored). A replay runs in a real worker (the web process answers 202 until it has)."""
@@ -8,10 +8,10 @@ from __future__ import annotations
 
 import pytest
 
-from assessment import synthetic
-from assessment.measured import assess_steps
-from assessment.replay import replay_step
-from assessment.trends import read_trend, resample
+from assessment.measured import synthetic
+from assessment.measured.replay import replay_step
+from assessment.measured.steps import assess_steps
+from assessment.measured.trends import read_trend, resample
 from tests.webapp.harness import Worker, fmu_bytes, make_system_model, purge_queue, wait_for
 from tests.webapp.test_measured import api_for, client_for, mapped, upload
 from webapp.measured.models import Calibration, Trend

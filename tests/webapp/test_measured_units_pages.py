@@ -9,9 +9,9 @@ import json
 import pytest
 from django.core.files.uploadedfile import SimpleUploadedFile
 
-from assessment import kpi
-from assessment.measured import assess_steps
-from assessment.trends import read_trend, resample
+from assessment.advice import kpi
+from assessment.measured.steps import assess_steps
+from assessment.measured.trends import read_trend, resample
 from tests.assessment.test_measured import pump_loop_config, simulated_step
 from tests.assessment.test_measured_units import _english, _german, _loop
 from tests.webapp.test_measured import client_for, reheater  # noqa: F401 - a fixture

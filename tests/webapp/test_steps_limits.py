@@ -8,7 +8,7 @@ from datetime import UTC, datetime
 
 import pytest
 
-from assessment.measured import assess_steps
+from assessment.measured.steps import assess_steps
 from tests.webapp.harness import fmu_bytes, make_system_model
 from tests.webapp.test_measured import api_for, client_for, mapped, upload
 from webapp.measured import steps, trendfile

@@ -21,20 +21,20 @@ from tests.webapp.test_import_graph import ROOT, _project_modules, import_graph
 #: own wrappers load with its model description reader (plain XML), which the checks of a
 #: config and an upload use; they load no binary by themselves.
 FMU_LAYER = {
-    "assessment.fmu",
-    "assessment.fmu_instance",
-    "assessment.fmu_fmi",
-    "assessment.fmu_fmi2",
-    "assessment.fmu_fmi3",
-    "assessment.fmu_me",
-    "assessment.rawcalls",
-    "assessment.cosim",
-    "assessment.sandbox",
-    "assessment.native",
+    "assessment.fmi.fmu",
+    "assessment.fmi.fmu_instance",
+    "assessment.fmi.fmu_fmi",
+    "assessment.fmi.fmu_fmi2",
+    "assessment.fmi.fmu_fmi3",
+    "assessment.fmi.fmu_me",
+    "assessment.fmi.rawcalls",
+    "assessment.loop.cosim",
+    "assessment.loop.sandbox",
+    "assessment.loop.native",
     "assessment.pipeline",
-    "assessment.replay",
-    "assessment.calibration",
-    "assessment.scenario",
+    "assessment.measured.replay",
+    "assessment.measured.calibration",
+    "assessment.loop.scenario",
 }
 
 
@@ -96,11 +96,11 @@ def _chain(came: dict[str, str | None], m: str) -> str:
 
 
 def test_the_walk_finds_a_path_into_the_fmu_layer_when_there_is_one():
-    graph = {"v": {"a"}, "a": {"assessment.cosim"}, "assessment.cosim": set()}
+    graph = {"v": {"a"}, "a": {"assessment.loop.cosim"}, "assessment.loop.cosim": set()}
     came = reachable(graph, {"v"})
-    assert _chain(came, "assessment.cosim") == "assessment.cosim <- a <- v"
+    assert _chain(came, "assessment.loop.cosim") == "assessment.loop.cosim <- a <- v"
     # and the real graph: the worker's task modules do reach it
-    assert "assessment.replay" in reachable(import_graph(), {"webapp.measured.tasks"})
+    assert "assessment.measured.replay" in reachable(import_graph(), {"webapp.measured.tasks"})
 
 
 def test_the_roots_are_every_url_module_and_the_apps():

@@ -9,7 +9,7 @@ from rest_framework.exceptions import ParseError
 from rest_framework.parsers import JSONParser
 from rest_framework.response import Response
 
-from assessment import jsonguard
+from assessment.config import jsonguard
 from assessment.errors import ConfigError
 
 

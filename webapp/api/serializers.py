@@ -1,4 +1,4 @@
-"""API representations. Configs are validated by ``assessment.config`` (via sources.validate,
+"""API representations. Configs are validated by ``assessment.config.loading`` (via sources.validate,
 which first refuses any file a config would name instead of an upload of its site)."""
 
 from __future__ import annotations

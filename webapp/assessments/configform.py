@@ -2,7 +2,7 @@
 
 The form holds no rule of the method: choices, help texts and the parameters of each signal
 function come from the one JSON Schema (``assessment.config.schema()``), and the config it
-builds is validated by ``assessment.config.load_config``; every issue it reports is shown at
+builds is validated by ``assessment.config.loading.load_config``; every issue it reports is shown at
 the field whose pointer it concerns. Parts of a config the form has no field for (constant
 inputs, FMU parameters, CSV series, ...) are kept as they are.
 """
@@ -18,7 +18,7 @@ from typing import Any
 from django import forms
 from django.utils import formats
 
-from assessment.config import deep_merge, fill_defaults, load_config, schema
+from assessment.config.loading import deep_merge, fill_defaults, load_config, schema
 from assessment.errors import ConfigError, ConfigIssue
 from models.registry import system_type
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from django import forms
 
-from assessment import jsonguard
+from assessment.config import jsonguard
 from assessment.errors import ConfigError
 
 

@@ -10,7 +10,7 @@ from django.conf import settings
 from django.db import models
 from django.utils import timezone
 
-from assessment import outcome
+from assessment.advice import outcome
 from webapp.assessments import summary_progress
 from webapp.sites.models import Site
 

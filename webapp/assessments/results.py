@@ -8,7 +8,8 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 
-from assessment import columns, outcome
+from assessment.advice import outcome
+from assessment.report import columns
 from webapp.assessments import timeseries
 from webapp.assessments.models import Assessment, ScenarioResult
 from webapp.assessments.sources import public_config
@@ -86,14 +87,14 @@ def results_dict(assessment: Assessment, *, trajectories: str = "none") -> dict:
 
 
 def kpi_names(rows: Iterable[ScenarioResult]) -> list[str]:
-    """The KPI keys present in the rows, in the scenario table's order (``assessment.columns``)."""
+    """The KPI keys present in the rows, in the scenario table's order (``assessment.report.columns``)."""
     return columns.kpi_names(
         {"tested": {"kpis": r.kpi_tested}, "reference": {"kpis": r.kpi_reference}} for r in rows
     )
 
 
 def kpi_table(assessment: Assessment) -> tuple[list[str], list[list]]:
-    """The scenario table of ``assessment.columns``, as the command line's scenarios.csv has it:
+    """The scenario table of ``assessment.report.columns``, as the command line's scenarios.csv has it:
     one row per scenario with its status, parameters, eta where it counts, worst case, tested
     KPIs, optimum and the reason it does not count."""
     scenarios = [scenario_dict(r) for r in light_rows(assessment)]
@@ -102,12 +103,12 @@ def kpi_table(assessment: Assessment) -> tuple[list[str], list[list]]:
 
 
 def to_csv(header: list[str], rows: Iterable[Iterable]) -> str:
-    """CSV text as ``assessment.columns.csv_text`` writes it (the command line's too)."""
+    """CSV text as ``assessment.report.columns.csv_text`` writes it (the command line's too)."""
     return columns.csv_text(header, rows)
 
 
 def timeseries_table(row: ScenarioResult) -> tuple[list[str], list[list]]:
-    """The full time series of one scenario, in the columns of ``assessment.columns`` (the
+    """The full time series of one scenario, in the columns of ``assessment.report.columns`` (the
     command line's timeseries/scenario_NNN.csv has the same)."""
     header, series = columns.series_columns(timeseries.unpack(row.timeseries))
     if not series:

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from django.conf import settings
 
-from assessment.signals import MAX_CSV_BYTES
+from assessment.doe.signals import MAX_CSV_BYTES
 from webapp.assessments import blobs
 from webapp.assessments.models import SeriesFile
 from webapp.assessments.uploads import check_series, received

@@ -28,9 +28,9 @@ NO_PATH = "a config from the web names no file"
 def path_issues(config: Any) -> list[ConfigIssue]:
     """Every place where ``config`` names a file on the server instead of an upload."""
     # Imported when first used: the controller FMUs' module loads the FMU layer (fmpy,
-    # assessment.fmu), about 270 ms more at the web process's start (measured after the URLs
+    # assessment.fmi.fmu), about 270 ms more at the web process's start (measured after the URLs
     # load), which only a config's check needs.
-    from assessment.controller_fmu import bundled_controllers
+    from assessment.loop.controller_fmu import bundled_controllers
 
     issues = []
     system = config.get("system") if isinstance(config, dict) else None
@@ -102,7 +102,7 @@ def public_config(assessment) -> dict:
     """The assessment's full config (else the config as written) as results show it: the
     uploaded files named as the engineer knows them (the FMU by its file name, a series by its
     id), not by where the server keeps them."""
-    config = copy.deepcopy(assessment.resolved_config or assessment.config)
+    config = copy.deepcopy(assessment.resolved_config or assessment.config.loading)
     system = config.get("system")
     if isinstance(system, dict) and isinstance(system.get("fmu"), str):
         if assessment.system_model_id:

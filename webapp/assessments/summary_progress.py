@@ -1,4 +1,4 @@
-"""Where a summary stands (``assessment.progress``), kept in the cache for the pages.
+"""Where a summary stands (``assessment.advice.progress``), kept in the cache for the pages.
 
 The summary task wraps its map in a TrackedMap whose reports land here, at most every
 ``EVERY_S``; ``Assessment.progress`` reads them while the assessment is summarizing, so the
@@ -12,7 +12,7 @@ from collections.abc import Callable
 
 from django.core.cache import cache
 
-from assessment.progress import Progress, TrackedMap
+from assessment.advice.progress import Progress, TrackedMap
 
 #: Seconds between two writes of the same stage.
 EVERY_S = 0.5

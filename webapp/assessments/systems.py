@@ -10,7 +10,8 @@ import logging
 from dataclasses import dataclass, field
 from functools import lru_cache
 
-from assessment import labels, proposals
+from assessment.config import proposals
+from assessment.report import labels
 from models import fmu_path, list_models
 from models.registry import list_system_types, system_type
 from webapp.assessments.models import SystemModel
@@ -33,10 +34,10 @@ class SystemChoice:
 
 
 def describe_model(path):
-    """The model description of the FMU at ``path`` (``assessment.fmu_description.describe_model``)."""
-    # Imported when first used: the FMU layer (fmpy, assessment.fmu) adds about 270 ms to the
+    """The model description of the FMU at ``path`` (``assessment.fmi.fmu_description.describe_model``)."""
+    # Imported when first used: the FMU layer (fmpy, assessment.fmi.fmu) adds about 270 ms to the
     # web process's start (measured after the URLs load); a page needs it only to read a model.
-    from assessment.fmu_description import describe_model as describe
+    from assessment.fmi.fmu_description import describe_model as describe
 
     return describe(path)
 
@@ -158,7 +159,7 @@ def key_of(assessment) -> str:
     """The picker key of an existing assessment."""
     if assessment.system_model_id:
         return f"model:{assessment.system_model_id}"
-    system = assessment.config.get("system")
+    system = assessment.config.loading.get("system")
     name = system if isinstance(system, str) else (system or {}).get("type")
     if name:
         return f"type:{name}"

@@ -13,8 +13,9 @@ from dataclasses import dataclass
 from django.utils.html import escape
 from django.utils.safestring import mark_safe
 
-from assessment import columns as spec
-from assessment import labels, outcome
+from assessment.advice import outcome
+from assessment.report import columns as spec
+from assessment.report import labels
 from webapp.assessments.wording import num, percent
 
 #: KPI columns shown by default next to the index KPI; the rest are "more".
@@ -24,7 +25,7 @@ MAIN_KPIS = ("settling_time", "overshoot", "steady_state_error")
 @dataclass(frozen=True)
 class Column:
     """label: the header (readable, with unit); key: the name in CSV/JSON (the tooltip), as
-    ``assessment.columns`` names it;
+    ``assessment.report.columns`` names it;
     cell: row, verification entry -> <td> HTML; more: hidden by default."""
 
     label: str

@@ -23,9 +23,10 @@ from django.conf import settings
 from django.db import InterfaceError, OperationalError
 from django.utils import timezone
 
-from assessment import contract, pipeline, sandbox
+from assessment import contract, pipeline
 from assessment.errors import LoopcheckError
-from assessment.sandbox import Cancelled, SandboxError
+from assessment.loop import sandbox
+from assessment.loop.sandbox import Cancelled, SandboxError
 from webapp.assessments import (
     blobs,
     fanout,

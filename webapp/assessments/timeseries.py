@@ -14,7 +14,7 @@ import zlib
 
 import numpy as np
 
-from assessment import plots
+from assessment.report import plots
 
 RUNS = ("tested", "reference", "suggested")
 SERIES = ("t", "y", "r", "u")

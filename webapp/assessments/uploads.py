@@ -16,8 +16,8 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 
+from assessment.doe.signals import CsvInfo, describe_csv
 from assessment.errors import ConfigError, FmuError, LoopcheckError
-from assessment.signals import CsvInfo, describe_csv
 
 #: Defaults; the settings may override them (MAX_UPLOAD_BYTES).
 MAX_UNCOMPRESSED_BYTES = 2 * 1024**3
@@ -46,7 +46,7 @@ class CheckedFmu:
 
 def binary_folder(fmi_version: str) -> str:
     """The binaries/ folder name this machine's platform uses for an FMI version."""
-    # Imported when first used: the FMU layer (fmpy, assessment.fmu) adds about 270 ms to the
+    # Imported when first used: the FMU layer (fmpy, assessment.fmi.fmu) adds about 270 ms to the
     # web process's start (measured after the URLs load); only an upload's check needs it.
     import fmpy
 
@@ -224,7 +224,7 @@ def _check_name(info: zipfile.ZipInfo) -> None:
 
 def check_fmu(path: Path, *, sha256: str, size_bytes: int, **limits) -> CheckedFmu:
     """Every check of an FMU file already on disk; raises UploadError with the first problem."""
-    from assessment.fmu_description import (
+    from assessment.fmi.fmu_description import (
         describe_model,  # when first used, as fmpy in binary_folder
     )
 

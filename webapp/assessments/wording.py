@@ -1,15 +1,15 @@
-"""The report's sentences for a facility manager, from ``assessment.narrative`` (which the
+"""The report's sentences for a facility manager, from ``assessment.report.narrative`` (which the
 engine's report.html uses too): one wording for both."""
 
 from __future__ import annotations
 
-from assessment.narrative import num, percent
-from assessment.narrative import report_text as _report_text
+from assessment.report.narrative import num, percent
+from assessment.report.narrative import report_text as _report_text
 from webapp.assessments import results
 
 __all__ = ["num", "percent", "report_text"]
 
 
 def report_text(assessment) -> dict:
-    """The report's paragraphs of an assessment (see ``assessment.narrative.report_text``)."""
+    """The report's paragraphs of an assessment (see ``assessment.report.narrative.report_text``)."""
     return _report_text(results.results_dict(assessment), system_label=assessment.system_label)

@@ -1,5 +1,5 @@
 """Live sessions: assessments whose controller under test is external and answers every step
-over the API (``assessment.live`` is the engine side).
+over the API (``assessment.loop.live`` is the engine side).
 
 models (LiveSession, ScenarioPart) -> store (the Redis key space a worker and the web share)
 -> flow (sessions and parts in the database) -> tasks (Celery) -> launch (the tasks of a run)

@@ -33,7 +33,7 @@ from rest_framework.renderers import JSONRenderer
 from rest_framework.response import Response
 from rest_framework.views import APIView
 
-from assessment import live
+from assessment.loop import live
 from webapp.api.permissions import SiteRole
 from webapp.live import flow as liveflow
 from webapp.live import launch

@@ -12,7 +12,7 @@ outputs received so far and continues where it stopped) or restarted (from step 
 reference is kept, and the assessment is summarized again when the session ends.
 
 The tested run of a session drives FMU code, so it runs in a supervised child process
-(``assessment.sandbox``) like the scenarios of other runs: a crash, a hang or runaway memory
+(``assessment.loop.sandbox``) like the scenarios of other runs: a crash, a hang or runaway memory
 ends that session failed with the reason, and the worker goes on. Sending the tasks is
 ``launch``'s part; this module keeps the database and the store in step.
 """
@@ -33,7 +33,8 @@ from django.conf import settings
 from django.db import transaction
 from django.utils import timezone
 
-from assessment import contract, live
+from assessment import contract
+from assessment.loop import live
 from webapp.assessments import blobs, workflow
 from webapp.assessments.models import ACTIVE_STATUSES, Assessment, ScenarioResult, Status
 from webapp.live import store as livestore
@@ -55,7 +56,7 @@ def is_external(config: dict | None) -> bool:
 
 def new_token() -> str:
     # Hex, not url-safe base64: a token that starts with "-" reads as an option on a command
-    # line (``python -m assessment.client --token ...``).
+    # line (``python -m assessment.loop.client --token ...``).
     return secrets.token_hex(24)
 
 
@@ -163,7 +164,7 @@ def run_session(assessment: Assessment, session_id: int, attempt: int) -> live.L
     """Drive one attempt of a session (the worker task's body) in a sandbox of its own; None
     when the attempt is no longer the session's current one or was cancelled before it
     started. An FMU that crashes, hangs or exceeds a limit fails the attempt with the reason."""
-    from assessment import sandbox  # FMU code: in workers only
+    from assessment.loop import sandbox  # FMU code: in workers only
 
     started = LiveSession.objects.filter(
         pk=session_id, attempt=attempt, state=LiveState.QUEUED
@@ -213,7 +214,7 @@ def drive(
 
 def _pace(seconds: float) -> None:
     """Sleep for wall-clock pacing in parts, telling the sandbox that the loop is alive."""
-    from assessment import sandbox  # FMU code: in workers only
+    from assessment.loop import sandbox  # FMU code: in workers only
 
     end = time.monotonic() + seconds
     while (left := end - time.monotonic()) > 0:
@@ -233,7 +234,8 @@ def _abandoned(session: LiveSession, attempt: int, error: dict) -> live.LiveOutc
 
 def run_references(assessment: Assessment, indices: Iterable[int]) -> int:
     """Optimise and keep the reference of each scenario of ``indices`` not kept yet."""
-    from assessment import pipeline, sandbox  # FMU code: in workers only
+    from assessment import pipeline  # FMU code: in workers only
+    from assessment.loop import sandbox  # FMU code: in workers only
 
     done = set(
         ScenarioPart.objects.filter(

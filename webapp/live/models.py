@@ -14,7 +14,7 @@ from webapp.assessments.models import Assessment
 
 
 class LiveState(models.TextChoices):
-    """The states of a live session (``assessment.live``)."""
+    """The states of a live session (``assessment.loop.live``)."""
 
     QUEUED = "queued", "Queued"
     WAITING = "waiting", "Waiting for the controller"
@@ -47,7 +47,7 @@ class LiveSession(models.Model):
     step = models.PositiveIntegerField(default=0, help_text="Exchanges finished.")
     n_steps = models.PositiveIntegerField(default=0, help_text="Exchanges of the whole run.")
     error = models.JSONField(null=True, blank=True)
-    info = models.JSONField(null=True, blank=True, help_text="assessment.live.SessionInfo.")
+    info = models.JSONField(null=True, blank=True, help_text="assessment.loop.live.SessionInfo.")
     trajectory = models.BinaryField(
         null=True, blank=True, help_text="zlib JSON rows [step, t, y, r, u, z] finished so far."
     )

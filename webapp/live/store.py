@@ -11,7 +11,7 @@ One store, in every mode (the embedded default runs a Redis too):
   a timeout is final (BOPTEST-Service uses the same pattern).
 
 Tokens are kept as their SHA-256 in the store. The engine side is :class:`StoreChannel`, an
-``assessment.live.Channel``; the API views call the web side (``submit``, ``wait_reply``,
+``assessment.loop.live.Channel``; the API views call the web side (``submit``, ``wait_reply``,
 ``snapshot``, ``control``, ``rows``).
 """
 
@@ -27,7 +27,7 @@ from functools import lru_cache
 import redis
 from django.conf import settings
 
-from assessment import live
+from assessment.loop import live
 
 #: Seconds the lease of a running loop lasts; it is renewed at every step and while waiting.
 LEASE_S = 15
@@ -355,7 +355,7 @@ class RedisStore(LiveStore):
             got = self.r.blpop([key], timeout=min(left, CHUNK_S))
             if got is not None:
                 return _answer(got[1])
-            from assessment import sandbox  # in the sandbox's child, which has it loaded
+            from assessment.loop import sandbox  # in the sandbox's child, which has it loaded
 
             sandbox.beat()  # waiting for the controller is progress, not a hung FMU
             # A long wait: renew the lease and make sure this attempt is still the current one.
@@ -389,7 +389,7 @@ def _verdict(res: list) -> Verdict:
 
 
 class StoreChannel:
-    """``assessment.live.Channel`` over a store, for session ``sid`` attempt ``attempt``.
+    """``assessment.loop.live.Channel`` over a store, for session ``sid`` attempt ``attempt``.
 
     Builds the JSON the API answers with once per step, so the web side passes it on as it is.
     """

@@ -73,7 +73,7 @@ class Loop(models.Model):
 
 class LoopTrend(models.Model):
     """A trend log attached to a loop, its bytes kept by sha256 (``assessments.blobs``), read
-    by the loop's point names; ``health`` holds the figures of ``assessment.health``."""
+    by the loop's point names; ``health`` holds the figures of ``assessment.measured.health``."""
 
     loop = models.ForeignKey(Loop, on_delete=models.CASCADE, related_name="trends")
     trend = models.ForeignKey(

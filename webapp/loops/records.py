@@ -15,7 +15,7 @@ import re
 
 from django.db import transaction
 
-from assessment.analysis import vendor_terms
+from assessment.advice.analysis import vendor_terms
 from models.registry import SYSTEM_TYPES
 from webapp.assessments.models import SystemModel
 from webapp.loops.models import Action, Loop

@@ -1,4 +1,4 @@
-"""Trends attached to a loop and their health figures (``assessment.health``).
+"""Trends attached to a loop and their health figures (``assessment.measured.health``).
 
 A trend is read by the loop's own BMS point names (y, r and, if named, u); its bytes are
 kept by sha256 in the database like every upload, so any host can read it again.
@@ -12,8 +12,8 @@ from pathlib import Path
 from django.conf import settings
 from django.utils import timezone
 
-from assessment.health import HealthOptions, loop_health
-from assessment.trends import MAX_BYTES, TrendError, read_trend, resample
+from assessment.measured.health import HealthOptions, loop_health
+from assessment.measured.trends import MAX_BYTES, TrendError, read_trend, resample
 from webapp.assessments import blobs
 from webapp.assessments.uploads import UploadError, received
 from webapp.loops.models import Loop, LoopTrend

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from django.core.files import File
 
-from assessment import bundled
+from assessment.fmi import bundled
 from models.registry import list_system_types, system_type
 from webapp.assessments.fmus import store_fmu
 from webapp.assessments.models import SystemModel

@@ -2,7 +2,7 @@
 (no server paths in it), the run with its progress stored, and the calibrated model stored as a
 new version of the system model.
 
-A request is the part of a calibration config (``assessment/schema/calibration.schema.json``)
+A request is the part of a calibration config (``assessment/config/schema/calibration.schema.json``)
 that is the engineer's: goals, tuners with bounds, classes, validation, parameters held fixed,
 warmup, method, seed and max_evaluations. The FMU, the trend file with its reading options and
 units, and the FMU inputs come from the trend and its mapping.
@@ -18,8 +18,8 @@ import time
 from django.db import transaction
 from django.utils import timezone
 
-from assessment.calibration_config import load_calibration
 from assessment.errors import ConfigError, ConfigIssue, LoopcheckError
+from assessment.measured.calibration_config import load_calibration
 from webapp.assessments import blobs
 from webapp.assessments.figures import figure_json
 from webapp.assessments.models import SystemModel
@@ -208,8 +208,8 @@ def run(pk: int) -> None:
     figure; a config or simulation problem fails it with its message. Runs FMU code: in a
     worker (``measured/tasks.py``), so the engine's calibration loads there only."""
     # The engine's calibration (FMU code) loads in the worker that runs this, never the web
-    from assessment.calibration import calibrate, simulated_series
-    from assessment.calibration_report import fit_figure
+    from assessment.measured.calibration import calibrate, simulated_series
+    from assessment.measured.calibration_report import fit_figure
 
     calibration = Calibration.objects.select_related("trend__system_model").get(pk=pk)
     if calibration.status not in (CalibrationStatus.QUEUED, CalibrationStatus.RUNNING):

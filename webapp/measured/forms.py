@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from django import forms
 
-from assessment.units import UnitError, canonical
+from assessment.measured.units import UnitError, canonical
 from webapp.measured.trendfile import DECIMALS, DUPLICATES, ORDERS, SEPARATORS, variables
 
 N_TUNERS = 6

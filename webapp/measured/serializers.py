@@ -178,7 +178,7 @@ class CalibrationSerializer(serializers.ModelSerializer):
     trend = serializers.PrimaryKeyRelatedField(queryset=Trend.objects.none())
     request = serializers.JSONField(
         help_text="goals, tuners, classes, validation, parameters, warmup, method, seed, "
-        "max_evaluations as in assessment/schema/calibration.schema.json"
+        "max_evaluations as in assessment/config/schema/calibration.schema.json"
     )
 
     class Meta:

@@ -1,4 +1,4 @@
-"""Measured step responses of a trend: found with the engine (``assessment.measured``) or at
+"""Measured step responses of a trend: found with the engine (``assessment.measured.steps``) or at
 times the user marks, with the same KPIs as a simulation, one figure per step, the before/after
 comparison of two trends, and what a replay of one step on the trend's model needs
 (``replay_job``: the trend's FMU and model version in a bundled system type's loop, the
@@ -15,10 +15,11 @@ import numpy as np
 import plotly.graph_objects as go
 from plotly.subplots import make_subplots
 
-from assessment import kpi, plots
-from assessment.config import load_config
-from assessment.measured import assess_steps, compare, find_steps, loop_values
-from assessment.trends import Series
+from assessment.advice import kpi
+from assessment.config.loading import load_config
+from assessment.measured.steps import assess_steps, compare, find_steps, loop_values
+from assessment.measured.trends import Series
+from assessment.report import plots
 from models.registry import list_system_types, system_type
 from webapp.assessments import blobs
 from webapp.measured.models import Trend
@@ -276,7 +277,7 @@ def disturbances(trend: Trend, config, loop: dict) -> dict[str, str]:
 
 
 def replay_job(trend: Trend, loop: dict, controller: dict, n) -> tuple:
-    """The arguments of ``assessment.replay.replay_step`` for step ``n`` of ``loop`` (as
+    """The arguments of ``assessment.measured.replay.replay_step`` for step ``n`` of ``loop`` (as
     ``loop_of`` gives it) with ``controller`` (as ``controller_of`` gives it): the config (with
     this host's copy of the FMU), the series, the step and the keywords. ValueError naming a
     bad field."""

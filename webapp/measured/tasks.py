@@ -11,9 +11,9 @@ from celery import shared_task
 from celery.exceptions import SoftTimeLimitExceeded
 from django.db import InterfaceError, OperationalError
 
-from assessment import sandbox
 from assessment.errors import LoopcheckError
-from assessment.replay import replay_step
+from assessment.loop import sandbox
+from assessment.measured.replay import replay_step
 from webapp.measured import calibrations, replays, steps
 from webapp.measured.models import Trend
 

@@ -1,4 +1,4 @@
-"""Uploaded trend logs: checked by reading them with the engine (``assessment.trends``) before
+"""Uploaded trend logs: checked by reading them with the engine (``assessment.measured.trends``) before
 they are stored, what the reading found, and their columns mapped to an FMU's variables.
 
 A trend is read against the site's system model it belongs to: each mapped point's values are
@@ -14,7 +14,7 @@ from pathlib import Path
 
 from django.conf import settings
 
-from assessment.trends import (
+from assessment.measured.trends import (
     MAX_BYTES,
     Series,
     Trend,
@@ -24,7 +24,7 @@ from assessment.trends import (
     read_trend,
     resample,
 )
-from assessment.units import UnitError, canonical, converter
+from assessment.measured.units import UnitError, canonical, converter
 from webapp.assessments import blobs
 from webapp.assessments.uploads import UploadError, received
 from webapp.measured.models import Trend as TrendRow

@@ -14,8 +14,9 @@ from django.urls import reverse
 from django.utils import timezone
 from django.views.decorators.http import require_GET, require_POST
 
-from assessment import kpi, labels
+from assessment.advice import kpi
 from assessment.errors import LoopcheckError
+from assessment.report import labels
 from models.registry import list_system_types
 from webapp.assessments.figures import figure_json
 from webapp.assessments.models import SystemModel

@@ -48,7 +48,7 @@ class Migration(migrations.Migration):
                 (
                     "info",
                     models.JSONField(
-                        blank=True, help_text="assessment.live.SessionInfo.", null=True
+                        blank=True, help_text="assessment.loop.live.SessionInfo.", null=True
                     ),
                 ),
                 (

@@ -12,8 +12,8 @@ from django.templatetags.static import static
 from django.utils.html import format_html
 from django.utils.safestring import mark_safe
 
-from assessment.outcome import ORDER
-from assessment.plots import PLOTLY_CONFIG
+from assessment.advice.outcome import ORDER
+from assessment.report.plots import PLOTLY_CONFIG
 from webapp.assessments.figures import script_safe
 from webapp.assessments.wording import num as _num
 from webapp.assessments.wording import percent as _percent

@@ -10,7 +10,7 @@ from django.http import Http404, HttpResponse
 from django.shortcuts import get_object_or_404
 from django.views.decorators.http import require_GET
 
-from assessment.report import report_html
+from assessment.report.html import report_html
 from webapp.assessments import results
 from webapp.assessments.models import ScenarioResult, Status
 from webapp.assessments.views.lookups import visible_assessment

@@ -17,8 +17,7 @@ from django.shortcuts import redirect, render
 from django.urls import reverse
 from django.views.decorators.http import require_GET
 
-from assessment import proposals
-from assessment.config import schema
+from assessment.config import proposals, schema
 from assessment.errors import ConfigIssue
 from webapp.assessments import configform, sources, systems, workflow
 from webapp.assessments.forms import JsonConfigForm

@@ -10,7 +10,7 @@ from django.http import HttpResponse, JsonResponse
 from django.shortcuts import get_object_or_404, render
 from django.views.decorators.http import require_GET
 
-from assessment import narrative
+from assessment.report import narrative
 from webapp.assessments import comparison, figures, rerun, results, systems, table
 from webapp.assessments.counts import result_counts
 from webapp.assessments.models import (

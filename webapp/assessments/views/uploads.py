@@ -10,7 +10,7 @@ from django.contrib.auth.decorators import login_required
 from django.shortcuts import get_object_or_404, redirect, render
 from django.views.decorators.http import require_GET
 
-from assessment.signals import MAX_CSV_BYTES
+from assessment.doe.signals import MAX_CSV_BYTES
 from webapp.assessments.fmus import store_fmu
 from webapp.assessments.forms import SeriesForm, SystemModelForm
 from webapp.assessments.models import SeriesFile, SystemModel

@@ -1,0 +1,16 @@
+"""The closed loop: a scenario made ready to simulate (its start state), the compiled
+master loop and its steady-state search, the controllers (built-in PID, controller FMU, an
+external controller over HTTP and its reference client) and the supervised sandbox.
+"""
+
+__all__ = [
+    "brent",
+    "client",
+    "controller_fmu",
+    "controllers",
+    "cosim",
+    "live",
+    "prepared",
+    "sandbox",
+    "scenario",
+]
