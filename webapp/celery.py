@@ -10,7 +10,6 @@ from __future__ import annotations
 import os
 
 from celery import Celery
-from celery.signals import worker_ready
 
 os.environ.setdefault("DJANGO_SETTINGS_MODULE", "webapp.settings")
 
@@ -19,13 +18,3 @@ app.config_from_object("django.conf:settings", namespace="CELERY")
 # Workers import the task modules; the web process sends tasks by name and never imports them
 # (they load the engine's FMU layer).
 app.autodiscover_tasks(["webapp.assessments", "webapp.live", "webapp.measured"])
-
-
-@worker_ready.connect
-def _start_watchdog(**_) -> None:
-    """Each worker's main process sweeps the leases of running runs (webapp.assessments.watchdog):
-    tasks of a lost worker or a lost queue are sent again."""
-    # Imported here: the watchdog's models need Django's apps loaded, after this module.
-    from webapp.assessments import watchdog
-
-    watchdog.start_thread()

@@ -53,8 +53,8 @@ def test_the_periodic_check_reassesses_a_due_loop_on_the_worker(people_tx):
         assert run.trigger == Trigger.SCHEDULE and run.created_at == later
         assessment = wait_ended(run.assessment, timeout=240)
         assert assessment.status == Status.DONE, assessment.error
-        assert assessment.config.loading["controller"]["kp"] == 2.0
-        assert assessment.config.loading["doe"] == first.config["doe"]
+        assert assessment.config["controller"]["kp"] == 2.0
+        assert assessment.config["doe"] == first.config["doe"]
         result = check_loops.apply_async(kwargs={"now": (later + timedelta(hours=1)).isoformat()})
         assert result.get(timeout=60) == {"started": [], "recorded": 1}
         run.refresh_from_db()

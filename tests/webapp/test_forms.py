@@ -14,6 +14,7 @@ from assessment.config.loading import load_config
 from assessment.errors import ConfigError
 from tests.webapp.harness import fopdt_config, make_done_assessment, make_system_model
 from webapp.assessments.models import Assessment, Status
+from webapp.assessments.sources import engine_config_of
 
 
 @pytest.fixture
@@ -96,7 +97,7 @@ def test_valid_form_creates_a_draft_whose_config_validates(eng):
         {"function": "constant", "variable": "d", "value": {"min": -1.0, "max": 1.0}}
     ]
     assert "fmu" not in a.config["system"]  # the server path is filled in at run time only
-    load_config(a.engine_config())  # the engine accepts what the form stored
+    load_config(engine_config_of(a))  # the engine accepts what the form stored
 
 
 def _errors_by_field(page: str) -> dict[str, str]:

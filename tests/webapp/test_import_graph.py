@@ -1,5 +1,7 @@
-"""No import circle among the project's modules: the imports that run when a module loads (its
-module-level statements, not those under ``if TYPE_CHECKING``) make a graph without a cycle."""
+"""No import circle among the project's modules: every import a module makes, when it loads or
+inside a function (all but those under ``if TYPE_CHECKING``, which annotations alone need),
+makes a graph without a cycle. An import inside a function is an arrow all the same: it only
+runs later."""
 
 from __future__ import annotations
 
@@ -33,20 +35,17 @@ def _is_type_checking(node: ast.If) -> bool:
     )
 
 
-def _module_level(body: list[ast.stmt]):
-    """The statements that run when the module loads (the bodies of if/try/with included)."""
-    for node in body:
-        if isinstance(node, ast.If):
-            if not _is_type_checking(node):
-                yield from _module_level(node.body)
-            yield from _module_level(node.orelse)
-        elif isinstance(node, ast.Try):
-            for part in (node.body, node.orelse, node.finalbody, *(h.body for h in node.handlers)):
-                yield from _module_level(part)
-        elif isinstance(node, ast.With):
-            yield from _module_level(node.body)
+def _import_statements(node: ast.AST):
+    """Every import statement under ``node``, in functions and classes too, but for those
+    under ``if TYPE_CHECKING``."""
+    for child in ast.iter_child_nodes(node):
+        if isinstance(child, ast.Import | ast.ImportFrom):
+            yield child
+        elif isinstance(child, ast.If) and _is_type_checking(child):
+            for part in child.orelse:
+                yield from _import_statements(part)
         else:
-            yield node
+            yield from _import_statements(child)
 
 
 def _imported(name: str, path: Path, modules: dict[str, Path]) -> set[str]:
@@ -54,7 +53,7 @@ def _imported(name: str, path: Path, modules: dict[str, Path]) -> set[str]:
     own enclosing packages are loaded before it, so they are no edge)."""
     is_package = path.name == "__init__.py"
     targets: set[str] = set()
-    for node in _module_level(ast.parse(path.read_text(encoding="utf-8")).body):
+    for node in _import_statements(ast.parse(path.read_text(encoding="utf-8"))):
         if isinstance(node, ast.Import):
             targets.update(a.name for a in node.names)
         elif isinstance(node, ast.ImportFrom):
@@ -128,6 +127,17 @@ def test_the_graph_sees_the_imports_it_must():
     graph = import_graph()
     assert "webapp.assessments.models" in graph["webapp.assessments.tasks"]
     assert "assessment.pipeline" in graph["assessment.cli"]
+
+
+def test_imports_inside_functions_count_and_type_checking_ones_do_not():
+    tree = ast.parse(
+        "from typing import TYPE_CHECKING\n"
+        "if TYPE_CHECKING:\n    import a\n"
+        "def f():\n    import b\n    if x:\n        from c import d\n"
+        "class K:\n    def g(self):\n        import e\n"
+    )
+    found = {getattr(n, "module", None) or n.names[0].name for n in _import_statements(tree)}
+    assert found == {"typing", "b", "c", "e"}
 
 
 def test_no_module_imports_itself_back():

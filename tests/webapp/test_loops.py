@@ -357,7 +357,7 @@ def test_a_change_or_a_new_trend_makes_a_loop_due(people, tmp_path):
     started = LoopAssessment.objects.filter(loop=loop, trigger=Trigger.TREND)
     assert started.count() == 1
     run = started.get()
-    assert run.assessment.config.loading["controller"]["kp"] == 8.0
+    assert run.assessment.config["controller"]["kp"] == 8.0
     from webapp.loops import applied
 
     run.assessment.status = "done"
@@ -375,7 +375,7 @@ def test_a_scheduled_run_reuses_the_last_config_with_the_current_parameters(peop
     later = timezone.now() + timedelta(days=2)
     started = schedule.run_due([loop], now=later)
     assert len(started) == 1 and started[0].trigger == Trigger.SCHEDULE
-    config = started[0].assessment.config.loading
+    config = started[0].assessment.config
     assert config["doe"] == done.config["doe"] and config["simulation"] == done.config["simulation"]
     assert config["controller"]["kp"] == 3.5 and config["controller"]["ti"] == 420.0
     assert started[0].created_at == later
@@ -537,4 +537,4 @@ def test_an_assessment_made_before_is_linked_to_the_loop_and_repeated(people):
     )
     assert r.status_code == 400 and "belongs to a loop already" in r.json()["assessment"][0]
     started = schedule.run_due([loop], now=timezone.now() + timedelta(days=1))
-    assert started[0].assessment.config.loading["doe"] == done.config["doe"]
+    assert started[0].assessment.config["doe"] == done.config["doe"]

@@ -15,6 +15,7 @@ from rest_framework.test import APIClient
 from tests.webapp.harness import fopdt_config, make_system_model
 from webapp.assessments.models import Assessment, SeriesFile
 from webapp.assessments.series import store_series
+from webapp.assessments.sources import engine_config_of
 
 TREND = "time,d_meas,other\n0,0.5,1\n400,-1.0,1\n900,1.5,1\n"
 
@@ -133,7 +134,7 @@ def test_a_stored_config_that_names_a_path_does_not_run(people):
     from assessment.errors import ConfigError
 
     with pytest.raises(ConfigError) as caught:
-        a.engine_config()
+        engine_config_of(a)
     assert [i.pointer for i in caught.value.issues] == ["/doe/disturbances/0/file"]
 
 
@@ -146,7 +147,7 @@ def test_an_uploaded_series_is_accepted_by_id_and_its_path_filled_in_to_run(peop
     assert response.status_code == 201, response.json()
     a = Assessment.objects.get(pk=response.json()["id"])
     assert "file" not in a.config["doe"]["disturbances"][0]
-    spec = a.engine_config()["doe"]["disturbances"][0]
+    spec = engine_config_of(a)["doe"]["disturbances"][0]
     # This host's copy of the stored bytes (any worker host fetches them from the database).
     assert spec["series"] == series.pk
     with series.file.open("rb") as fh:

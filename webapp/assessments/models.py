@@ -6,6 +6,8 @@ compressed (``timeseries``) and a downsampled copy for the pages (``preview``).
 
 from __future__ import annotations
 
+from datetime import timedelta
+
 from django.conf import settings
 from django.db import models
 from django.utils import timezone
@@ -161,18 +163,6 @@ class Assessment(models.Model):
             return system.get("type") or system.get("model") or "FMU"
         return ""
 
-    def engine_config(self) -> dict:
-        """The config for the engine: the stored paths of the uploaded FMU and series filled in.
-
-        Raises ConfigError when the config names a path or an upload of another site.
-        """
-        # Imported when called: sources imports these models at its top (Django's app registry
-        # loads models.py before anything else of the app), so the module arrow runs
-        # sources -> models and this method only forwards to it.
-        from webapp.assessments.sources import engine_config
-
-        return engine_config(self.config, site_id=self.site_id, system_model=self.system_model)
-
     def progress(self, n_done: int | None = None) -> dict:
         """Scenarios done of total, percent, elapsed and estimated time left (s)."""
         if n_done is None:
@@ -188,12 +178,8 @@ class Assessment(models.Model):
                 left = elapsed / n_done * (total - n_done)
             elif self.is_active and total and n_done >= total:
                 left = 0.0
-        # A run whose tasks showed no progress for a while has no time left to show. Imported
-        # when called: the watchdog imports these models at its top (Django's app registry loads
-        # models.py first), so the module arrow runs watchdog -> models.
-        from webapp.assessments import watchdog
-
-        stalled = watchdog.progress_stalled(self, now)
+        # A run whose tasks showed no progress for a while has no time left to show.
+        stalled = self.progress_stalled(now)
         summary = self._summary_progress()
         if summary is not None:
             # The summary's own stage and its runs: "suggestion: holdout 23 of 50".
@@ -219,6 +205,21 @@ class Assessment(models.Model):
             "error": self.error,
             "summary": summary,
         }
+
+    def progress_stalled(self, now=None) -> bool:
+        """True when a running run showed no progress for LEASE_S seconds (its page then shows
+        no time left): no lease of its run beat since then (the watchdog takes such leases for
+        lost)."""
+        if self.status != Status.RUNNING:
+            return False
+        last = (
+            TaskLease.objects.filter(assessment=self, run_token=self.run_token)
+            .order_by("-beat_at")
+            .values_list("beat_at", flat=True)
+            .first()
+        )
+        silent_since = (now or timezone.now()) - timedelta(seconds=settings.LEASE_S)
+        return last is not None and last < silent_since
 
     def _summary_progress(self) -> dict | None:
         """Where the summary stands while it runs (webapp.assessments.summary_progress)."""

@@ -16,9 +16,7 @@ def suggested_controller(assessment: Assessment) -> dict | None:
     suggestion = (assessment.summary or {}).get("suggestion")
     if not suggestion or not suggestion.get("recommended"):
         return None  # keep the tested controller: nothing to re-run with
-    controller = copy.deepcopy(
-        (assessment.config.loading or {}).get("controller") or {"type": "pid"}
-    )
+    controller = copy.deepcopy((assessment.config or {}).get("controller") or {"type": "pid"})
     kind = controller.get("type", "pid")
     if kind == "pid":
         controller.update(
@@ -44,7 +42,7 @@ def start_with_suggestion(assessment: Assessment, *, user) -> Assessment | None:
     controller = suggested_controller(assessment)
     if controller is None:
         return None
-    config = copy.deepcopy(assessment.config.loading)
+    config = copy.deepcopy(assessment.config)
     config["controller"] = controller
     name = f"{assessment.name} (suggested PID)"[:200]
     config["name"] = name

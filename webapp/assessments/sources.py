@@ -62,6 +62,14 @@ def path_issues(config: Any) -> list[ConfigIssue]:
     return issues
 
 
+def engine_config_of(assessment: Assessment) -> dict:
+    """The engine's config of a stored assessment: :func:`engine_config` of its config with
+    its site and its system model (ConfigError as there)."""
+    return engine_config(
+        assessment.config, site_id=assessment.site_id, system_model=assessment.system_model
+    )
+
+
 def engine_config(config: dict, *, site_id: int, system_model=None) -> dict:
     """``config`` with the stored path of ``system_model`` in /system/fmu and of each uploaded
     series in its spec's "file"; ``config`` itself is not changed.
@@ -102,7 +110,7 @@ def public_config(assessment) -> dict:
     """The assessment's full config (else the config as written) as results show it: the
     uploaded files named as the engineer knows them (the FMU by its file name, a series by its
     id), not by where the server keeps them."""
-    config = copy.deepcopy(assessment.resolved_config or assessment.config.loading)
+    config = copy.deepcopy(assessment.resolved_config or assessment.config)
     system = config.get("system")
     if isinstance(system, dict) and isinstance(system.get("fmu"), str):
         if assessment.system_model_id:

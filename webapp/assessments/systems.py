@@ -159,7 +159,7 @@ def key_of(assessment) -> str:
     """The picker key of an existing assessment."""
     if assessment.system_model_id:
         return f"model:{assessment.system_model_id}"
-    system = assessment.config.loading.get("system")
+    system = assessment.config.get("system")
     name = system if isinstance(system, str) else (system or {}).get("type")
     if name:
         return f"type:{name}"

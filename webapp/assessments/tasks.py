@@ -32,6 +32,7 @@ from webapp.assessments import (
     fanout,
     sending,
     signals,
+    sources,
     summary_progress,
     watchdog,
     workflow,
@@ -78,7 +79,7 @@ def plan_assessment(self, assessment_id: int, token: str) -> int:
     if a is None:
         return 0
     try:
-        plan = pipeline.plan(a.engine_config())
+        plan = pipeline.plan(sources.engine_config_of(a))
     except LoopcheckError as exc:
         _fail(assessment_id, token, exc.to_dict())
         return 0

@@ -37,7 +37,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from datetime import datetime, timedelta
 
-from celery.signals import task_postrun, task_prerun
+from celery.signals import task_postrun, task_prerun, worker_ready
 from django.conf import settings
 from django.db import IntegrityError, close_old_connections, connection, transaction
 from django.utils import timezone
@@ -256,20 +256,6 @@ def _resend(a: Assessment, lease: TaskLease, now: datetime, *, count: bool) -> s
     return f"assessment {a.pk}: {span} sent again"
 
 
-def progress_stalled(a: Assessment, now: datetime | None = None) -> bool:
-    """True when a running run showed no progress for LEASE_S seconds (its page then shows
-    no time left)."""
-    if a.status != Status.RUNNING:
-        return False
-    last = (
-        TaskLease.objects.filter(assessment=a, run_token=a.run_token)
-        .order_by("-beat_at")
-        .values_list("beat_at", flat=True)
-        .first()
-    )
-    return last is not None and last < _silent_since(now)
-
-
 # --------------------------------------------------------------------------- renewed leases
 
 #: The tasks whose lease a thread of the process that runs them renews every BEAT_S: their
@@ -343,3 +329,10 @@ def start_thread() -> threading.Event:
     stop = threading.Event()
     threading.Thread(target=_loop, args=(stop,), name="loopcheck-watchdog", daemon=True).start()
     return stop
+
+
+@worker_ready.connect
+def _start_when_ready(**_) -> None:
+    """Each worker's main process sweeps the leases of running runs: tasks of a lost worker or
+    a lost queue are sent again (connected when the app's ready() imports this module)."""
+    start_thread()

@@ -124,7 +124,7 @@ def clone(assessment: Assessment, *, user) -> Assessment:
         site=assessment.site,
         name=f"{assessment.name} (copy)",
         system_model=assessment.system_model,
-        config=assessment.config.loading,
+        config=assessment.config,
         created_by=user,
         cloned_from=assessment,
     )

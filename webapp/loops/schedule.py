@@ -45,7 +45,7 @@ def base_config(loop: Loop) -> dict:
     by hand, which says how its variables map)."""
     last = last_run(loop)
     if last is not None:
-        return copy.deepcopy(last.assessment.config.loading)
+        return copy.deepcopy(last.assessment.config)
     if loop.system_type in SYSTEM_TYPES:
         preset = SYSTEM_TYPES[loop.system_type]["config"]
         return {
@@ -170,7 +170,7 @@ def _summary_figures(assessment: Assessment) -> dict:
         "eta_worst": eta.get("min"),
         "worst_cases": list(s.get("worst_cases") or []),
         "infeasible": list(s.get("infeasible") or []),
-        "controller": (assessment.config.loading or {}).get("controller"),
+        "controller": (assessment.config or {}).get("controller"),
     }
 
 
