@@ -26,7 +26,7 @@ from tqdm import tqdm
 from assessment import __version__, pipeline, stopping
 from assessment.advice import outcome
 from assessment.advice.progress import TrackedMap
-from assessment.config import schema
+from assessment.config.loading import schema
 from assessment.errors import ConfigError, LoopcheckError, SimulationError
 from assessment.loop.sandbox import SandboxError
 from assessment.measured import calibration, screening

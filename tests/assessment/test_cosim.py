@@ -562,7 +562,7 @@ def test_build_is_keyed_by_the_source_and_reused(tmp_path, monkeypatch):
 @needs_gcc
 def test_concurrent_builds_are_safe(tmp_path):
     code = (
-        "import ctypes; from assessment import native; "
+        "import ctypes; from assessment.loop import native; "
         "lib = ctypes.CDLL(str(native.build())); print(lib.loopcheck_run is not None)"
     )
     env = {**os.environ, "LOOPCHECK_CACHE_DIR": str(tmp_path)}

@@ -383,7 +383,7 @@ def test_worker_processes_share_one_unpacked_copy_and_leave_nothing_behind(tmp_p
     fmu = models.fmu_path("fopdt")
     code = (
         "import multiprocessing as mp, sys\n"
-        "from assessment import fmu\n"
+        "from assessment.fmi import fmu\n"
         "def run(_):\n"
         f"    fmu.open_system({str(fmu)!r})\n"
         "    return 1\n"
