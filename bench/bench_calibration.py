@@ -41,6 +41,7 @@ from __future__ import annotations
 import argparse
 import copy
 import json
+import resource
 import statistics
 import subprocess
 import sys
@@ -187,9 +188,10 @@ def aixcalibuha_row(setup, problem, args) -> dict:
     command += [str(folder / "case.json"), str(folder / "work")]
     if args.aix_maxiter:
         command.append(str(args.aix_maxiter))
-    started = time.perf_counter()
+    started, before = time.perf_counter(), resource.getrusage(resource.RUSAGE_CHILDREN)
     done = subprocess.run(command, capture_output=True, text=True, check=False)
-    total = time.perf_counter() - started
+    total, after = time.perf_counter() - started, resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     if done.returncode != 0:
         raise SystemExit(f"the AixCaliBuHA arm failed:\n{done.stderr[-3000:]}")
     out = json.loads(done.stdout.strip().splitlines()[-1])
@@ -202,6 +204,7 @@ def aixcalibuha_row(setup, problem, args) -> dict:
         "segments": out["simulations"],
         "wall": out["wall"],
         "process_wall": total,
+        "cpu": cpu,
         "screening": 0,
         "fit": out["simulations"],
         "uncertainty": 0,
@@ -210,7 +213,7 @@ def aixcalibuha_row(setup, problem, args) -> dict:
         "objective": scored,
         "validation": validation.nrmse(validation.simulate(values)),
         "errors": {k: 100 * (v / problem["true"][k] - 1) for k, v in values.items()},
-        "message": f"whole process {total:.1f} s",
+        "message": f"whole process {total:.1f} s wall (CPU: the process's, start-up included)",
     }
 
 
@@ -242,55 +245,67 @@ def screening_table(setup, args) -> None:
         print(f"| {label} | {out['simulations']} | {seconds:.1f} | {ranking} |")
 
 
+def arm_row(label: str, setup, problem, target, options: dict, seed: int) -> dict:
+    """One whole ``calibrate`` with ``options``: its simulations, wall and CPU seconds."""
+    started, cpu = time.perf_counter(), time.process_time()
+    result = calibrate(setup, seed=seed, **options)
+    total, cpu = time.perf_counter() - started, time.process_time() - cpu
+    stage = result["stages"][0]
+    n_hit, t_hit = reached(stage["trace"], target)
+    values = {n: p["value"] for n, p in result["parameters"].items()}
+    return {
+        "label": label,
+        "total": result["simulations"],
+        "segments": result["segment_runs"],
+        "wall": total,
+        "cpu": cpu,
+        "screening": stage["screening"]["simulations"] if stage["screening"] else 0,
+        "fit": stage["fit_evaluations"],
+        "uncertainty": stage["uncertainty"]["simulations"],
+        "hit": n_hit,
+        "t_hit": t_hit,
+        "objective": stage["objective"],
+        "validation": result["nrmse"]["validation"],
+        "errors": {n: 100 * (values[n] / problem["true"][n] - 1) for n in values},
+        "message": stage["message"],
+    }
+
+
 def fit_table(setup, problem, target, args) -> None:
-    arms = [("default calibrate (least squares)", setup, {})]
+    """The default calibrate runs before, between and after the expensive arms (the machine
+    is shared: its wall and CPU time are the medians of those runs, each listed)."""
+    label = "default calibrate (least squares)"
+    ours = [arm_row(label, setup, problem, target, {}, args.seed)]
+    rows = []
     if not args.skip_de:
         no_screening = load_calibration({**setup.data, "screening": False})
         de = {"method": "differential_evolution", "max_evaluations": args.de_cap}
-        arms.append(("differential evolution (scipy defaults)", no_screening, de))
-    rows = []
-    for label, arm_setup, options in arms:
-        started = time.perf_counter()
-        result = calibrate(arm_setup, seed=args.seed, **options)
-        total = time.perf_counter() - started
-        stage = result["stages"][0]
-        n_hit, t_hit = reached(stage["trace"], target)
-        values = {n: p["value"] for n, p in result["parameters"].items()}
-        errors = {n: 100 * (values[n] / problem["true"][n] - 1) for n in values}
-        screened = stage["screening"]["simulations"] if stage["screening"] else 0
-        rows.append(
-            {
-                "label": label,
-                "total": result["simulations"],
-                "segments": result["segment_runs"],
-                "wall": total,
-                "screening": screened,
-                "fit": stage["fit_evaluations"],
-                "uncertainty": stage["uncertainty"]["simulations"],
-                "hit": n_hit,
-                "t_hit": t_hit,
-                "objective": stage["objective"],
-                "validation": result["nrmse"]["validation"],
-                "errors": errors,
-                "message": stage["message"],
-            }
-        )
+        name = "differential evolution (scipy defaults)"
+        rows.append(arm_row(name, no_screening, problem, target, de, args.seed))
+        ours.append(arm_row(label, setup, problem, target, {}, args.seed))
     if args.aixcalibuha:
         rows.append(aixcalibuha_row(setup, problem, args))
+        ours.append(arm_row(label, setup, problem, target, {}, args.seed))
+    first = dict(ours[0])
+    first["wall"] = statistics.median(r["wall"] for r in ours)
+    first["cpu"] = statistics.median(r["cpu"] for r in ours)
+    runs = ", ".join(f"{r['wall']:.1f}" for r in ours)
+    first["message"] += f" (median of {len(ours)} runs: {runs} s)"
+    rows.insert(0, first)
     print()
     print(
-        "| method | simulations, all | segment runs | wall s, all | screening | fit | "
+        "| method | simulations, all | segment runs | wall s, all | CPU s, all | screening | fit | "
         "uncertainty | fit sims to target | fit wall s to target | final objective | "
         "validation NRMSE (flow, air out, forward) | parameter errors % | stop |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         err = ", ".join(f"{k} {v:+.2f}" for k, v in r["errors"].items())
         vals = ", ".join(f"{v:.5f}" for v in r["validation"].values())
         hit = r["hit"] if r["hit"] is not None else "not reached"
         t_hit = f"{r['t_hit']:.1f}" if r["t_hit"] is not None else "-"
         print(
-            f"| {r['label']} | {r['total']} | {r['segments']} | {r['wall']:.1f} | "
+            f"| {r['label']} | {r['total']} | {r['segments']} | {r['wall']:.1f} | {r['cpu']:.1f} | "
             f"{r['screening']} | {r['fit']} | {r['uncertainty']} | {hit} | {t_hit} | "
             f"{r['objective']:.6f} | {vals} | {err} | {r['message']} |"
         )
@@ -298,9 +313,10 @@ def fit_table(setup, problem, target, args) -> None:
         print(
             f"\n{other['label']} / default calibrate, whole runs: "
             f"{other['total'] / rows[0]['total']:.1f}x simulations, "
-            f"{other['wall'] / rows[0]['wall']:.1f}x wall time "
+            f"{other['wall'] / rows[0]['wall']:.1f}x wall time, "
+            f"{other['cpu'] / rows[0]['cpu']:.1f}x CPU time "
             f"({other['wall'] / other['total']:.3f} s against "
-            f"{rows[0]['wall'] / rows[0]['total']:.3f} s a simulation)"
+            f"{rows[0]['wall'] / rows[0]['total']:.3f} s wall a simulation)"
         )
     if len(rows) >= 2 and not args.skip_de:
         ours, de = rows[:2]
