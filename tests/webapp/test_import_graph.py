@@ -35,25 +35,26 @@ def _is_type_checking(node: ast.If) -> bool:
     )
 
 
-def _import_statements(node: ast.AST):
-    """Every import statement under ``node``, in functions and classes too, but for those
-    under ``if TYPE_CHECKING``."""
+def _import_statements(node: ast.AST, *, inner: bool = True):
+    """Every import statement under ``node``, but for those under ``if TYPE_CHECKING``; with
+    ``inner`` False, only those that run when the module loads (none inside a function)."""
     for child in ast.iter_child_nodes(node):
         if isinstance(child, ast.Import | ast.ImportFrom):
             yield child
         elif isinstance(child, ast.If) and _is_type_checking(child):
             for part in child.orelse:
-                yield from _import_statements(part)
-        else:
-            yield from _import_statements(child)
+                yield from _import_statements(part, inner=inner)
+        elif inner or not isinstance(child, ast.FunctionDef | ast.AsyncFunctionDef | ast.Lambda):
+            yield from _import_statements(child, inner=inner)
 
 
-def _imported(name: str, path: Path, modules: dict[str, Path]) -> set[str]:
+def _imported(name: str, path: Path, modules: dict[str, Path], inner: bool = True) -> set[str]:
     """The project modules that loading module ``name`` imports (packages on the way too; its
     own enclosing packages are loaded before it, so they are no edge)."""
     is_package = path.name == "__init__.py"
     targets: set[str] = set()
-    for node in _import_statements(ast.parse(path.read_text(encoding="utf-8"))):
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    for node in _import_statements(tree, inner=inner):
         if isinstance(node, ast.Import):
             targets.update(a.name for a in node.names)
         elif isinstance(node, ast.ImportFrom):
@@ -112,9 +113,11 @@ def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
     return groups
 
 
-def import_graph() -> dict[str, set[str]]:
+def import_graph(*, inner: bool = True) -> dict[str, set[str]]:
+    """Module -> the project modules it imports; with ``inner`` False, only the imports that
+    run when it loads (what a process has in memory once it imported it)."""
     modules = _project_modules()
-    return {name: _imported(name, path, modules) for name, path in modules.items()}
+    return {name: _imported(name, path, modules, inner) for name, path in modules.items()}
 
 
 def test_the_checker_finds_a_cycle():
@@ -138,6 +141,8 @@ def test_imports_inside_functions_count_and_type_checking_ones_do_not():
     )
     found = {getattr(n, "module", None) or n.names[0].name for n in _import_statements(tree)}
     assert found == {"typing", "b", "c", "e"}
+    loaded = _import_statements(tree, inner=False)
+    assert {getattr(n, "module", None) or n.names[0].name for n in loaded} == {"typing"}
 
 
 def test_no_module_imports_itself_back():

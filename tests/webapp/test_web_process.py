@@ -100,7 +100,9 @@ def test_the_walk_finds_a_path_into_the_fmu_layer_when_there_is_one():
     came = reachable(graph, {"v"})
     assert _chain(came, "assessment.loop.cosim") == "assessment.loop.cosim <- a <- v"
     # and the real graph: the worker's task modules do reach it
-    assert "assessment.measured.replay" in reachable(import_graph(), {"webapp.measured.tasks"})
+    assert "assessment.measured.replay" in reachable(
+        import_graph(inner=True), {"webapp.measured.tasks"}
+    )
 
 
 def test_the_roots_are_every_url_module_and_the_apps():
@@ -116,7 +118,7 @@ def test_the_roots_are_every_url_module_and_the_apps():
 
 
 def test_no_view_reaches_the_fmu_layer():
-    came = reachable(import_graph(), web_roots())
+    came = reachable(import_graph(inner=False), web_roots())
     found = sorted(m for m in came if m in FMU_LAYER)
     assert found == [], "the web process loads FMU code: " + "; ".join(
         _chain(came, m) for m in found

@@ -2,11 +2,8 @@ from django.apps import AppConfig
 
 
 class LoopsConfig(AppConfig):
+    # Its tasks (the periodic check) are found by the Celery app's autodiscovery in the workers
+    # and in beat; the web process sends them by name and never imports them.
     name = "webapp.loops"
     label = "loops"
     verbose_name = "Loops"
-
-    def ready(self) -> None:
-        # Registers the periodic task in every process that loads the app: the Celery app
-        # discovers the tasks of webapp.assessments only.
-        from webapp.loops import tasks  # noqa: F401

@@ -38,6 +38,10 @@ def _rows(request):
 @login_required
 @require_GET
 def league_page(request):
+    if not request.GET.get("site"):
+        own = list(access.sites_of(request.user))
+        if len(own) != 1:  # none or several: which site's loops is the person's choice
+            return render(request, "loops/choose.html", {"sites": own})
     site, rows, equipment, tag = _rows(request)
     tags = sorted({t for tags in site.loops.values_list("tags", flat=True) for t in tags})
     for row in rows:
