@@ -94,8 +94,14 @@ def test_serve_runs_the_whole_product_without_servers():
         from webapp import broker
 
         client = redis.Redis.from_url(broker.url(var))
-        time.sleep(0.5)
-        assert client.llen("loopcheck") == 0 and client.hlen("unacked") == 0
+        # Nothing is left behind; the summary's helper tasks that found no chunk to take may
+        # still be on their way through the queue when the run is done.
+        wait_for(
+            lambda: client.llen("loopcheck") == 0 and client.hlen("unacked") == 0,
+            timeout=60,
+            interval=0.2,
+            what="the queue to drain",
+        )
     finally:
         proc.send_signal(signal.SIGTERM)  # serve stops its worker itself
         try:

@@ -193,11 +193,16 @@ def calibration_on(people, tmp_path) -> int:
     api.put(f"/api/trends/{trend}/mapping/", {"mapping": CAL_MAPPING}, format="json")
     r = api.post(
         "/api/calibrations/",
-        {"trend": trend, "request": calibration_request(problem)},
+        # Morris screening on request: the default (cheap) path ends before a test can kill or
+        # cancel it under way; 40 paths make it run for seconds.
+        {"trend": trend, "request": {**calibration_request(problem), **LONG_SCREENING}},
         format="json",
     )
     assert r.status_code == 201, r.json()
     return r.json()["id"]
+
+
+LONG_SCREENING = {"screening": {"method": "morris", "trajectories": 40}}
 
 
 def calibration_state(pk: int) -> tuple[str, float]:

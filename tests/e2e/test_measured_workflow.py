@@ -63,6 +63,8 @@ def test_calibration_task_reports_progress_and_its_version_is_assessed(
     assert seen[-1] == ("done", 100.0), (seen[-5:], worker.log()[-3000:])
     percents = [pc for _, pc in seen]
     assert percents == sorted(percents)  # the bar never runs back
+    # The default fit takes about 26 simulations: the bar is seen between 0 and 100 % at
+    # least once, at one look every 0.1 s and one report every 0.3 s at most.
     assert any(st == "running" and 0 < pc < 100 for st, pc in seen), seen
 
     result = api.get(f"/api/calibrations/{pk}/result/").json()
@@ -94,8 +96,10 @@ def test_calibration_task_reports_progress_and_its_version_is_assessed(
     assert a.system_model_id == version["id"]
     assert a.fmu_sha256 == model.sha256
     used = a.resolved_config["system"]["parameters"]
+    own = config["system"]["parameters"]  # the loop's own parameters stay the config's
     for name, value in version["parameters"].items():
-        assert used[name] == pytest.approx(value, rel=1e-12), name
-    assert used["valve_control"] == 1  # the loop's own parameters stay the config's
+        expected = own.get(name, value)  # the version keeps what the calibration held fixed
+        assert used[name] == pytest.approx(expected, rel=1e-12), name
+    assert used["valve_control"] == 1
     results = api.get(f"/api/assessments/{a.pk}/results/")
     assert results.json()["model_version"]["version"] == 2

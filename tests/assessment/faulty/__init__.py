@@ -32,7 +32,8 @@ def config(fmu: Path, fault: int, *, fault_time: float = 700.0, fault_d: float =
         "u": "u",
         "parameters": {"fault": float(fault), "fault_time": fault_time, "fault_d": fault_d},
     }
-    # The faults under test are the scenarios'; a holdout sample would meet them again in the
-    # summary (its own checks are tested in tests/assessment/test_holdout.py).
-    out["suggestion"] = {"holdout": {"n_points": 0}}
+    # The faults under test are the scenarios'; a holdout sample or the falsification search
+    # would meet them again in the summary (their own checks are tested in
+    # tests/assessment/test_holdout.py and test_falsification.py).
+    out["suggestion"] = {"holdout": {"n_points": 0}, "falsification": {"evaluations": 0}}
     return out
