@@ -144,7 +144,7 @@ def overwrite_config(overwrite_fmus):
 
 
 @pytest.fixture(scope="session")
-def test_fmu(tmp_path_factory):
+def built_fmu(tmp_path_factory):
     """build(name, fmi_version="2.0") -> the path of tests/fmus/<name> built once per
     session."""
     from tests.fmus import build_test_fmu

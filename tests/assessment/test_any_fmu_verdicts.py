@@ -58,14 +58,14 @@ def loop(fmu, y, u, r0, r1, *, kp, ti, action="direct", n=2, **system) -> dict:
 # --------------------------------------------------------------------------- the FMU's words
 
 
-def test_numbered_log_categories_switch_on_their_lowest_levels(test_fmu):
-    info = fmu_description.describe_model(test_fmu("levels"))
+def test_numbered_log_categories_switch_on_their_lowest_levels(built_fmu):
+    info = fmu_description.describe_model(built_fmu("levels"))
     assert fmu_description.debug_categories(info) == ["logLevel1", "logLevel2"]
 
 
-def test_an_fmu_that_logs_under_numbered_categories_says_why_it_failed(tmp_path, test_fmu, capsys):
+def test_an_fmu_that_logs_under_numbered_categories_says_why_it_failed(tmp_path, built_fmu, capsys):
     config = loop(
-        test_fmu("levels"), "level", "u", (1.0, 1.2), (1.3, 1.5), kp=20.0, ti=300.0,
+        built_fmu("levels"), "level", "u", (1.0, 1.2), (1.3, 1.5), kp=20.0, ti=300.0,
         action="reverse", parameters={"h_max": 1.25},
     )  # fmt: skip
     code, out = run(tmp_path, config)
@@ -78,11 +78,11 @@ def test_an_fmu_that_logs_under_numbered_categories_says_why_it_failed(tmp_path,
 # --------------------------------------------------------------------------- unsteady starts
 
 
-def tank_start(test_fmu, h_start: float) -> dict:
+def tank_start(built_fmu, h_start: float) -> dict:
     """The tank started at h_start (not steady) with the valve limited to 30..100 %: held at
     30 % its level tends to q_in / (c 0.3) = 1.667 m with the rate c 0.3 / A = 0.0015 1/s."""
     config = loop(
-        test_fmu("tank"), "level", "u", (2.6, 2.7), (2.8, 2.9), kp=20.0, ti=300.0,
+        built_fmu("tank"), "level", "u", (2.6, 2.7), (2.8, 2.9), kp=20.0, ti=300.0,
         action="reverse", parameters={"steady_start": 0, "h_start": h_start},
     )  # fmt: skip
     config["controller"]["u_min"] = 30.0
@@ -95,9 +95,9 @@ def tank_level(h_start: float, t: float) -> float:
 
 
 def test_a_start_drifting_away_from_the_setpoint_at_the_output_limit_is_infeasible(
-    tmp_path, test_fmu
+    tmp_path, built_fmu
 ):
-    code, out = run(tmp_path, tank_start(test_fmu, 2.5))
+    code, out = run(tmp_path, tank_start(built_fmu, 2.5))
     assert code == EXIT_NONE_ASSESSED
     for s in scenarios(out):
         assert s["status"] == "infeasible" and s["eta"] is None
@@ -107,8 +107,8 @@ def test_a_start_drifting_away_from_the_setpoint_at_the_output_limit_is_infeasib
         assert "30 (u_min)" in reason
 
 
-def test_a_start_still_moving_towards_an_unreached_setpoint_is_not_judged(tmp_path, test_fmu):
-    code, out = run(tmp_path, tank_start(test_fmu, 1.2))
+def test_a_start_still_moving_towards_an_unreached_setpoint_is_not_judged(tmp_path, built_fmu):
+    code, out = run(tmp_path, tank_start(built_fmu, 1.2))
     assert code == EXIT_NONE_ASSESSED
     for s in scenarios(out):
         assert s["status"] == "infeasible" and s["eta"] is None
@@ -121,11 +121,11 @@ def test_a_start_still_moving_towards_an_unreached_setpoint_is_not_judged(tmp_pa
 
 @pytest.mark.parametrize("action", ["direct", "reverse"])
 def test_a_plant_whose_switch_is_off_does_not_respond_whatever_the_noise(
-    tmp_path, test_fmu, action, capsys
+    tmp_path, built_fmu, action, capsys
 ):
     # The overwrite is not activated; u_ove leaks 1e-7 K/% into y: 1e-5 K over 0..100 %.
     config = loop(
-        test_fmu("overwrite"), "y", "u_ove", (292, 294), (295, 297), kp=5.0, ti=200.0,
+        built_fmu("overwrite"), "y", "u_ove", (292, 294), (295, 297), kp=5.0, ti=200.0,
         action=action, parameters={"leak": 1e-7},
     )  # fmt: skip
     code, out = run(tmp_path, config)
@@ -147,10 +147,10 @@ def stopping_loop(fmu) -> dict:
     return loop(fmu, "y", "u", (292, 294), (295, 297), kp=5.0, ti=200.0)
 
 
-def test_the_holdout_stays_within_a_stop_time_the_fmu_enforces(tmp_path, test_fmu):
+def test_the_holdout_stays_within_a_stop_time_the_fmu_enforces(tmp_path, built_fmu):
     # The DOE runs to 600 s, the holdout's 3x horizon to 300 + 3 x 600 = 2100 s, past the
     # 1200 s the model runs to: cut back to 1200 s, each point runs and passes or fails.
-    code, out = run(tmp_path, stopping_loop(test_fmu("stopping")))
+    code, out = run(tmp_path, stopping_loop(built_fmu("stopping")))
     assert code == EXIT_OK
     summary = json.loads((out / "results.json").read_text())["summary"]
     said = "the holdout runs to 1200 s instead of 2100 s: stopping.fmu refuses to run past"
@@ -160,9 +160,9 @@ def test_the_holdout_stays_within_a_stop_time_the_fmu_enforces(tmp_path, test_fm
     assert not any("past the stop time" in f["reason"] for f in held["failures"])
 
 
-def test_a_declared_stop_time_the_fmu_runs_past_bounds_nothing(test_fmu):
+def test_a_declared_stop_time_the_fmu_runs_past_bounds_nothing(built_fmu):
     # tests/fmus/stages declares 3600 s and runs on past it
-    config = loop(test_fmu("stages"), "y", "u", (292, 293), (294, 296), kp=10.0, ti=60.0)
+    config = loop(built_fmu("stages"), "y", "u", (292, 293), (294, 296), kp=10.0, ti=60.0)
     config["simulation"].update(time=1800.0, initialization_time=300.0)
     bound = holdout.holdout_horizon(load_config(config))
     assert bound.time == 300.0 + 3 * 1800.0 and bound.note is None
@@ -172,12 +172,12 @@ def test_a_declared_stop_time_the_fmu_runs_past_bounds_nothing(test_fmu):
 
 
 def test_refused_derivative_evaluations_pass_and_are_summarised_not_printed(
-    tmp_path, test_fmu, capfd
+    tmp_path, built_fmu, capfd
 ):
     # The medium model refuses derivatives more than 4 kPa from its last completed step:
     # CVode's long trial steps after the setpoint step fail, shorter ones pass.
     config = loop(
-        test_fmu("medium"), "y", "u", (2.2, 2.4), (1.4, 1.6), kp=50.0, ti=60.0,
+        built_fmu("medium"), "y", "u", (2.2, 2.4), (1.4, 1.6), kp=50.0, ti=60.0,
         action="reverse", fmi_type="me",
     )  # fmt: skip
     config["suggestion"] = {"holdout": {"n_points": 0}}

@@ -27,8 +27,8 @@ def opened(path, **kw) -> fmu.FmuSystem:
 
 
 @pytest.mark.parametrize("version", VERSIONS)
-def test_the_test_fmus_refuse_a_call_outside_its_mode(test_fmu, version):
-    system = opened(test_fmu("feedthrough", version))
+def test_the_test_fmus_refuse_a_call_outside_its_mode(built_fmu, version):
+    system = opened(built_fmu("feedthrough", version))
     system.initialize()  # continuous-time mode now
     prefix = "fmi2" if version == "2.0" else "fmi3"
     inst = system._inst
@@ -43,8 +43,8 @@ def test_the_test_fmus_refuse_a_call_outside_its_mode(test_fmu, version):
 
 
 @pytest.mark.parametrize("version", VERSIONS)
-def test_a_model_without_continuous_states_runs_as_model_exchange(test_fmu, version):
-    system = opened(test_fmu("feedthrough", version))
+def test_a_model_without_continuous_states_runs_as_model_exchange(built_fmu, version):
+    system = opened(built_fmu("feedthrough", version))
     u = np.where(np.arange(31) < 10, 20.0, 70.0)
     traj = cosim.run_open_loop(system, u=u, t0=0.0, n_steps=30, h=1.0, inputs={"d": 0.5})
     # y = y_offset + K u + d, with u of the step before each sample (held over the step)
@@ -65,13 +65,13 @@ def stages_expected(t: np.ndarray) -> np.ndarray:
 
 
 @pytest.mark.parametrize("version", VERSIONS)
-def test_state_and_time_events_are_handled_in_event_mode(test_fmu, version):
-    system = opened(test_fmu("stages", version))
+def test_state_and_time_events_are_handled_in_event_mode(built_fmu, version):
+    system = opened(built_fmu("stages", version))
     traj = cosim.run_open_loop(
         system, u=100.0, t0=0.0, n_steps=120, h=1.0, inputs={}, record=["events", "stage"]
     )
     # The run initialises with u = 100 % steady: start from x = 0 instead.
-    system2 = opened(test_fmu("stages", version), parameters={"steady_start": 0.0})
+    system2 = opened(built_fmu("stages", version), parameters={"steady_start": 0.0})
     traj = cosim.run_open_loop(system2, u=100.0, t0=0.0, n_steps=120, h=1.0, record=["events"])
     np.testing.assert_allclose(traj.y, stages_expected(traj.t), rtol=1e-6)
     # 48 samples (2.5 .. 120 s) and one switch of the stage
@@ -79,8 +79,8 @@ def test_state_and_time_events_are_handled_in_event_mode(test_fmu, version):
 
 
 @pytest.mark.parametrize("version", VERSIONS)
-def test_a_refused_derivative_evaluation_passes_with_a_shorter_step(test_fmu, version):
-    system = opened(test_fmu("medium", version))
+def test_a_refused_derivative_evaluation_passes_with_a_shorter_step(built_fmu, version):
+    system = opened(built_fmu("medium", version))
     u = np.where(np.arange(101) < 10, 0.0, 100.0)
     traj = cosim.run_open_loop(system, u=u, t0=0.0, n_steps=100, h=1.0)
     # tau dp/dt = p_eq - p: from 3 bar towards 1 bar with tau = 20 s once u = 100 % at 10 s
@@ -90,9 +90,9 @@ def test_a_refused_derivative_evaluation_passes_with_a_shorter_step(test_fmu, ve
     assert system._me.recovered > 0  # the FMU did refuse long trial steps
 
 
-def test_solver_messages_are_counted_in_the_failure_not_printed(test_fmu, capfd):
+def test_solver_messages_are_counted_in_the_failure_not_printed(built_fmu, capfd):
     # dp_max this small: no step is short enough, CVode gives up
-    system = opened(test_fmu("medium"), parameters={"dp_max": 0.5})
+    system = opened(built_fmu("medium"), parameters={"dp_max": 0.5})
     u = np.where(np.arange(21) < 10, 0.0, 100.0)
     with pytest.raises(SimulationError) as err:
         cosim.run_open_loop(system, u=u, t0=0.0, n_steps=20, h=1.0)
@@ -104,10 +104,10 @@ def test_solver_messages_are_counted_in_the_failure_not_printed(test_fmu, capfd)
 
 
 @pytest.mark.parametrize("version", VERSIONS)
-def test_a_scenario_on_a_stateless_model_exchange_fmu_is_assessed(test_fmu, version):
+def test_a_scenario_on_a_stateless_model_exchange_fmu_is_assessed(built_fmu, version):
     config = {
         "name": "feedthrough",
-        "system": {"fmu": str(test_fmu("feedthrough", version)), "y": "y", "u": "u",
+        "system": {"fmu": str(built_fmu("feedthrough", version)), "y": "y", "u": "u",
                    "fmi_type": "me"},
         "controller": {"type": "pid", "kp": 2.0, "ti": 5.0},
         "doe": {
@@ -128,10 +128,10 @@ def test_a_scenario_on_a_stateless_model_exchange_fmu_is_assessed(test_fmu, vers
     assert result["eta"] is not None and 0 < result["eta"] <= 1.0 + 1e-9
 
 
-def overwrite_me(test_fmu, version, **system) -> dict:
+def overwrite_me(built_fmu, version, **system) -> dict:
     return {
         "name": "overwrite as model exchange",
-        "system": {"fmu": str(test_fmu("overwrite", version)), "y": "y", "u": "u_ove",
+        "system": {"fmu": str(built_fmu("overwrite", version)), "y": "y", "u": "u_ove",
                    "fmi_type": "me", **system},
         "controller": {"type": "pid", "kp": 5.0, "ti": 200.0},
         "doe": {
@@ -146,9 +146,9 @@ def overwrite_me(test_fmu, version, **system) -> dict:
 
 
 @pytest.mark.parametrize("version", VERSIONS)
-def test_a_boolean_input_is_set_in_event_mode(test_fmu, version):
+def test_a_boolean_input_is_set_in_event_mode(built_fmu, version):
     # The test models refuse a discrete input in continuous-time mode, as the standard says.
-    config = overwrite_me(test_fmu, version, inputs={"u_ove_activate": True})
+    config = overwrite_me(built_fmu, version, inputs={"u_ove_activate": True})
     planned = pipeline.plan(config)
     result = pipeline.run_scenario(planned["config"], planned["scenarios"][0])
     assert result["status"] == "ok", result["error"]
@@ -157,9 +157,9 @@ def test_a_boolean_input_is_set_in_event_mode(test_fmu, version):
 
 
 @pytest.mark.parametrize("version", VERSIONS)
-def test_a_boolean_input_switched_in_the_window_takes_an_event(test_fmu, version):
+def test_a_boolean_input_switched_in_the_window_takes_an_event(built_fmu, version):
     # Released at 450 s: the actuator falls back to u_int = 0 % and y decays to 288.15 K.
-    config = overwrite_me(test_fmu, version)
+    config = overwrite_me(built_fmu, version)
     config["doe"]["disturbances"] = [
         {"variable": "u_ove_activate", "function": "step", "initial": 1, "final": 0, "time": 450}
     ]

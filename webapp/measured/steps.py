@@ -277,7 +277,7 @@ def disturbances(trend: Trend, config, loop: dict) -> dict[str, str]:
 
 
 def replay_job(trend: Trend, loop: dict, controller: dict, n) -> tuple:
-    """The arguments of ``assessment.measured.replay.replay_step`` for step ``n`` of ``loop`` (as
+    """The arguments of the engine's replay (``assessment.measured.replay``) for step ``n`` of ``loop`` (as
     ``loop_of`` gives it) with ``controller`` (as ``controller_of`` gives it): the config (with
     this host's copy of the FMU), the series, the step and the keywords. ValueError naming a
     bad field."""
