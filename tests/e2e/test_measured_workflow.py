@@ -12,6 +12,7 @@ from django.core.files.uploadedfile import SimpleUploadedFile
 
 from assessment.measured import synthetic
 from models.registry import system_type
+from tests.e2e.test_kills import LONG_SCREENING
 from tests.e2e.test_workflow import api_for, worker  # noqa: F401 - worker: the fixture
 from tests.webapp.harness import fmu_bytes, make_system_model, wait_for
 from tests.webapp.test_measured import CAL_MAPPING, calibration_request
@@ -47,7 +48,9 @@ def test_calibration_task_reports_progress_and_its_version_is_assessed(
     assert r.status_code == 200, r.json()
     r = api.post(
         "/api/calibrations/",
-        {"trend": trend, "request": calibration_request(problem)},
+        # Morris screening on request: the default path ends in well under a second, too
+        # quickly to see its bar between 0 and 100 %.
+        {"trend": trend, "request": {**calibration_request(problem), **LONG_SCREENING}},
         format="json",
     )
     assert r.status_code == 201, r.json()
@@ -63,8 +66,6 @@ def test_calibration_task_reports_progress_and_its_version_is_assessed(
     assert seen[-1] == ("done", 100.0), (seen[-5:], worker.log()[-3000:])
     percents = [pc for _, pc in seen]
     assert percents == sorted(percents)  # the bar never runs back
-    # The default fit takes about 26 simulations: the bar is seen between 0 and 100 % at
-    # least once, at one look every 0.1 s and one report every 0.3 s at most.
     assert any(st == "running" and 0 < pc < 100 for st, pc in seen), seen
 
     result = api.get(f"/api/calibrations/{pk}/result/").json()
