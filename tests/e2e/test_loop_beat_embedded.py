@@ -4,52 +4,14 @@ loop whose schedule is due is re-assessed through the worker, all driven over HT
 
 from __future__ import annotations
 
-import os
-import signal
-import subprocess
-import sys
-import urllib.request
-
-from tests.e2e.test_embedded import call, free_port
-from tests.webapp.harness import ROOT, TMP, wait_for
+from tests.e2e.serve import embedded_serve
+from tests.e2e.test_embedded import call
+from tests.webapp.harness import wait_for
 
 
 def test_beat_of_serve_reassesses_a_due_loop():
-    var = TMP / "embedded-beat-var"
-    port = free_port()
-    env = {
-        k: v
-        for k, v in os.environ.items()
-        if k not in ("REDIS_URL", "DATABASE_URL", "LOOPCHECK_QUEUE")
-    }
-    env.update(
-        LOOPCHECK_VAR_DIR=str(var),
-        LOOPCHECK_ADMIN_PASSWORD="first-pass-123",
-        LOOPCHECK_LOOPS_CHECK_S="1",
-        PYTHONWARNINGS="ignore",
-    )
-    log_path = TMP / "serve-beat.log"
-    log = open(log_path, "w")  # noqa: SIM115 - the child writes to it for its whole life
-    proc = subprocess.Popen(
-        [sys.executable, "manage.py", "serve", f"127.0.0.1:{port}", "--concurrency=2"],
-        cwd=ROOT,
-        env=env,
-        stdout=log,
-        stderr=subprocess.STDOUT,
-        start_new_session=True,
-    )
-    base = f"http://127.0.0.1:{port}"
-    try:
-
-        def up():
-            try:
-                urllib.request.urlopen(f"{base}/login/", timeout=2)
-                return True
-            except OSError:
-                assert proc.poll() is None, log_path.read_text()
-                return False
-
-        wait_for(up, timeout=60, interval=0.3, what="the server")
+    with embedded_serve("beat", concurrency=2, LOOPCHECK_LOOPS_CHECK_S="1") as served:
+        base = served.base
         token = call(
             f"{base}/api/token/", data={"username": "engineer", "password": "first-pass-123"}
         )["token"]
@@ -90,11 +52,3 @@ def test_beat_of_serve_reassesses_a_due_loop():
         # beat keeps checking: the loop is not due again within its 7 days
         after = call(f"{base}/api/loops/{loop['id']}/", token=token)["assessments"]
         assert len(after) == 1
-    finally:
-        os.killpg(proc.pid, signal.SIGTERM)
-        try:
-            proc.wait(timeout=90)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait(timeout=10)
-        log.close()

@@ -7,16 +7,15 @@ from __future__ import annotations
 import os
 import re
 import signal
-import subprocess
-import sys
 import time
 import urllib.error
 import urllib.request
 
-from tests.e2e.test_embedded import call, free_port
-from tests.webapp.harness import ROOT, TMP, fopdt_config, wait_for
+from tests.e2e.serve import embedded_serve
+from tests.e2e.test_embedded import call
+from tests.webapp.harness import TMP, fopdt_config, wait_for
 
-LOG = TMP / "serve-supervised.log"
+LOG = TMP / "serve-supervised.log"  # as embedded_serve("supervised") writes it
 
 
 def started(name: str) -> list[int]:
@@ -43,41 +42,11 @@ def token_status(base: str) -> int:
 
 
 def test_serve_starts_again_each_child_that_dies():
-    var = TMP / "supervised-var"
-    port = free_port()
-    env = {
-        k: v
-        for k, v in os.environ.items()
-        if k not in ("REDIS_URL", "DATABASE_URL", "LOOPCHECK_QUEUE")
-    }
-    env.update(
-        LOOPCHECK_VAR_DIR=str(var),
-        LOOPCHECK_ADMIN_PASSWORD="first-pass-123",
-        LOOPCHECK_LIVE_CONCURRENCY="1",
-        PYTHONWARNINGS="ignore",
-    )
-    log = open(LOG, "w")  # noqa: SIM115
-    proc = subprocess.Popen(
-        [sys.executable, "manage.py", "serve", f"127.0.0.1:{port}", "--concurrency=1"],
-        cwd=ROOT,
-        env=env,
-        stdout=log,
-        stderr=subprocess.STDOUT,
-        start_new_session=True,
-    )
-    base = f"http://127.0.0.1:{port}"
     names = ("the embedded Redis", "the task worker", "the live-session worker")
-    try:
-
-        def up():
-            try:
-                urllib.request.urlopen(f"{base}/login/", timeout=2)
-                return True
-            except OSError:
-                assert proc.poll() is None, LOG.read_text()
-                return False
-
-        wait_for(up, timeout=90, interval=0.3, what="the server")
+    with embedded_serve(
+        "supervised", concurrency=1, up_timeout=90, LOOPCHECK_LIVE_CONCURRENCY="1"
+    ) as served:
+        base = served.base
         for name in names:
             (pid,) = started(name)
             os.kill(pid, signal.SIGKILL)
@@ -108,10 +77,3 @@ def test_serve_starts_again_each_child_that_dies():
 
         a = wait_for(done, timeout=120, interval=0.3, what="the assessment")
         assert a["status"] == "done", LOG.read_text()[-3000:]
-    finally:
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(timeout=60)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait(timeout=10)

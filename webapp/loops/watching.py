@@ -16,6 +16,7 @@ from assessment.measured.health import HealthOptions, loop_health
 from assessment.measured.trends import MAX_BYTES, TrendError, read_trend, resample
 from webapp.assessments import blobs
 from webapp.assessments.uploads import UploadError, received
+from webapp.loops import schedule
 from webapp.loops.models import Loop, LoopTrend
 from webapp.measured.models import Trend
 
@@ -139,7 +140,4 @@ def refigure(row: LoopTrend) -> LoopTrend:
 def new_trend(row: LoopTrend) -> None:
     """A loop that re-assesses on a new trend is due now (``schedule``)."""
     if row.loop.on_new_trend and row.health:
-        # Imported when called: schedule imports this module's models and starts runs.
-        from webapp.loops import schedule
-
         schedule.run_due([row.loop], now=timezone.now())
