@@ -11,12 +11,13 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from assessment.config import cost, jsonguard
+from assessment.config.bacnet import BacnetConfig, bacnet_config, bacnet_issues
 from assessment.config.requirements import interface_issue, role_issue
 from assessment.config.schema_rules import (  # noqa: F401 - schema and fill_defaults are the API
     SCHEMA_PATH,
@@ -186,6 +187,12 @@ class Config:
             raise ValueError("the controller under test is not a built-in PID")
         return _pid_from(self.controller)
 
+    def bacnet(self) -> BacnetConfig:
+        """The plant as a BACnet device and the paced loop (type ``bacnet`` only)."""
+        if self.controller_type != "bacnet":
+            raise ValueError("the controller under test is not a BACnet controller")
+        return bacnet_config(self.controller)
+
     def reference_pid(self, kp: float, ti: float | None, td: float) -> PidConfig:
         """A reference PID: the tested controller's limits and action with other gains."""
         c = self.controller
@@ -349,7 +356,13 @@ def _semantic_issues(data: dict, base: Path) -> list[ConfigIssue]:
     return [
         *(_system_issues(system, base) if isinstance(system, dict) else []),
         *_simulation_issues(data["simulation"]),
-        *_controller_issues(data["controller"], data["doe"], data["simulation"]["step"], base),
+        *_controller_issues(
+            data["controller"],
+            data["doe"],
+            data["simulation"]["step"],
+            base,
+            list(system.get("outputs", [])) if isinstance(system, dict) else [],
+        ),
         *_holdout_issues(data),
         *_doe_issues(data["doe"], system if isinstance(system, dict) else {}, base),
     ]
@@ -416,7 +429,11 @@ def _simulation_issues(sim: Mapping[str, Any]) -> list[ConfigIssue]:
 
 
 def _controller_issues(
-    ctrl: Mapping[str, Any], doe: Mapping[str, Any], h: float, base: Path
+    ctrl: Mapping[str, Any],
+    doe: Mapping[str, Any],
+    h: float,
+    base: Path,
+    system_outputs: Sequence[str] = (),
 ) -> list[ConfigIssue]:
     issues = []
     if ctrl.get("u_min", 0.0) >= ctrl.get("u_max", 100.0):
@@ -433,6 +450,8 @@ def _controller_issues(
         )
     if ctrl["type"] == "fmu":
         issues += _controller_fmu_issues(ctrl, doe, base)
+    if ctrl["type"] == "bacnet":
+        issues += bacnet_issues(ctrl, system_outputs, [d["variable"] for d in doe["disturbances"]])
     return issues
 
 

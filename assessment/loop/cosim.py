@@ -312,6 +312,7 @@ def _run_python(
     held = _held_inputs(a, bus)
     u = system.u_trace = a.u.tolist()  # the failure message reads u of its step from it
     control = _control(controller, a, u, r)
+    watch = getattr(controller, "watch_outputs", None)  # a live controller shows the outputs
     y = [math.nan] * (n + 1)  # an abandoned run leaves its later samples unknown
     isfinite = math.isfinite
 
@@ -327,6 +328,8 @@ def _run_python(
         t = t0 + k * h
         if not isfinite(yk):
             raise fail_y(k)
+        if watch is not None:
+            watch(dict(zip(a.record, vout[1:n_out], strict=True)))
         vin[0] = control(k, t, yk) * scale
         vin[1:n_in] = held[k]
         if write() > 1:

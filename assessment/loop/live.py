@@ -62,6 +62,9 @@ CANCELLED_CODE = "live_cancelled"
 BAD_OUTPUT = "live_bad_output"
 CHANNEL_LOST = "live_channel_lost"
 
+#: The controller types whose tested run is a live session: over HTTP, or over BACnet.
+LIVE_TYPES = ("external", "bacnet")
+
 
 class LiveError(LoopcheckError):
     """A live session that cannot go on: the controller went silent, ended the session, sent an
@@ -360,12 +363,14 @@ class ExternalController:
         if answer.kind == "timeout":
             if first:
                 raise LiveError(
-                    f"no controller answered {where} within {timeout:g} s "
+                    answer.message
+                    or f"no controller answered {where} within {timeout:g} s "
                     f"(connect_timeout): the session was never taken up",
                     code=NO_CONTROLLER,
                 )
             raise LiveError(
-                f"the controller went silent: no output for {where} within {timeout:g} s "
+                answer.message
+                or f"the controller went silent: no output for {where} within {timeout:g} s "
                 "(step_timeout)",
                 code=TIMEOUT,
             )
@@ -380,6 +385,12 @@ class ExternalController:
         raise LiveError(
             answer.message or f"the channel broke while waiting for {where}", code=CHANNEL_LOST
         )
+
+    def watch_outputs(self, values: Mapping[str, float]) -> None:
+        """The further outputs of the coming step, for a channel that shows them."""
+        show = getattr(self.channel, "outputs", None)
+        if show is not None:
+            show(values)
 
     def pending_rows(self) -> list[Row]:
         """Exchanges finished since the last publish (the last step's row at the end)."""
@@ -402,8 +413,9 @@ def controller_for(
     clock: Callable[[], float] = time.monotonic,
     sleep: Callable[[float], None] = time.sleep,
 ) -> ExternalController:
-    """The ExternalController of one scenario of an assessment whose controller is external."""
-    if cfg.controller_type != "external":
+    """The ExternalController of one scenario of an assessment whose controller is external
+    (over HTTP) or a BACnet controller (whose channel paces the loop itself)."""
+    if cfg.controller_type not in LIVE_TYPES:
         raise ValueError(f"the controller under test is {cfg.controller_type}, not external")
     c, sim = cfg.controller, cfg.simulation
     return ExternalController(
@@ -416,7 +428,7 @@ def controller_for(
         action=c.get("action", "direct"),
         step_timeout=float(c.get("step_timeout", 30.0)),
         connect_timeout=c.get("connect_timeout"),
-        pacing=c.get("pacing"),
+        pacing=c.get("pacing") if cfg.controller_type == "external" else None,
         replay=replay,
         clock=clock,
         sleep=sleep,
