@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import socket
+import subprocess
 import sys
 
 from bacpypes3.app import Application
@@ -219,6 +221,41 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         pass
     return 0
+
+
+# ---------------------------------------------------------------------- for the tests
+
+
+def free_udp_port() -> int:
+    """A UDP port on 127.0.0.1 that nothing holds now."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def start_controller(
+    device_port: int, local_port: int, *extra: str, kp: float = 1.2, ti: float = 130.0
+) -> subprocess.Popen:
+    """This controller in a process of its own on 127.0.0.1, once it listens."""
+    proc = subprocess.Popen(
+        [sys.executable, __file__, "--device", f"127.0.0.1:{device_port}"]
+        + ["--local", f"127.0.0.1:{local_port}", "--kp", str(kp), "--ti", str(ti), "--h", "1"]
+        + list(extra),
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    line = proc.stdout.readline().strip()
+    if line != "ready":
+        proc.kill()
+        raise RuntimeError(f"the BACnet test controller did not start: {line!r}")
+    return proc
+
+
+def stop(proc: subprocess.Popen) -> None:
+    """End a controller started by ``start_controller`` (by its own process handle)."""
+    if proc.poll() is None:
+        proc.terminate()
+        proc.wait(timeout=10)
 
 
 if __name__ == "__main__":

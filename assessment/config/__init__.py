@@ -3,6 +3,7 @@ API, read into typed, frozen objects, with the limits checked before and after p
 """
 
 __all__ = [
+    "bacnet",
     "cost",
     "jsonguard",
     "loading",

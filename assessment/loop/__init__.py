@@ -1,9 +1,12 @@
 """The closed loop: a scenario made ready to simulate (its start state), the compiled
 master loop and its steady-state search, the controllers (built-in PID, controller FMU, an
-external controller over HTTP and its reference client) and the supervised sandbox.
+external controller over HTTP and its reference client, a DDC controller over BACnet: the
+plant's device and the paced loop) and the supervised sandbox.
 """
 
 __all__ = [
+    "bacnet_device",
+    "bacnet_loop",
     "brent",
     "client",
     "controller_fmu",

@@ -39,6 +39,14 @@ import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
+from bacpypes3.app import Application
+from bacpypes3.basetypes import PriorityValue
+from bacpypes3.errors import PropertyError
+from bacpypes3.local.analog import AnalogInputObject, AnalogOutputObject, AnalogValueObject
+from bacpypes3.local.binary import BinaryValueObject
+from bacpypes3.pdu import Address
+from bacpypes3.primitivedata import Null, ObjectIdentifier, Real
+
 from assessment.config.bacnet import BacnetConfig
 from assessment.errors import LoopcheckError
 from assessment.measured.units import canonical
@@ -227,8 +235,6 @@ class PlantDevice:
         return asyncio.run_coroutine_threadsafe(coro, self._loop).result(timeout)
 
     async def _build(self) -> None:
-        from bacpypes3.app import Application
-
         args = argparse.Namespace(
             name=self.cfg.device_name,
             instance=self.cfg.device_id,
@@ -259,9 +265,6 @@ class PlantDevice:
         await asyncio.sleep(0)
 
     def _make(self, p: Point):
-        from bacpypes3.local.analog import AnalogInputObject, AnalogValueObject
-        from bacpypes3.local.binary import BinaryValueObject
-
         common = {
             "objectIdentifier": (p.kind, p.instance),
             "objectName": p.role,
@@ -292,8 +295,6 @@ class PlantDevice:
         self._call(self._start(t, r, y, u, values))
 
     async def _start(self, t, r, y, u, values) -> None:
-        from bacpypes3.basetypes import PriorityValue
-
         await self._send_setpoint(r)
         ao = self._objects["u"]
         ao.relinquishDefault = float(u)
@@ -336,9 +337,6 @@ class PlantDevice:
         target = self.cfg.setpoint_object
         if target is None or r == self._setpoint_sent:
             return
-        from bacpypes3.pdu import Address
-        from bacpypes3.primitivedata import ObjectIdentifier, Real
-
         try:
             await asyncio.wait_for(
                 self._app.write_property(
@@ -380,14 +378,14 @@ class PlantDevice:
 
     def in_limits(self, value) -> bool:
         lo, hi = self._limits
-        return value is None or (isinstance(value, float) and math.isfinite(value) and lo <= value <= hi)
+        return value is None or (
+            isinstance(value, float) and math.isfinite(value) and lo <= value <= hi
+        )
 
 
 def _output_class(device: PlantDevice):
     """The commandable analog-output of u, counting every write and refusing values outside
     the limits."""
-    from bacpypes3.errors import PropertyError
-    from bacpypes3.local.analog import AnalogOutputObject
 
     class OutputObject(AnalogOutputObject):
         async def write_property(self, attr, value, index=None, priority=None):
@@ -405,8 +403,6 @@ def _output_class(device: PlantDevice):
 
 def _number(value) -> float | None:
     """The number a written value carries: None for a NULL (a relinquish), NaN if none."""
-    from bacpypes3.primitivedata import Null
-
     if value is None or isinstance(value, Null):
         return None
     try:

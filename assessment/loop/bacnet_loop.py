@@ -117,6 +117,7 @@ class BacnetChannel:
         self._values.update(values)
 
     def begin(self, info: live.SessionInfo) -> None:
+        self.device.open()  # a device that cannot bind fails the run with the reason
         self.info = info
         start = info.start
         self.device.start_run(

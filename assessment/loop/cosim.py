@@ -264,18 +264,27 @@ class _RunningKpi:
 
 
 def _control(
-    controller: Controller | None, a: _Arrays, u: list[float], r: list[float]
+    controller: Controller | None,
+    a: _Arrays,
+    u: list[float],
+    r: list[float],
+    outputs: Callable[[], dict[str, float]] | None = None,
 ) -> Callable[..., float]:
     """control(k, t, yk, last=False) -> u[k]: the controller's output at step k (kept in u),
     or without a controller the u given. A controller's output that is not finite raises,
-    except the last one (computed after the run, never applied)."""
+    except the last one (computed after the run, never applied). A controller with
+    ``watch_outputs`` (a live one, which shows them) is given ``outputs()``, the recorded
+    outputs of the step, before each step."""
     if controller is None:
         return lambda k, t, yk, last=False: u[k]
     step, names = controller.step, a.z_names
     z = [row.tolist() for row in a.z]
     with_z = bool(names) and not isinstance(controller, PidController)
+    watch = getattr(controller, "watch_outputs", None) if outputs is not None else None
 
     def control(k: int, t: float, yk: float, last: bool = False) -> float:
+        if watch is not None:
+            watch(outputs())
         zk = {name: z[j][k] for j, name in enumerate(names)} if with_z else {}
         uk = u[k] = step(t, r[k], yk, zk)
         if not (last or math.isfinite(uk)):
@@ -311,8 +320,9 @@ def _run_python(
     r = a.r.tolist()
     held = _held_inputs(a, bus)
     u = system.u_trace = a.u.tolist()  # the failure message reads u of its step from it
-    control = _control(controller, a, u, r)
-    watch = getattr(controller, "watch_outputs", None)  # a live controller shows the outputs
+    control = _control(
+        controller, a, u, r, outputs=lambda: dict(zip(a.record, vout[1:n_out], strict=True))
+    )
     y = [math.nan] * (n + 1)  # an abandoned run leaves its later samples unknown
     isfinite = math.isfinite
 
@@ -328,8 +338,6 @@ def _run_python(
         t = t0 + k * h
         if not isfinite(yk):
             raise fail_y(k)
-        if watch is not None:
-            watch(dict(zip(a.record, vout[1:n_out], strict=True)))
         vin[0] = control(k, t, yk) * scale
         vin[1:n_in] = held[k]
         if write() > 1:

@@ -23,3 +23,28 @@ def fopdt_config(n: int = 4, *, name: str = "FOPDT loop", evaluations: int = 30)
             "reference": {"max_evaluations": evaluations},
         },
     }
+
+
+def bacnet_config(port: int, *, window: float = 100.0, n: int = 4, **controller) -> dict:
+    """The reheater's pump loop with a DDC controller over BACnet on 127.0.0.1:``port``,
+    lock-step at pacing 10, over a short window after the step (``window`` s)."""
+    return {
+        "name": "pump loop over BACnet",
+        "system": {"type": "reheater-pump-loop"},
+        "controller": {
+            "type": "bacnet",
+            "port": port,
+            "pacing": 10,
+            "sampling": "write",
+            "step_timeout": 5,
+            "connect_timeout": 30,
+            **controller,
+        },
+        "doe": {"n_scenarios": n},
+        "simulation": {
+            "time": 1800.0 + window,
+            "initialization_time": 1800.0,
+            "reference": {"max_evaluations": 12},
+        },
+        "suggestion": {"holdout": {"n_points": 0}, "falsification": {"evaluations": 0}},
+    }

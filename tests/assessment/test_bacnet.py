@@ -10,10 +10,7 @@ with the reason; one that restarts mid-scenario is survived and named.
 from __future__ import annotations
 
 import socket
-import subprocess
-import sys
 import time
-from pathlib import Path
 
 import pytest
 
@@ -22,58 +19,12 @@ from assessment.config.loading import load_config
 from assessment.errors import ConfigError
 from assessment.loop import bacnet_loop, live
 from assessment.loop.bacnet_device import BacnetError, engineering_units
+from tests.assessment.configs import bacnet_config
+from tests.bacnet_controller import free_udp_port, start_controller, stop
 
 pytestmark = pytest.mark.slow
 
-CONTROLLER = Path(__file__).resolve().parents[1] / "bacnet_controller.py"
-KP, TI = 1.2, 130.0
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def bacnet_config(port: int, *, window: float = 100.0, n: int = 4, **controller) -> dict:
-    return {
-        "name": "pump loop over BACnet",
-        "system": {"type": "reheater-pump-loop"},
-        "controller": {
-            "type": "bacnet",
-            "port": port,
-            "pacing": 10,
-            "sampling": "write",
-            "step_timeout": 5,
-            "connect_timeout": 30,
-            **controller,
-        },
-        "doe": {"n_scenarios": n},
-        "simulation": {
-            "time": 1800.0 + window,
-            "initialization_time": 1800.0,
-            "reference": {"max_evaluations": 12},
-        },
-        "suggestion": {"holdout": {"n_points": 0}, "falsification": {"evaluations": 0}},
-    }
-
-
-def start_controller(device_port: int, local_port: int, *extra: str) -> subprocess.Popen:
-    proc = subprocess.Popen(
-        [sys.executable, str(CONTROLLER), "--device", f"127.0.0.1:{device_port}"]
-        + ["--local", f"127.0.0.1:{local_port}", "--kp", str(KP), "--ti", str(TI), "--h", "1"]
-        + list(extra),
-        stdout=subprocess.PIPE,
-        text=True,
-    )
-    assert proc.stdout.readline().strip() == "ready"
-    return proc
-
-
-def stop(proc: subprocess.Popen) -> None:
-    if proc.poll() is None:
-        proc.terminate()
-        proc.wait(timeout=10)
+KP, TI = 1.2, 130.0  # the pump loop's tested PI (examples/reheater-pump-loop.json)
 
 
 def builtin_itae(config: dict, scenario: dict) -> float:
@@ -214,6 +165,9 @@ def test_timeouts_wait_no_longer_than_stated():
     class Device:
         last_write = 0.0
 
+        def open(self):
+            return self
+
         def start_run(self, **kw):
             pass
 
@@ -233,7 +187,9 @@ def test_timeouts_wait_no_longer_than_stated():
     channel = bacnet_loop.BacnetChannel(
         Device(), cfg.bacnet(), clock=lambda: now[0], sleep=lambda s: now.__setitem__(0, now[0] + s)
     )
-    info = live.SessionInfo(0, 10, 1.0, 100.0, 0, 100, "direct", 3, 30, None, {"r": 1, "y": 1, "u": 1})
+    info = live.SessionInfo(
+        0, 10, 1.0, 100.0, 0, 100, "direct", 3, 30, None, {"r": 1, "y": 1, "u": 1}
+    )
     channel.begin(info)
     obs = live.Observation(0, 100.0, 1.0, 1.0, {}, 1.0)
     channel.publish(obs, [])

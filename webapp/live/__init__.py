@@ -5,5 +5,6 @@ models (LiveSession, ScenarioPart) -> store (the Redis key space a worker and th
 -> flow (sessions and parts in the database) -> tasks (Celery) -> launch (the tasks of a run)
 -> api, views (the controller's and the engineer's side). The app hooks into an assessment's
 run through ``webapp.assessments.signals`` (``apps.LiveConfig.ready``); the assessments app
-imports nothing of it.
+imports nothing of it. ``bacnet`` runs the sessions of a DDC controller over BACnet: the
+same sessions, their tested run paced on the plant's BACnet device and mirrored into the store.
 """

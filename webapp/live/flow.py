@@ -37,6 +37,7 @@ from assessment import contract
 from assessment.loop import live
 from webapp.assessments import blobs, workflow
 from webapp.assessments.models import ACTIVE_STATUSES, Assessment, ScenarioResult, Status
+from webapp.live import bacnet
 from webapp.live import store as livestore
 from webapp.live.models import LIVE_ACTIVE, LiveSession, LiveState, ScenarioPart
 
@@ -50,8 +51,14 @@ class LiveFlowError(Exception):
 
 
 def is_external(config: dict | None) -> bool:
+    """Whether a run's tested runs are live sessions: a controller over HTTP or BACnet."""
     controller = (config or {}).get("controller") or {}
-    return isinstance(controller, dict) and controller.get("type") == "external"
+    return isinstance(controller, dict) and controller.get("type") in live.LIVE_TYPES
+
+
+def is_bacnet(config: dict | None) -> bool:
+    controller = (config or {}).get("controller") or {}
+    return isinstance(controller, dict) and controller.get("type") == "bacnet"
 
 
 def new_token() -> str:
@@ -166,6 +173,8 @@ def run_session(assessment: Assessment, session_id: int, attempt: int) -> live.L
     started. An FMU that crashes, hangs or exceeds a limit fails the attempt with the reason."""
     from assessment.loop import sandbox  # FMU code: in workers only
 
+    if is_bacnet(assessment.resolved_config) and not _claim_device(assessment, session_id, attempt):
+        return None
     started = LiveSession.objects.filter(
         pk=session_id, attempt=attempt, state=LiveState.QUEUED
     ).update(state=LiveState.RUNNING, started_at=timezone.now())
@@ -186,6 +195,8 @@ def run_session(assessment: Assessment, session_id: int, attempt: int) -> live.L
         outcome, info = _abandoned(session, attempt, exc.to_dict()), None
     finally:
         box.close()
+        if is_bacnet(config):
+            livestore.store().release(bacnet.endpoint_key(config), f"{session_id}:{attempt}")
     info = info or session.info
     LiveSession.objects.filter(pk=session_id, attempt=attempt).update(
         state=outcome.state,
@@ -202,13 +213,30 @@ def run_session(assessment: Assessment, session_id: int, attempt: int) -> live.L
     return outcome
 
 
+def _claim_device(assessment: Assessment, session_id: int, attempt: int) -> bool:
+    """Wait (queued) until this attempt holds its BACnet device's endpoint: one session at a
+    time per address and port. False when the attempt stopped waiting (cancelled, replaced)."""
+
+    def still_wanted() -> bool:
+        return LiveSession.objects.filter(
+            pk=session_id, attempt=attempt, state=LiveState.QUEUED
+        ).exists()
+
+    owner = f"{session_id}:{attempt}"
+    return bacnet.claim_endpoint(livestore.store(), assessment.resolved_config, owner, still_wanted)
+
+
 def drive(
     config: dict, scenario: dict, sid: int, attempt: int, replay: Sequence[float], where: str
 ) -> tuple[live.LiveOutcome, dict | None]:
     """The tested run of attempt ``attempt`` of session ``sid`` over the store at ``where``
-    (runs in the sandbox's child); the outcome and the session's facts."""
+    (runs in the sandbox's child); the outcome and the session's facts. A BACnet controller's
+    session runs on the plant's BACnet device, mirrored into the store."""
     channel = livestore.StoreChannel(livestore.store_for(where), sid, attempt)
-    outcome = live.run_live(config, scenario, channel, replay=replay, sleep=_pace)
+    if is_bacnet(config):
+        outcome = bacnet.drive(config, scenario, channel, replay)
+    else:
+        outcome = live.run_live(config, scenario, channel, replay=replay, sleep=_pace)
     return outcome, channel.info.to_dict() if channel.info is not None else None
 
 

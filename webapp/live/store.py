@@ -100,6 +100,20 @@ class LiveStore:
     def begin(self, sid: int, attempt: int, info: str, u_min: float, u_max: float) -> bool:
         raise NotImplementedError
 
+    def poll(self, sid: int, attempt: int) -> live.Answer | None:
+        """A stop or cancel sent to ``attempt`` (None when there is none), without waiting;
+        renews the loop's lease. For a loop whose controller answers elsewhere (BACnet)."""
+        raise NotImplementedError
+
+    def claim(self, key: str, owner: str, ttl: float) -> bool:
+        """Hold the named resource (a BACnet device's UDP endpoint) for ``owner`` for ``ttl``
+        seconds: True when it was free or already ``owner``'s (then renewed)."""
+        raise NotImplementedError
+
+    def release(self, key: str, owner: str) -> None:
+        """Free the resource if ``owner`` holds it."""
+        raise NotImplementedError
+
     def publish(
         self,
         sid: int,
@@ -236,6 +250,18 @@ redis.call('EXPIRE', KEYS[2] .. ':traj', ARGV[6])
 return 1
 """
 
+_CLAIM = """
+local v = redis.call('GET', KEYS[1])
+if v and v ~= ARGV[1] then return 0 end
+redis.call('SET', KEYS[1], ARGV[1], 'PX', ARGV[2])
+return 1
+"""
+
+_RELEASE = """
+if redis.call('GET', KEYS[1]) == ARGV[1] then redis.call('DEL', KEYS[1]) end
+return 1
+"""
+
 #: Rows sent in one script call at most (Lua's unpack has a stack limit).
 _ROWS_PER_CALL = 500
 
@@ -251,6 +277,8 @@ class RedisStore(LiveStore):
         self._publish = client.register_script(_PUBLISH)
         self._expire = client.register_script(_EXPIRE_STEP)
         self._end = client.register_script(_END)
+        self._claim = client.register_script(_CLAIM)
+        self._release = client.register_script(_RELEASE)
 
     @staticmethod
     def _keys(sid: int) -> list[str]:
@@ -366,6 +394,26 @@ class RedisStore(LiveStore):
             if current is None or int(current) != attempt:
                 return live.Answer("lost", message="the session was restarted elsewhere")
 
+    def poll(self, sid, attempt):
+        _, p = self._keys(sid)
+        pipe = self.r.pipeline(transaction=False)
+        pipe.hget(f"loopcheck:live:{sid}", "attempt")
+        pipe.lpop(f"{p}:a{attempt}:u")
+        pipe.set(f"{p}:lease", attempt, ex=LEASE_S)
+        current, message, _ = pipe.execute()
+        if current is None or int(current) != attempt:
+            return live.Answer("lost", message="the session was restarted elsewhere")
+        if message is None:
+            return None
+        answer = _answer(message)
+        return answer if answer.kind in ("stop", "cancel") else None  # no u over HTTP here
+
+    def claim(self, key, owner, ttl):
+        return bool(self._claim(keys=[f"loopcheck:claim:{key}"], args=[owner, int(ttl * 1000)]))
+
+    def release(self, key, owner):
+        self._release(keys=[f"loopcheck:claim:{key}"], args=[owner])
+
     def end(self, sid, attempt, state, message, error, reply_to, rows):
         rows = self._push_rows(sid, rows)
         args = [attempt, state, message, error, "" if reply_to is None else reply_to, KEEP_S]
@@ -398,6 +446,7 @@ class StoreChannel:
         self.store, self.sid, self.attempt = store, int(sid), int(attempt)
         self.info: live.SessionInfo | None = None
         self._answered: int | None = None  # the step whose u came and awaits its reply
+        self._running = False  # a controller answering elsewhere (BACnet) has answered
         self._head: dict = {}
 
     def _lost(self) -> live.LiveError:
@@ -418,8 +467,14 @@ class StoreChannel:
         ):
             raise self._lost()
 
+    def answered_elsewhere(self) -> None:
+        """The controller answered a step other than over this store (BACnet): the session
+        shows running from its next step on, and no reply is kept for an HTTP caller."""
+        self._running = True
+
     def publish(self, observation: live.Observation, completed: Sequence[live.Row]) -> None:
-        state = live.WAITING if self._answered is None else live.RUNNING
+        ran = self._answered is not None or self._running
+        state = live.RUNNING if ran else live.WAITING
         body = {**self._head, "state": state, **observation.to_dict()}
         body["deadline_s"] = (
             self.info.connect_timeout if state == live.WAITING else self.info.step_timeout

@@ -28,6 +28,8 @@ def live_session(request, pk: int, index: int):
     a, s = _live_session(request, pk, index)
     can_edit = access.can_edit(request.user, a.site_id)
     api = request.build_absolute_uri(f"/api/live/{s.pk}/")
+    controller = (a.resolved_config or a.config).get("controller")
+    bacnet = controller if flow.is_bacnet({"controller": controller}) else None
     return render(
         request,
         "live/session.html",
@@ -38,6 +40,7 @@ def live_session(request, pk: int, index: int):
             "can_edit": can_edit,
             "token": s.token if can_edit else None,
             "api": api,
+            "bacnet": bacnet,
             "y_name": ((a.resolved_config or a.config).get("system") or {}).get("y", "y")
             if isinstance((a.resolved_config or a.config).get("system"), dict)
             else "y",
