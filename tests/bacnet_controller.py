@@ -4,13 +4,15 @@ of its own that knows nothing of Loopcheck but the objects of the plant's device
     python tests/bacnet_controller.py --device 127.0.0.1:47901 --local 127.0.0.1:47902 \\
         --kp 1.2 --ti 130 --h 1 [--read cov|poll] [--stop-after N] [--exit-after N]
 
-It reads the plant's setpoint, y, u (the start output), the run state and the clock either by
-COV (SubscribeCOV, unconfirmed notifications, ``--lifetime`` s, renewed by bacpypes3) or by
-polling them with ReadPropertyMultiple every ``--poll-s`` s, and whenever the clock moves
-while the run object is active it runs one PI sample and writes u to the analog output at
-``--priority``. The PI is the textbook positional form with clamping anti-windup and a
-bumpless start (I = u0 - Kp e0 from the values when the run goes active, or when it first sees
-a clock while running: a restart mid-scenario continues from the output it finds). With
+It follows the plant's setpoint, y, u (the start output), the run state and the clock either
+by COV (SubscribeCOV, unconfirmed notifications, ``--lifetime`` s, renewed by bacpypes3; on
+each clock notification it reads the setpoint and y afresh with one ReadPropertyMultiple) or by
+polling them with ReadPropertyMultiple every ``--poll-s`` s. When the run object goes active it
+reads the start state, starts its PI bumpless (I = u0 - Kp e0) and writes the output it found;
+whenever the clock moves while the run is active it runs one PI sample and writes u to the
+analog output at ``--priority``. The PI is the textbook positional form with clamping
+anti-windup; one that first sees a clock while running (a restart mid-scenario) starts from
+the output it finds. With
 ``--own-setpoint N`` it hosts analog-value N and controls to that setpoint, which the plant
 writes. ``--stop-after`` stops writing (the process stays) and ``--exit-after`` exits after
 that many writes; ``ready`` is printed once it listens.
@@ -90,38 +92,14 @@ class Controller:
         self.queue: asyncio.Queue = asyncio.Queue()
 
     def setpoint(self) -> float | None:
-        if self.own is not None:
-            return float(self.own.presentValue)
-        return self.values.get("setpoint")
+        return None if self.own is None else float(self.own.presentValue)
 
-    def _start(self) -> None:
-        r, y, u = self.setpoint(), self.values.get("y"), self.values.get("u")
-        if r is None or y is None or u is None:
-            self.pi = None
-            return
+    def _start(self, r, y, u) -> None:
         a = self.args
         sign = 1.0 if a.action == "direct" else -1.0
         self.pi = PI(a.kp, a.ti, a.h, a.u_min, a.u_max, sign, r0=r, y0=y, u0=u)
 
-    async def handle(self, name: str, value) -> None:
-        if name == "run":
-            value = str(value) in ("active", "1", "BinaryPV.active") or value == 1
-            if value and not self.running:
-                self._start()
-            self.running = value
-            if not value:
-                self.pi = None
-        if name != "clock" or self.values.get("clock") == value:
-            self.values[name] = value
-            return
-        self.values[name] = value
-        if not self.running or self.writes >= self.args.stop_after:
-            return
-        if self.pi is None:
-            self._start()
-            if self.pi is None:
-                return
-        u = self.pi.step(self.setpoint(), self.values["y"])
+    async def write(self, u: float) -> None:
         await self.app.write_property(
             self.device, self.ids["u"], "present-value", Real(u), priority=self.args.priority
         )
@@ -130,7 +108,45 @@ class Controller:
             print(f"exit after {self.writes} writes", flush=True)
             raise SystemExit(0)
 
+    async def handle(self, name: str, value) -> None:
+        if name == "run":
+            active = str(value) in ("active", "1") or value == 1
+            if active and not self.running and self.writes < self.args.stop_after:
+                # the run starts: start bumpless from the state read now, and say so with a
+                # first write of the output found (the plant waits for it before step 0)
+                r, y, u = await self.measure(with_u=True)
+                self._start(r, y, u)
+                await self.write(u)
+            self.running = active
+            if not active:
+                self.pi = None
+        if name != "clock" or self.values.get("clock") == value:
+            self.values[name] = value
+            return
+        self.values[name] = value
+        if not self.running or self.writes >= self.args.stop_after:
+            return
+        if self.pi is None:  # came in mid-run (a restart): start from the output found
+            r, y, u = await self.measure(with_u=True)
+            self._start(r, y, u)
+        r, y, _ = await self.measure()
+        await self.write(self.pi.step(r, y))
+
     # ------------------------------------------------------------------ reading
+
+    async def measure(self, with_u: bool = False) -> tuple[float, float, float | None]:
+        """Setpoint, y (and u) read afresh in one ReadPropertyMultiple: COV notifications of
+        different objects may be handled out of their order, and polled values may be a poll
+        old."""
+        names = ["y", "setpoint"] + (["u"] if with_u else [])
+        spec = []
+        for name in names:
+            spec += [self.ids[name], ["present-value"]]
+        got = await self.app.read_property_multiple(self.device, spec)
+        values = {str(obj): float(value) for obj, _prop, _i, value in got}
+        y = values[str(self.ids["y"])]
+        r = self.setpoint() if self.own is not None else values[str(self.ids["setpoint"])]
+        return r, y, values.get(str(self.ids["u"]))
 
     async def follow(self, name: str) -> None:
         while True:

@@ -10,9 +10,10 @@ owns the wall clock, since a DDC controller runs on its own schedule:
   starts bumpless from what it reads (or is told by COV);
 - step k, ``publish``: the disturbances and further outputs, the setpoint r[k], y[k], then the
   clock t[k] are set (in this order: a controller that acts on the clock's COV has the rest);
-- step k, ``receive``: u[k] is the output's present value at the end of step k. The first
-  step of an attempt ends when the controller first writes (up to ``connect_timeout``); from
-  there step k ends at wall0 + k h / pacing. With ``sampling: "write"`` a step also does not
+- the controller shows up with a first write (its start output, up to ``connect_timeout``)
+  before step 0 goes out, so what it reads then is the start state;
+- step k, ``receive``: u[k] is the output's present value at the end of step k, which is
+  wall0 + (k + 1) h / pacing, wall0 being when the first step went out. With ``sampling: "write"`` a step also does not
   end before the controller has written after its values were published (up to
   ``step_timeout``): the loop then never races the controller, whatever the machine's load,
   and u[k] is what the controller computed from y[k]. With ``sampling: "hold"`` (the default)
@@ -104,7 +105,7 @@ class BacnetChannel:
         self._values: dict[str, float] = {}
         self._seen = 0  # writes before the current step's values went out
         self._t = math.nan
-        self._wall0: float | None = None  # the end of the attempt's first step
+        self._wall0: float | None = None  # when the attempt's first step went out
         self._t_first = 0.0
         self._begun_at = 0.0
         self.late = 0  # steps whose values went out late
@@ -120,19 +121,33 @@ class BacnetChannel:
         self.device.open()  # a device that cannot bind fails the run with the reason
         self.info = info
         start = info.start
+        self.late, self.max_lag, self.steps, self.pause = 0, 0.0, 0, None
+        self._begun_at = self._clock()
+        self._seen = self.device.writes
+        self._t = info.t0 + (info.first_step - 1) * info.h
         self.device.start_run(
-            t=info.t0 + (info.first_step - 1) * info.h,
+            t=self._t,
             r=float(start["r"]),
             y=float(start["y"]),
             u=float(start["u"]),
             values=self._values,  # the further outputs; the disturbances come with step 0
         )
-        self._wall0 = None
-        self._begun_at = self._clock()
-        self.late, self.max_lag, self.steps, self.pause = 0, 0.0, 0, None
+        # The controller shows up with a first write (its start output) before step 0 goes
+        # out, so that it reads the start state, not the first step's values.
+        answer = self._await_write(info.first_step, info.connect_timeout, "connect_timeout")
+        if answer is not None:
+            code = {"timeout": live.NO_CONTROLLER, "stop": live.STOPPED}
+            raise live.LiveError(
+                answer.message or "the session was stopped before its first step",
+                code=code.get(
+                    answer.kind,
+                    live.CANCELLED_CODE if answer.kind == "cancel" else live.CHANNEL_LOST,
+                ),
+            )
+        self._wall0 = self._clock()
 
     def publish(self, observation: live.Observation, completed: Sequence[live.Row]) -> None:
-        if self._wall0 is not None:
+        if observation.step > self.info.first_step:
             lag = self._clock() - self._end_of(observation.step - 1)
             self.max_lag = max(self.max_lag, lag)
             if lag > LATE_SHARE * self.info.h / self.cfg.pacing:
@@ -148,29 +163,20 @@ class BacnetChannel:
         self.steps += 1
 
     def _end_of(self, step: int) -> float:
-        """Wall-clock time at which ``step`` ends (after the attempt's first one)."""
+        """Wall-clock time at which ``step`` ends."""
         assert self.info is not None and self._wall0 is not None
-        return self._wall0 + (step - self.info.first_step) * self.info.h / self.cfg.pacing
+        return self._wall0 + (step - self.info.first_step + 1) * self.info.h / self.cfg.pacing
 
     def receive(self, step: int, timeout: float) -> live.Answer:
         assert self.info is not None
-        if self._wall0 is None:  # the first step: wait for the controller to show up
-            answer = self._await_write(step, timeout, "connect_timeout")
+        if self.cfg.sampling == "write":
+            answer = self._await_write(step, self.cfg.step_timeout, "step_timeout")
             if answer is not None:
                 return answer
-            self._wall0 = self._clock()
-        else:
-            if self.cfg.sampling == "write":
-                answer = self._await_write(step, self.cfg.step_timeout, "step_timeout")
-                if answer is not None:
-                    return answer
-            answer = self._hold_until(self._end_of(step), step)
-            if answer is not None:
-                return answer
-        answer = self._tick()
-        if answer is not None:
-            return answer
-        return live.Answer("u", u=self.device.output())
+        answer = self._hold_until(self._end_of(step), step)
+        if answer is None:
+            answer = self._tick()
+        return answer or live.Answer("u", u=self.device.output())
 
     def _await_write(self, step: int, timeout: float, name: str) -> live.Answer | None:
         """Wait for a write after the step's values went out; a timeout or the tick's answer."""
@@ -184,8 +190,8 @@ class BacnetChannel:
                 return live.Answer(
                     "timeout",
                     message=(
-                        f"the controller did not write {self._u_name()} after step {step} "
-                        f"(t = {self._t:g} s) went out, within {timeout:g} s ({name})"
+                        f"the controller did not write {self._u_name()} after the values of step "
+                        f"{step} (t = {self._t:g} s) went out, within {timeout:g} s ({name})"
                     ),
                 )
         waited = self._clock() - began

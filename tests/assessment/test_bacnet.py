@@ -112,7 +112,7 @@ def test_a_controller_that_stops_writing_ends_its_scenario_with_the_reason():
     _, _, outcome, _ = _one_scenario(port, config, ("--stop-after", "12"))
     assert outcome.state == live.TIMED_OUT
     assert outcome.error["code"] == live.TIMEOUT
-    assert outcome.step == 12  # the steps it wrote for, no more
+    assert outcome.step == 11  # the steps it wrote for after its first write, no more
     assert "step_timeout" in outcome.error["message"]
     assert "analog-output 1" in outcome.error["message"]
 
@@ -164,6 +164,7 @@ def test_timeouts_wait_no_longer_than_stated():
 
     class Device:
         last_write = 0.0
+        writes = 0
 
         def open(self):
             return self
@@ -190,10 +191,7 @@ def test_timeouts_wait_no_longer_than_stated():
     info = live.SessionInfo(
         0, 10, 1.0, 100.0, 0, 100, "direct", 3, 30, None, {"r": 1, "y": 1, "u": 1}
     )
-    channel.begin(info)
-    obs = live.Observation(0, 100.0, 1.0, 1.0, {}, 1.0)
-    channel.publish(obs, [])
-    assert channel.receive(0, 30).kind == "u"  # the first write starts the clock
-    channel.publish(live.Observation(1, 101.0, 1.0, 1.0, {}, 1.0), [])
-    answer = channel.receive(1, 3)  # the step lasts 100 s of wall time; the limit is 3 s
+    channel.begin(info)  # the controller's first write came at once
+    channel.publish(live.Observation(0, 100.0, 1.0, 1.0, {}, 1.0), [])
+    answer = channel.receive(0, 3)  # the step lasts 100 s of wall time; the limit is 3 s
     assert answer.kind == "timeout" and now[0] <= 3.0 + 1e-2
