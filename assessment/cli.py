@@ -24,6 +24,7 @@ import numpy as np
 from tqdm import tqdm
 
 from assessment import __version__, pipeline, stopping
+from assessment.acceptance import verdicts as acceptance
 from assessment.advice import outcome
 from assessment.advice.progress import TrackedMap
 from assessment.config.loading import schema
@@ -530,4 +531,6 @@ def _print_summary(out: Path, summary: dict, results: Sequence[dict]) -> None:
             f"verified mean {ver['kpi'].upper()} improvement{which}: "
             f"{100 * ver['mean_improvement']:.1f} %"
         )
+    if summary.get("acceptance"):
+        print("\n".join(acceptance.lines(summary["acceptance"])))
     print(f"report: {os.path.abspath(out / 'report.html')}")

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from assessment import __version__, contract
+from assessment.acceptance import verdicts as acceptance
 from assessment.advice import analysis, checks, holdout, progress
 from assessment.advice import suggestion as suggestion_module
 from assessment.config.loading import Config, PidConfig, load_config
@@ -384,7 +385,23 @@ def summarize(
     if usable_ids:
         _suggest_into(summary, cfg, results, usable_ids, map_fn)
         _keep_suggested_runs(cfg, results, summary.suggestion, map_fn)
+    _accept_into(summary, cfg, results)
     return jsonable(summary.to_dict())
+
+
+def _accept_into(
+    summary: contract.Summary, cfg: Config, results: Sequence[Mapping[str, Any]]
+) -> None:
+    """The verdicts of the config's acceptance criteria (``assessment.acceptance.verdicts``)
+    as the summary's ``acceptance``, where the results carry the tested runs' trajectories
+    (the web app, whose summary reads the scenarios without them, judges them from the stored
+    time series)."""
+    criteria = cfg.data.get("acceptance")
+    ran = [s for s in results if s["status"] == contract.OK]
+    if criteria and ran and all((s.get("tested") or {}).get("trajectory") for s in ran):
+        summary.parts["acceptance"] = acceptance.assess(
+            criteria, cfg.to_dict(), results, y_unit=summary.units.get("y", "")
+        )
 
 
 def _keep_suggested_runs(
@@ -508,6 +525,8 @@ def summary_without_suggestion(
     summary.infeasible = [s["index"] for s in ok if not _usable(s)]
     summary.eta = _stats([s["eta"] for s in usable if s["eta"] is not None])
     summary.suggestion_error = contract.ScenarioError.of(error)
+    summary.parts.pop("acceptance", None)  # judged on scenarios marked infeasible above
+    _accept_into(summary, _config(config), results)
     return jsonable(summary.to_dict())
 
 

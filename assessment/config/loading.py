@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from assessment.acceptance import criteria as acceptance_criteria
 from assessment.config import cost, jsonguard
 from assessment.config.requirements import interface_issue, role_issue
 from assessment.config.schema_rules import (  # noqa: F401 - schema and fill_defaults are the API
@@ -249,6 +250,7 @@ def load_config(
         raise ConfigError(issues)
     data = fill_defaults(merged)
     issues = _semantic_issues(data, base) + cost.cost_issues(data)
+    issues += acceptance_criteria.expand(data)  # the template's criteria, every setting
     if issues:
         raise ConfigError(issues)
     _absolutise_paths(data, base)
