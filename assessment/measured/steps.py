@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from assessment.acceptance.measures import Run
 from assessment.advice import kpi
 from assessment.measured.trends import Series, iso
 from assessment.measured.units import UnitError, canonical, converter, difference_unit, dimension
@@ -94,6 +95,50 @@ def assess_steps(
         end = min(int(np.searchsorted(t, t[k] + window + 1e-6, side="right")), limit)
         entry = _assess_one(series, values, k, end, u_min, u_max, settling_band)
         out.append({**entry, "unit": unit, "difference_unit": difference_unit(unit)})
+    return out
+
+
+def step_runs(
+    series: Series,
+    *,
+    r: str,
+    y: str,
+    u: str,
+    window: float,
+    steps: Iterable[float] | None = None,
+    min_size: float = 0.5,
+    u_min: float = 0.0,
+    u_max: float = 100.0,
+    unit: str | None = None,
+) -> list[dict[str, Any]]:
+    """The measured steps as the windows acceptance criteria judge
+    (``assessment.acceptance.verdicts.judge_steps``): the steps of :func:`assess_steps` (same
+    arguments, same windows), each with its "run" (an ``assessment.acceptance.measures.Run``,
+    r and y in ``unit``) or, for a step with a gap in its window, None and the "reason"."""
+    t = series.t
+    values, unit = loop_values(series, r=r, y=y, u=u, unit=unit)
+    out = []
+    found = assess_steps(
+        series, r=r, y=y, u=u, window=window, steps=steps, min_size=min_size, unit=unit
+    )
+    for step in found:
+        entry = {k: step[k] for k in ("t_step", "time", "r_before", "r_after", "unit")}
+        if step["status"] != "ok":
+            out.append({**entry, "run": None, "reason": step["reason"]})
+            continue
+        k = int(np.searchsorted(t, step["t_step"]))
+        end = int(np.searchsorted(t, step["t_step"] + step["window"] + 1e-6, side="right"))
+        run = Run(
+            tau=t[k:end] - t[k],
+            r=values["r"][k:end],
+            y=values["y"][k:end],
+            u=values["u"][k:end],
+            r_before=float(values["r"][k - 1]),
+            u_before=float(values["u"][k - 1]),
+            u_min=u_min,
+            u_max=u_max,
+        )
+        out.append({**entry, "run": run, "reason": None})
     return out
 
 

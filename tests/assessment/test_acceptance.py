@@ -10,6 +10,8 @@ import pytest
 from assessment.acceptance import verdicts
 from assessment.acceptance.criteria import CriteriaSet, Criterion
 from assessment.acceptance.measures import Run
+from assessment.measured import steps
+from assessment.measured.trends import Series
 from assessment.config.loading import load_config
 from assessment.errors import ConfigError
 
@@ -285,7 +287,9 @@ def test_verdicts_of_scenarios_with_a_suggestion_and_the_statement():
     config = {"simulation": {"step": 1.0, "initialization_time": 300.0}, "controller": {}}
     fast = {"trajectory": _scenario(0, held_off(300, -0.5))["tested"]["trajectory"]}
     results = [
-        _scenario(0, held_off(900, -0.5), suggested=fast),  # slow (below the setpoint, no overshoot); the suggestion settles in 5 min
+        _scenario(
+            0, held_off(900, -0.5), suggested=fast
+        ),  # slow (below the setpoint, no overshoot); the suggestion settles in 5 min
         _scenario(1, peaking(4.8), suggested=fast),  # 20 % overshoot
         _scenario(2, held_off(60, -0.5), suggested=fast),
         {"index": 3, "status": "failed", "error": {"code": "x", "message": "crashed"}},
@@ -425,3 +429,35 @@ def test_bad_criteria_are_refused_at_their_pointer(acceptance, pointer, words):
     found = [i for i in err.value.issues if i.pointer == pointer]
     assert found, err.value.issues
     assert words in found[0].message
+
+
+# --------------------------------------------------------------------------- measured steps
+
+
+def test_measured_steps_are_judged_by_the_same_criteria():
+    # a trend at 10 s: the setpoint steps 20 -> 22 degC at 600 s, y follows it 300 s later;
+    # a second step 22 -> 24 degC at 4200 s has a gap in its window
+    t = np.arange(0.0, 7200.0, 10.0)
+    r = np.where(t < 600, 20.0, np.where(t < 4200, 22.0, 24.0))
+    y = np.where(t < 900, 20.0, np.where(t < 4200, 22.0, 23.0))
+    u = np.full(t.size, 40.0)
+    valid = np.ones(t.size, dtype=bool)
+    valid[500:510] = False  # 5000-5090 s
+    series = Series(
+        t=t + 1.8e9,
+        values={"r": r, "y": y, "u": u},
+        valid=valid,
+        step=10.0,
+        units={"r": "degC", "y": "degC", "u": "%"},
+    )
+    found = steps.step_runs(series, r="r", y="y", u="u", window=1800.0)
+    assert [s["r_after"] for s in found] == [22.0, 24.0]
+    assert found[1]["run"] is None and "gap" in found[1]["reason"]
+    acceptance = {
+        "criteria": [criterion("settling_time", 5.0, "min", band=0.05, band_abs=0.3).to_dict()]
+    }
+    judged = verdicts.judge_steps(acceptance, found, y_unit="K")
+    first = judged["steps"][0]["verdicts"]["settling_time"]
+    assert (first["status"], first["value"]) == ("pass", 5.0)  # in the band from 300 s on
+    assert judged["steps"][1]["status"] == "not_applicable"
+    assert judged["statement"] == "On the plant, 1 of 1 measured step pass every criterion."
