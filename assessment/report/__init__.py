@@ -1,5 +1,6 @@
 """What people read: the sentences of both reports, labels with units, the one column
-spec of the scenario table, plotly figures and report.html.
+spec of the scenario table, plotly figures and report.html; the acceptance protocol as HTML,
+its still SVG figures and its PDF.
 """
 
 __all__ = [
@@ -8,5 +9,8 @@ __all__ = [
     "html",
     "labels",
     "narrative",
+    "pdf",
     "plots",
+    "protocol",
+    "svg",
 ]
