@@ -154,6 +154,7 @@ INSTALLED_APPS = [
     "webapp.api",
     "webapp.measured",
     "webapp.loops",
+    "webapp.protocols",
 ]
 
 MIDDLEWARE = [

@@ -21,4 +21,5 @@ urlpatterns = [
     path("", include("webapp.loops.urls")),
     path("", include("webapp.assessments.urls")),
     path("", include("webapp.live.urls")),
+    path("", include("webapp.protocols.urls")),
 ]

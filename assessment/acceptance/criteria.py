@@ -148,6 +148,8 @@ def unit_text(unit: str, y_unit: str = "") -> str:
         return f" {y_unit}" if y_unit else ""
     if unit == "1":
         return ""
+    if unit == "1/h":
+        return " per hour"
     return f" {unit}"
 
 

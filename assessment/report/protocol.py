@@ -20,6 +20,8 @@ from collections.abc import Mapping, Sequence
 from html import escape
 from typing import Any
 
+from assessment.acceptance.criteria import unit_text
+
 RESULTS = {
     "accepted": "Accepted",
     "accepted_with_remarks": "Accepted with remarks",
@@ -190,13 +192,6 @@ def _cell(v: Mapping[str, Any], unit: str) -> str:
     return f"<td class='{css}' title='{title}'>{escape(text)}</td>"
 
 
-def _unit(c: Mapping[str, Any], y_unit: str) -> str:
-    unit = c["unit"]
-    if unit == "y":
-        return f" {y_unit}" if y_unit else ""
-    return "" if unit == "1" else f" {unit}"
-
-
 def _verdict_table(
     judged: Sequence[Mapping[str, Any]],
     criteria: Sequence[Mapping[str, Any]],
@@ -207,7 +202,7 @@ def _verdict_table(
     header = "".join(f"<th>{escape(c['id'])}</th>" for c in criteria)
     rows = []
     for j in judged:
-        cells = "".join(_cell(j["verdicts"][c["id"]], _unit(c, y_unit)) for c in criteria)
+        cells = "".join(_cell(j["verdicts"][c["id"]], unit_text(c["unit"], y_unit)) for c in criteria)
         css = {"pass": "pass", "fail": "fail"}.get(j["status"], "na")
         rows.append(
             f"<tr><td>{escape(str(name_of(j)))}</td><td class='{css}'>"

@@ -45,5 +45,6 @@ urlpatterns = [
     path("docs/", SpectacularSwaggerView.as_view(url_name="api-schema"), name="api-docs"),
     path("redoc/", SpectacularRedocView.as_view(url_name="api-schema"), name="api-redoc"),
     path("live/", include("webapp.live.api_urls")),
+    path("", include("webapp.protocols.api_urls")),
     path("", include(router.urls)),
 ]

@@ -1,13 +1,15 @@
 """Assessment results out of the database, in the engine's JSON shapes, and as CSV.
 
 ``scenario_dict`` gives a ScenarioResult as ``pipeline.run_scenario`` returned it (with the
-trajectories in full, downsampled, or left out); ``results_dict`` the whole results.json.
+trajectories in full, downsampled, or left out); ``results_dict`` the whole results.json;
+``acceptance_of`` the verdicts of acceptance criteria, judged on the stored time series.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator, Mapping
 
+from assessment.acceptance import verdicts
 from assessment.advice import outcome
 from assessment.report import columns
 from webapp.assessments import timeseries
@@ -84,6 +86,30 @@ def results_dict(assessment: Assessment, *, trajectories: str = "none") -> dict:
         ],
         "summary": assessment.summary,
     }
+
+
+def full_scenarios(assessment: Assessment, summary: dict | None = None) -> Iterator[dict]:
+    """Each scenario with its time series in full, read from the database one by one."""
+    rows = ScenarioResult.objects.filter(assessment=assessment).order_by("index")
+    for row in rows.iterator(chunk_size=16):
+        yield scenario_dict(row, trajectories="full", summary=summary or assessment.summary)
+
+
+def acceptance_of(
+    assessment: Assessment,
+    acceptance: Mapping | None = None,
+    *,
+    summary: dict | None = None,
+) -> dict | None:
+    """The verdicts (``assessment.acceptance.verdicts.assess``) of ``acceptance`` (complete;
+    default: the config's own) on the stored runs, or None without criteria."""
+    config = assessment.resolved_config or {}
+    acceptance = acceptance or config.get("acceptance")
+    if not acceptance:
+        return None
+    summary = summary if summary is not None else assessment.summary or {}
+    y_unit = (summary.get("units") or {}).get("y", "")
+    return verdicts.assess(acceptance, config, full_scenarios(assessment, summary), y_unit=y_unit)
 
 
 def kpi_names(rows: Iterable[ScenarioResult]) -> list[str]:

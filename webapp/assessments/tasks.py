@@ -30,6 +30,7 @@ from assessment.loop.sandbox import Cancelled, SandboxError
 from webapp.assessments import (
     blobs,
     fanout,
+    results,
     sending,
     signals,
     sources,
@@ -262,6 +263,8 @@ def summarize_assessment(self, assessment_id: int, token: str) -> bool:
         return False
     workflow.store_cross_check(assessment_id, scenarios)
     workflow.store_suggested_runs(assessment_id, scenarios)
+    if "acceptance" in a.resolved_config:  # judged on the stored runs, suggested ones too
+        summary["acceptance"] = results.acceptance_of(a, summary=summary)
     Assessment.objects.filter(pk=assessment_id, run_token=token, status=Status.SUMMARIZING).update(
         status=Status.DONE, summary=summary, finished_at=timezone.now()
     )
