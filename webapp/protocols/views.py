@@ -111,7 +111,10 @@ def protocol_new(request):
 @login_required
 @require_GET
 def protocol_detail(request, pk: int):
-    p = protocol_for(request.user, pk)
+    return _page(request, protocol_for(request.user, pk))
+
+
+def _page(request, p: Protocol, status: int = 200):
     engineer = access.can_edit(request.user, p.site_id)
     versions = Protocol.objects.filter(number=p.number).order_by("version")
     return render(
@@ -127,6 +130,7 @@ def protocol_detail(request, pk: int):
             "seal": sealing.seal_of(p),
             "verified": request.session.pop(f"verified-{p.pk}", None),
         },
+        status=status,
     )
 
 
@@ -153,9 +157,8 @@ def protocol_pdf(request, pk: int):
 def _refused(request, p: Protocol, exc: sealing.ProtocolError):
     """A request the protocol cannot take: 409 for a signed one, else 400, with the page."""
     messages.error(request, str(exc))
-    response = protocol_detail(request, p.pk)
-    response.status_code = 409 if exc.signed else 400
-    return response
+    p.refresh_from_db()
+    return _page(request, p, status=409 if exc.signed else 400)
 
 
 @login_required
