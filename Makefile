@@ -24,10 +24,13 @@ lock: $(STAMP)
 		--no-header --output-file $(LOCK)
 
 # Debian packages the tests use: gcc builds the FMUs and the inner loop; chromium drives the
-# browser tests (never a browser downloaded by a test tool).
+# browser tests (never a browser downloaded by a test tool); Pango, HarfBuzz's subsetter and a
+# font for WeasyPrint, which makes the protocols' PDFs (its documentation's list for Debian).
+PDF_PACKAGES := libpango-1.0-0 libpangoft2-1.0-0 libharfbuzz-subset0 fonts-dejavu-core
 system-packages:
-	@if ! command -v gcc >/dev/null || ! command -v chromium >/dev/null; then \
-		apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq gcc chromium >/dev/null; \
+	@if ! command -v gcc >/dev/null || ! command -v chromium >/dev/null \
+		|| ! dpkg -s $(PDF_PACKAGES) >/dev/null 2>&1; then \
+		apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq gcc chromium $(PDF_PACKAGES) >/dev/null; \
 	fi
 
 models: $(STAMP)
