@@ -202,7 +202,9 @@ def _verdict_table(
     header = "".join(f"<th>{escape(c['id'])}</th>" for c in criteria)
     rows = []
     for j in judged:
-        cells = "".join(_cell(j["verdicts"][c["id"]], unit_text(c["unit"], y_unit)) for c in criteria)
+        cells = "".join(
+            _cell(j["verdicts"][c["id"]], unit_text(c["unit"], y_unit)) for c in criteria
+        )
         css = {"pass": "pass", "fail": "fail"}.get(j["status"], "na")
         rows.append(
             f"<tr><td>{escape(str(name_of(j)))}</td><td class='{css}'>"

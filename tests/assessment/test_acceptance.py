@@ -10,10 +10,10 @@ import pytest
 from assessment.acceptance import verdicts
 from assessment.acceptance.criteria import CriteriaSet, Criterion
 from assessment.acceptance.measures import Run
-from assessment.measured import steps
-from assessment.measured.trends import Series
 from assessment.config.loading import load_config
 from assessment.errors import ConfigError
+from assessment.measured import steps
+from assessment.measured.trends import Series
 
 WINDOW = 1800  # s, samples every 1 s: tau = 0, 1, ..., 1800
 TAU = np.arange(WINDOW + 1, dtype=float)
