@@ -9,9 +9,12 @@ import io
 
 import pypdf
 import pytest
+from django.core.files.uploadedfile import SimpleUploadedFile
 from rest_framework.authtoken.models import Token
 
-from tests.webapp.harness import make_done_assessment
+from tests.webapp.harness import fmu_bytes, make_done_assessment, make_system_model
+from webapp.measured import trendfile
+from webapp.protocols import content
 from webapp.protocols.models import CriteriaSet, Protocol, SignedError
 
 pytestmark = pytest.mark.django_db
@@ -130,3 +133,48 @@ def test_a_protocol_is_accepted_signed_refuses_edits_and_is_amended(client, peop
     assert client.get(f"/api/protocols/{p.pk}/", **api).json()["status"] == "signed"
     outsider = Token.objects.create(user=people.outsider)
     assert client.get(url, HTTP_AUTHORIZATION=f"Token {outsider.key}").status_code == 404
+
+
+def test_a_measured_step_test_is_judged_by_the_same_criteria(client, people, done, tmp_path):
+    # a trend at 10 s: the setpoint steps 19 -> 21 degC at 600 s, y follows it 240 s later
+    lines = ["time;Sollwert [degC];Ist [degC];Pumpe [%]"]
+    for k in range(0, 3600, 10):
+        r = 19.0 if k < 600 else 21.0
+        y = 19.0 if k < 840 else 21.0
+        lines.append(f"2026-03-02T08:{k // 60:02d}:{k % 60:02d}+00:00;{r};{y};40")
+    path = tmp_path / "step.csv"
+    path.write_text("\n".join(lines) + "\n")
+    model = make_system_model(people.site_a, people.engineer, data=fmu_bytes("reheater"))
+    trend = trendfile.store_trend(
+        people.site_a,
+        model,
+        "step test",
+        SimpleUploadedFile(path.name, path.read_bytes()),
+        people.engineer,
+        options=trendfile.options_of({"step": 10.0, "max_gap": 60.0}),
+    )
+    trend.mapping = {
+        "Sollwert": {"variable": "T_air_out", "unit": "degC"},
+        "Ist": {"variable": "T_air_out", "unit": "degC"},
+        "Pumpe": {"variable": "pump_speed", "unit": "%"},
+    }
+    trend.save()
+    CriteriaSet.objects.create(
+        site=people.site_a,
+        assessment=done,
+        acceptance={"criteria": [{"kpi": "settling_time", "threshold": 5, "unit": "min"}]},
+    )
+    eng = _client(client, people.engineer)
+    eng.post("/protocols/new/", {"assessment": done.pk})
+    p = Protocol.objects.get()
+    loop = {"r": "Sollwert", "y": "Ist", "u": "Pumpe", "window": "1800", "min_size": "0.5"}
+    bad = eng.post(f"/protocols/{p.pk}/edit/", {"trend": trend.pk, **loop, "y": "nope"})
+    assert bad.status_code == 400 and b"is not a point of the trend" in bad.content
+    assert eng.post(f"/protocols/{p.pk}/edit/", {"trend": trend.pk, **loop}).status_code == 302
+    doc, figures, evidence = content.build(Protocol.objects.get(pk=p.pk))
+    judged = doc["measured"]["judged"]
+    step = judged["steps"][0]["verdicts"]["settling_time"]
+    assert (step["status"], step["value"]) == ("pass", 4.0)  # in the band 240 s after the step
+    assert judged["statement"] == "On the plant, 1 of 1 measured step pass every criterion."
+    assert evidence["trend"] == trend.sha256
+    assert any(caption.startswith("Measured step at") for caption, _ in figures)
