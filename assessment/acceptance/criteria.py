@@ -259,10 +259,3 @@ def _free_id(kpi: str, seen: set[str]) -> str:
     while f"{kpi}_{n}" in seen:
         n += 1
     return f"{kpi}_{n}"
-
-
-def criteria_issues(acceptance: Mapping[str, Any], config: Mapping[str, Any]) -> list[ConfigIssue]:
-    """The problems of an ``/acceptance`` edited outside a config (a loop's criteria in the
-    web app) against the config they will judge, at pointers under /acceptance."""
-    data = {**copy.deepcopy(dict(config)), "acceptance": copy.deepcopy(dict(acceptance))}
-    return expand(data)

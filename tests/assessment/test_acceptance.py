@@ -4,16 +4,20 @@ whole scenarios and the criteria in a config."""
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
 from assessment.acceptance import verdicts
 from assessment.acceptance.criteria import CriteriaSet, Criterion
 from assessment.acceptance.measures import Run
+from assessment.cli import main
 from assessment.config.loading import load_config
 from assessment.errors import ConfigError
 from assessment.measured import steps
 from assessment.measured.trends import Series
+from tests.assessment.configs import fopdt_config
 
 WINDOW = 1800  # s, samples every 1 s: tau = 0, 1, ..., 1800
 TAU = np.arange(WINDOW + 1, dtype=float)
@@ -461,3 +465,35 @@ def test_measured_steps_are_judged_by_the_same_criteria():
     assert (first["status"], first["value"]) == ("pass", 5.0)  # in the band from 300 s on
     assert judged["steps"][1]["status"] == "not_applicable"
     assert judged["statement"] == "On the plant, 1 of 1 measured step pass every criterion."
+
+
+# --------------------------------------------------------------------------- the command line
+
+
+def test_run_with_criteria_prints_the_verdicts_and_keeps_them_in_results_json(tmp_path, capsys):
+    config = fopdt_config(2, evaluations=30)
+    config["suggestion"] = {"holdout": {"n_points": 0}, "falsification": {"evaluations": 0}}
+    # the tested Kp 1 %/K, Ti 100 s settles in 6 min of the 10 min window, its eta is 0.016
+    config["acceptance"] = {
+        "criteria": [
+            {"kpi": "settling_time", "threshold": 5, "unit": "min", "band": 0.02},
+            {"kpi": "eta", "threshold": 0.5},
+        ]
+    }
+    path = tmp_path / "cfg.json"
+    path.write_text(json.dumps(config))
+    assert main(["run", str(path), "--out", str(tmp_path / "out"), "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert (
+        "acceptance (Generic loop): The tested controller passes every criterion on 0 of 2" in out
+    )
+    assert (
+        "settling time <= 5 min (band 2 % of the step), setpoint steps: tested 0 pass, 2 fail"
+        in out
+    )
+    kept = json.loads((tmp_path / "out" / "results.json").read_text())
+    part = kept["summary"]["acceptance"]
+    assert kept["config"]["acceptance"]["criteria"][1]["unit"] == "1"
+    settling = part["tested"]["scenarios"][0]["verdicts"]["settling_time"]
+    assert settling["status"] == "fail" and settling["margin"] < 0
+    assert part["suggested"]["by_criterion"]["eta"]["n_pass"] == 2
