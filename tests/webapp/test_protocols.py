@@ -178,3 +178,11 @@ def test_a_measured_step_test_is_judged_by_the_same_criteria(client, people, don
     assert judged["statement"] == "On the plant, 1 of 1 measured step pass every criterion."
     assert evidence["trend"] == trend.sha256
     assert any(caption.startswith("Measured step at") for caption, _ in figures)
+
+
+def test_an_assessment_that_a_protocol_judges_is_kept(client, people, done):
+    eng = _client(client, people.engineer)
+    eng.post("/protocols/new/", {"assessment": done.pk})
+    page = eng.post(f"/assessments/{done.pk}/delete/", follow=True)
+    assert "An acceptance protocol judges this assessment" in page.content.decode()
+    assert type(done).objects.filter(pk=done.pk).exists()

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 from django.contrib import messages
 from django.contrib.auth.decorators import login_required
+from django.db.models import ProtectedError
 from django.http import Http404
 from django.shortcuts import redirect
 from django.urls import reverse
@@ -58,7 +59,11 @@ def _delete(request, a):
     if a.is_active:
         messages.error(request, "Cancel the assessment before deleting it.")
         return redirect("assessment", pk=a.pk)
-    a.delete()
+    try:
+        a.delete()
+    except ProtectedError:  # acceptance protocols keep their evidence
+        messages.error(request, "An acceptance protocol judges this assessment: it is kept.")
+        return redirect("assessment", pk=a.pk)
     messages.success(request, "The assessment was deleted.")
     return redirect("dashboard")
 
