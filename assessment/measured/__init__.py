@@ -15,6 +15,7 @@ __all__ = [
     "screening",
     "steps",
     "synthetic",
+    "time_axis",
     "trend_clock",
     "trend_numbers",
     "trend_reader",

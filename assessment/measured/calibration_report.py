@@ -7,8 +7,6 @@ from __future__ import annotations
 import html
 import json
 import math
-from collections.abc import Callable
-from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 from zoneinfo import ZoneInfo
@@ -17,6 +15,7 @@ import numpy as np
 import plotly.graph_objects as go
 from plotly.subplots import make_subplots
 
+from assessment.measured import time_axis
 from assessment.measured.calibration import simulated_series
 from assessment.measured.calibration_config import CalibrationSetup
 from assessment.measured.trends import iso
@@ -145,22 +144,18 @@ def _write_fit_csv(path: Path, setup: CalibrationSetup, simulated: dict) -> None
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
 
 
-def wall_clock(zone: ZoneInfo) -> Callable[[float], str]:
-    """A time (s since the epoch) as the wall-clock time of ``zone`` (the hour repeated at
-    the end of daylight saving time is drawn twice)."""
-    return lambda t: (
-        datetime.fromtimestamp(float(t), UTC).astimezone(zone).strftime("%Y-%m-%d %H:%M:%S")
-    )
-
-
 def fit_figure(setup: CalibrationSetup, simulated: dict, result: dict, zone: str | None = None):
     """One panel per goal: measured and simulated over the whole trend (gaps and warm-ups
-    left blank), the calibration classes and the validation interval shaded; times in
-    ``zone`` (an IANA name; default the trend's time zone), the axes titled with units."""
+    left blank), the calibration classes and the validation interval shaded; labelled in
+    the local time of ``zone`` (an IANA name; default the trend's time zone), drawn in UTC so
+    that the hour repeated when daylight saving time ends comes once, in order
+    (``time_axis``); the axes titled with units."""
     s = setup.series
     zone_name = zone or (setup.data.get("trend") or {}).get("timezone") or "UTC"
-    when = wall_clock(ZoneInfo(zone_name))
-    times = [when(t) for t in s.t]
+    local = ZoneInfo(zone_name)
+    times = [time_axis.utc(t) for t in s.t]
+    hover = time_axis.hover(s.t, local)
+    template = "%{customdata}<br>%{y:.6g}"
     goals = setup.goals
     cal, val = result["nrmse"]["calibration"], result["nrmse"].get("validation") or {}
     titles = [
@@ -172,12 +167,26 @@ def fit_figure(setup: CalibrationSetup, simulated: dict, result: dict, zone: str
     for row, g in enumerate(goals, start=1):
         unit = s.units.get(g.measured) or ""
         fig.add_trace(
-            go.Scatter(x=times, y=s.values[g.measured], name=f"measured {g.name}", mode="lines"),
+            go.Scatter(
+                x=times,
+                y=s.values[g.measured],
+                name=f"measured {g.name}",
+                mode="lines",
+                customdata=hover,
+                hovertemplate=template,
+            ),
             row=row,
             col=1,
         )
         fig.add_trace(
-            go.Scatter(x=times, y=simulated[g.simulated], name=f"simulated {g.name}", mode="lines"),
+            go.Scatter(
+                x=times,
+                y=simulated[g.simulated],
+                name=f"simulated {g.name}",
+                mode="lines",
+                customdata=hover,
+                hovertemplate=template,
+            ),
             row=row,
             col=1,
         )
@@ -185,11 +194,18 @@ def fit_figure(setup: CalibrationSetup, simulated: dict, result: dict, zone: str
         fig.update_yaxes(title_text=f"{g.measured} ({unit})" if unit else g.measured, row=row)
     for c in setup.classes:
         fig.add_vrect(
-            x0=when(c.start), x1=when(c.stop), fillcolor="green", opacity=0.06, line_width=0
+            x0=time_axis.utc(c.start),
+            x1=time_axis.utc(c.stop),
+            fillcolor="green",
+            opacity=0.06,
+            line_width=0,
         )
     if setup.validation:
         a, b = setup.validation
-        fig.add_vrect(x0=when(a), x1=when(b), fillcolor="orange", opacity=0.08, line_width=0)
+        fig.add_vrect(
+            x0=time_axis.utc(a), x1=time_axis.utc(b), fillcolor="orange", opacity=0.08, line_width=0
+        )
+    fig.update_xaxes(**time_axis.axis(s.t, local))
     fig.update_xaxes(title_text=f"local time ({zone_name})", row=len(goals), col=1)
     fig.update_layout(
         title=f"{result['name']}: measured against simulated (green: calibration, orange: "
