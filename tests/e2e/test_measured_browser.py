@@ -52,6 +52,25 @@ def map_points(page, trend: Trend, mapping: dict) -> None:
     page.wait_for_selector("#to-steps")
 
 
+def calibrated(page, name: str, worker) -> tuple[Calibration, set]:
+    """Wait on a calibration's page until it shows the fit: the calibration, done, with its
+    bar at 100 %, and the widths the bar was seen at before."""
+    widths = set()
+    for _ in range(1800):  # the page polls, then reloads itself with the fit
+        try:
+            if page.query_selector("#recovery-table") is not None:
+                break
+            widths.add(page.eval_on_selector("#calibration-bar", "e => e.style.width"))
+        except PlaywrightError:
+            pass  # a read during the reload; the page's outcome is checked below
+        page.wait_for_timeout(100)
+    c = Calibration.objects.get(name=name)
+    assert c.status == "done", (c.status, c.error, worker.log()[-3000:])
+    assert page.eval_on_selector("#calibration-bar", "e => e.style.width") == "100%"
+    assert all(0.0 <= float(w.rstrip("%") or 0) <= 100.0 for w in widths), widths
+    return c, widths
+
+
 def test_engineer_calibrates_a_model_and_assesses_the_version_in_the_browser(
     django_db_setup,
     live_server,
@@ -119,23 +138,11 @@ def test_engineer_calibrates_a_model_and_assesses_the_version_in_the_browser(
         page.click("#calibrate-submit")
         page.wait_for_selector("#calibration-bar")
 
-        widths = set()
-        for _ in range(1800):  # the page polls, then reloads itself with the fit
-            try:
-                if page.query_selector("#recovery-table") is not None:
-                    break
-                widths.add(page.eval_on_selector("#calibration-bar", "e => e.style.width"))
-            except PlaywrightError:
-                pass  # a read during the reload; the page's outcome is checked below
-            page.wait_for_timeout(100)
-        c = Calibration.objects.get(name="two stages in the browser")
-        assert c.status == "done", (c.status, c.error, worker.log()[-3000:])
-        assert page.eval_on_selector("#calibration-bar", "e => e.style.width") == "100%"
+        c, _ = calibrated(page, "two stages in the browser", worker)
         # The default fit of this two-day trend takes well under a second in the worker, so
         # the bar may go from 0 to 100 % between two looks: that it moves through the fit is
         # the API's test (tests/e2e/test_measured_workflow.py, with a longer screening) and
         # the unit tests' (tests/webapp/test_calibration_progress.py).
-        assert all(0.0 <= float(w.rstrip("%") or 0) <= 100.0 for w in widths), widths
         page.wait_for_selector("#plot-fit[data-drawn='1']", timeout=20000)
         assert int(page.get_attribute("#plot-fit", "data-points")) > 0
         rows = page.locator("#recovery-table tbody tr").count()

@@ -13,7 +13,6 @@ import math
 import os
 
 import pytest
-from playwright.sync_api import Error as PlaywrightError
 
 from assessment.advice import kpi
 from assessment.measured.replay import replay_step
@@ -22,10 +21,11 @@ from assessment.measured.trends import read_trend, resample
 from tests.assessment.test_measured import pump_loop_config, simulated_step
 from tests.assessment.test_measured_units import _english, _german, _loop
 from tests.e2e.test_browser import browser_page  # noqa: F401 - the fixture, found by name
+from tests.e2e.test_measured_browser import calibrated
 from tests.webapp.harness import TMP, Worker, purge_queue, wait_for
 from webapp.assessments import workflow
 from webapp.assessments.models import Assessment, SystemModel
-from webapp.measured.models import Calibration, Trend
+from webapp.measured.models import Trend
 
 pytestmark = [pytest.mark.browser, pytest.mark.redis, pytest.mark.django_db(transaction=True)]
 
@@ -83,22 +83,6 @@ def _upload(page, url: str, path) -> Trend:
     page.click("#trend-submit")
     page.wait_for_selector("#detected")
     return Trend.objects.order_by("-pk").first()
-
-
-def _calibrated(page, name: str, worker) -> tuple[Calibration, set]:
-    """Wait on the calibration's page until it shows the fit; the bar's widths seen."""
-    widths = set()
-    for _ in range(1800):  # the page polls, then reloads itself with the fit
-        try:
-            if page.query_selector("#recovery-table") is not None:
-                break
-            widths.add(page.eval_on_selector("#calibration-bar", "e => e.style.width"))
-        except PlaywrightError:
-            pass  # a read during the reload; the page's outcome is checked below
-        page.wait_for_timeout(100)
-    c = Calibration.objects.get(name=name)
-    assert c.status == "done", (c.status, c.error, worker.log()[-3000:])
-    return c, widths
 
 
 def test_a_german_degc_export_from_upload_to_an_assessment_on_its_calibrated_model(
@@ -194,9 +178,7 @@ def test_a_german_degc_export_from_upload_to_an_assessment_on_its_calibrated_mod
         page.fill("#warmup", "60")
         page.click("#calibrate-submit")
         page.wait_for_selector("#calibration-bar")
-        c, widths = _calibrated(page, "air sensor of the German export", worker)
-        assert page.eval_on_selector("#calibration-bar", "e => e.style.width") == "100%"
-        assert all(0.0 <= float(w.rstrip("%") or 0) <= 100.0 for w in widths), widths
+        c, _ = calibrated(page, "air sensor of the German export", worker)
         row = "#recovery-table tr[data-tuner='tau_air_sensor']"
         value = _value(page, f"{row} td[data-field='value']")
         error = _value(page, f"{row} td[data-field='standard_error']")
