@@ -34,7 +34,8 @@ class TrendViewSet(
     viewsets.GenericViewSet,
 ):
     """Trend logs. POST multipart/form-data (site, system_model, file, optional name,
-    timezone, time_column, step, max_gap, change_of_value) reads the file and stores it; a
+    timezone, time_column, step, max_gap, change_of_value, separator, decimal, order,
+    duplicates, temperature_unit: default the site's) reads the file and stores it; a
     file that cannot be read is refused with one message naming the line and column."""
 
     permission_classes = [SiteRole]
@@ -57,6 +58,8 @@ class TrendViewSet(
         require_engineer(request.user, d["site"])
         if d["system_model"].site_id != d["site"].pk:
             raise ValidationError({"system_model": ["not a system model of this site"]})
+        if "temperature_unit" not in d:  # the site's default, as the upload page proposes
+            d = {**d, "temperature_unit": d["site"].temperature_unit}
         try:
             options = trendfile.options_of(d)
             trend = trendfile.store_trend(

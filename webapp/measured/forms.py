@@ -7,6 +7,7 @@ from django import forms
 
 from assessment.measured.units import UnitError, canonical
 from webapp.measured.trendfile import DECIMALS, DUPLICATES, ORDERS, SEPARATORS, variables
+from webapp.sites.models import TemperatureUnit
 
 N_TUNERS = 6
 N_CLASSES = 3
@@ -58,6 +59,13 @@ class TrendUploadForm(forms.Form):
         required=False,
         choices=list(DUPLICATES.items()),
     )
+    temperature_unit = forms.ChoiceField(
+        label="temperatures without a unit",
+        required=False,
+        choices=TemperatureUnit.choices,
+        help_text="A temperature whose column names no unit is in this unit (proposed: the "
+        "site's default).",
+    )
 
     def __init__(self, *args, models=None, types=(), **kwargs):
         super().__init__(*args, **kwargs)
@@ -77,7 +85,7 @@ class TrendUploadForm(forms.Form):
     def options(self) -> dict:
         d = self.cleaned_data
         keys = ("timezone", "time_column", "step", "max_gap", "change_of_value", "separator")
-        return {k: d[k] for k in (*keys, "decimal", "order", "duplicates")}
+        return {k: d[k] for k in (*keys, "decimal", "order", "duplicates", "temperature_unit")}
 
 
 def mapping_rows(trend) -> list[dict]:

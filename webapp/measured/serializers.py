@@ -71,6 +71,14 @@ class TrendUploadSerializer(serializers.Serializer):
         required=False,
         help_text="rows with one time stamp: refused (default), or their values averaged",
     )
+    temperature_unit = serializers.ChoiceField(
+        choices=["degC", "K", "degF"],
+        required=False,
+        allow_null=True,
+        allow_blank=True,
+        help_text="the unit of a temperature whose column names none; default: the site's "
+        "(none: in its FMU variable's unit)",
+    )
 
 
 class MappingEntrySerializer(serializers.Serializer):

@@ -23,7 +23,13 @@ from assessment.report import plots
 from models.registry import list_system_types, system_type
 from webapp.assessments import blobs
 from webapp.measured.models import Trend
-from webapp.measured.trendfile import mapped_series, positive, user_unit, variables
+from webapp.measured.trendfile import (
+    default_unit,
+    mapped_series,
+    positive,
+    user_unit,
+    variables,
+)
 
 #: The loop's points and the step rule, with their defaults; steps: the times marked by the
 #: user (h from the trend's first sample, comma separated), empty to find them.
@@ -114,6 +120,10 @@ def steps_page(
     trend has: the steps are found on the whole trend (cheap), the KPIs computed for the page
     only (each window still cut at the next step). ``unit`` as in :func:`measured_steps`."""
     series = mapped_series(trend)
+    # a setpoint logged without a unit beside a temperature: in the trend's temperature unit
+    r_unit = default_unit(trend, loop["r"], series.units.get(loop["y"]))
+    if r_unit:
+        series.units[loop["r"]] = r_unit
     unit = unit or user_unit(trend, loop["y"])
     marked = loop.get("steps")
     if marked is None:

@@ -6,6 +6,11 @@ converted from the unit in the file to the unit the model description gives its 
 a mapping whose units do not convert is refused with the point named. A point without an FMU
 variable (a setpoint) may still be given its unit in the mapping (``{"variable": "", "unit":
 "degC"}``). Messages name the uploaded file by its own name, never a temporary copy.
+
+A temperature whose column names no unit is in the trend's ``temperature_unit`` (an option of
+the upload, proposed from the site's default; None: in its FMU variable's unit): a point mapped
+to a temperature variable without a unit is stored with it (``set_mapping``), and a setpoint
+without one beside a process variable in a temperature is read in it (``webapp.measured.steps``).
 """
 
 from __future__ import annotations
@@ -24,7 +29,7 @@ from assessment.measured.trends import (
     read_trend,
     resample,
 )
-from assessment.measured.units import UnitError, canonical, converter
+from assessment.measured.units import UnitError, canonical, converter, dimension
 from webapp.assessments import blobs
 from webapp.assessments.uploads import UploadError, received
 from webapp.measured.models import Trend as TrendRow
@@ -40,12 +45,15 @@ DEFAULT_OPTIONS = {
     "decimal": None,
     "order": "refuse",
     "duplicates": "refuse",
+    "temperature_unit": None,
 }
 #: The choices of the reading options (None: detected over the whole file).
 SEPARATORS = {";": "semicolon", "\t": "tab", ",": "comma"}
 DECIMALS = {",": "comma", ".": "point"}
 ORDERS = {"refuse": "refuse rows that run back in time", "sort": "sort the rows by time"}
 DUPLICATES = {"refuse": "refuse repeated time stamps", "mean": "average the values at one stamp"}
+#: The units a temperature without one may be read in.
+TEMPERATURE_UNITS = ("degC", "K", "degF")
 
 
 def positive(values: dict, key: str) -> float:
@@ -74,11 +82,24 @@ def options_of(raw: dict) -> dict:
         out[key] = out[key] or DEFAULT_OPTIONS[key]
         if out[key] not in choices:
             raise ValueError(f"{key} must be one of {', '.join(choices)}")
+    out["temperature_unit"] = temperature_unit(out["temperature_unit"])
     cov = out["change_of_value"] or []
     if isinstance(cov, str):
         cov = [p.strip() for p in cov.split(",") if p.strip()]
     out["change_of_value"] = list(cov)
     return out
+
+
+def temperature_unit(raw) -> str | None:
+    """``raw`` as one of ``TEMPERATURE_UNITS`` (°C, K and °F as the units' table names them),
+    None for none; ValueError naming the option."""
+    try:
+        unit = canonical(raw or None)
+    except UnitError:
+        unit = "?"
+    if unit is not None and unit not in TEMPERATURE_UNITS:
+        raise ValueError(f"temperature_unit: '{raw}' is not one of {', '.join(TEMPERATURE_UNITS)}")
+    return unit
 
 
 def local_file(trend: TrendRow) -> Path:
@@ -200,12 +221,15 @@ def set_options(trend: TrendRow, changes: dict) -> None:
     trend.save(update_fields=["options", "detected"])
 
 
+def _file_units(trend: TrendRow) -> dict[str, str | None]:
+    return {p["name"]: p.get("unit") for p in trend.detected.get("points", [])}
+
+
 def user_unit(trend: TrendRow, point: str) -> str | None:
     """The unit a point is shown in: the one the mapping gives it, else the file's."""
     entry = trend.mapping.get(point) or {}
-    detected = {p["name"]: p.get("unit") for p in trend.detected.get("points", [])}
     try:
-        return canonical(entry.get("unit") or detected.get(point))
+        return canonical(entry.get("unit") or _file_units(trend).get(point))
     except UnitError:
         return None
 
@@ -241,6 +265,42 @@ def mapping_issues(trend: TrendRow, mapping: dict) -> dict[str, str]:
     return issues
 
 
+def with_default_units(trend: TrendRow, mapping: dict) -> dict:
+    """``mapping`` with the trend's temperature unit given to each entry whose variable is a
+    temperature and whose point has no unit in the file nor in the entry."""
+    default = (trend.options or {}).get("temperature_unit")
+    if not default:
+        return mapping
+    known, in_file = variables(trend.system_model), _file_units(trend)
+    out = {}
+    for point, entry in mapping.items():
+        if isinstance(entry, dict) and not entry.get("unit") and not in_file.get(point):
+            target = known.get(entry.get("variable") or "", {}).get("unit")
+            if _is_temperature(target):
+                entry = {**entry, "unit": default}
+        out[point] = entry
+    return out
+
+
+def _is_temperature(unit) -> bool:
+    try:
+        return dimension(unit) == "temperature"
+    except UnitError:
+        return False
+
+
+def default_unit(trend: TrendRow, point: str, beside: str | None) -> str | None:
+    """The unit a point without one is read in beside a point in unit ``beside`` (a setpoint
+    beside its process variable): the trend's temperature unit when ``beside`` is a
+    temperature and the point has no unit in the file nor in the mapping; else None."""
+    default = (trend.options or {}).get("temperature_unit")
+    if not default or not _is_temperature(beside):
+        return None
+    if _file_units(trend).get(point) or (trend.mapping.get(point) or {}).get("unit"):
+        return None
+    return default
+
+
 def mapped_series(trend: TrendRow) -> Series:
     """The trend resampled, every mapped point in the unit of its FMU variable."""
     known = variables(trend.system_model)
@@ -256,8 +316,10 @@ def mapped_series(trend: TrendRow) -> Series:
 
 
 def set_mapping(trend: TrendRow, mapping: dict) -> dict[str, str]:
-    """Store ``mapping`` on ``trend`` if every entry converts and the trend reads with it;
-    else nothing is stored and the issues are returned (point -> message)."""
+    """Store ``mapping`` on ``trend`` (a temperature without a unit given the trend's
+    temperature unit) if every entry converts and the trend reads with it; else nothing is
+    stored and the issues are returned (point -> message)."""
+    mapping = with_default_units(trend, mapping)
     issues = mapping_issues(trend, mapping)
     if issues:
         return issues

@@ -66,7 +66,7 @@ def trend_upload(request):
         request.FILES or None,
         models=models,
         types=bundled_models.offered(),
-        initial={"timezone": site.timezone},
+        initial={"timezone": site.timezone, "temperature_unit": site.temperature_unit},
     )
     if request.method == "POST" and form.is_valid():
         try:

@@ -15,7 +15,7 @@ class MembershipInline(admin.TabularInline):
 
 @admin.register(Site)
 class SiteAdmin(admin.ModelAdmin):
-    list_display = ["name", "timezone", "created_at"]
+    list_display = ["name", "timezone", "temperature_unit", "created_at"]
     search_fields = ["name"]
     inlines = [MembershipInline]
 

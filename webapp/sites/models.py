@@ -23,6 +23,16 @@ def validate_timezone(value: str) -> None:
         raise ValidationError(message) from None
 
 
+class TemperatureUnit(models.TextChoices):
+    """The unit a trend's temperature is read in when its column names none (the units'
+    names of ``assessment.measured.units``)."""
+
+    NONE = "", "none: a point without a unit is in its FMU variable's unit"
+    DEGC = "degC", "°C"
+    KELVIN = "K", "K"
+    DEGF = "degF", "°F"
+
+
 def _default_timezone() -> str:
     """The time zone of the installation (LOOPCHECK_TIME_ZONE), for a site that names none."""
     return settings.TIME_ZONE
@@ -37,6 +47,11 @@ class Site(models.Model):
     # and a trend's local time stamps are read in it unless the upload says otherwise.
     timezone = models.CharField(
         max_length=64, default=_default_timezone, validators=[validate_timezone]
+    )
+    # A trend's temperature whose column has no unit is read in this unit (the upload
+    # proposes it, the trend keeps the one it was uploaded with; webapp.measured.trendfile).
+    temperature_unit = models.CharField(
+        max_length=8, blank=True, default="", choices=TemperatureUnit.choices
     )
     created_at = models.DateTimeField(auto_now_add=True)
 

@@ -35,6 +35,23 @@ class InviteForm(forms.Form):
     role = forms.ChoiceField(choices=Role.choices, initial=Role.VIEWER)
 
 
+class SettingsForm(forms.ModelForm):
+    """What a site's engineers set for its measured data: its time zone and the unit of a
+    trend's temperature whose column names none."""
+
+    class Meta:
+        model = Site
+        fields = ["timezone", "temperature_unit"]
+        labels = {"timezone": "time zone", "temperature_unit": "default temperature unit"}
+        help_texts = {
+            "timezone": "IANA name, e.g. Europe/Berlin: pages show times in it, local time "
+            "stamps of a trend are read in it.",
+            "temperature_unit": "A trend's temperature (a point mapped to a temperature, or a "
+            "setpoint beside one) whose column has no unit is read in it; the upload "
+            "proposes it, each trend keeps the one it was uploaded with.",
+        }
+
+
 def _managed_site(request, pk: int) -> Site:
     """The site if the user is an engineer there (404 for other sites, 403 for viewers)."""
     site = get_object_or_404(access.sites_of(request.user), pk=pk)
@@ -55,11 +72,16 @@ def site_list(request):
 @login_required
 def site_members(request, pk: int):
     site = _managed_site(request, pk)
-    form = InviteForm(request.POST if request.POST.get("action") == "invite" else None)
+    action = request.POST.get("action") if request.method == "POST" else None
+    form = InviteForm(request.POST if action == "invite" else None)
+    settings_form = SettingsForm(request.POST if action == "settings" else None, instance=site)
     if request.method == "POST":
-        action = request.POST.get("action")
         if action == "invite" and form.is_valid():
             _invite(request, site, form.cleaned_data)
+            return redirect("site-members", pk=site.pk)
+        if action == "settings" and settings_form.is_valid():
+            settings_form.save()
+            messages.success(request, f"The settings of {site.name} were saved.")
             return redirect("site-members", pk=site.pk)
         if action in ("role", "remove"):
             member = get_object_or_404(Membership, site=site, pk=request.POST.get("membership"))
@@ -73,6 +95,7 @@ def site_members(request, pk: int):
             "site": site,
             "members": members,
             "form": form,
+            "settings_form": settings_form,
             "roles": Role.choices,
             "invitations": _valid().filter(site=site).order_by("username"),
         },
