@@ -14,8 +14,8 @@ from django.utils import timezone
 from assessment.measured import loop_synthetic
 from tests.e2e.test_browser import browser_page  # noqa: F401 - the fixture, found by name
 from tests.webapp.harness import purge_queue
-from webapp.loops.models import Loop, LoopAssessment, ParameterChange, Trigger
-from webapp.loops.tasks import check_loops
+from webapp.loops.models import Loop, LoopAssessment, LoopTrend, ParameterChange, Trigger
+from webapp.loops.tasks import check_loops, take_health
 
 pytestmark = [pytest.mark.browser, pytest.mark.redis, pytest.mark.django_db(transaction=True)]
 
@@ -77,7 +77,12 @@ def test_point_list_trends_league_report_schedule_and_applied(
         page.goto(f"{live_server.url}/loops/{loop.pk}/")
         page.set_input_files("#trend-file", str(csv))
         page.click("#trend-submit")
-        page.wait_for_selector("#loop-health table")
+        page.wait_for_selector("#loop-trends tr[data-state='pending']")
+        # The worker's task, run here: this test's worker would run the scheduled plans too
+        # (the task's path through a worker: tests/webapp/test_loop_drops.py).
+        take_health.apply(args=(LoopTrend.objects.get(loop=loop).pk,))
+        page.wait_for_selector("#loop-trends tr[data-state='done']")  # the page reloads itself
+        assert page.locator("#loop-health table.plain").count() == 1
 
     page.goto(f"{live_server.url}/loops/?site={site}")
     first = page.locator("#league-table tbody tr").first
@@ -124,6 +129,8 @@ def test_point_list_trends_league_report_schedule_and_applied(
     )
     page.set_input_files("#trend-file", str(after))
     page.click("#trend-submit")
+    page.wait_for_selector("#loop-trends tr[data-state='pending']")
+    take_health.apply(args=(LoopTrend.objects.filter(loop=loop).latest("created_at").pk,))
     page.wait_for_selector("text=after (after.csv)")
     row = page.locator(".before-after tr", has_text="oscillation index")
     before_value, after_value = (float(x) for x in row.locator("td").all_inner_texts())

@@ -13,7 +13,7 @@ from django.utils import timezone
 
 from assessment.measured import loop_synthetic
 from tests.webapp.harness import make_done_assessment
-from webapp.loops import schedule
+from webapp.loops import schedule, watching
 from webapp.loops.models import Loop, LoopAssessment, LoopTrend, ParameterChange, Trigger
 
 POINTS = {"y": "AHU1.T_supply", "u": "AHU1.pump", "r": "AHU1.T_supply_sp"}
@@ -64,10 +64,12 @@ def make_loop(site, user, name="AHU-1 reheater pump", **extra) -> Loop:
 
 
 def attach(loop, kind, tmp_path, user, seed=0):
-    from webapp.loops import watching
-
+    """A trend attached as the pages do, its figures taken as the worker's task takes them
+    (the task's own path through a worker: tests/webapp/test_loop_drops.py)."""
     data = csv_bytes(kind, tmp_path, seed=seed)
-    return watching.attach_upload(loop, SimpleUploadedFile(f"{kind}.csv", data), user)
+    row = watching.attach_upload(loop, SimpleUploadedFile(f"{kind}.csv", data), user)
+    assert row.state == "pending"
+    return watching.take_figures(row.pk)
 
 
 # --------------------------------------------------------------------------- the record
@@ -182,19 +184,24 @@ def test_a_trend_attached_in_the_page_gets_health_figures(people, tmp_path):
     r = c.post(f"/loops/{loop.pk}/trends/", {"file": SimpleUploadedFile("osc.csv", data)})
     assert r.status_code == 302
     row = LoopTrend.objects.get(loop=loop)
+    assert row.state == "pending" and row.health is None
+    assert 'data-state="pending"' in c.get(f"/loops/{loop.pk}/").content.decode()
+    row = watching.take_figures(row.pk)  # the worker's task
     assert row.health["oscillating"] and row.health["hours"] == pytest.approx(48.0, abs=0.1)
     assert (row.stop - row.start).total_seconds() == pytest.approx(48 * 3600 - 60)
     assert "(oscillating)" in c.get(f"/loops/{loop.pk}/").content.decode()
 
 
-def test_a_trend_without_the_loops_point_is_refused_with_the_point_named(people, tmp_path):
+def test_a_trend_without_the_loops_point_fails_with_the_point_named(people, tmp_path):
     loop = make_loop(people.site_a, people.engineer, name="Other", y_point="Z9.T")
     c = client_for(people.engineer)
     data = csv_bytes("fine", tmp_path)
-    r = c.post(
-        f"/loops/{loop.pk}/trends/", {"file": SimpleUploadedFile("f.csv", data)}, follow=True
-    )
-    assert "Z9.T" in r.content.decode() and not LoopTrend.objects.exists()
+    r = c.post(f"/loops/{loop.pk}/trends/", {"file": SimpleUploadedFile("f.csv", data)})
+    assert r.status_code == 302
+    row = watching.take_figures(LoopTrend.objects.get(loop=loop).pk)
+    assert row.state == "failed" and "Z9.T" in row.error["message"] and row.health is None
+    page = c.get(f"/loops/{loop.pk}/").content.decode()
+    assert 'data-state="failed"' in page and "Z9.T" in page
 
 
 def test_api_attaches_a_trend(people, tmp_path):
@@ -204,8 +211,10 @@ def test_api_attaches_a_trend(people, tmp_path):
         f"/api/loops/{loop.pk}/trends/",
         {"file": SimpleUploadedFile("s.csv", csv_bytes("saturated", tmp_path))},
     )
-    assert r.status_code == 201 and r.json()["health"]["saturated"] > 0.5
-    assert len(client_for(people.viewer).get(f"/api/loops/{loop.pk}/trends/").json()) == 1
+    assert r.status_code == 201 and r.json()["state"] == "pending"
+    watching.take_figures(r.json()["id"])  # the worker's task
+    (got,) = client_for(people.viewer).get(f"/api/loops/{loop.pk}/trends/").json()
+    assert got["state"] == "done" and got["health"]["saturated"] > 0.5
 
 
 # --------------------------------------------------------------------------- the league
@@ -303,15 +312,15 @@ def test_applied_records_the_change_and_shows_before_and_after(people, tmp_path)
     assert change.before["kp"] == 8.0 and change.after["ti"] == 900.0
     assert change.recorded_by == people.engineer and change.applied_at == moment
     from assessment.measured.loop_synthetic import simulate, write_csv
-    from webapp.loops import watching
 
     signals = simulate("fine", days=1)
     path = write_csv(
         tmp_path / "after.csv", signals, points=POINTS, start=moment + timedelta(hours=1)
     )
-    watching.attach_upload(
+    after = watching.attach_upload(
         loop, SimpleUploadedFile("after.csv", path.read_bytes()), people.engineer
     )
+    watching.take_figures(after.pk)
     page = c.get(f"/loops/{loop.pk}/").content.decode()
     assert "before (oscillating.csv)" in page and "after (after.csv)" in page
     from webapp.loops.applied import before_after
@@ -510,6 +519,8 @@ def test_editing_a_loops_band_takes_its_trends_figures_again(people, tmp_path):
     assert r.status_code == 302
     loop.refresh_from_db()
     row.refresh_from_db()
+    assert row.state == "pending"
+    row = watching.take_figures(row.pk)  # the worker's task
     assert loop.band == 0.01 and loop.equipment == "AHU-1 new"
     assert loop.controller["kp"] == 8.0  # parameters change only by a recorded change
     assert row.health["outside_band"] > narrow

@@ -24,6 +24,10 @@ from webapp.sites.models import Site
 
 
 class LoopTrendSerializer(serializers.ModelSerializer):
+    state = serializers.ReadOnlyField(
+        help_text="pending (a worker takes its health figures), done or failed (see error)"
+    )
+
     class Meta:
         model = LoopTrend
         fields = [
@@ -33,6 +37,7 @@ class LoopTrendSerializer(serializers.ModelSerializer):
             "sha256",
             "start",
             "stop",
+            "state",
             "health",
             "error",
             "trend",
@@ -181,7 +186,8 @@ class LoopViewSet(viewsets.ModelViewSet):
     @action(detail=True, methods=["post", "get"])
     def trends(self, request, pk=None):
         """GET: the loop's trends with their health figures; POST (file, optional name): a
-        trend CSV read by the loop's points, its health figures taken."""
+        trend CSV stored for the loop (201, state pending); a worker reads it by the loop's
+        points and takes its health figures (state done), or says why it cannot (failed)."""
         loop = self.get_object()
         if request.method == "GET":
             return Response(LoopTrendSerializer(loop.trends.all(), many=True).data)

@@ -73,7 +73,8 @@ class Loop(models.Model):
 
 class LoopTrend(models.Model):
     """A trend log attached to a loop, its bytes kept by sha256 (``assessments.blobs``), read
-    by the loop's point names; ``health`` holds the figures of ``assessment.measured.health``."""
+    by the loop's point names; ``health`` holds the figures of ``assessment.measured.health``,
+    taken by a worker: neither ``health`` nor ``error`` while it is pending."""
 
     loop = models.ForeignKey(Loop, on_delete=models.CASCADE, related_name="trends")
     trend = models.ForeignKey(
@@ -94,6 +95,13 @@ class LoopTrend(models.Model):
 
     class Meta:
         ordering = ["-created_at"]
+
+    @property
+    def state(self) -> str:
+        """pending (a worker takes its figures), done, or failed (``error`` says why)."""
+        if self.error:
+            return "failed"
+        return "done" if self.health else "pending"
 
 
 class Trigger(models.TextChoices):

@@ -153,7 +153,7 @@ def loop_edit(request, pk: int):
             loop.save(update_fields=["on_new_trend", "on_change"])
             for row in loop.trends.all():
                 watching.refigure(row)
-            messages.success(request, "The loop was saved; its trends' figures were taken again.")
+            messages.success(request, "The loop was saved; its trends' figures are taken again.")
             return redirect("loop", pk=loop.pk)
     context = _form_context(loop.site, values, errors)
     context["loop"] = loop
@@ -198,6 +198,7 @@ def loop_detail(request, pk: int):
     loop = loop_for(request.user, pk)
     changes = [applied.before_after(loop, c) for c in loop.changes.all()]
     runs = list(loop.runs.select_related("assessment"))
+    trends = list(loop.trends.all())
     return render(
         request,
         "loops/detail.html",
@@ -207,7 +208,9 @@ def loop_detail(request, pk: int):
             "flat": records.flat(loop),
             "history": history(loop),
             "changes": changes,
-            "latest": next((t for t in loop.trends.all() if t.health), None),
+            "latest": next((t for t in trends if t.health), None),
+            "trends": trends,
+            "pending": any(t.state == "pending" for t in trends),
             "runs": runs,
             "due": schedule.due(loop, timezone.now()),
             "trigger_labels": dict(Trigger.choices),
@@ -238,10 +241,7 @@ def loop_trend(request, pk: int):
     except UploadError as exc:
         messages.error(request, f"The trend was not attached: {exc.message}")
     else:
-        if row.error:
-            messages.error(request, f"{row.name} was attached; {row.error['message']}")
-        else:
-            messages.success(request, f"{row.name} was attached and its health figures taken.")
+        messages.success(request, f"{row.name} was attached; a worker takes its health figures.")
     return redirect("loop", pk=loop.pk)
 
 
