@@ -63,12 +63,29 @@ COLUMNS = (
     ("assessed_at", "assessed"),
 )
 
+HEADINGS = dict(COLUMNS)
+
+#: The figures whose course over time a sparkline shows: the health figures over the loop's
+#: trends (in the order of their data), eta and the improvement over its finished runs.
+HEALTH_FIGURES = (
+    "mean_abs_error",
+    "outside_band",
+    "oscillation_index",
+    "reversals_per_hour",
+    "travel_per_hour",
+    "saturated",
+    "rise_time",
+)
+RUN_FIGURES = ("eta_mean", "eta_worst", "improvement")
+
 
 @dataclass
 class Row:
+    """A loop's row: its values (``COLUMNS``) and each figure's values over time (``HISTORY``)."""
+
     loop: Loop
     values: dict
-    history: list[float]
+    history: dict[str, list[float]]
 
     def __getitem__(self, key):
         return self.values[key]
@@ -128,14 +145,19 @@ def status_of(health, assessed, newest, now) -> str:
     return ""
 
 
-def loops_of(site, *, equipment: str = "", tag: str = ""):
-    qs = Loop.objects.filter(site=site).prefetch_related(
+def _with_history(qs):
+    """The loops with their trends and runs, oldest first (as ``row_of`` reads them)."""
+    return qs.prefetch_related(
         Prefetch("trends", queryset=LoopTrend.objects.order_by("created_at")),
         Prefetch(
             "runs",
             queryset=LoopAssessment.objects.select_related("assessment").order_by("created_at"),
         ),
     )
+
+
+def loops_of(site, *, equipment: str = "", tag: str = ""):
+    qs = _with_history(Loop.objects.filter(site=site))
     if equipment:
         qs = qs.filter(equipment__icontains=equipment)
     loops = list(qs)
@@ -170,25 +192,18 @@ def row_of(loop: Loop, now) -> Row:
         "reasons": reasons,
         "score": round(_score(health, figures["eta_mean"]), 4),
         **figures,
-        **{
-            k: h.get(k)
-            for k in (
-                "mean_abs_error",
-                "outside_band",
-                "oscillation_index",
-                "reversals_per_hour",
-                "travel_per_hour",
-                "saturated",
-                "rise_time",
-            )
-        },
+        **{k: h.get(k) for k in HEALTH_FIGURES},
         "trend_stop": latest.stop.isoformat() if latest and latest.stop else None,
         "assessed_at": assessed.finished_at.isoformat()
         if assessed and assessed.finished_at
         else None,
     }
-    history = [float(t.health.get("mean_abs_error") or 0.0) for t in trends][-20:]
-    return Row(loop, values, history)
+    return Row(loop, values, history_of(trends, done))
+
+
+def loop_row(loop: Loop, now) -> Row:
+    """One loop's row as the league gives it (for the loop's page)."""
+    return row_of(_with_history(Loop.objects.filter(pk=loop.pk)).get(), now)
 
 
 def league(site, *, equipment: str = "", tag: str = "", now=None) -> list[Row]:
@@ -201,8 +216,28 @@ def league(site, *, equipment: str = "", tag: str = "", now=None) -> list[Row]:
     return rows
 
 
+#: The last values a sparkline shows at most.
+HISTORY = 20
+
+
+def history_of(trends: list[LoopTrend], done: list) -> dict[str, list[float]]:
+    """Each figure's finite values over time: the health figures of ``trends`` (those with
+    figures) by the start of their data, eta and the improvement of the finished assessments
+    ``done`` in the order they ran; the last ``HISTORY`` of each."""
+    by_time = sorted(trends, key=lambda t: (t.start or t.created_at, t.created_at))
+    out = {
+        key: [v for t in by_time if (v := _finite((t.health or {}).get(key))) is not None]
+        for key in HEALTH_FIGURES
+    }
+    runs = [assessment_figures(a) for a in done]
+    for key in RUN_FIGURES:
+        out[key] = [v for f in runs if (v := f[key]) is not None]
+    return {key: values[-HISTORY:] for key, values in out.items()}
+
+
 def sparkline(values: list[float], *, width: int = 80, height: int = 18) -> str:
-    """The points of an SVG polyline of ``values`` (empty with fewer than two)."""
+    """The points of an SVG polyline of ``values``, oldest left, the largest value on top
+    (empty with fewer than two)."""
     if len(values) < 2:
         return ""
     lo, hi = min(values), max(values)
@@ -228,16 +263,26 @@ SHOWN = (
 )
 
 
-def cells(row: Row) -> list[str]:
-    """The figure columns of a row as the page shows them (formatted once, not per filter)."""
-    out = []
-    for key, how in SHOWN:
-        value = row.values[key]
-        if value is None:
-            out.append("")
-        else:
-            out.append(wording.percent(value) if how == "pct" else wording.num(value, how))
-    return out
+def shown(value, how) -> str:
+    """A figure as the pages show it: with ``how`` digits, or "pct" as a percentage."""
+    if value is None:
+        return ""
+    return wording.percent(value) if how == "pct" else wording.num(value, how)
+
+
+def cells(row: Row) -> list[dict]:
+    """The figure columns of a row as the page shows them (formatted once, not per filter):
+    {"key", "text", "spark" (the points of its sparkline, empty without two values), "n"}."""
+    return [
+        {
+            "key": key,
+            "label": HEADINGS[key],
+            "text": shown(row.values[key], how),
+            "spark": sparkline(row.history.get(key, [])),
+            "n": len(row.history.get(key, [])),
+        }
+        for key, how in SHOWN
+    ]
 
 
 def table(rows: list[Row]) -> list[dict]:

@@ -45,7 +45,6 @@ def league_page(request):
     site, rows, equipment, tag = _rows(request)
     tags = sorted({t for tags in site.loops.values_list("tags", flat=True) for t in tags})
     for row in rows:
-        row.spark = league.sparkline(row.history)
         row.cells = league.cells(row)
     return render(
         request,
@@ -211,6 +210,7 @@ def loop_detail(request, pk: int):
             "latest": next((t for t in trends if t.health), None),
             "trends": trends,
             "pending": any(t.state == "pending" for t in trends),
+            "figures": league.cells(league.loop_row(loop, timezone.now())),
             "runs": runs,
             "due": schedule.due(loop, timezone.now()),
             "trigger_labels": dict(Trigger.choices),
