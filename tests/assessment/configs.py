@@ -2,10 +2,21 @@
 
 from __future__ import annotations
 
+import copy
 
-def fopdt_config(n: int = 4, *, name: str = "FOPDT loop", evaluations: int = 30) -> dict:
-    """A fast config on the bundled first-order-plus-dead-time model (~50 ms per scenario)."""
-    return {
+#: The suggestion's checks at a test's scale: a holdout of 6 points and a falsification search
+#: of 30 runs. The defaults (50 points, 200 runs) cost the summary of a 2-scenario FOPDT run
+#: 4.1 s CPU against 0.6 s; the tests of the checks themselves ask for their own sizes.
+LEAN_SUGGESTION = {"holdout": {"n_points": 6}, "falsification": {"evaluations": 30}}
+
+
+def fopdt_config(
+    n: int = 4, *, name: str = "FOPDT loop", evaluations: int = 30, lean: bool = True
+) -> dict:
+    """A fast config on the bundled first-order-plus-dead-time model (~50 ms per scenario);
+    with ``lean`` the suggestion's checks at a test's scale (:data:`LEAN_SUGGESTION`), else
+    at their defaults."""
+    config = {
         "name": name,
         "system": {"model": "fopdt", "y": "y", "u": "u"},
         "controller": {"type": "pid", "kp": 1.0, "ti": 100.0},
@@ -23,6 +34,9 @@ def fopdt_config(n: int = 4, *, name: str = "FOPDT loop", evaluations: int = 30)
             "reference": {"max_evaluations": evaluations},
         },
     }
+    if lean:
+        config["suggestion"] = copy.deepcopy(LEAN_SUGGESTION)
+    return config
 
 
 def bacnet_config(port: int, *, window: float = 100.0, n: int = 4, **controller) -> dict:

@@ -6,6 +6,8 @@ import copy
 
 import pytest
 
+from tests.assessment.configs import LEAN_SUGGESTION
+
 
 @pytest.fixture(scope="session")
 def fopdt_fmu():
@@ -49,6 +51,7 @@ def fopdt_loop(fmu) -> dict:
                 "max_evaluations": 60,
             },
         },
+        "suggestion": copy.deepcopy(LEAN_SUGGESTION),
     }
 
 

@@ -50,7 +50,8 @@ def loop(fmu, y, u, r0, r1, *, kp, ti, action="direct", n=2, **system) -> dict:
                 "step": 1.0,
                 "reference": {"max_evaluations": 10},
             },
-            "suggestion": {"holdout": {"n_points": 3}},
+            # The suggestion is not what these tests are about: a small holdout, no search.
+            "suggestion": {"holdout": {"n_points": 3}, "falsification": {"evaluations": 0}},
         }
     )
 
@@ -180,7 +181,7 @@ def test_refused_derivative_evaluations_pass_and_are_summarised_not_printed(
         built_fmu("medium"), "y", "u", (2.2, 2.4), (1.4, 1.6), kp=50.0, ti=60.0,
         action="reverse", fmi_type="me",
     )  # fmt: skip
-    config["suggestion"] = {"holdout": {"n_points": 0}}
+    config["suggestion"] = {"holdout": {"n_points": 0}, "falsification": {"evaluations": 0}}
     code, out = run(tmp_path, config)
     assert code == EXIT_OK
     document = json.loads((out / "results.json").read_text())

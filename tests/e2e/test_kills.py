@@ -42,9 +42,9 @@ WATCHDOG = {"LOOPCHECK_LEASE_S": f"{LEASE_S:g}", "LOOPCHECK_SWEEP_S": f"{SWEEP_S
 RECOVERY_S = 120  # every run ends within 2 minutes of the worker's restart
 
 
-def new_run(people, n: int, name: str) -> Assessment:
+def new_run(people, n: int, name: str, *, lean: bool = True) -> Assessment:
     return Assessment.objects.create(
-        site=people.site_a, name=name, config=fopdt_config(n, evaluations=120)
+        site=people.site_a, name=name, config=fopdt_config(n, evaluations=120, lean=lean)
     )
 
 
@@ -114,7 +114,8 @@ def test_killed_during_the_batches(people_tx, worker):
 
 
 def test_killed_during_the_summary(people_tx, worker):
-    a = new_run(people_tx, 4, "killed in summary")
+    # The suggestion's checks at their defaults: a summary long enough to be killed under way.
+    a = new_run(people_tx, 4, "killed in summary", lean=False)
     worker.start()
     workflow.start(a)
     wait_for(

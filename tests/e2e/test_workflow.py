@@ -54,7 +54,8 @@ def wait_done(pk: int, timeout: float = 120.0) -> Assessment:
 
 def test_api_run_completes_and_matches_the_pipeline(people_tx, worker):
     api = api_for(people_tx.engineer)
-    config = fopdt_config(6)
+    # The suggestion's checks at their defaults: batches big enough to fan out to helpers.
+    config = fopdt_config(6, lean=False)
     created = api.post(
         "/api/assessments/",
         {"site": people_tx.site_a.pk, "config": config, "start": True},
