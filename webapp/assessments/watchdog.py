@@ -213,7 +213,7 @@ def _summary_lost(
         if summary.done or summary.beat_at >= silent:
             return []
         if summary.resent >= MAX_RESENDS:
-            return [_fail_lost(a, "the summary", summary.resent + 1, now)]
+            return [fail_lost(a, "the summary", summary.resent + 1, now)]
         updated = TaskLease.objects.filter(pk=summary.pk, beat_at=summary.beat_at).update(
             resent=summary.resent + 1, beat_at=now, holder=""
         )
@@ -225,7 +225,7 @@ def _summary_lost(
     return [f"assessment {a.pk}: summary sent again"]
 
 
-def _fail_lost(a: Assessment, what: str, times: int, now: datetime) -> str:
+def fail_lost(a: Assessment, what: str, times: int, now: datetime) -> str:
     """Fail a run whose task of ``what`` was lost ``times`` times, with that reason."""
     error = {
         "code": "tasks_lost",
@@ -245,7 +245,7 @@ def _resend(a: Assessment, lease: TaskLease, now: datetime, *, count: bool) -> s
     if len(lease.indices) == 1:
         span = f"scenario {lease.indices[0]}"
     if count and lease.resent >= MAX_RESENDS:
-        return _fail_lost(a, span, lease.resent + 1, now)
+        return fail_lost(a, span, lease.resent + 1, now)
     # The lost delivery no longer holds it; the next sweep waits LEASE_S from now.
     updated = TaskLease.objects.filter(pk=lease.pk, beat_at=lease.beat_at).update(
         resent=lease.resent + int(count), beat_at=now, holder=""
@@ -260,7 +260,9 @@ def _resend(a: Assessment, lease: TaskLease, now: datetime, *, count: bool) -> s
 
 #: The tasks whose lease a thread of the process that runs them renews every BEAT_S: their
 #: lease goes silent when that process dies, not while it works without a progress hook.
-RENEWED = (sending.SUMMARY,)
+#: Each takes (assessment_id, token) first and holds the run's summary lease; other apps add
+#: theirs (the live runs' finish, which summarizes).
+RENEWED = [sending.SUMMARY]
 _renewals: dict[str, tuple[threading.Event, int, str]] = {}
 
 

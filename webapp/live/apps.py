@@ -21,3 +21,6 @@ class LiveConfig(AppConfig):
         # The workers' watchdog finds sessions whose worker was lost.
         if watch.sweep not in watchdog.ALSO:
             watchdog.ALSO.append(watch.sweep)
+        # The finish of a live run summarizes it: it holds the run's summary lease.
+        if watch.FINISH not in watchdog.RENEWED:
+            watchdog.RENEWED.append(watch.FINISH)

@@ -177,11 +177,15 @@ def run_session(assessment: Assessment, session_id: int, attempt: int) -> live.L
         replay = [float(row[4]) for row in trajectory_rows(session)]
     scenario = assessment.plan[session.index]
     config = blobs.localize(assessment.resolved_config, assessment)  # this host's FMU copy
+    store = livestore.store()
+    # This process holds the lease while it supervises the loop (the loop renews it too):
+    # it lapses LEASE_S after both are gone, and the watchdog then ends the session.
+    store.renew(session_id, attempt, create=True)
     # The loop in the child talks to the store itself, so this sandbox keeps the network.
     box = sandbox.Sandbox(dataclasses.replace(sandbox.Limits.from_env(), network=True))
     try:
         args = (config, scenario, session.pk, attempt, replay, settings.REDIS_URL)
-        outcome, info = box.call(drive, *args)
+        outcome, info = box.call(drive, *args, should_stop=_renewing(store, session_id, attempt))
     except sandbox.SandboxError as exc:
         outcome, info = _abandoned(session, attempt, exc.to_dict()), None
     finally:
@@ -200,6 +204,20 @@ def run_session(assessment: Assessment, session_id: int, attempt: int) -> live.L
         store_part(assessment.pk, session.index, TESTED, outcome.tested)
         try_combine(assessment, session.index)
     return outcome
+
+
+def _renewing(store: livestore.LiveStore, sid: int, attempt: int):
+    """A sandbox's ``should_stop``, asked every 2 s while the loop runs: renews the lease of
+    the session's loop, never stops it."""
+
+    def renew() -> bool:
+        try:
+            store.renew(sid, attempt)
+        except Exception:  # noqa: BLE001 - the loop renews it too; the next ask tries again
+            log.debug("could not renew the lease of session %s", sid, exc_info=True)
+        return False
+
+    return renew
 
 
 def drive(
@@ -243,13 +261,20 @@ def run_references(assessment: Assessment, indices: Iterable[int]) -> int:
         ).values_list("index", flat=True)
     )
     ran = 0
+    store = livestore.store()
+
+    def hold() -> bool:  # asked every 2 s while a reference is optimised
+        store.hold_references(assessment.pk)
+        return False
+
     for index in indices:
         if index in done:
             continue
+        hold()  # while it lasts, the watchdog does not finish the run without this reference
         config = blobs.localize(assessment.resolved_config, assessment)
         scenario = assessment.plan[index]
         try:  # FMU code: in this process's sandbox, like the scenarios of other runs
-            part = sandbox.shared().call(pipeline.run_reference, config, scenario)
+            part = sandbox.shared().call(pipeline.run_reference, config, scenario, should_stop=hold)
         except sandbox.SandboxError as exc:
             part = pipeline.failed_result(scenario, exc)
         store_part(assessment.pk, index, REFERENCE, part)
@@ -269,6 +294,14 @@ def finish(assessment: Assessment) -> bool:
     stored = set(
         ScenarioResult.objects.filter(assessment=assessment).values_list("index", flat=True)
     )
+    kept = set(
+        ScenarioPart.objects.filter(assessment=assessment, kind=REFERENCE).values_list(
+            "index", flat=True
+        )
+    )
+    # A reference whose task was lost (its worker killed, a Redis restarted) is optimised
+    # here, so that no scenario ends without its reference.
+    run_references(assessment, [s.index for s in sessions if s.index not in stored | kept])
     for s in sessions:
         if s.index in stored or try_combine(assessment, s.index):
             continue

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -29,12 +30,14 @@ from django.conf import settings
 
 from assessment.loop import live
 
-#: Seconds the lease of a running loop lasts; it is renewed at every step and while waiting.
-LEASE_S = 15
+#: Seconds the lease of a running loop lasts, as every task's lease (LOOPCHECK_LEASE_S): the
+#: loop renews it at every step and while it waits, the worker process that supervises the
+#: loop every few seconds (``flow.run_session``), so it lapses only when both are gone.
+LEASE_S = max(1, math.ceil(settings.LEASE_S))  # whole seconds: Redis's EX takes no fraction
 #: Seconds the keys of an ended session are kept in the store (the database keeps the rest).
 KEEP_S = 24 * 3600
 #: Longest single wait of the loop, so that it renews its lease and notices a restart.
-CHUNK_S = 2.0
+CHUNK_S = min(2.0, LEASE_S / 3)
 ACCEPTING = (live.WAITING, live.RUNNING)
 
 
@@ -91,6 +94,20 @@ class LiveStore:
 
     def alive(self, sid: int) -> bool:
         """Whether a loop holds the session's lease."""
+        raise NotImplementedError
+
+    def renew(self, sid: int, attempt: int, *, create: bool = False) -> None:
+        """Renew the lease of the session's loop for LEASE_S; ``create``: also when there is
+        none (the loop starts), else only while it exists (an ended loop's stays gone)."""
+        raise NotImplementedError
+
+    def hold_references(self, assessment_id: int) -> None:
+        """The lease of a task optimising references of the assessment, for LEASE_S (it
+        lapses by itself: tasks of several batches may hold it at once)."""
+        raise NotImplementedError
+
+    def references_held(self, assessment_id: int) -> bool:
+        """Whether a task optimising references of the assessment is alive."""
         raise NotImplementedError
 
     def discard(self, sid: int) -> None:
@@ -311,6 +328,20 @@ class RedisStore(LiveStore):
     def alive(self, sid):
         _, p = self._keys(sid)
         return bool(self.r.exists(f"{p}:lease"))
+
+    def renew(self, sid, attempt, *, create=False):
+        _, p = self._keys(sid)
+        self.r.set(f"{p}:lease", attempt, ex=LEASE_S, xx=not create)
+
+    @staticmethod
+    def _references_key(assessment_id: int) -> str:
+        return f"loopcheck:live:references:{assessment_id}"
+
+    def hold_references(self, assessment_id):
+        self.r.set(self._references_key(assessment_id), 1, ex=LEASE_S)
+
+    def references_held(self, assessment_id):
+        return bool(self.r.exists(self._references_key(assessment_id)))
 
     def discard(self, sid):
         h, p = self._keys(sid)
