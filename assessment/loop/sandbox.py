@@ -81,6 +81,7 @@ class Limits:
 
 _SLOTS: ctypes.Array | None = None  # shared with the parent, in a sandboxed process only
 _GUARD: ctypes.CDLL | None = None
+_CONN: Connection | None = None  # the pipe to the parent, in a sandboxed process only
 
 
 def _guard_library() -> ctypes.CDLL | None:
@@ -111,6 +112,16 @@ def beat(t: float | None = None) -> None:
         if t is not None:
             slots[0] = t
         slots[1] += 1
+
+
+def report(message: Any) -> None:
+    """Send ``message`` (picklable) to the parent while a call runs: the ``on_report`` of
+    :meth:`Sandbox.call` gets it there (e.g. a calibration's progress). It counts as progress.
+    Outside a sandbox nothing happens."""
+    conn = _CONN
+    if conn is not None:
+        beat()
+        conn.send(("report", message))
 
 
 def guard_step(instance: int, address: int, *, fmi3: bool) -> int:
@@ -163,7 +174,7 @@ def _die_with_parent() -> None:
 
 
 def _child(conn: Connection, slots: ctypes.Array, limits: Limits, parent: int) -> None:
-    global _SLOTS
+    global _SLOTS, _CONN
     for sig in (signal.SIGTERM, signal.SIGINT, signal.SIGHUP, signal.SIGQUIT, signal.SIGUSR1):
         signal.signal(sig, signal.SIG_DFL)
     faulthandler.disable()  # the parent names the crash; no traceback of the caller's frames
@@ -173,7 +184,7 @@ def _child(conn: Connection, slots: ctypes.Array, limits: Limits, parent: int) -
     _set_limits(limits)
     if not limits.network:
         _no_network()
-    _SLOTS = slots
+    _SLOTS, _CONN = slots, conn
     lib = _guard_library()
     if lib is not None:
         lib.lc_guard_attach(ctypes.addressof(slots))
@@ -310,30 +321,51 @@ class Sandbox:
             return self._memory_error(kill=True)
         return None
 
-    def receive(self) -> list:
-        """The results of the call submitted; raises SandboxError when the child died of
-        it, or the exception the call raised."""
+    def _next(self) -> tuple[str, Any]:
+        """The child's next message; SandboxError when it died."""
         assert self.conn is not None
         try:
-            status, value = self.conn.recv()
+            return self.conn.recv()
         except (EOFError, OSError):
             raise self._death() from None
+
+    def _reply(self, status: str, value: Any) -> list:
         if status == "ok":
             return value
         if status == "memory":
             raise self._memory_error(kill=True)
         raise value
 
-    def call(self, fn: Callable, *args: Any, should_stop: Callable[[], bool] | None = None):
+    def receive(self) -> list:
+        """The results of the call submitted; raises SandboxError when the child died of
+        it, or the exception the call raised (reports on the way are dropped)."""
+        status, value = self._next()
+        while status == "report":
+            status, value = self._next()
+        return self._reply(status, value)
+
+    def call(
+        self,
+        fn: Callable,
+        *args: Any,
+        should_stop: Callable[[], bool] | None = None,
+        on_report: Callable[[Any], None] | None = None,
+    ):
         """``fn(*args)`` in the child. ``should_stop``, asked every 2 s, kills the child and
-        raises Cancelled when it returns true."""
+        raises Cancelled when it returns true. ``on_report`` gets each :func:`report` of the
+        call, here in the parent; what it raises kills the child and ends the call."""
         self.submit(fn, [args])
         asked = time.monotonic()
         try:
             while True:
                 assert self.conn is not None
                 if wait([self.conn], timeout=POLL_S):
-                    break
+                    status, value = self._next()
+                    if status != "report":
+                        break
+                    if on_report is not None:
+                        on_report(value)
+                    continue
                 error = self.check()
                 if error is not None:
                     raise error
@@ -346,7 +378,7 @@ class Sandbox:
             # abandoned call running.
             self.kill()
             raise
-        return self.receive()[0]
+        return self._reply(status, value)[0]
 
     def map(self, fn: Callable, *iterables: Sequence) -> list:
         """``list(map(fn, *iterables))`` in the child (the summary's re-simulations)."""

@@ -204,11 +204,17 @@ class _Progress:
 
 
 def run(pk: int) -> None:
-    """Run calibration ``pk`` in this process: load, calibrate, store the result and the fit
-    figure; a config or simulation problem fails it with its message. Runs FMU code: in a
-    worker (``measured/tasks.py``), so the engine's calibration loads there only."""
-    # The engine's calibration (FMU code) loads in the worker that runs this, never the web
-    from assessment.measured.calibration import calibrate, simulated_series
+    """Run calibration ``pk``: load its setup here, calibrate in a sandbox (a supervised child
+    process: an FMU that crashes, hangs or exceeds a limit fails the calibration with the
+    reason, and this process goes on), store the result and the fit figure; a config or
+    simulation problem fails it with its message. In a worker (``measured/tasks.py``): the
+    web process never loads the sandbox's FMU code."""
+    # FMU code: in workers only. The child's modules load here, before the sandbox forks: an
+    # import of seconds there (scipy's optimisers) would look like a hung FMU.
+    import scipy.optimize  # noqa: F401
+
+    from assessment.loop import sandbox
+    from assessment.measured import calibration as _engine  # noqa: F401
     from assessment.measured.calibration_report import fit_figure
 
     calibration = Calibration.objects.select_related("trend__system_model").get(pk=pk)
@@ -217,12 +223,13 @@ def run(pk: int) -> None:
     Calibration.objects.filter(pk=pk, status__in=ACTIVE).update(
         status=CalibrationStatus.RUNNING, started_at=timezone.now()
     )
+    box = sandbox.Sandbox()
     try:
         setup = load_calibration(engine_config(calibration.trend, calibration.request))
-        result = calibrate(setup, progress=_Progress(pk, setup))
-        values = {name: p["value"] for name, p in result["parameters"].items()}
         zone = clock.zone_of(calibration.site).key  # the pages show the site's time
-        figure = fit_figure(setup, simulated_series(setup, values), result, zone=zone)
+        # The progress comes back from the child as reports; a cancel seen there kills it.
+        result, simulated = box.call(calibrate_job, setup, on_report=_Progress(pk, setup))
+        figure = figure_json(fit_figure(setup, simulated, result, zone=zone))
     except Cancelled:
         return
     except ConfigError as exc:
@@ -235,6 +242,8 @@ def run(pk: int) -> None:
         message = getattr(exc, "message", None) or str(exc)
         _fail(pk, {"code": getattr(exc, "code", "calibration_failed"), "message": message})
         return
+    finally:
+        box.close()
     result = json_ready(result)
     result.pop("fmu", None)  # a path of the worker host
     result["config"]["fmu"] = calibration.trend.system_model.original_filename
@@ -242,10 +251,21 @@ def run(pk: int) -> None:
     Calibration.objects.filter(pk=pk, status=CalibrationStatus.RUNNING).update(
         status=CalibrationStatus.DONE,
         result=result,
-        figure=figure_json(figure),
+        figure=figure,
         progress={"percent": 100.0, "phase": "done", "evaluations": result["simulations"]},
         finished_at=timezone.now(),
     )
+
+
+def calibrate_job(setup) -> tuple[dict, dict]:
+    """The calibration of ``setup`` and the simulated series at its values, run in the
+    sandbox's child: its progress goes to the parent as the sandbox's reports."""
+    from assessment.loop import sandbox  # FMU code: in workers only
+    from assessment.measured.calibration import calibrate, simulated_series
+
+    result = calibrate(setup, progress=sandbox.report)
+    values = {name: p["value"] for name, p in result["parameters"].items()}
+    return result, simulated_series(setup, values)
 
 
 def json_ready(value):
