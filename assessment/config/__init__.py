@@ -6,6 +6,7 @@ __all__ = [
     "cost",
     "jsonguard",
     "loading",
+    "magnitudes",
     "proposals",
     "requirements",
     "schema_rules",

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from assessment.config import cost, jsonguard
+from assessment.config import cost, jsonguard, magnitudes
 from assessment.config.requirements import interface_issue, role_issue
 from assessment.config.schema_rules import (  # noqa: F401 - schema and fill_defaults are the API
     SCHEMA_PATH,
@@ -629,7 +629,8 @@ def model_issues(cfg: Config) -> list[ConfigIssue]:
         issue = role_issue(info, pointer, name)
         if issue is not None:
             issues.append(issue)
-    return issues + parameter_range_issues(info, cfg.system.parameters)
+    issues += parameter_range_issues(info, cfg.system.parameters)
+    return issues + magnitudes.config_issues(cfg.data, info)
 
 
 def parameter_range_issues(info: ModelInfo, parameters: Mapping[str, Any]) -> list[ConfigIssue]:

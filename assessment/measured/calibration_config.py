@@ -20,6 +20,7 @@ from typing import Any
 
 import jsonschema
 
+from assessment.config import magnitudes
 from assessment.config.schema_rules import fill as _fill
 from assessment.config.schema_rules import issue_from as _issue_from
 from assessment.errors import ConfigError, ConfigIssue, FmuError
@@ -205,6 +206,15 @@ def _tuner_issues(i: int, tuner: dict, data: dict, info: ModelInfo) -> list[Conf
         issues.append(ConfigIssue(f"/tuners/{i}/bounds", "the range high - low is not finite"))
         return issues
     issues += _declared_range_issues(i, tuner, low, high, info)
+    v = info.variable(tuner["name"])
+    issues += [
+        x
+        for x in (
+            magnitudes.issue(f"/tuners/{i}/bounds/{j}", b, v, info)
+            for j, b in enumerate((low, high))
+        )
+        if x is not None
+    ]
     try:
         start = _start(tuner, data, info)
     except ValueError:

@@ -48,6 +48,18 @@ def test_bounds_whose_range_is_not_finite_are_refused(config):
     assert issues(config) == {"/tuners/1/bounds": "the range high - low is not finite"}
 
 
+def test_bounds_of_a_non_physical_magnitude_are_refused_where_no_range_is_declared(config):
+    # Q_nom (W) starts at 45 kW and declares no min or max: at most 1e9 times that.
+    config["tuners"][1]["bounds"] = [-1e307, 1e307]
+    got = issues(config)
+    assert set(got) == {"/tuners/1/bounds/0", "/tuners/1/bounds/1"}
+    assert "-1e+307 is not a physical value of 'Q_nom'" in got["/tuners/1/bounds/0"]
+    assert "declares no min for it" in got["/tuners/1/bounds/0"]
+    assert "declares no max for it" in got["/tuners/1/bounds/1"]
+    config["tuners"][1]["bounds"] = [1e3, 1e13]  # a heat flow of 10 TW: still a magnitude
+    assert len(load_calibration(config).tuners) == 4
+
+
 def test_bounds_outside_the_declared_range_are_refused(config):
     # The bundled models declare no range of a parameter: the reheater's description with
     # V_flow_max declared within [4e-4, 9e-4] m3/s.

@@ -180,3 +180,37 @@ def test_a_calibration_request_gives_a_setup_or_issues_at_pointers(problem, data
         for c in setup.classes:
             assert c.start < c.stop and c.start < last and c.stop > first
         assert setup.data["max_evaluations"] <= 20000
+
+
+#: Bounds of any magnitude: the limit of a tuner without a declared range is 1e9 times the
+#: larger of 1 and its declared start (assessment/config/magnitudes.py).
+MAGNITUDES = st.one_of(
+    st.floats(min_value=-1e308, max_value=1e308, allow_nan=False),
+    st.sampled_from([4.5e13, 4.5e13 * (1 + 1e-15), -4.5e13, 1e14, 0.0, 1e307]),
+)
+
+
+@FIXED
+@given(low=MAGNITUDES, high=MAGNITUDES)
+def test_a_tuner_bound_beyond_the_magnitude_limit_is_refused_at_its_pointer(problem, low, high):
+    from assessment.config import magnitudes
+    from assessment.fmi import bundled
+    from assessment.fmi.fmu_description import describe_model
+
+    base = calibration_base(problem)
+    name = base["tuners"][1]["name"]  # Q_nom: declared start 45 kW, no min or max
+    base["tuners"][1] = {"name": name, "bounds": [low, high], "start": None}
+    try:
+        setup = load_calibration(base)
+    except LoopcheckError as exc:
+        setup, issues = None, {i.pointer for i in exc.issues}
+    else:
+        issues = set()
+    most = magnitudes.limit(describe_model(bundled.fmu_path("reheater")).variable(name))
+    ordered = low < high and math.isfinite(high - low)  # else refused as not ordered first
+    for j, bound in enumerate((low, high)):
+        refused = f"/tuners/1/bounds/{j}" in issues
+        assert refused == (ordered and abs(bound) > most), (low, high, issues)
+    if setup is not None:
+        tuner = setup.tuner(name)
+        assert abs(tuner.low) <= most and abs(tuner.high) <= most

@@ -71,3 +71,29 @@ def test_suffix_url_of_a_scenario_answers(api, people):
     response = api.get(f"/api/assessments/{a.pk}/scenarios/0.json")
     assert response.status_code in (200, 404), response.content[:300]
     assert response.status_code != 500
+
+
+@pytest.mark.parametrize(
+    "change, pointer",
+    [
+        (lambda c: c["system"].update(parameters={"K": 1e307}), "/system/parameters/K"),
+        (
+            lambda c: c["doe"]["disturbances"][0].update(value={"min": -1e307, "max": 1.0}),
+            "/doe/disturbances/0/value/min",
+        ),
+        (
+            lambda c: c["simulation"].update(reference={"kp": [0.1, 1e307]}),
+            "/simulation/reference/kp/1",
+        ),
+    ],
+)
+def test_a_non_physical_magnitude_is_a_400_at_its_pointer(api, people, change, pointer):
+    config = fopdt_config(2)
+    change(config)
+    response = api.post(
+        "/api/assessments/", {"site": people.site_a.pk, "config": config}, format="json"
+    )
+    assert response.status_code == 400, response.content[:500]
+    issues = {i["pointer"]: i["message"] for i in response.json()["config"]}
+    assert pointer in issues, issues
+    assert "physical" in issues[pointer]

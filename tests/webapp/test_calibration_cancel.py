@@ -124,6 +124,7 @@ def test_the_lease_is_held_while_the_task_runs(trend, files):  # noqa: F811
 BAD = [
     (lambda r: r["parameters"].update(V_flow_max="fast"), "/parameters/V_flow_max"),
     (lambda r: r["tuners"][1].update(bounds=[-1e308, 1e308]), "/tuners/1/bounds"),
+    (lambda r: r["tuners"][1].update(bounds=[1e4, 1e307]), "/tuners/1/bounds/1"),
     (lambda r: r["tuners"].append(dict(r["tuners"][0])), "/tuners/4/name"),
     (lambda r: r.update(validation={"start": 1e7, "stop": 2e7}), "/validation/start"),
     (lambda r: r.update(warmup=1e12), "/warmup"),
