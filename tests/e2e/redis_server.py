@@ -3,10 +3,12 @@ the shared server)."""
 
 from __future__ import annotations
 
+import contextlib
 import shutil
 import socket
 import subprocess
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 
@@ -53,3 +55,23 @@ class RedisServer:
     def restart(self) -> None:
         self.stop()
         self.start()
+
+
+@contextlib.contextmanager
+def sent_to_own_redis(folder: Path) -> Iterator[RedisServer]:
+    """A RedisServer of the caller's own that this process's Celery app sends to meanwhile.
+
+    A kill test needs one: kombu keeps the unacknowledged tasks of every queue in one hash,
+    so on the shared server any other test's worker (visibility timeout 30 s) would hand a
+    killed worker's tasks out again, and the test would pass without the watchdog."""
+    from tests.webapp.harness import reconfigure
+    from webapp.celery import app
+
+    server = RedisServer(folder).start()
+    before = {k: app.conf[k] for k in ("broker_url", "result_backend")}
+    reconfigure(broker_url=server.url, result_backend=server.url)
+    try:
+        yield server
+    finally:
+        reconfigure(**before)
+        server.stop()

@@ -9,14 +9,13 @@ import time
 import pytest
 
 from tests.assessment import faulty
-from tests.e2e.redis_server import RedisServer
+from tests.e2e.redis_server import sent_to_own_redis
 from tests.webapp.harness import (
     TMP,
     Worker,
     fopdt_config,
     make_system_model,
     purge_queue,
-    reconfigure,
     wait_ended,
     wait_for,
 )
@@ -144,16 +143,8 @@ def hanging(a: Assessment) -> list[int]:
 
 @pytest.fixture()
 def own_redis(tmp_path):
-    from webapp.celery import app
-
-    server = RedisServer(tmp_path / "redis").start()
-    before = {k: app.conf[k] for k in ("broker_url", "result_backend")}
-    reconfigure(broker_url=server.url, result_backend=server.url)
-    try:
+    with sent_to_own_redis(tmp_path / "redis") as server:
         yield server
-    finally:
-        reconfigure(**before)
-        server.stop()
 
 
 def test_a_run_survives_a_redis_restart_that_loses_its_queue(people_tx, own_redis):

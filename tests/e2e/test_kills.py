@@ -3,10 +3,12 @@ each phase of a run (plan, batches, summary) and after a Redis restart that lost
 started again, it finishes the run without anyone's action. Each test prints the time from
 the restart to the run's end.
 
-Redis's own redelivery is out of the way (a visibility timeout of an hour, the default):
-what brings each run back is the watchdog's leases, here with a lease of LEASE_S seconds
-(45 s in production: a recovery then takes up to about LEASE_S + SWEEP_S + a worker's start
-longer)."""
+Redis's own redelivery is out of the way (a visibility timeout of an hour, the default, on a
+redis-server of the module's own: on the shared server any other test's worker hands a killed
+worker's unacknowledged tasks out again after its own 30 s, kombu's unacknowledged tasks being
+one hash for every queue): what brings each run back is the watchdog's leases, here with a
+lease of LEASE_S seconds (45 s in production: a recovery then takes up to about LEASE_S +
+SWEEP_S + a worker's start longer)."""
 
 from __future__ import annotations
 
@@ -18,14 +20,12 @@ import pytest
 import redis
 from django.db import connection
 
-from tests.e2e.redis_server import RedisServer
+from tests.e2e.redis_server import sent_to_own_redis
 from tests.webapp.harness import (
     QUEUE,
-    REDIS_URL,
+    TMP,
     Worker,
     fopdt_config,
-    purge_queue,
-    reconfigure,
     wait_ended,
     wait_for,
 )
@@ -69,15 +69,22 @@ def restart_and_finish(worker: Worker, a: Assessment, phase: str) -> float:
     return took
 
 
+@pytest.fixture(scope="module")
+def module_redis():
+    with sent_to_own_redis(TMP / "kills-redis") as server:
+        yield server
+
+
 @pytest.fixture()
-def worker():
-    purge_queue()
-    w = Worker(concurrency=1, visibility_timeout=3600.0, extra_env=WATCHDOG)
+def worker(module_redis):
+    redis.Redis.from_url(module_redis.url).flushall()
+    env = {"REDIS_URL": module_redis.url, **WATCHDOG}
+    w = Worker(concurrency=1, visibility_timeout=3600.0, extra_env=env)
     yield w
     w.stop()
 
 
-def queue_length(url: str = REDIS_URL) -> int:
+def queue_length(url: str) -> int:
     return redis.Redis.from_url(url).llen(QUEUE)
 
 
@@ -92,7 +99,8 @@ def test_killed_during_the_plan(people_tx, worker):
     lock.execute("BEGIN IMMEDIATE")
     try:
         worker.start()
-        wait_for(lambda: queue_length() == 0, timeout=30, interval=0.05, what="the plan taken")
+        url = worker.env()["REDIS_URL"]
+        wait_for(lambda: queue_length(url) == 0, timeout=30, interval=0.05, what="the plan taken")
         time.sleep(1.0)
         worker.kill()
     finally:
@@ -130,16 +138,8 @@ def test_killed_during_the_summary(people_tx, worker):
 
 @pytest.fixture()
 def own_redis(tmp_path):
-    from webapp.celery import app
-
-    server = RedisServer(tmp_path / "redis").start()
-    before = {k: app.conf[k] for k in ("broker_url", "result_backend")}
-    reconfigure(broker_url=server.url, result_backend=server.url)
-    try:
+    with sent_to_own_redis(tmp_path / "redis") as server:
         yield server
-    finally:
-        reconfigure(**before)
-        server.stop()
 
 
 def test_killed_after_a_redis_restart(people_tx, own_redis):

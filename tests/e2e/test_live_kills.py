@@ -19,10 +19,10 @@ import time
 import pytest
 from rest_framework.authtoken.models import Token
 
-from tests.e2e.redis_server import RedisServer
+from tests.e2e.redis_server import sent_to_own_redis
 from tests.e2e.test_kills import LEASE_S, RECOVERY_S, SWEEP_S, WATCHDOG
 from tests.e2e.test_live import KP, TI, Api, Server, live_config, run_client, sessions, start
-from tests.webapp.harness import QUEUE, TMP, Worker, reconfigure, wait_ended, wait_for
+from tests.webapp.harness import QUEUE, TMP, Worker, wait_ended, wait_for
 from webapp.assessments.models import Assessment, ScenarioResult, Status
 from webapp.live.models import LiveSession, LiveState, ScenarioPart
 
@@ -33,12 +33,12 @@ pytestmark = [pytest.mark.redis, pytest.mark.slow, pytest.mark.django_db(transac
 def workers(django_db_setup, django_db_blocker):
     """A task worker and a live-session worker of one process each, and gunicorn, on a Redis
     of their own."""
-    from webapp.celery import app
+    with sent_to_own_redis(TMP / "live-kills-redis") as redis_server:
+        env = {"REDIS_URL": redis_server.url, **WATCHDOG}
+        yield from _started(env)
 
-    redis_server = RedisServer(TMP / "live-kills-redis").start()
-    before = {k: app.conf[k] for k in ("broker_url", "result_backend")}
-    reconfigure(broker_url=redis_server.url, result_backend=redis_server.url)
-    env = {"REDIS_URL": redis_server.url, **WATCHDOG}
+
+def _started(env: dict):
     tasks = Worker(concurrency=1, queues=(QUEUE,), visibility_timeout=3600.0, extra_env=env)
     live = Worker(
         concurrency=1, queues=(f"{QUEUE}-live",), visibility_timeout=3600.0, extra_env=env
@@ -54,8 +54,6 @@ def workers(django_db_setup, django_db_blocker):
             server.stop()
         live.stop()
         tasks.stop()
-        reconfigure(**before)
-        redis_server.stop()
 
 
 def killed_until_ended(worker: Worker, a: Assessment, what: str, meanwhile=None) -> Assessment:
