@@ -101,6 +101,33 @@ def test_a_call_that_raises_reraises_in_the_parent_and_keeps_the_process():
     assert not box.alive
 
 
+def _reporting(n: int) -> str:
+    from assessment.loop import sandbox
+
+    for k in range(n):
+        sandbox.report({"done": k})
+    return "finished"
+
+
+def test_reports_of_a_call_reach_the_parent_in_order_and_a_refusal_ends_the_call():
+    box = Sandbox(Limits())
+    got = []
+    assert box.call(_reporting, 3, on_report=got.append) == "finished"
+    assert got == [{"done": 0}, {"done": 1}, {"done": 2}]
+    assert box.call(_reporting, 2) == "finished"  # no one listening: dropped
+
+    class Enough(Exception):
+        pass
+
+    def refuse(message):
+        raise Enough(message)
+
+    pid = box.pid
+    with pytest.raises(Enough):
+        box.call(_reporting, 1000, on_report=refuse)
+    assert not box.alive and pid not in children()  # the abandoned call was killed
+
+
 def test_a_killed_process_is_named_by_its_signal():
     box = Sandbox(Limits())
     with pytest.raises(SandboxError, match="crashed with SIGKILL"):
