@@ -9,6 +9,11 @@ results.json and scenarios.csv. Usage:
 (with R > 1 the runs alternate between the worker counts and the medians are compared). It also
 measures how plain CPU work scales on the machine at the time, before and after: a machine that
 shares its cores gives less than 2x to anything.
+
+Beside the wall times it prints the CPU time of each run (the command and its worker
+processes) and the simulations it ran, counted in every process: the open-loop runs (steady
+states, step tests) and the closed-loop runs, each with its simulated steps (a run stopped
+early counts the steps it ran), so a change that saves work shows it on a loaded machine too.
 """
 
 from __future__ import annotations
@@ -17,6 +22,7 @@ import argparse
 import json
 import os
 import re
+import resource
 import shutil
 import statistics
 import subprocess
@@ -49,11 +55,73 @@ def machine_scaling(processes: int, *, tasks: int = 16, size: int = 1_500_000) -
     return walls[0] / walls[1]
 
 
-def _run(cfg: Path, out: Path, n: int, cwd: Path, env: dict) -> subprocess.CompletedProcess:
-    """`python -m assessment run` of ``cfg`` into ``out`` on ``n`` worker processes."""
-    command = [sys.executable, "-m", "assessment", "run", str(cfg), "--out", str(out)]
-    command += ["--workers", str(n), "--quiet"]
-    return subprocess.run(command, check=True, cwd=cwd, env=env, stdout=subprocess.PIPE, text=True)
+#: What the simulation counters count, in the order of their slots.
+COUNTED = ("open-loop runs", "open-loop steps", "closed-loop runs", "closed-loop steps")
+
+
+def _counting_child(argv: list[str]) -> None:
+    """`python -m assessment run ARGV` in this process with every simulation counted (the
+    worker processes are forked from it and share the counters), then the counts on stdout."""
+    from multiprocessing import Array
+
+    from assessment import cli
+    from assessment.advice.progress import TrackedMap
+    from assessment.loop import cosim
+
+    counts = Array("q", len(COUNTED))
+    open_loop, closed_loop = cosim.run_open_loop, cosim.simulate
+
+    def add(slot: int, steps: int) -> None:
+        with counts.get_lock():
+            counts[slot] += 1
+            counts[slot + 1] += steps
+
+    def counted_open_loop(*args, **kwargs):
+        traj = open_loop(*args, **kwargs)
+        add(0, len(traj.t) - 1)
+        return traj
+
+    def counted_closed_loop(*args, **kwargs):
+        traj = closed_loop(*args, **kwargs)
+        add(2, len(traj.t) - 1 if traj.abandoned is None else int(traj.abandoned[1]))
+        return traj
+
+    cosim.run_open_loop, cosim.simulate = counted_open_loop, counted_closed_loop
+    # The summary's batches run one at a time: what the counters gain during one belongs to
+    # the stage that sent it.
+    stages: dict[str, list[int]] = {}
+    tracked_call = TrackedMap.__call__
+
+    def counted_batch(self, fn, *iterables):
+        before = counts[:]
+        try:
+            return tracked_call(self, fn, *iterables)
+        finally:
+            gained = [a - b for a, b in zip(counts[:], before, strict=True)]
+            total = stages.setdefault(self._stage, [0] * len(COUNTED))
+            total[:] = [a + b for a, b in zip(total, gained, strict=True)]
+
+    TrackedMap.__call__ = counted_batch
+    code = cli.main(["run", *argv])
+    print("simulations: " + json.dumps(dict(zip(COUNTED, counts[:], strict=True))), flush=True)
+    print("stage simulations: " + json.dumps(stages), flush=True)
+    sys.exit(code)
+
+
+def _run(cfg: Path, out: Path, n: int, cwd: Path, env: dict) -> tuple[str, float, dict]:
+    """`python -m assessment run` of ``cfg`` into ``out`` on ``n`` worker processes, its
+    simulations counted: (stdout, CPU s of the command and its workers, the counts)."""
+    command = [sys.executable, str(Path(__file__).resolve()), "--count-child", str(cfg)]
+    command += ["--out", str(out), "--workers", str(n), "--quiet"]
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    done = subprocess.run(command, check=True, cwd=cwd, env=env, stdout=subprocess.PIPE, text=True)
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    found = re.search(r"^simulations: (.*)$", done.stdout, re.M)
+    counts = json.loads(found.group(1)) if found else {}
+    found = re.search(r"^stage simulations: (.*)$", done.stdout, re.M)
+    counts["stages"] = json.loads(found.group(1)) if found else {}
+    return done.stdout, cpu, counts
 
 
 def _phases(stdout: str) -> tuple[float, float]:
@@ -64,7 +132,28 @@ def _phases(stdout: str) -> tuple[float, float]:
     return float(found.group(1)), float(found.group(2))
 
 
+def _print_work(workers, cpus, counts, stage_lines) -> None:
+    """CPU time and simulations of each worker count, and the summary's stages."""
+    print(f"{'workers':>7} {'CPU s':>8} " + " ".join(f"{c:>18}" for c in COUNTED))
+    for n in workers:
+        c = counts.get(n, {})
+        print(
+            f"{n:>7} {statistics.median(cpus[n]):>8.1f} "
+            + " ".join(f"{c.get(k, 0):>18,}" for k in COUNTED)
+        )
+    for n, line in stage_lines.items():
+        print(f"{n} worker(s), last run's {line}")
+    for n in workers:
+        print(
+            f"{n} worker(s), the summary's simulations by stage (open-loop runs, closed-loop runs):"
+        )
+        for name, c in sorted(counts[n]["stages"].items(), key=lambda kv: -kv[1][1] - kv[1][3]):
+            print(f"  {name}: {c[0]:,} open ({c[1]:,} steps), {c[2]:,} closed ({c[3]:,} steps)")
+
+
 def main() -> None:
+    if sys.argv[1:2] == ["--count-child"]:
+        _counting_child(sys.argv[2:])
     ap = argparse.ArgumentParser()
     ap.add_argument(
         "config", nargs="?", type=Path, default=ROOT / "examples" / "reheater-pump-loop.json"
@@ -80,6 +169,8 @@ def main() -> None:
     ceiling_before = machine_scaling(max(args.workers))
     walls: dict[int, list[float]] = {n: [] for n in args.workers}
     phases: dict[int, list[tuple[float, float]]] = {n: [] for n in args.workers}
+    cpus: dict[int, list[float]] = {n: [] for n in args.workers}
+    counts: dict[int, dict] = {}
     stage_lines: dict[int, str] = {}
     outputs: dict[int, tuple[dict, str]] = {}
     with tempfile.TemporaryDirectory() as tmp:
@@ -91,11 +182,12 @@ def main() -> None:
             for n in args.workers:
                 out = Path(tmp) / f"out{n}"
                 t0 = time.perf_counter()
-                done = _run(cfg, out, n, args.config.resolve().parent, env)
+                stdout, cpu, counts[n] = _run(cfg, out, n, args.config.resolve().parent, env)
                 walls[n].append(time.perf_counter() - t0)
-                phases[n].append(_phases(done.stdout))
+                cpus[n].append(cpu)
+                phases[n].append(_phases(stdout))
                 stage_lines[n] = next(
-                    (ln for ln in done.stdout.splitlines() if ln.startswith("summary stages:")), ""
+                    (ln for ln in stdout.splitlines() if ln.startswith("summary stages:")), ""
                 )
                 outputs[n] = (
                     json.loads((out / "results.json").read_text()),
@@ -123,8 +215,7 @@ def main() -> None:
         if args.repeat > 1:
             line += "  " + " ".join(f"{w:.2f}" for w in runs)
         print(line)
-    for n, line in stage_lines.items():
-        print(f"{n} worker(s), last run's {line}")
+    _print_work(args.workers, cpus, counts, stage_lines)
     ceiling = (ceiling_before + machine_scaling(max(args.workers))) / 2
     print(
         f"plain CPU work in {max(args.workers)} processes on this machine, before and after: "

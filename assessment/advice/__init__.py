@@ -1,5 +1,5 @@
 """Assessment and advice: KPIs of a run, eta and the worst cases, a scenario's outcome,
-the robust suggestion with its checks, oscillation, margins, holdout (within the FMU's
+the robust suggestion with its search and checks, oscillation, margins, holdout (within the FMU's
 horizon), falsification, the one rule of the recommendation, the summary's progress and the
 scheduling hint.
 """
@@ -17,6 +17,7 @@ __all__ = [
     "outcome",
     "progress",
     "recommendation",
+    "robust",
     "scheduling",
     "suggestion",
 ]

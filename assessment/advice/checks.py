@@ -199,17 +199,23 @@ def point_feasibility(
     u_start: float | None = None,
 ) -> list[dict[str, Any]]:
     """Whether the plant can hold an operating point's setpoints, without a closed-loop run:
-    [{"feasible", "start_saturated", "failed"}] (one row; the arguments of ``evaluate_point``,
-    so a pool sends it where the point is prepared, and its closed-loop runs find it there)."""
+    [{"feasible", "start_saturated", "failed", "y_span", "steady"}] (one row; the arguments of
+    ``evaluate_point``, so a pool sends it where the point is prepared, and its closed-loop
+    runs find it there). ``y_span``: [low, high] y that the plant holds with the output at its
+    limits at the point's inputs (the steady-state search's runs; null where not searched);
+    ``steady``: whether the plant was steady at the step (the verdict is then ``y_span``'s)."""
     try:
         prep = prepared.prepared(config_json, parameters_json, u_start, point=True)
     except LoopcheckError as exc:
         return [{"feasible": False, "start_saturated": False, "failed": exc.message}]
+    lo, hi = prep.start.y_span
     return [
         {
             "feasible": prep.infeasible is None,
             "start_saturated": bool(prep.start_saturated),
             "failed": None,
+            "y_span": [lo, hi] if math.isfinite(lo) and math.isfinite(hi) else None,
+            "steady": prep.unsteady is None,
         }
     ]
 

@@ -31,6 +31,7 @@ from __future__ import annotations
 import copy
 import json
 import math
+from collections import OrderedDict
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
@@ -39,7 +40,8 @@ import numpy as np
 from assessment.advice import checks, horizon, progress
 from assessment.config.loading import Config, load_config
 from assessment.doe import samplers as doe
-from assessment.loop.scenario import design_parameters
+from assessment.doe import signals
+from assessment.loop.scenario import design_parameters, resolved_signals
 
 #: Holdout points a progress report waits for (the batch is cut into chunks of this many).
 PROGRESS_CHUNK = 16
@@ -228,36 +230,136 @@ def feasible_points(
     n: int,
     seed: int,
     mapper: Callable,
+    *,
+    static: bool = True,
 ) -> list[dict]:
     """``n`` holdout points (``holdout_points``) in the region the plant can hold (module
     docstring), each {"kind", "parameters", "edge", "moved", "start_saturated"}: the first
-    ``edge_share`` of each kind's points (the LHS order is random) go out to the edge."""
+    ``edge_share`` of each kind's points (the LHS order is random) go out to the edge.
+
+    The first look at each point prepares it in full (the steady-state search at its initial
+    setpoint, whose runs with the output at its limits give the span of y the plant holds at
+    the point's inputs). Along a point's line only the setpoints move, so with ``static`` (the
+    default) the anchors and the bisection judge each step by that span, as a prepared
+    scenario judges its window's setpoints (``_static_row``), without a simulation; where the
+    span does not decide (the first look failed or was not steady, or the FMU takes the
+    setpoint as an input) every step is a preparation. Every moved point is then prepared in
+    full where it was placed, and one whose verdict differs from the span's is placed again
+    with a preparation at every step, so each point is where the full bisection's test
+    puts it. A sample is placed once per process (the sets run on it in turns)."""
+    key = (tuple(sorted(texts.items())), n, seed, static)
+    if key not in _PLACED:
+        _PLACED[key] = _placed(cfg, configs, texts, n, seed, mapper, static)
+        while len(_PLACED) > _PLACED_MAX:
+            _PLACED.popitem(last=False)
+    return copy.deepcopy(_PLACED[key])
+
+
+#: Samples placed in this process, by their configs, size, seed and way of placing.
+_PLACED: OrderedDict[tuple, list[dict]] = OrderedDict()
+_PLACED_MAX = 4
+
+
+def _placed(cfg, configs, texts, n: int, seed: int, mapper: Callable, static: bool) -> list[dict]:
+    """The placement of ``feasible_points``, done."""
     settings = holdout_settings(cfg)
+    lines = _lines(cfg, configs, n, seed)
+    steps = max(1, math.ceil(math.log2(1.0 / settings["edge_tolerance"])))
+    kinds = {k: _loaded(v) for k, v in configs.items()}
+
+    def full(todo, ts, phase):
+        _judge(todo, ts, texts, mapper, phase)
+
+    def judge(todo, ts, phase):
+        slow = [(line, t) for line, t in zip(todo, ts, strict=True) if line.span is None]
+        if slow:
+            full([line for line, _ in slow], [t for _, t in slow], phase)
+        for line, t in zip(todo, ts, strict=True):
+            if line.span is not None:
+                line.judged(t, _static_row(kinds[line.point["kind"]], line.at(t), line.span), phase)
+
+    # The first look: each point where it lies (an edge point at the box's edge).
+    rows = _judge(lines, [line.hi for line in lines], texts, mapper, "first")
+    looked = {id(line): copy.copy(line) for line in lines}
+    if static and cfg.system.r is None:
+        for line, row in zip(lines, rows, strict=True):
+            if not row.get("failed") and row.get("steady") and row.get("y_span"):
+                line.span = tuple(row["y_span"])
+    _place(lines, judge, steps)
+    _place(_disagreeing(lines, looked, texts, mapper), full, steps)
+    return [line.result() for line in lines]
+
+
+def _disagreeing(lines: Sequence[_Line], looked: Mapping[int, _Line], texts, mapper) -> list:
+    """Each point that the span placed, prepared in full where it lies (one batch): the lines
+    whose full verdict differs from the span's, set back to where their first look left them
+    (``looked``), to be placed again with a preparation at every step."""
+    moved = [line for line in lines if line.span is not None and not line.held]
+    checked = _judge(moved, [line.lo for line in moved], texts, mapper, "check") if moved else []
+    again = []
+    for line, row in zip(moved, checked, strict=True):
+        if bool(row.get("feasible")) == line.anchored:
+            line.saturated = bool(row.get("start_saturated")) and line.anchored
+        else:
+            line.__dict__.update(looked[id(line)].__dict__)
+            again.append(line)
+    return again
+
+
+def _lines(cfg: Config, configs: Mapping[str, dict], n: int, seed: int) -> list[_Line]:
+    """The lines of the ``n`` points of ``holdout_points``, the first ``edge_share`` of each
+    kind aimed at the box's edge."""
     points = holdout_points(cfg, configs, n, seed)
     lines = [_Line(p, _setpoint_ranges(configs[p["kind"]])) for p in points]
-    n_edge = {
-        k: round(settings["edge_share"] * sum(p["kind"] == k for p in points)) for k in configs
-    }
+    share = holdout_settings(cfg)["edge_share"]
+    n_edge = {k: round(share * sum(p["kind"] == k for p in points)) for k in configs}
     for line in lines:
         kind = line.point["kind"]
         if n_edge.get(kind, 0) > 0:
             n_edge[kind] -= 1
             line.to_edge()
-    steps = max(1, math.ceil(math.log2(1.0 / settings["edge_tolerance"])))
-    # The first look: each point where it lies (an edge point at the box's edge); then, for
-    # those the plant cannot hold, a holdable end of the line: the centre, or else the box's
-    # edge on the other side of it; then the bisection between the two ends.
-    _judge(lines, [line.hi for line in lines], texts, mapper, "first")
+    return lines
+
+
+def _place(lines: Sequence[_Line], judge: Callable, steps: int) -> None:
+    """After the first look: for the lines the plant cannot hold where they were drawn, a
+    holdable end (the centre, or else the box's edge on the other side of it), then the
+    bisection between the two ends; ``judge(lines, ts, phase)`` says what the plant holds."""
     for stage in ("centre", "opposite"):
         todo = [line for line in lines if line.needs_anchor()]
         if todo:
-            _judge(todo, [line.anchor_t(stage) for line in todo], texts, mapper, "anchor")
+            judge(todo, [line.anchor_t(stage) for line in todo], "anchor")
     for _ in range(steps):
         todo = [line for line in lines if line.open]
         if not todo:
             break
-        _judge(todo, [0.5 * (line.lo + line.hi) for line in todo], texts, mapper, "bisect")
-    return [line.result() for line in lines]
+        judge(todo, [0.5 * (line.lo + line.hi) for line in todo], "bisect")
+
+
+def _static_row(cfg: Config, parameters: Mapping[str, float], span: Sequence[float]) -> dict:
+    """Whether the plant holds the setpoints of an operating point whose span of y with the
+    output at its limits is ``span`` (low, high): the test of a prepared scenario
+    (``PreparedScenario._feasibility`` of a steady start) on the window's setpoints and the
+    setpoint before the step, without a simulation."""
+    r_before, r = _window_setpoints(cfg, parameters)
+    lo, hi = span
+    tol = 1e-3 * max(hi - lo, 1e-9)
+
+    def within(value: float) -> bool:
+        return lo - tol <= value <= hi + tol
+
+    feasible = within(float(r.min())) and within(float(r.max()))
+    return {"feasible": feasible, "start_saturated": feasible and not within(r_before)}
+
+
+def _window_setpoints(cfg: Config, parameters: Mapping[str, float]) -> tuple[float, np.ndarray]:
+    """(the setpoint just before the step, the setpoints over the window) of an operating
+    point, on the grid a prepared scenario evaluates them on."""
+    sim = cfg.simulation
+    t = np.arange(sim.n_steps + 1, dtype=float) * sim.step
+    setpoint, _ = resolved_signals(cfg, dict(parameters))
+    r_full = signals.evaluate(setpoint, t, default_time=sim.initialization_time)
+    return float(r_full[max(sim.n_init - 1, 0)]), r_full[sim.n_init :]
 
 
 def _setpoint_ranges(data: dict) -> dict[str, tuple[float, float]]:
@@ -279,6 +381,7 @@ class _Line:
         self.held = False  # the plant holds the point where the first look found it
         self.looked = 0  # anchors tried
         self.saturated = False
+        self.span: tuple[float, float] | None = None  # y held at the output's limits, if it decides
 
     def _box_t(self, sign: float) -> float | None:
         """The t at which the line leaves the setpoint's box, forwards (+1) or backwards."""
@@ -343,8 +446,10 @@ class _Line:
         }
 
 
-def _judge(lines, ts, texts, mapper, phase: str) -> None:
-    """Whether the plant holds each line's point at t (one batch over the workers)."""
+def _judge(lines, ts, texts, mapper, phase: str) -> list[dict]:
+    """Whether the plant holds each line's point at t (one batch over the workers, each point
+    prepared in full); the rows of ``checks.point_feasibility``. Phase "check" looks without
+    moving the line."""
     at = [line.at(t) for line, t in zip(lines, ts, strict=True)]
     rows = mapper(
         checks.point_feasibility,
@@ -353,8 +458,11 @@ def _judge(lines, ts, texts, mapper, phase: str) -> None:
         [[] for _ in lines],
         [None] * len(lines),
     )
-    for line, t, row in zip(lines, ts, rows, strict=True):
-        line.judged(t, row[0], phase)
+    rows = [row[0] for row in rows]
+    if phase != "check":
+        for line, t, row in zip(lines, ts, rows, strict=True):
+            line.judged(t, row, phase)
+    return rows
 
 
 def _loaded(data: dict) -> Config:

@@ -7,20 +7,13 @@ setpoint step, actuator reversals per hour (hysteresis counting, ``oscillation.c
 no sustained oscillation (``oscillation.detect_oscillation``), and optionally gain margin, phase
 margin and Ms on each scenario's identified FOPDT model (``margins``).
 
-The search, and why: the objective needs one simulation per scenario per parameter set, is not
-smooth (a minimum over scenarios, constraints that switch on), and has no gradient. So it
-starts from sets that are good somewhere (the cluster centre of the worst cases' optima, optima
-spread over the scenarios, the tested controller, tuning-rule gains of the median plant model,
-two slower SIMC tunings) and a coarse logarithmic PI grid over the bounds, because the
-constrained optimum is seldom near an unconstrained one, all scored in one pass over the
-scenarios; then a bounded Nelder-Mead search runs from the best of them on the penalised
-objective
-
-    f(x) = 1 - min_i eta_i(x)          if x meets every constraint on every scenario,
-    f(x) = 1 + sum of the excesses     otherwise (each excess relative to its limit),
-
-so any set that meets the constraints beats any that does not, and among those the larger
-worst-case eta wins. On the DOE's scenarios the search holds the set to ``design_share`` of the
+The search (``robust``): starting sets that are good somewhere (the cluster centre of the
+worst cases' optima, optima spread over the scenarios, the tested controller, tuning-rule gains
+of the median plant model, two slower SIMC tunings) and a coarse logarithmic PI grid over the
+bounds, because the constrained optimum is seldom near an unconstrained one, all scored in one
+pass over the scenarios; then a bounded Nelder-Mead search on the penalised worst case (any set
+that meets the constraints beats any that does not), and the spread among the sets that attain
+its worst case (the largest geometric mean of eta). On the DOE's scenarios the search holds the set to ``design_share`` of the
 overshoot and reversal limits, leaving the rest of each limit for operating points it has not
 seen. With ``holdout.refine_rounds`` the holdout points it fails join the search as
 constraints (with the full limits), the search runs again from the starting sets and from
@@ -49,157 +42,20 @@ from typing import Any
 
 import numpy as np
 
-from assessment.advice import analysis, falsification, holdout, progress, recommendation, scheduling
-from assessment.advice.analysis import eta_of
-from assessment.advice.checks import Constraints, Gains, evaluate_checks, excess, violations
-from assessment.advice.margin_checks import (
-    margin_excess,
-    margin_rows,
-    margin_summary,
-    margin_violations,
+from assessment.advice import (
+    analysis,
+    falsification,
+    holdout,
+    progress,
+    recommendation,
+    robust,
+    scheduling,
 )
+from assessment.advice.analysis import eta_of
+from assessment.advice.checks import Constraints, Gains, evaluate_checks, violations
+from assessment.advice.margin_checks import margin_rows, margin_summary, margin_violations
+from assessment.advice.robust import ROBUST_EVALUATIONS, candidate_sets, clip
 from assessment.config.loading import Config
-from assessment.reference import search as reference
-from assessment.reference import tuning
-
-#: Nelder-Mead evaluations of the robust search; each simulates every feasible scenario.
-ROBUST_EVALUATIONS = 40
-
-#: Points per axis of the PI grid among the robust search's starting sets (inside the bounds).
-GRID_POINTS = 6
-
-# --------------------------------------------------------------------------- the max-min choice
-
-
-def penalised(
-    rows: Mapping[int, Mapping[str, Any] | None],
-    kpi_opt: Mapping[int, float],
-    cons: Constraints,
-    extra_excess: float = 0.0,
-    holdout_cons: Constraints | None = None,
-) -> float:
-    """The robust search's objective f (module docstring): eta over the scenarios of
-    ``kpi_opt``, ``cons`` on their runs; the other runs of ``rows`` are operating points that
-    only constrain, with ``holdout_cons`` (default ``cons``)."""
-    full = cons if holdout_cons is None else holdout_cons
-    total = extra_excess + sum(excess(rows[i], cons if i in kpi_opt else full) for i in rows)
-    if total > 0:
-        return 1.0 + total
-    return 1.0 - min((eta_of(rows.get(i), kpi_opt[i]) for i in kpi_opt), default=1.0)
-
-
-def robust_choice(
-    evaluate: Callable[[Sequence[Gains]], list[dict[int, dict]]],
-    candidates: Sequence[Gains],
-    kpi_opt: Mapping[int, float],
-    cons: Constraints,
-    *,
-    bounds: Mapping[str, Sequence[float]],
-    margin_of: Callable[[Gains], dict[str, Any]] | None = None,
-    evaluations: int = ROBUST_EVALUATIONS,
-    td_tolerance: float = 0.0,
-    seed: int = 0,
-    holdout_cons: Constraints | None = None,
-) -> dict[str, Any]:
-    """The max-min choice over the scenarios of ``kpi_opt`` (index -> KPI_opt).
-
-    ``evaluate(xs)`` gives, for each set in ``xs``, its check rows (scenario index -> row of
-    ``trajectory_checks``) over those scenarios; ``margin_of(x)`` the margin summary of a set
-    when margins are constraints. Returns {"x", "objective", "worst_eta", "feasible" (meets
-    every constraint), "source", "td_dropped", "evaluated": [(x, rows)] every set scored}.
-    """
-    seen: dict[Gains, dict[int, dict]] = {}
-
-    def extra(x: Gains) -> float:
-        return margin_excess(margin_of(x), cons) if margin_of and cons.uses_margins else 0.0
-
-    def rows_of(xs: Sequence[Gains]) -> list[dict[int, dict]]:
-        todo = list(dict.fromkeys(x for x in xs if x not in seen))
-        for x, rows in zip(todo, evaluate(todo) if todo else [], strict=True):
-            seen[x] = rows
-        return [seen[x] for x in xs]
-
-    def f(x: Gains) -> float:
-        return penalised(rows_of([x])[0], kpi_opt, cons, extra(x), holdout_cons)
-
-    candidates = [tuple(float(v) for v in x) for x in candidates]
-    scored = [
-        (penalised(r, kpi_opt, cons, extra(x), holdout_cons), k)
-        for k, (x, r) in enumerate(zip(candidates, rows_of(candidates), strict=True))
-    ]
-    best_f, k = min(scored)
-    best_x, source = candidates[k], f"candidate {k}"
-    found = reference.optimize_reference(
-        lambda kp, ti, td: f((float(kp), float(ti), float(td))),
-        bounds=dict(bounds),
-        method="nelder-mead",
-        max_evaluations=evaluations,
-        seed=seed,
-        hints=[best_x],
-    )
-    polished = tuple(float(v) for v in found.x)
-    if found.fun < best_f:
-        best_f, best_x, source = found.fun, polished, f"{source}, Nelder-Mead"
-    td_dropped = False
-    if best_x[2] > 0 and best_f <= 1.0:
-        no_td = (best_x[0], best_x[1], 0.0)
-        f0 = f(no_td)
-        if f0 <= 1.0 and (1.0 - f0) >= (1.0 - best_f) * (1.0 - td_tolerance):
-            best_x, best_f, td_dropped = no_td, f0, True
-    return {
-        "x": best_x,
-        "objective": best_f,
-        "worst_eta": 1.0 - best_f if best_f <= 1.0 else None,
-        "feasible": best_f <= 1.0,
-        "source": source,
-        "td_dropped": td_dropped,
-        "evaluated": list(seen.items()),
-    }
-
-
-def candidate_sets(
-    center: Gains,
-    optima: Sequence[Gains],
-    models: Sequence[dict | None],
-    bounds: Mapping[str, Sequence[float]],
-    *,
-    tested: Gains | None = None,
-    grid: int = GRID_POINTS,
-) -> list[Gains]:
-    """The starting sets of the robust search, clipped into the bounds: the cluster centre,
-    the given optima, the tested controller, the tuning rules' gains of the median identified
-    plant model, SIMC PIs with the closed-loop time constant at 1 and 3 times the model's time
-    constant (slow and safe), and a ``grid`` x ``grid`` PI grid, logarithmic in Kp and Ti over
-    the bounds (the constrained optimum is seldom near an unconstrained one)."""
-    out = [center, *optima] + ([tested] if tested is not None else [])
-    usable = [m for m in models if m and m.get("gain")]
-    if usable:
-        median = tuning.FopdtModel(
-            gain=float(np.median([abs(m["gain"]) for m in usable])),
-            time_constant=float(np.median([m["time_constant"] for m in usable])),
-            dead_time=float(np.median([m["dead_time"] for m in usable])),
-        )
-        out += list(tuning.rule_gains(median).values())
-        k, t, dead = median.gain, median.time_constant, median.dead_time
-        for factor in (1.0, 3.0):
-            lam = factor * t
-            out.append((t / (k * (lam + dead)), min(t, 4.0 * (lam + dead)), 0.0))
-    (kp_lo, kp_hi), (ti_lo, ti_hi) = bounds["kp"], bounds["ti"]
-    for kp in np.geomspace(kp_lo, kp_hi, grid + 2)[1:-1]:
-        for ti in np.geomspace(ti_lo, ti_hi, grid + 2)[1:-1]:
-            out.append((float(kp), float(ti), float(bounds["td"][0])))
-    return list(dict.fromkeys(clip(x, bounds) for x in out))
-
-
-def clip(x: Sequence[float | None], bounds: Mapping[str, Sequence[float]]) -> Gains:
-    """(kp, ti, td) inside the bounds (a missing Ti becomes the upper bound of Ti)."""
-    values = []
-    for name, v in zip(("kp", "ti", "td"), x, strict=True):
-        lo, hi = (float(b) for b in bounds[name])
-        v = hi if v is None else float(v)
-        values.append(min(max(v, lo), hi))
-    return values[0], values[1], values[2]
-
 
 # --------------------------------------------------------------------------- per-set report
 
@@ -365,7 +221,7 @@ class _Problem:
             return self._choose(starts, keys)
 
     def _choose(self, starts: Sequence[Gains], keys: Sequence[Any]) -> dict[str, Any]:
-        return robust_choice(
+        return robust.robust_choice(
             lambda xs: self.runs(xs, keys),
             starts,
             {i: self.kpi_opt[i] for i in self.scored},
@@ -389,14 +245,20 @@ class _Problem:
 
 
 def _refined(
-    problem: _Problem, starts: Sequence[Gains], *, map_fn: Callable | None
+    problem: _Problem,
+    starts: Sequence[Gains],
+    *,
+    map_fn: Callable | None,
+    others: Mapping[str, Gains] | None = None,
 ) -> tuple[dict, dict, list[dict], dict]:
     """The max-min choice, refined for up to ``holdout.refine_rounds`` rounds: the holdout
     points it fails, or else the points where the falsification search breaks it, join the
     constraints and the search runs again, from the starting sets and detuned copies of the
     last set; each round's holdout is a fresh sample that only the suggestion runs on. Returns
     (choice, its holdout figures, the refinements, its falsification). A refined set that no
-    longer improves on the tested controller on average gives way to the one before."""
+    longer improves on the tested controller on average gives way to the one before.
+    ``others``: sets that run on the sample of a round that may be the last (see
+    ``_judged``)."""
     cfg = problem.cfg
     texts = holdout.config_texts(cfg)
     rounds = holdout.holdout_settings(cfg)["refine_rounds"]
@@ -411,7 +273,7 @@ def _refined(
             refinements[-1]["kept"] = False
             return (*previous, refinements)
         held, close, failures, falsified = _judged(
-            problem, choice, round_, round_ == rounds, map_fn
+            problem, choice, round_, round_ == rounds, map_fn, others or {}
         )
         if refinements:
             refinements[-1]["kept"] = True
@@ -450,11 +312,18 @@ def _refined(
 
 
 def _judged(
-    problem: _Problem, choice: Mapping[str, Any], round_: int, last: bool, map_fn
+    problem: _Problem,
+    choice: Mapping[str, Any],
+    round_: int,
+    last: bool,
+    map_fn,
+    others: Mapping[str, Gains],
 ) -> tuple[dict, list[dict], list[dict], dict]:
     """One round's holdout of the choice and, where it passes the holdout (or in the last
     round), the falsification search: (holdout figures, close calls, the points it fails,
-    the falsification)."""
+    the falsification). A round whose falsification runs may be the last: the ``others`` run
+    on its sample first, while its points are prepared (the search's hundreds of points
+    would push them out of each process's keep), and their figures join the holdout's."""
     cfg = problem.cfg
     held = holdout.run_holdout(
         cfg,
@@ -470,6 +339,7 @@ def _judged(
     failures = list(mine.get("failures") or [])
     falsified: dict = {"evaluations": 0, "worst": [], "violations": [], "skipped": True}
     if choice["feasible"] and (last or not failures):
+        held |= _holdout_of_others(cfg, others, round_, map_fn)
         falsified = falsification.falsify(
             cfg, choice["x"], map_fn=map_fn, starts=mine.get("highest") or []
         )
@@ -508,19 +378,16 @@ def suggest(
     starts = candidate_sets(
         center, optima, list(problem.models.values()), problem.bounds, tested=tested
     )
-    choice, held, refinements, falsified = _refined(problem, starts, map_fn=map_fn)
-    sets: dict[str, Gains] = {"suggestion": choice["x"], "cluster": tuple(center)}
+    others: dict[str, Gains] = {"cluster": tuple(center)}
     if tested is not None:
-        sets["tested"] = tested
-    # The sets beside it run on the same sample as the suggestion's last holdout.
-    others = {k: v for k, v in sets.items() if k != "suggestion"}
-    held = held | holdout.run_holdout(
-        cfg,
-        others,
-        map_fn=map_fn,
-        round_=held.pop("round", 0),
-        label="holdout of the tested controller and the cluster choice",
-    )
+        others["tested"] = tested
+    choice, held, refinements, falsified = _refined(problem, starts, map_fn=map_fn, others=others)
+    sets: dict[str, Gains] = {"suggestion": choice["x"], **others}
+    # The sets beside it run on the same sample as the suggestion's last holdout (there
+    # already unless that round ended without a falsification).
+    round_ = held.pop("round", 0)
+    missing = {k: v for k, v in others.items() if k not in held}
+    held = held | _holdout_of_others(cfg, missing, round_, map_fn)
     with progress.stage(map_fn, "verification"):
         reports = _reports(problem, sets, held)
     sug = reports["suggestion"]
@@ -576,6 +443,22 @@ def suggest(
             if name in reports
         ],
     }
+
+
+def _holdout_of_others(
+    cfg: Config, others: Mapping[str, Gains], round_: int, map_fn: Callable | None
+) -> dict[str, dict]:
+    """The sets beside the suggestion (the tested controller, the cluster choice) on the
+    sample of the holdout's round ``round_``."""
+    if not others:
+        return {}
+    return holdout.run_holdout(
+        cfg,
+        others,
+        map_fn=map_fn,
+        round_=round_,
+        label="holdout of the tested controller and the cluster choice",
+    )
 
 
 def _falsification_summary(found: Mapping[str, Any]) -> dict[str, Any]:

@@ -183,3 +183,40 @@ def test_the_sample_covers_the_holdable_region_up_to_its_edge(fopdt_config):
         )
         >= 5
     )
+
+
+def _placements(cfg, n: int, seed: int, *, static: bool) -> list[dict]:
+    configs = holdout.holdout_configs(cfg)
+    texts = holdout.config_texts(cfg)
+    return holdout.feasible_points(cfg, configs, texts, n, seed, map, static=static)
+
+
+def test_the_span_places_each_point_where_the_full_bisection_does():
+    # The pump loop's holdable outlet depends on the air, water and flow it is sampled at:
+    # drawn points beyond it move, some start saturated. Placed by the span of the first
+    # look's steady-state search or by a preparation at every step, the points are the same.
+    cfg = load_config(
+        {
+            "system": "reheater-pump-loop",
+            "controller": {"type": "pid", "kp": 1.2, "ti": 130.0},
+            "suggestion": {"holdout": {"n_points": 12}},
+        }
+    )
+    by_span = _placements(cfg, 12, seed=2, static=True)
+    assert sum(p["moved"] for p in by_span) >= 3 and any(p["start_saturated"] for p in by_span)
+    assert by_span == _placements(cfg, 12, seed=2, static=False)
+
+
+def test_a_point_the_span_misplaces_is_placed_again_by_preparations(fopdt_config, monkeypatch):
+    # A span that holds nothing puts every drawn point beyond the plant's reach at the centre;
+    # the full look there disagrees, so the point is placed again, as the full bisection does.
+    config = fopdt_config
+    config["doe"]["setpoint"]["final"] = {"min": 292.0, "max": 360.0}
+    config["suggestion"] = {"holdout": {"n_points": 8, "disturbance_steps": 0.0}}
+    cfg = load_config(config)
+    expected = _placements(cfg, 8, seed=4, static=False)
+    assert sum(p["moved"] for p in expected) >= 1
+    monkeypatch.setattr(
+        holdout, "_static_row", lambda *a: {"feasible": False, "start_saturated": False}
+    )
+    assert _placements(cfg, 8, seed=4, static=True) == expected

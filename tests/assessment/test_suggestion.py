@@ -10,14 +10,9 @@ import pytest
 
 from assessment.advice import recommendation
 from assessment.advice.checks import Constraints, excess, violations
+from assessment.advice.robust import candidate_sets, clip, penalised, robust_choice
 from assessment.advice.scheduling import scheduling_hint
-from assessment.advice.suggestion import (
-    candidate_sets,
-    clip,
-    detuned,
-    penalised,
-    robust_choice,
-)
+from assessment.advice.suggestion import detuned
 
 CONS = Constraints(
     max_overshoot=10.0,
@@ -78,6 +73,37 @@ def test_the_robust_choice_is_the_constrained_max_min():
     feasible = [x for x in grid if not violations(constructed(x)[0], CONS)]
     best = max(min(1 / constructed(x)[i]["kpi"] for i in (0, 1)) for x in feasible)
     assert choice["worst_eta"] == pytest.approx(best, abs=2e-3)
+
+
+def flat_worst(x):
+    """Scenario 0's KPI is 100 whatever the set (eta 0.01: a loop that never leaves its dead
+    zone), scenario 1's as in ``constructed`` with an overshoot of 5 % per unit of Kp above 3."""
+    kp, ti, _ = x
+    shape = 20 * math.log(ti / 100.0) ** 2
+    return {0: row(100.0), 1: row(1 + (kp - 6) ** 2 + shape, overshoot=max(0.0, 5 * (kp - 3)))}
+
+
+def flat_choice(evaluations: int) -> dict:
+    return robust_choice(
+        lambda xs: [flat_worst(x) for x in xs],
+        [(1.0, 500.0, 0.0), (8.0, 20.0, 0.0)],
+        {0: 1.0, 1: 1.0},
+        CONS,
+        bounds=BOUNDS,
+        evaluations=evaluations,
+    )
+
+
+def test_on_a_flat_worst_case_the_spread_climbs_to_the_constraint():
+    choice = flat_choice(200)
+    # by hand: every set with eta_1 >= 0.01 ties on the worst case (0.01, scenario 0); among
+    # those the geometric mean sqrt(0.01 eta_1) is largest at the overshoot's cap Kp = 5,
+    # Ti = 100, where eta_1 = 1 / (1 + 1) (the max-min alone keeps the first start)
+    assert choice["max_min_eta"] == pytest.approx(0.01) and choice["worst_eta"] == 0.01
+    assert choice["x"][0] == pytest.approx(5.0, abs=0.02)
+    assert choice["x"][1] == pytest.approx(100.0, rel=0.05)
+    assert choice["feasible"] and "the spread" in choice["source"]
+    assert flat_choice(1)["x"] == (1.0, 500.0, 0.0)  # a budget of one set: no search moves
 
 
 def test_without_the_constraint_the_max_min_sits_between_the_optima():
