@@ -14,13 +14,17 @@ y, where the run oscillates); a run that fails or diverges scores 1. A point the
 hold scores -1 (no controller is judged there). The budget ``suggestion.falsification
 .evaluations`` (default 200) is the number of runs; population and generations follow from it.
 
-Every run is kept: the worst point of each constraint over the whole search is reported, and
-those that break their limit are the search's violations, which the suggestion's refinement
-takes as constraints like a failed holdout point.
+Every run is kept: the worst point of each constraint over the search is reported, and those
+that break their limit are the search's violations, which the suggestion's refinement takes
+as constraints like a failed holdout point. The search stops at the end of the first
+generation in which a run breaks a limit: one violation settles the verdict (the set is
+refined, or not recommended with that point), so the rest of the budget would only look for
+a worse one. A set that breaks nothing has always had the whole budget.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 from collections.abc import Callable, Mapping, Sequence
@@ -41,6 +45,13 @@ POPULATION_PER_DIMENSION = 5
 MIN_POPULATION = 15
 
 CONSTRAINTS = ("overshoot", "reversals_per_hour", "oscillation", "run")
+
+#: A relative excess above this breaks a limit (as ``_worst`` says "violated").
+VIOLATED = 1e-9
+
+
+class _Broken(Exception):
+    """A generation in which a run broke a limit: the search ends."""
 
 
 def falsification_settings(cfg: Config) -> dict[str, int]:
@@ -129,11 +140,13 @@ def falsify(
             out[s] = 1.0 if pairs is None else -score(pairs)
         if progress is not None:
             progress(len(seen), budget)
+        if np.any(out[:todo] < -VIOLATED):
+            raise _Broken  # the end of the first generation that breaks a limit
         return out
 
     n_pop = max(MIN_POPULATION, POPULATION_PER_DIMENSION * len(dims))
     n_pop = max(5, min(n_pop, budget))  # differential evolution needs 5
-    with stage(map_fn, "falsification", budget):
+    with stage(map_fn, "falsification", budget), contextlib.suppress(_Broken):
         _search(batch, dims, n_pop, budget, settings["seed"], starts)
     worst = _worst(seen)
     return {
@@ -201,7 +214,7 @@ def _worst(seen: Sequence[tuple[dict, dict | None]]) -> list[dict[str, Any]]:
             "parameters": params,
             "value": value,
             "limit": limit,
-            "violated": rel > 1e-9,
+            "violated": rel > VIOLATED,
         }
         for name, (rel, params, value, limit) in best.items()
     ]

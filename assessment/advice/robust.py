@@ -106,15 +106,21 @@ def robust_choice(
     td_tolerance: float = 0.0,
     seed: int = 0,
     holdout_cons: Constraints | None = None,
+    scored: Callable[[Sequence[Gains]], list[dict[int, dict]]] | None = None,
 ) -> dict[str, Any]:
     """The max-min choice over the scenarios of ``kpi_opt`` (index -> KPI_opt), then the
-    spread (module docstring): ``evaluations`` sets at most, half for each stage's search.
+    spread (module docstring): ``evaluations`` sets at most over both stages' searches.
 
     ``evaluate(xs)`` gives, for each set in ``xs``, its check rows (scenario index -> row of
-    ``trajectory_checks``) over those scenarios; ``margin_of(x)`` the margin summary of a set
-    when margins are constraints. Returns {"x", "objective" (f of the set), "worst_eta",
-    "max_min_eta" (the first stage's), "feasible" (meets every constraint), "source",
-    "td_dropped", "evaluated": [(x, rows)] every set scored}.
+    ``trajectory_checks``) over those scenarios and any operating points that only constrain
+    (``holdout_cons``); ``margin_of(x)`` the margin summary of a set when margins are
+    constraints. ``scored(xs)``: the rows over the scenarios of ``kpi_opt`` alone, when those
+    cost less (a refinement has them already): f over them is a lower bound of f (the other
+    points only add excess), so the starting sets run on the other points in the order of
+    that bound, a batch of ``LAZY_BATCH`` at a time, until none left can beat the best (the
+    same start as scoring all of them: ties go to the first). Returns {"x", "objective" (f of
+    the set), "worst_eta", "max_min_eta" (the first stage's), "feasible" (meets every
+    constraint), "source", "td_dropped", "evaluated": [(x, rows)] every set scored}.
     """
     seen: dict[Gains, dict[int, dict]] = {}
 
@@ -134,8 +140,18 @@ def robust_choice(
         return min((eta_of(rows_of([x])[0].get(i), kpi_opt[i]) for i in kpi_opt), default=1.0)
 
     candidates = [tuple(float(v) for v in x) for x in candidates]
-    rows_of(candidates)
-    best_x, source, spent = _searched(f, candidates, evaluations, bounds, seed, stall=STALL)
+    if scored is None:
+        rows_of(candidates)
+        first = None
+    else:
+        bound = [
+            penalised(r, kpi_opt, cons, extra(x), holdout_cons)
+            for x, r in zip(candidates, scored(candidates), strict=True)
+        ]
+        first = _lazy_best(candidates, bound, lambda xs: [f(x) for x in _ran(rows_of, xs)])
+    best_x, source, spent = _searched(
+        f, candidates, evaluations, bounds, seed, stall=STALL, first=first
+    )
     max_min = worst_eta(best_x) if f(best_x) <= 1.0 else None
     objective = f
     if max_min is not None:
@@ -175,6 +191,35 @@ def _without_td(objective: Callable[[Gains], float], x: Gains, tolerance: float)
     return x, False
 
 
+def _ran(rows_of: Callable, xs: Sequence[Gains]) -> Sequence[Gains]:
+    """``xs``, once ``rows_of`` has run them in one batch."""
+    rows_of(xs)
+    return xs
+
+
+#: Starting sets a batch when they run on a refinement's points in the order of their bound.
+LAZY_BATCH = 4
+
+
+def _lazy_best(
+    candidates: Sequence[Gains], bound: Sequence[float], values: Callable[[Sequence], list]
+) -> int:
+    """The index of the best of ``candidates`` by f, the first of equals, where ``bound[k]``
+    is a lower bound of candidate k's f and ``values(xs)`` gives f of each (one batch): the
+    candidates in the order of (bound, index), a batch at a time, until the next can neither
+    beat the best nor tie with it from an earlier place."""
+    order = sorted(range(len(candidates)), key=lambda k: (bound[k], k))
+    best: tuple[float, int] | None = None
+    for lo in range(0, len(order), LAZY_BATCH):
+        ks = [k for k in order[lo : lo + LAZY_BATCH] if best is None or (bound[k], k) < best]
+        if not ks:
+            break
+        for k, value in zip(ks, values([candidates[k] for k in ks]), strict=True):
+            if best is None or (value, k) < best:
+                best = (value, k)
+    return 0 if best is None else best[1]
+
+
 class _Stalled(Exception):
     """A search that went ``STALL`` sets without a better one."""
 
@@ -187,12 +232,17 @@ def _searched(
     seed: int,
     *,
     stall: int | None = None,
+    first: int | None = None,
 ) -> tuple[Gains, str, int]:
     """The best of ``starts`` by ``objective`` (the first of equals), then a bounded
     Nelder-Mead search of at most ``evaluations`` sets from it, ended early once ``stall``
     sets tie with the best (their score 1 - objective within ``STALL_GAIN`` of its) since it
-    last rose by more: (the best set, where it came from, the sets it searched)."""
-    best_f, k = min((objective(x), k) for k, x in enumerate(starts))
+    last rose by more: (the best set, where it came from, the sets it searched). ``first``:
+    the index of the best start where it is known."""
+    if first is None:
+        best_f, k = min((objective(x), k) for k, x in enumerate(starts))
+    else:  # the best start is known
+        best_f, k = objective(starts[first]), first
     best = {"x": starts[k], "f": best_f, "source": f"candidate {k}", "calls": 0, "since": 0}
     if evaluations <= 0:
         return best["x"], best["source"], 0

@@ -221,6 +221,7 @@ class _Problem:
             return self._choose(starts, keys)
 
     def _choose(self, starts: Sequence[Gains], keys: Sequence[Any]) -> dict[str, Any]:
+        refining = len(keys) > len(self.scored)
         return robust.robust_choice(
             lambda xs: self.runs(xs, keys),
             starts,
@@ -231,6 +232,8 @@ class _Problem:
             td_tolerance=self.cfg.kpi.td_tolerance,
             seed=self.cfg.simulation.reference.seed,
             holdout_cons=self.cons,
+            # a refinement has the sets' runs on the scenarios: the added points run lazily
+            scored=(lambda xs: self.runs(xs, self.scored)) if refining else None,
         )
 
     def gain(self, x: Gains) -> float | None:

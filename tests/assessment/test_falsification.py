@@ -1,5 +1,6 @@
-"""The falsification search on real runs of the FOPDT FMU: it spends its budget, reports the
-worst point of each constraint, and finds the largest overshoot a brute-force grid finds."""
+"""The falsification search on real runs of the FOPDT FMU: a set that breaks nothing has it
+spend its budget, report the worst point of each constraint and find the largest overshoot a
+brute-force grid finds; a set that breaks a limit ends it at the end of that generation."""
 
 from __future__ import annotations
 
@@ -24,20 +25,43 @@ def cfg(fopdt_config):
     return load_config(fopdt_config)
 
 
-def test_the_search_spends_its_budget_and_its_worst_points_reproduce(cfg):
-    found = falsification.falsify(cfg, X)
+@pytest.fixture
+def loose(cfg):
+    """``cfg`` with limits that X meets everywhere: the search spends its budget."""
+    data = cfg.to_dict()
+    data["suggestion"]["constraints"] = {
+        "max_overshoot": 1e6,
+        "max_reversals_per_hour": 1e6,
+        "oscillation": {"amplitude": 1000.0},
+    }
+    return load_config(data)
+
+
+def test_the_search_spends_its_budget_and_its_worst_points_reproduce(loose):
+    found = falsification.falsify(loose, X)
     assert found["evaluations"] == 60 and found["budget"] == 60
     names = [w["constraint"] for w in found["worst"]]
     assert set(names) == {"overshoot", "reversals_per_hour", "oscillation"}
-    text = holdout.config_texts(cfg)["setpoint"]
+    text = holdout.config_texts(loose)["setpoint"]
     worst = found["worst"][names.index("overshoot")]
     (row,) = checks.evaluate_point(text, json.dumps(worst["parameters"], sort_keys=True), [X])
     assert row["overshoot"] == pytest.approx(worst["value"], rel=1e-12)
-    assert worst["limit"] == 10.0 and worst["violated"] == (worst["value"] > 10.0)
-    assert found["violations"] == [w for w in found["worst"] if w["violated"]]
+    assert worst["limit"] == 1e6 and found["violations"] == []
 
 
-def test_it_finds_the_largest_overshoot_of_a_brute_force_grid(cfg):
+def test_a_generation_that_breaks_a_limit_ends_the_search(cfg):
+    found = falsification.falsify(cfg, X)
+    # 3 dimensions: generations of 15 runs; X overshoots above 10 % within the first three
+    assert found["violations"] and found["evaluations"] in (15, 30, 45)
+    violation = found["violations"][0]
+    text = holdout.config_texts(cfg)["setpoint"]
+    point = json.dumps(violation["parameters"], sort_keys=True)
+    (row,) = checks.evaluate_point(text, point, [X])
+    assert checks.violations(row, checks.Constraints.of(cfg))
+
+
+def test_it_finds_the_largest_overshoot_of_a_brute_force_grid(loose):
+    cfg = loose
     text = holdout.config_texts(cfg)["setpoint"]
     # setpoint.initial, setpoint.final in 292..296 K, d.value in -2..2
     grid = itertools.product(np.linspace(292, 296, 5), np.linspace(292, 296, 9), (-2.0, 0.0, 2.0))
@@ -49,7 +73,7 @@ def test_it_finds_the_largest_overshoot_of_a_brute_force_grid(cfg):
             best = max(best, row["overshoot"])
     found = falsification.falsify(cfg, X)
     worst = next(w for w in found["worst"] if w["constraint"] == "overshoot")
-    assert best > 10.0  # the grid breaks the limit: the search must too
+    assert best > 10.0  # a large overshoot somewhere: the search must find it
     assert worst["value"] >= 0.97 * best
 
 

@@ -301,3 +301,30 @@ def test_a_set_met_on_every_scenario_but_failing_holdout_points_names_them():
     assert "fails 10 of 50 holdout points" in verdict["statement"]
     nothing = _verdict(report_of(), False)  # no reason known at all: no empty parentheses
     assert "()" not in nothing["statement"] and not nothing["recommended"]
+
+
+def test_a_refinement_runs_its_points_only_for_the_starts_that_could_win():
+    # The held point "h" only constrains: the starts' runs on the scenarios bound f from below,
+    # so scoring them lazily on "h" gives the same choice with fewer runs there.
+    held_runs = []
+
+    def on_all(xs):
+        held_runs.extend(xs)
+        return [with_held_point(x) for x in xs]
+
+    starts = [*detuned((4.0, 100.0, 0.0), BOUNDS), (8.0, 500.0, 0.0), (1.0, 20.0, 0.0)]
+    starts += [(kp, ti, 0.0) for kp in (0.7, 1.5, 2.5, 6.0, 9.0) for ti in (30.0, 300.0)]
+    loose = Constraints(**{**CONS.__dict__, "max_overshoot": None})
+
+    def choice(**lazy):
+        held_runs.clear()
+        found = robust_choice(
+            on_all, starts, {0: 1.0, 1: 1.0}, loose, bounds=BOUNDS, evaluations=EVALS,
+            holdout_cons=CONS, **lazy,
+        )  # fmt: skip
+        return found, len(held_runs)
+
+    full, n_full = choice()
+    lazy, n_lazy = choice(scored=lambda xs: [constructed(x) for x in xs])
+    assert lazy["x"] == full["x"] and lazy["source"] == full["source"]
+    assert n_lazy <= n_full - len(starts) // 2
