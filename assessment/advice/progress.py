@@ -68,8 +68,17 @@ class TrackedMap:
     #: Seconds spent in each stage so far (a nested stage's time is its own, not its parent's).
     seconds: dict[str, float] = field(default_factory=dict)
     _mark: float = field(default_factory=time.monotonic)
+    _woken: bool = False
+
+    def _wake(self) -> None:
+        """The summary's clocks start at its first batch or stage, not when the map was made
+        (the command line makes it before the scenarios run)."""
+        if not self._woken:
+            self._woken = True
+            self._began = self._stage_began = self._mark = time.monotonic()
 
     def __call__(self, fn: Callable, *iterables: Sequence) -> list:
+        self._wake()
         calls = [list(it) for it in iterables]
         n = len(calls[0]) if calls else 0
         out: list = []
@@ -94,6 +103,7 @@ class TrackedMap:
         self._mark = now
 
     def begin(self, name: str, total: int | None, chunk: int | None = None) -> None:
+        self._wake()
         self._clock()
         self._stage, self._total, self._done, self._chunk = name, total, 0, chunk
         self._stage_began = time.monotonic()

@@ -35,3 +35,18 @@ def test_a_chunked_stage_reports_each_chunk_and_keeps_the_results_in_order():
 def test_a_plain_map_ignores_stages():
     with progress.stage(map, "holdout", 3, chunk=1):
         assert list(map(abs, [-1, -2])) == [1, 2]
+
+
+def test_the_first_stage_is_clocked_from_the_first_batch_not_from_the_maps_making(monkeypatch):
+    now = [100.0]
+    monkeypatch.setattr(progress.time, "monotonic", lambda: now[0])
+    tracked = progress.TrackedMap(map, lambda p: None)
+    now[0] = 160.0  # the command line's scenarios run before the summary's first batch
+
+    def work(x):
+        now[0] += 5.0
+        return x
+
+    assert tracked(work, [1, 2]) == [1, 2]
+    tracked._clock()
+    assert tracked.seconds == {"cross-check": 10.0} and tracked.now().elapsed_s == 10.0
