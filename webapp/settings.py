@@ -166,6 +166,7 @@ MIDDLEWARE = [
     "django.contrib.messages.middleware.MessageMiddleware",
     "django.middleware.clickjacking.XFrameOptionsMiddleware",
     "webapp.sites.passwords.first_password",
+    "webapp.api.versions.deprecation_headers",  # Deprecation and Link on /api/ (not /api/v1/)
 ]
 
 ROOT_URLCONF = "webapp.urls"
@@ -301,6 +302,10 @@ SPECTACULAR_SETTINGS = {
     "SWAGGER_UI_FAVICON_HREF": "SIDECAR",
     "REDOC_DIST": "SIDECAR",
     "COMPONENT_SPLIT_REQUEST": True,
+    "POSTPROCESSING_HOOKS": [
+        "drf_spectacular.hooks.postprocess_schema_enums",
+        "webapp.api.versions.mark_deprecated",
+    ],
 }
 
 # --------------------------------------------------------------------------- Celery

@@ -1,5 +1,6 @@
 """URL map: pages at /, site members at /sites/, the Django admin for staff at /admin/, the
-REST API at /api/, its OpenAPI document and offline docs."""
+REST API at /api/v1/ (deprecated aliases at /api/; ``api/versions.py``), its OpenAPI document
+and offline docs."""
 
 from django.contrib import admin
 from django.contrib.auth import views as auth_views
@@ -16,7 +17,8 @@ urlpatterns = [
     path("admin/", admin.site.urls),
     path("sites/", include("webapp.sites.urls")),
     path("favicon.ico", RedirectView.as_view(url="/static/webapp/favicon.svg", permanent=True)),
-    path("api/", include("webapp.api.urls")),
+    path("", include("webapp.api.v1")),  # the API: /api/v1/ ...
+    path("", include("webapp.api.unversioned")),  # ... and its deprecated aliases under /api/
     path("", include("webapp.measured.urls")),
     path("", include("webapp.loops.urls")),
     path("", include("webapp.assessments.urls")),

@@ -1,10 +1,8 @@
-from django.urls import include, path
-from rest_framework.routers import SimpleRouter
+"""The loops' pages; their API routes are in ``loops/api_urls.py``."""
 
-from webapp.loops import api, views
+from django.urls import path
 
-router = SimpleRouter()
-router.register("loops", api.LoopViewSet, basename="api-loop")
+from webapp.loops import views
 
 urlpatterns = [
     path("loops/", views.league_page, name="loops"),
@@ -20,5 +18,4 @@ urlpatterns = [
     path("loops/<int:pk>/assess/", views.loop_assess, name="loop-assess"),
     path("loops/<int:pk>/link/", views.loop_link, name="loop-link"),
     path("loops/<int:pk>/delete/", views.loop_delete, name="loop-delete"),
-    path("api/", include(router.urls)),
 ]

@@ -1,12 +1,8 @@
-from django.urls import include, path
-from rest_framework.routers import SimpleRouter
+"""The measured data's pages; their API routes are in ``measured/api_urls.py``."""
 
-from webapp.measured import api, views
+from django.urls import path
 
-router = SimpleRouter()
-router.register("trends", api.TrendViewSet, basename="trend")
-router.register("calibrations", api.CalibrationViewSet, basename="calibration")
-router.register("model-versions", api.ModelVersionViewSet, basename="model-version")
+from webapp.measured import views
 
 urlpatterns = [
     path("measured/", views.index, name="measured"),
@@ -41,5 +37,4 @@ urlpatterns = [
         views.calibration_version,
         name="measured-calibration-version",
     ),
-    path("api/", include(router.urls)),
 ]
