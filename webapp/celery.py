@@ -17,4 +17,6 @@ app = Celery("webapp")
 app.config_from_object("django.conf:settings", namespace="CELERY")
 # Workers import the task modules; the web process sends tasks by name and never imports them
 # (they load the engine's FMU layer).
-app.autodiscover_tasks(["webapp.assessments", "webapp.live", "webapp.measured", "webapp.loops"])
+app.autodiscover_tasks(
+    ["webapp.assessments", "webapp.live", "webapp.measured", "webapp.loops", "webapp.integration"]
+)

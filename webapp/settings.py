@@ -57,6 +57,14 @@ limits and the sandbox's) are read by assessment.environment; docs/architecture.
     LOOPCHECK_SITE                     text     Demo building          bootstrap's first site
     LOOPCHECK_URL                      text     http://127.0.0.1:8000/ the address it prints
     LOOPCHECK_PLOTLY_FULL              switch   off                    full plotly.js on pages
+    LOOPCHECK_WEBHOOK_SCAN_S           number   15                     s between webhook event scans
+    LOOPCHECK_WEBHOOK_TIMEOUT_S        number   10                     s a delivery waits for an answer
+    LOOPCHECK_WEBHOOK_RETRIES          integer  6                      retries of a failed delivery
+    LOOPCHECK_WEBHOOK_BACKOFF_S        number   30                     s before the first retry (doubles)
+    LOOPCHECK_WEBHOOK_DISABLE_AFTER    integer  5                      deliveries failed in a row that
+                                                                       disable an endpoint
+    LOOPCHECK_WEBHOOK_ALLOWED_NETWORKS list     none                   CIDRs of loopback/private
+                                                                       addresses webhooks may reach
     DATABASE_URL                       url      SQLite in var/         e.g. postgres://user@host/db
     REDIS_URL                          url      embedded Redis         broker, results, cache
 
@@ -66,6 +74,7 @@ and systemd keep them.
 
 from __future__ import annotations
 
+import ipaddress
 import os
 import re
 import secrets
@@ -154,6 +163,7 @@ INSTALLED_APPS = [
     "webapp.api",
     "webapp.measured",
     "webapp.loops",
+    "webapp.integration",
 ]
 
 MIDDLEWARE = [
@@ -373,6 +383,11 @@ CELERY_BEAT_SCHEDULE = {
         "task": "webapp.loops.tasks.check_loops",
         "schedule": env_float("LOOPCHECK_LOOPS_CHECK_S", 600),
     },
+    # The events of the sites' webhook endpoints (webapp.integration.events).
+    "webhooks-scan": {
+        "task": "webapp.integration.tasks.scan_webhook_events",
+        "schedule": env_float("LOOPCHECK_WEBHOOK_SCAN_S", 15),
+    },
 }
 
 # Throttle counts: in Redis when there is one, so that every web process counts together.
@@ -428,3 +443,18 @@ BOOTSTRAP_SITE = env_str("LOOPCHECK_SITE") or "Demo building"
 SITE_URL = env_str("LOOPCHECK_URL") or "http://127.0.0.1:8000/"
 # The pages load the full plotly.js instead of the partial bundle (the benchmark compares).
 FULL_PLOTLY = env_bool("LOOPCHECK_PLOTLY_FULL")
+# Webhooks (webapp.integration): the answer awaited (s), the retries of a delivery and the
+# first one's delay (s, doubling), the deliveries failed in a row that disable an endpoint,
+# and the networks (CIDR) of loopback or private addresses they may go to all the same.
+WEBHOOK_TIMEOUT_S = env_float("LOOPCHECK_WEBHOOK_TIMEOUT_S", 10)
+WEBHOOK_RETRIES = env_int("LOOPCHECK_WEBHOOK_RETRIES", 6)
+WEBHOOK_BACKOFF_S = env_float("LOOPCHECK_WEBHOOK_BACKOFF_S", 30)
+WEBHOOK_DISABLE_AFTER = env_int("LOOPCHECK_WEBHOOK_DISABLE_AFTER", 5, minimum=1)
+WEBHOOK_ALLOWED_NETWORKS = env_list("LOOPCHECK_WEBHOOK_ALLOWED_NETWORKS")
+for _net in WEBHOOK_ALLOWED_NETWORKS:
+    try:
+        ipaddress.ip_network(_net, strict=False)
+    except ValueError:
+        raise ImproperlyConfigured(
+            f"LOOPCHECK_WEBHOOK_ALLOWED_NETWORKS: {_net!r} is not a network (e.g. 127.0.0.1/32)"
+        ) from None

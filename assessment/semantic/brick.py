@@ -122,7 +122,8 @@ def parse(text: str | bytes) -> Graph:
     graph = Graph()
     try:
         graph.parse(data=text, format="turtle")
-    except (SyntaxError, ValueError) as exc:  # rdflib's BadSyntax is a SyntaxError
+    except (SyntaxError, ValueError, IndexError, KeyError, TypeError, AttributeError) as exc:
+        # rdflib's BadSyntax is a SyntaxError; a text cut short makes its reader hit the end.
         raise BrickError(f"the Brick model is not Turtle that can be read: {exc}") from None
     return graph
 
@@ -218,16 +219,16 @@ def _role_predicate(role: str):
     )
 
 
-def _add_point(g: Graph, loop: dict, role: str, rule: roles.Rule | None) -> URIRef:
-    brick = ((loop.get("brick") or {}).get("points") or {}).get(role)
-    haystack = ((loop.get("haystack") or {}).get("points") or {}).get(role)
+def _add_point(g: Graph, loop: dict, role: str) -> URIRef:
+    brick = roles.known_point(loop, "brick", role)
+    haystack = roles.known_point(loop, "haystack", role)
+    rule = roles.rule_of(loop, role)
     node = URIRef(brick["id"]) if brick else LC[f"loop-{loop['id']}-{role.replace(':', '-')}"]
     cls = (brick or {}).get("kind") or (rule.brick if rule else "Point")
     g.add((node, RDF.type, BRICK[cls]))
-    name = (brick or haystack or {}).get("name")
-    if name:
-        g.add((node, RDFS.label, Literal(name)))
-    unit = next((k for k, v in UNITS.items() if v == (brick or haystack or {}).get("unit")), None)
+    about = roles.described(loop, role)
+    g.add((node, RDFS.label, Literal(about["name"] or role)))
+    unit = next((k for k, v in UNITS.items() if v == about["unit"]), None)
     if unit:
         g.add((node, BRICK.hasUnit, UNIT[unit]))
     if brick and brick.get("equip"):
@@ -263,19 +264,18 @@ def _add_result(g: Graph, node, result: dict | None) -> None:
 
 
 def write(loops: list[dict]) -> str:
-    """Turtle of ``loops``: each {"id", "name", "system_type", "kind", "brick" and "haystack"
-    (what each import found: {"id", "equipment", "actuator", "points": {role: {"id", "name",
+    """Turtle of ``loops``: each {"id", "name", "system_type", "kind", "points" (the record's:
+    {role: {"name", "unit"}}), "brick" and "haystack" (what each import found: {"id", "equipment", "actuator", "points": {role: {"id", "name",
     "unit", "kind", "equip"}}} or None), "result" ({"status", "eta_mean", "eta_worst",
     "assessment", "assessed_at", "suggestion": {"kp", "ti", "td", "recommended"}} or None)}.
-    Points known only by their Haystack id get a URI in the Loopcheck namespace and keep the
-    id as ``lc:haystackId``."""
+    Points that no Brick model named get a URI in the Loopcheck namespace (a Haystack id is
+    kept as ``lc:haystackId``) and the Brick class of their role."""
     g = Graph()
     g.bind("brick", BRICK)
     g.bind("unit", UNIT)
     g.bind("lc", LC)
     for loop in loops:
         node = LC[f"loop-{loop['id']}"]
-        kind = roles.KINDS.get(loop.get("kind") or "")
         g.add((node, RDF.type, LC.ControlLoop))
         g.add((node, RDFS.label, Literal(loop["name"])))
         g.add((node, LC.loopId, Literal(int(loop["id"]))))
@@ -291,10 +291,8 @@ def write(loops: list[dict]) -> str:
             g.add((URIRef(equipment["id"]), RDF.type, BRICK.AHU))
             g.add((URIRef(equipment["id"]), RDFS.label, Literal(equipment["name"])))
             g.add((node, LC.ofEquipment, URIRef(equipment["id"])))
-        roles_here = sorted(set(brick.get("points") or {}) | set(haystack.get("points") or {}))
-        for role in roles_here:
-            rule = next((r for r in kind.rules if r.role == role), None) if kind else None
-            g.add((node, _role_predicate(role), _add_point(g, loop, role, rule)))
+        for role in roles.export_roles(loop):
+            g.add((node, _role_predicate(role), _add_point(g, loop, role)))
         _add_result(g, node, loop.get("result"))
     return g.serialize(format="turtle")
 

@@ -146,21 +146,19 @@ def _markers_of(text: str) -> dict:
     return {m: Marker() for m in text.split() if _TAG.fullmatch(m)}
 
 
-def _point_row(loop: dict, role: str, rule: roles.Rule | None) -> dict:
-    haystack = ((loop.get("haystack") or {}).get("points") or {}).get(role)
-    brick = ((loop.get("brick") or {}).get("points") or {}).get(role)
+def _point_row(loop: dict, role: str) -> dict:
+    haystack = roles.known_point(loop, "haystack", role)
+    brick = roles.known_point(loop, "brick", role)
+    rule = roles.rule_of(loop, role)
     pid = haystack["id"] if haystack else f"loopcheck.{loop['id']}.{role.replace(':', '.')}"
-    point = haystack or brick or {}
-    row = {"id": Ref(pid, point.get("name") or None), "point": Marker()}
-    row.update(
-        _markers_of(haystack["kind"])
-        if haystack
-        else _markers_of(" ".join(rule.haystack) if rule else "")
-    )
-    if point.get("name"):
-        row["dis"] = point["name"]
-    if point.get("unit"):
-        row["unit"] = next((k for k, v in UNITS.items() if v == point["unit"]), point["unit"])
+    about = roles.described(loop, role)
+    row = {"id": Ref(pid, about["name"] or None), "point": Marker()}
+    markers = haystack["kind"] if haystack else " ".join(rule.haystack if rule else ())
+    row.update(_markers_of(markers))
+    if about["name"]:
+        row["dis"] = about["name"]
+    if about["unit"]:
+        row["unit"] = next((k for k, v in UNITS.items() if v == about["unit"]), about["unit"])
     if haystack and haystack.get("equip"):
         row["equipRef"] = Ref(haystack["equip"])
     if brick:
@@ -228,12 +226,10 @@ def write(loops: list[dict]) -> str:
             rows.append(row)
 
     for loop in loops:
-        kind = roles.KINDS.get(loop.get("kind") or "")
-        haystack, brick = loop.get("haystack") or {}, loop.get("brick") or {}
-        unit = haystack.get("equipment")
+        unit = (loop.get("haystack") or {}).get("equipment")
         if unit:
             add({"id": Ref(unit["id"]), "dis": unit["name"], "equip": Marker(), "ahu": Marker()})
-        part = haystack.get("actuator")
+        part = (loop.get("haystack") or {}).get("actuator")
         if part and unit:
             add(
                 {
@@ -244,9 +240,8 @@ def write(loops: list[dict]) -> str:
                 }
             )
         refs = {}
-        for role in sorted(set(haystack.get("points") or {}) | set(brick.get("points") or {})):
-            rule = next((r for r in kind.rules if r.role == role), None) if kind else None
-            row = _point_row(loop, role, rule)
+        for role in roles.export_roles(loop):
+            row = _point_row(loop, role)
             refs[role] = row["id"].val
             add(row)
         rows.append(_loop_row(loop, refs))

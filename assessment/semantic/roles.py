@@ -248,3 +248,37 @@ def find_loops(units: list[Unit], loose: list[dict], *, source: str) -> dict:
             )
     unplaced.sort(key=lambda u: u["id"])
     return {"source": source, "loops": loops, "unplaced": unplaced}
+
+
+# --------------------------------------------------------------------------- for the writers
+
+
+def known_point(loop: dict, source: str, role: str) -> dict | None:
+    """What the ``source`` model ("brick", "haystack") said of the point of ``role`` of an
+    export's ``loop`` dict (see ``brick.write``), or None."""
+    return (((loop.get(source) or {}).get("points")) or {}).get(role)
+
+
+def export_roles(loop: dict) -> list[str]:
+    """The roles an export states for ``loop``: those of its record and of either model."""
+    found = set(loop.get("points") or {})
+    for source in ("brick", "haystack"):
+        found |= set(((loop.get(source) or {}).get("points")) or {})
+    return sorted(found)
+
+
+def described(loop: dict, role: str) -> dict:
+    """The name and unit of a role's point: the record's, else a model's."""
+    for point in (
+        (loop.get("points") or {}).get(role),
+        known_point(loop, "brick", role),
+        known_point(loop, "haystack", role),
+    ):
+        if point and point.get("name"):
+            return {"name": point["name"], "unit": point.get("unit") or ""}
+    return {"name": "", "unit": ""}
+
+
+def rule_of(loop: dict, role: str) -> Rule | None:
+    kind = KINDS.get(loop.get("kind") or "")
+    return next((r for r in kind.rules if r.role == role), None) if kind else None

@@ -7,6 +7,7 @@ from rest_framework import exceptions, serializers
 
 from webapp.assessments import sources
 from webapp.assessments.models import Assessment, ScenarioResult, SeriesFile, SystemModel
+from webapp.integration import identity
 from webapp.sites import access
 from webapp.sites.models import Site
 
@@ -203,9 +204,14 @@ class AssessmentListSerializer(AssessmentSerializer):
 
 class AssessmentDetailSerializer(AssessmentSerializer):
     summary = serializers.JSONField(read_only=True)
+    loop = serializers.SerializerMethodField()
 
     class Meta(AssessmentSerializer.Meta):
-        fields = AssessmentSerializer.Meta.fields + ["summary"]
+        fields = AssessmentSerializer.Meta.fields + ["summary", "loop"]
+
+    def get_loop(self, a) -> dict | None:
+        """The loop it belongs to by its identity (``integration.identity``), or null."""
+        return identity.of_assessment(a)
 
 
 class ScenarioSerializer(serializers.ModelSerializer):

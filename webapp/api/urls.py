@@ -59,4 +59,5 @@ urlpatterns = [
     path("", include(router.urls)),
     path("", include("webapp.loops.api_urls")),
     path("", include("webapp.measured.api_urls")),
+    path("", include("webapp.integration.api_urls")),
 ]

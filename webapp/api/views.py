@@ -21,6 +21,7 @@ from webapp.assessments.models import Assessment, ScenarioResult, SeriesFile, Sy
 from webapp.assessments.series import store_series
 from webapp.assessments.sources import series_in_use
 from webapp.assessments.uploads import UploadError
+from webapp.integration import identity
 from webapp.sites import access
 
 FORMAT = OpenApiParameter("format", str, enum=["json", "csv"], description="json (default) or csv")
@@ -29,6 +30,13 @@ FORMAT = OpenApiParameter("format", str, enum=["json", "csv"], description="json
 def wants_csv(request) -> bool:
     renderer = getattr(request, "accepted_renderer", None)
     return renderer is not None and renderer.format == "csv"
+
+
+def _identified_table(a: Assessment) -> dict:
+    """The KPI table of ``a`` with the identity of its loop in columns of their own."""
+    header, table = results.kpi_table(a)
+    extra = identity.columns(identity.of_assessment(a))
+    return {"columns": [*header, *extra], "rows": [[*row, *extra.values()] for row in table]}
 
 
 class CsvLists:
@@ -243,20 +251,19 @@ class AssessmentViewSet(CsvLists, viewsets.ModelViewSet):
         """results.json: config with defaults, every scenario, the summary (and time series on request)."""
         a = self._get()
         if wants_csv(request):  # as CSV: the table of scenarios, as /kpis/ gives it
-            header, table = results.kpi_table(a)
-            return Response({"columns": header, "rows": table})
+            return Response(_identified_table(a))
         mode = request.query_params.get("timeseries", "none")
         if mode not in ("none", "preview", "full"):
             raise ValidationError({"timeseries": "none, preview or full"})
-        return Response(results.results_dict(a, trajectories=mode))
+        return Response(
+            {**results.results_dict(a, trajectories=mode), "loop": identity.of_assessment(a)}
+        )
 
     @extend_schema(responses=s.TableSerializer, parameters=[FORMAT])
     @action(detail=True, methods=["get"])
     def kpis(self, request, pk=None, format=None):
         """One row per scenario: parameters, eta, tested KPIs, optimal PID and its KPIs."""
-        a = self._get()
-        header, table = results.kpi_table(a)
-        return Response({"columns": header, "rows": table})
+        return Response(_identified_table(self._get()))
 
     @extend_schema(responses=s.ScenarioSerializer(many=True), parameters=[FORMAT])
     @action(detail=True, methods=["get"])

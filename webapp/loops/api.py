@@ -17,6 +17,7 @@ from webapp.api.permissions import SiteRole
 from webapp.api.serializers import require_engineer
 from webapp.assessments.uploads import UploadError
 from webapp.assessments.workflow import WorkflowError
+from webapp.integration import identity
 from webapp.loops import applied, league, records, schedule, watching
 from webapp.loops.models import Loop, LoopTrend, ParameterChange, Trigger
 from webapp.sites import access
@@ -59,6 +60,7 @@ class ChangeSerializer(serializers.ModelSerializer):
 class LoopSerializer(serializers.ModelSerializer):
     vendor = serializers.SerializerMethodField()
     assessments = serializers.SerializerMethodField()
+    identity = serializers.SerializerMethodField()
 
     class Meta:
         model = Loop
@@ -78,8 +80,13 @@ class LoopSerializer(serializers.ModelSerializer):
             "on_new_trend",
             "on_change",
             "assessments",
+            "identity",
             "created_at",
         ]
+
+    def get_identity(self, loop) -> dict:
+        """Its id, Brick entity, Haystack id and point ids per role (``integration.identity``)."""
+        return identity.of_loop(loop)
 
     def get_vendor(self, loop) -> dict | None:
         return records.vendor(loop.controller)

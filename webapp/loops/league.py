@@ -61,6 +61,9 @@ COLUMNS = (
     ("rise_time", "rise time s"),
     ("trend_stop", "latest trend until"),
     ("assessed_at", "assessed"),
+    ("brick_uri", "Brick entity"),
+    ("haystack_id", "Haystack id"),
+    ("point_ids", "point ids (role=id)"),
 )
 
 
@@ -144,6 +147,16 @@ def loops_of(site, *, equipment: str = "", tag: str = ""):
     return loops
 
 
+def point_ids(loop: Loop) -> list[str]:
+    """The ids the building's models give the loop's points, as "role=id" (Brick URIs, then
+    Haystack ids)."""
+    out = []
+    for source in ("brick", "haystack"):
+        points = ((loop.semantic or {}).get(source) or {}).get("points") or {}
+        out += [f"{role}={p['id']}" for role, p in sorted(points.items())]
+    return out
+
+
 def row_of(loop: Loop, now) -> Row:
     trends = [t for t in loop.trends.all() if t.health]
     latest = trends[-1] if trends else None
@@ -186,6 +199,9 @@ def row_of(loop: Loop, now) -> Row:
         "assessed_at": assessed.finished_at.isoformat()
         if assessed and assessed.finished_at
         else None,
+        "brick_uri": loop.brick_uri or None,
+        "haystack_id": loop.haystack_id or None,
+        "point_ids": point_ids(loop),
     }
     history = [float(t.health.get("mean_abs_error") or 0.0) for t in trends][-20:]
     return Row(loop, values, history)

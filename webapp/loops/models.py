@@ -48,6 +48,13 @@ class Loop(models.Model):
     every_days = models.PositiveIntegerField(null=True, blank=True)
     on_new_trend = models.BooleanField(default=False)
     on_change = models.BooleanField(default=True)
+    # The loop's identity in the building's semantic models (webapp.integration.imports): the
+    # Brick entity and the Haystack id that name it (its actuator), and what each import found:
+    # {"brick" | "haystack": {"id", "equipment", "actuator", "points": {role: {"id", "name",
+    # "unit", "kind", "equip"}}}} (roles y, u, r and "d:" + the FMU input of a disturbance).
+    brick_uri = models.CharField(max_length=500, blank=True, default="", db_index=True)
+    haystack_id = models.CharField(max_length=200, blank=True, default="", db_index=True)
+    semantic = models.JSONField(default=dict, blank=True)
     # Claimed by the check that decides whether the loop is due (webapp.loops.schedule), so
     # two checks at once never start two runs.
     claimed_until = models.DateTimeField(null=True, blank=True)
