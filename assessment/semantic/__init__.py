@@ -3,4 +3,4 @@ and Project Haystack (JSON, Zinc) with one table of point roles, and a site's lo
 their latest results written back in either.
 """
 
-__all__ = ["brick", "haystack", "roles"]
+__all__ = ["brick", "haystack", "roles", "shapes"]

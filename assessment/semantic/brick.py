@@ -9,13 +9,12 @@ command of a hot-water pump is a ``pump speed cmd``); ``roles.find_loops`` does 
 
 ``write`` states a site's loops with their points and latest results as Turtle: the points and
 equipment in Brick, each loop and its results in the small Loopcheck vocabulary (``LC``),
-whose shapes (``loopcheck.shapes.ttl`` beside this module) ``validate`` checks with pyshacl.
+whose SHACL shapes ``shapes`` checks.
 """
 
 from __future__ import annotations
 
 from collections import defaultdict
-from pathlib import Path
 
 from rdflib import RDF, RDFS, XSD, BNode, Graph, Literal, Namespace, URIRef
 
@@ -26,7 +25,6 @@ BRICK = Namespace("https://brickschema.org/schema/Brick#")
 UNIT = Namespace("http://qudt.org/vocab/unit/")
 #: The Loopcheck vocabulary of an export: loops, their roles and their results.
 LC = Namespace("urn:loopcheck:vocabulary#")
-SHAPES = Path(__file__).with_name("loopcheck.shapes.ttl")
 
 AHU_CLASSES = ("AHU", "Air_Handling_Unit", "RTU", "Rooftop_Unit", "DOAS", "Makeup_Air_Unit")
 
@@ -295,12 +293,3 @@ def write(loops: list[dict]) -> str:
             g.add((node, _role_predicate(role), _add_point(g, loop, role)))
         _add_result(g, node, loop.get("result"))
     return g.serialize(format="turtle")
-
-
-def validate(turtle: str) -> tuple[bool, str]:
-    """pyshacl's verdict on an export against the Loopcheck shapes: (conforms, report text)."""
-    from pyshacl import validate as shacl
-
-    shapes = Graph().parse(SHAPES, format="turtle")
-    conforms, _, text = shacl(parse(turtle), shacl_graph=shapes, inference="none")
-    return bool(conforms), str(text)

@@ -12,7 +12,7 @@ import pytest
 from phable.io.ph_json import ph_from_json
 from rdflib import Graph, Literal, URIRef
 
-from assessment.semantic import brick, haystack, roles
+from assessment.semantic import brick, haystack, roles, shapes
 
 MODELS = Path(__file__).resolve().parents[1] / "semantic"
 BRICK_TEXT = (MODELS / "ahu_reheater.ttl").read_text()
@@ -152,7 +152,7 @@ def _export_dicts(found) -> list[dict]:
 
 def test_the_brick_export_keeps_the_ids_and_meets_the_shapes(found):
     text = brick.write(_export_dicts(found))
-    conforms, report = brick.validate(text)
+    conforms, report = shapes.validate(text)
     assert conforms, report
     g = Graph().parse(data=text, format="turtle")
     loop = brick.LC["loop-10"]
@@ -168,7 +168,7 @@ def test_an_export_against_the_shapes_fails_when_a_figure_is_wrong(found):
     loops = _export_dicts(found)
     loops[0]["result"]["eta_mean"] = -1.0
     loops[1]["result"]["status"] = "splendid"
-    conforms, report = brick.validate(brick.write(loops))
+    conforms, report = shapes.validate(brick.write(loops))
     assert not conforms
     assert "etaMean" in report and "status" in report
 

@@ -16,7 +16,7 @@ from django.test import Client
 from phable.io.ph_json import ph_from_json
 from rdflib import Graph, Literal, URIRef
 
-from assessment.semantic import brick
+from assessment.semantic import brick, shapes
 from tests.webapp.harness import make_done_assessment
 from webapp.loops.models import Loop
 
@@ -111,7 +111,7 @@ def test_import_assess_export_keeps_every_id(people, imported):
     r = c.get(f"/api/v1/semantic/export/brick/?site={people.site_a.pk}")
     assert r.status_code == 200 and r["Content-Type"].startswith("text/turtle")
     text = r.content.decode()
-    conforms, report = brick.validate(text)
+    conforms, report = shapes.validate(text)
     assert conforms, report
     g = Graph().parse(data=text, format="turtle")
     node = brick.LC[f"loop-{pump.pk}"]
@@ -155,7 +155,7 @@ def test_a_loop_made_by_hand_is_exported_with_ids_of_its_own(people):
     )
     c = client_for(people.viewer)
     text = c.get(f"/api/v1/semantic/export/brick/?site={people.site_a.pk}").content.decode()
-    conforms, report = brick.validate(text)
+    conforms, report = shapes.validate(text)
     assert conforms, report
     g = Graph().parse(data=text, format="turtle")
     y = g.value(brick.LC[f"loop-{loop.pk}"], brick.LC.controlledVariable)
