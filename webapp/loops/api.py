@@ -105,7 +105,11 @@ class LoopSerializer(serializers.ModelSerializer):
 
 def _flat(data) -> dict:
     """A JSON body as it is; a form's fields with their last value each."""
-    return data.dict() if hasattr(data, "dict") else dict(data)
+    if hasattr(data, "dict"):
+        return data.dict()
+    if not isinstance(data, dict):
+        raise ValidationError({"non_field_errors": ["the body must be a JSON object"]})
+    return dict(data)
 
 
 def _site(request, raw):
@@ -142,10 +146,11 @@ class LoopViewSet(viewsets.ModelViewSet):
 
     @extend_schema(request=OpenApiTypes.OBJECT, responses={201: LoopSerializer})
     def create(self, request, *args, **kwargs):
-        site = _site(request, request.data.get("site"))
+        raw = _flat(request.data)
+        site = _site(request, raw.get("site"))
         require_engineer(request.user, site)
         try:
-            loop = records.create(_flat(request.data), site, request.user)
+            loop = records.create(raw, site, request.user)
         except records.RecordError as exc:
             raise ValidationError(exc.errors) from None
         return Response(LoopSerializer(loop).data, status=status.HTTP_201_CREATED)
@@ -235,7 +240,7 @@ class LoopViewSet(viewsets.ModelViewSet):
         """{"assessment": id}: an assessment of the site made before becomes the loop's run."""
         loop = self.get_object()
         try:
-            run = schedule.link(loop, request.data.get("assessment"))
+            run = schedule.link(loop, _flat(request.data).get("assessment"))
         except LoopcheckError as exc:
             raise ValidationError({"assessment": [exc.message]}) from None
         return Response({"assessment": run.assessment_id}, status=status.HTTP_201_CREATED)
