@@ -61,7 +61,7 @@ class Command(BaseCommand):
         out(f"  Open      {url}")
         out(f"  Log in as {username} / {password}")
         out(
-            f"  API token {token.key}  (header 'Authorization: Token {token.key}'; docs at {url}api/docs/)"
+            f"  API token {token.key}  (header 'Authorization: Token {token.key}'; docs at {url}api/v1/docs/)"
         )
         types = [t["name"] for t in systems.system_types()]
         if types:
