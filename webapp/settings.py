@@ -312,6 +312,13 @@ SPECTACULAR_SETTINGS = {
     "SWAGGER_UI_FAVICON_HREF": "SIDECAR",
     "REDOC_DIST": "SIDECAR",
     "COMPONENT_SPLIT_REQUEST": True,
+    "DEFAULT_GENERATOR_CLASS": "webapp.api.versions.VersionedSchemaGenerator",
+    # One name for each choice set that several fields share.
+    "ENUM_NAME_OVERRIDES": {
+        "WebhookEventEnum": "webapp.integration.models.Event.choices",
+        "DeliveryStatusEnum": "webapp.integration.models.DeliveryStatus.choices",
+        "AssessmentStatusEnum": "webapp.assessments.models.Status.choices",
+    },
     "POSTPROCESSING_HOOKS": [
         "drf_spectacular.hooks.postprocess_schema_enums",
         "webapp.api.versions.mark_deprecated",

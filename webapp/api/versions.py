@@ -13,6 +13,8 @@ from __future__ import annotations
 
 from datetime import UTC, datetime
 
+from drf_spectacular.generators import SchemaGenerator
+
 CURRENT = "v1"
 #: URL namespace of the deprecated aliases.
 UNVERSIONED = "unversioned"
@@ -68,3 +70,11 @@ def mark_deprecated(result, generator, request, public):
                 if isinstance(operation, dict):
                     operation["deprecated"] = True
     return result
+
+
+class VersionedSchemaGenerator(SchemaGenerator):
+    """drf-spectacular's generator on the current version's URL map unless told another (the
+    deploy check generates with none: the root map holds every version's paths)."""
+
+    def __init__(self, *args, urlconf=None, **kwargs):
+        super().__init__(*args, urlconf=urlconf or URLCONFS[CURRENT], **kwargs)
