@@ -33,9 +33,10 @@ system-packages:
 models: $(STAMP)
 	$(PY) -m models build
 
-# The pages' partial plotly.js (the traces they draw), built from the npm registry's plotly.js
-# with tools/plotly-bundle; without npm the pages serve the Python package's full plotly.js.
-PLOTLY_BUNDLE := webapp/static/build/plotly-loopcheck.min.js
+# The partial plotly.js of the pages and report.html (the traces they draw), built from the npm
+# registry's plotly.js with tools/plotly-bundle into the report's package (the web app serves it
+# as static/build/); without npm both use the Python package's full plotly.js.
+PLOTLY_BUNDLE := assessment/report/build/plotly-loopcheck.min.js
 plotly: $(PLOTLY_BUNDLE)
 $(PLOTLY_BUNDLE): tools/plotly-bundle/package-lock.json tools/plotly-bundle/entry.js tools/plotly-bundle/build.js
 	@if ! command -v npm >/dev/null; then echo "npm is missing: the pages serve the full plotly.js"; \

@@ -243,7 +243,7 @@ class Summary:
     verification: dict[str, Any] | None = None
     cross_kpi: Any = None
     warnings: list[str] = field(default_factory=list)
-    units: dict[str, str] = field(default_factory=dict)
+    units: dict[str, Any] = field(default_factory=dict)
     parts: dict[str, Any] = field(default_factory=dict)
     suggestion_error: ScenarioError | None = None
 

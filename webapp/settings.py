@@ -222,7 +222,11 @@ USE_TZ = True
 STATIC_URL = "/static/"
 STATIC_ROOT = VAR_DIR / "static"
 STATIC_ROOT.mkdir(exist_ok=True)
+# The partial plotly.js that `make plotly` builds for the pages and report.html (none without
+# npm: the pages then load the full plotly.js of the plotly package).
+PLOTLY_BUILD_DIR = BASE_DIR / "assessment" / "report" / "build"
 STATICFILES_DIRS = [
+    *([("build", PLOTLY_BUILD_DIR)] if PLOTLY_BUILD_DIR.is_dir() else []),
     BASE_DIR / "webapp" / "static",
     ("plotly", Path(plotly.__file__).parent / "package_data"),
 ]

@@ -199,10 +199,11 @@ def unsteady_verdict(
     )
 
 
-def units(cfg: Config) -> dict[str, str]:
+def units(cfg: Config) -> dict[str, Any]:
     """The units of y, u and Kp of the config's loop (see
-    :func:`assessment.config.requirements.loop_units`);
-    K, % and %/K when the model description cannot be read."""
+    :func:`assessment.config.requirements.loop_units`) and, as "variables", those of the
+    disturbances the model description declares (variable -> unit: the scenario parameters'
+    units in the reports); K, % and %/K when the model description cannot be read."""
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -210,7 +211,12 @@ def units(cfg: Config) -> dict[str, str]:
     except (LoopcheckError, OSError):
         return {"y": "K", "u": "%", "kp": "%/K"}
     s = cfg.system
-    return requirements.loop_units(info, y=s.y, u=s.u, u_scale=s.u_scale)
+    declared = {
+        d.variable: var.unit
+        for d in cfg.doe.disturbances
+        if d.variable and (var := info.variable(d.variable)) is not None and var.unit
+    }
+    return {**requirements.loop_units(info, y=s.y, u=s.u, u_scale=s.u_scale), "variables": declared}
 
 
 def run_warnings(cfg: Config, results: Sequence[Mapping[str, Any]]) -> list[str]:

@@ -9,4 +9,5 @@ __all__ = [
     "labels",
     "narrative",
     "plots",
+    "run_figures",
 ]

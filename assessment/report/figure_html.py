@@ -1,16 +1,20 @@
 """A figure spec of ``assessment.report.plots`` ({"data", "layout"}) as the JSON and the HTML plotly
 writes for it, without building and validating plotly's figure objects (that costs more than
-writing them), and plotly.js itself for a page that inlines it."""
+writing them), and plotly.js itself for a page that inlines it: the partial bundle of the
+traces Loopcheck draws where ``make plotly`` built it (``PLOTLY_BUNDLE``, which the web pages
+load too), else the plotly package's full plotly.js."""
 
 from __future__ import annotations
 
 import json
 import pkgutil
 from functools import lru_cache
+from pathlib import Path
 from typing import Any
 
 from _plotly_utils.utils import convert_to_base64
 from plotly.io import to_html
+from plotly.io.json import to_json_plotly
 from plotly.offline import get_plotlyjs
 
 from assessment.report.plots import PLOTLY_CONFIG
@@ -57,7 +61,20 @@ def figure_html(spec: dict) -> str:
     )
 
 
+def figure_text(spec: dict) -> str:
+    """A figure's JSON text, as ``go.Figure(spec).to_json()`` writes it."""
+    return to_json_plotly(figure_json(spec))
+
+
+#: The partial plotly.js bundle (scatter, bar, scatter3d) that ``make plotly`` builds with
+#: tools/plotly-bundle; the web app serves it as static/build/plotly-loopcheck.min.js.
+PLOTLY_BUNDLE = Path(__file__).resolve().parent / "build" / "plotly-loopcheck.min.js"
+
+
 @lru_cache(maxsize=1)
 def plotlyjs() -> str:
-    """plotly.js, minified, to inline into a page that opens offline."""
+    """plotly.js, minified, to inline into a page that opens offline: the partial bundle where
+    it is built, else the full plotly.js of the plotly package."""
+    if PLOTLY_BUNDLE.is_file():
+        return PLOTLY_BUNDLE.read_text(encoding="utf-8")
     return get_plotlyjs()

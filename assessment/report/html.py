@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from assessment.advice.analysis import vendor_terms
-from assessment.report import narrative
+from assessment.report import labels, narrative
 from assessment.report.figure_html import figure_html, plotlyjs
 from assessment.report.plots import (
     ETA_SCALE,
@@ -23,10 +23,8 @@ from assessment.report.plots import (
     _number,
     _trajectory,
     _usable,
-    eta_over_parameters_spec,
-    eta_over_scenarios_spec,
-    step_response_spec,
 )
+from assessment.report.run_figures import run_eta_specs, run_step_spec, step_scenario
 
 _CSS = """
 body { font-family: system-ui, -apple-system, "Segoe UI", Helvetica, Arial, sans-serif;
@@ -161,7 +159,7 @@ COMPARISON_HEADER = [
 ]
 
 
-def _checks_section(summary: dict) -> str:
+def _checks_section(summary: dict, units: dict) -> str:
     """The checks of the tested controller, the suggestion and the cluster choice side by
     side, the suggestion's failing holdout points and the gain-scheduling hint."""
     rows = summary.get("comparison") or []
@@ -185,16 +183,13 @@ def _checks_section(summary: dict) -> str:
             _table(
                 ["operating point", "why"],
                 [
-                    [
-                        _e(", ".join(f"{k} = {_fmt(v)}" for k, v in f["parameters"].items())),
-                        _e(f["reason"]),
-                    ]
+                    [_e(narrative.point_words(f["parameters"], units)), _e(f["reason"])]
                     for f in failures
                 ],
             )
         )
         out.append("</details>")
-    searched = narrative.falsification_words(summary)
+    searched = narrative.falsification_words(summary, units)
     if searched:
         out.append(f'<p id="falsification">{_e(searched)}</p>')
     hint = summary.get("scheduling") or {}
@@ -239,17 +234,17 @@ def load_report_tools() -> None:
     plotlyjs()
 
 
-def _scenario_columns(names: Sequence[str], kpi_label: str) -> list[str]:
-    """The report's columns for a scenario: index, parameters, index KPI, eta, optimum."""
+def _scenario_columns(r: _Report) -> list[str]:
+    """The report's columns for a scenario: index, parameters, index KPI, eta, optimum; named
+    as the results page names them (``assessment.report.labels``, with units)."""
+    kpi = labels.kpi_label(r.index_kpi, r.units["y"])
     return [
         "scenario",
-        *map(_e, names),
-        f"{kpi_label} tested",
-        f"{kpi_label} optimal",
+        *(_e(r.titles[n]) for n in r.names),
+        _e(f"{kpi} tested"),
+        _e(f"optimal {kpi}"),
         "η",
-        "opt. Kp",
-        "opt. Ti",
-        "opt. Td",
+        *(_e(f"optimal {labels.gain_label(g, r.units['kp'])}") for g in ("kp", "ti", "td")),
     ]
 
 
@@ -284,6 +279,7 @@ class _Report:
     kpi_label: str
     controller: dict
     units: dict
+    titles: dict
     t_step: float | None
     text: dict
 
@@ -293,17 +289,20 @@ class _Report:
         summary = results.get("summary") or {}
         scenarios = list(results.get("scenarios") or [])
         index_kpi = summary.get("kpi") or (config.get("kpi") or {}).get("index", "itae")
+        units = labels.run_units(results)
+        names = list(results.get("parameter_names") or [])
         return cls(
             results=results,
             config=config,
             summary=summary,
             scenarios=scenarios,
             by_index={s.get("index"): s for s in scenarios},
-            names=list(results.get("parameter_names") or []),
+            names=names,
             index_kpi=index_kpi,
             kpi_label=KPI_LABELS.get(index_kpi, str(index_kpi).upper()),
             controller=config.get("controller") or {},
-            units={"y": "K", "u": "%", "kp": "%/K", **(summary.get("units") or {})},
+            units=units,
+            titles=labels.parameter_titles(names, units),
             t_step=_number((config.get("simulation") or {}).get("initialization_time")),
             text=narrative.report_text(results),
         )
@@ -350,6 +349,7 @@ def _heading(r: _Report) -> list[str]:
     out.append(f'<p class="muted">{" · ".join(meta)}</p>')
     if config.get("description"):
         out.append(f"<p>{_e(config['description'])}</p>")
+    out.append(f'<p class="lead" id="verdict">{_e(r.text["verdict"])}</p>')
     return out
 
 
@@ -424,12 +424,11 @@ def _worst_section(r: _Report) -> list[str]:
     worst = r.worst
     if not worst:
         return ["<h2>Worst cases</h2>", "<p>None.</p>"]
-    out = [
-        "<h2>Worst cases</h2>",
-        f"<p>The scenarios with the lowest η, lowest first ({r.kpi_label} in units of y·s² "
-        "for ITAE, y·s for IAE; times in s).</p>",
+    out = ["<h2>Worst cases</h2>", "<p>The scenarios with the lowest η, lowest first.</p>"]
+    header = [
+        *_scenario_columns(r),
+        *(_e(labels.kpi_label(k, r.units["y"])) for k in _WORST_KPIS),
     ]
-    header = [*_scenario_columns(r.names, r.kpi_label), "rise time", "settling time", "overshoot %"]
     rows = []
     for i in worst:
         s = r.by_index[i]
@@ -437,21 +436,15 @@ def _worst_section(r: _Report) -> list[str]:
         rows.append(
             [
                 *_scenario_cells(s, r.names, r.index_kpi),
-                _fmt(tested_kpis.get("rise_time")),
-                _fmt(tested_kpis.get("settling_time")),
-                _fmt(tested_kpis.get("overshoot"), 3),
+                *(_fmt(tested_kpis.get(k)) for k in _WORST_KPIS),
             ]
         )
     out.append(_table(header, rows))
-    on_bound = sorted(
-        {b for i in worst for b in (r.by_index[i].get("reference") or {}).get("on_bound") or []}
-    )
-    if on_bound:
-        out.append(
-            f'<p class="warn">The optimum sits on a bound of {_e(", ".join(on_bound))} in '
-            "some worst cases: the reference bounds may be too tight.</p>"
-        )
     return out
+
+
+#: The tested controller's KPIs the worst cases show besides the index KPI.
+_WORST_KPIS = ("rise_time", "settling_time", "overshoot")
 
 
 def _suggestion_section(r: _Report) -> list[str]:
@@ -481,7 +474,16 @@ def _suggestion_section(r: _Report) -> list[str]:
     caveat = narrative.bound_caveat(suggestion, r.config, kp_unit=r.units["kp"])
     if caveat:
         out.append(f'<p class="warn" id="bound-caveat">{_e(caveat)}</p>')
-    out.append(_checks_section(r.summary))
+    out.append(_checks_section(r.summary, r.units))
+    checks = r.text["checks"]
+    if checks:
+        out.append("<h3>The checks in plain words</h3>")
+        out.append(
+            _table(
+                ["check", *map(_e, checks["columns"])],
+                [[_e(c) for c in row] for row in checks["rows"]],
+            )
+        )
     return out
 
 
@@ -494,7 +496,7 @@ def _suggestion_rows(controller: dict, suggestion: dict, units: dict) -> list[li
         ["Ti (s)", _fmt(ti_now) if ti_now is not None else "none", _fmt(suggestion.get("ti"))],
         ["Td (s)", _fmt(controller.get("td", 0.0)), _fmt(suggestion.get("td"))],
         [
-            f"proportional band Xp ({_e(units['y'])})",
+            f"proportional band Xp ({_e(units['y'])})" if units["y"] else "proportional band Xp",
             _vendor_now(controller, "xp"),
             _fmt(vendor.get("xp")),
         ],
@@ -529,6 +531,7 @@ def _verification_section(r: _Report) -> list[str]:
     if not checks:
         return ["<h2>Verification</h2>", "<p>No verification run.</p>"]
     kpi_label = r.kpi_label
+    kpi = labels.kpi_label(r.index_kpi, r.units["y"])
     rows = [
         [
             _e(c.get("index")),
@@ -544,25 +547,25 @@ def _verification_section(r: _Report) -> list[str]:
         f"over the tested controller: <b>{_percent(verification.get('mean_improvement'))}</b>"
         f" (median {_percent(verification.get('median_improvement'))}).</p>",
         "<details><summary>Per scenario</summary>",
-        _table(["scenario", f"{kpi_label} tested", f"{kpi_label} suggested", "improvement"], rows),
+        _table(["scenario", _e(f"{kpi} tested"), _e(f"suggested {kpi}"), "improvement"], rows),
         "</details>",
     ]
 
 
 def _figures_section(r: _Report) -> list[str]:
+    """The figures the results page draws, from the same specs (``assessment.report.plots``):
+    the step response it opens with (the worst case), η over the optimal parameters and over
+    the scenario parameters."""
     out = ["<h2>Figures</h2>"]
-    first = r.by_index.get(r.worst[0]) if r.worst else None
+    first = step_scenario(r.results)
     if first is not None and _trajectory(first.get("tested")) is not None:
-        title = f"Worst case: scenario {first.get('index')} (η = {_fmt(first.get('eta'), 3)})"
-        spec = step_response_spec(first, t_step=r.t_step, y_unit=r.units["y"], title=title)
-        out += ['<div class="figure">', figure_html(spec), "</div>"]
+        out.append(f"<h3>The worst case: scenario {_e(first.get('index'))}</h3>")
+        out += ['<div class="figure">', figure_html(run_step_spec(first, r.results)), "</div>"]
     else:
         out.append("<p>No step response to show (no worst case with a stored trajectory).</p>")
     if any(_usable(s) for s in r.scenarios):
-        spec = eta_over_parameters_spec(r.scenarios, kp_unit=r.units["kp"])
-        out.append('<div class="figure">' + figure_html(spec) + "</div>")
-        spec = eta_over_scenarios_spec(r.scenarios, r.names)
-        out.append('<div class="figure">' + figure_html(spec) + "</div>")
+        for spec in run_eta_specs(r.results).values():
+            out.append('<div class="figure">' + figure_html(spec) + "</div>")
     return out
 
 
@@ -586,7 +589,7 @@ def _all_section(r: _Report) -> list[str]:
     return [
         "<h2>All scenarios</h2>",
         f"<details><summary>Every scenario{more}</summary>",
-        _table([*_scenario_columns(r.names, r.kpi_label), "status"], rows),
+        _table([*_scenario_columns(r), "status"], rows),
         "</details>",
     ]
 

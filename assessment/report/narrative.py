@@ -13,6 +13,7 @@ from typing import Any
 
 from assessment.advice import outcome
 from assessment.report import labels
+from assessment.report.labels import num, percent
 
 KPI_WORDS = {
     "itae": "the ITAE, the control error over time with late errors weighing more",
@@ -34,33 +35,6 @@ def loop_units(summary: Mapping[str, Any] | None) -> dict[str, str]:
     return {"y": "K", "kp": "%/K", **((summary or {}).get("units") or {})}
 
 
-def num(value: Any, digits: int = 3) -> str:
-    """A number for people: three significant digits, thousands separated, '—' for none."""
-    try:
-        value = float(value)
-    except (TypeError, ValueError):
-        return "—"
-    if not math.isfinite(value):
-        return "—"
-    if value == 0:
-        return "0"
-    magnitude = math.floor(math.log10(abs(value)))
-    decimals = max(0, digits - 1 - magnitude)
-    return f"{value:,.{decimals}f}"
-
-
-def percent(fraction: Any) -> str:
-    """A fraction as whole percent ('—' for none); a value that rounds to 0 is '0 %', never
-    '-0 %'."""
-    try:
-        fraction = float(fraction)
-    except (TypeError, ValueError):
-        return "—"
-    if not math.isfinite(fraction):
-        return "—"
-    return f"{round(100.0 * fraction)} %"  # round() gives an int: no "-0"
-
-
 def change_words(fraction: Any) -> str:
     """An improvement 1 - new/old as words: 'falls by 12 %', 'rises by 5 %', 'stays the same'."""
     try:
@@ -75,16 +49,27 @@ def change_words(fraction: Any) -> str:
 
 
 def controller_sentence(controller: Mapping[str, Any], kp_unit: str = "%/K") -> str:
-    """'a PID controller with Kp = 1.2 %/K, Ti = 130 s, Td = 0 s' (or the controller's type)."""
+    """'a PID controller (proportional-integral-derivative, the usual feedback controller) with
+    proportional gain Kp = 1.2 %/K, reset time Ti = 130 s, derivative time Td = 0 s' (or the
+    controller's type): every abbreviation said once in words."""
     if controller.get("type", "pid") == "pid":
-        ti = controller.get("ti")
-        parts = [
-            f"Kp = {num(controller.get('kp'))} {kp_unit}",
-            "no integral action" if ti is None else f"Ti = {num(ti)} s",
-            f"Td = {num(controller.get('td', 0.0))} s",
-        ]
-        return "a PID controller with " + ", ".join(parts)
+        return (
+            "a PID controller (proportional-integral-derivative, the usual feedback controller) "
+            "with " + _gains_words(controller, kp_unit)
+        )
     return f"a controller of type '{controller.get('type')}'"
+
+
+def _gains_words(gains: Mapping[str, Any], kp_unit: str) -> str:
+    """'proportional gain Kp = 1.2 %/K, reset time Ti = 130 s, derivative time Td = 0 s'."""
+    ti = gains.get("ti")
+    return ", ".join(
+        [
+            f"proportional gain Kp = {num(gains.get('kp'))} {kp_unit}",
+            "no integral action" if ti is None else f"reset time Ti = {num(ti)} s",
+            f"derivative time Td = {num(gains.get('td') or 0.0)} s",
+        ]
+    )
 
 
 def suggestion_on_bounds(
@@ -128,6 +113,43 @@ def bound_caveat(
     )
 
 
+def reference_bound_caveat(results: Mapping[str, Any]) -> str:
+    """The sentence that says the best PID setting of some worst cases sits on a bound of its
+    search (``reference.on_bound``; Td at 0 is no derivative action, not a bound), or ''. Every
+    surface that shows η says it: η compares with that setting, and a better one beyond the
+    bound would make η lower."""
+    summary = results.get("summary") or {}
+    by_index = {s.get("index"): s for s in results.get("scenarios") or []}
+    worst = [by_index[i] for i in summary.get("worst_cases") or [] if i in by_index]
+    hits = sorted(
+        {
+            b
+            for s in worst
+            for b in (s.get("reference") or {}).get("on_bound") or []
+            if b != "td_lower"
+        }
+    )
+    if not hits:
+        return ""
+    where = ", ".join(
+        f"{name.capitalize()} at its {side} bound"
+        for name, _, side in (b.partition("_") for b in hits)
+    )
+    return (
+        f"In some of the worst situations the best PID setting found sits on the edge of its "
+        f"search ({where}): a better one may lie beyond it, so the controller may be further "
+        "from the best than its share of the best reachable performance (η) says. Widen the "
+        "reference bounds to be sure."
+    )
+
+
+def point_words(parameters: Mapping[str, Any], units: Mapping[str, Any] | None = None) -> str:
+    """An operating point for people: 'setpoint, final (K) = 296, T_air_in (K) = 290'
+    (``units``: ``labels.run_units``)."""
+    titles = labels.parameter_titles(list(parameters), units or {})
+    return ", ".join(f"{titles[k]} = {num(v)}" for k, v in parameters.items())
+
+
 def _counts(results: Mapping[str, Any]) -> dict[str, list[dict]]:
     groups: dict[str, list[dict]] = {outcome.OK: [], outcome.INFEASIBLE: [], outcome.FAILED: []}
     for s in results.get("scenarios") or []:
@@ -142,21 +164,151 @@ def _reasons(rows: Sequence[Mapping[str, Any]], limit: int = 2) -> str:
 
 
 def report_text(results: Mapping[str, Any], *, system_label: str | None = None) -> dict:
-    """The report's paragraphs: {"what", "how_well", "change", "improvement", "caveats": [...],
-    "next_steps": [...]}; a part with nothing to say is ''."""
+    """The report's paragraphs: {"verdict", "what", "how_well", "change", "improvement",
+    "caveats": [...], "next_steps": [...], "checks": :func:`plain_checks`}; a part with
+    nothing to say is ''."""
     config = results.get("config") or {}
     summary = results.get("summary") or {}
     groups = _counts(results)
     units = loop_units(summary)
     suggestion = summary.get("suggestion")
     caveat = bound_caveat(suggestion, config, kp_unit=units["kp"])
+    reference = reference_bound_caveat(results)
     return {
+        "verdict": verdict(results),
+        "checks": plain_checks(results),
         "what": _what(results, groups, system_label or _system_label(config.get("system"))),
         "how_well": _how_well(summary, groups, _index_kpi(results)),
         "change": _change(suggestion, units) if suggestion else "",
         "improvement": _improvement(summary, groups, _index_kpi(results)),
-        "caveats": ([caveat] if caveat else []) + _caveats(summary, groups),
+        "caveats": [c for c in (caveat, reference) if c] + _caveats(summary, groups),
         "next_steps": next_steps(results),
+    }
+
+
+def verdict(results: Mapping[str, Any]) -> str:
+    """The answer first, in one or two sentences a facility manager acts on: change the
+    setting, keep it, or why there is no answer yet."""
+    summary = results.get("summary") or {}
+    if not summary:
+        return "Not known yet: the assessment has not finished."
+    eta = (summary.get("eta") or {}).get("mean")
+    if eta is None:
+        return (
+            "No verdict: no operating situation could be judged (see why below), so the "
+            "controller was not rated."
+        )
+    level = (
+        f"The controller reaches {percent(eta)} of the best control performance a well-tuned "
+        "controller reaches in the simulated situations."
+    )
+    suggestion = summary.get("suggestion") or {}
+    improvement = (summary.get("verification") or {}).get("mean_improvement")
+    if suggestion.get("recommended"):
+        return (
+            f"Verdict: change the controller's setting. {level} {_error_words(improvement)}, "
+            "and it passed every check."
+        )
+    if suggestion:
+        return (
+            f"Verdict: keep the controller as it is. {level} No setting found does better "
+            "while passing every check."
+        )
+    return f"Verdict: no better setting could be worked out. {level}"
+
+
+def _error_words(improvement: Any) -> str:
+    """'With the suggested setting the control error falls by 37 % on average in simulation'
+    from the improvement 1 - new/old."""
+    words = change_words(improvement)
+    if words == "is not known":
+        return "The suggested setting was checked in simulation"
+    return f"With the suggested setting the control error {words} on average in simulation"
+
+
+#: Without margin limits in the config, a set counts as robust against model errors when its
+#: largest sensitivity peak Ms is at most this: a common rule that keeps a gain margin of at
+#: least 2 and a phase margin of at least 29 degrees.
+ROBUST_MS = 2.0
+
+
+def robust(row: Mapping[str, Any], constraints: Mapping[str, Any] | None = None) -> bool | None:
+    """Whether a parameter set of ``summary.comparison`` stays stable when the plant differs
+    from the model: its margins meet the config's limits (``suggestion.constraints``
+    ``min_gain_margin``, ``min_phase_margin``, ``max_ms``), or Ms <= ``ROBUST_MS`` where the
+    config sets none; None when its margins are not known."""
+    cons = constraints or {}
+    limits = [
+        (row.get("min_gain_margin"), cons.get("min_gain_margin"), 1),
+        (row.get("min_phase_margin"), cons.get("min_phase_margin"), 1),
+        (row.get("max_ms"), cons.get("max_ms"), -1),
+    ]
+    if all(limit is None for _, limit, _ in limits):
+        limits = [(row.get("max_ms"), ROBUST_MS, -1)]
+    known = [(v, lim, sign) for v, lim, sign in limits if lim is not None and v is not None]
+    if not known:
+        return None
+    return all(sign * (float(v) - float(lim)) >= 0 for v, lim, sign in known)
+
+
+def _yes_no(value: bool | None) -> str:
+    return "not checked" if value is None else "yes" if value else "no"
+
+
+def plain_checks(results: Mapping[str, Any]) -> dict[str, Any]:
+    """The checks of the controller as it is and of the setting found, in plain words for the
+    facility manager: {"columns": [the two sets' names], "rows": [[question, answer for each
+    set], ...]} ({} without the summary's comparison). The engineer's pages show the same
+    figures as numbers (GM, PM, Ms)."""
+    summary = results.get("summary") or {}
+    rows = {r.get("set"): r for r in summary.get("comparison") or []}
+    if not rows:
+        return {}
+    tested = rows.get("tested controller")
+    found = next((r for name, r in rows.items() if "suggestion" in str(name)), None)
+    recommended = bool((summary.get("suggestion") or {}).get("recommended"))
+    sets = [(r, name) for r, name in ((tested, "as it is now"), (found, "suggested setting"))]
+    sets = [(r, name) for r, name in sets if r is not None]
+    if found is not None and not recommended:
+        sets[-1] = (found, "best setting found (not recommended)")
+    cons = ((results.get("config") or {}).get("suggestion") or {}).get("constraints") or {}
+
+    def held(r: Mapping[str, Any]) -> str:
+        if r.get("holdout_n") is None:
+            return "not checked"
+        return f"{r.get('holdout_pass')} of {r['holdout_n']}"
+
+    questions = [
+        (
+            "Overshoot: how far it goes past a new setpoint, in % of the change"
+            + (f" (allowed: {num(cons['max_overshoot'])} %)" if cons.get("max_overshoot") else ""),
+            lambda r: f"{num(r.get('max_overshoot'))} %",
+        ),
+        (
+            "Changes of direction of the actuator (pump, valve) per hour"
+            + (
+                f" (allowed: {num(cons['max_reversals_per_hour'])})"
+                if cons.get("max_reversals_per_hour")
+                else ""
+            ),
+            lambda r: num(r.get("max_reversals_per_hour")),
+        ),
+        ("Keeps swinging around the setpoint", lambda r: _yes_no(r.get("oscillating"))),
+        ("Robust against model errors", lambda r: _yes_no(robust(r, cons))),
+        ("Passes every check above", lambda r: _yes_no(r.get("constraints_met"))),
+        ("Also works in new situations it was not tuned on", held),
+        (
+            "Control error compared with now",
+            lambda r: change_words(r.get("mean_improvement")),
+        ),
+        (
+            "In the worst situation, share of the best reachable performance",
+            lambda r: percent(r.get("worst_eta")),
+        ),
+    ]
+    return {
+        "columns": [name for _, name in sets],
+        "rows": [[q, *(answer(r) for r, _ in sets)] for q, answer in questions],
     }
 
 
@@ -171,15 +323,17 @@ def _index_kpi(results: Mapping[str, Any]) -> str:
 def _ranges(results: Mapping[str, Any]) -> list[str]:
     """Each scenario parameter's range over the scenarios, in words."""
     scenarios = results.get("scenarios") or []
+    names = list(results.get("parameter_names") or [])
+    titles = labels.parameter_titles(names, labels.run_units(results))
     out = []
-    for name in results.get("parameter_names") or []:
+    for name in names:
         values = [
             (s.get("parameters") or {}).get(name)
             for s in scenarios
             if (s.get("parameters") or {}).get(name) is not None
         ]
         if values:
-            label = labels.parameter_label(name)
+            label = titles[name]
             out.append(f"{label} from {num(min(values))} to {num(max(values))}")
     return out
 
@@ -238,11 +392,8 @@ def _how_well(summary: Mapping[str, Any], groups: dict[str, list[dict]], kpi: st
 def _change(suggestion: Mapping[str, Any], units: Mapping[str, str]) -> str:
     """The setting to change to, in PID and in vendor terms; or why not yet."""
     vendor = suggestion.get("vendor") or {}
-    ti = suggestion.get("ti")
     setting = (
-        f"Kp = {num(suggestion.get('kp'))} {units['kp']}, "
-        + ("no integral action" if ti is None else f"Ti = {num(ti)} s")
-        + f", Td = {num(suggestion.get('td'))} s. In the terms many controllers use: "
+        _gains_words(suggestion, units["kp"]) + ". In the terms many controllers use: "
         f"proportional band Xp = {num(vendor.get('xp'))} {units['y']}, reset time Tn = "
         f"{num(vendor.get('tn'))} s, derivative time Tv = {num(vendor.get('tv'))} s."
     )
@@ -367,8 +518,9 @@ def _system_label(system: Any) -> str:
     return "the system"
 
 
-def falsification_words(summary: Mapping[str, Any]) -> str:
-    """The falsification search's result as a sentence ('' without one)."""
+def falsification_words(summary: Mapping[str, Any], units: Mapping[str, Any] | None = None) -> str:
+    """The falsification search's result as a sentence ('' without one); the point of a
+    broken limit named as :func:`point_words` names it."""
     found = summary.get("falsification") or {}
     if not found.get("evaluations"):
         return ""
@@ -384,6 +536,5 @@ def falsification_words(summary: Mapping[str, Any]) -> str:
     )
     broken = [w for w in worst if w.get("violated")]
     if broken:
-        where = ", ".join(f"{k} = {num(v)}" for k, v in broken[0]["parameters"].items())
-        text += f" The first broken limit is at {where}."
+        text += f" The first broken limit is at {point_words(broken[0]['parameters'], units)}."
     return text

@@ -1,8 +1,13 @@
-"""Plotly figures of an assessment (``assessment.report.html`` puts them into report.html).
+"""Plotly figures of an assessment, one source for report.html (``assessment.report.html``), the
+results page and the facility manager's report of the web app.
 
 The inputs are the JSON dicts of results.json (a scenario result, the whole results), so the
-command line report and the web pages draw the same figures. Time series are downsampled for
-drawing (min and max per bucket, so peaks stay visible); the stored data is untouched.
+command line report and the web pages draw the same figures (``assessment.report.run_figures``
+gives them with a run's titles, axis titles and units). Time
+series are downsampled for drawing (min and max per bucket, so peaks stay visible) and sent
+as float32 (7 significant digits, more than a figure shows); the stored data is untouched.
+Every trace is one plotly.js draws without WebGL or with the one 3-D scatter: the partial
+bundle (tools/plotly-bundle) holds scatter, bar and scatter3d only.
 """
 
 from __future__ import annotations
@@ -147,6 +152,9 @@ def _colorscale(name: str) -> list[list]:
     return [[i / last, c] for i, c in enumerate(colours)]
 
 
+# -- single figures ------------------------------------------------------------------------------
+
+
 def step_response_figure(scenario: dict, **options: Any) -> go.Figure:
     """The step response of one scenario, tested against optimal (the paper's Fig. 8); the
     options are :func:`step_response_spec`'s."""
@@ -186,7 +194,9 @@ def step_response_spec(
         )
         if before is not None:
             t, y, r, u = _with_steady_state(before, t, y, r, u)
-        minutes = (t - origin) / 60.0
+        minutes, y, r, u = (
+            a.astype(np.float32) for a in ((t - origin) / 60.0, y, r, u)
+        )  # drawn, not computed with: 7 digits are more than a figure shows
         if not data:
             data.append(_setpoint_trace(minutes, r))
         data += _run_traces(minutes, y, u, label, colour)
@@ -565,18 +575,49 @@ def _eta_line(
 def _eta_matrix(
     ok: list[dict], names: list[str], titles: Mapping[str, str], etas: list, text: list[str]
 ) -> tuple[list[dict], dict]:
-    """More than three parameters: a scatter matrix coloured by η."""
-    data = [
-        {
-            "diagonal": {"visible": False},
-            "dimensions": [{"label": titles[name], "values": _column(ok, name)} for name in names],
-            "marker": _eta_colours(etas),
-            "name": "scenarios",
-            "text": text,
-            "type": "splom",
-        }
-    ]
-    return data, {"height": 250 * min(len(names), 4)}
+    """More than three parameters: a scatter matrix coloured by η, each pair of parameters
+    once (the lower triangle), in plain 2-D scatters (no WebGL: it prints, and the bundle
+    needs no splom)."""
+    m = len(names) - 1
+    gap = 0.25 / m
+    data: list[dict] = []
+    layout: dict[str, Any] = {"height": 220 * min(m, 4) + 80, "margin": {"t": 50}}
+    for row in range(m):
+        for col in range(row + 1):
+            k = row * m + col + 1
+            x, y = ("x", "y") if k == 1 else (f"x{k}", f"y{k}")
+            marker = {**_eta_colours(etas), "size": 6, "showscale": k == 1}
+            data.append(
+                {
+                    "hovertemplate": "%{text}<extra></extra>",
+                    "marker": marker,
+                    "mode": "markers",
+                    "name": "scenarios",
+                    "legendgroup": "scenarios",
+                    "showlegend": k == 1,
+                    "text": text,
+                    "x": _column(ok, names[col]),
+                    "y": _column(ok, names[row + 1]),
+                    "type": "scatter",
+                    "xaxis": x,
+                    "yaxis": y,
+                }
+            )
+            x_axis: dict[str, Any] = {
+                "anchor": y,
+                "domain": [col / m + gap / 2, (col + 1) / m - gap / 2],
+            }
+            y_axis: dict[str, Any] = {
+                "anchor": x,
+                "domain": [1 - (row + 1) / m + gap / 2, 1 - row / m - gap / 2],
+            }
+            if row == m - 1:
+                x_axis["title"] = {"text": titles[names[col]]}
+            if col == 0:
+                y_axis["title"] = {"text": titles[names[row + 1]]}
+            layout["xaxis" if k == 1 else f"xaxis{k}"] = x_axis
+            layout["yaxis" if k == 1 else f"yaxis{k}"] = y_axis
+    return data, layout
 
 
 def _excluded(scenarios: list[dict]) -> list[tuple[str, list[dict]]]:
@@ -620,18 +661,15 @@ def _wrap(text: str, width: int = 60) -> str:
     return "<br>".join(_e(x) for x in [*lines, line] if x)
 
 
-def _fmt(value: Any, digits: int = 4) -> str:
-    """A number for people: '—' for none, thousands separators for large values."""
+def _fmt(value: Any, digits: int = 3) -> str:
+    """A number for people as the pages write it (``labels.num``: three significant digits,
+    thousands separated); '—' for none, a text escaped."""
     number = _number(value)
     if number is None:
         return "—" if not isinstance(value, str) else html.escape(value)
     if math.isinf(number):
         return "∞" if number > 0 else "−∞"
-    if number == 0:
-        return "0"
-    if 1e4 <= abs(number) < 1e12:
-        return f"{number:,.0f}"
-    return f"{number:.{digits}g}"
+    return labels.num(number, digits)
 
 
 def _e(text: Any) -> str:

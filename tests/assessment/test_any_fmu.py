@@ -403,10 +403,15 @@ def test_the_units_of_y_and_u_come_from_the_model_description(tmp_path, tank_con
     assert code == 0
     assert "suggested PID: Kp = " in (text := capsys.readouterr().out) and " %/m, Ti" in text
     document = json.loads((out / "results.json").read_text())
-    assert document["summary"]["units"] == {"y": "m", "u": "%", "kp": "%/m"}
+    assert document["summary"]["units"] == {
+        "y": "m",
+        "u": "%",
+        "kp": "%/m",
+        "variables": {"q_in": "m3/s"},
+    }
     report = (out / "report.html").read_text()
     assert "Kp (%/m)" in report and "proportional band Xp (m)" in report
-    assert "Kp = 20 %/m" in report and "%/K" not in report
+    assert "Kp = 20.0 %/m" in report and "%/K" not in report
 
 
 def test_a_temperature_loop_keeps_kelvin(fopdt_fmu):

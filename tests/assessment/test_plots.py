@@ -9,6 +9,7 @@ import numpy as np
 import plotly.graph_objects as go
 import pytest
 
+from assessment.report import labels
 from assessment.report.figure_html import figure_json
 from assessment.report.html import report_html
 from assessment.report.plots import (
@@ -284,14 +285,16 @@ def test_report_figures_are_the_validated_figures(results):
         layout, _ = decoder.raw_decode(page, page.index("{", end))
         embedded.append({"data": data, "layout": layout})
     worst = results["scenarios"][0]
+    titles = {n: f"{labels.parameter_label(n)} (K)" for n in NAMES[:2]}
     expected = [
-        step_response_figure(
-            worst, t_step=T_STEP, title="Worst case: scenario 0 (η = 0.0104)"
-        ).to_dict(),
+        step_response_figure(worst, t_step=T_STEP, y_unit="K").to_dict(),
         eta_over_parameters_figure(results["scenarios"]).to_dict(),
-        eta_over_scenarios_figure(results["scenarios"], NAMES).to_dict(),
+        eta_over_scenarios_figure(
+            results["scenarios"], NAMES, axis_titles={**titles, "T_air_in.value": "T_air_in"}
+        ).to_dict(),
     ]
     assert embedded == json.loads(json.dumps(expected))
+    assert expected[0]["layout"]["title"]["text"] == "Step response, scenario 0 (η = 0.0104)"
 
 
 def test_report_holds_the_key_numbers_and_escapes_text(results):
@@ -300,9 +303,10 @@ def test_report_holds_the_key_numbers_and_escapes_text(results):
     assert "achieves 26 % of what" in page  # mean eta 0.2552
     assert "The worst situation reaches 1 %" in page  # eta 0.0104
     assert "falls by 85 % on average" in page  # mean verified improvement
-    assert "11.25" in page and "8.889" in page and "300" in page  # Kp, Xp, Tn suggested
-    assert "83.33" in page  # Xp of the tested controller: 100 / 1.2
-    assert "<td>869,501</td><td>9064</td>" in page  # worst case ITAE tested / optimal
+    # Kp 11.25, Xp 8.889, Tn 300 suggested, rounded as the pages round (labels.num)
+    assert "11.2" in page and "8.89" in page and "300" in page and "8.889" not in page
+    assert "83.3" in page  # Xp of the tested controller: 100 / 1.2
+    assert "<td>869,501</td><td>9,064</td>" in page  # worst case ITAE tested / optimal
     assert "solver diverged at t=1900" in page  # the failed scenario and its message
     assert "Td is set to 0" in page
 

@@ -26,7 +26,7 @@ esbuild
     target: "es2016",
     logLevel: "warning",
     banner: {
-      js: `/* plotly.js v${version} (partial: scatter, bar, scatter3d, splom) | MIT License, Copyright Plotly, Inc. */`,
+      js: `/* plotly.js v${version} (partial: scatter, bar, scatter3d) | MIT License, Copyright Plotly, Inc. */`,
     },
   })
   .catch(() => process.exit(1));

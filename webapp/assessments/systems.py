@@ -11,7 +11,6 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 
 from assessment.config import proposals
-from assessment.report import labels
 from models import fmu_path, list_models
 from models.registry import list_system_types, system_type
 from webapp.assessments.models import SystemModel
@@ -282,13 +281,6 @@ def _library_description(name: str) -> tuple[dict, ...]:
     except Exception:  # noqa: BLE001 - a model that cannot be read proposes nothing
         log.warning("cannot read bundled model %s", name, exc_info=True)
         return ()
-
-
-def axis_titles(a) -> dict[str, str]:
-    """The scenario parameters' readable names with units (as the table heads them)."""
-    units = units_of(a)
-    unit = y_unit(a, units)
-    return {p: labels.parameter_label(p, y_unit=unit, units=units) for p in a.parameter_names}
 
 
 def y_unit(a, units: dict | None = None) -> str | None:

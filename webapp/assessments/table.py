@@ -69,6 +69,7 @@ def columns(
     verified: bool,
     y_unit: str | None = None,
     units: Mapping[str, str] | None = None,
+    kp_unit: str = "%/K",
 ) -> list[Column]:
     """The table's columns in order: #, status, the scenario parameters, eta, the tested
     KPIs (the index KPI and MAIN_KPIS shown, the others "more"), the optimum, the suggestion."""
@@ -93,10 +94,10 @@ def columns(
                 more=more,
             )
         )
-    for k, unit in zip(spec.GAINS, ("%/K", "s", "s"), strict=True):
+    for k in spec.GAINS:
         out.append(
             Column(
-                f"optimal {k.capitalize()} ({unit})",
+                f"optimal {labels.gain_label(k, kp_unit)}",
                 spec.optimal_key(k),
                 lambda r, v, k=k: _cell((r.reference or {}).get(k)),
             )

@@ -3,7 +3,7 @@ engine's report.html uses too): one wording for both."""
 
 from __future__ import annotations
 
-from assessment.report.narrative import num, percent
+from assessment.report.labels import num, percent
 from assessment.report.narrative import report_text as _report_text
 from webapp.assessments import results
 

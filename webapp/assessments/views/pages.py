@@ -10,7 +10,7 @@ from django.http import HttpResponse, JsonResponse
 from django.shortcuts import get_object_or_404, render
 from django.views.decorators.http import require_GET
 
-from assessment.report import narrative
+from assessment.report import labels, narrative, run_figures
 from webapp.assessments import comparison, figures, rerun, results, systems, table
 from webapp.assessments.counts import result_counts
 from webapp.assessments.models import (
@@ -86,68 +86,60 @@ def progress(request):
 # --------------------------------------------------------------------------- results
 
 
-def default_scenario(rows, summary):
-    """The scenario whose step response the page opens with: the worst case, else the first."""
-    worst = summary.get("worst_cases") or []
-    by_index = {r.index: r for r in rows}
-    for i in worst:
-        if i in by_index and by_index[i].outcome.counted:
-            return by_index[i]
-    ok = [r for r in rows if r.outcome.counted and r.eta is not None]
-    if ok:
-        return min(ok, key=lambda r: r.eta)
-    return rows[0] if rows else None
+def _run(a: Assessment, scenarios: list[dict]) -> dict:
+    """The results.json parts of an assessment that its figures and sentences read."""
+    return {
+        "config": a.resolved_config or a.config,
+        "scenarios": scenarios,
+        "summary": a.summary or {},
+        "parameter_names": a.parameter_names,
+    }
 
 
-def _step_figure(a: Assessment, row: ScenarioResult) -> str:
-    """The step-response figure (JSON) of one stored scenario, from its preview."""
-    return figures.figure_json(
-        figures.step_response(
-            results.scenario_dict(row, trajectories="preview", summary=a.summary),
-            a.resolved_config,
-            y_unit=systems.y_unit(a),
-        )
+def _step_figure(a: Assessment, row: ScenarioResult, units: dict | None = None) -> str:
+    """The step-response figure (JSON) of one stored scenario, from its preview, as
+    report.html draws it."""
+    scenario = results.scenario_dict(row, trajectories="preview", summary=a.summary)
+    return figures.step_response(
+        scenario,
+        _run(a, []),
+        variable_units=systems.units_of(a) if units is None else units,
     )
 
 
-def _eta_scenarios_figure(a: Assessment, scenarios: list[dict]) -> str:
-    return figures.figure_json(
-        figures.eta_over_scenarios(scenarios, a.parameter_names, axis_titles=systems.axis_titles(a))
-    )
-
-
-def _detail_figures(a: Assessment, rows, scenarios: list[dict], summary: dict) -> dict:
-    """The results page's figures: eta over the parameters and the scenarios, and the step
-    response of the scenario it opens with."""
+def _figures(a: Assessment, scenarios: list[dict], *, eta_params: bool = True) -> dict:
+    """A page's figures of the run: eta over the parameters (unless ``eta_params`` is false)
+    and over the scenarios, and the step response it opens with (``run_figures.step_scenario``)."""
     if not scenarios:
         return {}
-    figs = {
-        "eta_params": figures.figure_json(figures.eta_over_parameters(scenarios)),
-        "eta_scenarios": _eta_scenarios_figure(a, scenarios),
-    }
-    first = default_scenario(rows, summary)
+    run, units = _run(a, scenarios), systems.units_of(a)
+    figs = figures.eta_figures(run, variable_units=units)
+    if not eta_params:
+        figs.pop("eta_params")
+    first = run_figures.step_scenario(run)
     if first is not None:
-        full = ScenarioResult.objects.only(*FIGURE_FIELDS).get(pk=first.pk)
-        figs["step"] = _step_figure(a, full)
-        figs["step_index"] = first.index
+        row = ScenarioResult.objects.only(*FIGURE_FIELDS).get(assessment=a, index=first["index"])
+        figs["step"] = _step_figure(a, row, units)
+        figs["step_index"] = first["index"]
     return figs
 
 
-def _results_table(a: Assessment, rows, kpi_names, index_kpi: str, summary: dict):
+def _results_table(a: Assessment, rows, kpi_names, index_kpi: str, units: dict):
     """The columns of the scenario table and its rows as HTML (worst cases and verified
-    scenarios marked)."""
+    scenarios marked); ``units``: ``labels.run_units`` of the run."""
+    summary = a.summary or {}
     worst = set(summary.get("worst_cases") or [])
     verification = {
         v["index"]: v for v in ((summary.get("verification") or {}).get("scenarios") or [])
     }
-    units = systems.units_of(a)
     columns = table.columns(
         a.parameter_names,
         kpi_names,
         index_kpi,
         verified=bool(verification),
-        y_unit=systems.y_unit(a, units),
-        units=units,
+        y_unit=units["y"],
+        units=units["variables"],
+        kp_unit=units["kp"],
     )
     return columns, table.rows_html(rows, columns, worst, verification)
 
@@ -163,18 +155,23 @@ def assessment_detail(request, pk: int):
     index_kpi = summary.get("kpi") or ((a.resolved_config or {}).get("kpi") or {}).get(
         "index", "itae"
     )
-    columns, table_html = _results_table(a, rows, kpi_names, index_kpi, summary)
-    document = {
-        "config": a.resolved_config or a.config,
-        "scenarios": scenarios,
-        "summary": a.summary,
-        "parameter_names": a.parameter_names,
-    }
+    document = _run(a, scenarios)
+    units = labels.run_units(document, systems.units_of(a))
+    columns, table_html = _results_table(a, rows, kpi_names, index_kpi, units)
     return render(
         request,
         "assessments/detail.html",
         {
-            "bound_caveat": narrative.bound_caveat(summary.get("suggestion"), document["config"]),
+            "bound_caveat": narrative.bound_caveat(
+                summary.get("suggestion"), document["config"], kp_unit=units["kp"]
+            ),
+            "reference_caveat": narrative.reference_bound_caveat(document),
+            # the checks' operating points named as the table names the parameters
+            "holdout_points": [
+                (narrative.point_words(f["parameters"], units), f["reason"])
+                for f in (summary.get("holdout") or {}).get("failures") or []
+            ],
+            "falsification": narrative.falsification_words(summary, units),
             "next_steps": narrative.next_steps(document),
             "can_rerun": rerun.suggested_controller(a) is not None,
             "a": a,
@@ -187,7 +184,7 @@ def assessment_detail(request, pk: int):
             "kpi_names": kpi_names,
             "index_kpi": index_kpi,
             "summary": summary,
-            "figs": _detail_figures(a, rows, scenarios, summary),
+            "figs": _figures(a, scenarios),
             "can_edit": access.can_edit(request.user, a.site_id),
             "config_text": json.dumps(a.config, indent=2),
             "failed": [r for r in rows if r.status != "ok"],
@@ -217,12 +214,7 @@ def report(request, pk: int):
     rows = list(results.light_rows(a))
     scenarios = [results.scenario_dict(r) for r in rows]
     summary = a.summary or {}
-    figs = {}
-    if scenarios and summary:
-        figs["eta_scenarios"] = _eta_scenarios_figure(a, scenarios)
-        first = default_scenario(rows, summary)
-        if first is not None:
-            figs["step"] = _step_figure(a, ScenarioResult.objects.get(pk=first.pk))
+    figs = _figures(a, scenarios, eta_params=False) if summary else {}
     return render(
         request,
         "assessments/report.html",
@@ -265,7 +257,7 @@ def compare(request):
                 for x, label in ((a, "A"), (b, "B"))
                 if x.status != Status.DONE
             ],
-            fig=figures.figure_json(figures.comparison(f"A: {a.name}", f"B: {b.name}", pairs)),
+            fig=figures.comparison(f"A: {a.name}", f"B: {b.name}", pairs),
             controllers=[
                 (a, (a.resolved_config or a.config).get("controller", {})),
                 (b, (b.resolved_config or b.config).get("controller", {})),
