@@ -480,7 +480,7 @@ def _run_and_write(config: dict, scenario: dict, series_dir: Path) -> dict:
 def _write_scenarios_csv(path: Path, names: list[str], results: list[dict], summary: dict) -> None:
     """scenarios.csv: the scenario table of ``assessment.report.columns``, as the web app and the API
     give it."""
-    header, rows = columns.scenario_table(names, results, summary.get("worst_cases"))
+    header, rows = columns.scenario_table(names, results, summary)
     path.write_text(columns.csv_text(header, rows), encoding="utf-8")
 
 

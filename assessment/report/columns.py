@@ -4,8 +4,9 @@ app's download and its page table, and the API's table (``/kpis/``, ``?format=cs
 One row per scenario, in this order: ``index``, ``status`` (ok, infeasible, failed),
 ``feasible``, the scenario parameters, ``eta`` (empty where it does not count), ``worst_case``,
 ``tested_<kpi>`` for each KPI, ``optimal_kp``, ``optimal_ti``, ``optimal_td`` (the optimal
-reference PID), ``optimal_<kpi>`` for each KPI, and ``reason`` (why the scenario does not
-count; empty when it does). The KPIs are those of ``kpi.ALL_NAMES`` the results hold, in that
+reference PID), ``optimal_<kpi>`` for each KPI, where the suggestion was verified
+``suggested_<index kpi>`` and ``improvement`` (1 - suggested / tested, as the results page
+shows them), and ``reason`` (why the scenario does not count; empty when it does). The KPIs are those of ``kpi.ALL_NAMES`` the results hold, in that
 order, then any others by name. The rows are built from scenario results as results.json holds
 them (see ``assessment.contract``), so every writer gives the same table for the same results.
 """
@@ -60,10 +61,15 @@ def kpi_names(results: Iterable[Mapping[str, Any]]) -> list[str]:
 
 
 def scenario_columns(
-    parameter_names: Sequence[str], kpi_names: Sequence[str], worst_cases: Iterable[int] = ()
+    parameter_names: Sequence[str],
+    kpi_names: Sequence[str],
+    worst_cases: Iterable[int] = (),
+    verification: Mapping[str, Any] | None = None,
 ) -> list[Column]:
-    """The columns of the table in order (see the module's docstring)."""
+    """The columns of the table in order (see the module's docstring); ``verification`` is the
+    summary's (its per-scenario figures of the suggestion)."""
     worst = set(worst_cases)
+    checked = {v.get("index"): v for v in (verification or {}).get("scenarios") or []}
     out = [
         Column("index", lambda s, o: s["index"]),
         Column("status", lambda s, o: o.status),
@@ -81,6 +87,14 @@ def scenario_columns(
     out += [
         Column(optimal_key(k), lambda s, o, k=k: _kpis(s, "reference").get(k)) for k in kpi_names
     ]
+    if checked:
+        index = (verification or {}).get("kpi") or "itae"
+        out += [
+            Column(
+                f"suggested_{index}", lambda s, o: checked.get(s["index"], {}).get("kpi_suggested")
+            ),
+            Column("improvement", lambda s, o: checked.get(s["index"], {}).get("improvement")),
+        ]
     out.append(Column("reason", lambda s, o: o.reason))
     return out
 
@@ -88,11 +102,17 @@ def scenario_columns(
 def scenario_table(
     parameter_names: Sequence[str],
     results: Sequence[Mapping[str, Any]],
-    worst_cases: Iterable[int] | None = (),
+    summary: Mapping[str, Any] | None = None,
 ) -> tuple[list[str], list[list]]:
     """(header, rows) of the scenario table of ``results``, one row per scenario in the order
-    given; ``worst_cases`` are the summary's."""
-    cols = scenario_columns(parameter_names, kpi_names(results), worst_cases or ())
+    given; ``summary`` (the run's) names the worst cases and holds the verification."""
+    summary = summary or {}
+    cols = scenario_columns(
+        parameter_names,
+        kpi_names(results),
+        summary.get("worst_cases") or (),
+        summary.get("verification"),
+    )
     rows = []
     for s in results:
         o = outcome.of(s)

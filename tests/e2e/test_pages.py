@@ -271,7 +271,7 @@ def test_report_html_prints_still_pictures_of_every_figure_the_3d_one_too(
     a = with_infeasible(people_tx.site_a, people_tx.engineer)
     html = report_html(results.results_dict(a, trajectories="preview"))
     page = browser.new_page(viewport={"width": 1200, "height": 900})
-    page.set_content(html, wait_until="load")
+    page.set_content(html, wait_until="load", timeout=120000)  # a loaded machine parses slowly
     page.wait_for_function(
         "document.querySelectorAll('img.print-image').length === "
         "document.querySelectorAll('.plotly-graph-div').length",

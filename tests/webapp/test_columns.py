@@ -46,6 +46,8 @@ def test_the_command_line_csv_and_the_web_and_api_downloads_are_one_table(people
         "optimal_ti",
         "optimal_td",
         *(f"optimal_{k}" for k in kpi.ALL_NAMES),
+        "suggested_itae",  # the verified suggestion, as the results page shows it
+        "improvement",
         "reason",
     ]
     table = [dict(zip(header, r, strict=True)) for r in rows]
@@ -56,6 +58,8 @@ def test_the_command_line_csv_and_the_web_and_api_downloads_are_one_table(people
         assert float(row["optimal_kp"]) == s["reference"]["kp"]
         assert float(row["tested_itae"]) == s["tested"]["kpis"]["itae"]
         assert float(row["eta"]) == s["eta"]
+        checked = {v["index"]: v for v in data["summary"]["verification"]["scenarios"]}
+        assert float(row["improvement"]) == checked[s["index"]]["improvement"]
 
 
 def test_the_command_line_and_the_web_time_series_have_the_same_columns_and_values(

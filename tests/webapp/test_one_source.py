@@ -116,6 +116,16 @@ def test_report_html_and_the_results_page_have_the_same_labels_and_numbers(surfa
     assert how_well in report_html  # the same sentence, word for word
 
 
+def test_the_csv_carries_every_column_the_page_table_shows(surfaces, people):
+    a, _, results_page, _ = surfaces
+    keys = re.findall(r'<th scope="col"[^>]*title="([^"]*)"', results_page)
+    assert "suggested_itae" in keys and "improvement" in keys
+    c = Client()
+    c.force_login(people.viewer)
+    header = c.get(f"/assessments/{a.pk}/scenarios.csv").content.decode().splitlines()[0]
+    assert set(keys) <= set(header.split(",")), set(keys) - set(header.split(","))
+
+
 def test_the_caveat_of_an_optimum_on_its_bound_is_on_every_surface_that_shows_eta(surfaces):
     _, report_html, results_page, fm_report = surfaces
     words = "In some of the worst situations the best PID setting found sits on the edge"

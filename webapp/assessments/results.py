@@ -96,10 +96,9 @@ def kpi_names(rows: Iterable[ScenarioResult]) -> list[str]:
 def kpi_table(assessment: Assessment) -> tuple[list[str], list[list]]:
     """The scenario table of ``assessment.report.columns``, as the command line's scenarios.csv has it:
     one row per scenario with its status, parameters, eta where it counts, worst case, tested
-    KPIs, optimum and the reason it does not count."""
+    KPIs, optimum, the verified suggestion and the reason it does not count."""
     scenarios = [scenario_dict(r) for r in light_rows(assessment)]
-    worst = (assessment.summary or {}).get("worst_cases")
-    return columns.scenario_table(assessment.parameter_names, scenarios, worst)
+    return columns.scenario_table(assessment.parameter_names, scenarios, assessment.summary)
 
 
 def to_csv(header: list[str], rows: Iterable[Iterable]) -> str:
