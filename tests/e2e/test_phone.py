@@ -14,6 +14,7 @@ from tests.e2e import test_pages
 from tests.e2e.test_pages import open_as
 from tests.webapp.harness import fmu_bytes, make_done_assessment, make_system_model, purge_queue
 from tests.webapp.test_measured import CAL_MAPPING, CAL_OPTIONS, mapped, upload
+from tests.webapp.test_measured_pages import FLOW_REQUEST
 from tests.webapp.test_measured_replay import CONTROLLER, LOOP, MAPPING, OPTIONS
 
 pytestmark = [pytest.mark.browser, pytest.mark.django_db(transaction=True)]
@@ -104,14 +105,7 @@ def measured_pages(people, folder) -> tuple[list[str], dict]:
     cal_trend = mapped(
         upload(people.site_a, reheater, people.engineer, problem["trend"], options), CAL_MAPPING
     )
-    request = {
-        "name": "flow",
-        "parameters": {"pump_control": 0, "valve_control": 0},
-        "goals": [{"name": "flow", "measured": "flow", "simulated": "V_flow_primary"}],
-        "tuners": [{"name": "V_flow_max", "bounds": [3e-4, 1e-3]}],
-        "validation": {"start": 7200.0, "stop": 14400.0},
-    }
-    calibration = calibrations.start(cal_trend, request, people.engineer)
+    calibration = calibrations.start(cal_trend, FLOW_REQUEST, people.engineer)
     purge_queue()  # run here, not by a worker
     calibrations.run(calibration.pk)
     calibration.refresh_from_db()
@@ -133,3 +127,23 @@ def test_the_measured_pages_with_data_fit_375_px(
     urls, drawn = measured_pages(people_tx, tmp_path)
     page = open_as(browser, live_server, "eng", "pw-eng-123", width=375, height=800)
     assert too_wide(page, live_server.url, urls, drawn=drawn) == {}
+
+
+def test_the_loop_pages_with_a_trend_fit_375_px(
+    django_db_setup, live_server, people_tx, browser, close_db, tmp_path
+):
+    from tests.webapp.test_loops import attach, make_loop
+
+    loop = make_loop(people_tx.site_a, people_tx.engineer)
+    attach(loop, "oscillating", tmp_path, people_tx.engineer)
+    site = people_tx.site_a.pk
+    urls = [
+        f"/loops/?site={site}",
+        f"/loops/report/?site={site}",
+        f"/loops/new/?site={site}",
+        f"/loops/import/?site={site}",
+        f"/loops/{loop.pk}/",
+        f"/loops/{loop.pk}/edit/",
+    ]
+    page = open_as(browser, live_server, "eng", "pw-eng-123", width=375, height=800)
+    assert too_wide(page, live_server.url, urls) == {}

@@ -25,6 +25,14 @@ from webapp.measured.models import Calibration, CalibrationStatus, Trend
 from webapp.sites.models import Site
 
 TYPE = "reheater-pump-loop"
+#: A calibration of the flow by V_flow_max on 4 h of the synthetic reheater (seconds).
+FLOW_REQUEST = {
+    "name": "flow",
+    "parameters": {"pump_control": 0, "valve_control": 0},
+    "goals": [{"name": "flow", "measured": "flow", "simulated": "V_flow_primary"}],
+    "tuners": [{"name": "V_flow_max", "bounds": [3e-4, 1e-3]}],
+    "validation": {"start": 7200.0, "stop": 14400.0},
+}
 
 
 @pytest.fixture(scope="module")
@@ -89,15 +97,8 @@ def version(people, problem, django_capture_on_commit_callbacks):
     c = client_for(people.engineer)
     upload_page_post(c, people.site_a, problem, system_type=TYPE)
     trend = mapped(Trend.objects.get(), CAL_MAPPING)
-    request = {
-        "name": "flow",
-        "parameters": {"pump_control": 0, "valve_control": 0},
-        "goals": [{"name": "flow", "measured": "flow", "simulated": "V_flow_primary"}],
-        "tuners": [{"name": "V_flow_max", "bounds": [3e-4, 1e-3]}],
-        "validation": {"start": 7200.0, "stop": 14400.0},
-    }
     with django_capture_on_commit_callbacks(execute=False):
-        calibration = calibrations.start(trend, request, people.engineer)
+        calibration = calibrations.start(trend, FLOW_REQUEST, people.engineer)
     calibrations.run(calibration.pk)
     calibration.refresh_from_db()
     assert calibration.status == CalibrationStatus.DONE, calibration.error
