@@ -13,4 +13,5 @@ __all__ = [
     "plots",
     "protocol",
     "svg",
+    "run_figures",
 ]
