@@ -82,11 +82,13 @@ def test_the_device_shows_the_model_units():
     assert engineering_units("furlong") == "noUnits"
 
 
-def _one_scenario(port: int, config: dict, controller_args: tuple[str, ...], restart=None):
+def _one_scenario(
+    port: int, config: dict, controller_args: tuple[str, ...], restart=None, local=None
+):
     planned = pipeline.plan(config)
     cfg = load_config(planned["config"], check_model=False)
     scenario = planned["scenarios"][0]
-    local = free_udp_port()
+    local = local or free_udp_port()
     procs = []
     with bacnet_loop.device_for(cfg) as device:
         procs.append(start_controller(port, local, *controller_args))
@@ -138,6 +140,32 @@ def test_a_restart_of_the_controller_mid_scenario_is_survived_and_named():
     # the restarted PI starts bumpless from the output it finds: close to the unbroken run
     itae = outcome.tested["tested"]["kpis"]["itae"]
     assert itae == pytest.approx(builtin_itae(planned["config"], scenario), rel=0.05)
+
+
+def test_the_setpoint_is_written_to_the_controllers_own_object_where_it_keeps_one():
+    """A DDC that controls to a setpoint object of its own: the plant writes each scenario's
+    setpoint there (WriteProperty to the controller's device), and the controller, which reads
+    only its own object, follows the step as the built-in PID does. Without the write its object
+    stays at its start value and the ITAE is a third off the built-in PID's."""
+    port, local = free_udp_port(), free_udp_port()
+    target = {"address": f"127.0.0.1:{local}", "object": "analog-value,7", "priority": 8}
+    config = bacnet_config(port, window=60.0, n=1, setpoint_object=target)
+    planned, scenario, outcome, _ = _one_scenario(
+        port, config, ("--own-setpoint", "7"), local=local
+    )
+    assert outcome.state == live.DONE, outcome.error
+    itae = outcome.tested["tested"]["kpis"]["itae"]
+    assert itae == pytest.approx(builtin_itae(planned["config"], scenario), rel=0.02)
+
+
+def test_a_setpoint_object_nobody_answers_for_ends_the_scenario_with_the_reason():
+    port, local = free_udp_port(), free_udp_port()
+    target = {"address": f"127.0.0.1:{free_udp_port()}", "object": "analog-value,7"}
+    config = bacnet_config(port, window=60.0, n=1, setpoint_object=target)
+    _, _, outcome, _ = _one_scenario(port, config, (), local=local)
+    assert outcome.state != live.DONE
+    assert "could not write the setpoint" in outcome.error["message"]
+    assert "analog-value,7" in outcome.error["message"]
 
 
 def test_a_taken_port_is_named():
