@@ -120,7 +120,7 @@ def test_a_protocol_is_accepted_signed_refuses_edits_and_is_amended(client, peop
     # the API checks a PDF against the signed one, for a viewer too; other sites see nothing
     token = Token.objects.create(user=people.viewer)
     api = {"HTTP_AUTHORIZATION": f"Token {token.key}"}
-    url = f"/api/protocols/{p.pk}/verify"
+    url = f"/api/v1/protocols/{p.pk}/verify"
     same = client.post(url, {"file": io.BytesIO(pdf.content)}, **api).json()
     assert same["matches"] is True and same["sha256"] == p.pdf_sha256
     other = client.post(url, {"file": io.BytesIO(pdf.content + b"%")}, **api).json()
@@ -128,11 +128,20 @@ def test_a_protocol_is_accepted_signed_refuses_edits_and_is_amended(client, peop
     by_hash = client.get(f"{url}?sha256={p.pdf_sha256}", **api).json()
     assert by_hash["matches"] is True
     assert client.get(f"{url}?sha256=xyz", **api).status_code == 400
-    on_v2 = client.get(f"/api/protocols/{v2.pk}/verify?sha256={p.pdf_sha256}", **api).json()
+    on_v2 = client.get(f"/api/v1/protocols/{v2.pk}/verify?sha256={p.pdf_sha256}", **api).json()
     assert on_v2["matches"] is False and on_v2["matches_version"] == 1
-    assert client.get(f"/api/protocols/{p.pk}/", **api).json()["status"] == "signed"
+    assert client.get(f"/api/v1/protocols/{p.pk}/", **api).json()["status"] == "signed"
     outsider = Token.objects.create(user=people.outsider)
     assert client.get(url, HTTP_AUTHORIZATION=f"Token {outsider.key}").status_code == 404
+
+    # a viewer (the facility manager) downloads the signed PDF, the same bytes, and amends nothing
+    client.logout()
+    viewer = _client(client, people.viewer)
+    download = viewer.get(f"/protocols/{p.pk}/pdf/")
+    assert download.status_code == 200 and download["Content-Type"] == "application/pdf"
+    assert download.content == pdf.content
+    assert viewer.post(f"/protocols/{v2.pk}/edit/", {"remarks": "x"}).status_code == 403
+    assert viewer.post(f"/protocols/{v2.pk}/amend/").status_code == 403
 
 
 def test_a_measured_step_test_is_judged_by_the_same_criteria(client, people, done, tmp_path):
