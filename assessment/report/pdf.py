@@ -7,8 +7,6 @@ rendering never reaches the network or the server's disk.
 
 from __future__ import annotations
 
-import weasyprint
-
 
 def _no_fetch(url: str, *args, **kwargs):
     raise ValueError(f"the protocol fetches nothing ({url[:60]})")
@@ -16,4 +14,8 @@ def _no_fetch(url: str, *args, **kwargs):
 
 def pdf_bytes(html: str) -> bytes:
     """The PDF of ``html`` (its pages as the document's @page rule sets them)."""
+    # WeasyPrint's import (Pango through cffi) takes 0.9 s; only a protocol's PDF needs it, so
+    # every web and worker process would pay it at start for nothing.
+    import weasyprint
+
     return weasyprint.HTML(string=html, url_fetcher=_no_fetch).write_pdf()

@@ -194,6 +194,9 @@ class Worker:
             LOOPCHECK_RESTORE_INTERVAL="1",
             PYTHONWARNINGS="ignore",
             PYTHONPATH=str(ROOT),
+            # Django's system checks have their own tests (test_production, test_settings_env);
+            # run by Celery in every worker they are half of its start (2.0 of 4.3 s CPU).
+            CELERY_SKIP_CHECKS="1",
         )
         env.update(self.extra_env)
         return env

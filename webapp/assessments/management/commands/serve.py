@@ -224,7 +224,10 @@ def worker_commands(concurrency: int | None = None) -> list[tuple[str, list[str]
 
 
 def start_worker(cmd: list[str]) -> subprocess.Popen:
-    env = dict(os.environ, DJANGO_SETTINGS_MODULE="webapp.settings")
+    # The command that starts the worker has run Django's system checks (a management
+    # command's requires_system_checks); Celery's Django fixup would run them again in each
+    # worker, which is half of a worker's start (2.0 of 4.3 s CPU, the URL conf and its views).
+    env = dict(os.environ, DJANGO_SETTINGS_MODULE="webapp.settings", CELERY_SKIP_CHECKS="1")
     return subprocess.Popen(cmd, cwd=settings.BASE_DIR, env=env)
 
 
