@@ -165,8 +165,9 @@ def test_killed_after_a_redis_restart(people_tx, own_redis):
 # --------------------------------------------------------------------------- calibration
 
 
-def calibration_on(people, tmp_path) -> int:
-    """A calibration of the synthetic reheater's trend, queued through the API."""
+def calibration_on(people, tmp_path, screening: dict | None = None) -> int:
+    """A calibration of the synthetic reheater's trend, queued through the API, with a long
+    screening (``screening``: another one)."""
     from django.core.files.uploadedfile import SimpleUploadedFile
 
     from assessment.measured import synthetic
@@ -196,7 +197,10 @@ def calibration_on(people, tmp_path) -> int:
         "/api/calibrations/",
         # Morris screening on request: the default (cheap) path ends before a test can kill or
         # cancel it under way; 40 paths make it run for seconds.
-        {"trend": trend, "request": {**calibration_request(problem), **LONG_SCREENING}},
+        {
+            "trend": trend,
+            "request": {**calibration_request(problem), **(screening or LONG_SCREENING)},
+        },
         format="json",
     )
     assert r.status_code == 201, r.json()
@@ -241,7 +245,12 @@ def test_a_running_calibration_is_cancelled_and_the_worker_goes_on(people_tx, wo
     from tests.e2e.test_workflow import api_for
 
     worker.start()
-    pk = calibration_on(people_tx, tmp_path)
+    # A screening far longer than the cancel needs: on a loaded machine the 40 paths of the kill
+    # test could end between the look that saw it running and the cancel. Cancelled, it costs
+    # only what ran before.
+    pk = calibration_on(
+        people_tx, tmp_path, {"screening": {"method": "morris", "trajectories": 400}}
+    )
     wait_for(
         lambda: calibration_state(pk)[0] == "running" and calibration_state(pk)[1] > 0,
         timeout=120,
@@ -250,7 +259,7 @@ def test_a_running_calibration_is_cancelled_and_the_worker_goes_on(people_tx, wo
     )
     api = api_for(people_tx.engineer)
     r = api.post(f"/api/calibrations/{pk}/cancel/")
-    assert r.status_code == 200 and r.json()["status"] == "cancelled"
+    assert r.status_code == 200 and r.json()["status"] == "cancelled", r.json()
     assert api.post(f"/api/calibrations/{pk}/cancel/").status_code == 409
     # The worker is free again: a run started now ends.
     a = new_run(people_tx, 2, "after the cancel")
