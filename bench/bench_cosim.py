@@ -102,9 +102,9 @@ def bench_model(name: str, repeats: int, exe: Path, work: Path) -> list[tuple]:
     md = fmpy.read_model_description(str(unzip), validate=False)
     vr = {v.name: v.valueReference for v in md.modelVariables}
     system = fmu.open_system(path, parameters=case["params"])
-    system.bind(y=case["y"], u=case["u"])
+    plant = system.bind(y=case["y"], u=case["u"])
     ss = cosim.find_steady_state(
-        system,
+        plant,
         y_target=case["y_init"],
         u_min=0.0,
         u_max=100.0,
@@ -141,7 +141,7 @@ def bench_model(name: str, repeats: int, exe: Path, work: Path) -> list[tuple]:
     def run(native_: bool | None):
         pid = PidController(case["kp"], case["ti"], case["td"], h=H)
         return cosim.simulate(
-            system, pid, t0=N_INIT * H, n_steps=N, h=H, r=r, start=ss, native=native_
+            plant, pid, t0=N_INIT * H, n_steps=N, h=H, r=r, start=ss, native=native_
         )
 
     ms, traj = timed(lambda: run(None), max(repeats, 50))

@@ -81,9 +81,9 @@ def bench_tolerance(
     info = fmu_description.describe_model(path)
     system = fmu.open_system(path, fmi_type="me", parameters=case["params"])
     system.me_tolerance = tol
-    system.bind(y=case["y"], u=case["u"])
+    plant = system.bind(y=case["y"], u=case["u"])
     start = cosim.find_steady_state(
-        system,
+        plant,
         y_target=case["y_init"],
         u_min=0.0,
         u_max=100.0,
@@ -95,7 +95,7 @@ def bench_tolerance(
 
     def closed_loop():
         pid = PidController(case["kp"], case["ti"], 0.0, h=H)
-        return cosim.simulate(system, pid, t0=N_INIT * H, n_steps=steps, h=H, r=r, start=start)
+        return cosim.simulate(plant, pid, t0=N_INIT * H, n_steps=steps, h=H, r=r, start=start)
 
     # Every other float input at its start value, as the engine holds them.
     others = {

@@ -1,6 +1,7 @@
-"""The controlled system as the loop sees it: :func:`open_system` gives an :class:`FmuSystem`
-(bind the loop's variables, initialise, set inputs, step, save and restore states, the raw
-handles of the compiled loop), over the FMU layer below it:
+"""The controlled system: :func:`open_system` gives an :class:`FmuSystem` (check and bind the
+loop's variables, initialise, set inputs, step, save and restore states, the raw handles of the
+compiled loop); binding it gives the loop its port, :class:`~assessment.fmi.bound.BoundFmu`.
+Over the FMU layer below it:
 
 - :mod:`assessment.fmi.fmu_description`: what modelDescription.xml says (:func:`describe_model`,
   read without loading a binary);
@@ -48,6 +49,7 @@ from assessment.config.requirements import (
 )
 from assessment.config.requirements import unknown_variables as _unknown
 from assessment.errors import ConfigIssue, FmuError, LoopcheckError, SimulationError
+from assessment.fmi.bound import BoundFmu
 from assessment.fmi.fmu_description import (
     FmuWarning,
     ModelInfo,
@@ -138,9 +140,6 @@ class FmuSystem:
         self.bus: Bus | None = None
         self.time = 0.0
         self._warned_horizon = False
-        #: While a run is on: step -> the inputs of that step as a phrase, for failures.
-        self.inputs_at: Callable[[int], str] | None = None
-        self.u_trace: list[float] = []  # u of the Python loop's run, step by step
         self._me = ModelExchange(self)  # used when fmi_type is "me"
         self._vr_cache: dict[tuple[str, ...], np.ndarray] = {}
         self._ports: dict[tuple[str, ...], RealPort] = {}
@@ -208,8 +207,9 @@ class FmuSystem:
         if self.bus is None and "/system/y" in mapping and "/system/u" in mapping:
             self.bus = Bus(y=mapping["/system/y"], u=mapping["/system/u"])
 
-    def bind(self, *, y: str, u: str, r: str | None = None, u_scale: float = 1.0) -> Bus:
-        """Map the loop onto the FMU: y an output, u (and r) float inputs. Returns the Bus."""
+    def bind(self, *, y: str, u: str, r: str | None = None, u_scale: float = 1.0) -> BoundFmu:
+        """Map the loop onto the FMU: y an output, u (and r) float inputs. Returns the loop's
+        port onto this system (``bus`` holds the mapping)."""
         mapping = {"/system/y": y, "/system/u": u}
         if r is not None:
             mapping["/system/r"] = r
@@ -217,7 +217,7 @@ class FmuSystem:
         if not (u_scale > 0 and math.isfinite(u_scale)):
             raise ValueError(f"u_scale must be > 0, got {u_scale}")
         self.bus = Bus(y=y, u=u, r=r, u_scale=float(u_scale))
-        return self.bus
+        return BoundFmu(self, self.bus)
 
     def value_references(self, names: Iterable[str]) -> np.ndarray:
         """The value references (uint32 array) of float variables ``names``, cached."""
@@ -411,14 +411,22 @@ class FmuSystem:
             return "the FMU requested termination"
         return f"doStep returned {STATUS[status] if 0 <= status < 6 else status}"
 
-    def failure(self, what: str, t: float, *, step: int | None = None) -> SimulationError:
-        """A SimulationError for a failed run at time t, with the FMU's messages and hints."""
+    def failure(
+        self,
+        what: str,
+        t: float,
+        *,
+        step: int | None = None,
+        inputs_at: Callable[[int], str] | None = None,
+    ) -> SimulationError:
+        """A SimulationError for a failed run at time t, with the FMU's messages and hints;
+        ``inputs_at(k)`` names the inputs of step k of the run (a failed step's)."""
         where = f"t = {t:g} s" + (f" (step {step})" if step is not None else "")
         text = f"{self.path.name}: simulation failed at {where}: {what}{self._inst.log_text()}"
-        if step is not None and self.inputs_at is not None:
+        if step is not None and inputs_at is not None:
             # A read after a step fails on what the step before it was given.
             k = step - 1 if what.startswith("reading") and step > 0 else step
-            text += f"; the inputs of step {k}: {self.inputs_at(k)}"
+            text += f"; the inputs of step {k}: {inputs_at(k)}"
         stop = self.info.default_experiment.stop_time
         at_stop = stop is not None and t >= stop - 1e-9 * max(1.0, abs(stop))
         if at_stop:

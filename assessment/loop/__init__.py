@@ -1,5 +1,5 @@
-"""The closed loop: a scenario made ready to simulate (its start state), the compiled
-master loop and its steady-state search, the controllers (built-in PID, controller FMU, an
+"""The closed loop: a scenario made ready to simulate (its start state), the loop's one view of
+the controlled system (``port``), the compiled master loop and its steady-state search, the controllers (built-in PID, controller FMU, an
 external controller over HTTP and its reference client, a DDC controller over BACnet: the
 plant's device and the paced loop) and the supervised sandbox.
 """
@@ -13,6 +13,7 @@ __all__ = [
     "controllers",
     "cosim",
     "live",
+    "port",
     "prepared",
     "sandbox",
     "scenario",

@@ -1,4 +1,5 @@
-"""The master loop: closed-loop co-simulation of a controller with the system FMU.
+"""The master loop: closed-loop co-simulation of a controller with the system FMU, through the
+loop's port onto it (:class:`assessment.loop.port.LoopPort`: begin a run, step it, save its end).
 
 Every communication step k (time t_k = t0 + k*h from the integer counter, never accumulated):
 the controller computes u[k] from y[k] and r[k]; all FMU inputs (u*u_scale, r if the FMU takes
@@ -27,11 +28,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from assessment.errors import SimulationError
-from assessment.fmi.fmu import Bus, FmuState, FmuSystem
-from assessment.fmi.fmu_log import STATUS
 from assessment.loop import native as _native
 from assessment.loop.brent import brentq
 from assessment.loop.controllers import Controller, PidController
+from assessment.loop.port import LoopPort, RunLink, SavedPoint, StepInputs
 
 _REASONS = {
     _native.DO_STEP: "doStep returned {status}",
@@ -99,7 +99,7 @@ class SteadyState:
     u: float
     y: float
     reachable: bool
-    state: FmuState | None
+    state: SavedPoint | None
     t: float = 0.0
     y_target: float = math.nan
     drift: float = 0.0
@@ -123,18 +123,15 @@ def _steps(t0: float, t_end: float, h: float) -> int:
     return n
 
 
-def _bus(system: FmuSystem) -> Bus:
-    if system.bus is None:
-        raise ValueError("bind the system first: system.bind(y=..., u=..., r=...)")
-    return system.bus
-
-
-def _use_native(system: FmuSystem, controller: Controller | None, native: bool | None) -> bool:
-    if native is False or system.fmi_type != "cs":
-        return False
+def _native_binding(link: RunLink, controller: Controller | None, native: bool | None):
+    """What the compiled loop is handed to run this one (see ``RunLink.native``), or None: the
+    Python loop runs it."""
+    if native is False:
+        return None
     if controller is not None and not isinstance(controller, PidController):
-        return False
-    return _native.load() is not None
+        return None
+    binding = link.native()
+    return binding if binding is not None and _native.load() is not None else None
 
 
 # --------------------------------------------------------------------------- loops
@@ -142,26 +139,27 @@ def _use_native(system: FmuSystem, controller: Controller | None, native: bool |
 
 class _Arrays:
     """The series of one run in one preallocated buffer (one address to take, not ten):
-    r, y, u (n+1 each), z (n_z, n+1), extra (n_rec, n+1), then the FMI input/output buffers."""
+    r, y, u (n+1 each), z (n_z, n+1), extra (n_rec, n+1), then the input buffer (u * scale,
+    r if ``with_r``, z) and the output buffer (y, the recorded outputs)."""
 
     def __init__(
         self,
-        system: FmuSystem,
+        port: LoopPort,
         n: int,
         r: np.ndarray,
         z: Mapping[str, np.ndarray],
         record: Iterable[str],
     ):
-        bus = _bus(system)
         self.n = n
         self.z_names = list(z)
         self.record = list(record)
-        self.inputs = (bus.u,) + ((bus.r,) if bus.r else ()) + tuple(self.z_names)
-        self.outputs = (bus.y,) + tuple(self.record)
+        self.scale, self.with_r = port.u_scale, port.setpoint_input
+        self.n_in = 1 + int(self.with_r) + len(self.z_names)
+        self.n_out = 1 + len(self.record)
         m, nz, nr = n + 1, len(self.z_names), len(self.record)
         # NaN until written: a run stopped early (abandoned) leaves its later samples unknown,
         # not whatever the memory held.
-        self.buf = np.full((3 + nz + nr) * m + len(self.inputs) + len(self.outputs), np.nan)
+        self.buf = np.full((3 + nz + nr) * m + self.n_in + self.n_out, np.nan)
         self.r = self.buf[:m]
         self.y = self.buf[m : 2 * m]
         self.u = self.buf[2 * m : 3 * m]
@@ -176,6 +174,12 @@ class _Arrays:
             if zj.shape != (m,):
                 raise ValueError(f"z['{name}'] must have shape ({m},), got {zj.shape}")
             self.z[j] = zj
+        self.u_now = self.u  # where the running loop keeps u (the Python loop: a list)
+
+    def step_inputs(self, k: int) -> StepInputs:
+        """The inputs of step k (kept within the run): u (%) as the loop gave it, r, z."""
+        k = min(max(k, 0), self.n)
+        return float(self.u_now[k]), float(self.r[k]), [float(zj) for zj in self.z[:, k]]
 
     def addresses(self) -> dict[str, int]:
         """C addresses of the segments, for the compiled loop."""
@@ -189,12 +193,13 @@ class _Arrays:
             "z": base + 3 * m * f,
             "extra": base + (3 + nz) * m * f,
             "in_buf": base + end * f,
-            "out_buf": base + (end + len(self.inputs)) * f,
+            "out_buf": base + (end + self.n_in) * f,
         }
 
 
 def _run_native(
-    system: FmuSystem,
+    binding: tuple,
+    link: RunLink,
     a: _Arrays,
     pid: PidController | None,
     t0: float,
@@ -202,10 +207,9 @@ def _run_native(
     stop: tuple[str, float] | None = None,
 ) -> tuple[float, int] | None:
     lib = _native.load()
-    bus = _bus(system)
-    vr_in, vr_out = system.value_references(a.inputs), system.value_references(a.outputs)
+    handles, vr_in, vr_out = binding
     ad = a.addresses()
-    fmu = _native.Fmu(*system.native_handles())
+    fmu = _native.Fmu(*handles)
     if pid is not None:
         c, s = pid.coefficients, pid.state
         c_pid = _native.Pid(
@@ -215,9 +219,9 @@ def _run_native(
     else:
         c_pid = _native.Pid(ratio=1, enabled=0)
     io = _native.Io(
-        a.n, t0, h, bus.u_scale,
-        len(a.inputs), vr_in.ctypes.data, 1 if bus.r else 0, len(a.z_names), ad["r"], ad["z"],
-        len(a.outputs), vr_out.ctypes.data, ad["y"], ad["u"], ad["extra"], ad["in_buf"],
+        a.n, t0, h, a.scale,
+        a.n_in, vr_in.ctypes.data, int(a.with_r), len(a.z_names), ad["r"], ad["z"],
+        a.n_out, vr_out.ctypes.data, ad["y"], ad["u"], ad["extra"], ad["in_buf"],
         ad["out_buf"], _native.KPI_CODES[stop[0]] if stop else 0, stop[1] if stop else 0.0,
     )  # fmt: skip
     res = _native.Result()
@@ -231,8 +235,7 @@ def _run_native(
     if reason == _native.ABANDONED:
         return io.running, io.done
     if reason != _native.OK:
-        status = STATUS[res.status] if 0 <= res.status < len(STATUS) else str(res.status)
-        raise system.failure(_REASONS[reason].format(status=status), res.time, step=res.step)
+        raise link.failure(_REASONS[reason], res.time, step=res.step, status=res.status)
     return None
 
 
@@ -294,32 +297,28 @@ def _control(
     return control
 
 
-def _held_inputs(a: _Arrays, bus: Bus) -> list[list[float]]:
+def _held_inputs(a: _Arrays) -> list[list[float]]:
     """Per step, the inputs after u as the input buffer takes them: r (if the FMU has a setpoint
     input), then the disturbances."""
-    rows = [a.r.tolist()] if bus.r is not None else []
+    rows = [a.r.tolist()] if a.with_r else []
     rows += [row.tolist() for row in a.z]
     return [list(col) for col in zip(*rows, strict=True)] if rows else [[]] * (a.n + 1)
 
 
 def _run_python(
-    system: FmuSystem,
+    link: RunLink,
     a: _Arrays,
     controller: Controller | None,
     t0: float,
     h: float,
     stop: tuple[str, float] | None = None,
 ) -> tuple[float, int] | None:
-    # Locals and raw FMI closures: the per-step cost here is what the Python loop adds.
-    bus = _bus(system)
-    port_in, port_out = system.port(a.inputs), system.port(a.outputs)
-    write, read = port_in.fast()[0], port_out.fast()[1]
-    do_step = system.stepper()
-    vin, vout = port_in.values, port_out.values
-    n, scale, n_in, n_out = a.n, bus.u_scale, len(a.inputs), len(a.outputs)
+    # Locals and the link's raw calls: the per-step cost here is what the Python loop adds.
+    vin, vout, write, read, do_step = link.steps()
+    n, scale, n_in, n_out = a.n, a.scale, a.n_in, a.n_out
     r = a.r.tolist()
-    held = _held_inputs(a, bus)
-    u = system.u_trace = a.u.tolist()  # the failure message reads u of its step from it
+    held = _held_inputs(a)
+    u = a.u_now = a.u.tolist()  # the failure message reads u of its step from it
     control = _control(
         controller, a, u, r, outputs=lambda: dict(zip(a.record, vout[1:n_out], strict=True))
     )
@@ -327,10 +326,10 @@ def _run_python(
     isfinite = math.isfinite
 
     def fail_y(k: int) -> SimulationError:
-        return system.failure("the output y is not a finite number (diverged?)", t0 + k * h, step=k)
+        return link.failure("the output y is not a finite number (diverged?)", t0 + k * h, step=k)
 
     if read() > 1:
-        raise system.failure("reading the outputs failed", t0, step=0)
+        raise link.failure("reading the outputs failed", t0, step=0)
     yk = y[0] = vout[0]
     recorded = [vout[1:n_out]]
     kpi = _RunningKpi(stop, r, yk, h) if stop else None
@@ -341,12 +340,12 @@ def _run_python(
         vin[0] = control(k, t, yk) * scale
         vin[1:n_in] = held[k]
         if write() > 1:
-            raise system.failure("setting the inputs failed", t, step=k)
+            raise link.failure("setting the inputs failed", t, step=k)
         status = do_step(t, h)
         if status > 1:
-            raise system.failure(system.status_text(status), t, step=k)
+            raise link.failure("doStep returned {status}", t, step=k, status=status)
         if read() > 1:
-            raise system.failure("reading the outputs failed", t + h, step=k + 1)
+            raise link.failure("reading the outputs failed", t + h, step=k + 1)
         yk = y[k + 1] = vout[0]
         recorded.append(vout[1:n_out])
         if kpi is not None and kpi.exceeds(k + 1, yk):
@@ -368,52 +367,31 @@ def _store(a: _Arrays, y: list[float], u: list[float], recorded: list | None = N
         a.extra[j] = [row[j] for row in recorded]
 
 
-def _run(system, a, controller, t0, h, use_native, stop=None) -> tuple[float, int] | None:
-    """Run the loop; (running KPI, steps done) when ``stop`` abandoned it, else None."""
-    bus = _bus(system)
-    # The compiled loop exchanges Float64 only; other ports (Float32, integers) run in Python.
-    use_native = use_native and system.all_float64(a.inputs + a.outputs)
-    # A failure names the inputs of its step (u as the controller gave it and as the FMU got it).
-    u_now = a.u if use_native else None
-
-    def inputs_at(k: int, u_now=u_now) -> str:
-        k = min(max(k, 0), a.n)
-        uk = float((u_now if u_now is not None else system.u_trace)[k])
-        shown = [f"u = {uk:.6g} %"]
-        if bus.u_scale != 1:
-            shown[0] += f" ({bus.u} = {uk * bus.u_scale:.6g})"
-        if bus.r:
-            shown.append(f"{bus.r} = {a.r[k]:.6g}")
-        shown += [f"{name} = {a.z[j, k]:.6g}" for j, name in enumerate(a.z_names)]
-        return ", ".join(shown)
-
-    system.inputs_at = inputs_at
-    run = _run_native if use_native else _run_python
-    try:
-        stopped = run(system, a, controller, t0, h, stop)
-    finally:
-        system.inputs_at = None
-    system.time = t0 + (a.n if stopped is None else stopped[1] - 1) * h
+def _run(
+    link: RunLink,
+    a: _Arrays,
+    controller: Controller | None,
+    t0: float,
+    h: float,
+    native: bool | None,
+    stop: tuple[str, float] | None = None,
+) -> tuple[float, int] | None:
+    """Run the loop, compiled where it can; (running KPI, steps done) when ``stop`` abandoned
+    it, else None."""
+    binding = _native_binding(link, controller, native)
+    if binding is not None:
+        stopped = _run_native(binding, link, a, controller, t0, h, stop)
+    else:
+        stopped = _run_python(link, a, controller, t0, h, stop)
+    link.finish(t0 + (a.n if stopped is None else stopped[1] - 1) * h)
     return stopped
-
-
-def _start_inputs(
-    system: FmuSystem, inputs: Mapping[str, float], u0: float, r0: float, z0: Mapping[str, float]
-) -> dict[str, float]:
-    bus = _bus(system)
-    values = dict(inputs)
-    values.update(z0)
-    values[bus.u] = u0 * bus.u_scale
-    if bus.r:
-        values[bus.r] = r0
-    return values
 
 
 # --------------------------------------------------------------------------- public
 
 
 def run_open_loop(
-    system: FmuSystem,
+    port: LoopPort,
     *,
     u: float | np.ndarray,
     t0: float,
@@ -427,18 +405,19 @@ def run_open_loop(
     """Initialise the system at t0 and run n_steps steps of h (s) with the output u (%,
     a number or an array of shape (n+1,)) and constant ``inputs``; r goes to the FMU's setpoint
     input if it has one. Returns the trajectory (u as applied)."""
-    inputs = dict(inputs or {})
-    a = _Arrays(system, n_steps, np.full(n_steps + 1, float(r)), {}, record)
+    a = _Arrays(port, n_steps, np.full(n_steps + 1, float(r)), {}, record)
     a.u[:] = u
-    system.warn_horizon(t0 + n_steps * h)
-    system.initialize(t0=t0, inputs=_start_inputs(system, inputs, float(a.u[0]), float(r), {}))
-    _run(system, a, None, t0, h, _use_native(system, None, native))
+    link = port.begin(
+        t0=t0, t_end=t0 + n_steps * h, inputs=dict(inputs or {}), z_names=(), record=a.record,
+        inputs_at=a.step_inputs, u=float(a.u[0]), r=float(r),
+    )  # fmt: skip
+    _run(link, a, None, t0, h, native)
     t = t0 + h * np.arange(n_steps + 1)
     return Trajectory(t=t, y=a.y, r=a.r, u=a.u, outputs=dict(zip(a.record, a.extra, strict=True)))
 
 
 def find_steady_state(
-    system: FmuSystem,
+    port: LoopPort,
     *,
     y_target: float,
     u_min: float,
@@ -466,7 +445,7 @@ def find_steady_state(
     n = _steps(t0, t_end, h)
     late = max(0, min(n, round(0.9 * n)))
     search = _Search(
-        system, y_target=y_target, t0=t0, n=n, h=h, inputs=dict(inputs or {}), native=native,
+        port, y_target=y_target, t0=t0, n=n, h=h, inputs=dict(inputs or {}), native=native,
         r0=y_target if r is None else r,
     )  # fmt: skip
     f_lo, f_hi = search.f(u_min), search.f(u_max)
@@ -476,9 +455,9 @@ def find_steady_state(
     )
     notes += [note] if note else []
     traj, nfev = search.end_at(u_ss)
-    state = system.get_state(replay=lambda: search.run(u_ss))
+    state = port.save(replay=lambda: search.run(u_ss))
     for note in notes:
-        system.warnings.append(note)
+        port.note(note)
     return SteadyState(
         u=u_ss,
         y=float(traj.y[-1]),
@@ -504,8 +483,8 @@ class _Search:
     run once (Brent's method evaluates the bracket ends again), the last run kept (the FMU is
     at its end)."""
 
-    def __init__(self, system: FmuSystem, *, y_target, t0, n, h, inputs, r0, native):
-        self.system, self.y_target, self.t0, self.n, self.h = system, y_target, t0, n, h
+    def __init__(self, port: LoopPort, *, y_target, t0, n, h, inputs, r0, native):
+        self.port, self.y_target, self.t0, self.n, self.h = port, y_target, t0, n, h
         self.inputs, self.r0, self.native = inputs, r0, native
         self.ends: dict[float, float] = {}  # u -> y(t_end)
         self.drifts: dict[float, float] = {}  # u -> y(t_end) - y at 90 % of the run
@@ -514,7 +493,7 @@ class _Search:
     def run(self, u: float) -> Trajectory:
         try:
             traj = run_open_loop(
-                self.system, u=u, t0=self.t0, n_steps=self.n, h=self.h, inputs=self.inputs,
+                self.port, u=u, t0=self.t0, n_steps=self.n, h=self.h, inputs=self.inputs,
                 r=self.r0, native=self.native,
             )  # fmt: skip
         except SimulationError as exc:
@@ -591,7 +570,7 @@ def _bracketed_root(
 
 
 def hold_output(
-    system: FmuSystem,
+    port: LoopPort,
     *,
     u: float,
     y_target: float,
@@ -609,10 +588,10 @@ def hold_output(
     inputs = dict(inputs or {})
 
     def run() -> Trajectory:
-        return run_open_loop(system, u=u, t0=t0, n_steps=n, h=h, inputs=inputs, r=r0, native=native)
+        return run_open_loop(port, u=u, t0=t0, n_steps=n, h=h, inputs=inputs, r=r0, native=native)
 
     traj = run()
-    state = system.get_state(replay=run)
+    state = port.save(replay=run)
     late = max(0, min(n, round(0.9 * n)))
     return SteadyState(
         u=float(u),
@@ -628,7 +607,7 @@ def hold_output(
 
 
 def simulate(
-    system: FmuSystem,
+    port: LoopPort,
     controller: Controller,
     *,
     t0: float,
@@ -659,34 +638,24 @@ def simulate(
     KPI exceeds it too. Such a run is returned with ``abandoned`` set.
     Raises SimulationError with the FMU's message when the FMU fails.
     """
-    bus = _bus(system)
-    z = dict(z or {})
     inputs = dict(inputs or {})
-    a = _Arrays(system, n_steps, r, z, record)
-    system.warn_horizon(t0 + n_steps * h)
-    if start is not None:
-        if start.state is None:
-            raise ValueError("the steady state holds no saved point")
-        if abs(start.state.time - t0) > 1e-9 * max(1.0, abs(t0)):
-            raise ValueError(
-                f"the run starts at t0 = {t0} s but the saved point is at {start.state.time} s"
-            )
-        system.set_state(start.state)
-        if inputs:
-            system.set_inputs(inputs)
-        u_start = start.u
-    else:
-        z0 = {name: float(a.z[j, 0]) for j, name in enumerate(a.z_names)}
-        system.initialize(t0=t0, inputs=_start_inputs(system, inputs, u0, float(a.r[0]), z0))
-        u_start = u0
-    y0 = system.get_value(bus.y)
+    a = _Arrays(port, n_steps, r, dict(z or {}), record)
+    if start is not None and start.state is None:
+        raise ValueError("the steady state holds no saved point")
+    # Restored, the constant inputs are set again; initialised, the disturbances start too.
+    z0 = {name: float(a.z[j, 0]) for j, name in enumerate(a.z_names)}
+    link = port.begin(
+        t0=t0, t_end=t0 + n_steps * h, inputs=inputs if start is not None else {**inputs, **z0},
+        z_names=a.z_names, record=a.record, inputs_at=a.step_inputs, u=u0, r=float(a.r[0]),
+        state=start.state if start is not None else None,
+    )  # fmt: skip
+    u_start = start.u if start is not None else u0
+    y0 = link.output()
     # Bumpless against the setpoint the plant settled at: a setpoint step at t0 then moves the
     # output through the proportional (and derivative) term at once, as a real PID does.
     r_reset = float(a.r[0]) if r_before is None else float(r_before)
     controller.reset(r0=r_reset, y0=y0, u0=u_start)
-    stopped = _run(
-        system, a, controller, t0, h, _use_native(system, controller, native), stop_above
-    )
+    stopped = _run(link, a, controller, t0, h, native, stop_above)
     t = t0 + h * np.arange(n_steps + 1)
     return Trajectory(
         t=t,

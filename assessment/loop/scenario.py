@@ -119,7 +119,10 @@ class PreparedScenario:
         )
         self.system.warn_horizon(float(sim.time))  # the whole run, not the first of its parts
         self.system.check_variables(self._variable_pointers())
-        self.system.bind(y=cfg.system.y, u=cfg.system.u, r=cfg.system.r, u_scale=cfg.system.u_scale)
+        #: The loop's port onto the system: every run of the scenario goes through it.
+        self.port = self.system.bind(
+            y=cfg.system.y, u=cfg.system.u, r=cfg.system.r, u_scale=cfg.system.u_scale
+        )
         # Values just before the window hold during the initialization: the quasi-steady state
         # the step starts from.
         k0 = max(self.n_init - 1, 0)
@@ -129,7 +132,7 @@ class PreparedScenario:
         # With action "auto" the search also gives the plant's sense: it cannot be skipped.
         if u_start is None or cfg.controller.get("action") == "auto":
             self.start = cosim.find_steady_state(
-                self.system,
+                self.port,
                 y_target=float(r_full[k0]),
                 u_min=limits[0],
                 u_max=limits[1],
@@ -140,7 +143,7 @@ class PreparedScenario:
             )
         else:  # prepared before: its steady output is known, one run restores the state
             self.start = cosim.hold_output(
-                self.system,
+                self.port,
                 u=u_start,
                 y_target=float(r_full[k0]),
                 inputs=inputs,
@@ -256,7 +259,7 @@ class PreparedScenario:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", FmuWarning)
             return cosim.simulate(
-                self.system,
+                self.port,
                 controller,
                 t0=self.t_step,
                 n_steps=self.n_total - self.n_init,

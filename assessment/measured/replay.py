@@ -66,10 +66,10 @@ def replay_step(
     loop, _ = loop_values(series, r=r, y=y, u=u, unit=model_unit)
     z = {var: _in_unit(series, p, _variable_unit(system, var)) for var, p in disturbances.items()}
     before = {var: float(z[var][k - 1]) for var in disturbances}
-    pid, start = _replay_start(cfg, system, loop["y"], k, h, before, settle)
+    port, pid, start = _replay_start(cfg, system, loop["y"], k, h, before, settle)
     r_before = float(loop["r"][k - 1])
     traj = cosim.simulate(
-        system,
+        port,
         make_controller(pid, h),
         t0=start.t,
         n_steps=sl.stop - k - 1,
@@ -121,15 +121,15 @@ def _in_unit(series: Series, point: str, unit: str | None) -> np.ndarray:
 
 
 def _replay_start(cfg: Config, system, y: np.ndarray, k: int, h: float, inputs: dict, settle):
-    """The PID and the steady state at the measured y (in the FMU's unit) before sample k
-    (mean over ``settle`` s) with the disturbances at their values before the step; binds
-    the system to the loop."""
-    system.bind(y=cfg.system.y, u=cfg.system.u, r=cfg.system.r, u_scale=cfg.system.u_scale)
+    """The loop's port onto the system (bound to the loop here), the PID and the steady state
+    at the measured y (in the FMU's unit) before sample k (mean over ``settle`` s) with the
+    disturbances at their values before the step."""
+    port = system.bind(y=cfg.system.y, u=cfg.system.u, r=cfg.system.r, u_scale=cfg.system.u_scale)
     pid = cfg.pid()
     first = max(0, k - max(1, int(round(settle / h))))
     y_before = y[first:k]
     start = cosim.find_steady_state(
-        system,
+        port,
         y_target=float(np.mean(y_before[np.isfinite(y_before)])),
         u_min=pid.u_min,
         u_max=pid.u_max,
@@ -138,4 +138,4 @@ def _replay_start(cfg: Config, system, y: np.ndarray, k: int, h: float, inputs: 
         t_end=cfg.simulation.n_init * h,
         h=h,
     )
-    return pid, start
+    return port, pid, start

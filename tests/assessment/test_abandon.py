@@ -59,7 +59,7 @@ def _simulate(prep, name, limit, native, monkeypatch):
     from assessment.loop import cosim
 
     if native is False:
-        monkeypatch.setattr(cosim, "_use_native", lambda *a: False)
+        monkeypatch.setattr(cosim, "_native_binding", lambda *a: None)
     return prep.simulate(prep.cfg.pid(), record=False, stop_above=(name, limit))
 
 

@@ -428,10 +428,10 @@ def test_model_exchange_follows_an_input_that_jumps_at_every_step(fopdt_fmu):
     # A first-order lag under a piecewise-constant input: exactly
     # x[k+1] = x[k] a + K u[k] (1 - a), a = exp(-h / T).
     system = fmu.open_system(fopdt_fmu, fmi_type="me", parameters={"K": 2.0, "T": 20.0, "L": 0.0})
-    system.bind(y="y", u="u")
+    plant = system.bind(y="y", u="u")
     u = np.where(np.arange(201) % 2 == 0, 10.0, 0.0)
     u[0] = 0.0
-    traj = cosim.run_open_loop(system, u=u, t0=0.0, n_steps=200, h=1.0)
+    traj = cosim.run_open_loop(plant, u=u, t0=0.0, n_steps=200, h=1.0)
     a, x = math.exp(-1.0 / 20.0), [0.0]
     for k in range(200):
         x.append(x[-1] * a + 2.0 * u[k] * (1 - a))

@@ -16,6 +16,7 @@ from assessment.cli import main
 from assessment.config.loading import load_config
 from assessment.errors import ConfigError, FmuError
 from assessment.fmi import fmu
+from assessment.fmi.bound import BoundFmu
 from assessment.loop import cosim
 from assessment.loop.controller_fmu import ControllerMapping, FmuController, open_controller_fmu
 from assessment.loop.controllers import PidController
@@ -32,19 +33,19 @@ def fmu_controller(version: str = "2.0", *, z=None, initial_output="u_start", **
     return FmuController(system, mapping, h=1.0)
 
 
-def plant(fopdt_fmu, **parameters) -> fmu.FmuSystem:
+def plant(fopdt_fmu, **parameters) -> BoundFmu:
+    """The FOPDT as the plant, bound to the loop: the loop's port onto it."""
     system = fmu.open_system(
         fopdt_fmu,
         fmi_type="cs",
         parameters={"K": 0.5, "T": 60.0, "L": 10.0, "y_offset": 288.15, **parameters},
     )
-    system.bind(y="y", u="u")
-    return system
+    return system.bind(y="y", u="u")
 
 
-def closed_loop(system, controller, r, *, u0, r_before, z=None) -> cosim.Trajectory:
+def closed_loop(port, controller, r, *, u0, r_before, z=None) -> cosim.Trajectory:
     return cosim.simulate(
-        system,
+        port,
         controller,
         t0=0.0,
         n_steps=len(r) - 1,
@@ -117,14 +118,14 @@ CASES = {
 @pytest.mark.parametrize("case", list(CASES))
 def test_the_fmu_gives_the_trajectory_of_the_builtin_pid(fopdt_fmu, case, version):
     vendor, builtin, plant_parameters, steps, saturates = copy.deepcopy(CASES[case])
-    system = plant(fopdt_fmu, **plant_parameters)
+    port = plant(fopdt_fmu, **plant_parameters)
     n, u0 = 500, 20.0
     y0 = plant_parameters.get("y_offset", 288.15) + plant_parameters.get("K", 0.5) * u0
     r = setpoints(n, *steps)
     kp, ti = builtin.pop("kp"), builtin.pop("ti")
     pid = PidController(kp, ti, h=1.0, **builtin)
-    reference = closed_loop(system, pid, r, u0=u0, r_before=y0)
-    under_test = closed_loop(system, fmu_controller(version, **vendor), r, u0=u0, r_before=y0)
+    reference = closed_loop(port, pid, r, u0=u0, r_before=y0)
+    under_test = closed_loop(port, fmu_controller(version, **vendor), r, u0=u0, r_before=y0)
     np.testing.assert_allclose(under_test.u, reference.u, rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(under_test.y, reference.y, rtol=1e-9, atol=1e-9)
     assert np.ptp(reference.u) > 5.0  # the loop does move
@@ -133,30 +134,30 @@ def test_the_fmu_gives_the_trajectory_of_the_builtin_pid(fopdt_fmu, case, versio
 
 
 def test_bumpless_start_holds_the_steady_output(fopdt_fmu):
-    system = plant(fopdt_fmu)
+    port = plant(fopdt_fmu)
     u0 = 37.3
     y0 = 288.15 + 0.5 * u0  # the plant's steady start
     traj = closed_loop(
-        system, fmu_controller(Xp=10.0, Tn=60.0, Tv=5.0), np.full(101, y0), u0=u0, r_before=y0
+        port, fmu_controller(Xp=10.0, Tn=60.0, Tv=5.0), np.full(101, y0), u0=u0, r_before=y0
     )
     np.testing.assert_allclose(traj.u, u0, rtol=0, atol=1e-9)
     np.testing.assert_allclose(traj.y, y0, rtol=0, atol=1e-9)
 
 
 def test_a_setpoint_step_at_the_start_acts_through_p_at_once(fopdt_fmu):
-    system = plant(fopdt_fmu)
+    port = plant(fopdt_fmu)
     u0, y0 = 30.0, 288.15 + 0.5 * 30.0
     traj = closed_loop(
-        system, fmu_controller(Xp=25.0, Tn=60.0), np.full(11, y0 + 2.0), u0=u0, r_before=y0
+        port, fmu_controller(Xp=25.0, Tn=60.0), np.full(11, y0 + 2.0), u0=u0, r_before=y0
     )
     assert traj.u[0] == pytest.approx(u0 + 4.0 * 2.0, rel=1e-12)
 
 
 def test_without_an_initial_output_the_fmu_starts_from_its_own_state(fopdt_fmu):
-    system = plant(fopdt_fmu)
+    port = plant(fopdt_fmu)
     u0, y0 = 30.0, 288.15 + 0.5 * 30.0
     traj = closed_loop(
-        system,
+        port,
         fmu_controller(initial_output=None, Xp=25.0, Tn=60.0),
         np.full(11, y0),
         u0=u0,
@@ -180,12 +181,12 @@ def _vendor_pid(r, y, z, *, kp, ci, kz, u0):
 
 
 def test_feed_forward_takes_the_mapped_disturbance(fopdt_fmu):
-    system = plant(fopdt_fmu)
+    port = plant(fopdt_fmu)
     n, u0 = 300, 40.0
     y0 = 288.15 + 0.5 * u0
     d = np.where(np.arange(n + 1) >= 100, 4.0, 0.0)
     controller = fmu_controller(z={"d": "z"}, Xp=50.0, Tn=100.0, K_z=-2.0)
-    traj = closed_loop(system, controller, np.full(n + 1, y0), u0=u0, r_before=y0, z={"d": d})
+    traj = closed_loop(port, controller, np.full(n + 1, y0), u0=u0, r_before=y0, z={"d": d})
     expected = _vendor_pid(traj.r, traj.y, traj.z["d"], kp=2.0, ci=0.02, kz=-2.0, u0=u0)
     np.testing.assert_allclose(traj.u, expected, rtol=1e-12, atol=1e-9)
     assert traj.u[100] - traj.u[99] == pytest.approx(-8.0, rel=1e-9)  # the load acts at once

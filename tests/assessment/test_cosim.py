@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import ctypes
+import inspect
 import json
 import math
 import os
@@ -21,8 +22,10 @@ import pytest
 import models
 from assessment.errors import SimulationError
 from assessment.fmi import fmu
+from assessment.fmi.bound import BoundFmu, FmuRun
 from assessment.loop import cosim, native
 from assessment.loop.controllers import PidController
+from assessment.loop.port import LoopPort, RunLink
 
 pytestmark = pytest.mark.filterwarnings("ignore::assessment.fmi.fmu_description.FmuWarning")
 
@@ -43,16 +46,15 @@ def fopdt3(tmp_path_factory) -> Path:
     return path
 
 
-def open_fopdt(path: Path, *, fmi_type: str = "auto", **parameters) -> fmu.FmuSystem:
-    system = fmu.open_system(path, fmi_type=fmi_type, parameters=parameters)
-    system.bind(y="y", u="u")
-    return system
+def open_fopdt(path: Path, *, fmi_type: str = "auto", **parameters) -> LoopPort:
+    """The FOPDT opened and bound to the loop: the loop's port onto it."""
+    return fmu.open_system(path, fmi_type=fmi_type, parameters=parameters).bind(y="y", u="u")
 
 
-def steady(system, y_target: float, *, t_end: float = 600.0, **options) -> cosim.SteadyState:
+def steady(plant, y_target: float, *, t_end: float = 600.0, **options) -> cosim.SteadyState:
     """find_steady_state with output limits 0-100 %, direct action and 1 s steps unless given."""
     kwargs = {"u_min": 0, "u_max": 100, "action": "direct", "h": 1.0, **options}
-    return cosim.find_steady_state(system, y_target=y_target, t_end=t_end, **kwargs)
+    return cosim.find_steady_state(plant, y_target=y_target, t_end=t_end, **kwargs)
 
 
 def numpy_fopdt(
@@ -84,16 +86,34 @@ def numpy_fopdt(
     return y, u
 
 
+# --------------------------------------------------------------------------- the port
+
+
+def test_the_fmu_layers_port_fits_the_loops_view_member_by_member(fopdt):
+    def members(cls) -> dict[str, list[tuple[str, object]]]:
+        return {
+            name: [(p.name, p.kind) for p in inspect.signature(f).parameters.values()]
+            for name, f in vars(cls).items()
+            if callable(f) and not name.startswith("_")
+        }
+
+    for view, fmu_side in ((LoopPort, BoundFmu), (RunLink, FmuRun)):
+        assert members(view) == members(fmu_side)
+    plant = open_fopdt(fopdt)
+    assert all(hasattr(plant, name) for name in LoopPort.__annotations__)
+    assert plant.u_scale == 1.0 and plant.setpoint_input is False
+
+
 # --------------------------------------------------------------------------- steady state
 
 
 def test_steady_state_matches_the_closed_form(fopdt):
     # Started away from equilibrium (steady_start = 0), so the initialisation must settle:
     # y = y_offset + K u + d  =>  u* = (y_target - y_offset - d) / K
-    system = open_fopdt(
+    plant = open_fopdt(
         fopdt, K=2.0, T=60.0, L=10.0, y_offset=290.0, steady_start=0.0, y_start=285.0
     )
-    ss = steady(system, 300.0, t_end=1800.0, inputs={"d": 1.0})
+    ss = steady(plant, 300.0, t_end=1800.0, inputs={"d": 1.0})
     assert ss.reachable
     assert ss.u == pytest.approx(4.5, abs=1e-6)
     assert ss.y == pytest.approx(300.0, abs=1e-6)
@@ -101,35 +121,35 @@ def test_steady_state_matches_the_closed_form(fopdt):
 
 
 def test_unreachable_target_returns_the_limit(fopdt):
-    system = open_fopdt(fopdt, K=2.0, T=60.0, L=0.0, y_offset=290.0)
-    ss = steady(system, 500.0, inputs={"d": 1.0})
+    plant = open_fopdt(fopdt, K=2.0, T=60.0, L=0.0, y_offset=290.0)
+    ss = steady(plant, 500.0, inputs={"d": 1.0})
     assert not ss.reachable and ss.u == 100.0
     assert ss.y == pytest.approx(491.0, abs=1e-6)
     assert any("out of reach" in w for w in ss.warnings)
 
 
 def test_reverse_acting_plant(fopdt):
-    system = open_fopdt(fopdt, K=-2.0, T=60.0, L=0.0, y_offset=290.0)
-    ss = steady(system, 280.0, action="reverse", inputs={"d": 0.0})
+    plant = open_fopdt(fopdt, K=-2.0, T=60.0, L=0.0, y_offset=290.0)
+    ss = steady(plant, 280.0, action="reverse", inputs={"d": 0.0})
     assert ss.u == pytest.approx(5.0, abs=1e-6) and not ss.warnings
 
 
 def test_action_mismatch_warns(fopdt):
-    system = open_fopdt(fopdt, K=2.0, T=60.0, L=0.0)
-    ss = steady(system, 10.0, action="reverse")
+    plant = open_fopdt(fopdt, K=2.0, T=60.0, L=0.0)
+    ss = steady(plant, 10.0, action="reverse")
     assert any("reverse-acting" in w or "direct sense" in w for w in ss.warnings)
 
 
 def test_runs_start_from_the_saved_steady_state(fopdt):
-    system = open_fopdt(fopdt, K=2.0, T=60.0, L=10.0, y_offset=290.0)
-    ss = steady(system, 300.0, t_end=1800.0, inputs={"d": 0.0})
+    plant = open_fopdt(fopdt, K=2.0, T=60.0, L=10.0, y_offset=290.0)
+    ss = steady(plant, 300.0, t_end=1800.0, inputs={"d": 0.0})
     n = 300
     r = np.full(n + 1, 302.0)
     runs = []
     for kp in (2.0, 5.0, 2.0):
         runs.append(
             cosim.simulate(
-                system,
+                plant,
                 PidController(kp, 80.0, h=1.0),
                 t0=1800.0,
                 n_steps=n,
@@ -154,12 +174,12 @@ def test_runs_start_from_the_saved_steady_state(fopdt):
 @pytest.mark.parametrize("use_native", [None, False])
 def test_p_control_reaches_the_closed_form_steady_state(fopdt, use_native):
     # FOPDT without dead time under P control, u offset 0: y = K Kp r / (1 + K Kp).
-    system = open_fopdt(fopdt, K=2.0, T=60.0, L=0.0, y_offset=0.0)
+    plant = open_fopdt(fopdt, K=2.0, T=60.0, L=0.0, y_offset=0.0)
     n = 400
     r = np.ones(n + 1)
     r[0] = 0.0  # at rest at t0 (r0 = y0 = 0, u0 = 0: bias 0), setpoint 1 from the first step
     traj = cosim.simulate(
-        system,
+        plant,
         PidController(3.0, None, h=1.0),
         t0=0.0,
         n_steps=n,
@@ -195,9 +215,9 @@ def closed_loop_case(system_path: Path, name: str, use_native, fmi_type="auto"):
     p = dict(PIDS[name])
     reverse = p.get("action") == "reverse"
     K, y_offset = (-2.0, 310.0) if reverse else (2.0, 290.0)
-    system = open_fopdt(system_path, fmi_type=fmi_type, K=K, T=60.0, L=5.0, y_offset=y_offset)
+    plant = open_fopdt(system_path, fmi_type=fmi_type, K=K, T=60.0, L=5.0, y_offset=y_offset)
     ss = cosim.find_steady_state(
-        system,
+        plant,
         y_target=300.0,
         u_min=p.get("u_min", 0.0),
         u_max=p.get("u_max", 100.0),
@@ -213,7 +233,7 @@ def closed_loop_case(system_path: Path, name: str, use_native, fmi_type="auto"):
     d = np.where(t >= 900.0, -3.0, 0.0)
     pid = PidController(h=1.0, **p)
     traj = cosim.simulate(
-        system,
+        plant,
         pid,
         t0=600.0,
         n_steps=n,
@@ -224,9 +244,7 @@ def closed_loop_case(system_path: Path, name: str, use_native, fmi_type="auto"):
         record=["u_delayed"],
         native=use_native,
     )
-    return SimpleNamespace(
-        system=system, ss=ss, pid=pid, traj=traj, r=r, d=d, K=K, y_offset=y_offset
-    )
+    return SimpleNamespace(plant=plant, ss=ss, pid=pid, traj=traj, r=r, d=d, K=K, y_offset=y_offset)
 
 
 @needs_gcc
@@ -291,12 +309,12 @@ def test_setpoint_input_and_u_scale_reach_the_fmu(fopdt, use_native):
     # P control, bumpless at u0 = 10: bias = 10 - (0.5 - 10.5) = 20, so u = (r - y) + 20;
     # with y = u + r this settles at u = 10, y = 10 + r for any r.
     system = fmu.open_system(fopdt, parameters={"K": 2.0, "T": 10.0, "L": 0.0})
-    system.bind(y="y", u="u", r="d", u_scale=0.5)
+    plant = system.bind(y="y", u="u", r="d", u_scale=0.5)
     n = 400
     r = np.full(n + 1, 1.5)
     r[0] = 0.5
     traj = cosim.simulate(
-        system,
+        plant,
         PidController(1.0, None, h=1.0),
         t0=0.0,
         n_steps=n,
@@ -314,13 +332,11 @@ def test_setpoint_input_and_u_scale_reach_the_fmu(fopdt, use_native):
 
 def test_time_comes_from_the_step_counter(fopdt):
     # h = 0.1 s for 1000 steps: accumulating t would end at 99.9999999999986 s.
-    system = open_fopdt(fopdt, K=2.0, T=10.0, L=0.0)
+    plant = open_fopdt(fopdt, K=2.0, T=10.0, L=0.0)
     h, n = 0.1, 1000
     r = np.ones(n + 1)
     r[0] = 0.0
-    traj = cosim.simulate(
-        system, PidController(3.0, None, h=h), t0=0.0, n_steps=n, h=h, r=r, u0=0.0
-    )
+    traj = cosim.simulate(plant, PidController(3.0, None, h=h), t0=0.0, n_steps=n, h=h, r=r, u0=0.0)
     assert traj.t[-1] == 100.0 and traj.t[7] == 7 * h
     assert traj.y[-1] == pytest.approx(6.0 / 7.0, abs=1e-9)
 
@@ -354,13 +370,13 @@ def test_replay_when_the_fmu_cannot_save_its_state(fopdt, tmp_path):
 
 @pytest.mark.parametrize("use_native", [None, False])
 def test_input_the_fmu_refuses_raises_with_its_message(fopdt, use_native):
-    system = open_fopdt(fopdt, T=10.0, L=0.0)
+    plant = open_fopdt(fopdt, T=10.0, L=0.0)
     n = 50
     d = np.zeros(n + 1)
     d[20] = np.nan
     with pytest.raises(SimulationError) as e:
         cosim.simulate(
-            system,
+            plant,
             PidController(1.0, 10.0, h=1.0),
             t0=0.0,
             n_steps=n,
@@ -373,7 +389,7 @@ def test_input_the_fmu_refuses_raises_with_its_message(fopdt, use_native):
     assert "fopdt.fmu" in msg and "t = 20 s (step 20)" in msg
     assert "[ERROR] fmi2SetReal" in msg  # the FMU's own words
     # the instance is usable afterwards
-    assert cosim.run_open_loop(system, u=1.0, t0=0.0, n_steps=5, h=1.0).y[0] == 1.0
+    assert cosim.run_open_loop(plant, u=1.0, t0=0.0, n_steps=5, h=1.0).y[0] == 1.0
 
 
 def test_diverging_run_raises_at_the_same_step_in_both_loops(fopdt):
@@ -381,12 +397,12 @@ def test_diverging_run_raises_at_the_same_step_in_both_loops(fopdt):
     # limits): y grows by about 2000x per step until it overflows; the FMU reports it.
     steps = []
     for use_native in (None, False):
-        system = open_fopdt(fopdt, K=2.0, T=10.0, L=0.0)
+        plant = open_fopdt(fopdt, K=2.0, T=10.0, L=0.0)
         pid = PidController(1e4, None, h=1.0, action="reverse", u_min=-1.7e308, u_max=1.7e308)
         r = np.full(201, 2.0)
         r[0] = 1.0  # the start is an (unstable) equilibrium: the setpoint step tips it over
         with pytest.raises(SimulationError) as e:
-            cosim.simulate(system, pid, t0=0.0, n_steps=200, h=1.0, r=r, u0=0.0, native=use_native)
+            cosim.simulate(plant, pid, t0=0.0, n_steps=200, h=1.0, r=r, u0=0.0, native=use_native)
         msg = e.value.message
         assert "doStep returned ERROR" in msg and "no longer finite" in msg  # the FMU's words
         assert "model exchange" in msg  # the hint for FMUs that diverge as co-simulation
@@ -514,9 +530,9 @@ def test_controller_returning_nan_is_reported(fopdt):
         def step(self, t, r, y, z):
             return math.nan if t >= 3 else 1.0
 
-    system = open_fopdt(fopdt, T=10.0, L=0.0)
+    plant = open_fopdt(fopdt, T=10.0, L=0.0)
     with pytest.raises(SimulationError, match="controller returned"):
-        cosim.simulate(system, Broken(), t0=0.0, n_steps=10, h=1.0, r=np.zeros(11))
+        cosim.simulate(plant, Broken(), t0=0.0, n_steps=10, h=1.0, r=np.zeros(11))
 
 
 def test_any_controller_runs_in_the_python_loop(fopdt):
@@ -530,9 +546,9 @@ def test_any_controller_runs_in_the_python_loop(fopdt):
             seen.append(("step", t, z["d"]))
             return 4.0
 
-    system = open_fopdt(fopdt, K=1.0, T=5.0, L=0.0)
+    plant = open_fopdt(fopdt, K=1.0, T=5.0, L=0.0)
     traj = cosim.simulate(
-        system,
+        plant,
         Constant(),
         t0=0.0,
         n_steps=100,
@@ -581,7 +597,7 @@ def test_without_gcc_the_python_loop_runs_after_one_warning(fopdt, tmp_path, mon
     monkeypatch.delenv("CC", raising=False)
     native._reset_for_tests()
     try:
-        system = open_fopdt(fopdt, K=2.0, T=60.0, L=0.0)
+        plant = open_fopdt(fopdt, K=2.0, T=60.0, L=0.0)
         n = 400
         r = np.ones(n + 1)
         r[0] = 0.0
@@ -589,7 +605,7 @@ def test_without_gcc_the_python_loop_runs_after_one_warning(fopdt, tmp_path, mon
             warnings.simplefilter("always")
             for _ in range(2):
                 traj = cosim.simulate(
-                    system,
+                    plant,
                     PidController(3.0, None, h=1.0),
                     t0=0.0,
                     n_steps=n,

@@ -13,6 +13,7 @@ import pytest
 from assessment import pipeline
 from assessment.errors import SimulationError
 from assessment.fmi import fmu
+from assessment.fmi.bound import BoundFmu
 from assessment.loop import cosim
 
 VERSIONS = ("2.0", "3.0")
@@ -21,9 +22,12 @@ VERSIONS = ("2.0", "3.0")
 def opened(path, **kw) -> fmu.FmuSystem:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        system = fmu.open_system(path, fmi_type="me", **kw)
-    system.bind(y="y", u="u")
-    return system
+        return fmu.open_system(path, fmi_type="me", **kw)
+
+
+def bound(system: fmu.FmuSystem) -> BoundFmu:
+    """The loop's port onto a test FMU: y and u."""
+    return system.bind(y="y", u="u")
 
 
 @pytest.mark.parametrize("version", VERSIONS)
@@ -46,7 +50,7 @@ def test_the_test_fmus_refuse_a_call_outside_its_mode(built_fmu, version):
 def test_a_model_without_continuous_states_runs_as_model_exchange(built_fmu, version):
     system = opened(built_fmu("feedthrough", version))
     u = np.where(np.arange(31) < 10, 20.0, 70.0)
-    traj = cosim.run_open_loop(system, u=u, t0=0.0, n_steps=30, h=1.0, inputs={"d": 0.5})
+    traj = cosim.run_open_loop(bound(system), u=u, t0=0.0, n_steps=30, h=1.0, inputs={"d": 0.5})
     # y = y_offset + K u + d, with u of the step before each sample (held over the step)
     expected = 290.0 + 0.1 * np.concatenate([[u[0]], u[:-1]]) + 0.5
     np.testing.assert_allclose(traj.y, expected, rtol=0, atol=1e-12)
@@ -68,11 +72,13 @@ def stages_expected(t: np.ndarray) -> np.ndarray:
 def test_state_and_time_events_are_handled_in_event_mode(built_fmu, version):
     system = opened(built_fmu("stages", version))
     traj = cosim.run_open_loop(
-        system, u=100.0, t0=0.0, n_steps=120, h=1.0, inputs={}, record=["events", "stage"]
+        bound(system), u=100.0, t0=0.0, n_steps=120, h=1.0, inputs={}, record=["events", "stage"]
     )
     # The run initialises with u = 100 % steady: start from x = 0 instead.
     system2 = opened(built_fmu("stages", version), parameters={"steady_start": 0.0})
-    traj = cosim.run_open_loop(system2, u=100.0, t0=0.0, n_steps=120, h=1.0, record=["events"])
+    traj = cosim.run_open_loop(
+        bound(system2), u=100.0, t0=0.0, n_steps=120, h=1.0, record=["events"]
+    )
     np.testing.assert_allclose(traj.y, stages_expected(traj.t), rtol=1e-6)
     # 48 samples (2.5 .. 120 s) and one switch of the stage
     assert traj.outputs["events"][-1] == 49
@@ -82,7 +88,7 @@ def test_state_and_time_events_are_handled_in_event_mode(built_fmu, version):
 def test_a_refused_derivative_evaluation_passes_with_a_shorter_step(built_fmu, version):
     system = opened(built_fmu("medium", version))
     u = np.where(np.arange(101) < 10, 0.0, 100.0)
-    traj = cosim.run_open_loop(system, u=u, t0=0.0, n_steps=100, h=1.0)
+    traj = cosim.run_open_loop(bound(system), u=u, t0=0.0, n_steps=100, h=1.0)
     # tau dp/dt = p_eq - p: from 3 bar towards 1 bar with tau = 20 s once u = 100 % at 10 s
     t = traj.t
     expected = np.where(t <= 10, 3.0, 1.0 + 2.0 * np.exp(-(t - 10) / 20.0))
@@ -95,7 +101,7 @@ def test_solver_messages_are_counted_in_the_failure_not_printed(built_fmu, capfd
     system = opened(built_fmu("medium"), parameters={"dp_max": 0.5})
     u = np.where(np.arange(21) < 10, 0.0, 100.0)
     with pytest.raises(SimulationError) as err:
-        cosim.run_open_loop(system, u=u, t0=0.0, n_steps=20, h=1.0)
+        cosim.run_open_loop(bound(system), u=u, t0=0.0, n_steps=20, h=1.0)
     text = str(err.value)
     assert "reading the derivatives returned ERROR" in text
     assert "the solver (CVode) reported 1 message, at t = 10 s" in text

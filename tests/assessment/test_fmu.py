@@ -61,8 +61,8 @@ def rewrite(
 
 
 def steady_y(system: fmu.FmuSystem, u: float, n: int = 600) -> float:
-    system.bind(y="y", u="u")
-    return float(cosim.run_open_loop(system, u=u, t0=0.0, n_steps=n, h=1.0).y[-1])
+    plant = system.bind(y="y", u="u")
+    return float(cosim.run_open_loop(plant, u=u, t0=0.0, n_steps=n, h=1.0).y[-1])
 
 
 # --------------------------------------------------------------------------- describe_model
@@ -311,10 +311,10 @@ def test_fmi3_runs_both_interfaces(fopdt3, kind):
 def test_model_exchange_matches_the_closed_form_step_response(fopdt):
     # Open-loop step of a first-order lag: y(t) = K u (1 - exp(-t / T)) from y = 0.
     system = fmu.open_system(fopdt, fmi_type="me", parameters={"K": 2.0, "T": 20.0, "L": 0.0})
-    system.bind(y="y", u="u")
+    plant = system.bind(y="y", u="u")
     u = np.full(61, 5.0)
     u[0] = 0.0  # starts at rest: the initial input is 0, then 5 % from t = 1 s
-    traj = cosim.run_open_loop(system, u=u, t0=0.0, n_steps=60, h=1.0)
+    traj = cosim.run_open_loop(plant, u=u, t0=0.0, n_steps=60, h=1.0)
     t = np.arange(61.0)
     expected = np.where(t >= 1, 10.0 * (1 - np.exp(-(t - 1) / 20.0)), 0.0)
     assert np.max(np.abs(traj.y - expected)) < 1e-4
@@ -328,9 +328,9 @@ def test_declared_stop_time_warns_and_runs_past_it(fopdt, tmp_path):
         fopdt, tmp_path / "stop.fmu", md=lambda s: s.replace('stopTime="600.0"', 'stopTime="50"')
     )
     system = fmu.open_system(path, parameters={"K": 1.0, "T": 10.0, "L": 0.0})
-    system.bind(y="y", u="u")
+    plant = system.bind(y="y", u="u")
     with pytest.warns(fmu_description.FmuWarning, match="stop time of 50 s"):
-        traj = cosim.run_open_loop(system, u=4.0, t0=0.0, n_steps=200, h=1.0)
+        traj = cosim.run_open_loop(plant, u=4.0, t0=0.0, n_steps=200, h=1.0)
     assert traj.y[-1] == pytest.approx(4.0, abs=1e-9)
     assert any("stop time" in w for w in system.warnings)
 

@@ -44,9 +44,9 @@ def fopdt(tmp_path_factory):
 
 def run(fopdt, scheme: str, *, native: bool | None, u_max: float = 100.0, tt=None):
     system = fmu.open_system(fopdt, parameters={"K": 1.0, "T": 60.0, "L": 80.0, "y_offset": Y0})
-    system.bind(y="y", u="u")
+    plant = system.bind(y="y", u="u")
     ss = cosim.find_steady_state(
-        system,
+        plant,
         y_target=R0,
         u_min=0.0,
         u_max=u_max,
@@ -59,7 +59,7 @@ def run(fopdt, scheme: str, *, native: bool | None, u_max: float = 100.0, tt=Non
     pid = PidController(KP, TI, h=H, u_max=u_max, anti_windup=scheme, tracking_time=tt)
     n = 60
     traj = cosim.simulate(
-        system,
+        plant,
         pid,
         t0=ss.t,
         n_steps=n,

@@ -67,10 +67,10 @@ def step_response(
     """Start at the steady state for r0 (the u that holds y = r0, found by the engine), then
     step the setpoint to r1 and run ``duration`` s with the PI (Kp %/K, Ti s)."""
     system = fmu.open_system(models.fmu_path(model), parameters=parameters)
-    system.bind(y=y, u=u)
+    plant = system.bind(y=y, u=u)
     t0 = 60.0  # the models start in steady state: a short initialization run suffices
     start = cosim.find_steady_state(
-        system,
+        plant,
         y_target=r0,
         u_min=0.0,
         u_max=100.0,
@@ -85,7 +85,7 @@ def step_response(
     r = np.full(n + 1, r1)
     r[0] = r0
     traj = cosim.simulate(
-        system,
+        plant,
         PidController(kp, ti, h=h),
         t0=t0,
         n_steps=n,
