@@ -137,6 +137,7 @@ def test_a_controller_acting_against_the_plant_gets_a_verdict_not_an_eta(
     assert any("wrong action" in w for w in summary["warnings"])
 
 
+@pytest.mark.slow
 def test_action_auto_takes_the_plants_sense(tmp_path, tank_config, capsys):
     planned = pipeline.plan(tank_config)
     stated = pipeline.run_scenario(planned["config"], planned["scenarios"][0])
@@ -160,6 +161,7 @@ def ramping(tank_config, final):
     return tank_config
 
 
+@pytest.mark.slow
 def test_a_plant_still_moving_at_the_step_is_warned_with_figures_and_remedy(
     tmp_path, tank_config, capsys
 ):
@@ -250,6 +252,7 @@ def first_scenario(config):
     return pipeline.run_scenario(planned["config"], planned["scenarios"][0])
 
 
+@pytest.mark.slow
 def test_a_boolean_activate_input_held_true_lets_the_overwrite_act(
     tmp_path, overwrite_config, capsys
 ):
@@ -315,6 +318,7 @@ def test_float32_and_integer_ports_run_like_float64_ones(
     assert max(abs(a - b) for a, b in zip(ty, wy, strict=True)) < (0.5 if u == "u_i32" else 1e-3)
 
 
+@pytest.mark.slow
 def test_an_integer_output_is_a_valid_y(tmp_path, overwrite_fmus, overwrite_config, capsys):
     overwrite_config["system"].update(fmu=str(overwrite_fmus["3.0"]), u="u_f32", y="y_i32")
     assert validate(tmp_path, overwrite_config, capsys)[0] == 0
@@ -345,6 +349,7 @@ def test_the_stop_time_warning_quotes_the_runs_horizon(tank_config):
     ]
 
 
+@pytest.mark.slow
 def test_an_fmu_quirk_is_one_loopcheck_warning_not_a_python_one(
     tmp_path, tank_fmu, tank_config, capsys
 ):
@@ -398,6 +403,7 @@ def test_a_step_response_that_has_not_settled_gets_no_model(fopdt_config):
 # --------------------------------------------------------------------------- units
 
 
+@pytest.mark.slow
 def test_the_units_of_y_and_u_come_from_the_model_description(tmp_path, tank_config, capsys):
     code, out = run(tmp_path, tank_config)
     assert code == 0
@@ -438,6 +444,7 @@ def test_model_exchange_follows_an_input_that_jumps_at_every_step(fopdt_fmu):
     assert np.max(np.abs(traj.y - np.array(x))) < 1e-5
 
 
+@pytest.mark.slow
 def test_a_plant_that_still_swings_at_the_step_is_warned_not_judged_infeasible(tmp_path):
     # Started 1 m below the level it settles at (x = K u = 0.5 m for y = 1.5 m), at rest,
     # damped over about 2000 s: it still swings by about a metre through the last 60 s of a

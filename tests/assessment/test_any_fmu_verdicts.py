@@ -148,6 +148,7 @@ def stopping_loop(fmu) -> dict:
     return loop(fmu, "y", "u", (292, 294), (295, 297), kp=5.0, ti=200.0)
 
 
+@pytest.mark.slow
 def test_the_holdout_stays_within_a_stop_time_the_fmu_enforces(tmp_path, built_fmu):
     # The DOE runs to 600 s, the holdout's 3x horizon to 300 + 3 x 600 = 2100 s, past the
     # 1200 s the model runs to: cut back to 1200 s, each point runs and passes or fails.
@@ -172,6 +173,7 @@ def test_a_declared_stop_time_the_fmu_runs_past_bounds_nothing(built_fmu):
 # --------------------------------------------------------------------------- quiet and exact
 
 
+@pytest.mark.slow
 def test_refused_derivative_evaluations_pass_and_are_summarised_not_printed(
     tmp_path, built_fmu, capfd
 ):

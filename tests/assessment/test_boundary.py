@@ -5,12 +5,15 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 import assessment
 
 FORBIDDEN = ("django", "celery", "redis", "kombu", "webapp", "rest_framework")
 PACKAGE = Path(assessment.__file__).parent
 
 
+@pytest.mark.slow
 def test_importing_every_engine_module_loads_no_framework():
     modules = sorted(
         "assessment." + ".".join(p.relative_to(PACKAGE).with_suffix("").parts)
@@ -27,6 +30,7 @@ def test_importing_every_engine_module_loads_no_framework():
     assert out.stdout.strip() == "", f"assessment imports {out.stdout.strip()}"
 
 
+@pytest.mark.slow
 def test_no_engine_source_names_a_framework():
     offenders = []
     for path in PACKAGE.rglob("*.py"):

@@ -170,6 +170,7 @@ def test_unknown_keys_are_named(problem):
 # -- command line --------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_calibrate_command_writes_results_and_plot(problem, tmp_path, capsys):
     path = tmp_path / "calibration.json"
     path.write_text(json.dumps(hydraulics_only(problem)), encoding="utf-8")

@@ -88,6 +88,7 @@ def test_the_parameters_are_the_fmus_start_values(fopdt_fmu):
     assert start["y"] == pytest.approx(280.0 + 0.8 * start["u"] + d, abs=0.02)
 
 
+@pytest.mark.slow
 def test_results_json_keeps_the_parameters_and_the_version_label(fopdt_fmu, tmp_path):
     config = fopdt_loop(fopdt_fmu)
     config["doe"]["n_scenarios"] = 1

@@ -67,6 +67,7 @@ def test_a_broken_fmu_is_one_clear_message(tmp_path, fopdt_config, capsys, make,
     assert "Traceback" not in err
 
 
+@pytest.mark.slow
 def test_run_writes_results_csv_series_and_an_offline_report(tmp_path, fopdt_config):
     fopdt_config["doe"]["n_scenarios"] = 3
     cfg = write(tmp_path, fopdt_config)
@@ -95,6 +96,7 @@ def test_run_writes_results_csv_series_and_an_offline_report(tmp_path, fopdt_con
     assert "report:" in proc.stdout
 
 
+@pytest.mark.slow
 def test_workers_give_the_same_results_as_one_process(tmp_path, fopdt_config):
     fopdt_config["doe"]["n_scenarios"] = 2
     cfg = write(tmp_path, fopdt_config)
@@ -126,6 +128,7 @@ def test_an_output_folder_that_cannot_be_written_is_one_message(tmp_path, fopdt_
 
 
 @pytest.mark.parametrize("workers", [1, 2])
+@pytest.mark.slow
 def test_run_writes_results_for_what_finished_when_an_fmu_crashes(tmp_path, workers, capsys):
     from tests.assessment import faulty
 
@@ -155,6 +158,7 @@ def test_run_writes_results_for_what_finished_when_an_fmu_crashes(tmp_path, work
     assert "crashed with SIGSEGV" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_a_reference_the_cross_check_replaced_is_in_results_and_its_series(tmp_path):
     # The FOPDT example with 8 scenarios and searches of 30 simulations: the optima of
     # scenarios 1, 3 and 6 beat the references of 0, 2, 3 and 7.

@@ -35,6 +35,7 @@ def outputs_of(out) -> dict:
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.slow
 def test_a_run_stopped_during_its_summary_writes_its_results(tank_fmu, tmp_path, sig):
     path, out = tank_run(tank_fmu, tmp_path)
     proc = subprocess.Popen(

@@ -21,6 +21,7 @@ def run(fopdt_fmu):
     return plan, results, pipeline.summarize(plan["config"], results)
 
 
+@pytest.mark.slow
 def test_a_scenario_result_turns_into_the_same_json_and_back(run):
     _, results, _ = run
     for r in results:

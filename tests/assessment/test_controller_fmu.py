@@ -275,6 +275,7 @@ def _run_cli(tmp_path, config, name) -> dict:
     return json.loads((tmp_path / name / "results.json").read_text())
 
 
+@pytest.mark.slow
 def test_an_assessment_of_the_example_equals_the_builtin_pid(tmp_path, capsys):
     """The example config through the command line; the same PI built in gives the same tested
     KPIs, and eta, the suggestion and its verification come out."""

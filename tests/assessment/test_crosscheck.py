@@ -125,6 +125,7 @@ def test_infeasible_and_failed_scenarios_are_not_checked(cfg):
     assert results[1]["reference"]["beaten_by"] is None and results[1]["reference"]["kp"] == 4.0
 
 
+@pytest.mark.slow
 def test_summarize_repairs_a_reference_on_the_real_fmu(fopdt_config):
     """Scenario 1's reference is set to the tested PI itself (eta 1): the optimum of another
     scenario beats it, the summary replaces it with one whose re-simulated ITAE is lower."""

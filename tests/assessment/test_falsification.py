@@ -60,6 +60,7 @@ def test_a_generation_that_breaks_a_limit_ends_the_search(cfg):
     assert checks.violations(row, checks.Constraints.of(cfg))
 
 
+@pytest.mark.slow
 def test_it_finds_the_largest_overshoot_of_a_brute_force_grid(loose):
     cfg = loose
     text = holdout.config_texts(cfg)["setpoint"]

@@ -31,6 +31,7 @@ def bound(system: fmu.FmuSystem) -> BoundFmu:
 
 
 @pytest.mark.parametrize("version", VERSIONS)
+@pytest.mark.slow
 def test_the_test_fmus_refuse_a_call_outside_its_mode(built_fmu, version):
     system = opened(built_fmu("feedthrough", version))
     system.initialize()  # continuous-time mode now
@@ -69,6 +70,7 @@ def stages_expected(t: np.ndarray) -> np.ndarray:
 
 
 @pytest.mark.parametrize("version", VERSIONS)
+@pytest.mark.slow
 def test_state_and_time_events_are_handled_in_event_mode(built_fmu, version):
     system = opened(built_fmu("stages", version))
     traj = cosim.run_open_loop(
@@ -85,6 +87,7 @@ def test_state_and_time_events_are_handled_in_event_mode(built_fmu, version):
 
 
 @pytest.mark.parametrize("version", VERSIONS)
+@pytest.mark.slow
 def test_a_refused_derivative_evaluation_passes_with_a_shorter_step(built_fmu, version):
     system = opened(built_fmu("medium", version))
     u = np.where(np.arange(101) < 10, 0.0, 100.0)
@@ -152,6 +155,7 @@ def overwrite_me(built_fmu, version, **system) -> dict:
 
 
 @pytest.mark.parametrize("version", VERSIONS)
+@pytest.mark.slow
 def test_a_boolean_input_is_set_in_event_mode(built_fmu, version):
     # The test models refuse a discrete input in continuous-time mode, as the standard says.
     config = overwrite_me(built_fmu, version, inputs={"u_ove_activate": True})
@@ -163,6 +167,7 @@ def test_a_boolean_input_is_set_in_event_mode(built_fmu, version):
 
 
 @pytest.mark.parametrize("version", VERSIONS)
+@pytest.mark.slow
 def test_a_boolean_input_switched_in_the_window_takes_an_event(built_fmu, version):
     # Released at 450 s: the actuator falls back to u_int = 0 % and y decays to 288.15 K.
     config = overwrite_me(built_fmu, version)

@@ -191,6 +191,7 @@ def _placements(cfg, n: int, seed: int, *, static: bool) -> list[dict]:
     return holdout.feasible_points(cfg, configs, texts, n, seed, map, static=static)
 
 
+@pytest.mark.slow
 def test_the_span_places_each_point_where_the_full_bisection_does():
     # The pump loop's holdable outlet depends on the air, water and flow it is sampled at:
     # drawn points beyond it move, some start saturated. Placed by the span of the first

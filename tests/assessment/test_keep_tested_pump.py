@@ -45,6 +45,7 @@ def summarized():
     return plan, results, pipeline.summarize(plan["config"], results)
 
 
+@pytest.mark.slow
 def test_no_set_is_recommended_and_ms_binds(summarized):
     plan, results, summary = summarized
     sug = summary["suggestion"]

@@ -102,6 +102,7 @@ def best_by_brute_force(objective, bounds):
     return min(best_f, res.fun)
 
 
+@pytest.mark.slow
 def test_the_reference_comes_within_one_percent_of_brute_force(fopdt_config):
     fopdt_config["simulation"]["reference"]["max_evaluations"] = 150
     planned = pipeline.plan(fopdt_config)
@@ -119,6 +120,7 @@ def test_the_reference_comes_within_one_percent_of_brute_force(fopdt_config):
     assert found.fun <= best * 1.01
 
 
+@pytest.mark.slow
 def test_summarize_picks_worst_cases_and_verifies_the_suggestion(fopdt_config):
     planned = pipeline.plan(fopdt_config)
     config = planned["config"]
@@ -172,6 +174,7 @@ def test_a_setpoint_step_kicks_the_output_through_the_proportional_term(one_scen
     assert u[0] == pytest.approx(min(max(kick, 0.0), 100.0), abs=1e-6)
 
 
+@pytest.mark.slow
 def test_a_final_setpoint_the_plant_cannot_hold_marks_the_scenario_infeasible(fopdt_config):
     # y = 288.15 + 0.5 u + d with u in 0..100 %: the plant holds 288.15 + d .. 338.15 + d K
     fopdt_config["doe"]["setpoint"]["final"] = {"min": 280.0, "max": 296.0}
@@ -196,6 +199,7 @@ def test_a_final_setpoint_the_plant_cannot_hold_marks_the_scenario_infeasible(fo
     assert all(rows[i]["feasible"] is False for i in expected)
 
 
+@pytest.mark.slow
 def test_an_initial_setpoint_out_of_reach_starts_saturated_and_counts(fopdt_config):
     """Initial setpoints below what the plant holds at u = 0 (288.15 + d K), final ones within:
     each scenario starts at the steady state of u = 0, y = 288.15 + d, is flagged

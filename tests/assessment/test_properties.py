@@ -192,6 +192,7 @@ MAGNITUDES = st.one_of(
 
 @FIXED
 @given(low=MAGNITUDES, high=MAGNITUDES)
+@pytest.mark.slow
 def test_a_tuner_bound_beyond_the_magnitude_limit_is_refused_at_its_pointer(problem, low, high):
     from assessment.config import magnitudes
     from assessment.fmi import bundled

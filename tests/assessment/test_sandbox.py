@@ -43,6 +43,7 @@ def children() -> set[int]:
     return out
 
 
+@pytest.mark.slow
 def test_a_segfault_names_the_signal_the_function_and_the_time(fmus):
     box, error = run_first(fmus["2.0"], faulty.CRASH, Limits())
     assert error.code == "fmu_crashed"
@@ -55,6 +56,7 @@ def test_a_segfault_of_an_fmi3_fmu_names_fmi3DoStep(fmus):
     assert error.message == "the FMU crashed with SIGSEGV in fmi3DoStep at t = 812 s"
 
 
+@pytest.mark.slow
 def test_a_hang_is_no_progress_and_its_process_is_killed(fmus):
     before = children()
     box, error = run_first(fmus["2.0"], faulty.HANG, Limits(stall_s=1.0))
@@ -69,6 +71,7 @@ def test_memory_without_end_is_the_memory_limit(fmus):
     assert error.message.startswith("the FMU exceeded the memory limit of 300 MB in fmi2DoStep")
 
 
+@pytest.mark.slow
 def test_a_busy_loop_ends_at_the_cpu_time_limit(fmus):
     _, error = run_first(fmus["2.0"], faulty.HANG, Limits(stall_s=600, cpu_s=1))
     assert error.code == "fmu_cpu"

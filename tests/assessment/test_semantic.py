@@ -198,6 +198,7 @@ def ontology() -> Graph:
     return Graph().parse(path, format="turtle")
 
 
+@pytest.mark.slow
 def test_every_brick_class_of_the_tables_is_in_the_ontology_with_its_tags(ontology):
     """The Brick 1.4 ontology that the brickschema package ships: each class the readers and
     the export name exists, and each tag the ontology gives a point class is among ours."""

@@ -32,6 +32,7 @@ def summarized(fopdt_fmu):
     return planned, results, pipeline.summarize(planned["config"], results)
 
 
+@pytest.mark.slow
 def test_the_suggestion_carries_its_checks_and_the_holdout(summarized):
     _, _, summary = summarized
     sug = summary["suggestion"]
@@ -105,6 +106,7 @@ def test_a_constant_setpoint_replaces_the_system_types_step():
     }
 
 
+@pytest.mark.slow
 def test_disturbance_steps_at_a_constant_setpoint_run_and_are_checked_without_overshoot(
     fopdt_fmu,
 ):
@@ -126,6 +128,7 @@ def test_disturbance_steps_at_a_constant_setpoint_run_and_are_checked_without_ov
     assert summary["holdout"] is None
 
 
+@pytest.mark.slow
 def test_the_suggestions_runs_are_kept_and_give_the_verified_kpi(summarized):
     planned, results, summary = summarized
     if not summary["suggestion"]["recommended"]:

@@ -65,6 +65,7 @@ def test_an_unsafe_path_is_refused(fopdt, tmp_path):
     assert not (tmp_path / "evil.txt").exists()
 
 
+@pytest.mark.slow
 def test_the_cli_refuses_a_zip_bomb_and_unpacks_nothing_of_it(
     fopdt, fopdt_config, tmp_path, monkeypatch, capsys
 ):

@@ -22,6 +22,7 @@ def _sha(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
+@pytest.mark.slow
 def test_same_sources_give_the_same_bytes(tmp_path):
     a = models.build(["fopdt"], out_dir=tmp_path / "a")
     b = models.build(["fopdt"], out_dir=tmp_path / "b")
@@ -30,6 +31,7 @@ def test_same_sources_give_the_same_bytes(tmp_path):
         assert _sha(a[key]) == _sha(b[key])
 
 
+@pytest.mark.slow
 def test_fmu_holds_description_and_binary_with_fixed_timestamps(tmp_path):
     path = models.fmu_path("fopdt", fmi_version="3.0", out_dir=tmp_path)
     with zipfile.ZipFile(path) as zf:
@@ -42,6 +44,7 @@ def test_fmu_holds_description_and_binary_with_fixed_timestamps(tmp_path):
     assert text == generate_model_description(load_spec("fopdt"), "3.0")
 
 
+@pytest.mark.slow
 def test_fmu_path_rebuilds_only_when_older_than_the_sources(tmp_path):
     path = models.fmu_path("fopdt", out_dir=tmp_path)
     os.utime(path, (1_000_000_000, 1_000_000_000))  # older than any source
@@ -52,6 +55,7 @@ def test_fmu_path_rebuilds_only_when_older_than_the_sources(tmp_path):
     assert path.stat().st_mtime == rebuilt
 
 
+@pytest.mark.slow
 def test_two_processes_building_at_once_leave_a_valid_fmu(tmp_path):
     code = (
         "import sys; sys.path.insert(0, sys.argv[1]); import models, pathlib; "
