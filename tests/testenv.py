@@ -33,6 +33,8 @@ _SET = {
     "LOOPCHECK_VAR_DIR": str(TMP / "var"),
     "REDIS_URL": REDIS_URL,
     "LOOPCHECK_QUEUE": QUEUE,
+    # Row ids repeat across the workers' test databases: each keeps its Redis keys apart.
+    "LOOPCHECK_REDIS_PREFIX": QUEUE,
     # The suite logs in far more often than a person: the login throttle's own tests set
     # their rate (tests/webapp/test_throttle.py).
     "LOOPCHECK_LOGIN_RATE": "100000/min",

@@ -67,6 +67,12 @@ limits and the sandbox's) are read by assessment.environment; docs/architecture.
                                                                        addresses webhooks may reach
     DATABASE_URL                       url      SQLite in var/         e.g. postgres://user@host/db
     REDIS_URL                          url      embedded Redis         broker, results, cache
+    LOOPCHECK_REDIS_PREFIX             str      loopcheck              first part of every key the
+                                                                       app keeps in Redis (live
+                                                                       sessions, claims, fan-out,
+                                                                       cache): deployments sharing
+                                                                       one Redis database each
+                                                                       need their own
 
 Errors (every 500, with its traceback) and the app's log lines go to stderr, where gunicorn
 and systemd keep them.
@@ -338,6 +344,9 @@ REDIS_URL = env_str("REDIS_URL")
 # Without REDIS_URL, `manage.py serve` starts a Redis of its own on a unix socket under
 # VAR_DIR (webapp.broker): one broker path for tasks and live channels in every mode.
 EMBEDDED_REDIS = not REDIS_URL
+# Keys hold the ids of database rows (a live session's, a run's): two deployments with a
+# database each that share one Redis database would read each other's keys under one prefix.
+REDIS_KEY_PREFIX = env_str("LOOPCHECK_REDIS_PREFIX") or "loopcheck"
 if EMBEDDED_REDIS:
     REDIS_URL = _broker.url(VAR_DIR)
 CELERY_RESULT_BACKEND = _broker.for_celery(REDIS_URL)
@@ -408,7 +417,7 @@ if REDIS_URL:
         "default": {
             "BACKEND": "django.core.cache.backends.redis.RedisCache",
             "LOCATION": REDIS_URL,
-            "KEY_PREFIX": "loopcheck",
+            "KEY_PREFIX": REDIS_KEY_PREFIX,
         }
     }
 

@@ -90,11 +90,13 @@ def test_a_live_assessment_runs_on_the_embedded_defaults():
         rows = call(f"{base}/api/assessments/{created['id']}/scenarios/", token=token)["results"]
         # The session went through the embedded Redis, as it does through a configured one.
         import redis
+        from django.conf import settings
 
         from webapp import broker
 
         client = redis.Redis.from_url(broker.url(var))
-        (key,) = [k for k in client.scan_iter("loopcheck:live:*") if k.count(b":") == 2]
+        live_keys = client.scan_iter(f"{settings.REDIS_KEY_PREFIX}:live:*")
+        (key,) = [k for k in live_keys if k.count(b":") == 2]
         assert client.hget(key, "state") == b"done"
     finally:
         proc.send_signal(signal.SIGTERM)

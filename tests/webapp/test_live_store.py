@@ -133,3 +133,27 @@ def test_a_stale_attempt_cannot_write_and_a_stop_reaches_the_loop(store):
     answer = new.receive(0, 1.0)
     assert (answer.kind, answer.message) == ("stop", "bye")
     assert s.submit(sid, TOKEN, 0, 1.0).code == "step"  # nothing more after a stop
+
+
+def test_two_deployments_on_one_redis_keep_their_sessions_apart(settings):
+    """Session ids are row ids of each deployment's own database: under its own prefix, one
+    deployment's session 5 ending leaves the other's session 5 running."""
+    import redis
+
+    s = livestore.RedisStore(redis.Redis.from_url(REDIS_URL))
+    sid = random.randrange(10**8, 10**9)
+    prefixes = [f"{settings.REDIS_KEY_PREFIX}-{name}" for name in ("north", "south")]
+    for prefix in prefixes:
+        settings.REDIS_KEY_PREFIX = prefix
+        s.prepare(sid, 1, TOKEN, clear=True)
+        livestore.StoreChannel(s, sid, 1).begin(info())
+    try:
+        settings.REDIS_KEY_PREFIX = prefixes[0]
+        assert s.end(sid, 1, live.DONE, "", "null", None, [])
+        assert not s.alive(sid) and s.snapshot(sid)["state"] == live.DONE
+        settings.REDIS_KEY_PREFIX = prefixes[1]
+        assert s.alive(sid) and s.snapshot(sid)["state"] == live.QUEUED
+    finally:
+        for prefix in prefixes:
+            settings.REDIS_KEY_PREFIX = prefix
+            s.discard(sid)

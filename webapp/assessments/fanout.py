@@ -36,7 +36,7 @@ TTL_S = 3600
 #: Seconds between looks at the results while the coordinator waits for helpers.
 POLL_S = 0.05
 
-PREFIX = "loopcheck:fanout"
+PREFIX = f"{settings.REDIS_KEY_PREFIX}:fanout"
 
 
 @lru_cache(maxsize=1)

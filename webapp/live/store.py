@@ -299,7 +299,7 @@ class RedisStore(LiveStore):
 
     @staticmethod
     def _keys(sid: int) -> list[str]:
-        p = f"loopcheck:live:{sid}"
+        p = f"{settings.REDIS_KEY_PREFIX}:live:{sid}"
         return [p, p]
 
     def prepare(self, sid, attempt, token, *, clear):
@@ -363,7 +363,7 @@ class RedisStore(LiveStore):
 
     @staticmethod
     def _references_key(assessment_id: int) -> str:
-        return f"loopcheck:live:references:{assessment_id}"
+        return f"{settings.REDIS_KEY_PREFIX}:live:references:{assessment_id}"
 
     def hold_references(self, assessment_id):
         self.r.set(self._references_key(assessment_id), 1, ex=LEASE_S)
@@ -419,7 +419,7 @@ class RedisStore(LiveStore):
             sandbox.beat()  # waiting for the controller is progress, not a hung FMU
             # A long wait: renew the lease and make sure this attempt is still the current one.
             pipe = self.r.pipeline(transaction=False)
-            pipe.hget(f"loopcheck:live:{sid}", "attempt")
+            pipe.hget(self._keys(sid)[0], "attempt")
             pipe.set(f"{p}:lease", attempt, ex=LEASE_S)
             current, _ = pipe.execute()
             if current is None or int(current) != attempt:
@@ -428,7 +428,7 @@ class RedisStore(LiveStore):
     def poll(self, sid, attempt):
         _, p = self._keys(sid)
         pipe = self.r.pipeline(transaction=False)
-        pipe.hget(f"loopcheck:live:{sid}", "attempt")
+        pipe.hget(self._keys(sid)[0], "attempt")
         pipe.lpop(f"{p}:a{attempt}:u")
         pipe.set(f"{p}:lease", attempt, ex=LEASE_S)
         current, message, _ = pipe.execute()
@@ -440,10 +440,14 @@ class RedisStore(LiveStore):
         return answer if answer.kind in ("stop", "cancel") else None  # no u over HTTP here
 
     def claim(self, key, owner, ttl):
-        return bool(self._claim(keys=[f"loopcheck:claim:{key}"], args=[owner, int(ttl * 1000)]))
+        return bool(
+            self._claim(
+                keys=[f"{settings.REDIS_KEY_PREFIX}:claim:{key}"], args=[owner, int(ttl * 1000)]
+            )
+        )
 
     def release(self, key, owner):
-        self._release(keys=[f"loopcheck:claim:{key}"], args=[owner])
+        self._release(keys=[f"{settings.REDIS_KEY_PREFIX}:claim:{key}"], args=[owner])
 
     def end(self, sid, attempt, state, message, error, reply_to, rows):
         rows = self._push_rows(sid, rows)
