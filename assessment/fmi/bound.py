@@ -16,7 +16,7 @@ from collections.abc import Callable, Iterable, Mapping
 from typing import TYPE_CHECKING, Any
 
 from assessment.fmi.fmu_fmi import TERMINATED
-from assessment.fmi.fmu_log import STATUS
+from assessment.fmi.fmu_log import status_name
 
 if TYPE_CHECKING:
     import numpy as np
@@ -117,7 +117,7 @@ class FmuRun:
         if status == TERMINATED:
             what = "the FMU requested termination"
         elif status is not None:
-            what = what.format(status=STATUS[status] if 0 <= status < len(STATUS) else status)
+            what = what.format(status=status_name(status))
         return self._system.failure(what, t, step=step, inputs_at=self._describe)
 
     def _describe(self, k: int) -> str:

@@ -59,7 +59,7 @@ from assessment.fmi.fmu_description import (
 )
 from assessment.fmi.fmu_fmi import TERMINATED, address, set_value
 from assessment.fmi.fmu_instance import FmuInstance, file_sha256, instance
-from assessment.fmi.fmu_log import STATUS, LogMessage
+from assessment.fmi.fmu_log import STATUS, LogMessage, status_name
 from assessment.fmi.fmu_me import EventPort, ModelExchange
 from assessment.fmi.rawcalls import MixedPort, RealPort
 from assessment.loop import sandbox
@@ -409,7 +409,7 @@ class FmuSystem:
         """What a failing status of :meth:`stepper` means, as a phrase."""
         if status == TERMINATED:
             return "the FMU requested termination"
-        return f"doStep returned {STATUS[status] if 0 <= status < 6 else status}"
+        return f"doStep returned {status_name(status)}"
 
     def failure(
         self,

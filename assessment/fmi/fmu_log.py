@@ -12,6 +12,11 @@ from dataclasses import dataclass
 STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
 
 
+def status_name(status: int) -> str:
+    """An FMI status by its name (the number when it is none of the standard's)."""
+    return STATUS[status] if 0 <= status < len(STATUS) else str(status)
+
+
 @dataclass(frozen=True)
 class LogMessage:
     """One message the FMU logged: status (OK..FATAL), category, text."""
