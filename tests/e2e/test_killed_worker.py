@@ -18,9 +18,10 @@ def test_killed_worker_restarted_completes_every_scenario(people_tx):
     purge_queue()
     # A short visibility timeout so that Redis hands the dead worker's tasks out again soon.
     worker = Worker(concurrency=1, visibility_timeout=4.0)
-    n = 24
+    # Enough scenarios that the kill after the third leaves most of them to the restart.
+    n = 12
     a = Assessment.objects.create(
-        site=people_tx.site_a, name="survives", config=fopdt_config(n, evaluations=150)
+        site=people_tx.site_a, name="survives", config=fopdt_config(n, evaluations=60)
     )
     try:
         worker.start()

@@ -14,7 +14,8 @@ from tests.webapp.harness import make_done_assessment
 pytestmark = [pytest.mark.browser, pytest.mark.django_db(transaction=True)]
 os.environ.setdefault("DJANGO_ALLOW_ASYNC_UNSAFE", "true")
 
-browser = test_pages.browser  # the fixtures, by name
+chromium = test_pages.chromium  # the fixtures, by name
+browser = test_pages.browser
 close_db = test_pages.close_db
 
 LINKS = """() => [...document.querySelectorAll('header nav a[href], main a[href]')]

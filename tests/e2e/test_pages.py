@@ -20,8 +20,9 @@ os.environ.setdefault("DJANGO_ALLOW_ASYNC_UNSAFE", "true")
 SCREENSHOTS = Path(os.environ.get("LOOPCHECK_SCREENSHOTS") or TMP / "screenshots")
 
 
-@pytest.fixture
-def browser():
+@pytest.fixture(scope="module")
+def chromium():
+    """One chromium for a module's tests (a launch costs about a second of CPU)."""
     if not shutil.which(CHROMIUM):
         pytest.fail(f"{CHROMIUM} is missing: apt-get install -y chromium")
     from playwright.sync_api import sync_playwright
@@ -30,6 +31,15 @@ def browser():
         b = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS, headless=True)
         yield b
         b.close()
+
+
+@pytest.fixture
+def browser(chromium):
+    """The module's chromium; each test's contexts (cookies, storage, pages that poll) are
+    closed when it ends, so a test sees nothing of another's session."""
+    yield chromium
+    for context in list(chromium.contexts):
+        context.close()
 
 
 def open_as(browser, live_server, username: str, password: str, *, width=1400, height=1000):
