@@ -148,9 +148,9 @@ def own_redis(tmp_path):
 
 
 def test_a_run_survives_a_redis_restart_that_loses_its_queue(people_tx, own_redis):
-    n = 24
+    n = 12  # the restart after the third leaves most of them to the run after it
     a = Assessment.objects.create(
-        site=people_tx.site_a, name="redis restart", config=fopdt_config(n, evaluations=150)
+        site=people_tx.site_a, name="redis restart", config=fopdt_config(n, evaluations=60)
     )
     worker = Worker(concurrency=1, extra_env={"REDIS_URL": own_redis.url, **FAST_WATCHDOG})
     try:

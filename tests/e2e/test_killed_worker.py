@@ -7,6 +7,7 @@ import time
 
 import pytest
 
+from tests.e2e.test_faults import FAST_WATCHDOG
 from tests.webapp.harness import Worker, fopdt_config, purge_queue, wait_ended, wait_for
 from webapp.assessments import workflow
 from webapp.assessments.models import Assessment, ScenarioResult, Status
@@ -16,8 +17,12 @@ pytestmark = [pytest.mark.redis, pytest.mark.django_db(transaction=True)]
 
 def test_killed_worker_restarted_completes_every_scenario(people_tx):
     purge_queue()
-    # A short visibility timeout so that Redis hands the dead worker's tasks out again soon.
-    worker = Worker(concurrency=1, visibility_timeout=4.0)
+    # A short visibility timeout so that Redis may hand the dead worker's tasks out again soon,
+    # and a short lease so that the watchdog sends its scenarios again soon where Redis does
+    # not (kombu's unacknowledged tasks are one hash for the shared server, restored by
+    # whichever consumer gets to it): at the 45 s default lease the run ends about 50 s after
+    # the restart, at this one in a few seconds.
+    worker = Worker(concurrency=1, visibility_timeout=4.0, extra_env=FAST_WATCHDOG)
     # Enough scenarios that the kill after the third leaves most of them to the restart.
     n = 12
     a = Assessment.objects.create(
