@@ -173,6 +173,21 @@ def _die_with_parent() -> None:
         libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
 
 
+def _one_thread() -> None:
+    """One thread in the BLAS and OpenMP pools of this child. The workers are the parallelism:
+    one child per core, each running its simulations in turn. NumPy's OpenBLAS would otherwise
+    run a pool of one thread per core in every child for a KPI's vector products and spin them
+    against the other children: 48 operating points of the pump loop ran in 1.87 s and 3.50 s
+    of CPU in one process with the pool, in 1.33 s and 1.33 s of CPU without
+    (``bench/bench_workers.py`` prints what it does to the summary). The libraries loaded
+    already are limited by threadpoolctl, those loaded later read the environment."""
+    from threadpoolctl import threadpool_limits
+
+    for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[name] = "1"
+    threadpool_limits(limits=1)
+
+
 def _child(conn: Connection, slots: ctypes.Array, limits: Limits, parent: int) -> None:
     global _SLOTS, _CONN
     for sig in (signal.SIGTERM, signal.SIGINT, signal.SIGHUP, signal.SIGQUIT, signal.SIGUSR1):
@@ -181,6 +196,7 @@ def _child(conn: Connection, slots: ctypes.Array, limits: Limits, parent: int) -
     _die_with_parent()
     if os.getppid() != parent:
         return
+    _one_thread()
     _set_limits(limits)
     if not limits.network:
         _no_network()

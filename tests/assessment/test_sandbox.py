@@ -178,3 +178,27 @@ def test_sandboxed_code_reaches_no_host():
 def _probe_namespace() -> bool:
     """True when this process has a network namespace of its own."""
     return os.readlink("/proc/self/ns/net") != os.readlink(f"/proc/{os.getppid()}/ns/net")
+
+
+def _pool_sizes() -> list[int]:
+    """The thread pools' sizes of every BLAS and OpenMP library loaded here, after large
+    products with NumPy and with scipy.linalg (whose OpenBLAS may load only now)."""
+    import numpy as np
+    import scipy.linalg
+    from threadpoolctl import threadpool_info
+
+    m = np.ones((300, 300))
+    float(np.dot(m[0], m[0]))
+    scipy.linalg.solve(m + 300 * np.eye(300), m[0])
+    return [p["num_threads"] for p in threadpool_info()]
+
+
+def test_a_child_runs_its_products_on_one_thread():
+    # The workers are the parallelism (one child per core); a BLAS pool per child would spin
+    # its threads against the other children.
+    box = Sandbox(Limits())
+    try:
+        pools = box.call(_pool_sizes)
+    finally:
+        box.close()
+    assert pools and set(pools) == {1}
