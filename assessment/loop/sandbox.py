@@ -37,6 +37,8 @@ from multiprocessing.connection import Connection, Pipe, wait
 from pathlib import Path
 from typing import Any
 
+from threadpoolctl import threadpool_limits
+
 from assessment import environment
 from assessment.errors import LoopcheckError
 from assessment.loop import native
@@ -181,8 +183,6 @@ def _one_thread() -> None:
     of CPU in one process with the pool, in 1.33 s and 1.33 s of CPU without
     (``bench/bench_workers.py`` prints what it does to the summary). The libraries loaded
     already are limited by threadpoolctl, those loaded later read the environment."""
-    from threadpoolctl import threadpool_limits
-
     for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[name] = "1"
     threadpool_limits(limits=1)
