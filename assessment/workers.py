@@ -3,13 +3,15 @@ chooses which worker runs a call.
 
 Scenarios go out one at a time to whichever worker is free (``run_each``); the summary's
 re-simulations go back to the worker that prepared their scenario (``map_by_key``), which keeps
-its prepared scenarios (``pipeline.prepare``) and would otherwise prepare them again. Results do
-not depend on the number of workers: only where a call runs does.
+its prepared scenarios (``pipeline.prepare``) and would otherwise prepare them again, and the
+operating points no worker has prepared go one at a time to whichever is free. Results do not
+depend on the number of workers: only where a call runs does.
 """
 
 from __future__ import annotations
 
 import contextlib
+from collections import deque
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from multiprocessing.connection import wait
 
@@ -102,37 +104,69 @@ class Workers:
             pass
 
     def map_by_key(self, fn: Callable, *iterables: Sequence, key: int = 1) -> list:
-        """``list(map(fn, *iterables))``, one batch per worker: an item goes to the worker that
-        owns its key (``iterables[key]``) while that worker has less than its fair share, the
-        rest to the least loaded workers, which own them from then on."""
+        """``list(map(fn, *iterables))``: an item goes to the worker that owns its key
+        (``iterables[key]``) while that worker has less than its fair share, the rest of the
+        owned items to the least loaded workers, which own them from then on, so where an owned
+        item runs depends on the number of workers only (a scenario prepared again elsewhere
+        starts from its saved output: the same run to rounding, not to the bit).
+
+        Items whose key no worker owns yet (an operating point of the holdout or the
+        falsification, prepared from scratch wherever it runs) are handed out one at a time to
+        whichever worker is free once its own batch is done, which then owns them: points cost
+        from two open-loop runs (one the plant cannot hold) to eight and a long closed-loop
+        run, so equal counts per worker are not equal work."""
         calls = list(zip(*iterables, strict=True))
-        fair = -(-len(calls) // len(self))
-        batches: list[list[int]] = [[] for _ in range(len(self))]
-        homeless = []
-        for i, call in enumerate(calls):
-            worker = self.owner.get(call[key])
-            if worker is not None and len(batches[worker]) < fair:
-                batches[worker].append(i)
-            else:
-                homeless.append(i)
-        for i in homeless:
-            worker = min(range(len(self)), key=lambda w: len(batches[w]))
-            batches[worker].append(i)
-            self.owner[calls[i][key]] = worker
-        busy = [w for w, batch in enumerate(batches) if batch]
-        for worker in busy:
-            self._boxes[worker].submit(fn, [calls[i] for i in batches[worker]])
+        batches, new = self._batches([call[key] for call in calls])
+        queue = deque(new)
+        running: dict[int, list[int]] = {}
+
+        def feed(worker: int) -> None:
+            job, batches[worker] = batches[worker], []
+            if not job and queue:
+                job = [queue.popleft()]
+                self.owner[calls[job[0]][key]] = worker
+            if job:
+                running[worker] = job
+                self._boxes[worker].submit(fn, [calls[i] for i in job])
+
+        for worker in range(len(self)):
+            feed(worker)
         out: list = [None] * len(calls)
         errors = []
-        for worker, results, error in self._ended(busy):
+        while running:
+            worker, results, error = next(self._ended(list(running)))
+            job = running.pop(worker)
             if error is not None:
                 errors.append(error)
+                queue.clear()  # the call fails: what is not sent yet is not run
                 continue
-            for i, result in zip(batches[worker], results, strict=True):
+            for i, result in zip(job, results, strict=True):
                 out[i] = result
+            feed(worker)
         if errors:
             raise errors[0]
         return out
+
+    def _batches(self, keys: Sequence[str]) -> tuple[list[list[int]], list[int]]:
+        """(each worker's batch of the owned items, the items no worker owns) by index, as
+        ``map_by_key`` says; with one worker, every item is in its batch."""
+        n = len(self)
+        fair = -(-len(keys) // n)
+        batches: list[list[int]] = [[] for _ in range(n)]
+        moved, new = [], []
+        for i, k in enumerate(keys):
+            worker = self.owner.get(k)
+            if worker is None:
+                new.append(i)
+            elif len(batches[worker]) < fair:
+                batches[worker].append(i)
+            else:
+                moved.append(i)
+        for i in moved + (new if n == 1 else []):
+            worker = min(range(n), key=lambda w: len(batches[w]))
+            batches[worker].append(i)
+            self.owner[keys[i]] = worker
+        return batches, ([] if n == 1 else new)
 
     def close(self) -> None:
         for box in self._boxes:

@@ -70,3 +70,35 @@ def test_a_dead_worker_is_a_failure_of_its_call_and_the_others_complete():
         calls = [(1, "a"), (2, "b"), (3, "c"), (4, "d")]
         results = list(pool.run_each(_die_at_two, calls, list("abcd"), on_failure=failed))
     assert sorted(results, key=str) == sorted([1, ("failed", "fmu_crashed"), 3, 4], key=str)
+
+
+def _wait_for_last(x: int, key: str, flag: str) -> tuple[int, int]:
+    """Item 0 waits (at most 20 s) for the file that the last item writes."""
+    import time
+    from pathlib import Path
+
+    if x == 0:
+        until = time.monotonic() + 20
+        while not Path(flag).exists() and time.monotonic() < until:
+            time.sleep(0.01)
+    if x == 5:
+        Path(flag).write_text("done")
+    return x, os.getpid()
+
+
+def test_items_no_worker_owns_go_one_at_a_time_to_whichever_is_free(tmp_path):
+    # Item 0 holds its worker until item 5 has run: handed out one at a time, items 1 to 5
+    # all go to the other worker (in fair batches of three, item 0's worker would hold two of
+    # them behind it).
+    flag = str(tmp_path / "flag")
+    keys = [f"point {i}" for i in range(6)]
+    with workers_pool(2) as pool:
+        got = pool.map_by_key(_wait_for_last, list(range(6)), keys, [flag] * 6)
+        assert [x for x, _ in got] == list(range(6))  # in order
+        slow = got[0][1]
+        assert [pid for _, pid in got[1:]] == [got[1][1]] * 5 and got[1][1] != slow
+        # they are owned from then on: within its fair share (3) a point stays with the
+        # worker that prepared it, the rest move to the least loaded one
+        fast = got[1][1]
+        again = pool.map_by_key(_whoami, ["map"] * 6, keys)
+        assert [pid for *_, pid in again] == [slow, fast, fast, fast, slow, slow]
