@@ -162,11 +162,13 @@ class Workers:
                 batches[worker].append(i)
             else:
                 moved.append(i)
-        for i in moved + (new if n == 1 else []):
+        if n == 1:  # nothing to balance: one batch, one round trip
+            moved, new = moved + new, []
+        for i in moved:
             worker = min(range(n), key=lambda w: len(batches[w]))
             batches[worker].append(i)
             self.owner[keys[i]] = worker
-        return batches, ([] if n == 1 else new)
+        return batches, new
 
     def close(self) -> None:
         for box in self._boxes:
