@@ -176,16 +176,11 @@ def _die_with_parent() -> None:
 
 
 def _one_thread() -> None:
-    """One thread in the BLAS and OpenMP pools of this child. The workers are the parallelism:
-    one child per core, each running its simulations in turn. NumPy's OpenBLAS would otherwise
-    run a pool of one thread per core in every child for a KPI's vector products and spin them
-    against the other children: 48 operating points of the pump loop ran in 1.87 s and 3.50 s
-    of CPU in one process with the pool, in 1.33 s and 1.33 s of CPU without
-    (``bench/bench_workers.py`` prints what it does to the summary). The libraries loaded
-    already are limited by threadpoolctl, those loaded later read the environment."""
+    """One thread in the BLAS and OpenMP pools of this child, for the libraries it loads
+    itself (they read the environment); those loaded already were limited around the fork
+    (:meth:`Sandbox.start`)."""
     for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[name] = "1"
-    threadpool_limits(limits=1)
 
 
 def _child(conn: Connection, slots: ctypes.Array, limits: Limits, parent: int) -> None:
@@ -295,15 +290,25 @@ class Sandbox:
         here, there = Pipe()
         parent = os.getpid()
         self._base_rss = _rss(parent)
-        pid = os.fork()
-        if pid == 0:  # the child: never returns into the caller's code
-            code = 0
-            try:
-                here.close()
-                _child(there, self._slots, self.limits, parent)
-            except BaseException:  # noqa: BLE001 - the exit code tells the parent
-                code = 1
-            os._exit(code)
+        # One thread in the BLAS and OpenMP pools of the child. The workers are the
+        # parallelism: one child per core, each running its simulations in turn; NumPy's
+        # OpenBLAS would otherwise run a pool of one thread per core in every child for a KPI's
+        # vector products and spin it against the other children (48 operating points of the
+        # pump loop: 1.87 s and 3.50 s of CPU in one process with the pool, 1.33 s and 1.33 s
+        # without). The pools are set here, in the parent, and the child inherits their sizes:
+        # threadpoolctl's calls into the libraries are not safe in a child forked from a
+        # process with other threads (a Celery worker's lease thread), so the child makes none
+        # and the parent's sizes come back as the block ends.
+        with threadpool_limits(limits=1):
+            pid = os.fork()
+            if pid == 0:  # the child: never returns into the caller's code (nor the block)
+                code = 0
+                try:
+                    here.close()
+                    _child(there, self._slots, self.limits, parent)
+                except BaseException:  # noqa: BLE001 - the exit code tells the parent
+                    code = 1
+                os._exit(code)
         there.close()
         self.pid, self.conn = pid, here
 

@@ -195,10 +195,14 @@ def _pool_sizes() -> list[int]:
 
 def test_a_child_runs_its_products_on_one_thread():
     # The workers are the parallelism (one child per core); a BLAS pool per child would spin
-    # its threads against the other children.
+    # its threads against the other children. The parent keeps its own pools.
+    from threadpoolctl import threadpool_info
+
+    before = [p["num_threads"] for p in threadpool_info()]
     box = Sandbox(Limits())
     try:
         pools = box.call(_pool_sizes)
     finally:
         box.close()
     assert pools and set(pools) == {1}
+    assert [p["num_threads"] for p in threadpool_info()] == before
