@@ -11,6 +11,10 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
+import redis
+from redis.backoff import NoBackoff
+from redis.retry import Retry
+
 
 def free_port() -> int:
     with socket.socket() as s:
@@ -23,6 +27,7 @@ class RedisServer:
     queued message, as a server restarted without its data does."""
 
     def __init__(self, folder: Path, port: int | None = None) -> None:
+        self.fixed = port is not None
         self.port = port or free_port()
         self.folder = folder
         self.proc: subprocess.Popen | None = None
@@ -31,20 +36,48 @@ class RedisServer:
     def url(self) -> str:
         return f"redis://127.0.0.1:{self.port}/0"
 
-    def start(self) -> RedisServer:
+    def start(self, *, move: bool = True) -> RedisServer:
+        """Start the server. With ``move`` and a port of ``free_port``'s, another free port is
+        taken when another process bound this one meanwhile (tests run in parallel); a
+        restart keeps its port, which the clients know."""
+        for _ in range(5):
+            if self._started():
+                return self
+            if self.fixed or not move:
+                break
+            self.port = free_port()
+        raise RuntimeError(f"redis-server did not start on port {self.port}")
+
+    def _started(self) -> bool:
+        """True once this server, not another process on its port, answers."""
         binary = shutil.which("redis-server")
         assert binary, "redis-server is not installed"
         self.folder.mkdir(parents=True, exist_ok=True)
         cmd = [binary, "--port", str(self.port), "--bind", "127.0.0.1", "--save", ""]
         cmd += ["--appendonly", "no", "--dir", str(self.folder)]
         self.proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        client = redis.Redis(  # one try a look: a port that is not Redis's answers nothing
+            host="127.0.0.1",
+            port=self.port,
+            socket_connect_timeout=0.2,
+            socket_timeout=0.5,
+            retry=Retry(NoBackoff(), 0),
+        )
         for _ in range(200):
+            if self.proc.poll() is not None:  # it could not bind: the port is another's
+                self.proc = None
+                return False
             try:
-                with socket.create_connection(("127.0.0.1", self.port), timeout=0.2):
-                    return self
-            except OSError:
+                if client.info("server")["process_id"] == self.proc.pid:
+                    return True
+                self.stop()  # another server answers on the port
+                return False
+            except redis.RedisError:
                 time.sleep(0.05)
-        raise RuntimeError(f"redis-server did not start on port {self.port}")
+            finally:
+                client.close()
+        self.stop()
+        return False
 
     def stop(self) -> None:
         if self.proc is not None:
@@ -54,7 +87,7 @@ class RedisServer:
 
     def restart(self) -> None:
         self.stop()
-        self.start()
+        self.start(move=False)
 
 
 @contextlib.contextmanager

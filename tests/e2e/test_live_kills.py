@@ -23,7 +23,7 @@ from tests.e2e.redis_server import sent_to_own_redis
 from tests.e2e.test_kills import LEASE_S, RECOVERY_S, SWEEP_S, WATCHDOG
 from tests.e2e.test_live import KP, TI, Api, Server, live_config, run_client, sessions, start
 from tests.webapp.harness import QUEUE, TMP, Worker, wait_ended, wait_for
-from webapp.assessments.models import Assessment, ScenarioResult, Status
+from webapp.assessments.models import Assessment, ScenarioResult, Status, TaskLease
 from webapp.live.models import LiveSession, LiveState, ScenarioPart
 
 pytestmark = [pytest.mark.redis, pytest.mark.slow, pytest.mark.django_db(transaction=True)]
@@ -56,17 +56,23 @@ def _started(env: dict):
         tasks.stop()
 
 
-def killed_until_ended(worker: Worker, a: Assessment, what: str, meanwhile=None) -> Assessment:
+def killed_until_ended(
+    worker: Worker, a: Assessment, what: str, meanwhile=None, logs: tuple[Worker, ...] = ()
+) -> Assessment:
     """Kill the worker, call ``meanwhile``, start the worker again; the run once it ended, with
     the seconds from the kill and from the restart printed (the other worker's watchdog may
-    end it before the restart is through)."""
+    end it before the restart is through). A run that does not end fails the test with what
+    the database holds of it and the ends of the logs of the worker and of ``logs``."""
     worker.kill()
     killed = time.monotonic()
     if meanwhile is not None:
         meanwhile()
     worker.start()
     ready = time.monotonic()
-    a = wait_ended(a, timeout=RECOVERY_S)
+    try:
+        a = wait_ended(a, timeout=RECOVERY_S)
+    except pytest.fail.Exception as exc:
+        pytest.fail(f"{exc}\n{where_it_stands(a, (worker, *logs))}")
     end = time.monotonic()
     print(
         f"killed during {what}: {a.status} {end - killed:.1f} s after the kill, "
@@ -74,6 +80,31 @@ def killed_until_ended(worker: Worker, a: Assessment, what: str, meanwhile=None)
         f"(lease {LEASE_S:g} s, sweep {SWEEP_S:g} s)"
     )
     return a
+
+
+def where_it_stands(a: Assessment, workers: tuple[Worker, ...]) -> str:
+    """The run's state, its sessions, stored halves and leases, and each worker's log end."""
+    a.refresh_from_db()
+    lines = [f"assessment {a.pk}: {a.status} {a.error or ''}"]
+    lines += [
+        f"session {s.pk} (scenario {s.index}): {s.state} step {s.step} {s.error or ''}"
+        for s in LiveSession.objects.filter(assessment=a).order_by("index")
+    ]
+    parts = ScenarioPart.objects.filter(assessment=a).order_by("index", "kind")
+    lines.append("parts: " + ", ".join(f"{p.index} {p.kind}" for p in parts))
+    results = ScenarioResult.objects.filter(assessment=a).order_by("index")
+    lines.append("results: " + ", ".join(f"{r.index} {r.status}" for r in results))
+    lines += [
+        f"lease batch {x.batch}: done {x.done} resent {x.resent} holder {x.holder!r} "
+        f"beat {x.beat_at:%H:%M:%S}"
+        for x in TaskLease.objects.filter(assessment=a).order_by("batch")
+    ]
+    for w in workers:
+        lines += [
+            f"---- the end of the log of the worker on {', '.join(w.queues)}",
+            w.log()[-6000:],
+        ]
+    return "\n".join(lines)
 
 
 def references(a: Assessment) -> int:
@@ -96,7 +127,7 @@ def test_killed_during_a_live_session(workers, people_tx):
     wait_for(lambda: references(a) == 1, timeout=60, what="the reference")
     assert LiveSession.objects.get(pk=session.pk).state == LiveState.RUNNING
 
-    a = killed_until_ended(live, a, "a live session")
+    a = killed_until_ended(live, a, "a live session", logs=(tasks,))
     assert a.status == Status.DONE, (a.error, live.log()[-3000:])
     session.refresh_from_db()
     assert session.state == LiveState.FAILED and session.error["code"] == "live_worker_lost"
@@ -132,7 +163,7 @@ def test_killed_during_a_live_runs_references(workers, people_tx):
         )
         assert done.returncode == 0, done.stdout + done.stderr
 
-    a = killed_until_ended(tasks, a, "a live run's references", meanwhile=controller)
+    a = killed_until_ended(tasks, a, "a live run's references", meanwhile=controller, logs=(live,))
     assert a.status == Status.DONE, (a.error, tasks.log()[-3000:])
     rows = list(ScenarioResult.objects.filter(assessment=a).order_by("index"))
     assert [r.status for r in rows] == ["ok", "ok"], [r.error for r in rows]
