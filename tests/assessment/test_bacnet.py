@@ -1,7 +1,7 @@
 """A DDC controller over BACnet in the loop: the plant's device, the paced loop and a PI in a
 process of its own (tests/bacnet_controller.py) on the loopback interface.
 
-The assessment is the reheater's pump loop over 4 scenarios at pacing 10 with lock-step
+The assessment is the reheater's pump loop over 4 scenarios at pacing 25 with lock-step
 sampling: the BACnet PI gives the built-in PID's ITAE per scenario, and the references, eta
 and the suggestion follow as for any run. A controller that stops writing ends its scenario
 with the reason; one that restarts mid-scenario is survived and named.
@@ -37,7 +37,10 @@ def assessed():
     """The 4-scenario assessment over BACnet: plan, per scenario the tested run on the device
     and the reference from simulation, then the summary."""
     port = free_udp_port()
-    planned = pipeline.plan(bacnet_config(port))
+    # Lock-step: each step waits for the controller's write, so the pace sets the wall time
+    # (18 s against 43 s at pacing 10), not the run (the ITAE within 2.1e-7 of the built-in
+    # PID's at 25).
+    planned = pipeline.plan(bacnet_config(port, pacing=25))
     config = planned["config"]
     cfg = load_config(config, check_model=False)
     controller = None
