@@ -12,8 +12,12 @@ import time
 from collections.abc import Iterator
 
 
-class RunStopped(Exception):  # noqa: N818 - a stop, not an error
-    """The run was stopped: ``why`` says by what ("SIGINT", "the time limit of 60 s")."""
+class RunStopped(BaseException):  # noqa: N818 - a stop, not an error
+    """The run was stopped: ``why`` says by what ("SIGINT", "the time limit of 60 s").
+
+    A BaseException, as KeyboardInterrupt is: the signal raises it wherever the main thread
+    is, and a handler of ``Exception`` there (a scenario's failure kept as its result, a
+    library's fallback) must not take the stop for an error and go on."""
 
     def __init__(self, why: str):
         super().__init__(why)

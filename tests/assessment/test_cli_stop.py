@@ -37,7 +37,10 @@ def outputs_of(out) -> dict:
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 @pytest.mark.slow
 def test_a_run_stopped_during_its_summary_writes_its_results(tank_fmu, tmp_path, sig):
-    path, out = tank_run(tank_fmu, tmp_path)
+    # The largest holdout keeps the summary going for about 30 s after the line the signal
+    # follows (3 s with 60 points): on a busy machine the run could end before this test
+    # has read the line and sent the signal.
+    path, out = tank_run(tank_fmu, tmp_path, n_points=2000)
     proc = subprocess.Popen(
         [sys.executable, "-m", "assessment", "run", str(path), "--out", str(out)],
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
