@@ -63,19 +63,21 @@ class RedisServer:
             socket_timeout=0.5,
             retry=Retry(NoBackoff(), 0),
         )
-        for _ in range(200):
-            if self.proc.poll() is not None:  # it could not bind: the port is another's
-                self.proc = None
-                return False
-            try:
-                if client.info("server")["process_id"] == self.proc.pid:
+        try:
+            for _ in range(200):
+                if self.proc.poll() is not None:  # it could not bind: the port is another's
+                    self.proc = None
+                    return False
+                try:
+                    pid = client.info("server")["process_id"]
+                except redis.RedisError:
+                    time.sleep(0.05)
+                    continue
+                if pid == self.proc.pid:
                     return True
-                self.stop()  # another server answers on the port
-                return False
-            except redis.RedisError:
-                time.sleep(0.05)
-            finally:
-                client.close()
+                break  # another server answers on the port
+        finally:
+            client.close()
         self.stop()
         return False
 
