@@ -10,7 +10,7 @@ with the reason; one that restarts mid-scenario is survived and named.
 from __future__ import annotations
 
 import socket
-import time
+import threading
 
 import pytest
 
@@ -95,17 +95,26 @@ def _one_scenario(
     procs = []
     with bacnet_loop.device_for(cfg) as device:
         procs.append(start_controller(port, local, *controller_args))
+        # The test's own supervision, beside the loop as a plant's is: a controller that
+        # exited is started again a second later (a controller takes its time to come back),
+        # while the loop waits for its writes. Inside the loop's tick, the restart would hold
+        # the loop between two steps instead, where no wait for a write is measured.
+        done = threading.Event()
 
-        def tick():
-            # the test's own supervision: a controller that exited is started again
-            if restart is not None and procs[-1].poll() is not None and len(procs) < 2:
-                time.sleep(1.0)  # a controller takes its time to come back
-                procs.append(start_controller(port, local, *restart))
-            return None
+        def supervise():
+            while restart is not None and not done.wait(0.05):
+                if procs[-1].poll() is not None:
+                    if not done.wait(1.0):
+                        procs.append(start_controller(port, local, *restart))
+                    return
 
+        supervisor = threading.Thread(target=supervise, daemon=True)
+        supervisor.start()
         try:
-            outcome = bacnet_loop.run_bacnet(cfg, scenario, device, tick=tick)
+            outcome = bacnet_loop.run_bacnet(cfg, scenario, device)
         finally:
+            done.set()
+            supervisor.join(timeout=30)
             for p in procs:
                 stop(p)
     return planned, scenario, outcome, procs
