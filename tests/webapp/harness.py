@@ -246,28 +246,42 @@ class Worker:
         self.proc = None
 
     def stop(self) -> None:
-        if self.proc is None:
-            return
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)  # warm shutdown of the main process
-            try:
-                self.proc.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                pass
-        try:
-            os.killpg(self.proc.pid, signal.SIGKILL)  # whatever of the pool is left
-        except ProcessLookupError:
-            pass
-        self.proc.wait(timeout=10)
-        self.proc = None
+        """End the worker at the end of a test: its process group at once (SIGKILL, as ``kill``),
+        then what it left on the broker (``purge_queue``). A warm shutdown would wait for the
+        tasks still in flight (3 to 8 s in the suite's teardowns) and, idle, for the pool's
+        processes and threads to notice (2 s); those tasks could also write rows after the test
+        that made them has ended, into the database the next test starts from."""
+        self.kill()
+        purge_queue()
 
 
 def purge_queue() -> None:
-    """Drop messages left on the test queue (e.g. of tests that started without a worker)."""
+    """Drop what the test queues hold on the broker: their messages (of tests that started
+    without a worker), the deliveries routed to them that a killed worker left unacknowledged
+    (kombu's ``unacked`` hash, one for every queue of the server, and its index; Redis would
+    give them to the next test's worker once the visibility timeout has passed) and the
+    inflight lists of their consumers (``webapp.transport``)."""
     import redis
+    from kombu.utils.json import loads
 
+    from webapp import transport
+
+    queues = {QUEUE, f"{QUEUE}-live"}
     client = redis.Redis.from_url(REDIS_URL)
-    client.delete(QUEUE, f"{QUEUE}-live")
+    client.delete(*queues)
+    for tag, record in client.hscan_iter("unacked"):
+        try:
+            _, exchange, routing_key = loads(record)
+        except (TypeError, ValueError):
+            continue
+        if routing_key in queues or exchange in queues:
+            client.hdel("unacked", tag)
+            client.zrem("unacked_index", tag)
+    for consumer, queue in client.hgetall(transport.REGISTRY_KEY).items():
+        if queue.decode() in queues:
+            consumer = consumer.decode()
+            client.delete(transport.inflight_key(consumer), transport.heartbeat_key(consumer))
+            client.hdel(transport.REGISTRY_KEY, consumer)
 
 
 # --------------------------------------------------------------------------- stored results
