@@ -10,6 +10,7 @@ import os
 import shutil
 
 import pytest
+from django.db import connections
 from playwright.sync_api import Error as PlaywrightError
 
 from tests.webapp.harness import TMP, Worker, purge_queue
@@ -51,6 +52,11 @@ def browser_page():
         yield page
         context.close()
         browser.close()
+        # Inside Playwright's sync API the test's ORM calls run in a context of their own
+        # (contextvars), so Django opens them a connection of their own, which the test
+        # database's teardown does not close: PostgreSQL then refuses to drop the database
+        # that it is still connected to. Closed here, while that context is current.
+        connections.close_all()
 
 
 def submit_pump_loop(page, name: str, n_scenarios: int) -> None:
