@@ -102,19 +102,21 @@ def _one_scenario(
         done = threading.Event()
 
         def supervise():
-            while restart is not None and not done.wait(0.05):
+            while not done.wait(0.05):
                 if procs[-1].poll() is not None:
                     if not done.wait(1.0):
                         procs.append(start_controller(port, local, *restart))
                     return
 
         supervisor = threading.Thread(target=supervise, daemon=True)
-        supervisor.start()
+        if restart is not None:
+            supervisor.start()
         try:
             outcome = bacnet_loop.run_bacnet(cfg, scenario, device)
         finally:
             done.set()
-            supervisor.join(timeout=30)
+            if supervisor.is_alive():
+                supervisor.join(timeout=30)
             for p in procs:
                 stop(p)
     return planned, scenario, outcome, procs

@@ -262,6 +262,7 @@ def purge_queue() -> None:
     give them to the next test's worker once the visibility timeout has passed) and the
     inflight lists of their consumers (``webapp.transport``)."""
     import redis
+    from kombu.transport.redis import Channel
     from kombu.utils.json import loads
 
     from webapp import transport
@@ -269,14 +270,14 @@ def purge_queue() -> None:
     queues = {QUEUE, f"{QUEUE}-live"}
     client = redis.Redis.from_url(REDIS_URL)
     client.delete(*queues)
-    for tag, record in client.hscan_iter("unacked"):
+    for tag, record in client.hscan_iter(Channel.unacked_key):
         try:
             _, exchange, routing_key = loads(record)
         except (TypeError, ValueError):
             continue
         if routing_key in queues or exchange in queues:
-            client.hdel("unacked", tag)
-            client.zrem("unacked_index", tag)
+            client.hdel(Channel.unacked_key, tag)
+            client.zrem(Channel.unacked_index_key, tag)
     for consumer, queue in client.hgetall(transport.REGISTRY_KEY).items():
         if queue.decode() in queues:
             consumer = consumer.decode()

@@ -9,6 +9,7 @@ import uuid
 
 import pytest
 import redis
+from kombu.transport.redis import Channel
 from kombu.utils.json import dumps
 
 from tests.webapp.harness import QUEUE, REDIS_URL, purge_queue
@@ -29,8 +30,8 @@ def test_purge_drops_the_test_queues_leftovers_and_keeps_the_others():
     consumers = {uuid.uuid4().hex: QUEUE, uuid.uuid4().hex: other}
     try:
         for tag, queue in {**ours, **theirs}.items():
-            client.hset("unacked", tag, _record(queue))
-            client.zadd("unacked_index", {tag: 1.0})
+            client.hset(Channel.unacked_key, tag, _record(queue))
+            client.zadd(Channel.unacked_index_key, {tag: 1.0})
         for consumer, queue in consumers.items():
             client.hset(transport.REGISTRY_KEY, consumer, queue)
             client.lpush(transport.inflight_key(consumer), "{}")
@@ -40,10 +41,10 @@ def test_purge_drops_the_test_queues_leftovers_and_keeps_the_others():
 
         purge_queue()
 
-        assert not any(client.hexists("unacked", tag) for tag in ours)
-        assert not any(client.zscore("unacked_index", tag) is not None for tag in ours)
-        assert all(client.hexists("unacked", tag) for tag in theirs)
-        assert all(client.zscore("unacked_index", tag) is not None for tag in theirs)
+        assert not any(client.hexists(Channel.unacked_key, tag) for tag in ours)
+        assert not any(client.zscore(Channel.unacked_index_key, tag) is not None for tag in ours)
+        assert all(client.hexists(Channel.unacked_key, tag) for tag in theirs)
+        assert all(client.zscore(Channel.unacked_index_key, tag) is not None for tag in theirs)
         kept = {c for c, q in consumers.items() if client.hexists(transport.REGISTRY_KEY, c)}
         assert kept == {c for c, q in consumers.items() if q == other}
         for consumer, queue in consumers.items():
@@ -54,8 +55,8 @@ def test_purge_drops_the_test_queues_leftovers_and_keeps_the_others():
         assert client.llen(QUEUE) == 0 and client.llen(other) == 1
     finally:
         for tag in {**ours, **theirs}:
-            client.hdel("unacked", tag)
-            client.zrem("unacked_index", tag)
+            client.hdel(Channel.unacked_key, tag)
+            client.zrem(Channel.unacked_index_key, tag)
         for consumer in consumers:
             client.hdel(transport.REGISTRY_KEY, consumer)
             client.delete(transport.inflight_key(consumer), transport.heartbeat_key(consumer))
